@@ -1,0 +1,12 @@
+//! Radar processing: configuration, frame cubes, spectra, MUSIC, the tag detector and the
+//! corner-reflector baseline.
+
+pub mod config;
+pub mod cube;
+pub mod music;
+pub mod spectrum;
+pub mod tag;
+
+pub use config::RadarConfig;
+pub use cube::Cube;
+pub use tag::{Detection, NotFound, TagDetector, TagOutcome};

@@ -1,0 +1,716 @@
+//! CalTag detection: range–Doppler search in the tag's region, then MUSIC along range at the
+//! tag's Doppler and MUSIC across the antennas.
+//!
+//! Sign conventions, shared with the simulator: a receiver's IF signal is Re(c_m · s · e^{jψ_m})
+//! with ψ_m = 2π d m sin θ, so the upper harmonic's positive-frequency component carries the
+//! steering vector a_m(θ) = e^{+j2πdm sinθ} and θ > 0 (counter-clockwise, towards +y) for a tag
+//! on the left. `doppler_hz` is the slow-time frequency of that same component: a static tag
+//! shows wrap(f_m · T_r) / T_r, +200 Hz for the paper's 500.2 kHz and 520 µs.
+
+use super::config::{DopplerSide, RadarConfig, Sampling};
+use super::cube::{Cube, CubeError};
+use super::music::{self, NoiseSubspace};
+use super::spectrum::{Decimator, RangeFft, RangeScratch, bin_frequency, slow_time_dft};
+use rustfft::num_complex::{Complex32, Complex64};
+use rustfft::{Fft, FftPlanner};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+/// One cell of the range–Doppler map.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Cell {
+    pub range_bin: usize,
+    pub doppler_bin: usize,
+    /// Beat frequency of the range bin (Hz; negative bins for complex sampling).
+    pub beat_hz: f64,
+    pub doppler_hz: f64,
+    /// Power summed over antennas (dB, arbitrary reference shared by all cells of a frame).
+    pub power_db: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Verdict {
+    /// Both harmonics found with SNR to spare.
+    Good,
+    /// Usable, with a reason in `notes` (lower harmonic missing, SNR near threshold).
+    Degraded,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Quality {
+    pub verdict: Verdict,
+    pub notes: Vec<String>,
+}
+
+/// A tag found in a frame, in the radar frame (x along boresight, y left).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Detection {
+    pub range_m: f64,
+    pub azimuth_rad: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub doppler_hz: f64,
+    /// The tag's modulation frequency as measured (midpoint of the two harmonics).
+    pub modulation_hz: f64,
+    /// Refined frequencies of the upper and lower harmonic (Hz).
+    pub upper_hz: f64,
+    pub lower_hz: Option<f64>,
+    /// Peak cell over the median of the search region (dB).
+    pub snr_db: f64,
+    /// Peak cell over the strongest zero-Doppler (static clutter) cell of the frame (dB).
+    pub peak_to_clutter_db: f64,
+    pub upper_cell: Cell,
+    pub lower_cell: Option<Cell>,
+    pub quality: Quality,
+}
+
+/// Why no tag was reported.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+#[serde(tag = "reason", rename_all = "snake_case")]
+pub enum NotFound {
+    #[error(
+        "nothing above threshold: peak {peak_db:.1} dB over the region's median, {threshold_db:.1} dB needed"
+    )]
+    NothingAboveThreshold { peak_db: f64, threshold_db: f64 },
+    #[error(
+        "the strongest cell lies on the search region's {edge} edge (beat {beat_hz:.0} Hz, Doppler {doppler_hz:.1} Hz): the tag may be outside the region"
+    )]
+    PeakOnRegionEdge {
+        edge: String,
+        beat_hz: f64,
+        doppler_hz: f64,
+    },
+    #[error(
+        "lower harmonic missing near {expected_hz:.0} Hz (required by processing.require_lower_harmonic)"
+    )]
+    LowerHarmonicMissing { expected_hz: f64 },
+    #[error("super-resolution failed: {detail}")]
+    MusicFailed { detail: String },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum TagOutcome {
+    Found(Detection),
+    NotFound(NotFound),
+}
+
+/// Range-bin layout of the search region.
+#[derive(Debug, Clone)]
+struct Region {
+    /// FFT bins processed by the Doppler FFT (the tag region plus guard bins).
+    bins: Vec<usize>,
+    /// Index into `bins` for every FFT bin, or usize::MAX when not processed.
+    index_of: Vec<usize>,
+    /// Indices into `bins` searched for the upper harmonic.
+    upper: Vec<usize>,
+    /// Doppler bins searched.
+    doppler: Vec<usize>,
+}
+
+/// Plans, windows and the region, built once per radar configuration.
+pub struct TagDetector {
+    config: RadarConfig,
+    range_fft: RangeFft,
+    doppler_fft: Arc<dyn Fft<f32>>,
+    doppler_window: Vec<f32>,
+    slow_window: Vec<f64>,
+    region: Region,
+    decimator: Decimator,
+    calibration: Vec<Complex64>,
+}
+
+/// Every buffer a frame needs; one per worker, reused across frames.
+pub struct TagWorkspace {
+    range: RangeScratch,
+    spec: Vec<Complex32>,
+    zero_doppler: Vec<Complex32>,
+    dop_buf: Vec<Complex32>,
+    dop_scratch: Vec<Complex32>,
+    power: Vec<f32>,
+    slow: Vec<Vec<Vec<Complex64>>>,
+    slow_lower: Vec<Vec<Vec<Complex64>>>,
+    dec: Vec<Vec<Vec<Complex64>>>,
+    dec_lower: Vec<Vec<Vec<Complex64>>>,
+    median_buf: Vec<f32>,
+}
+
+impl TagDetector {
+    pub fn new(config: &RadarConfig) -> Result<Self, super::config::ConfigError> {
+        config.validate()?;
+        let p = &config.processing;
+        let range_fft = RangeFft::new(config, p.range_window);
+        let nfft = range_fft.nfft();
+        let fs = config.sample_rate_hz;
+        let df = fs / nfft as f64;
+        let f_m = config.tag.modulation_hz;
+        let band = config.tag_band_hz();
+        let drift = f_m * p.max_oscillator_offset_ppm * 1e-6;
+        let guard = 2;
+        let bin_lo = |f: f64| (f / df).floor() as i64;
+        let bin_hi = |f: f64| (f / df).ceil() as i64;
+        let mut bins = Vec::new();
+        let mut upper = Vec::new();
+        let upper_lo = bin_lo(f_m);
+        let upper_hi = bin_hi(f_m + band);
+        let (proc_lo, proc_hi) = match config.sampling {
+            Sampling::Real => (bin_lo(f_m - band - 2.0 * drift) - guard, upper_hi + guard),
+            Sampling::Complex => (upper_lo - guard, upper_hi + guard),
+        };
+        let n_bins = range_fft.bins() as i64;
+        let wrap = |k: i64| k.rem_euclid(nfft as i64) as usize;
+        for k in proc_lo..=proc_hi {
+            if config.sampling == Sampling::Real && (k < 0 || k >= n_bins) {
+                continue;
+            }
+            if (upper_lo..upper_hi).contains(&k) {
+                upper.push(bins.len());
+            }
+            bins.push(wrap(k));
+        }
+        if config.sampling == Sampling::Complex {
+            // Lower harmonic sits at f_b − f_m: the mirror band below −f_m + band.
+            let lo = bin_lo(-f_m - 2.0 * drift) - guard;
+            let hi = bin_hi(-f_m + band + 2.0 * drift) + guard;
+            for k in lo..=hi {
+                let b = wrap(k);
+                if !bins.contains(&b) {
+                    bins.push(b);
+                }
+            }
+        }
+        let mut index_of = vec![usize::MAX; nfft];
+        for (i, &b) in bins.iter().enumerate() {
+            index_of[b] = i;
+        }
+        let nd = p.doppler_fft_size;
+        let tr = config.chirp_interval_s;
+        let expected = config.expected_tag_doppler_hz(f_m);
+        let doppler = (0..nd)
+            .filter(|&j| {
+                let f = bin_frequency(j, nd, 1.0 / tr);
+                let side_ok = match p.doppler_side {
+                    DopplerSide::Both => true,
+                    DopplerSide::Expected => f * expected > 0.0,
+                };
+                side_ok && f.abs() >= config.tag.min_doppler_hz
+            })
+            .collect();
+        let doppler_fft = FftPlanner::<f32>::new().plan_fft_forward(nd);
+        let doppler_window = p
+            .doppler_window
+            .coefficients(config.chirps_per_frame)
+            .into_iter()
+            .map(|w| w as f32)
+            .collect();
+        let slow_window = p.doppler_window.coefficients(config.chirps_per_frame);
+        let decimator = Decimator::design(
+            fs,
+            band + 2.0 * drift + 2.0 * df,
+            80.0,
+            config.samples_per_chirp,
+        );
+        let calibration = match &config.rx_calibration {
+            Some(c) => c
+                .iter()
+                .map(|r| Complex64::from_polar(r.gain, r.phase_rad))
+                .collect(),
+            None => vec![Complex64::new(1.0, 0.0); config.rx_antennas],
+        };
+        Ok(TagDetector {
+            config: config.clone(),
+            range_fft,
+            doppler_fft,
+            doppler_window,
+            slow_window,
+            region: Region {
+                bins,
+                index_of,
+                upper,
+                doppler,
+            },
+            decimator,
+            calibration,
+        })
+    }
+
+    pub fn config(&self) -> &RadarConfig {
+        &self.config
+    }
+
+    pub fn workspace(&self) -> TagWorkspace {
+        let c = &self.config;
+        let nd = c.processing.doppler_fft_size;
+        let nb = self.region.bins.len();
+        TagWorkspace {
+            range: self.range_fft.scratch(),
+            spec: vec![Complex32::default(); c.rx_antennas * nb * c.chirps_per_frame],
+            zero_doppler: vec![Complex32::default(); c.rx_antennas * self.range_fft.bins()],
+            dop_buf: vec![Complex32::default(); nd],
+            dop_scratch: vec![Complex32::default(); self.doppler_fft.get_inplace_scratch_len()],
+            power: vec![0.0; nb * nd],
+            slow: Vec::new(),
+            slow_lower: Vec::new(),
+            dec: Vec::new(),
+            dec_lower: Vec::new(),
+            median_buf: Vec::new(),
+        }
+    }
+
+    /// Finds the tag in one frame. Bad input is an `Err`; a frame without a usable tag is
+    /// `Ok(TagOutcome::NotFound)`.
+    pub fn detect(&self, cube: &Cube, ws: &mut TagWorkspace) -> Result<TagOutcome, CubeError> {
+        cube.check(&self.config)?;
+        self.range_doppler(cube, ws);
+        Ok(match self.search_and_refine(cube, ws) {
+            Ok(d) => TagOutcome::Found(d),
+            Err(nf) => TagOutcome::NotFound(nf),
+        })
+    }
+
+    /// Range FFT of every chirp, then the Doppler FFT only over the region's bins.
+    fn range_doppler(&self, cube: &Cube, ws: &mut TagWorkspace) {
+        let c = &self.config;
+        let (na, nl) = (c.rx_antennas, c.chirps_per_frame);
+        let nb = self.region.bins.len();
+        let nk = self.range_fft.bins();
+        ws.zero_doppler
+            .iter_mut()
+            .for_each(|z| *z = Complex32::default());
+        for m in 0..na {
+            for l in 0..nl {
+                let w = self.doppler_window[l];
+                let spectrum = self.range_fft.transform(cube, m, l, &mut ws.range);
+                for (bi, &k) in self.region.bins.iter().enumerate() {
+                    ws.spec[(m * nb + bi) * nl + l] = spectrum[k];
+                }
+                let zd = &mut ws.zero_doppler[m * nk..(m + 1) * nk];
+                for (z, s) in zd.iter_mut().zip(spectrum) {
+                    *z += s * w;
+                }
+            }
+        }
+        let nd = c.processing.doppler_fft_size;
+        ws.power.iter_mut().for_each(|p| *p = 0.0);
+        for m in 0..na {
+            for bi in 0..nb {
+                let src = &ws.spec[(m * nb + bi) * nl..(m * nb + bi + 1) * nl];
+                for ((d, s), w) in ws.dop_buf.iter_mut().zip(src).zip(&self.doppler_window) {
+                    *d = s * *w;
+                }
+                ws.dop_buf[nl..]
+                    .iter_mut()
+                    .for_each(|d| *d = Complex32::default());
+                self.doppler_fft
+                    .process_with_scratch(&mut ws.dop_buf, &mut ws.dop_scratch);
+                let row = &mut ws.power[bi * nd..(bi + 1) * nd];
+                for (p, z) in row.iter_mut().zip(&ws.dop_buf) {
+                    *p += z.norm_sqr();
+                }
+            }
+        }
+    }
+
+    fn cell(&self, ws: &TagWorkspace, bi: usize, j: usize) -> Cell {
+        let c = &self.config;
+        let nd = c.processing.doppler_fft_size;
+        let k = self.region.bins[bi];
+        Cell {
+            range_bin: k,
+            doppler_bin: j,
+            beat_hz: bin_frequency(k, self.range_fft.nfft(), c.sample_rate_hz),
+            doppler_hz: bin_frequency(j, nd, 1.0 / c.chirp_interval_s),
+            power_db: 10.0 * (ws.power[bi * nd + j] as f64).max(1e-30).log10(),
+        }
+    }
+
+    fn search_and_refine(&self, cube: &Cube, ws: &mut TagWorkspace) -> Result<Detection, NotFound> {
+        let c = &self.config;
+        let p = &c.processing;
+        let nd = p.doppler_fft_size;
+        let nfft = self.range_fft.nfft();
+        let fs = c.sample_rate_hz;
+        let df = fs / nfft as f64;
+        let power = |bi: usize, j: usize| ws.power[bi * nd + j];
+
+        let (mut best, mut best_p) = ((0, 0), f32::MIN);
+        ws.median_buf.clear();
+        for &bi in &self.region.upper {
+            for &j in &self.region.doppler {
+                let v = power(bi, j);
+                ws.median_buf.push(v);
+                if v > best_p {
+                    best_p = v;
+                    best = (bi, j);
+                }
+            }
+        }
+        let mid = ws.median_buf.len() / 2;
+        let median = *ws
+            .median_buf
+            .select_nth_unstable_by(mid, |a, b| a.total_cmp(b))
+            .1;
+        let snr_db = 10.0 * ((best_p as f64) / (median as f64).max(1e-30)).log10();
+        if !(snr_db >= p.detection_threshold_db) {
+            return Err(NotFound::NothingAboveThreshold {
+                peak_db: if snr_db.is_finite() { snr_db } else { 0.0 },
+                threshold_db: p.detection_threshold_db,
+            });
+        }
+        let (bi, j) = best;
+        let upper_cell = self.cell(ws, bi, j);
+
+        // A maximum on the region boundary whose outside neighbour is stronger lies outside.
+        let far_edge = *self.region.upper.last().expect("non-empty region");
+        if bi == far_edge && bi + 1 < self.region.bins.len() && power(bi + 1, j) > best_p {
+            return Err(NotFound::PeakOnRegionEdge {
+                edge: "far-range".into(),
+                beat_hz: upper_cell.beat_hz,
+                doppler_hz: upper_cell.doppler_hz,
+            });
+        }
+        let inward = if upper_cell.doppler_hz > 0.0 {
+            (j + nd - 1) % nd
+        } else {
+            (j + 1) % nd
+        };
+        if !self.region.doppler.contains(&inward) && power(bi, inward) > best_p {
+            return Err(NotFound::PeakOnRegionEdge {
+                edge: "minimum-Doppler".into(),
+                beat_hz: upper_cell.beat_hz,
+                doppler_hz: upper_cell.doppler_hz,
+            });
+        }
+
+        // Doppler refined by a parabola through the peak and its neighbours (log power).
+        let lp = |jj: usize| (power(bi, jj) as f64).max(1e-30).ln();
+        let (a, b0, cc) = (lp((j + nd - 1) % nd), lp(j), lp((j + 1) % nd));
+        let denom = a - 2.0 * b0 + cc;
+        let delta = if denom < 0.0 {
+            (0.5 * (a - cc) / denom).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        };
+        let doppler_hz = upper_cell.doppler_hz + delta / (nd as f64 * c.chirp_interval_s);
+
+        // The lower harmonic: near 2 f_m − f_upper (real) or f_upper − 2 f_m (complex).
+        let f_m = c.tag.modulation_hz;
+        let drift = f_m * p.max_oscillator_offset_ppm * 1e-6;
+        let (expected_lower, lower_doppler_bin) = match c.sampling {
+            Sampling::Real => (2.0 * f_m - upper_cell.beat_hz, j),
+            Sampling::Complex => (upper_cell.beat_hz - 2.0 * f_m, (nd - j) % nd),
+        };
+        let tol_bins = 2 + (2.0 * drift / df).ceil() as i64;
+        let centre_bin = (expected_lower / df).round() as i64;
+        let mut lower: Option<(usize, usize, f32)> = None;
+        for kb in centre_bin - tol_bins..=centre_bin + tol_bins {
+            let k = kb.rem_euclid(nfft as i64) as usize;
+            let li = self.region.index_of[k];
+            if li == usize::MAX || li == bi {
+                continue;
+            }
+            for dj in [nd - 1, 0, 1] {
+                let jj = (lower_doppler_bin + dj) % nd;
+                let v = power(li, jj);
+                if lower.is_none_or(|(_, _, bv)| v > bv) {
+                    lower = Some((li, jj, v));
+                }
+            }
+        }
+        let lower = lower.filter(|&(li, jj, v)| {
+            let local_max = [li.wrapping_sub(1), li + 1]
+                .iter()
+                .filter(|&&n| n < self.region.bins.len())
+                .all(|&n| power(n, jj) <= v);
+            let strong =
+                10.0 * ((best_p / v.max(1e-30)) as f64).log10() <= p.lower_harmonic_max_drop_db;
+            let above = 10.0 * ((v / median.max(1e-30)) as f64).log10() >= p.detection_threshold_db;
+            local_max && strong && above
+        });
+        let mut notes = Vec::new();
+        if lower.is_none() {
+            if p.require_lower_harmonic {
+                return Err(NotFound::LowerHarmonicMissing {
+                    expected_hz: expected_lower,
+                });
+            }
+            notes.push(format!(
+                "lower harmonic not found near {expected_lower:.0} Hz: range from upper − f_m, \
+                 sensitive to the tag oscillator's offset"
+            ));
+        }
+        let lower_cell = lower.map(|(li, jj, _)| self.cell(ws, li, jj));
+
+        let refined = self.refine(cube, ws, doppler_hz, &upper_cell, lower_cell.as_ref())?;
+        let range_m = (match (c.sampling, refined.lower_hz) {
+            (Sampling::Real, Some(lo)) => (refined.upper_hz - lo) / 2.0,
+            (Sampling::Complex, Some(lo)) => (refined.upper_hz + lo) / 2.0,
+            (_, None) => refined.upper_hz - f_m,
+        }) * c.metres_per_hz()
+            - c.range_bias_m;
+        let modulation_hz = match (c.sampling, refined.lower_hz) {
+            (Sampling::Real, Some(lo)) => (refined.upper_hz + lo) / 2.0,
+            (Sampling::Complex, Some(lo)) => (refined.upper_hz - lo) / 2.0,
+            (_, None) => f_m,
+        };
+        if snr_db < p.detection_threshold_db + 6.0 {
+            notes.push(format!(
+                "SNR {snr_db:.1} dB is within 6 dB of the threshold"
+            ));
+        }
+        let clutter = self.max_zero_doppler_power(ws);
+        let peak_to_clutter_db = 10.0 * (best_p as f64 / clutter.max(1e-30)).log10();
+        let az = refined.azimuth_rad;
+        Ok(Detection {
+            range_m,
+            azimuth_rad: az,
+            x_m: range_m * az.cos(),
+            y_m: range_m * az.sin(),
+            doppler_hz,
+            modulation_hz,
+            upper_hz: refined.upper_hz,
+            lower_hz: refined.lower_hz,
+            snr_db,
+            peak_to_clutter_db,
+            upper_cell,
+            lower_cell,
+            quality: Quality {
+                verdict: if notes.is_empty() {
+                    Verdict::Good
+                } else {
+                    Verdict::Degraded
+                },
+                notes,
+            },
+        })
+    }
+
+    fn max_zero_doppler_power(&self, ws: &TagWorkspace) -> f64 {
+        let nk = self.range_fft.bins();
+        let na = self.config.rx_antennas;
+        (1..nk)
+            .map(|k| {
+                (0..na)
+                    .map(|m| ws.zero_doppler[m * nk + k].norm_sqr() as f64)
+                    .sum::<f64>()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    fn refine(
+        &self,
+        cube: &Cube,
+        ws: &mut TagWorkspace,
+        doppler_hz: f64,
+        upper: &Cell,
+        lower: Option<&Cell>,
+    ) -> Result<Refined, NotFound> {
+        let c = &self.config;
+        let p = &c.processing;
+        let fs = c.sample_rate_hz;
+        let df = fs / self.range_fft.nfft() as f64;
+        let f_m = c.tag.modulation_hz;
+        let groups = p.angle_snapshot_groups;
+        let fail = |d: &str| NotFound::MusicFailed {
+            detail: d.to_string(),
+        };
+
+        slow_time_dft(
+            cube,
+            &self.slow_window,
+            doppler_hz,
+            c.chirp_interval_s,
+            groups,
+            &mut ws.slow,
+        );
+        decimate_all(&self.decimator, &ws.slow, f_m, &mut ws.dec);
+        let two_in_one_band = c.sampling == Sampling::Real && lower.is_some();
+        if c.sampling == Sampling::Complex && lower.is_some() {
+            slow_time_dft(
+                cube,
+                &self.slow_window,
+                -doppler_hz,
+                c.chirp_interval_s,
+                groups,
+                &mut ws.slow_lower,
+            );
+            decimate_all(&self.decimator, &ws.slow_lower, -f_m, &mut ws.dec_lower);
+        }
+
+        let dec = &self.decimator;
+        let grid_hz = p.music_range_grid_m / c.metres_per_hz();
+        let step = dec.omega(f_m + grid_hz, f_m);
+        let refine = p.off_grid_refinement;
+        let subspace =
+            |bands: &[Vec<Vec<Complex64>>], dim: usize| -> Result<NoiseSubspace, NotFound> {
+                let summed = sum_groups(bands);
+                let k = summed.first().map_or(0, |s| s.len());
+                let l = p
+                    .subarray_len
+                    .unwrap_or(((k as f64) * 0.4).round() as usize)
+                    .clamp(dim + 2, k.max(dim + 2));
+                if l > k {
+                    return Err(fail("decimated sequence shorter than the MUSIC subarray"));
+                }
+                let refs: Vec<&[Complex64]> = summed.iter().map(|s| s.as_slice()).collect();
+                NoiseSubspace::new(music::smoothed_covariance(&refs, l), dim)
+                    .ok_or_else(|| fail("covariance eigen-decomposition"))
+            };
+
+        // Search windows: ±1.5 coarse bins around each harmonic, split at their midpoint.
+        let half = 1.5 * df;
+        let (upper_hz, lower_hz) = if two_in_one_band {
+            let lo_cell = lower.expect("checked");
+            let midpoint = (upper.beat_hz + lo_cell.beat_hz) / 2.0;
+            let ns = subspace(&ws.dec, 2)?;
+            let (wu, _) = ns
+                .peak(
+                    dec.omega((upper.beat_hz - half).max(midpoint), f_m),
+                    dec.omega(upper.beat_hz + half, f_m),
+                    step,
+                    refine,
+                )
+                .ok_or_else(|| fail("upper window"))?;
+            let (wl, _) = ns
+                .peak(
+                    dec.omega(lo_cell.beat_hz - half, f_m),
+                    dec.omega((lo_cell.beat_hz + half).min(midpoint), f_m),
+                    step,
+                    refine,
+                )
+                .ok_or_else(|| fail("lower window"))?;
+            (dec.frequency(wu, f_m), Some(dec.frequency(wl, f_m)))
+        } else {
+            let ns = subspace(&ws.dec, 1)?;
+            let (wu, _) = ns
+                .peak(
+                    dec.omega(upper.beat_hz - half, f_m),
+                    dec.omega(upper.beat_hz + half, f_m),
+                    step,
+                    refine,
+                )
+                .ok_or_else(|| fail("upper window"))?;
+            let lower_hz = match lower {
+                Some(lo_cell) => {
+                    let ns = subspace(&ws.dec_lower, 1)?;
+                    let (wl, _) = ns
+                        .peak(
+                            dec.omega(lo_cell.beat_hz - half, -f_m),
+                            dec.omega(lo_cell.beat_hz + half, -f_m),
+                            step,
+                            refine,
+                        )
+                        .ok_or_else(|| fail("lower window"))?;
+                    Some(dec.frequency(wl, -f_m))
+                }
+                None => None,
+            };
+            (dec.frequency(wu, f_m), lower_hz)
+        };
+
+        // Angle snapshots: each chirp group's amplitude of the upper harmonic and, where found,
+        // the lower one (conjugated for real sampling: it carries the conjugate steering).
+        let mut snapshots: Vec<Vec<Complex64>> = Vec::new();
+        let wu = dec.omega(upper_hz, f_m);
+        for g in 0..groups {
+            let mut up = Vec::with_capacity(c.rx_antennas);
+            let mut lo = Vec::with_capacity(c.rx_antennas);
+            for m in 0..c.rx_antennas {
+                let cal = self.calibration[m];
+                if two_in_one_band {
+                    let wl = dec.omega(lower_hz.expect("checked"), f_m);
+                    let a = music::tone_amplitudes(&ws.dec[g][m], &[wu, wl])
+                        .ok_or_else(|| fail("amplitudes"))?;
+                    up.push(a[0] / cal);
+                    lo.push(a[1].conj() / cal);
+                } else {
+                    let a = music::tone_amplitudes(&ws.dec[g][m], &[wu])
+                        .ok_or_else(|| fail("amplitudes"))?;
+                    up.push(a[0] / cal);
+                    if let Some(lhz) = lower_hz {
+                        let wl = dec.omega(lhz, -f_m);
+                        let b = music::tone_amplitudes(&ws.dec_lower[g][m], &[wl])
+                            .ok_or_else(|| fail("amplitudes"))?;
+                        lo.push(b[0] / cal);
+                    }
+                }
+            }
+            snapshots.push(up);
+            if !lo.is_empty() {
+                snapshots.push(lo);
+            }
+        }
+        let azimuth_rad = angle_music(
+            &snapshots,
+            c.antenna_spacing_wavelengths,
+            p.music_angle_grid_rad,
+            refine,
+        )
+        .ok_or_else(|| fail("angle MUSIC"))?;
+        Ok(Refined {
+            upper_hz,
+            lower_hz,
+            azimuth_rad,
+        })
+    }
+}
+
+struct Refined {
+    upper_hz: f64,
+    lower_hz: Option<f64>,
+    azimuth_rad: f64,
+}
+
+fn decimate_all(
+    dec: &Decimator,
+    input: &[Vec<Vec<Complex64>>],
+    centre: f64,
+    out: &mut Vec<Vec<Vec<Complex64>>>,
+) {
+    out.resize_with(input.len(), Vec::new);
+    for (g, og) in input.iter().zip(out.iter_mut()) {
+        og.resize_with(g.len(), Vec::new);
+        for (seq, o) in g.iter().zip(og.iter_mut()) {
+            dec.run(seq, centre, o);
+        }
+    }
+}
+
+fn sum_groups(groups: &[Vec<Vec<Complex64>>]) -> Vec<Vec<Complex64>> {
+    let mut total = groups[0].clone();
+    for g in &groups[1..] {
+        for (t, s) in total.iter_mut().zip(g) {
+            for (a, b) in t.iter_mut().zip(s) {
+                *a += b;
+            }
+        }
+    }
+    total
+}
+
+/// Azimuth by MUSIC across the array (one source), grid uniform in angle over ±90°.
+pub fn angle_music(
+    snapshots: &[Vec<Complex64>],
+    spacing: f64,
+    grid_rad: f64,
+    refine: bool,
+) -> Option<f64> {
+    let m = snapshots.first()?.len();
+    let mut r = nalgebra::DMatrix::<Complex64>::zeros(m, m);
+    for s in snapshots {
+        for i in 0..m {
+            for j in 0..m {
+                r[(i, j)] += s[i] * s[j].conj();
+            }
+        }
+    }
+    music::forward_backward(&mut r);
+    let ns = NoiseSubspace::new(r, 1)?;
+    let lim = PI / 2.0;
+    let (theta, _) = ns.peak_mapped(-lim, lim, grid_rad, refine, |t| {
+        2.0 * PI * spacing * t.sin()
+    })?;
+    Some(theta)
+}

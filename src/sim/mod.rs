@@ -1,0 +1,8 @@
+//! Simulation: scenes, the FMCW radar model, and the Cramér–Rao bounds tests measure against.
+
+pub mod crb;
+pub mod radar;
+pub mod scenes;
+
+pub use radar::{Noise, OutputDtype, RadarSim, RadarTruth, SimFrame};
+pub use scenes::{Pose2, Scene, SceneKind, Target};

@@ -1,0 +1,267 @@
+//! Scene descriptions shared by the radar and LiDAR simulators: one scene yields a matched
+//! radar frame, LiDAR scan and ground truth. Coordinates are the scene frame (metres, x
+//! forward, y left, z up); sensors sit at 2D poses in it.
+
+use serde::{Deserialize, Serialize};
+use std::str::FromStr;
+
+/// A 2D pose: position and yaw (rad, counter-clockwise) of a sensor frame in the scene frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Pose2 {
+    pub x: f64,
+    pub y: f64,
+    pub yaw: f64,
+}
+
+impl Pose2 {
+    pub fn new(x: f64, y: f64, yaw: f64) -> Self {
+        Pose2 { x, y, yaw }
+    }
+
+    /// Scene point → this frame's coordinates.
+    pub fn to_local(&self, p: [f64; 2]) -> [f64; 2] {
+        let (s, c) = self.yaw.sin_cos();
+        let (dx, dy) = (p[0] - self.x, p[1] - self.y);
+        [c * dx + s * dy, -s * dx + c * dy]
+    }
+
+    /// This frame's coordinates → scene point.
+    pub fn to_scene(&self, p: [f64; 2]) -> [f64; 2] {
+        let (s, c) = self.yaw.sin_cos();
+        [self.x + c * p[0] - s * p[1], self.y + s * p[0] + c * p[1]]
+    }
+}
+
+/// A vertical planar wall between two floor points.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Wall {
+    pub a: [f64; 2],
+    pub b: [f64; 2],
+    pub height_m: f64,
+    /// Radar cross-section per metre of wall (m²/m), spread over scatterers along it.
+    pub rcs_per_m: f64,
+}
+
+/// A vertical cylinder (pole, column).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Column {
+    pub centre: [f64; 2],
+    pub radius_m: f64,
+    pub height_m: f64,
+    pub rcs_m2: f64,
+}
+
+/// An axis-aligned box standing on the floor.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Crate {
+    pub centre: [f64; 2],
+    pub size_m: [f64; 3],
+    pub rcs_m2: f64,
+}
+
+/// A compact radar scatterer with no LiDAR footprint of its own (e.g. a metal fitting).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PointScatterer {
+    pub position: [f64; 2],
+    pub rcs_m2: f64,
+}
+
+/// The calibration target on its tripod.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Target {
+    /// The CalTag board (about 20 × 20 cm) facing the radar; `position` is its centre.
+    Tag {
+        position: [f64; 2],
+        /// RCS when ON (m²).
+        rcs_m2: f64,
+    },
+    /// A trihedral corner reflector; `position` is its apex, the radar's phase centre.
+    CornerReflector {
+        position: [f64; 2],
+        rcs_m2: f64,
+    },
+    None,
+}
+
+impl Target {
+    pub fn tag(x: f64, y: f64) -> Self {
+        Target::Tag {
+            position: [x, y],
+            rcs_m2: 0.5,
+        }
+    }
+
+    /// A trihedral of 10 cm edge at 24 GHz: 4π a⁴ / (3 λ²) ≈ 2.7 m².
+    pub fn corner(x: f64, y: f64) -> Self {
+        Target::CornerReflector {
+            position: [x, y],
+            rcs_m2: 2.7,
+        }
+    }
+
+    pub fn position(&self) -> Option<[f64; 2]> {
+        match *self {
+            Target::Tag { position, .. } | Target::CornerReflector { position, .. } => {
+                Some(position)
+            }
+            Target::None => None,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SceneKind {
+    /// Outdoors: weak, distant clutter only.
+    Open,
+    /// Indoor hall: a wall beside the region of interest and one behind it.
+    Indoor,
+    /// Indoor with strong metal: elevator gates and columns 10–20 dB above a corner reflector.
+    Cluttered,
+}
+
+impl FromStr for SceneKind {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "open" => Ok(SceneKind::Open),
+            "indoor" => Ok(SceneKind::Indoor),
+            "cluttered" => Ok(SceneKind::Cluttered),
+            _ => Err(format!("unknown scene '{s}' (open, indoor, cluttered)")),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Scene {
+    pub kind: SceneKind,
+    pub walls: Vec<Wall>,
+    pub columns: Vec<Column>,
+    pub crates: Vec<Crate>,
+    pub points: Vec<PointScatterer>,
+    pub target: Target,
+    /// Height of the radar, LiDAR and target centre above the floor (m).
+    pub sensor_height_m: f64,
+}
+
+impl Scene {
+    /// The preset scenes. Their region of interest is 1–15 m ahead of the origin within ±50°.
+    pub fn preset(kind: SceneKind, target: Target) -> Scene {
+        let mut s = Scene {
+            kind,
+            walls: Vec::new(),
+            columns: Vec::new(),
+            crates: Vec::new(),
+            points: Vec::new(),
+            target,
+            sensor_height_m: 1.0,
+        };
+        match kind {
+            SceneKind::Open => {
+                // A treeline and parked objects far beyond the region of interest.
+                for i in 0..14 {
+                    let a = -1.2 + 2.4 * i as f64 / 13.0;
+                    let r = 28.0 + 9.0 * ((i * 7) % 5) as f64 / 4.0;
+                    s.points.push(PointScatterer {
+                        position: [r * f64::cos(a), r * f64::sin(a)],
+                        rcs_m2: 0.3 + 0.2 * (i % 4) as f64,
+                    });
+                }
+                s.columns.push(Column {
+                    centre: [22.0, -14.0],
+                    radius_m: 0.15,
+                    height_m: 4.0,
+                    rcs_m2: 1.0,
+                });
+            }
+            SceneKind::Indoor | SceneKind::Cluttered => {
+                s.walls.push(Wall {
+                    a: [0.0, 9.0],
+                    b: [22.0, 9.0],
+                    height_m: 3.5,
+                    rcs_per_m: 1.5,
+                });
+                s.walls.push(Wall {
+                    a: [20.0, -12.0],
+                    b: [20.0, 9.0],
+                    height_m: 3.5,
+                    rcs_per_m: 3.0,
+                });
+                s.crates.push(Crate {
+                    centre: [17.0, 6.5],
+                    size_m: [1.2, 0.8, 1.0],
+                    rcs_m2: 3.0,
+                });
+                if kind == SceneKind::Cluttered {
+                    // Elevator gates: a metal wall segment on the right of the region.
+                    s.walls.push(Wall {
+                        a: [3.5, -3.0],
+                        b: [10.5, -3.0],
+                        height_m: 2.5,
+                        rcs_per_m: 60.0,
+                    });
+                    for (x, y, rcs) in [(5.5, 2.2, 40.0), (9.5, -1.2, 60.0), (13.0, 2.8, 50.0)] {
+                        s.columns.push(Column {
+                            centre: [x, y],
+                            radius_m: 0.25,
+                            height_m: 3.5,
+                            rcs_m2: rcs,
+                        });
+                    }
+                    for (x, y, rcs) in [(3.0, -1.8, 25.0), (7.5, 3.5, 30.0), (11.5, -4.5, 80.0)] {
+                        s.points.push(PointScatterer {
+                            position: [x, y],
+                            rcs_m2: rcs,
+                        });
+                    }
+                }
+            }
+        }
+        s
+    }
+
+    /// True when `p` is at least `clearance` metres from every obstacle's footprint.
+    pub fn is_clear(&self, p: [f64; 2], clearance: f64) -> bool {
+        let dist =
+            |a: [f64; 2], b: [f64; 2]| ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt();
+        self.walls
+            .iter()
+            .all(|w| segment_distance(p, w.a, w.b) >= clearance)
+            && self
+                .columns
+                .iter()
+                .all(|c| dist(p, c.centre) >= c.radius_m + clearance)
+            && self.crates.iter().all(|c| {
+                (p[0] - c.centre[0]).abs() >= c.size_m[0] / 2.0 + clearance
+                    || (p[1] - c.centre[1]).abs() >= c.size_m[1] / 2.0 + clearance
+            })
+            && self.points.iter().all(|q| dist(p, q.position) >= clearance)
+    }
+}
+
+pub fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {
+    let (dx, dy) = (b[0] - a[0], b[1] - a[1]);
+    let len2 = dx * dx + dy * dy;
+    let t = if len2 > 0.0 {
+        (((p[0] - a[0]) * dx + (p[1] - a[1]) * dy) / len2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    ((p[0] - a[0] - t * dx).powi(2) + (p[1] - a[1] - t * dy).powi(2)).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pose_round_trips_and_rotates_counter_clockwise() {
+        let pose = Pose2::new(1.0, -2.0, 0.3);
+        let p = [4.0, 5.0];
+        let q = pose.to_scene(pose.to_local(p));
+        assert!((q[0] - p[0]).abs() < 1e-12 && (q[1] - p[1]).abs() < 1e-12);
+        let left = Pose2::new(0.0, 0.0, std::f64::consts::FRAC_PI_2).to_local([0.0, 1.0]);
+        assert!((left[0] - 1.0).abs() < 1e-12 && left[1].abs() < 1e-12);
+    }
+}
