@@ -82,8 +82,11 @@ pub struct Processing {
     pub doppler_fft_size: usize,
     /// Fast-time window of the coarse range FFT. Default Hann.
     pub range_window: Window,
-    /// Slow-time window of the Doppler FFT and of the refinement's slow-time DFT. Default Hann.
+    /// Slow-time window of the coarse Doppler FFT. Default Hann.
     pub doppler_window: Window,
+    /// Slow-time window of the refinement's DFT at the tag's Doppler. Default rectangular: the
+    /// tag's band holds no static clutter, so the window only costs SNR there.
+    pub refine_window: Window,
     /// MUSIC range grid step (m). Default 0.02.
     pub music_range_grid_m: f64,
     /// MUSIC angle grid step (rad). Default 0.25° = 0.004363 rad.
@@ -92,7 +95,7 @@ pub struct Processing {
     pub off_grid_refinement: bool,
     /// MUSIC subarray length in decimated samples; `null` picks ~40 % of the decimated length.
     pub subarray_len: Option<usize>,
-    /// Peak power over the region's median power needed to declare a detection (dB). Default 15.
+    /// Peak power over the region's median power needed to declare a detection (dB). Default 10.
     pub detection_threshold_db: f64,
     /// The lower harmonic is accepted when no more than this below the upper one (dB). Default 12.
     pub lower_harmonic_max_drop_db: f64,
@@ -113,11 +116,12 @@ impl Default for Processing {
             doppler_fft_size: 1024,
             range_window: Window::Hann,
             doppler_window: Window::Hann,
+            refine_window: Window::Rectangular,
             music_range_grid_m: 0.02,
             music_angle_grid_rad: 0.25f64.to_radians(),
             off_grid_refinement: true,
             subarray_len: None,
-            detection_threshold_db: 15.0,
+            detection_threshold_db: 10.0,
             lower_harmonic_max_drop_db: 12.0,
             require_lower_harmonic: false,
             doppler_side: DopplerSide::Expected,

@@ -2,6 +2,7 @@
 //! corner-reflector baseline.
 
 pub mod config;
+pub mod corner;
 pub mod cube;
 pub mod music;
 pub mod spectrum;

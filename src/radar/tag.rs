@@ -205,7 +205,7 @@ impl TagDetector {
             .into_iter()
             .map(|w| w as f32)
             .collect();
-        let slow_window = p.doppler_window.coefficients(config.chirps_per_frame);
+        let slow_window = p.refine_window.coefficients(config.chirps_per_frame);
         let decimator = Decimator::design(
             fs,
             band + 2.0 * drift + 2.0 * df,
@@ -697,6 +697,18 @@ pub fn angle_music(
     grid_rad: f64,
     refine: bool,
 ) -> Option<f64> {
+    angle_music_within(snapshots, spacing, grid_rad, refine, -PI / 2.0, PI / 2.0)
+}
+
+/// As [`angle_music`], searching only azimuths in [lo, hi].
+pub fn angle_music_within(
+    snapshots: &[Vec<Complex64>],
+    spacing: f64,
+    grid_rad: f64,
+    refine: bool,
+    lo: f64,
+    hi: f64,
+) -> Option<f64> {
     let m = snapshots.first()?.len();
     let mut r = nalgebra::DMatrix::<Complex64>::zeros(m, m);
     for s in snapshots {
@@ -708,9 +720,6 @@ pub fn angle_music(
     }
     music::forward_backward(&mut r);
     let ns = NoiseSubspace::new(r, 1)?;
-    let lim = PI / 2.0;
-    let (theta, _) = ns.peak_mapped(-lim, lim, grid_rad, refine, |t| {
-        2.0 * PI * spacing * t.sin()
-    })?;
+    let (theta, _) = ns.peak_mapped(lo, hi, grid_rad, refine, |t| 2.0 * PI * spacing * t.sin())?;
     Some(theta)
 }

@@ -1,0 +1,286 @@
+//! The corner-reflector baseline (Peršić et al.): the reflector is static, so it is sought on
+//! the zero-Doppler range–angle map, among the clutter, inside a window centred on where a
+//! coarse calibration predicts it. The strongest cell in the window wins, then range and angle
+//! are refined by MUSIC as for the tag.
+
+use super::config::RadarConfig;
+use super::cube::{Cube, CubeError, Samples};
+use super::music::{self, NoiseSubspace};
+use super::spectrum::Decimator;
+use super::tag::angle_music_within;
+use rustfft::num_complex::Complex64;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// Where the coarse calibration predicts the reflector, and how far to trust it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CornerWindow {
+    pub range_m: f64,
+    pub azimuth_rad: f64,
+    /// Full width of the window in range (m), e.g. 0.1, 0.2 or 2.0.
+    pub range_width_m: f64,
+    /// Full width of the window in azimuth (rad), e.g. 5°, 10° or 60°.
+    pub azimuth_width_rad: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CornerDetection {
+    pub range_m: f64,
+    pub azimuth_rad: f64,
+    pub x_m: f64,
+    pub y_m: f64,
+    /// Power of the strongest cell of the window (dB, same reference as the map).
+    pub power_db: f64,
+    /// Local maxima in the window within 6 dB of the strongest: more than one means the
+    /// window holds competing reflectors and the pick is a guess (Peršić's uniqueness test).
+    pub competing_peaks: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+#[serde(tag = "reason", rename_all = "snake_case")]
+pub enum CornerNotFound {
+    #[error("window is invalid: {detail}")]
+    BadWindow { detail: String },
+    #[error("window lies outside the radar's field of view or range")]
+    OutsideCoverage,
+    #[error("super-resolution failed: {detail}")]
+    MusicFailed { detail: String },
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum CornerOutcome {
+    Found(CornerDetection),
+    NotFound(CornerNotFound),
+}
+
+pub struct CornerDetector {
+    config: RadarConfig,
+    fast_window: Vec<f64>,
+    calibration: Vec<Complex64>,
+}
+
+impl CornerDetector {
+    pub fn new(config: &RadarConfig) -> Result<Self, super::config::ConfigError> {
+        config.validate()?;
+        let calibration = match &config.rx_calibration {
+            Some(c) => c
+                .iter()
+                .map(|r| Complex64::from_polar(r.gain, r.phase_rad))
+                .collect(),
+            None => vec![Complex64::new(1.0, 0.0); config.rx_antennas],
+        };
+        Ok(CornerDetector {
+            fast_window: config
+                .processing
+                .range_window
+                .coefficients(config.samples_per_chirp),
+            config: config.clone(),
+            calibration,
+        })
+    }
+
+    pub fn detect(&self, cube: &Cube, window: &CornerWindow) -> Result<CornerOutcome, CubeError> {
+        cube.check(&self.config)?;
+        Ok(match self.run(cube, window) {
+            Ok(d) => CornerOutcome::Found(d),
+            Err(e) => CornerOutcome::NotFound(e),
+        })
+    }
+
+    /// Zero-Doppler signal per chirp group and antenna: the mean over the group's chirps.
+    fn zero_doppler(&self, cube: &Cube, groups: usize) -> Vec<Vec<Vec<Complex64>>> {
+        let (na, nl, nn) = (cube.antennas, cube.chirps, cube.samples);
+        let mut out = vec![vec![vec![Complex64::default(); nn]; na]; groups];
+        for m in 0..na {
+            for l in 0..nl {
+                let g = l * groups / nl;
+                let off = cube.offset(m, l);
+                let acc = &mut out[g][m];
+                match &cube.data {
+                    Samples::Real(v) => {
+                        for (a, &x) in acc.iter_mut().zip(&v[off..off + nn]) {
+                            a.re += x as f64;
+                        }
+                    }
+                    Samples::Complex(v) => {
+                        for (a, x) in acc.iter_mut().zip(&v[off..off + nn]) {
+                            *a += Complex64::new(x.re as f64, x.im as f64);
+                        }
+                    }
+                }
+            }
+        }
+        let scale = groups as f64 / nl as f64;
+        out.iter_mut().flatten().flatten().for_each(|z| *z *= scale);
+        out
+    }
+
+    /// Windowed DTFT of every antenna's sequence at one frequency, calibration divided out.
+    fn dtft(&self, seqs: &[Vec<Complex64>], f_hz: f64) -> Vec<Complex64> {
+        let w = -2.0 * PI * f_hz / self.config.sample_rate_hz;
+        let rot = Complex64::from_polar(1.0, w);
+        seqs.iter()
+            .zip(&self.calibration)
+            .map(|(s, cal)| {
+                let mut z = Complex64::new(1.0, 0.0);
+                let mut acc = Complex64::default();
+                for (n, (x, win)) in s.iter().zip(&self.fast_window).enumerate() {
+                    if n % 64 == 0 {
+                        z = Complex64::from_polar(1.0, w * n as f64);
+                    }
+                    acc += x * z * *win;
+                    z *= rot;
+                }
+                acc / cal
+            })
+            .collect()
+    }
+
+    fn run(&self, cube: &Cube, win: &CornerWindow) -> Result<CornerDetection, CornerNotFound> {
+        let c = &self.config;
+        let p = &c.processing;
+        let finite = [
+            win.range_m,
+            win.azimuth_rad,
+            win.range_width_m,
+            win.azimuth_width_rad,
+        ]
+        .iter()
+        .all(|v| v.is_finite());
+        if !finite || win.range_width_m <= 0.0 || win.azimuth_width_rad <= 0.0 {
+            return Err(CornerNotFound::BadWindow {
+                detail: "every field must be finite and the widths positive".into(),
+            });
+        }
+        let max_range = c.metres_per_hz() * c.sample_rate_hz / 2.0;
+        let r_lo = (win.range_m - win.range_width_m / 2.0).max(0.2);
+        let r_hi = (win.range_m + win.range_width_m / 2.0).min(max_range * 0.95);
+        let a_lo = (win.azimuth_rad - win.azimuth_width_rad / 2.0).max(-PI / 2.0 + 1e-3);
+        let a_hi = (win.azimuth_rad + win.azimuth_width_rad / 2.0).min(PI / 2.0 - 1e-3);
+        if r_hi <= r_lo || a_hi <= a_lo {
+            return Err(CornerNotFound::OutsideCoverage);
+        }
+        let groups = p.angle_snapshot_groups;
+        let zd_groups = self.zero_doppler(cube, groups);
+        let mut zd = zd_groups[0].clone();
+        for g in &zd_groups[1..] {
+            for (t, s) in zd.iter_mut().zip(g) {
+                t.iter_mut().zip(s).for_each(|(a, b)| *a += b);
+            }
+        }
+        let d = c.antenna_spacing_wavelengths;
+        let na = c.rx_antennas;
+        let nr = ((r_hi - r_lo) / p.music_range_grid_m).floor() as usize + 1;
+        let nth = ((a_hi - a_lo) / p.music_angle_grid_rad).floor() as usize + 1;
+        if nr.saturating_mul(nth) > 4_000_000 {
+            return Err(CornerNotFound::BadWindow {
+                detail: format!("{nr} × {nth} cells: widen the grid steps or narrow the window"),
+            });
+        }
+        let steer: Vec<Vec<Complex64>> = (0..nth)
+            .map(|j| {
+                let th = a_lo + j as f64 * p.music_angle_grid_rad;
+                (0..na)
+                    .map(|m| Complex64::from_polar(1.0, -2.0 * PI * d * m as f64 * th.sin()))
+                    .collect()
+            })
+            .collect();
+        let mut map = vec![0f64; nr * nth];
+        for i in 0..nr {
+            let r = r_lo + i as f64 * p.music_range_grid_m;
+            let z = self.dtft(&zd, c.beat_hz(r + c.range_bias_m));
+            for (j, a) in steer.iter().enumerate() {
+                let s: Complex64 = z.iter().zip(a).map(|(x, w)| x * w).sum();
+                map[i * nth + j] = s.norm_sqr();
+            }
+        }
+        let (best, &best_p) = map
+            .iter()
+            .enumerate()
+            .max_by(|a, b| a.1.total_cmp(b.1))
+            .expect("non-empty map");
+        let (bi, bj) = (best / nth, best % nth);
+        let competing_peaks = (0..nr * nth)
+            .filter(|&k| {
+                let (i, j) = (k / nth, k % nth);
+                let v = map[k];
+                v >= best_p / 4.0
+                    && [(-1i64, 0i64), (1, 0), (0, -1), (0, 1)]
+                        .iter()
+                        .all(|(di, dj)| {
+                            let (ii, jj) = (i as i64 + di, j as i64 + dj);
+                            ii < 0
+                                || jj < 0
+                                || ii >= nr as i64
+                                || jj >= nth as i64
+                                || map[ii as usize * nth + jj as usize] <= v
+                        })
+            })
+            .count();
+        let coarse_r = r_lo + bi as f64 * p.music_range_grid_m;
+        let coarse_a = a_lo + bj as f64 * p.music_angle_grid_rad;
+
+        // Range: MUSIC on the zero-Doppler band around the peak, model order by MDL.
+        let fail = |s: &str| CornerNotFound::MusicFailed { detail: s.into() };
+        let f0 = c.beat_hz(coarse_r + c.range_bias_m);
+        let resolution_hz = c.sample_rate_hz / c.samples_per_chirp as f64;
+        let half_band = 4.0 * resolution_hz;
+        let dec = Decimator::design(c.sample_rate_hz, half_band, 80.0, c.samples_per_chirp);
+        let centre = f0;
+        let mut decimated = Vec::with_capacity(na);
+        for s in &zd {
+            let mut o = Vec::new();
+            dec.run(s, centre, &mut o);
+            decimated.push(o);
+        }
+        let k = decimated[0].len();
+        let l = p
+            .subarray_len
+            .unwrap_or(((k as f64) * 0.4).round() as usize)
+            .clamp(4, k.max(4));
+        if l > k {
+            return Err(fail("decimated sequence shorter than the subarray"));
+        }
+        let refs: Vec<&[Complex64]> = decimated.iter().map(|s| s.as_slice()).collect();
+        let r = music::smoothed_covariance(&refs, l);
+        let probe = NoiseSubspace::new(r.clone(), 1).ok_or_else(|| fail("eigen-decomposition"))?;
+        let order = music::mdl_order(&probe.eigenvalues, na * (k - l + 1), 6).max(1);
+        let ns = NoiseSubspace::new(r, order).ok_or_else(|| fail("eigen-decomposition"))?;
+        let grid_hz = p.music_range_grid_m / c.metres_per_hz();
+        let span = resolution_hz / 2.0;
+        let (w, _) = ns
+            .peak(
+                dec.omega(f0 - span, centre),
+                dec.omega(f0 + span, centre),
+                dec.omega(centre + grid_hz, centre),
+                p.off_grid_refinement,
+            )
+            .ok_or_else(|| fail("range window"))?;
+        let f_hat = dec.frequency(w, centre);
+        let range_m = (f_hat * c.metres_per_hz() - c.range_bias_m).clamp(r_lo, r_hi);
+
+        // Angle: MUSIC over chirp-group snapshots of the spectrum at the refined range.
+        let snapshots: Vec<Vec<Complex64>> =
+            zd_groups.iter().map(|g| self.dtft(g, f_hat)).collect();
+        let lo = (coarse_a - 2.0 * p.music_angle_grid_rad).max(a_lo);
+        let hi = (coarse_a + 2.0 * p.music_angle_grid_rad).min(a_hi);
+        let azimuth_rad = angle_music_within(
+            &snapshots,
+            d,
+            p.music_angle_grid_rad / 4.0,
+            p.off_grid_refinement,
+            lo,
+            hi,
+        )
+        .ok_or_else(|| fail("angle MUSIC"))?;
+        Ok(CornerDetection {
+            range_m,
+            azimuth_rad,
+            x_m: range_m * azimuth_rad.cos(),
+            y_m: range_m * azimuth_rad.sin(),
+            power_db: 10.0 * best_p.max(1e-300).log10(),
+            competing_peaks,
+        })
+    }
+}

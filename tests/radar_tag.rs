@@ -1,0 +1,387 @@
+//! Tag detection against simulator ground truth: noiseless accuracy, the Cramér–Rao bound,
+//! clutter, signs and the oscillator offset.
+
+use caltag::radar::config::{DopplerSide, Sampling};
+use caltag::radar::corner::{CornerDetector, CornerOutcome, CornerWindow};
+use caltag::radar::tag::Verdict;
+use caltag::radar::{Detection, NotFound, RadarConfig, TagDetector, TagOutcome};
+use caltag::sim::radar::cube_from_frame;
+use caltag::sim::{Noise, OutputDtype, Pose2, RadarSim, Scene, SceneKind, Target, crb};
+use rand::{Rng, SeedableRng};
+
+fn detect(
+    det: &TagDetector,
+    sim: &RadarSim,
+    scene: &Scene,
+    seed: u64,
+) -> (TagOutcome, caltag::sim::RadarTruth) {
+    let frame = sim.simulate(scene, seed);
+    let mut ws = det.workspace();
+    (
+        det.detect(&cube_from_frame(&frame), &mut ws).unwrap(),
+        frame.truth,
+    )
+}
+
+fn found(o: TagOutcome) -> Detection {
+    match o {
+        TagOutcome::Found(d) => d,
+        TagOutcome::NotFound(n) => panic!("tag not found: {n}"),
+    }
+}
+
+fn noiseless(sampling: Sampling) -> RadarSim {
+    let mut sim = RadarSim::paper();
+    sim.config.sampling = sampling;
+    sim.noise = Noise::None;
+    sim.output = OutputDtype::Float64;
+    sim
+}
+
+#[test]
+fn noiseless_frames_are_accurate_over_range_and_azimuth() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        let sim = noiseless(sampling);
+        let det = TagDetector::new(&sim.config).unwrap();
+        let (mut worst_r, mut worst_a) = (0.0f64, 0.0f64);
+        for r in [1.0, 2.0, 3.7, 6.0, 9.0, 12.5, 15.0] {
+            for az_deg in [-60.0f64, -35.0, -10.0, 0.0, 20.0, 45.0, 60.0] {
+                let az = az_deg.to_radians();
+                let scene = Scene::preset(SceneKind::Open, Target::tag(r * az.cos(), r * az.sin()));
+                let (o, t) = detect(&det, &sim, &scene, (r * 100.0) as u64 + az_deg as u64);
+                let d = found(o);
+                let (er, ea) = (
+                    (d.range_m - t.range_m.unwrap()).abs(),
+                    (d.azimuth_rad - t.azimuth_rad.unwrap()).abs(),
+                );
+                assert!(
+                    er < 5e-3,
+                    "{sampling:?} r={r} az={az_deg}: range error {er}"
+                );
+                assert!(
+                    ea < 0.05f64.to_radians(),
+                    "{sampling:?} r={r} az={az_deg}: azimuth error {}°",
+                    ea.to_degrees()
+                );
+                assert_eq!(d.quality.verdict, Verdict::Good, "{:?}", d.quality.notes);
+                worst_r = worst_r.max(er);
+                worst_a = worst_a.max(ea);
+            }
+        }
+        println!(
+            "{sampling:?}: worst noiseless range error {:.3} mm, azimuth {:.5}°",
+            worst_r * 1e3,
+            worst_a.to_degrees()
+        );
+    }
+}
+
+/// RMSE over 200 seeded trials stays within 2× the CRB at per-sample SNRs above the
+/// breakdown (about −34 dB here, where the 10 dB detection threshold stops being reached).
+#[test]
+fn noisy_rmse_is_within_twice_the_cramer_rao_bound() {
+    let mut sim = RadarSim::paper();
+    let det = TagDetector::new(&sim.config).unwrap();
+    let mut ws = det.workspace();
+    let scene = Scene::preset(SceneKind::Open, Target::tag(6.5, 2.5));
+    for snr_db in [-10.0, -20.0, -30.0] {
+        sim.noise = Noise::SnrDb(snr_db);
+        let (mut se_r, mut se_a) = (0.0, 0.0);
+        let mut bound = None;
+        let trials = 200;
+        for seed in 0..trials {
+            let f = sim.simulate(&scene, 10_000 + seed);
+            bound = crb::tag_bounds(&sim.config, &f.truth);
+            let d = found(det.detect(&cube_from_frame(&f), &mut ws).unwrap());
+            se_r += (d.range_m - f.truth.range_m.unwrap()).powi(2);
+            se_a += (d.azimuth_rad - f.truth.azimuth_rad.unwrap()).powi(2);
+        }
+        let b = bound.unwrap();
+        let rmse_r = (se_r / trials as f64).sqrt();
+        let rmse_a = (se_a / trials as f64).sqrt();
+        println!(
+            "SNR {snr_db} dB: range RMSE {:.3} mm (CRB {:.3}, ×{:.2}); azimuth RMSE {:.4}° (CRB {:.4}, ×{:.2})",
+            rmse_r * 1e3,
+            b.range_m * 1e3,
+            rmse_r / b.range_m,
+            rmse_a.to_degrees(),
+            b.azimuth_rad.to_degrees(),
+            rmse_a / b.azimuth_rad
+        );
+        assert!(
+            rmse_r <= 2.0 * b.range_m,
+            "range RMSE {rmse_r} vs CRB {}",
+            b.range_m
+        );
+        assert!(
+            rmse_a <= 2.0 * b.azimuth_rad,
+            "azimuth RMSE {rmse_a} vs CRB {}",
+            b.azimuth_rad
+        );
+        // A bound the estimator cannot beat by much: guards against a miscomputed CRB.
+        assert!(rmse_r >= 0.8 * b.range_m && rmse_a >= 0.8 * b.azimuth_rad);
+    }
+}
+
+#[test]
+fn far_below_breakdown_the_detector_reports_not_found() {
+    let mut sim = RadarSim::paper();
+    sim.noise = Noise::SnrDb(-45.0);
+    let det = TagDetector::new(&sim.config).unwrap();
+    let scene = Scene::preset(SceneKind::Open, Target::tag(6.5, 2.5));
+    for seed in 0..10 {
+        let (o, _) = detect(&det, &sim, &scene, seed);
+        assert!(
+            matches!(
+                o,
+                TagOutcome::NotFound(NotFound::NothingAboveThreshold { .. })
+            ),
+            "{o:?}"
+        );
+    }
+}
+
+fn random_clear_point(kind: SceneKind, rng: &mut impl Rng) -> [f64; 2] {
+    let empty = Scene::preset(kind, Target::None);
+    loop {
+        let r: f64 = rng.random_range(1.5..14.0);
+        let a: f64 = rng.random_range(-45f64..45.0).to_radians();
+        let p = [r * a.cos(), r * a.sin()];
+        if empty.is_clear(p, 0.5) {
+            return p;
+        }
+    }
+}
+
+/// The paper's phenomenon: in clutter the tag is always found, the corner reflector with a
+/// wide coarse-calibration window mostly is not.
+#[test]
+fn cluttered_scene_tag_always_found_corner_reflector_often_wrong() {
+    let sim = RadarSim::paper();
+    let det = TagDetector::new(&sim.config).unwrap();
+    let corner = CornerDetector::new(&sim.config).unwrap();
+    let mut ws = det.workspace();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(2024);
+    let trials = 200;
+    let (mut worst_tag, mut corner_wrong) = (0.0f64, 0);
+    for t in 0..trials {
+        let p = random_clear_point(SceneKind::Cluttered, &mut rng);
+        let f = sim.simulate(
+            &Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1])),
+            t,
+        );
+        let d = found(det.detect(&cube_from_frame(&f), &mut ws).unwrap());
+        let truth = f.truth.xy_m.unwrap();
+        let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
+        assert!(e < 0.02, "trial {t}: tag at {p:?} off by {e} m");
+        worst_tag = worst_tag.max(e);
+
+        let f = sim.simulate(
+            &Scene::preset(SceneKind::Cluttered, Target::corner(p[0], p[1])),
+            t,
+        );
+        let window = CornerWindow {
+            range_m: f.truth.range_m.unwrap(),
+            azimuth_rad: f.truth.azimuth_rad.unwrap(),
+            range_width_m: 2.0,
+            azimuth_width_rad: 60f64.to_radians(),
+        };
+        let truth = f.truth.xy_m.unwrap();
+        match corner.detect(&cube_from_frame(&f), &window).unwrap() {
+            CornerOutcome::Found(c) if (c.x_m - truth[0]).hypot(c.y_m - truth[1]) <= 0.3 => {}
+            _ => corner_wrong += 1,
+        }
+    }
+    let share = corner_wrong as f64 / trials as f64;
+    println!(
+        "cluttered, {trials} trials: tag worst error {:.2} mm; corner reflector (60° × 2 m window) wrong by > 0.3 m in {:.1} %",
+        worst_tag * 1e3,
+        share * 100.0
+    );
+    assert!(
+        share > 0.5,
+        "the corner reflector should mostly fail in heavy clutter, failed {share}"
+    );
+}
+
+#[test]
+fn corner_reflector_is_accurate_in_the_open() {
+    let sim = RadarSim::paper();
+    let corner = CornerDetector::new(&sim.config).unwrap();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
+    for t in 0..20 {
+        let p = random_clear_point(SceneKind::Open, &mut rng);
+        let f = sim.simulate(
+            &Scene::preset(SceneKind::Open, Target::corner(p[0], p[1])),
+            t,
+        );
+        let window = CornerWindow {
+            range_m: f.truth.range_m.unwrap() + 0.03,
+            azimuth_rad: f.truth.azimuth_rad.unwrap() - 0.02,
+            range_width_m: 0.2,
+            azimuth_width_rad: 10f64.to_radians(),
+        };
+        let truth = f.truth.xy_m.unwrap();
+        match corner.detect(&cube_from_frame(&f), &window).unwrap() {
+            CornerOutcome::Found(c) => {
+                let e = (c.x_m - truth[0]).hypot(c.y_m - truth[1]);
+                assert!(e < 0.02, "trial {t}: corner reflector off by {e}");
+            }
+            CornerOutcome::NotFound(n) => panic!("{n}"),
+        }
+    }
+}
+
+#[test]
+fn tag_on_the_left_has_positive_azimuth_and_documented_doppler() {
+    let sim = noiseless(Sampling::Real);
+    let det = TagDetector::new(&sim.config).unwrap();
+    let d = found(
+        detect(
+            &det,
+            &sim,
+            &Scene::preset(SceneKind::Indoor, Target::tag(4.0, 2.0)),
+            1,
+        )
+        .0,
+    );
+    assert!(d.azimuth_rad > 0.0 && d.y_m > 0.0);
+    let d2 = found(
+        detect(
+            &det,
+            &sim,
+            &Scene::preset(SceneKind::Indoor, Target::tag(4.0, -2.0)),
+            1,
+        )
+        .0,
+    );
+    assert!(d2.azimuth_rad < 0.0 && d2.y_m < 0.0);
+    // Doppler = wrap(f_m T_r) / T_r: +200 Hz for 500.2 kHz at 520 µs.
+    assert!((d.doppler_hz - 200.0).abs() < 2.0, "{}", d.doppler_hz);
+    // 499.8 kHz puts the first harmonic at −200 Hz.
+    let mut sim = sim.clone();
+    sim.config.tag.modulation_hz = 499.8e3;
+    let det = TagDetector::new(&sim.config).unwrap();
+    let d = found(
+        detect(
+            &det,
+            &sim,
+            &Scene::preset(SceneKind::Open, Target::tag(4.0, 2.0)),
+            1,
+        )
+        .0,
+    );
+    assert!((d.doppler_hz + 200.0).abs() < 2.0, "{}", d.doppler_hz);
+}
+
+#[test]
+fn a_radar_turned_left_sees_the_tag_further_right() {
+    let mut sim = noiseless(Sampling::Real);
+    sim.pose = Pose2::new(0.0, 0.0, 20f64.to_radians());
+    let det = TagDetector::new(&sim.config).unwrap();
+    let d = found(
+        detect(
+            &det,
+            &sim,
+            &Scene::preset(SceneKind::Open, Target::tag(5.0, 0.0)),
+            3,
+        )
+        .0,
+    );
+    assert!((d.azimuth_rad + 20f64.to_radians()).abs() < 0.05f64.to_radians());
+}
+
+#[test]
+fn oscillator_offset_of_1000_ppm_barely_moves_the_half_difference_range() {
+    for (ppm, side) in [
+        (1000.0, DopplerSide::Expected),
+        (-1000.0, DopplerSide::Both),
+    ] {
+        let mut sim = RadarSim::paper();
+        sim.config.processing.doppler_side = side;
+        let det = TagDetector::new(&sim.config).unwrap();
+        let scene = Scene::preset(SceneKind::Indoor, Target::tag(8.0, -1.5));
+        let base = found(detect(&det, &sim, &scene, 77).0);
+        sim.tag.oscillator_ppm = ppm;
+        let (o, truth) = detect(&det, &sim, &scene, 77);
+        let off = found(o);
+        let moved = (off.range_m - base.range_m).abs();
+        assert!(moved < 5e-3, "{ppm} ppm moved the range by {moved}");
+        let fm = truth.modulation_hz.unwrap();
+        assert!(
+            (off.modulation_hz - fm).abs() < 20.0,
+            "measured {} vs {fm}",
+            off.modulation_hz
+        );
+        // The fallback (upper − nominal f_m) would be off by f_m·10⁻³ × 0.3 mm/Hz ≈ 0.15 m.
+        let naive = (off.upper_hz - sim.config.tag.modulation_hz) * sim.config.metres_per_hz();
+        assert!((naive - truth.range_m.unwrap()).abs() > 0.1);
+    }
+}
+
+#[test]
+fn calibrated_receiver_errors_are_divided_out() {
+    let mut sim = noiseless(Sampling::Real);
+    sim.rx_gain_std_db = 1.0;
+    sim.rx_phase_std_rad = 0.3;
+    sim.hardware_seed = 4;
+    let scene = Scene::preset(SceneKind::Open, Target::tag(6.0, 3.0));
+    let det = TagDetector::new(&sim.config_out()).unwrap();
+    let (o, t) = detect(&det, &sim, &scene, 5);
+    let d = found(o);
+    assert!((d.azimuth_rad - t.azimuth_rad.unwrap()).abs() < 0.05f64.to_radians());
+    // Without the factory calibration the same frame gives a biased azimuth.
+    let uncal = TagDetector::new(&sim.config).unwrap();
+    let d = found(detect(&uncal, &sim, &scene, 5).0);
+    assert!((d.azimuth_rad - t.azimuth_rad.unwrap()).abs() > 0.2f64.to_radians());
+}
+
+#[test]
+fn no_tag_in_clutter_is_not_found() {
+    let sim = RadarSim::paper();
+    let det = TagDetector::new(&sim.config).unwrap();
+    for kind in [SceneKind::Open, SceneKind::Cluttered] {
+        for seed in 0..5 {
+            let (o, _) = detect(&det, &sim, &Scene::preset(kind, Target::None), seed);
+            assert!(
+                matches!(
+                    o,
+                    TagOutcome::NotFound(NotFound::NothingAboveThreshold { .. })
+                ),
+                "{kind:?}: {o:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn a_tag_beyond_the_region_is_reported_on_the_edge() {
+    let sim = RadarSim::paper();
+    let det = TagDetector::new(&sim.config).unwrap();
+    let limit = sim.config.tag.max_range_m + sim.config.tag.range_margin_m;
+    let (o, _) = detect(
+        &det,
+        &sim,
+        &Scene::preset(SceneKind::Open, Target::tag(limit + 0.6, 0.0)),
+        1,
+    );
+    assert!(
+        matches!(o, TagOutcome::NotFound(NotFound::PeakOnRegionEdge { .. })),
+        "{o:?}"
+    );
+}
+
+#[test]
+fn mis_shaped_and_mis_typed_cubes_are_typed_errors() {
+    let sim = RadarSim::paper();
+    let frame = sim.simulate(&Scene::preset(SceneKind::Open, Target::tag(5.0, 0.0)), 1);
+    let cube = cube_from_frame(&frame);
+    let mut other = RadarConfig::paper();
+    other.chirps_per_frame = 64;
+    let det = TagDetector::new(&other).unwrap();
+    assert!(det.detect(&cube, &mut det.workspace()).is_err());
+    let mut complex = RadarConfig::paper();
+    complex.sampling = Sampling::Complex;
+    let det = TagDetector::new(&complex).unwrap();
+    assert!(det.detect(&cube, &mut det.workspace()).is_err());
+}
