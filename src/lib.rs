@@ -8,6 +8,10 @@
 //!
 //! The core is synchronous and does no I/O; the service lives behind the `service` feature.
 
+// DSP loops index several parallel arrays by antenna, chirp and sample; explicit indices
+// read closer to the maths than zipped iterators.
+#![allow(clippy::needless_range_loop)]
+
 pub mod formats;
 pub mod radar;
 pub mod sim;

@@ -186,12 +186,10 @@ pub fn read_with_limits(bytes: &[u8], limits: ReadLimits) -> Result<NpyArray, Np
     }
     let header = std::str::from_utf8(&bytes[header_start..header_end])
         .map_err(|_| NpyError::BadHeader("header is not valid text".into()))?;
-    if major == 1 || major == 2 {
-        if !header.is_ascii() {
-            return Err(NpyError::BadHeader(
-                "header of a version 1/2 file must be ASCII".into(),
-            ));
-        }
+    if (major == 1 || major == 2) && !header.is_ascii() {
+        return Err(NpyError::BadHeader(
+            "header of a version 1/2 file must be ASCII".into(),
+        ));
     }
     let dict = parse_header(header)?;
     let (kind, big_endian) = parse_descr(&dict.descr)?;

@@ -462,7 +462,8 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let cases: Vec<(&str, Box<dyn Fn(&mut RadarConfig)>)> = vec![
+        type Edit = Box<dyn Fn(&mut RadarConfig)>;
+        let cases: Vec<(&str, Edit)> = vec![
             ("bandwidth_hz", Box::new(|c| c.bandwidth_hz = -1.0)),
             ("carrier_hz", Box::new(|c| c.carrier_hz = f64::NAN)),
             (

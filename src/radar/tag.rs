@@ -270,8 +270,9 @@ impl TagDetector {
         })
     }
 
-    /// Range FFT of every chirp, then the Doppler FFT only over the region's bins.
-    fn range_doppler(&self, cube: &Cube, ws: &mut TagWorkspace) {
+    /// Stage 1, public for benchmarks: range FFT of every chirp, then the Doppler FFT only
+    /// over the region's bins. The cube must already fit the config.
+    pub fn range_doppler(&self, cube: &Cube, ws: &mut TagWorkspace) {
         let c = &self.config;
         let (na, nl) = (c.rx_antennas, c.chirps_per_frame);
         let nb = self.region.bins.len();
@@ -326,7 +327,13 @@ impl TagDetector {
         }
     }
 
-    fn search_and_refine(&self, cube: &Cube, ws: &mut TagWorkspace) -> Result<Detection, NotFound> {
+    /// Stage 2, public for benchmarks: peak search in the map [`range_doppler`](Self::range_doppler)
+    /// left in `ws`, then MUSIC in range and angle.
+    pub fn search_and_refine(
+        &self,
+        cube: &Cube,
+        ws: &mut TagWorkspace,
+    ) -> Result<Detection, NotFound> {
         let c = &self.config;
         let p = &c.processing;
         let nd = p.doppler_fft_size;
@@ -353,7 +360,7 @@ impl TagDetector {
             .select_nth_unstable_by(mid, |a, b| a.total_cmp(b))
             .1;
         let snr_db = 10.0 * ((best_p as f64) / (median as f64).max(1e-30)).log10();
-        if !(snr_db >= p.detection_threshold_db) {
+        if snr_db.is_nan() || snr_db < p.detection_threshold_db {
             return Err(NotFound::NothingAboveThreshold {
                 peak_db: if snr_db.is_finite() { snr_db } else { 0.0 },
                 threshold_db: p.detection_threshold_db,

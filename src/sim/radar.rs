@@ -129,7 +129,7 @@ impl RadarSim {
 
     /// Per-receiver complex gains c_m of this simulated hardware.
     pub fn rx_gains(&self) -> Vec<Complex64> {
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(self.hardware_seed ^ 0x5eed_0f_a11_u64);
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(self.hardware_seed ^ 0x005e_ed0f_a11a_u64);
         (0..self.config.rx_antennas)
             .map(|_| {
                 let g: f64 = rng.sample(StandardNormal);

@@ -1,0 +1,93 @@
+//! Property tests: arbitrary bytes to the `.npy` reader and arbitrary shapes and contents to
+//! the radar pipeline must give errors or outcomes, never panics.
+
+use caltag::formats::npy::{self, NpyArray, NpyData};
+use caltag::radar::corner::{CornerDetector, CornerWindow};
+use caltag::radar::{Cube, RadarConfig, TagDetector};
+use proptest::prelude::*;
+
+fn header(descr: &str, shape: &str) -> Vec<u8> {
+    let h = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': ({shape}), }}\n");
+    let mut b = b"\x93NUMPY\x01\x00".to_vec();
+    b.extend_from_slice(&(h.len() as u16).to_le_bytes());
+    b.extend_from_slice(h.as_bytes());
+    b
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(500))]
+
+    #[test]
+    fn npy_reader_never_panics_on_random_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {
+        let _ = npy::read(&bytes);
+    }
+
+    #[test]
+    fn npy_reader_never_panics_after_a_valid_preamble(
+        tail in proptest::collection::vec(any::<u8>(), 0..256),
+        cut in 0usize..80,
+    ) {
+        let mut b = header("<i2", "8, 128, 992");
+        b.truncate(b.len().saturating_sub(cut));
+        b.extend_from_slice(&tail);
+        let _ = npy::read(&b);
+        let mut b = b"\x93NUMPY\x03\x00".to_vec();
+        b.extend_from_slice(&tail);
+        let _ = npy::read(&b);
+    }
+
+    #[test]
+    fn npy_reader_handles_random_shapes(dims in proptest::collection::vec(0usize..1usize << 40, 0..5)) {
+        let shape: Vec<String> = dims.iter().map(|d| d.to_string()).collect();
+        let b = header("<f4", &format!("{},", shape.join(", ")));
+        prop_assert!(npy::read(&b).is_err() || dims.iter().product::<usize>() == 0 || dims.is_empty());
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(40))]
+
+    #[test]
+    fn pipeline_never_panics_on_random_shapes_and_samples(
+        antennas in 1usize..6,
+        chirps in 1usize..40,
+        samples in 1usize..300,
+        cfg_antennas in 2usize..6,
+        cfg_chirps in 4usize..40,
+        cfg_samples in 16usize..300,
+        scale in prop_oneof![Just(0.0f32), Just(1.0), Just(3.0e4), Just(1.0e30)],
+        seed in any::<u64>(),
+        matching in any::<bool>(),
+    ) {
+        let (antennas, chirps, samples) = if matching { (cfg_antennas, cfg_chirps, cfg_samples) } else { (antennas, chirps, samples) };
+        let mut config = RadarConfig::paper();
+        config.rx_antennas = cfg_antennas;
+        config.chirps_per_frame = cfg_chirps;
+        config.samples_per_chirp = cfg_samples;
+        config.chirp_interval_s = cfg_samples as f64 / config.sample_rate_hz * 1.05;
+        config.tag.max_range_m = 1.0;
+        config.processing.range_fft_size = cfg_samples.next_power_of_two().max(16);
+        config.processing.doppler_fft_size = cfg_chirps.next_power_of_two().max(4);
+        config.processing.angle_snapshot_groups = 2.min(cfg_chirps);
+        let n = antennas * chirps * samples;
+        let mut x = seed;
+        let data: Vec<f32> = (0..n).map(|_| {
+            x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((x >> 33) as f32 / (1u64 << 31) as f32 - 0.5) * scale
+        }).collect();
+        let array = NpyArray { shape: vec![antennas, chirps, samples], data: NpyData::F32(data) };
+        let Ok(det) = TagDetector::new(&config) else {
+            prop_assert!(cfg_samples < 200, "a long chirp must validate");
+            return Ok(());
+        };
+        match Cube::from_npy(array, &config) {
+            Ok(cube) => {
+                let _ = det.detect(&cube, &mut det.workspace()).unwrap();
+                let corner = CornerDetector::new(&config).unwrap();
+                let w = CornerWindow { range_m: 0.5, azimuth_rad: 0.1, range_width_m: 0.4, azimuth_width_rad: 0.5 };
+                let _ = corner.detect(&cube, &w).unwrap();
+            }
+            Err(_) => prop_assert!(antennas != cfg_antennas || chirps != cfg_chirps || samples != cfg_samples),
+        }
+    }
+}
