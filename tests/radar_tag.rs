@@ -324,16 +324,28 @@ fn calibrated_receiver_errors_are_divided_out() {
     let mut sim = noiseless(Sampling::Real);
     sim.rx_gain_std_db = 1.0;
     sim.rx_phase_std_rad = 0.3;
-    sim.hardware_seed = 4;
     let scene = Scene::preset(SceneKind::Open, Target::tag(6.0, 3.0));
-    let det = TagDetector::new(&sim.config_out()).unwrap();
-    let (o, t) = detect(&det, &sim, &scene, 5);
-    let d = found(o);
-    assert!((d.azimuth_rad - t.azimuth_rad.unwrap()).abs() < 0.05f64.to_radians());
-    // Without the factory calibration the same frame gives a biased azimuth.
     let uncal = TagDetector::new(&sim.config).unwrap();
-    let d = found(detect(&uncal, &sim, &scene, 5).0);
-    assert!((d.azimuth_rad - t.azimuth_rad.unwrap()).abs() > 0.2f64.to_radians());
+    let mut worst_uncalibrated = 0.0f64;
+    for hardware_seed in 0..5 {
+        sim.hardware_seed = hardware_seed;
+        let det = TagDetector::new(&sim.config_out()).unwrap();
+        let (o, t) = detect(&det, &sim, &scene, 5);
+        let err = (found(o).azimuth_rad - t.azimuth_rad.unwrap()).abs();
+        assert!(
+            err < 0.05f64.to_radians(),
+            "hardware {hardware_seed}: {}°",
+            err.to_degrees()
+        );
+        // Without the factory calibration the same frames give biased azimuths.
+        let d = found(detect(&uncal, &sim, &scene, 5).0);
+        worst_uncalibrated = worst_uncalibrated.max((d.azimuth_rad - t.azimuth_rad.unwrap()).abs());
+    }
+    assert!(
+        worst_uncalibrated > 0.5f64.to_radians(),
+        "{}°",
+        worst_uncalibrated.to_degrees()
+    );
 }
 
 #[test]

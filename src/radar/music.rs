@@ -94,15 +94,28 @@ impl NoiseSubspace {
     /// ‖E_nᴴ a(ω)‖² / ‖a‖² with a_n = e^{jωn}; its reciprocal is the pseudo-spectrum.
     pub fn null_power(&self, omega: f64) -> f64 {
         let l = self.len();
-        let mut total = 0.0;
-        for row in &self.rows {
-            let mut acc = Complex64::new(0.0, 0.0);
-            for (n, e) in row.iter().enumerate() {
-                let (s, c) = (omega * n as f64).sin_cos();
-                acc += e * Complex64::new(c, s);
+        let rot = Complex64::from_polar(1.0, omega);
+        let mut a = Vec::with_capacity(l);
+        let mut z = Complex64::new(1.0, 0.0);
+        for n in 0..l {
+            // Re-anchor the recurrence every 16 steps so rounding never accumulates.
+            if n % 16 == 0 {
+                z = Complex64::from_polar(1.0, omega * n as f64);
             }
-            total += acc.norm_sqr();
+            a.push(z);
+            z *= rot;
         }
+        let total: f64 = self
+            .rows
+            .iter()
+            .map(|row| {
+                row.iter()
+                    .zip(&a)
+                    .map(|(e, x)| e * x)
+                    .sum::<Complex64>()
+                    .norm_sqr()
+            })
+            .sum();
         total / l as f64
     }
 
