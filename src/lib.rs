@@ -12,6 +12,7 @@
 // read closer to the maths than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
+pub mod calib;
 pub mod formats;
 pub mod radar;
 pub mod sim;

@@ -1,0 +1,248 @@
+//! The paper's evaluation protocol, leave-one-out, and checks of the placement geometry.
+
+use super::kabsch::{CalibError, Pair, check_pairs, kabsch, residuals, rmse};
+use rand::SeedableRng;
+use rand::seq::index::sample;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct MeanStd {
+    pub mean: f64,
+    pub std: f64,
+}
+
+impl MeanStd {
+    pub fn of(v: &[f64]) -> MeanStd {
+        if v.is_empty() {
+            return MeanStd::default();
+        }
+        let n = v.len() as f64;
+        let mean = v.iter().sum::<f64>() / n;
+        let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        MeanStd {
+            mean,
+            std: var.sqrt(),
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Protocol {
+    pub train_size: usize,
+    pub repeats: usize,
+    /// RMSE on the pairs each Kabsch fit was solved on, and on the held-out rest (m).
+    pub train_rmse: MeanStd,
+    pub test_rmse: MeanStd,
+}
+
+/// The paper's protocol: `repeats` times, solve on `train_size` pairs drawn at random (seeded)
+/// and measure the RMSE on those and on the others. The paper: 9 positions, 6, 50 repeats.
+pub fn protocol(
+    pairs: &[Pair],
+    train_size: usize,
+    repeats: usize,
+    seed: u64,
+) -> Result<Protocol, CalibError> {
+    check_pairs(pairs)?;
+    if train_size < 3 || train_size >= pairs.len() || repeats == 0 {
+        return Err(CalibError::Degenerate {
+            detail: format!(
+                "protocol needs 3 ≤ train size < {} pairs and at least one repeat (train size {train_size}, repeats {repeats})",
+                pairs.len()
+            ),
+        });
+    }
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+    let (mut train, mut test) = (Vec::new(), Vec::new());
+    for _ in 0..repeats {
+        let mut chosen = sample(&mut rng, pairs.len(), train_size).into_vec();
+        chosen.sort_unstable();
+        let (tr, te) = split(pairs, &chosen);
+        let Ok(e) = kabsch(&tr) else { continue };
+        train.push(rmse(&e, &tr));
+        test.push(rmse(&e, &te));
+    }
+    if train.is_empty() {
+        return Err(CalibError::Degenerate {
+            detail: "every random training subset was degenerate".into(),
+        });
+    }
+    Ok(Protocol {
+        train_size,
+        repeats: train.len(),
+        train_rmse: MeanStd::of(&train),
+        test_rmse: MeanStd::of(&test),
+    })
+}
+
+fn split(pairs: &[Pair], chosen: &[usize]) -> (Vec<Pair>, Vec<Pair>) {
+    let mut tr = Vec::new();
+    let mut te = Vec::new();
+    for (i, p) in pairs.iter().enumerate() {
+        if chosen.binary_search(&i).is_ok() {
+            tr.push(*p);
+        } else {
+            te.push(*p);
+        }
+    }
+    (tr, te)
+}
+
+/// Residual of each pair under the Kabsch fit of all the others (m); needs ≥ 4 pairs.
+pub fn leave_one_out(pairs: &[Pair]) -> Result<Vec<f64>, CalibError> {
+    check_pairs(pairs)?;
+    if pairs.len() < 4 {
+        return Err(CalibError::TooFewPairs { got: pairs.len() });
+    }
+    (0..pairs.len())
+        .map(|i| {
+            let (rest, held) = split(
+                pairs,
+                &(0..pairs.len()).filter(|&k| k != i).collect::<Vec<_>>(),
+            );
+            let e = kabsch(&rest)?;
+            Ok(residuals(&e, &held)[0])
+        })
+        .collect()
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+pub struct Geometry {
+    /// Smaller over larger singular value of the centred radar positions: 0 for collinear.
+    pub spread_ratio: f64,
+    pub warnings: Vec<String>,
+    /// Sectors of the field of view with no position, e.g. "far left (10–15 m, > 20°)".
+    pub empty_sectors: Vec<String>,
+}
+
+/// Ratio below which placements are refused as collinear, and below which a warning is given.
+pub const COLLINEAR_ERROR: f64 = 0.02;
+pub const COLLINEAR_WARNING: f64 = 0.15;
+
+/// Inspects radar positions: collinearity and which parts of the field of view lack positions.
+pub fn geometry(pairs: &[Pair], max_range_m: f64) -> Geometry {
+    let n = pairs.len().max(1) as f64;
+    let (mx, my) = pairs.iter().fold((0.0, 0.0), |a, p| {
+        (a.0 + p.radar[0] / n, a.1 + p.radar[1] / n)
+    });
+    let (mut sxx, mut sxy, mut syy) = (0.0, 0.0, 0.0);
+    for p in pairs {
+        let (dx, dy) = (p.radar[0] - mx, p.radar[1] - my);
+        sxx += dx * dx;
+        sxy += dx * dy;
+        syy += dy * dy;
+    }
+    let tr = sxx + syy;
+    let det = sxx * syy - sxy * sxy;
+    let disc = (tr * tr / 4.0 - det).max(0.0).sqrt();
+    let (l1, l2) = (tr / 2.0 + disc, (tr / 2.0 - disc).max(0.0));
+    let spread_ratio = if l1 > 0.0 { (l2 / l1).sqrt() } else { 0.0 };
+    let mut warnings = Vec::new();
+    if pairs.len() >= 3 && spread_ratio < COLLINEAR_WARNING {
+        warnings.push(format!(
+            "positions are nearly collinear (spread ratio {spread_ratio:.3}): yaw and the translation across the line are poorly constrained; add positions off that line"
+        ));
+    }
+    let third = max_range_m / 3.0;
+    let bands = [
+        ("near", 0.0, third),
+        ("mid", third, 2.0 * third),
+        ("far", 2.0 * third, f64::INFINITY),
+    ];
+    let sides = [
+        ("right", f64::NEG_INFINITY, -20f64.to_radians()),
+        ("centre", -20f64.to_radians(), 20f64.to_radians()),
+        ("left", 20f64.to_radians(), f64::INFINITY),
+    ];
+    let mut empty_sectors = Vec::new();
+    for (bn, r0, r1) in bands {
+        for (sn, a0, a1) in sides {
+            let any = pairs.iter().any(|p| {
+                let r = p.radar[0].hypot(p.radar[1]);
+                let a = p.radar[1].atan2(p.radar[0]);
+                r >= r0 && r < r1 && a >= a0 && a < a1
+            });
+            if !any {
+                let r1s = if r1.is_finite() {
+                    format!("{r1:.0}")
+                } else {
+                    format!("{max_range_m:.0}+")
+                };
+                let az = match sn {
+                    "right" => "< −20°",
+                    "centre" => "±20°",
+                    _ => "> 20°",
+                };
+                empty_sectors.push(format!("{bn} {sn} ({r0:.0}–{r1s} m, azimuth {az})"));
+            }
+        }
+    }
+    Geometry {
+        spread_ratio,
+        warnings,
+        empty_sectors,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calib::kabsch::Extrinsic;
+
+    /// Hand-worked: three exact pairs and one whose LiDAR point is off by h. With train size 3
+    /// of 4 the only exact subset gives train RMSE 0 and test RMSE h; any subset holding the bad
+    /// pair is fitted by Kabsch, whose value we check through leave-one-out instead.
+    #[test]
+    fn protocol_hand_worked() {
+        let truth = Extrinsic {
+            x_m: 1.0,
+            y_m: 0.0,
+            yaw_rad: 0.0,
+        };
+        let q = [[2.0, 0.0], [0.0, 2.0], [-2.0, 0.0], [0.0, -2.0]];
+        let h = 0.3;
+        let mut pairs: Vec<Pair> = q
+            .iter()
+            .map(|&q| Pair {
+                radar: q,
+                lidar: truth.apply(q),
+            })
+            .collect();
+        pairs[3].lidar[1] += h;
+        let loo = leave_one_out(&pairs).unwrap();
+        assert!(
+            (loo[3] - h).abs() < 1e-12,
+            "the exact three predict the bad one off by h"
+        );
+        // Holding out an exact pair: fit on {A, B, D'} with D' = D + (0, h). By symmetry of the
+        // square the solution is found numerically; its residual on the exact pair must exceed 0.
+        assert!(loo[0] > 0.0 && loo[1] > 0.0 && loo[2] > 0.0);
+        // With repeats large enough every one of the 4 subsets appears; the exact one's test
+        // RMSE equals h and its train RMSE is 0, so min(train) = 0 and max(test) ≥ h.
+        let p = protocol(&pairs, 3, 400, 5).unwrap();
+        assert_eq!(p.repeats, 400);
+        assert!(p.train_rmse.mean > 0.0 && p.train_rmse.mean < h);
+        // Mean test RMSE = (h + loo[0] + loo[1] + loo[2]) / 4 up to the sampling of subsets.
+        let expected = (h + loo[0] + loo[1] + loo[2]) / 4.0;
+        assert!(
+            (p.test_rmse.mean - expected).abs() < 0.1 * expected,
+            "{} vs {expected}",
+            p.test_rmse.mean
+        );
+    }
+
+    #[test]
+    fn geometry_flags_collinear_and_empty_sectors() {
+        let pairs: Vec<Pair> = (1..8)
+            .map(|i| Pair {
+                radar: [i as f64 * 2.0, 0.01 * i as f64],
+                lidar: [0.0, 0.0],
+            })
+            .collect();
+        let g = geometry(&pairs, 15.0);
+        assert!(g.spread_ratio < 0.01);
+        assert_eq!(g.warnings.len(), 1);
+        assert!(g.empty_sectors.iter().any(|s| s.starts_with("far left")));
+        assert!(!g.empty_sectors.iter().any(|s| s.starts_with("near centre")));
+    }
+}

@@ -1,0 +1,155 @@
+//! Extrinsic calibration from radar/LiDAR fiducial pairs: Kabsch, RANSAC, the weighted polar
+//! refinement, the paper's evaluation protocol, and one `solve` that runs them as asked.
+
+pub mod evaluate;
+pub mod kabsch;
+pub mod robust;
+
+pub use kabsch::{CalibError, Extrinsic, Pair, kabsch, rmse};
+
+use serde::{Deserialize, Serialize};
+
+/// Wraps an angle to (−π, π].
+pub fn wrap_pi(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    let r = a - t * (a / t).round();
+    if r <= -std::f64::consts::PI { r + t } else { r }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// Kabsch on every pair (the paper).
+    Kabsch,
+    /// RANSAC, then Kabsch on the inliers.
+    #[default]
+    Robust,
+    /// RANSAC, then the weighted polar refinement on the inliers.
+    Weighted,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SolveOptions {
+    pub method: Method,
+    /// RANSAC inlier threshold (m).
+    pub inlier_threshold_m: f64,
+    pub noise: robust::NoiseModel,
+    pub estimate_range_bias: bool,
+    /// The paper's protocol: train size and repeats (skipped when there are too few pairs).
+    pub protocol_train: usize,
+    pub protocol_repeats: usize,
+    pub seed: u64,
+    /// Farthest fiducial range, for the field-of-view guidance (m).
+    pub max_range_m: f64,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        SolveOptions {
+            method: Method::Robust,
+            inlier_threshold_m: 0.1,
+            noise: robust::NoiseModel::default(),
+            estimate_range_bias: false,
+            protocol_train: 6,
+            protocol_repeats: 50,
+            seed: 0,
+            max_range_m: 15.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Solution {
+    pub method: Method,
+    pub x_m: f64,
+    pub y_m: f64,
+    pub yaw_rad: f64,
+    pub matrix: [[f64; 3]; 3],
+    /// RMSE over the inliers (m).
+    pub rmse_m: f64,
+    /// Residual of every pair under the solution (m), outliers included.
+    pub residuals_m: Vec<f64>,
+    pub inliers: Vec<usize>,
+    /// Covariance of (x, y, yaw[, range bias]) under the noise model, from the weighted
+    /// refinement of the inliers (computed for every method).
+    pub covariance: Vec<Vec<f64>>,
+    pub range_bias_m: Option<f64>,
+    pub protocol: Option<evaluate::Protocol>,
+    pub leave_one_out_m: Option<Vec<f64>>,
+    pub geometry: evaluate::Geometry,
+}
+
+/// Solves for the extrinsic with the chosen method and reports everything a station needs to
+/// judge it.
+pub fn solve(pairs: &[Pair], opt: &SolveOptions) -> Result<Solution, CalibError> {
+    kabsch::check_pairs(pairs)?;
+    let geometry = evaluate::geometry(pairs, opt.max_range_m);
+    if geometry.spread_ratio < evaluate::COLLINEAR_ERROR {
+        return Err(CalibError::Degenerate {
+            detail: format!(
+                "positions are collinear (spread ratio {:.4}); place the fiducial off the line",
+                geometry.spread_ratio
+            ),
+        });
+    }
+    let (start, inliers) = match opt.method {
+        Method::Kabsch => (kabsch(pairs)?, (0..pairs.len()).collect::<Vec<_>>()),
+        Method::Robust | Method::Weighted => {
+            let c = robust::ransac(pairs, opt.inlier_threshold_m, opt.seed)?;
+            (c.extrinsic, c.inliers)
+        }
+    };
+    let inlier_pairs: Vec<Pair> = inliers.iter().map(|&i| pairs[i]).collect();
+    let refined =
+        robust::refine_weighted(&inlier_pairs, &start, &opt.noise, opt.estimate_range_bias)?;
+    let (ext, bias) = if opt.method == Method::Weighted {
+        (refined.extrinsic, refined.range_bias_m)
+    } else {
+        (start, None)
+    };
+    let protocol = (inlier_pairs.len() > opt.protocol_train && opt.protocol_train >= 3)
+        .then(|| {
+            evaluate::protocol(
+                &inlier_pairs,
+                opt.protocol_train,
+                opt.protocol_repeats,
+                opt.seed,
+            )
+            .ok()
+        })
+        .flatten();
+    let leave_one_out_m = (inlier_pairs.len() >= 4)
+        .then(|| evaluate::leave_one_out(&inlier_pairs).ok())
+        .flatten();
+    let corrected: Vec<Pair> = match bias {
+        Some(b) => pairs
+            .iter()
+            .map(|p| {
+                let r = p.radar[0].hypot(p.radar[1]);
+                let s = (r - b) / r.max(1e-9);
+                Pair {
+                    radar: [p.radar[0] * s, p.radar[1] * s],
+                    lidar: p.lidar,
+                }
+            })
+            .collect(),
+        None => pairs.to_vec(),
+    };
+    let inlier_corrected: Vec<Pair> = inliers.iter().map(|&i| corrected[i]).collect();
+    Ok(Solution {
+        method: opt.method,
+        x_m: ext.x_m,
+        y_m: ext.y_m,
+        yaw_rad: ext.yaw_rad,
+        matrix: ext.matrix(),
+        rmse_m: rmse(&ext, &inlier_corrected),
+        residuals_m: kabsch::residuals(&ext, &corrected),
+        inliers,
+        covariance: refined.covariance,
+        range_bias_m: bias,
+        protocol,
+        leave_one_out_m,
+        geometry,
+    })
+}

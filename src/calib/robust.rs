@@ -1,0 +1,382 @@
+//! Outlier rejection (RANSAC over correspondences) and the weighted refinement in the radar's
+//! polar error terms, with the covariance of the result.
+
+use super::kabsch::{CalibError, Extrinsic, Pair, check_pairs, kabsch, residuals};
+use super::wrap_pi;
+use nalgebra::{DMatrix, DVector};
+use rand::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Consensus {
+    pub extrinsic: Extrinsic,
+    /// Indices of the pairs within the threshold of the final fit, ascending.
+    pub inliers: Vec<usize>,
+}
+
+/// The SE(2) that maps two radar points onto two LiDAR points (least squares over both).
+fn from_two(a: &Pair, b: &Pair) -> Option<Extrinsic> {
+    let (qx, qy) = (b.radar[0] - a.radar[0], b.radar[1] - a.radar[1]);
+    let (px, py) = (b.lidar[0] - a.lidar[0], b.lidar[1] - a.lidar[1]);
+    if qx.hypot(qy) < 0.2 {
+        return None;
+    }
+    let yaw = (qx * py - qy * px).atan2(qx * px + qy * py);
+    let (s, c) = yaw.sin_cos();
+    let mq = [
+        (a.radar[0] + b.radar[0]) / 2.0,
+        (a.radar[1] + b.radar[1]) / 2.0,
+    ];
+    let mp = [
+        (a.lidar[0] + b.lidar[0]) / 2.0,
+        (a.lidar[1] + b.lidar[1]) / 2.0,
+    ];
+    Some(Extrinsic {
+        x_m: mp[0] - (c * mq[0] - s * mq[1]),
+        y_m: mp[1] - (s * mq[0] + c * mq[1]),
+        yaw_rad: yaw,
+    })
+}
+
+/// RANSAC with two-pair hypotheses: exhaustive up to 60 pairs, else 3000 seeded draws. The
+/// largest consensus (ties: smaller inlier error) is refitted by Kabsch until it is stable.
+pub fn ransac(pairs: &[Pair], threshold_m: f64, seed: u64) -> Result<Consensus, CalibError> {
+    check_pairs(pairs)?;
+    let n = pairs.len();
+    let mut hypotheses: Vec<(usize, usize)> = Vec::new();
+    if n <= 60 {
+        for i in 0..n {
+            for j in i + 1..n {
+                hypotheses.push((i, j));
+            }
+        }
+    } else {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+        for _ in 0..3000 {
+            let i = rng.random_range(0..n);
+            let j = rng.random_range(0..n);
+            if i != j {
+                hypotheses.push((i, j));
+            }
+        }
+    }
+    let score = |e: &Extrinsic| {
+        let r = residuals(e, pairs);
+        let inl: Vec<usize> = (0..n).filter(|&k| r[k] <= threshold_m).collect();
+        let err: f64 = inl.iter().map(|&k| r[k] * r[k]).sum();
+        (inl, err)
+    };
+    let mut best: Option<(Vec<usize>, f64)> = None;
+    for (i, j) in hypotheses {
+        let Some(e) = from_two(&pairs[i], &pairs[j]) else {
+            continue;
+        };
+        let (inl, err) = score(&e);
+        let better = match &best {
+            None => true,
+            Some((b, be)) => inl.len() > b.len() || (inl.len() == b.len() && err < *be),
+        };
+        if better {
+            best = Some((inl, err));
+        }
+    }
+    let needed = 3;
+    let mut inliers = best.map(|b| b.0).unwrap_or_default();
+    for _ in 0..10 {
+        if inliers.len() < needed {
+            return Err(CalibError::NoConsensus {
+                needed,
+                threshold_m,
+            });
+        }
+        let subset: Vec<Pair> = inliers.iter().map(|&k| pairs[k]).collect();
+        let e = kabsch(&subset)?;
+        let (next, _) = score(&e);
+        if next == inliers {
+            return Ok(Consensus {
+                extrinsic: e,
+                inliers,
+            });
+        }
+        inliers = next;
+    }
+    let subset: Vec<Pair> = inliers.iter().map(|&k| pairs[k]).collect();
+    if subset.len() < needed {
+        return Err(CalibError::NoConsensus {
+            needed,
+            threshold_m,
+        });
+    }
+    Ok(Consensus {
+        extrinsic: kabsch(&subset)?,
+        inliers,
+    })
+}
+
+/// Measurement noise for the weighted refinement.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct NoiseModel {
+    pub sigma_range_m: f64,
+    pub sigma_azimuth_rad: f64,
+    /// Isotropic noise of the LiDAR centroid (m), folded into the radar's polar terms.
+    pub sigma_lidar_m: f64,
+}
+
+impl Default for NoiseModel {
+    fn default() -> Self {
+        NoiseModel {
+            sigma_range_m: 0.01,
+            sigma_azimuth_rad: 0.25f64.to_radians(),
+            sigma_lidar_m: 0.01,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Refined {
+    pub extrinsic: Extrinsic,
+    /// Estimated radar range bias (m), when requested.
+    pub range_bias_m: Option<f64>,
+    /// Covariance of (x, y, yaw[, bias]) under the noise model, row-major.
+    pub covariance: Vec<Vec<f64>>,
+    /// Σ whitened residual² / degrees of freedom: ≈ 1 when the noise model is right.
+    pub chi2_per_dof: f64,
+    pub iterations: usize,
+}
+
+/// Levenberg–Marquardt on whitened polar residuals (Δrange/σ_r, Δazimuth/σ_θ) from `start`.
+pub fn refine_weighted(
+    pairs: &[Pair],
+    start: &Extrinsic,
+    noise: &NoiseModel,
+    estimate_range_bias: bool,
+) -> Result<Refined, CalibError> {
+    check_pairs(pairs)?;
+    let ok = |v: f64| v.is_finite() && v > 0.0;
+    if !(ok(noise.sigma_range_m)
+        && ok(noise.sigma_azimuth_rad)
+        && noise.sigma_lidar_m.is_finite()
+        && noise.sigma_lidar_m >= 0.0)
+    {
+        return Err(CalibError::BadWeights);
+    }
+    let np = if estimate_range_bias { 4 } else { 3 };
+    let measured: Vec<(f64, f64)> = pairs
+        .iter()
+        .map(|p| (p.radar[0].hypot(p.radar[1]), p.radar[1].atan2(p.radar[0])))
+        .collect();
+    let sig: Vec<(f64, f64)> = measured
+        .iter()
+        .map(|&(r, _)| {
+            let sl2 = noise.sigma_lidar_m.powi(2);
+            (
+                (noise.sigma_range_m.powi(2) + sl2).sqrt(),
+                (noise.sigma_azimuth_rad.powi(2) + sl2 / r.max(0.1).powi(2)).sqrt(),
+            )
+        })
+        .collect();
+    let resid = |x: &[f64]| -> DVector<f64> {
+        let e = Extrinsic {
+            x_m: x[0],
+            y_m: x[1],
+            yaw_rad: x[2],
+        };
+        let b = if estimate_range_bias { x[3] } else { 0.0 };
+        let mut out = DVector::zeros(2 * pairs.len());
+        for (i, p) in pairs.iter().enumerate() {
+            let q = e.apply_inverse(p.lidar);
+            let (r_hat, th_hat) = (q[0].hypot(q[1]), q[1].atan2(q[0]));
+            out[2 * i] = (measured[i].0 - b - r_hat) / sig[i].0;
+            out[2 * i + 1] = wrap_pi(measured[i].1 - th_hat) / sig[i].1;
+        }
+        out
+    };
+    let jac = |x: &[f64]| -> DMatrix<f64> {
+        let mut j = DMatrix::zeros(2 * pairs.len(), np);
+        for k in 0..np {
+            let h = if k == 2 { 1e-7 } else { 1e-6 };
+            let mut a = x.to_vec();
+            let mut b = x.to_vec();
+            a[k] += h;
+            b[k] -= h;
+            let d = (resid(&a) - resid(&b)) / (2.0 * h);
+            j.set_column(k, &d);
+        }
+        j
+    };
+    let mut x = vec![start.x_m, start.y_m, start.yaw_rad];
+    if estimate_range_bias {
+        x.push(0.0);
+    }
+    let mut cost = resid(&x).norm_squared();
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    let mut converged = false;
+    while iterations < 100 && !converged {
+        iterations += 1;
+        let j = jac(&x);
+        let e = resid(&x);
+        let jtj = j.transpose() * &j;
+        let g = j.transpose() * &e;
+        let mut accepted = None;
+        while lambda < 1e10 {
+            let mut a = jtj.clone();
+            for k in 0..np {
+                a[(k, k)] += lambda * jtj[(k, k)].max(1e-12);
+            }
+            let Some(delta) = a.lu().solve(&(-&g)) else {
+                break;
+            };
+            let cand: Vec<f64> = x.iter().zip(delta.iter()).map(|(a, d)| a + d).collect();
+            let c = resid(&cand).norm_squared();
+            if c < cost {
+                accepted = Some((cand, c, delta.norm()));
+                lambda = (lambda / 3.0).max(1e-12);
+                break;
+            }
+            lambda *= 4.0;
+        }
+        match accepted {
+            Some((cand, c, step)) => {
+                converged = step < 1e-12 || (cost - c) < 1e-15 * cost.max(1e-300);
+                x = cand;
+                cost = c;
+            }
+            None => converged = true,
+        }
+    }
+    let j = jac(&x);
+    let jtj = j.transpose() * &j;
+    let cov = jtj.try_inverse().ok_or_else(|| CalibError::Degenerate {
+        detail:
+            "the refinement's normal matrix is singular: positions do not constrain every parameter"
+                .into(),
+    })?;
+    let dof = (2 * pairs.len()).saturating_sub(np).max(1);
+    Ok(Refined {
+        extrinsic: Extrinsic {
+            x_m: x[0],
+            y_m: x[1],
+            yaw_rad: wrap_pi(x[2]),
+        },
+        range_bias_m: estimate_range_bias.then(|| x[3]),
+        covariance: (0..np)
+            .map(|r| (0..np).map(|c| cov[(r, c)]).collect())
+            .collect(),
+        chi2_per_dof: cost / dof as f64,
+        iterations,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand_distr::StandardNormal;
+
+    fn positions() -> Vec<[f64; 2]> {
+        let mut v = Vec::new();
+        for r in [3.0, 7.0, 12.0] {
+            for a in [-35f64, 0.0, 35.0] {
+                let a = a.to_radians();
+                v.push([r * a.cos(), r * a.sin()]);
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn ransac_rejects_two_of_nine_corrupted_pairs() {
+        let truth = Extrinsic {
+            x_m: 0.3,
+            y_m: -0.2,
+            yaw_rad: 0.4,
+        };
+        let mut pairs: Vec<Pair> = positions()
+            .iter()
+            .map(|&q| Pair {
+                radar: q,
+                lidar: truth.apply(q),
+            })
+            .collect();
+        pairs[2].lidar[0] += 1.0;
+        pairs[6].lidar[1] -= 1.0;
+        let c = ransac(&pairs, 0.1, 1).unwrap();
+        assert_eq!(c.inliers, vec![0, 1, 3, 4, 5, 7, 8]);
+        assert!((c.extrinsic.x_m - 0.3).abs() < 1e-9 && (c.extrinsic.yaw_rad - 0.4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn refinement_covariance_matches_the_spread_of_solutions() {
+        let truth = Extrinsic {
+            x_m: 0.5,
+            y_m: 0.1,
+            yaw_rad: -0.2,
+        };
+        let noise = NoiseModel {
+            sigma_range_m: 0.01,
+            sigma_azimuth_rad: 0.5f64.to_radians(),
+            sigma_lidar_m: 0.0,
+        };
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        let trials = 400;
+        let mut sols = Vec::new();
+        let mut predicted = None;
+        for _ in 0..trials {
+            let pairs: Vec<Pair> = positions()
+                .iter()
+                .map(|&q| {
+                    let (r, a) = (q[0].hypot(q[1]), q[1].atan2(q[0]));
+                    let rn = r + noise.sigma_range_m * rng.sample::<f64, _>(StandardNormal);
+                    let an = a + noise.sigma_azimuth_rad * rng.sample::<f64, _>(StandardNormal);
+                    Pair {
+                        radar: [rn * an.cos(), rn * an.sin()],
+                        lidar: truth.apply(q),
+                    }
+                })
+                .collect();
+            let start = kabsch(&pairs).unwrap();
+            let r = refine_weighted(&pairs, &start, &noise, false).unwrap();
+            predicted = Some(r.covariance.clone());
+            sols.push([r.extrinsic.x_m, r.extrinsic.y_m, r.extrinsic.yaw_rad]);
+        }
+        let cov = predicted.unwrap();
+        for k in 0..3 {
+            let mean = sols.iter().map(|s| s[k]).sum::<f64>() / trials as f64;
+            let var = sols.iter().map(|s| (s[k] - mean).powi(2)).sum::<f64>() / (trials - 1) as f64;
+            let ratio = (var / cov[k][k]).sqrt();
+            assert!(
+                (0.7..1.3).contains(&ratio),
+                "parameter {k}: empirical/predicted std {ratio}"
+            );
+        }
+    }
+
+    #[test]
+    fn range_bias_is_estimated() {
+        let truth = Extrinsic {
+            x_m: -0.4,
+            y_m: 0.25,
+            yaw_rad: 0.15,
+        };
+        let pairs: Vec<Pair> = positions()
+            .iter()
+            .map(|&q| {
+                let (r, a) = (q[0].hypot(q[1]), q[1].atan2(q[0]));
+                let rb = r + 0.07;
+                Pair {
+                    radar: [rb * a.cos(), rb * a.sin()],
+                    lidar: truth.apply(q),
+                }
+            })
+            .collect();
+        let start = kabsch(&pairs).unwrap();
+        let r = refine_weighted(&pairs, &start, &NoiseModel::default(), true).unwrap();
+        assert!(
+            (r.range_bias_m.unwrap() - 0.07).abs() < 1e-6,
+            "{:?}",
+            r.range_bias_m
+        );
+        assert!((r.extrinsic.x_m + 0.4).abs() < 1e-6 && (r.extrinsic.yaw_rad - 0.15).abs() < 1e-7);
+    }
+}
