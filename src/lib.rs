@@ -14,5 +14,6 @@
 
 pub mod calib;
 pub mod formats;
+pub mod lidar;
 pub mod radar;
 pub mod sim;

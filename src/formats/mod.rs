@@ -1,3 +1,4 @@
-//! File and wire formats: `.npy` arrays (radar cubes, point clouds).
+//! File and wire formats: `.npy` arrays (radar cubes, point clouds) and PCD point clouds.
 
 pub mod npy;
+pub mod pcd;

@@ -143,9 +143,18 @@ pub struct Scene {
     pub target: Target,
     /// Height of the radar, LiDAR and target centre above the floor (m).
     pub sensor_height_m: f64,
+    /// Scene point the target's face (board) or opening (trihedral) is turned towards: the
+    /// radar's position.
+    pub target_facing: [f64; 2],
 }
 
 impl Scene {
+    /// Moves the target's facing point, e.g. to the radar's position.
+    pub fn facing(mut self, p: [f64; 2]) -> Scene {
+        self.target_facing = p;
+        self
+    }
+
     /// The preset scenes. Their region of interest is 1–15 m ahead of the origin within ±50°.
     pub fn preset(kind: SceneKind, target: Target) -> Scene {
         let mut s = Scene {
@@ -156,6 +165,7 @@ impl Scene {
             points: Vec::new(),
             target,
             sensor_height_m: 1.0,
+            target_facing: [0.0, 0.0],
         };
         match kind {
             SceneKind::Open => {
@@ -173,6 +183,19 @@ impl Scene {
                     radius_m: 0.15,
                     height_m: 4.0,
                     rcs_m2: 1.0,
+                });
+                // A sign post and a bollard: thin, pole-like distractors for the LiDAR.
+                s.columns.push(Column {
+                    centre: [6.0, -6.5],
+                    radius_m: 0.04,
+                    height_m: 2.2,
+                    rcs_m2: 0.3,
+                });
+                s.columns.push(Column {
+                    centre: [11.0, 7.0],
+                    radius_m: 0.1,
+                    height_m: 0.9,
+                    rcs_m2: 0.5,
                 });
             }
             SceneKind::Indoor | SceneKind::Cluttered => {
@@ -192,6 +215,17 @@ impl Scene {
                     centre: [17.0, 6.5],
                     size_m: [1.2, 0.8, 1.0],
                     rcs_m2: 3.0,
+                });
+                s.crates.push(Crate {
+                    centre: [4.0, 6.0],
+                    size_m: [0.4, 0.3, 0.5],
+                    rcs_m2: 1.0,
+                });
+                s.columns.push(Column {
+                    centre: [8.0, 5.5],
+                    radius_m: 0.03,
+                    height_m: 1.8,
+                    rcs_m2: 0.2,
                 });
                 if kind == SceneKind::Cluttered {
                     // Elevator gates: a metal wall segment on the right of the region.
@@ -221,6 +255,30 @@ impl Scene {
         s
     }
 
+    /// True when the sight line from `from` to `to` passes at least `margin` metres from every
+    /// obstacle (so a target of half-width `margin` at `to` is wholly visible from `from`).
+    pub fn has_clear_view(&self, from: [f64; 2], to: [f64; 2], margin: f64) -> bool {
+        let walls = self
+            .walls
+            .iter()
+            .all(|w| segments_distance(from, to, w.a, w.b) >= margin);
+        let columns = self
+            .columns
+            .iter()
+            .all(|c| segment_distance(c.centre, from, to) >= c.radius_m + margin);
+        let crates = self.crates.iter().all(|c| {
+            let (hx, hy) = (c.size_m[0] / 2.0, c.size_m[1] / 2.0);
+            let k = [
+                [c.centre[0] - hx, c.centre[1] - hy],
+                [c.centre[0] + hx, c.centre[1] - hy],
+                [c.centre[0] + hx, c.centre[1] + hy],
+                [c.centre[0] - hx, c.centre[1] + hy],
+            ];
+            (0..4).all(|i| segments_distance(from, to, k[i], k[(i + 1) % 4]) >= margin)
+        });
+        walls && columns && crates
+    }
+
     /// True when `p` is at least `clearance` metres from every obstacle's footprint.
     pub fn is_clear(&self, p: [f64; 2], clearance: f64) -> bool {
         let dist =
@@ -238,6 +296,26 @@ impl Scene {
             })
             && self.points.iter().all(|q| dist(p, q.position) >= clearance)
     }
+}
+
+/// Distance between segments ab and cd in the plane (0 when they cross).
+pub fn segments_distance(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> f64 {
+    let orient = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| {
+        (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
+    };
+    let (o1, o2, o3, o4) = (
+        orient(a, b, c),
+        orient(a, b, d),
+        orient(c, d, a),
+        orient(c, d, b),
+    );
+    if o1 * o2 < 0.0 && o3 * o4 < 0.0 {
+        return 0.0;
+    }
+    segment_distance(a, c, d)
+        .min(segment_distance(b, c, d))
+        .min(segment_distance(c, a, b))
+        .min(segment_distance(d, a, b))
 }
 
 pub fn segment_distance(p: [f64; 2], a: [f64; 2], b: [f64; 2]) -> f64 {

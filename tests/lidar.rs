@@ -1,0 +1,163 @@
+//! LiDAR fiducial detection against simulator ground truth, with the scenes' distractors.
+
+use caltag::formats::pcd;
+use caltag::lidar::fiducial::{LidarNotFound, LidarVerdict};
+use caltag::lidar::{LidarConfig, LidarOutcome, PointCloud, detect};
+use caltag::sim::lidar::LidarSim;
+use caltag::sim::{Scene, SceneKind, Target};
+use proptest::prelude::*;
+use rand::{Rng, SeedableRng};
+
+/// Ten scans of one dwell merged, as a station records a position.
+fn dwell(sim: &LidarSim, scene: &Scene, seed: u64) -> (PointCloud, [f64; 3]) {
+    let scans: Vec<_> = (0..10)
+        .map(|k| sim.simulate(scene, seed * 100 + k))
+        .collect();
+    let truth = scans[0].target_xyz.unwrap();
+    (
+        PointCloud::merge(&scans.iter().map(|s| s.cloud.clone()).collect::<Vec<_>>()),
+        truth,
+    )
+}
+
+fn visible_point(kind: SceneKind, r: f64, rng: &mut impl Rng) -> [f64; 2] {
+    let empty = Scene::preset(kind, Target::None);
+    loop {
+        let a: f64 = rng.random_range(-50f64..50.0).to_radians();
+        let p = [r * a.cos(), r * a.sin()];
+        if empty.is_clear(p, 0.5) && empty.has_clear_view([0.0, 0.0], p, 0.2) {
+            return p;
+        }
+    }
+}
+
+#[test]
+fn tag_board_centroid_within_2cm_from_1_to_15m_in_every_scene() {
+    let sim = LidarSim::default();
+    let cfg = LidarConfig::default();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(42);
+    for kind in [SceneKind::Open, SceneKind::Indoor, SceneKind::Cluttered] {
+        let mut worst = 0.0f64;
+        for (k, r) in [1.0, 2.5, 5.0, 7.5, 10.0, 12.5, 15.0]
+            .into_iter()
+            .enumerate()
+        {
+            for t in 0..3 {
+                let p = visible_point(kind, r, &mut rng);
+                let (cloud, truth) = dwell(
+                    &sim,
+                    &Scene::preset(kind, Target::tag(p[0], p[1])),
+                    (k * 10 + t) as u64,
+                );
+                match detect(&cloud, &cfg) {
+                    LidarOutcome::Found(d) => {
+                        let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
+                        assert!(e < 0.02, "{kind:?}: tag at {p:?} ({r} m) off by {e:.3} m");
+                        worst = worst.max(e);
+                    }
+                    LidarOutcome::NotFound(n) => {
+                        panic!("{kind:?}: tag at {p:?} ({r} m) not found: {n}")
+                    }
+                }
+            }
+        }
+        println!("{kind:?}: worst LiDAR centroid error {:.1} mm", worst * 1e3);
+    }
+}
+
+#[test]
+fn a_single_scan_is_found_at_close_range() {
+    let sim = LidarSim::default();
+    let scan = sim.simulate(
+        &Scene::preset(SceneKind::Cluttered, Target::tag(4.0, 1.0)),
+        5,
+    );
+    let LidarOutcome::Found(d) = detect(&scan.cloud, &LidarConfig::default()) else {
+        panic!("not found")
+    };
+    let t = scan.target_xyz.unwrap();
+    assert!((d.x_m - t[0]).hypot(d.y_m - t[1]) < 0.03);
+    assert_eq!(d.verdict, LidarVerdict::Good);
+}
+
+#[test]
+fn corner_reflector_apex_from_its_inner_faces() {
+    let sim = LidarSim::default();
+    let cfg = LidarConfig::corner_reflector(sim.trihedral_edge_m);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+    for (k, r) in [2.0, 5.0, 8.0].into_iter().enumerate() {
+        let p = visible_point(SceneKind::Indoor, r, &mut rng);
+        let (cloud, truth) = dwell(
+            &sim,
+            &Scene::preset(SceneKind::Indoor, Target::corner(p[0], p[1])),
+            500 + k as u64,
+        );
+        let d = match detect(&cloud, &cfg) {
+            LidarOutcome::Found(d) => d,
+            LidarOutcome::NotFound(n) => panic!("corner reflector at {p:?} not found: {n}"),
+        };
+        let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
+        assert!(e < 0.03, "apex at {p:?} off by {e}");
+    }
+}
+
+#[test]
+fn no_fiducial_means_not_found_not_a_distractor() {
+    let sim = LidarSim::default();
+    for kind in [SceneKind::Open, SceneKind::Indoor, SceneKind::Cluttered] {
+        let (cloud, _) = {
+            let scans: Vec<_> = (0..10)
+                .map(|k| sim.simulate(&Scene::preset(kind, Target::None), k))
+                .collect();
+            (
+                PointCloud::merge(&scans.iter().map(|s| s.cloud.clone()).collect::<Vec<_>>()),
+                (),
+            )
+        };
+        match detect(&cloud, &LidarConfig::default()) {
+            LidarOutcome::NotFound(LidarNotFound::NoCandidate { .. }) => {}
+            other => panic!("{kind:?}: {other:?}"),
+        }
+    }
+}
+
+#[test]
+fn pcd_and_npy_scans_detect_alike() {
+    let sim = LidarSim::default();
+    let scan = sim.simulate(&Scene::preset(SceneKind::Open, Target::tag(3.0, -1.0)), 9);
+    let want = detect(&scan.cloud, &LidarConfig::default());
+    let i = scan.cloud.intensity.clone().unwrap();
+    for enc in [
+        pcd::Encoding::Ascii,
+        pcd::Encoding::Binary,
+        pcd::Encoding::BinaryCompressed,
+    ] {
+        let c = PointCloud::from_bytes(&pcd::write(&scan.cloud.points, Some(&i), enc)).unwrap();
+        let got = detect(&c, &LidarConfig::default());
+        match (&want, &got) {
+            (LidarOutcome::Found(a), LidarOutcome::Found(b)) => {
+                assert!((a.x_m - b.x_m).abs() < 1e-4 && (a.y_m - b.y_m).abs() < 1e-4)
+            }
+            _ => panic!("{enc:?}: {got:?}"),
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(400))]
+
+    #[test]
+    fn pcd_reader_never_panics(bytes in proptest::collection::vec(any::<u8>(), 0..600), header in 0usize..4, cut in 0usize..64) {
+        let heads = [
+            "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\nPOINTS 3\nDATA binary\n",
+            "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nCOUNT 1 1 1\nWIDTH 3\nHEIGHT 1\nPOINTS 3\nDATA binary_compressed\n",
+            "VERSION 0.7\nFIELDS x y z\nSIZE 4 4 4\nTYPE F F F\nWIDTH 2\nHEIGHT 1\nPOINTS 2\nDATA ascii\n",
+            "VERSION 0.7\nFIELDS _ x y z\nSIZE 1 8 8 8\nTYPE U F F F\nCOUNT 7 1 1 1\nWIDTH 4000000000\nHEIGHT 1\nDATA binary\n",
+        ];
+        let mut b = heads[header].as_bytes().to_vec();
+        b.truncate(b.len().saturating_sub(cut));
+        b.extend_from_slice(&bytes);
+        let _ = pcd::read(&b);
+        let _ = PointCloud::from_bytes(&bytes);
+    }
+}
