@@ -13,7 +13,10 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod calib;
+pub mod experiment;
 pub mod formats;
 pub mod lidar;
 pub mod radar;
+#[cfg(feature = "cli")]
+pub mod report;
 pub mod sim;

@@ -1,9 +1,13 @@
 //! The `caltag` command line.
 
 use anyhow::{Context, Result, bail};
-use caltag::formats::npy;
+use caltag::calib::{Method, Pair, SolveOptions};
+use caltag::experiment::Settings;
+use caltag::formats::{npy, pcd};
+use caltag::lidar::{LidarConfig, LidarOutcome, PointCloud};
 use caltag::radar::corner::{CornerDetector, CornerOutcome, CornerWindow};
 use caltag::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
+use caltag::sim::lidar::LidarSim;
 use caltag::sim::{Noise, OutputDtype, Pose2, RadarSim, Scene, SceneKind, Target};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
@@ -29,6 +33,28 @@ enum Command {
     Detect {
         #[command(subcommand)]
         sensor: DetectSensor,
+    },
+    /// Solve the extrinsic from radar/LiDAR pairs (JSON).
+    Solve {
+        pairs: PathBuf,
+        /// Solver options (JSON: method, inlier_threshold_m, noise, estimate_range_bias, ...).
+        #[arg(long)]
+        options: Option<PathBuf>,
+        /// Overrides the options' method.
+        #[arg(long, value_enum)]
+        method: Option<SolveMethod>,
+    },
+    /// Reproduce the paper's experiments on the simulator.
+    Experiment {
+        #[arg(value_enum)]
+        which: ExperimentKind,
+        #[arg(long)]
+        out: PathBuf,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Calibration runs per configuration.
+        #[arg(long, default_value_t = 10)]
+        trials: usize,
     },
     /// Demo on simulated data: tag vs corner reflector in the open, indoor and cluttered scenes.
     Demo {
@@ -56,6 +82,30 @@ enum DetectSensor {
         #[arg(long, value_parser = parse_window)]
         window: Option<CornerWindow>,
     },
+    /// Find the fiducial in a LiDAR scan (.pcd or N×3/N×4 .npy); several scans are merged.
+    Lidar {
+        #[arg(required = true)]
+        scans: Vec<PathBuf>,
+        /// LiDAR config (JSON); defaults find the tag board.
+        #[arg(long)]
+        config: Option<PathBuf>,
+    },
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum SolveMethod {
+    Kabsch,
+    Robust,
+    Weighted,
+}
+
+#[derive(Clone, Copy, ValueEnum, PartialEq)]
+enum ExperimentKind {
+    Clutter,
+    Rotation,
+    Window,
+    Resolution,
+    All,
 }
 
 #[derive(Clone, Copy, ValueEnum)]
@@ -72,8 +122,37 @@ enum Dtype {
     Float64,
 }
 
+#[derive(Clone, Copy, ValueEnum)]
+enum ScanFormat {
+    Pcd,
+    PcdAscii,
+    PcdCompressed,
+    Npy,
+}
+
 #[derive(Subcommand)]
 enum SimulateSensor {
+    /// Simulate one LiDAR scan (Ouster OS1-64-like) of a preset scene.
+    Lidar {
+        #[arg(long, default_value = "cluttered")]
+        scene: SceneKind,
+        #[arg(long, value_enum, default_value = "tag")]
+        target: TargetKind,
+        #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
+        at: Option<[f64; 2]>,
+        /// LiDAR pose X,Y,YAW_DEG in the scene frame.
+        #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
+        pose: Option<Pose2>,
+        /// Where the target faces (the radar), X,Y.
+        #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
+        facing: Option<[f64; 2]>,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, value_enum, default_value = "pcd")]
+        format: ScanFormat,
+        #[arg(short = 'o', long)]
+        output: PathBuf,
+    },
     /// Simulate one radar frame of a preset scene.
     Radar {
         #[arg(long, default_value = "cluttered")]
@@ -242,8 +321,194 @@ fn demo(trials: u64, seed: u64) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+fn target_of(kind: TargetKind, at: Option<[f64; 2]>) -> Result<Target> {
+    Ok(match (kind, at) {
+        (TargetKind::None, _) => Target::None,
+        (_, None) => bail!("--at X,Y is required for a tag or corner target"),
+        (TargetKind::Tag, Some([x, y])) => Target::tag(x, y),
+        (TargetKind::Corner, Some([x, y])) => Target::corner(x, y),
+    })
+}
+
+fn detect_lidar(scans: &[PathBuf], config: Option<&Path>) -> Result<ExitCode> {
+    let config = match config {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            LidarConfig::from_json(&text)
+                .map_err(anyhow::Error::msg)
+                .with_context(|| format!("in {}", p.display()))?
+        }
+        None => LidarConfig::default(),
+    };
+    let mut clouds = Vec::new();
+    for s in scans {
+        let bytes = std::fs::read(s).with_context(|| format!("reading {}", s.display()))?;
+        clouds.push(PointCloud::from_bytes(&bytes).with_context(|| format!("in {}", s.display()))?);
+    }
+    let out = caltag::lidar::detect(&PointCloud::merge(&clouds), &config);
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(if matches!(out, LidarOutcome::Found(_)) {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(EXIT_NOT_FOUND)
+    })
+}
+
+/// One side of a pair as `caltag detect` printed it, or just x_m/y_m (radar: or range/azimuth).
+fn point_of(v: &serde_json::Value, what: &str) -> Result<[f64; 2]> {
+    if v.get("status").and_then(|s| s.as_str()) == Some("not_found") {
+        bail!("{what} is a not-found detection");
+    }
+    let num = |k: &str| v.get(k).and_then(|x| x.as_f64());
+    match (num("x_m"), num("y_m"), num("range_m"), num("azimuth_rad")) {
+        (Some(x), Some(y), _, _) => Ok([x, y]),
+        (_, _, Some(r), Some(a)) => Ok([r * a.cos(), r * a.sin()]),
+        _ => bail!("{what} needs x_m and y_m (or range_m and azimuth_rad)"),
+    }
+}
+
+fn solve(pairs: &Path, options: Option<&Path>, method: Option<SolveMethod>) -> Result<ExitCode> {
+    let text =
+        std::fs::read_to_string(pairs).with_context(|| format!("reading {}", pairs.display()))?;
+    let json: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("in {}", pairs.display()))?;
+    let list = json
+        .as_array()
+        .with_context(|| format!("{}: expected a JSON array of pairs", pairs.display()))?;
+    let mut parsed = Vec::with_capacity(list.len());
+    for (i, p) in list.iter().enumerate() {
+        let radar = p
+            .get("radar")
+            .with_context(|| format!("pair {i}: missing \"radar\""))?;
+        let lidar = p
+            .get("lidar")
+            .with_context(|| format!("pair {i}: missing \"lidar\""))?;
+        parsed.push(Pair {
+            radar: point_of(radar, &format!("pair {i} radar"))?,
+            lidar: point_of(lidar, &format!("pair {i} lidar"))?,
+        });
+    }
+    let mut opt = match options {
+        Some(p) => serde_json::from_str::<SolveOptions>(
+            &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+        )
+        .with_context(|| format!("in {}", p.display()))?,
+        None => SolveOptions::default(),
+    };
+    if let Some(m) = method {
+        opt.method = match m {
+            SolveMethod::Kabsch => Method::Kabsch,
+            SolveMethod::Robust => Method::Robust,
+            SolveMethod::Weighted => Method::Weighted,
+        };
+    }
+    let solution = caltag::calib::solve(&parsed, &opt)?;
+    println!("{}", serde_json::to_string_pretty(&solution)?);
+    Ok(ExitCode::SUCCESS)
+}
+
+fn experiment(which: ExperimentKind, out: &Path, seed: u64, trials: usize) -> Result<ExitCode> {
+    if trials == 0 {
+        bail!("--trials must be at least 1");
+    }
+    let settings = Settings {
+        seed,
+        trials,
+        ..Settings::default()
+    };
+    let names: Vec<&str> = match which {
+        ExperimentKind::Clutter => vec!["clutter"],
+        ExperimentKind::Rotation => vec!["rotation"],
+        ExperimentKind::Window => vec!["window"],
+        ExperimentKind::Resolution => vec!["resolution"],
+        ExperimentKind::All => vec!["clutter", "rotation", "window", "resolution"],
+    };
+    let total: usize = names
+        .iter()
+        .map(|n| caltag::experiment::ticks(n, &settings))
+        .sum();
+    let bar = indicatif::ProgressBar::new(total as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg:>10} [{bar:40}] {pos}/{len} runs, {elapsed_precise} (eta {eta})",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    let mut all = String::new();
+    for name in names {
+        bar.set_message(name);
+        let md = caltag::report::run_and_write(name, &settings, out, &|| bar.inc(1))?;
+        all.push_str(&md);
+        all.push('\n');
+    }
+    bar.finish_and_clear();
+    if which == ExperimentKind::All {
+        std::fs::write(out.join("all.md"), &all)
+            .with_context(|| format!("writing {}", out.join("all.md").display()))?;
+    }
+    println!("{all}");
+    Ok(ExitCode::SUCCESS)
+}
+
 fn run() -> Result<ExitCode> {
     match Cli::parse().command {
+        Command::Solve {
+            pairs,
+            options,
+            method,
+        } => solve(&pairs, options.as_deref(), method),
+        Command::Experiment {
+            which,
+            out,
+            seed,
+            trials,
+        } => experiment(which, &out, seed, trials),
+        Command::Detect {
+            sensor: DetectSensor::Lidar { scans, config },
+        } => detect_lidar(&scans, config.as_deref()),
+        Command::Simulate {
+            sensor:
+                SimulateSensor::Lidar {
+                    scene,
+                    target,
+                    at,
+                    pose,
+                    facing,
+                    seed,
+                    format,
+                    output,
+                },
+        } => {
+            let mut sim = LidarSim::default();
+            if let Some(p) = pose {
+                sim.pose = p;
+            }
+            let mut scene = Scene::preset(scene, target_of(target, at)?);
+            if let Some(f) = facing {
+                scene = scene.facing(f);
+            }
+            let scan = sim.simulate(&scene, seed);
+            let c = &scan.cloud;
+            let bytes = match format {
+                ScanFormat::Pcd => {
+                    pcd::write(&c.points, c.intensity.as_deref(), pcd::Encoding::Binary)
+                }
+                ScanFormat::PcdAscii => {
+                    pcd::write(&c.points, c.intensity.as_deref(), pcd::Encoding::Ascii)
+                }
+                ScanFormat::PcdCompressed => pcd::write(
+                    &c.points,
+                    c.intensity.as_deref(),
+                    pcd::Encoding::BinaryCompressed,
+                ),
+                ScanFormat::Npy => npy::write(&c.to_npy()),
+            };
+            std::fs::write(&output, bytes)
+                .with_context(|| format!("writing {}", output.display()))?;
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Demo { trials, seed } => {
             if trials == 0 {
                 bail!("--trials must be at least 1");
@@ -289,13 +554,7 @@ fn run() -> Result<ExitCode> {
                 Dtype::Float32 => OutputDtype::Float32,
                 Dtype::Float64 => OutputDtype::Float64,
             };
-            let target = match (target, at) {
-                (TargetKind::None, _) => Target::None,
-                (_, None) => bail!("--at X,Y is required for a tag or corner target"),
-                (TargetKind::Tag, Some([x, y])) => Target::tag(x, y),
-                (TargetKind::Corner, Some([x, y])) => Target::corner(x, y),
-            };
-            let frame = sim.simulate(&Scene::preset(scene, target), seed);
+            let frame = sim.simulate(&Scene::preset(scene, target_of(target, at)?), seed);
             std::fs::write(&output, npy::write(&frame.to_npy()))
                 .with_context(|| format!("writing {}", output.display()))?;
             if let Some(p) = config_out {

@@ -103,6 +103,118 @@ fn no_tag_exits_with_not_found() {
     assert_eq!(d["reason"], "nothing_above_threshold");
 }
 
+#[test]
+fn simulate_and_detect_lidar_in_every_format() {
+    let dir = tempdir();
+    let mut scans = Vec::new();
+    for (k, fmt) in ["pcd", "pcd-ascii", "pcd-compressed", "npy"]
+        .iter()
+        .enumerate()
+    {
+        let path = dir.join(format!(
+            "scan{k}.{}",
+            if *fmt == "npy" { "npy" } else { "pcd" }
+        ));
+        let out = caltag(&[
+            "simulate",
+            "lidar",
+            "--scene",
+            "indoor",
+            "--target",
+            "tag",
+            "--at",
+            "6,1",
+            "--seed",
+            &k.to_string(),
+            "--format",
+            fmt,
+            "-o",
+            path.to_str().unwrap(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        scans.push(path.to_str().unwrap().to_string());
+    }
+    let mut args = vec!["detect", "lidar"];
+    args.extend(scans.iter().map(|s| s.as_str()));
+    let out = caltag(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let d: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(d["status"], "found");
+    assert!((d["x_m"].as_f64().unwrap() - 6.0).hypot(d["y_m"].as_f64().unwrap() - 1.0) < 0.02);
+}
+
+#[test]
+fn solve_reads_detections_and_polar_pairs() {
+    let dir = tempdir();
+    let truth = (0.2f64, -0.1f64, 0.3f64);
+    let mut pairs = Vec::new();
+    for (i, (r, a)) in [
+        (3.0, -0.5),
+        (3.2, 0.0),
+        (3.1, 0.5),
+        (7.0, -0.4),
+        (7.3, 0.1),
+        (6.8, 0.45),
+        (11.0, -0.3),
+        (11.5, 0.0),
+        (12.0, 0.35),
+    ]
+    .iter()
+    .enumerate()
+    {
+        let (x, y) = (r * f64::cos(*a), r * f64::sin(*a));
+        let (s, c) = truth.2.sin_cos();
+        let l = (c * x - s * y + truth.0, s * x + c * y + truth.1);
+        let radar = if i % 2 == 0 {
+            serde_json::json!({"status": "found", "x_m": x, "y_m": y, "range_m": r, "azimuth_rad": a})
+        } else {
+            serde_json::json!({"range_m": r, "azimuth_rad": a})
+        };
+        pairs.push(serde_json::json!({"radar": radar, "lidar": {"x_m": l.0, "y_m": l.1}}));
+    }
+    let file = dir.join("pairs.json");
+    std::fs::write(&file, serde_json::to_string(&pairs).unwrap()).unwrap();
+    for method in ["kabsch", "robust", "weighted"] {
+        let out = caltag(&["solve", file.to_str().unwrap(), "--method", method]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert!(
+            (s["x_m"].as_f64().unwrap() - truth.0).abs() < 1e-6,
+            "{method}"
+        );
+        assert!(
+            (s["yaw_rad"].as_f64().unwrap() - truth.2).abs() < 1e-6,
+            "{method}"
+        );
+        assert_eq!(s["inliers"].as_array().unwrap().len(), 9);
+        assert!(s["protocol"]["test_rmse"]["mean"].as_f64().unwrap() < 1e-6);
+        assert_eq!(s["covariance"].as_array().unwrap().len(), 3);
+    }
+    std::fs::write(
+        &file,
+        r#"[{"radar": {"x_m": 1}, "lidar": {"x_m": 1, "y_m": 2}}]"#,
+    )
+    .unwrap();
+    let out = caltag(&["solve", file.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("pair 0 radar"));
+    std::fs::write(&file, r#"[{"radar": {"x_m": 1, "y_m": 0}, "lidar": {"x_m": 1, "y_m": 2}}, {"radar": {"x_m": 2, "y_m": 0}, "lidar": {"x_m": 1, "y_m": 3}}]"#).unwrap();
+    let out = caltag(&["solve", file.to_str().unwrap()]);
+    assert!(String::from_utf8_lossy(&out.stderr).contains("at least 3"));
+}
+
 fn tempdir() -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!(
         "caltag-cli-{}-{}",

@@ -81,11 +81,11 @@ fn a_single_scan_is_found_at_close_range() {
 }
 
 #[test]
-fn corner_reflector_apex_from_its_inner_faces() {
+fn corner_reflector_apex_behind_its_foam_board() {
     let sim = LidarSim::default();
     let cfg = LidarConfig::corner_reflector(sim.trihedral_edge_m);
     let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
-    for (k, r) in [2.0, 5.0, 8.0].into_iter().enumerate() {
+    for (k, r) in [2.0, 5.0, 8.0, 12.0, 15.0].into_iter().enumerate() {
         let p = visible_point(SceneKind::Indoor, r, &mut rng);
         let (cloud, truth) = dwell(
             &sim,
@@ -97,7 +97,7 @@ fn corner_reflector_apex_from_its_inner_faces() {
             LidarOutcome::NotFound(n) => panic!("corner reflector at {p:?} not found: {n}"),
         };
         let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
-        assert!(e < 0.03, "apex at {p:?} off by {e}");
+        assert!(e < 0.02, "apex at {p:?} off by {e}");
     }
 }
 

@@ -38,7 +38,7 @@ pub struct LidarConfig {
     /// which reach down to the floor over their whole width, fail it.
     pub max_mount_extent_m: f64,
     /// The reference point lies this far behind the visible surface's centroid along the line
-    /// of sight (m): 0 for a board, ≈ 0.385 × edge for a trihedral's apex.
+    /// of sight (m): 0 for the tag board, edge/√3 for a trihedral behind its foam board.
     pub depth_offset_m: f64,
     pub seed: u64,
 }
@@ -66,13 +66,11 @@ impl Default for LidarConfig {
 }
 
 impl LidarConfig {
-    /// For a trihedral corner reflector of edge `edge_m` mounted at sensor height.
+    /// For a trihedral corner reflector of edge `edge_m` behind a foam board of the tag
+    /// board's size (Peršić et al.'s mounting): the apex lies edge/√3 behind the board.
     pub fn corner_reflector(edge_m: f64) -> Self {
         LidarConfig {
-            fiducial_size_m: edge_m * 1.4,
-            min_extent_ratio: 0.2,
-            depth_offset_m: edge_m * 2.0 / (3.0 * 3f64.sqrt()),
-            centroid_half_height_m: edge_m,
+            depth_offset_m: edge_m / 3f64.sqrt(),
             ..LidarConfig::default()
         }
     }

@@ -43,6 +43,10 @@ pub enum CornerNotFound {
     BadWindow { detail: String },
     #[error("window lies outside the radar's field of view or range")]
     OutsideCoverage,
+    #[error(
+        "no reflector inside the window: its strongest cell is on the window's edge, the slope of something outside"
+    )]
+    NoPeakInWindow,
     #[error("super-resolution failed: {detail}")]
     MusicFailed { detail: String },
 }
@@ -201,6 +205,11 @@ impl CornerDetector {
             .max_by(|a, b| a.1.total_cmp(b.1))
             .expect("non-empty map");
         let (bi, bj) = (best / nth, best % nth);
+        let on_range_edge = nr > 1 && (bi == 0 || bi == nr - 1);
+        let on_angle_edge = nth > 1 && (bj == 0 || bj == nth - 1);
+        if on_range_edge || on_angle_edge {
+            return Err(CornerNotFound::NoPeakInWindow);
+        }
         let competing_peaks = (0..nr * nth)
             .filter(|&k| {
                 let (i, j) = (k / nth, k % nth);

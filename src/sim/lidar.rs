@@ -24,8 +24,9 @@ pub struct LidarSim {
     pub max_range_m: f64,
     /// The head is not phase-locked: every scan starts its columns at a random azimuth.
     pub random_phase: bool,
-    /// Edge of the square tag board (m) and of the trihedral's triangular faces (m).
+    /// Edge of the square tag board, and of the foam board a corner reflector hides behind (m).
     pub board_size_m: f64,
+    /// Edge of the trihedral's triangular faces (m): its apex sits edge/√3 behind the board.
     pub trihedral_edge_m: f64,
 }
 
@@ -162,8 +163,8 @@ pub struct LidarScan {
     pub cloud: PointCloud,
     /// What each point hit.
     pub surfaces: Vec<Surface>,
-    /// The target's reference point in the LiDAR frame: the board's centre or the trihedral's
-    /// apex.
+    /// The target's reference point in the LiDAR frame: the tag board's centre or the
+    /// trihedral's apex (the radar's phase centre).
     pub target_xyz: Option<V3>,
 }
 
@@ -202,40 +203,25 @@ impl LidarSim {
                 ));
             }
             Target::CornerReflector { .. } => {
-                // Three orthogonal edges whose sum points at the radar: the opening faces it.
-                let axis = towards;
-                let up = [0.0, 0.0, 1.0];
-                let u = norm(cross(up, axis));
-                let v = cross(axis, u);
-                let k = 1.0 / 3f64.sqrt();
-                let r = (2.0f64 / 3.0).sqrt();
-                let edges: Vec<V3> = (0..3)
-                    .map(|i| {
-                        let phi = 2.0 * PI * i as f64 / 3.0 + PI / 2.0;
-                        let e = add_scaled(
-                            add_scaled(add_scaled([0.0; 3], axis, k), u, r * phi.cos()),
-                            v,
-                            r * phi.sin(),
-                        );
-                        norm(e)
-                    })
-                    .collect();
-                let apex = [pos[0], pos[1], h];
-                let a = self.trihedral_edge_m;
-                for i in 0..3 {
-                    let (e1, e2) = (edges[i], edges[(i + 1) % 3]);
-                    polys.push(Polygon::new(vec![
-                        apex,
-                        add_scaled(apex, e1, a),
-                        add_scaled(apex, e2, a),
-                    ]));
-                }
+                // Mounted as in Peršić et al.: behind a radar-transparent foam board that the
+                // LiDAR sees; the trihedral's aperture lies in the board, its apex edge/√3 behind.
+                let depth = self.trihedral_edge_m / 3f64.sqrt();
+                let s = self.board_size_m / 2.0;
+                let c = [pos[0] + depth * towards[0], pos[1] + depth * towards[1], h];
+                let corner =
+                    |a: f64, b: f64| add_scaled(add_scaled(c, side, a), [0.0, 0.0, 1.0], b);
+                polys.push(Polygon::new(vec![
+                    corner(-s, -s),
+                    corner(s, -s),
+                    corner(s, s),
+                    corner(-s, s),
+                ]));
                 poles.push((
-                    pos[0] - 0.05 * towards[0],
-                    pos[1] - 0.05 * towards[1],
+                    pos[0] - 0.03 * towards[0],
+                    pos[1] - 0.03 * towards[1],
                     0.015,
                     0.0,
-                    h - 0.06,
+                    h - s,
                 ));
             }
             Target::None => {}

@@ -76,7 +76,8 @@ pub enum Target {
         /// RCS when ON (m²).
         rcs_m2: f64,
     },
-    /// A trihedral corner reflector; `position` is its apex, the radar's phase centre.
+    /// A trihedral corner reflector behind a radar-transparent foam board; `position` is its
+    /// apex, the radar's phase centre.
     CornerReflector {
         position: [f64; 2],
         rcs_m2: f64,
