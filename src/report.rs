@@ -22,10 +22,11 @@ pub enum ReportError {
     Unknown(String),
 }
 
-/// One line of a chart: (x, y, ± error) points.
+/// One line of a chart: (x, y, ± error) points; `None` breaks the line (a configuration where
+/// no run succeeded).
 pub struct Series {
     pub name: String,
-    pub points: Vec<(f64, f64, f64)>,
+    pub points: Vec<Option<(f64, f64, f64)>>,
 }
 
 pub struct Chart {
@@ -43,19 +44,13 @@ where
     DB::ErrorType: 'static,
 {
     root.fill(&WHITE).map_err(|e| e.to_string())?;
-    let xs: Vec<f64> = c
+    let all: Vec<(f64, f64, f64)> = c
         .series
         .iter()
-        .flat_map(|s| s.points.iter().map(|p| p.0))
+        .flat_map(|s| s.points.iter().flatten().copied())
         .collect();
-    let ys: Vec<f64> = c
-        .series
-        .iter()
-        .flat_map(|s| s.points.iter().map(|p| p.1 + p.2))
-        .filter(|v| v.is_finite())
-        .collect();
-    let (mut x0, mut x1) = xs.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, &x| {
-        (a.0.min(x), a.1.max(x))
+    let (mut x0, mut x1) = all.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |a, p| {
+        (a.0.min(p.0), a.1.max(p.0))
     });
     if !x0.is_finite() {
         (x0, x1) = (0.0, 1.0);
@@ -64,12 +59,20 @@ where
         x0 -= 0.5;
         x1 += 0.5;
     }
-    let y1 = ys.iter().cloned().fold(0.0f64, f64::max).max(1e-6) * 1.15;
+    let y1 = all
+        .iter()
+        .map(|p| p.1 + p.2)
+        .filter(|v| v.is_finite())
+        .fold(0.0f64, f64::max)
+        .max(1e-6)
+        * 1.15;
     let palette = [
         RGBColor(31, 119, 180),
         RGBColor(214, 39, 40),
         RGBColor(44, 160, 44),
         RGBColor(148, 103, 189),
+        RGBColor(255, 127, 14),
+        RGBColor(23, 190, 207),
     ];
     macro_rules! body {
         ($chart:expr) => {{
@@ -88,33 +91,38 @@ where
                 }
                 None => format!("{x}"),
             };
-            if c.categories.is_some() {
-                mesh.x_labels(c.categories.as_ref().map_or(5, |v| v.len() * 2 + 1));
+            if let Some(cs) = &c.categories {
+                mesh.x_labels(cs.len() * 2 + 1);
             }
             mesh.x_label_formatter(&fmt)
                 .draw()
                 .map_err(|e| e.to_string())?;
             for (k, s) in c.series.iter().enumerate() {
                 let col = palette[k % palette.len()];
+                let pts: Vec<(f64, f64, f64)> = s.points.iter().flatten().copied().collect();
+                for (n, seg) in s
+                    .points
+                    .split(|p| p.is_none())
+                    .filter(|g| !g.is_empty())
+                    .enumerate()
+                {
+                    let line = chart
+                        .draw_series(LineSeries::new(
+                            seg.iter().flatten().map(|p| (p.0, p.1)),
+                            col.stroke_width(2),
+                        ))
+                        .map_err(|e| e.to_string())?;
+                    if n == 0 {
+                        line.label(s.name.as_str()).legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
+                        });
+                    }
+                }
                 chart
-                    .draw_series(LineSeries::new(
-                        s.points.iter().map(|p| (p.0, p.1)),
-                        col.stroke_width(2),
-                    ))
-                    .map_err(|e| e.to_string())?
-                    .label(s.name.as_str())
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 20, y)], col.stroke_width(2))
-                    });
-                chart
-                    .draw_series(
-                        s.points
-                            .iter()
-                            .map(|p| Circle::new((p.0, p.1), 4, col.filled())),
-                    )
+                    .draw_series(pts.iter().map(|p| Circle::new((p.0, p.1), 4, col.filled())))
                     .map_err(|e| e.to_string())?;
                 chart
-                    .draw_series(s.points.iter().map(|p| {
+                    .draw_series(pts.iter().map(|p| {
                         PathElement::new(vec![(p.0, (p.1 - p.2).max(0.0)), (p.0, p.1 + p.2)], col)
                     }))
                     .map_err(|e| e.to_string())?;
@@ -186,13 +194,23 @@ fn series(name: &str, xs: &[f64], rows: &[Summary], pick: fn(&Summary) -> (f64, 
         points: xs
             .iter()
             .zip(rows)
-            .filter(|(_, r)| r.failed_runs < r.runs)
             .map(|(&x, r)| {
-                let (m, s) = pick(r);
-                (x, m * 100.0, s * 100.0)
+                (r.failed_runs < r.runs).then(|| {
+                    let (m, s) = pick(r);
+                    (x, m * 100.0, s * 100.0)
+                })
             })
             .collect(),
     }
+}
+
+/// Displacement the extrinsic's error causes at 10 m: translation error + yaw error × 10 m.
+fn error_at_10m(s: &Summary) -> (f64, f64) {
+    let yaw = |d: f64| d.to_radians() * 10.0;
+    (
+        s.translation_error_m.mean + yaw(s.yaw_error_deg.mean),
+        s.translation_error_m.std + yaw(s.yaw_error_deg.std),
+    )
 }
 
 fn test_rmse(s: &Summary) -> (f64, f64) {
@@ -255,6 +273,7 @@ pub fn run_and_write(
                         &pick(2),
                         test_rmse,
                     ),
+                    series("tag: extrinsic error at 10 m", &xs, &pick(0), error_at_10m),
                 ],
             };
             (serde_json::to_string_pretty(&r), md, chart)
@@ -293,15 +312,31 @@ pub fn run_and_write(
                 })
                 .collect();
             let chart = Chart {
-                title: "Corner reflector: test RMSE vs coarse-calibration angle error".into(),
+                title: "Corner reflector vs coarse-calibration angle error (gaps: no valid run)"
+                    .into(),
                 x_label: "coarse calibration angle error (°)".into(),
-                y_label: "test RMSE (cm)".into(),
+                y_label: "cm".into(),
                 categories: None,
                 log_x: false,
                 series: r
                     .series
                     .iter()
-                    .map(|(label, rows)| series(label, &r.angle_error_deg, rows, test_rmse))
+                    .flat_map(|(label, rows)| {
+                        [
+                            series(
+                                &format!("{label}: test RMSE"),
+                                &r.angle_error_deg,
+                                rows,
+                                test_rmse,
+                            ),
+                            series(
+                                &format!("{label}: extrinsic error at 10 m"),
+                                &r.angle_error_deg,
+                                rows,
+                                error_at_10m,
+                            ),
+                        ]
+                    })
                     .collect(),
             };
             (serde_json::to_string_pretty(&r), md, chart)
