@@ -3,7 +3,7 @@
 use caltag::formats::pcd;
 use caltag::lidar::fiducial::{LidarNotFound, LidarVerdict};
 use caltag::lidar::{LidarConfig, LidarOutcome, PointCloud, detect};
-use caltag::sim::lidar::LidarSim;
+use caltag::sim::lidar::{CornerMount, LidarSim};
 use caltag::sim::{Scene, SceneKind, Target};
 use proptest::prelude::*;
 use rand::{Rng, SeedableRng};
@@ -95,6 +95,30 @@ fn corner_reflector_apex_behind_its_foam_board() {
         let d = match detect(&cloud, &cfg) {
             LidarOutcome::Found(d) => d,
             LidarOutcome::NotFound(n) => panic!("corner reflector at {p:?} not found: {n}"),
+        };
+        let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
+        assert!(e < 0.02, "apex at {p:?} off by {e}");
+    }
+}
+
+#[test]
+fn bare_corner_reflector_apex_from_its_inner_faces() {
+    let sim = LidarSim {
+        corner_mount: CornerMount::Bare,
+        ..LidarSim::default()
+    };
+    let cfg = LidarConfig::bare_corner_reflector(sim.trihedral_edge_m);
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(17);
+    for (k, r) in [1.5, 3.0, 5.0].into_iter().enumerate() {
+        let p = visible_point(SceneKind::Indoor, r, &mut rng);
+        let (cloud, truth) = dwell(
+            &sim,
+            &Scene::preset(SceneKind::Indoor, Target::corner(p[0], p[1])),
+            700 + k as u64,
+        );
+        let d = match detect(&cloud, &cfg) {
+            LidarOutcome::Found(d) => d,
+            LidarOutcome::NotFound(n) => panic!("bare corner reflector at {p:?} not found: {n}"),
         };
         let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
         assert!(e < 0.02, "apex at {p:?} off by {e}");

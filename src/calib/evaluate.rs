@@ -75,6 +75,51 @@ pub fn protocol(
     })
 }
 
+/// The protocol over every training subset of `train_size` instead of random draws: exact, and
+/// affordable while C(n, k) is small (C(9, 6) = 84).
+pub fn protocol_exhaustive(pairs: &[Pair], train_size: usize) -> Result<Protocol, CalibError> {
+    check_pairs(pairs)?;
+    let n = pairs.len();
+    if train_size < 3 || train_size >= n || n > 20 {
+        return Err(CalibError::Degenerate {
+            detail: format!(
+                "exhaustive protocol needs 3 ≤ train size < {n} ≤ 20 (train size {train_size})"
+            ),
+        });
+    }
+    let (mut train, mut test) = (Vec::new(), Vec::new());
+    let mut chosen: Vec<usize> = (0..train_size).collect();
+    loop {
+        let (tr, te) = split(pairs, &chosen);
+        if let Ok(e) = kabsch(&tr) {
+            train.push(rmse(&e, &tr));
+            test.push(rmse(&e, &te));
+        }
+        // Next combination in lexicographic order.
+        let Some(i) = (0..train_size)
+            .rev()
+            .find(|&i| chosen[i] < n - train_size + i)
+        else {
+            break;
+        };
+        chosen[i] += 1;
+        for j in i + 1..train_size {
+            chosen[j] = chosen[j - 1] + 1;
+        }
+    }
+    if train.is_empty() {
+        return Err(CalibError::Degenerate {
+            detail: "every training subset was degenerate".into(),
+        });
+    }
+    Ok(Protocol {
+        train_size,
+        repeats: train.len(),
+        train_rmse: MeanStd::of(&train),
+        test_rmse: MeanStd::of(&test),
+    })
+}
+
 fn split(pairs: &[Pair], chosen: &[usize]) -> (Vec<Pair>, Vec<Pair>) {
     let mut tr = Vec::new();
     let mut te = Vec::new();
@@ -187,48 +232,52 @@ pub fn geometry(pairs: &[Pair], max_range_m: f64) -> Geometry {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calib::kabsch::Extrinsic;
 
-    /// Hand-worked: three exact pairs and one whose LiDAR point is off by h. With train size 3
-    /// of 4 the only exact subset gives train RMSE 0 and test RMSE h; any subset holding the bad
-    /// pair is fitted by Kabsch, whose value we check through leave-one-out instead.
+    /// Hand-worked: radar points (0,0), (1,0), (2,0), (3,0); LiDAR = radar + (1, 0), except the
+    /// last, which is off by a further h along x. Every fit keeps yaw 0 and translates by the
+    /// subset's mean offset, so with 3 of 4 for training:
+    /// - {0,1,2}: train RMSE 0, test residual h;
+    /// - the three subsets holding point 3: offsets (0, 0, h) − h/3, train RMSE h√2/3, and the
+    ///   held-out exact point is off by h/3.
+    ///
+    /// Train: mean h√2/4, std (h√2/3)·√3/4; test: mean h/2, std h/(2√3).
     #[test]
     fn protocol_hand_worked() {
-        let truth = Extrinsic {
-            x_m: 1.0,
-            y_m: 0.0,
-            yaw_rad: 0.0,
-        };
-        let q = [[2.0, 0.0], [0.0, 2.0], [-2.0, 0.0], [0.0, -2.0]];
         let h = 0.3;
-        let mut pairs: Vec<Pair> = q
-            .iter()
-            .map(|&q| Pair {
-                radar: q,
-                lidar: truth.apply(q),
+        let pairs: Vec<Pair> = (0..4)
+            .map(|i| {
+                let x = i as f64;
+                Pair {
+                    radar: [x, 0.0],
+                    lidar: [x + 1.0 + if i == 3 { h } else { 0.0 }, 0.0],
+                }
             })
             .collect();
-        pairs[3].lidar[1] += h;
+        let p = protocol_exhaustive(&pairs, 3).unwrap();
+        assert_eq!(p.repeats, 4);
+        let a = h * 2f64.sqrt() / 3.0;
+        assert!(
+            (p.train_rmse.mean - h * 2f64.sqrt() / 4.0).abs() < 1e-12,
+            "{:?}",
+            p.train_rmse
+        );
+        assert!((p.train_rmse.std - a * 3f64.sqrt() / 4.0).abs() < 1e-12);
+        assert!(
+            (p.test_rmse.mean - h / 2.0).abs() < 1e-12,
+            "{:?}",
+            p.test_rmse
+        );
+        assert!((p.test_rmse.std - h / (2.0 * 3f64.sqrt())).abs() < 1e-12);
+        // The random protocol draws from the same four subsets.
+        let r = protocol(&pairs, 3, 2000, 5).unwrap();
+        assert!(
+            (r.test_rmse.mean - h / 2.0).abs() < 0.01,
+            "{:?}",
+            r.test_rmse
+        );
+        // Leave-one-out is the same experiment with one pair held out at a time.
         let loo = leave_one_out(&pairs).unwrap();
-        assert!(
-            (loo[3] - h).abs() < 1e-12,
-            "the exact three predict the bad one off by h"
-        );
-        // Holding out an exact pair: fit on {A, B, D'} with D' = D + (0, h). By symmetry of the
-        // square the solution is found numerically; its residual on the exact pair must exceed 0.
-        assert!(loo[0] > 0.0 && loo[1] > 0.0 && loo[2] > 0.0);
-        // With repeats large enough every one of the 4 subsets appears; the exact one's test
-        // RMSE equals h and its train RMSE is 0, so min(train) = 0 and max(test) ≥ h.
-        let p = protocol(&pairs, 3, 400, 5).unwrap();
-        assert_eq!(p.repeats, 400);
-        assert!(p.train_rmse.mean > 0.0 && p.train_rmse.mean < h);
-        // Mean test RMSE = (h + loo[0] + loo[1] + loo[2]) / 4 up to the sampling of subsets.
-        let expected = (h + loo[0] + loo[1] + loo[2]) / 4.0;
-        assert!(
-            (p.test_rmse.mean - expected).abs() < 0.1 * expected,
-            "{} vs {expected}",
-            p.test_rmse.mean
-        );
+        assert!((loo[3] - h).abs() < 1e-12 && (loo[0] - h / 3.0).abs() < 1e-12);
     }
 
     #[test]

@@ -75,6 +75,18 @@ impl LidarConfig {
         }
     }
 
+    /// For a bare trihedral of edge `edge_m`: the inner faces' centroid lies 2·edge/(3√3) in
+    /// front of the apex along the trihedral's axis (pointing at the sensors).
+    pub fn bare_corner_reflector(edge_m: f64) -> Self {
+        LidarConfig {
+            fiducial_size_m: edge_m * 1.4,
+            min_extent_ratio: 0.2,
+            centroid_half_height_m: edge_m,
+            depth_offset_m: 2.0 * edge_m / (3.0 * 3f64.sqrt()),
+            ..LidarConfig::default()
+        }
+    }
+
     pub fn from_json(text: &str) -> Result<Self, String> {
         let c: LidarConfig =
             serde_json::from_str(text).map_err(|e| format!("lidar config: {e}"))?;

@@ -28,6 +28,18 @@ pub struct LidarSim {
     pub board_size_m: f64,
     /// Edge of the trihedral's triangular faces (m): its apex sits edge/√3 behind the board.
     pub trihedral_edge_m: f64,
+    pub corner_mount: CornerMount,
+}
+
+/// How the corner reflector presents itself to the LiDAR.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum CornerMount {
+    /// Behind a foam board of `board_size_m` (Peršić et al.): visible to 15 m and beyond.
+    #[default]
+    FoamBoard,
+    /// Bare: the LiDAR sees the inner faces, a 10 cm trihedral only up to about 6 m.
+    Bare,
 }
 
 impl Default for LidarSim {
@@ -45,6 +57,7 @@ impl Default for LidarSim {
             random_phase: true,
             board_size_m: 0.2,
             trihedral_edge_m: 0.1,
+            corner_mount: CornerMount::FoamBoard,
         }
     }
 }
@@ -202,9 +215,44 @@ impl LidarSim {
                     h - s,
                 ));
             }
+            Target::CornerReflector { .. } if self.corner_mount == CornerMount::Bare => {
+                // Three orthogonal edges whose sum points at the radar: the opening faces it,
+                // and the LiDAR sees the inner faces, never the apex.
+                let axis = towards;
+                let u = norm(cross([0.0, 0.0, 1.0], axis));
+                let v = cross(axis, u);
+                let (k, r) = (1.0 / 3f64.sqrt(), (2.0f64 / 3.0).sqrt());
+                let edges: Vec<V3> = (0..3)
+                    .map(|i| {
+                        let phi = 2.0 * PI * i as f64 / 3.0 + PI / 2.0;
+                        norm(add_scaled(
+                            add_scaled(add_scaled([0.0; 3], axis, k), u, r * phi.cos()),
+                            v,
+                            r * phi.sin(),
+                        ))
+                    })
+                    .collect();
+                let apex = [pos[0], pos[1], h];
+                let a = self.trihedral_edge_m;
+                for i in 0..3 {
+                    let (e1, e2) = (edges[i], edges[(i + 1) % 3]);
+                    polys.push(Polygon::new(vec![
+                        apex,
+                        add_scaled(apex, e1, a),
+                        add_scaled(apex, e2, a),
+                    ]));
+                }
+                poles.push((
+                    pos[0] - 0.05 * towards[0],
+                    pos[1] - 0.05 * towards[1],
+                    0.015,
+                    0.0,
+                    h - 0.06,
+                ));
+            }
             Target::CornerReflector { .. } => {
-                // Mounted as in Peršić et al.: behind a radar-transparent foam board that the
-                // LiDAR sees; the trihedral's aperture lies in the board, its apex edge/√3 behind.
+                // Peršić et al.'s mounting: behind a radar-transparent foam board that the LiDAR
+                // sees; the trihedral's aperture lies in the board, its apex edge/√3 behind.
                 let depth = self.trihedral_edge_m / 3f64.sqrt();
                 let s = self.board_size_m / 2.0;
                 let c = [pos[0] + depth * towards[0], pos[1] + depth * towards[1], h];
