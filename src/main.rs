@@ -130,24 +130,32 @@ enum ScanFormat {
     Npy,
 }
 
+/// The scene, target and sensor pose shared by both simulators.
+#[derive(clap::Args)]
+struct SceneArgs {
+    #[arg(long, default_value = "cluttered")]
+    scene: SceneKind,
+    #[arg(long, value_enum, default_value = "tag")]
+    target: TargetKind,
+    /// Target position X,Y in the scene frame (m).
+    #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
+    at: Option<[f64; 2]>,
+    /// Sensor pose X,Y,YAW_DEG in the scene frame.
+    #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
+    pose: Option<Pose2>,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+}
+
 #[derive(Subcommand)]
 enum SimulateSensor {
     /// Simulate one LiDAR scan (Ouster OS1-64-like) of a preset scene.
     Lidar {
-        #[arg(long, default_value = "cluttered")]
-        scene: SceneKind,
-        #[arg(long, value_enum, default_value = "tag")]
-        target: TargetKind,
-        #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
-        at: Option<[f64; 2]>,
-        /// LiDAR pose X,Y,YAW_DEG in the scene frame.
-        #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
-        pose: Option<Pose2>,
+        #[command(flatten)]
+        scene: SceneArgs,
         /// Where the target faces (the radar), X,Y.
         #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
         facing: Option<[f64; 2]>,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
         #[arg(long, value_enum, default_value = "pcd")]
         format: ScanFormat,
         #[arg(short = 'o', long)]
@@ -155,18 +163,8 @@ enum SimulateSensor {
     },
     /// Simulate one radar frame of a preset scene.
     Radar {
-        #[arg(long, default_value = "cluttered")]
-        scene: SceneKind,
-        #[arg(long, value_enum, default_value = "tag")]
-        target: TargetKind,
-        /// Target position X,Y in the scene frame (m).
-        #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
-        at: Option<[f64; 2]>,
-        /// Radar pose X,Y,YAW_DEG in the scene frame.
-        #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
-        pose: Option<Pose2>,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
+        #[command(flatten)]
+        scene: SceneArgs,
         /// Radar config (JSON) to simulate; the paper's radar when absent.
         #[arg(long)]
         config: Option<PathBuf>,
@@ -471,12 +469,15 @@ fn run() -> Result<ExitCode> {
         Command::Simulate {
             sensor:
                 SimulateSensor::Lidar {
-                    scene,
-                    target,
-                    at,
-                    pose,
+                    scene:
+                        SceneArgs {
+                            scene,
+                            target,
+                            at,
+                            pose,
+                            seed,
+                        },
                     facing,
-                    seed,
                     format,
                     output,
                 },
@@ -526,11 +527,14 @@ fn run() -> Result<ExitCode> {
         Command::Simulate {
             sensor:
                 SimulateSensor::Radar {
-                    scene,
-                    target,
-                    at,
-                    pose,
-                    seed,
+                    scene:
+                        SceneArgs {
+                            scene,
+                            target,
+                            at,
+                            pose,
+                            seed,
+                        },
                     config,
                     snr_db,
                     dtype,

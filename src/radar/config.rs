@@ -213,6 +213,18 @@ impl RadarConfig {
         Ok(cfg)
     }
 
+    /// Complex gain c_m of every receiver from the factory calibration (1 when absent).
+    pub fn rx_gains(&self) -> Vec<rustfft::num_complex::Complex64> {
+        use rustfft::num_complex::Complex64;
+        match &self.rx_calibration {
+            Some(c) => c
+                .iter()
+                .map(|r| Complex64::from_polar(r.gain, r.phase_rad))
+                .collect(),
+            None => vec![Complex64::new(1.0, 0.0); self.rx_antennas],
+        }
+    }
+
     /// Duration of the sampled part of a chirp, N / f_s (s).
     pub fn chirp_duration_s(&self) -> f64 {
         self.samples_per_chirp as f64 / self.sample_rate_hz

@@ -67,13 +67,7 @@ pub struct CornerDetector {
 impl CornerDetector {
     pub fn new(config: &RadarConfig) -> Result<Self, super::config::ConfigError> {
         config.validate()?;
-        let calibration = match &config.rx_calibration {
-            Some(c) => c
-                .iter()
-                .map(|r| Complex64::from_polar(r.gain, r.phase_rad))
-                .collect(),
-            None => vec![Complex64::new(1.0, 0.0); config.rx_antennas],
-        };
+        let calibration = config.rx_gains();
         Ok(CornerDetector {
             fast_window: config
                 .processing

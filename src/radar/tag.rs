@@ -212,13 +212,7 @@ impl TagDetector {
             80.0,
             config.samples_per_chirp,
         );
-        let calibration = match &config.rx_calibration {
-            Some(c) => c
-                .iter()
-                .map(|r| Complex64::from_polar(r.gain, r.phase_rad))
-                .collect(),
-            None => vec![Complex64::new(1.0, 0.0); config.rx_antennas],
-        };
+        let calibration = config.rx_gains();
         Ok(TagDetector {
             config: config.clone(),
             range_fft,

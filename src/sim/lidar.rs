@@ -96,6 +96,17 @@ fn norm(a: V3) -> V3 {
     [a[0] / l, a[1] / l, a[2] / l]
 }
 
+/// A vertical square plate of half-size `s` centred on `c`, spanned by the horizontal `side`.
+fn board(c: V3, side: V3, s: f64) -> Polygon {
+    let corner = |a: f64, b: f64| add_scaled(add_scaled(c, side, a), [0.0, 0.0, 1.0], b);
+    Polygon::new(vec![
+        corner(-s, -s),
+        corner(s, -s),
+        corner(s, s),
+        corner(-s, s),
+    ])
+}
+
 /// A vertical mast: centre x, y, radius, bottom and top z.
 type Mast = (f64, f64, f64, f64, f64);
 
@@ -198,14 +209,7 @@ impl LidarSim {
             Target::Tag { .. } => {
                 let s = self.board_size_m / 2.0;
                 let c = [pos[0], pos[1], h];
-                let corner =
-                    |a: f64, b: f64| add_scaled(add_scaled(c, side, a), [0.0, 0.0, 1.0], b);
-                polys.push(Polygon::new(vec![
-                    corner(-s, -s),
-                    corner(s, -s),
-                    corner(s, s),
-                    corner(-s, s),
-                ]));
+                polys.push(board(c, side, s));
                 // Tripod mast behind the board, from the floor to the board's lower edge.
                 poles.push((
                     pos[0] - 0.03 * towards[0],
@@ -256,14 +260,7 @@ impl LidarSim {
                 let depth = self.trihedral_edge_m / 3f64.sqrt();
                 let s = self.board_size_m / 2.0;
                 let c = [pos[0] + depth * towards[0], pos[1] + depth * towards[1], h];
-                let corner =
-                    |a: f64, b: f64| add_scaled(add_scaled(c, side, a), [0.0, 0.0, 1.0], b);
-                polys.push(Polygon::new(vec![
-                    corner(-s, -s),
-                    corner(s, -s),
-                    corner(s, s),
-                    corner(-s, s),
-                ]));
+                polys.push(board(c, side, s));
                 poles.push((
                     pos[0] - 0.03 * towards[0],
                     pos[1] - 0.03 * towards[1],
