@@ -141,13 +141,14 @@ fn far_below_breakdown_the_detector_reports_not_found() {
     }
 }
 
-fn random_clear_point(kind: SceneKind, rng: &mut impl Rng) -> [f64; 2] {
+/// A placement `clearance` metres from every obstacle and in the radar's line of sight.
+fn random_clear_point(kind: SceneKind, clearance: f64, rng: &mut impl Rng) -> [f64; 2] {
     let empty = Scene::preset(kind, Target::None);
     loop {
         let r: f64 = rng.random_range(1.5..14.0);
         let a: f64 = rng.random_range(-45f64..45.0).to_radians();
         let p = [r * a.cos(), r * a.sin()];
-        if empty.is_clear(p, 0.5) {
+        if empty.is_clear(p, clearance) && empty.has_clear_view([0.0, 0.0], p, 0.1) {
             return p;
         }
     }
@@ -165,7 +166,7 @@ fn cluttered_scene_tag_always_found_corner_reflector_often_wrong() {
     let trials = 200;
     let (mut worst_tag, mut corner_wrong) = (0.0f64, 0);
     for t in 0..trials {
-        let p = random_clear_point(SceneKind::Cluttered, &mut rng);
+        let p = random_clear_point(SceneKind::Cluttered, 0.5, &mut rng);
         let f = sim.simulate(
             &Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1])),
             t,
@@ -210,7 +211,8 @@ fn corner_reflector_is_accurate_in_the_open() {
     let corner = CornerDetector::new(&sim.config).unwrap();
     let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
     for t in 0..20 {
-        let p = random_clear_point(SceneKind::Open, &mut rng);
+        // In the open means no other scatterer within a resolution cell (0.6 m).
+        let p = random_clear_point(SceneKind::Open, 1.5, &mut rng);
         let f = sim.simulate(
             &Scene::preset(SceneKind::Open, Target::corner(p[0], p[1])),
             t,

@@ -245,11 +245,32 @@ impl CornerDetector {
         if l > k {
             return Err(fail("decimated sequence shorter than the subarray"));
         }
+        // Two views of the band: every antenna as a snapshot (all the tones there are, for the
+        // amplitude fit below), and one Hann-tapered beam towards the peak's azimuth, which
+        // keeps scatterers at the same range but another angle out of the range estimate.
         let refs: Vec<&[Complex64]> = decimated.iter().map(|s| s.as_slice()).collect();
         let r = music::smoothed_covariance(&refs, l);
         let probe = NoiseSubspace::new(r.clone(), 1).ok_or_else(|| fail("eigen-decomposition"))?;
         let order = music::mdl_order(&probe.eigenvalues, na * (k - l + 1), 6).max(1);
-        let ns = NoiseSubspace::new(r, order).ok_or_else(|| fail("eigen-decomposition"))?;
+        let ns_all = NoiseSubspace::new(r, order).ok_or_else(|| fail("eigen-decomposition"))?;
+        let taper = crate::radar::config::Window::Hann.coefficients(na);
+        let beam: Vec<Complex64> = (0..k)
+            .map(|n| {
+                (0..na)
+                    .map(|m| {
+                        let steer = Complex64::from_polar(
+                            taper[m],
+                            -2.0 * PI * d * m as f64 * coarse_a.sin(),
+                        );
+                        decimated[m][n] * steer / self.calibration[m]
+                    })
+                    .sum()
+            })
+            .collect();
+        let rb = music::smoothed_covariance(&[&beam], l);
+        let probe = NoiseSubspace::new(rb.clone(), 1).ok_or_else(|| fail("eigen-decomposition"))?;
+        let beam_order = music::mdl_order(&probe.eigenvalues, k - l + 1, 4).max(1);
+        let ns = NoiseSubspace::new(rb, beam_order).ok_or_else(|| fail("eigen-decomposition"))?;
         let grid_hz = p.music_range_grid_m / c.metres_per_hz();
         let span = resolution_hz / 2.0;
         let (w, _) = ns
@@ -263,9 +284,37 @@ impl CornerDetector {
         let f_hat = dec.frequency(w, centre);
         let range_m = (f_hat * c.metres_per_hz() - c.range_bias_m).clamp(r_lo, r_hi);
 
-        // Angle: MUSIC over chirp-group snapshots of the spectrum at the refined range.
-        let snapshots: Vec<Vec<Complex64>> =
-            zd_groups.iter().map(|g| self.dtft(g, f_hat)).collect();
+        // Angle: every tone MUSIC finds in the band is fitted at once, so the reflector's
+        // amplitude on each antenna is separated from neighbours within a range cell (which a
+        // plain DTFT at its frequency would mix in); chirp groups give the snapshots.
+        // The whole decimated spectrum: tones in the filter's transition band are attenuated,
+        // not gone, and MUSIC's model order counts them.
+        let step = dec.omega(centre + grid_hz, centre);
+        let n_grid = (2.0 * PI / step).floor() as usize;
+        let at = |i: usize| -PI + i as f64 * step;
+        let spectrum: Vec<f64> = (0..n_grid).map(|i| ns_all.spectrum_db(at(i))).collect();
+        let mut others: Vec<(f64, f64)> = (0..n_grid)
+            .filter(|&i| {
+                let (prev, next) = ((i + n_grid - 1) % n_grid, (i + 1) % n_grid);
+                spectrum[i] >= spectrum[prev] && spectrum[i] >= spectrum[next]
+            })
+            .map(|i| (spectrum[i], at(i)))
+            .filter(|&(_, wi)| (wi - w).abs() > 2.0 * step)
+            .collect();
+        others.sort_by(|a, b| b.0.total_cmp(&a.0));
+        let mut omegas = vec![w];
+        omegas.extend(others.iter().take(order.saturating_sub(1)).map(|o| o.1));
+        let mut snapshots: Vec<Vec<Complex64>> = Vec::with_capacity(zd_groups.len());
+        let mut buf = Vec::new();
+        for g in &zd_groups {
+            let mut snap = Vec::with_capacity(na);
+            for (m, seq) in g.iter().enumerate() {
+                dec.run(seq, centre, &mut buf);
+                let a = music::tone_amplitudes(&buf, &omegas).ok_or_else(|| fail("amplitudes"))?;
+                snap.push(a[0] / self.calibration[m]);
+            }
+            snapshots.push(snap);
+        }
         let lo = (coarse_a - 2.0 * p.music_angle_grid_rad).max(a_lo);
         let hi = (coarse_a + 2.0 * p.music_angle_grid_rad).min(a_hi);
         let azimuth_rad = angle_music_within(
