@@ -185,3 +185,19 @@ proptest! {
         let _ = PointCloud::from_bytes(&bytes);
     }
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(60))]
+
+    #[test]
+    fn detection_and_solver_never_panic_on_arbitrary_input(
+        pts in proptest::collection::vec((-1e6f64..1e6, -1e6f64..1e6, -1e3f64..1e3), 1..400),
+        pairs in proptest::collection::vec((-1e4f64..1e4, -1e4f64..1e4, -1e4f64..1e4, -1e4f64..1e4), 0..12),
+        scale in prop_oneof![Just(1e-3), Just(1.0), Just(1e6)],
+    ) {
+        let cloud = PointCloud::new(pts.iter().map(|p| [p.0 * scale, p.1 * scale, p.2]).collect(), None).unwrap();
+        let _ = detect(&cloud, &LidarConfig::default());
+        let pairs: Vec<caltag::calib::Pair> = pairs.iter().map(|p| caltag::calib::Pair { radar: [p.0, p.1], lidar: [p.2, p.3] }).collect();
+        let _ = caltag::calib::solve(&pairs, &caltag::calib::SolveOptions::default());
+    }
+}
