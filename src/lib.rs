@@ -4,7 +4,12 @@
 //! - [`radar`]: FMCW frame cubes → tag detection (range–Doppler search, MUSIC in range and
 //!   angle) and the corner-reflector baseline.
 //! - [`sim`]: a physically faithful simulator of radar frames for scenes with clutter.
-//! - [`formats`]: `.npy` reading and writing.
+//! - [`formats`]: `.npy` and PCD reading and writing.
+//! - [`lidar`]: point clouds → the fiducial (floor removal, bird's-eye view, DBSCAN).
+//! - [`calib`]: radar/LiDAR pairs → the extrinsic (Kabsch, RANSAC, weighted refinement) and the
+//!   paper's evaluation protocol.
+//! - [`experiment`]: the paper's experiments on the simulator.
+//! - `session`, `store` (feature `service`): session records and their durable storage.
 //!
 //! The core is synchronous and does no I/O; the service lives behind the `service` feature.
 
@@ -19,4 +24,8 @@ pub mod lidar;
 pub mod radar;
 #[cfg(feature = "cli")]
 pub mod report;
+#[cfg(feature = "service")]
+pub mod session;
 pub mod sim;
+#[cfg(feature = "service")]
+pub mod store;

@@ -1,0 +1,84 @@
+//! Durable storage of sessions, detections, correspondence overrides and solutions.
+//!
+//! A trait so that a fleet backend (PostgreSQL) can sit beside the embedded one; futures are
+//! boxed to keep it object-safe (`Arc<dyn Store>` in the server's state).
+
+pub mod sqlite;
+
+use crate::session::model::{
+    DetectionRecord, NewDetection, NewSession, Override, Session, SolutionRecord,
+};
+use std::future::Future;
+use std::pin::Pin;
+
+pub type BoxFuture<'a, T> = Pin<Box<dyn Future<Output = T> + Send + 'a>>;
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("session {0} not found")]
+    SessionNotFound(String),
+    #[error("storage failure: {0}")]
+    Backend(String),
+    #[error("stored record is corrupt: {0}")]
+    Corrupt(String),
+}
+
+/// One page of a listing, with the cursor of the next page.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Page<T> {
+    pub items: Vec<T>,
+    pub next: Option<String>,
+}
+
+/// Every method returns only after the write is durable (committed and synced).
+pub trait Store: Send + Sync {
+    fn create_session(&self, new: NewSession) -> BoxFuture<'_, Result<Session, StoreError>>;
+    fn get_session<'a>(&'a self, id: &'a str) -> BoxFuture<'a, Result<Session, StoreError>>;
+    /// Sessions oldest first, optionally of one station; `after` is a previous page's cursor.
+    fn list_sessions<'a>(
+        &'a self,
+        station: Option<&'a str>,
+        after: Option<&'a str>,
+        limit: usize,
+    ) -> BoxFuture<'a, Result<Page<Session>, StoreError>>;
+    /// Deletes a session and everything recorded in it.
+    fn delete_session<'a>(&'a self, id: &'a str) -> BoxFuture<'a, Result<(), StoreError>>;
+    /// Records a detection; with an idempotency key already used in this session, returns the
+    /// record stored the first time and stores nothing.
+    fn add_detection(
+        &self,
+        new: NewDetection,
+    ) -> BoxFuture<'_, Result<DetectionRecord, StoreError>>;
+    fn list_detections<'a>(
+        &'a self,
+        session_id: &'a str,
+    ) -> BoxFuture<'a, Result<Vec<DetectionRecord>, StoreError>>;
+    /// Sets (`Some`) or clears (`None`) a position's override.
+    fn set_override<'a>(
+        &'a self,
+        session_id: &'a str,
+        position: i64,
+        state: Option<Override>,
+    ) -> BoxFuture<'a, Result<(), StoreError>>;
+    fn list_overrides<'a>(
+        &'a self,
+        session_id: &'a str,
+    ) -> BoxFuture<'a, Result<Vec<(i64, Override)>, StoreError>>;
+    fn add_solution<'a>(
+        &'a self,
+        session_id: &'a str,
+        solution: serde_json::Value,
+    ) -> BoxFuture<'a, Result<SolutionRecord, StoreError>>;
+    fn latest_solution<'a>(
+        &'a self,
+        session_id: &'a str,
+    ) -> BoxFuture<'a, Result<Option<SolutionRecord>, StoreError>>;
+    /// Cheap round trip for readiness probes.
+    fn ping(&self) -> BoxFuture<'_, Result<(), StoreError>>;
+}
+
+pub(crate) fn now_s() -> f64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
