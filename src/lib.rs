@@ -17,13 +17,19 @@
 // read closer to the maths than zipped iterators.
 #![allow(clippy::needless_range_loop)]
 
+#[cfg(feature = "service")]
+pub mod api;
 pub mod calib;
+#[cfg(feature = "service")]
+pub mod config;
 pub mod experiment;
 pub mod formats;
 pub mod lidar;
 pub mod radar;
 #[cfg(feature = "cli")]
 pub mod report;
+#[cfg(feature = "service")]
+pub mod server;
 #[cfg(feature = "service")]
 pub mod session;
 pub mod sim;

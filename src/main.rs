@@ -34,6 +34,21 @@ enum Command {
         #[command(subcommand)]
         sensor: DetectSensor,
     },
+    /// Run the calibration service (HTTP) on its embedded store.
+    #[cfg(feature = "service")]
+    Serve {
+        /// TOML config file; `CALTAG_*` environment variables and these flags override it.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long)]
+        listen: Option<String>,
+        /// Data directory (default ./caltag-data).
+        #[arg(long)]
+        data: Option<PathBuf>,
+        /// Allow a non-loopback address without station tokens.
+        #[arg(long)]
+        insecure: bool,
+    },
     /// Solve the extrinsic from radar/LiDAR pairs (JSON).
     Solve {
         pairs: PathBuf,
@@ -450,8 +465,74 @@ fn experiment(which: ExperimentKind, out: &Path, seed: u64, trials: usize) -> Re
     Ok(ExitCode::SUCCESS)
 }
 
+#[cfg(feature = "service")]
+fn serve(
+    config: Option<&Path>,
+    listen: Option<String>,
+    data: Option<PathBuf>,
+    insecure: bool,
+) -> Result<ExitCode> {
+    let mut flags: Vec<(&str, toml::Value)> = Vec::new();
+    if let Some(l) = listen {
+        flags.push(("listen", toml::Value::String(l)));
+    }
+    if let Some(d) = data {
+        flags.push(("data_dir", toml::Value::String(d.display().to_string())));
+    }
+    if insecure {
+        flags.push(("insecure", toml::Value::Boolean(true)));
+    }
+    let config = caltag::config::ServiceConfig::load(config, std::env::vars(), &flags)?;
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| "info".into()),
+        )
+        .init();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(config.listen)
+            .await
+            .with_context(|| format!("binding {}", config.listen))?;
+        caltag::server::run(config, listener, shutdown_signal()).await?;
+        Ok::<_, anyhow::Error>(())
+    })?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// SIGINT or SIGTERM.
+#[cfg(feature = "service")]
+async fn shutdown_signal() {
+    let ctrl_c = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    #[cfg(unix)]
+    let term = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(_) => std::future::pending::<()>().await,
+        }
+    };
+    #[cfg(not(unix))]
+    let term = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => {},
+        _ = term => {},
+    }
+}
+
 fn run() -> Result<ExitCode> {
     match Cli::parse().command {
+        #[cfg(feature = "service")]
+        Command::Serve {
+            config,
+            listen,
+            data,
+            insecure,
+        } => serve(config.as_deref(), listen, data, insecure),
         Command::Solve {
             pairs,
             options,

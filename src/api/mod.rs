@@ -1,0 +1,3 @@
+//! Network APIs over the session store. `http` and (to come) `zenoh` never import each other.
+
+pub mod http;

@@ -1,0 +1,200 @@
+//! Service configuration: defaults, then a TOML file, then `CALTAG_*` environment variables,
+//! then command-line flags, merged as one TOML table and deserialised once, so every source is
+//! checked by the same rules.
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ServiceConfig {
+    pub listen: SocketAddr,
+    /// Where the embedded database lives.
+    pub data_dir: PathBuf,
+    /// Largest accepted request body (bytes); the default fits a 64 MiB frame.
+    pub max_body_bytes: usize,
+    /// Threads for detection (0: one per core). DSP never runs on the async reactor.
+    pub dsp_threads: usize,
+    /// Listen on a non-loopback address without tokens.
+    pub insecure: bool,
+    /// Bearer token per station; empty means no authentication.
+    pub tokens: BTreeMap<String, String>,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        ServiceConfig {
+            listen: SocketAddr::from(([127, 0, 0, 1], 8080)),
+            data_dir: PathBuf::from("caltag-data"),
+            max_body_bytes: 72 << 20,
+            dsp_threads: 0,
+            insecure: false,
+            tokens: BTreeMap::new(),
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    #[error("reading {path}: {source}")]
+    Read {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("config: {0}")]
+    Invalid(String),
+}
+
+/// Environment variables read, and the config keys they set.
+pub const ENV_KEYS: [(&str, &str); 5] = [
+    ("CALTAG_LISTEN", "listen"),
+    ("CALTAG_DATA", "data_dir"),
+    ("CALTAG_MAX_BODY_BYTES", "max_body_bytes"),
+    ("CALTAG_DSP_THREADS", "dsp_threads"),
+    ("CALTAG_INSECURE", "insecure"),
+];
+
+fn env_value(raw: &str) -> toml::Value {
+    match raw.parse::<i64>() {
+        Ok(i) => toml::Value::Integer(i),
+        Err(_) => match raw {
+            "true" => toml::Value::Boolean(true),
+            "false" => toml::Value::Boolean(false),
+            _ => toml::Value::String(raw.to_string()),
+        },
+    }
+}
+
+impl ServiceConfig {
+    /// Merges the sources; `flags` are (key, value) pairs already named like the file's keys.
+    pub fn load(
+        file: Option<&Path>,
+        env: impl IntoIterator<Item = (String, String)>,
+        flags: &[(&str, toml::Value)],
+    ) -> Result<ServiceConfig, ConfigError> {
+        let mut table = toml::Table::new();
+        if let Some(path) = file {
+            let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                path: path.display().to_string(),
+                source,
+            })?;
+            table = text
+                .parse::<toml::Table>()
+                .map_err(|e| ConfigError::Invalid(format!("{}: {e}", path.display())))?;
+        }
+        let env: BTreeMap<String, String> = env.into_iter().collect();
+        for (var, key) in ENV_KEYS {
+            if let Some(v) = env.get(var) {
+                table.insert(key.to_string(), env_value(v));
+            }
+        }
+        for (key, value) in flags {
+            table.insert(key.to_string(), value.clone());
+        }
+        let config: ServiceConfig = toml::Value::Table(table)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Invalid(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if self.max_body_bytes < 1024 {
+            return Err(ConfigError::Invalid(
+                "`max_body_bytes` must be at least 1024".into(),
+            ));
+        }
+        if !self.listen.ip().is_loopback() && self.tokens.is_empty() && !self.insecure {
+            return Err(ConfigError::Invalid(format!(
+                "refusing to listen on {} without station tokens: configure `tokens` or pass --insecure",
+                self.listen
+            )));
+        }
+        if let Some((station, _)) = self.tokens.iter().find(|(_, t)| t.len() < 16) {
+            return Err(ConfigError::Invalid(format!(
+                "token of station `{station}` is shorter than 16 characters"
+            )));
+        }
+        Ok(())
+    }
+
+    pub fn dsp_threads(&self) -> usize {
+        if self.dsp_threads > 0 {
+            self.dsp_threads
+        } else {
+            std::thread::available_parallelism().map_or(1, |n| n.get())
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn defaults_then_file_then_env_then_flags() {
+        let dir = std::env::temp_dir().join(format!("caltag-config-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("caltag.toml");
+        std::fs::write(
+            &file,
+            "listen = \"127.0.0.1:9000\"\ndata_dir = \"/tmp/a\"\ndsp_threads = 3\n",
+        )
+        .unwrap();
+        let c = ServiceConfig::load(None, vec![], &[]).unwrap();
+        assert_eq!(c, ServiceConfig::default());
+        let c = ServiceConfig::load(Some(&file), vec![], &[]).unwrap();
+        assert_eq!((c.listen.port(), c.dsp_threads), (9000, 3));
+        let env = vec![
+            ("CALTAG_DATA".to_string(), "/tmp/b".to_string()),
+            ("CALTAG_DSP_THREADS".into(), "5".into()),
+        ];
+        let c = ServiceConfig::load(Some(&file), env.clone(), &[]).unwrap();
+        assert_eq!((c.data_dir.to_str().unwrap(), c.dsp_threads), ("/tmp/b", 5));
+        let c = ServiceConfig::load(
+            Some(&file),
+            env,
+            &[("data_dir", toml::Value::String("/tmp/c".into()))],
+        )
+        .unwrap();
+        assert_eq!(c.data_dir.to_str().unwrap(), "/tmp/c");
+    }
+
+    #[test]
+    fn bad_values_and_open_listening_are_refused() {
+        let e = ServiceConfig::load(None, vec![("CALTAG_LISTEN".into(), "nonsense".into())], &[])
+            .unwrap_err();
+        assert!(
+            e.to_string().contains("listen") || e.to_string().contains("socket"),
+            "{e}"
+        );
+        let e = ServiceConfig::load(
+            None,
+            vec![("CALTAG_LISTEN".into(), "0.0.0.0:8080".into())],
+            &[],
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("--insecure"), "{e}");
+        let ok = ServiceConfig::load(
+            None,
+            vec![
+                ("CALTAG_LISTEN".into(), "0.0.0.0:8080".into()),
+                ("CALTAG_INSECURE".into(), "true".into()),
+            ],
+            &[],
+        );
+        assert!(ok.is_ok());
+        let dir = std::env::temp_dir().join(format!("caltag-config-bad-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("c.toml");
+        std::fs::write(&file, "lisen = \"127.0.0.1:1\"\n").unwrap();
+        assert!(
+            ServiceConfig::load(Some(&file), vec![], &[])
+                .unwrap_err()
+                .to_string()
+                .contains("lisen")
+        );
+    }
+}

@@ -1,0 +1,34 @@
+//! `run(config, listener, shutdown)`: the service on an already bound listener, so tests can
+//! start it on port 0.
+
+use crate::api::http::{AppState, app};
+use crate::config::ServiceConfig;
+use crate::store::sqlite::SqliteStore;
+use std::future::Future;
+use std::sync::Arc;
+use tokio::net::TcpListener;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ServerError {
+    #[error(transparent)]
+    Store(#[from] crate::store::StoreError),
+    #[error("serving: {0}")]
+    Io(#[from] std::io::Error),
+}
+
+/// Serves until `shutdown` resolves, lets in-flight requests finish, then checkpoints the store.
+pub async fn run(
+    config: ServiceConfig,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), ServerError> {
+    let store = Arc::new(SqliteStore::open(&config.data_dir).await?);
+    let state = AppState::new(store.clone(), config.dsp_threads(), config.max_body_bytes);
+    tracing::info!(addr = %listener.local_addr()?, data = %config.data_dir.display(), "caltag serving");
+    axum::serve(listener, app(state))
+        .with_graceful_shutdown(shutdown)
+        .await?;
+    store.close().await;
+    tracing::info!("caltag stopped; store flushed");
+    Ok(())
+}

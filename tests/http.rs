@@ -1,0 +1,388 @@
+//! The HTTP API driven with `oneshot` (axum's testing pattern), plus `server::run` on port 0.
+#![cfg(feature = "service")]
+
+use axum::body::Body;
+use axum::http::{Request, StatusCode};
+use caltag::api::http::{AppState, app};
+use caltag::formats::npy;
+use caltag::sim::lidar::LidarSim;
+use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
+use caltag::store::sqlite::SqliteStore;
+use http_body_util::BodyExt;
+use std::sync::Arc;
+use tower::ServiceExt;
+
+async fn test_app(tag: &str, max_body: usize) -> axum::Router {
+    let dir = std::env::temp_dir().join(format!("caltag-http-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let store = Arc::new(SqliteStore::open(&dir).await.unwrap());
+    app(AppState::new(store, 2, max_body))
+}
+
+async fn call(
+    app: &axum::Router,
+    method: &str,
+    uri: &str,
+    content_type: Option<&str>,
+    body: Vec<u8>,
+) -> (StatusCode, serde_json::Value) {
+    let mut req = Request::builder().method(method).uri(uri);
+    if let Some(ct) = content_type {
+        req = req.header("content-type", ct);
+    }
+    let resp = app
+        .clone()
+        .oneshot(req.body(Body::from(body)).unwrap())
+        .await
+        .unwrap();
+    let status = resp.status();
+    let bytes = resp.into_body().collect().await.unwrap().to_bytes();
+    let json = serde_json::from_slice(&bytes).unwrap_or(serde_json::Value::String(
+        String::from_utf8_lossy(&bytes).into(),
+    ));
+    (status, json)
+}
+
+fn session_body() -> Vec<u8> {
+    serde_json::to_vec(&serde_json::json!({"station": "eol-1", "vehicle": "VIN42", "radar": caltag::radar::RadarConfig::paper()})).unwrap()
+}
+
+async fn create(app: &axum::Router) -> String {
+    let (s, v) = call(
+        app,
+        "POST",
+        "/v1/sessions",
+        Some("application/json"),
+        session_body(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    v["id"].as_str().unwrap().to_string()
+}
+
+fn code(v: &serde_json::Value) -> &str {
+    v["error"]["code"].as_str().unwrap_or("")
+}
+
+#[tokio::test]
+async fn every_error_code_answers_with_the_error_body() {
+    let app = test_app("errors", 4 << 20).await;
+    let id = create(&app).await;
+    let (s, v) = call(&app, "GET", "/v1/sessions/0123", None, vec![]).await;
+    assert_eq!((s, code(&v)), (StatusCode::NOT_FOUND, "not_found"));
+    let (s, v) = call(
+        &app,
+        "POST",
+        "/v1/sessions",
+        Some("application/json"),
+        b"{not json".to_vec(),
+    )
+    .await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::BAD_REQUEST, "malformed_request"),
+        "{v}"
+    );
+    let (s, v) = call(
+        &app,
+        "POST",
+        "/v1/sessions",
+        Some("text/plain"),
+        session_body(),
+    )
+    .await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type")
+    );
+    let mut bad = caltag::radar::RadarConfig::paper();
+    bad.bandwidth_hz = -1.0;
+    let body = serde_json::to_vec(&serde_json::json!({"station": "x", "radar": bad})).unwrap();
+    let (s, v) = call(&app, "POST", "/v1/sessions", Some("application/json"), body).await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_config")
+    );
+    assert!(
+        v["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("bandwidth_hz")
+    );
+    let uri = format!("/v1/sessions/{id}/radar");
+    let (s, v) = call(&app, "POST", &uri, Some("image/png"), vec![0; 10]).await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type")
+    );
+    let (s, v) = call(
+        &app,
+        "POST",
+        &uri,
+        Some("application/octet-stream"),
+        vec![0; 1000],
+    )
+    .await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "shape_mismatch")
+    );
+    let (s, v) = call(
+        &app,
+        "POST",
+        &uri,
+        Some("application/x-npy"),
+        b"\x93NUMPY garbage".to_vec(),
+    )
+    .await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_frame")
+    );
+    let mut nan = vec![0f32; 8 * 128 * 992];
+    nan[17] = f32::NAN;
+    let body = npy::write(&npy::NpyArray {
+        shape: vec![8, 128, 992],
+        data: npy::NpyData::F32(nan),
+    });
+    let (s, v) = call(&app, "POST", &uri, Some("application/x-npy"), body).await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_frame")
+    );
+    assert!(
+        v["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("not finite")
+    );
+    let (s, v) = call(
+        &app,
+        "POST",
+        &uri,
+        Some("application/octet-stream"),
+        vec![0; 5 << 20],
+    )
+    .await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::PAYLOAD_TOO_LARGE, "payload_too_large"),
+        "{v}"
+    );
+    // A frame without a tag: 422, and still recorded.
+    let frame = RadarSim::paper().simulate(&Scene::preset(SceneKind::Open, Target::None), 1);
+    let (s, v) = call(
+        &app,
+        "POST",
+        &format!("{uri}?position=1"),
+        Some("application/x-npy"),
+        npy::write(&frame.to_npy()),
+    )
+    .await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "fiducial_not_found"),
+        "{v}"
+    );
+    let (_, c) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/correspondences"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(c[0]["position"], 1);
+    assert!(c[0]["radar"].is_null());
+    let (s, v) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/solve"),
+        Some("application/json"),
+        b"{}".to_vec(),
+    )
+    .await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "degenerate_pairs"),
+        "{v}"
+    );
+    let (s, v) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/extrinsics"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!((s, code(&v)), (StatusCode::NOT_FOUND, "not_found"));
+    let (s, _) = call(&app, "DELETE", &format!("/v1/sessions/{id}"), None, vec![]).await;
+    assert_eq!(s, StatusCode::NO_CONTENT);
+    let (s, _) = call(&app, "GET", &format!("/v1/sessions/{id}"), None, vec![]).await;
+    assert_eq!(s, StatusCode::NOT_FOUND);
+}
+
+/// A whole calibration over HTTP in the cluttered scene: 9 positions, several frames and scans
+/// each, solved, against the scene's true extrinsic.
+#[tokio::test]
+async fn calibration_over_http_recovers_the_true_extrinsic() {
+    let app = test_app("flow", 80 << 20).await;
+    let id = create(&app).await;
+    let radar_pose = Pose2::new(-0.08, 0.12, 4f64.to_radians());
+    let mut rsim = RadarSim::paper();
+    rsim.pose = radar_pose;
+    let lsim = LidarSim::default();
+    let empty = Scene::preset(SceneKind::Cluttered, Target::None);
+    let mut k = 0;
+    for r in [2.5, 4.5, 7.0] {
+        for a in [-30f64, 0.0, 30.0] {
+            let mut p = radar_pose.to_scene([r * a.to_radians().cos(), r * a.to_radians().sin()]);
+            while !(empty.is_clear(p, 0.6) && empty.has_clear_view([0.0, 0.0], p, 0.2)) {
+                p[0] += 0.3;
+            }
+            let scene = Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]))
+                .facing([radar_pose.x, radar_pose.y]);
+            for f in 0..2 {
+                let frame = rsim.simulate(&scene, 100 * k + f);
+                let (s, v) = call(
+                    &app,
+                    "POST",
+                    &format!(
+                        "/v1/sessions/{id}/radar?position={k}&timestamp={}",
+                        f as f64 * 0.1
+                    ),
+                    Some("application/x-npy"),
+                    npy::write(&frame.to_npy()),
+                )
+                .await;
+                assert_eq!(s, StatusCode::OK, "{v}");
+                assert_eq!(v["detail"]["status"], "found");
+            }
+            for f in 0..6 {
+                let scan = lsim.simulate(&scene, 1000 * k + f);
+                let body = caltag::formats::pcd::write(
+                    &scan.cloud.points,
+                    None,
+                    caltag::formats::pcd::Encoding::BinaryCompressed,
+                );
+                let (s, v) = call(
+                    &app,
+                    "POST",
+                    &format!("/v1/sessions/{id}/lidar?position={k}"),
+                    Some("application/x-pcd"),
+                    body,
+                )
+                .await;
+                assert!(
+                    s == StatusCode::OK || code(&v) == "fiducial_not_found",
+                    "{v}"
+                );
+            }
+            k += 1;
+        }
+    }
+    let (s, c) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/correspondences"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    assert_eq!(c.as_array().unwrap().len(), 9);
+    let (s, sol) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/solve"),
+        Some("application/json"),
+        br#"{"method": "kabsch"}"#.to_vec(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{sol}");
+    let (x, y, yaw) = (
+        sol["x_m"].as_f64().unwrap(),
+        sol["y_m"].as_f64().unwrap(),
+        sol["yaw_rad"].as_f64().unwrap(),
+    );
+    let terr = (x - radar_pose.x).hypot(y - radar_pose.y);
+    let yerr = (yaw - radar_pose.yaw).abs().to_degrees();
+    println!(
+        "extrinsic error over HTTP: {:.2} mm, {:.4}°",
+        terr * 1e3,
+        yerr
+    );
+    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    for (fmt, needle) in [
+        ("yaml", "yaw:"),
+        ("urdf", "<joint"),
+        ("tf", "static_transform_publisher"),
+    ] {
+        let (s, v) = call(
+            &app,
+            "GET",
+            &format!("/v1/sessions/{id}/extrinsics?format={fmt}"),
+            None,
+            vec![],
+        )
+        .await;
+        assert_eq!(s, StatusCode::OK);
+        assert!(v.as_str().unwrap().contains(needle), "{fmt}: {v}");
+    }
+    // Excluding a position changes what the next solve uses.
+    let (s, v) = call(
+        &app,
+        "PATCH",
+        &format!("/v1/sessions/{id}/correspondences/4"),
+        Some("application/json"),
+        br#"{"excluded": true}"#.to_vec(),
+    )
+    .await;
+    assert_eq!(
+        (s, &v["excluded"]),
+        (StatusCode::OK, &serde_json::json!(true)),
+        "{v}"
+    );
+    let (_, sol) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/solve"),
+        Some("application/json"),
+        b"{}".to_vec(),
+    )
+    .await;
+    assert!(
+        !sol["positions"]
+            .as_array()
+            .unwrap()
+            .contains(&serde_json::json!(4))
+    );
+}
+
+#[tokio::test]
+async fn run_serves_on_port_zero_and_shuts_down_cleanly() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let dir = std::env::temp_dir().join(format!("caltag-run-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let config = caltag::config::ServiceConfig {
+        data_dir: dir,
+        ..Default::default()
+    };
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let addr = listener.local_addr().unwrap();
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(caltag::server::run(config, listener, async {
+        let _ = rx.await;
+    }));
+    let mut stream = tokio::net::TcpStream::connect(addr).await.unwrap();
+    stream
+        .write_all(b"GET /readyz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
+        .await
+        .unwrap();
+    let mut resp = String::new();
+    stream.read_to_string(&mut resp).await.unwrap();
+    assert!(resp.starts_with("HTTP/1.1 200"), "{resp}");
+    assert!(resp.contains("ready"));
+    tx.send(()).unwrap();
+    server.await.unwrap().unwrap();
+}
