@@ -89,8 +89,18 @@ pub fn app(state: AppState) -> Router {
             get(extrinsics::get_extrinsics),
         )
         .fallback(|| async { ApiError::not_found("no such route") })
+        .layer(axum::middleware::from_fn(log_request))
         .layer(DefaultBodyLimit::max(limit))
         .with_state(state)
+}
+
+/// One structured log line per request.
+async fn log_request(req: axum::extract::Request, next: axum::middleware::Next) -> Response {
+    let (method, path) = (req.method().clone(), req.uri().path().to_string());
+    let start = std::time::Instant::now();
+    let resp = next.run(req).await;
+    tracing::info!(%method, path, status = resp.status().as_u16(), ms = start.elapsed().as_secs_f64() * 1e3, "request");
+    resp
 }
 
 async fn readyz(State(s): State<AppState>) -> Result<Json<serde_json::Value>, ApiError> {
