@@ -23,7 +23,8 @@ pub async fn run(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
     let store = Arc::new(SqliteStore::open(&config.data_dir).await?);
-    let state = AppState::new(store.clone(), config.dsp_threads(), config.max_body_bytes);
+    let state = AppState::new(store.clone(), config.dsp_threads(), config.max_body_bytes)
+        .with_tokens(&config.tokens);
     tracing::info!(addr = %listener.local_addr()?, data = %config.data_dir.display(), "caltag serving");
     axum::serve(listener, app(state))
         .with_graceful_shutdown(shutdown)

@@ -386,3 +386,84 @@ async fn run_serves_on_port_zero_and_shuts_down_cleanly() {
     tx.send(()).unwrap();
     server.await.unwrap().unwrap();
 }
+
+async fn call_as(
+    app: &axum::Router,
+    token: Option<&str>,
+    method: &str,
+    uri: &str,
+    body: Option<serde_json::Value>,
+) -> (StatusCode, serde_json::Value) {
+    let mut req = Request::builder().method(method).uri(uri);
+    if let Some(t) = token {
+        req = req.header("authorization", format!("Bearer {t}"));
+    }
+    let body = match body {
+        Some(b) => {
+            req = req.header("content-type", "application/json");
+            Body::from(serde_json::to_vec(&b).unwrap())
+        }
+        None => Body::empty(),
+    };
+    let resp = app.clone().oneshot(req.body(body).unwrap()).await.unwrap();
+    let status = resp.status();
+    let bytes = resp.into_body().collect().await.unwrap().to_bytes();
+    (status, serde_json::from_slice(&bytes).unwrap_or_default())
+}
+
+#[tokio::test]
+async fn station_tokens_isolate_sessions() {
+    let dir = std::env::temp_dir().join(format!("caltag-http-tokens-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let store = Arc::new(SqliteStore::open(&dir).await.unwrap());
+    let tokens: std::collections::BTreeMap<String, String> = [
+        ("A".to_string(), "token-aaaaaaaaaaaaaaaa".to_string()),
+        ("B".to_string(), "token-bbbbbbbbbbbbbbbb".to_string()),
+    ]
+    .into();
+    let app = app(AppState::new(store, 2, 1 << 20).with_tokens(&tokens));
+    let (a, b) = (
+        Some("token-aaaaaaaaaaaaaaaa"),
+        Some("token-bbbbbbbbbbbbbbbb"),
+    );
+    let radar = serde_json::to_value(caltag::radar::RadarConfig::paper()).unwrap();
+    let body =
+        |station: &str| Some(serde_json::json!({"station": station, "radar": radar.clone()}));
+    let (s, v) = call_as(&app, None, "POST", "/v1/sessions", body("A")).await;
+    assert_eq!((s, code(&v)), (StatusCode::UNAUTHORIZED, "unauthorized"));
+    let (s, _) = call_as(
+        &app,
+        Some("wrong-token-xxxxxxxx"),
+        "GET",
+        "/v1/sessions",
+        None,
+    )
+    .await;
+    assert_eq!(s, StatusCode::UNAUTHORIZED);
+    let (s, v) = call_as(&app, a, "POST", "/v1/sessions", body("B")).await;
+    assert_eq!((s, code(&v)), (StatusCode::FORBIDDEN, "forbidden"));
+    let (s, v) = call_as(&app, a, "POST", "/v1/sessions", body("A")).await;
+    assert_eq!(s, StatusCode::CREATED);
+    let id = v["id"].as_str().unwrap().to_string();
+    call_as(&app, b, "POST", "/v1/sessions", body("B")).await;
+    let (s, v) = call_as(&app, b, "GET", &format!("/v1/sessions/{id}"), None).await;
+    assert_eq!((s, code(&v)), (StatusCode::FORBIDDEN, "forbidden"));
+    let (s, _) = call_as(&app, b, "DELETE", &format!("/v1/sessions/{id}"), None).await;
+    assert_eq!(s, StatusCode::FORBIDDEN);
+    let (s, v) = call_as(&app, b, "GET", "/v1/sessions", None).await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(
+        v["items"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|x| x["station"] == "B"),
+        "{v}"
+    );
+    let (s, _) = call_as(&app, b, "GET", "/v1/sessions?station=A", None).await;
+    assert_eq!(s, StatusCode::FORBIDDEN);
+    let (s, _) = call_as(&app, a, "GET", &format!("/v1/sessions/{id}"), None).await;
+    assert_eq!(s, StatusCode::OK);
+    let (s, _) = call_as(&app, None, "GET", "/healthz", None).await;
+    assert_eq!(s, StatusCode::OK, "probes need no token");
+}

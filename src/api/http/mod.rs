@@ -32,6 +32,8 @@ pub struct AppState {
     /// Bounds concurrent detections to the DSP threads.
     pub dsp: Arc<Semaphore>,
     pub max_body_bytes: usize,
+    /// Bearer token → station; empty: no authentication.
+    tokens: Arc<HashMap<String, String>>,
     /// Detectors (FFT plans, windows) built once per session.
     detectors: Arc<Mutex<HashMap<String, Arc<TagDetector>>>>,
 }
@@ -42,8 +44,21 @@ impl AppState {
             store,
             dsp: Arc::new(Semaphore::new(dsp_threads.max(1))),
             max_body_bytes,
+            tokens: Arc::new(HashMap::new()),
             detectors: Arc::new(Mutex::new(HashMap::new())),
         }
+    }
+
+    /// Station tokens (station → token); with any, every `/v1` request needs a bearer token
+    /// and a station sees only its own sessions.
+    pub fn with_tokens(mut self, tokens: &BTreeMap<String, String>) -> AppState {
+        self.tokens = Arc::new(
+            tokens
+                .iter()
+                .map(|(station, token)| (token.clone(), station.clone()))
+                .collect(),
+        );
+        self
     }
 
     fn tag_detector(&self, session: &Session) -> Result<Arc<TagDetector>, ApiError> {
@@ -61,6 +76,47 @@ impl AppState {
         cache.insert(session.id.clone(), d.clone());
         Ok(d)
     }
+}
+
+/// The authenticated station, when tokens are configured.
+#[derive(Debug, Clone)]
+struct Caller(Option<String>);
+
+/// Authentication and per-station isolation for every `/v1` route.
+async fn authorize(
+    State(s): State<AppState>,
+    mut req: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let path = req.uri().path().to_string();
+    if s.tokens.is_empty() || !path.starts_with("/v1/") {
+        req.extensions_mut().insert(Caller(None));
+        return next.run(req).await;
+    }
+    let token = req
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.strip_prefix("Bearer "))
+        .map(str::trim);
+    let Some(station) = token.and_then(|t| s.tokens.get(t)).cloned() else {
+        return ApiError::unauthorized(
+            "a valid `Authorization: Bearer <station token>` is required",
+        )
+        .into_response();
+    };
+    let id = path
+        .strip_prefix("/v1/sessions/")
+        .and_then(|rest| rest.split('/').next());
+    if let Some(id) = id
+        && let Ok(session) = s.store.get_session(id).await
+        && session.station != station
+    {
+        return ApiError::forbidden(format!("session {id} belongs to another station"))
+            .into_response();
+    }
+    req.extensions_mut().insert(Caller(Some(station)));
+    next.run(req).await
 }
 
 pub fn app(state: AppState) -> Router {
@@ -89,6 +145,10 @@ pub fn app(state: AppState) -> Router {
             get(extrinsics::get_extrinsics),
         )
         .fallback(|| async { ApiError::not_found("no such route") })
+        .layer(axum::middleware::from_fn_with_state(
+            state.clone(),
+            authorize,
+        ))
         .layer(axum::middleware::from_fn(log_request))
         .layer(DefaultBodyLimit::max(limit))
         .with_state(state)
@@ -138,9 +198,18 @@ pub struct CreateSession {
 
 async fn create_session(
     State(s): State<AppState>,
+    axum::Extension(caller): axum::Extension<Caller>,
     body: Result<Json<CreateSession>, JsonRejection>,
 ) -> Result<(StatusCode, Json<Session>), ApiError> {
     let req = json_body(body)?;
+    if let Some(st) = &caller.0
+        && *st != req.station
+    {
+        return Err(ApiError::forbidden(format!(
+            "this token belongs to station `{st}`, not `{}`",
+            req.station
+        )));
+    }
     if req.station.trim().is_empty() || req.station.len() > 128 {
         return Err(ApiError::unprocessable(
             "invalid_body",
@@ -183,12 +252,22 @@ struct SessionPage {
 
 async fn list_sessions(
     State(s): State<AppState>,
+    axum::Extension(caller): axum::Extension<Caller>,
     Query(q): Query<ListQuery>,
 ) -> Result<Json<SessionPage>, ApiError> {
+    let station = match (&caller.0, q.station) {
+        (Some(own), Some(asked)) if *own != asked => {
+            return Err(ApiError::forbidden(format!(
+                "this token belongs to station `{own}`"
+            )));
+        }
+        (Some(own), _) => Some(own.clone()),
+        (None, asked) => asked,
+    };
     let page = s
         .store
         .list_sessions(
-            q.station.as_deref(),
+            station.as_deref(),
             q.after.as_deref(),
             q.limit.unwrap_or(100),
         )
