@@ -73,6 +73,10 @@ impl AppState {
             TagDetector::new(&session.config.radar)
                 .map_err(|e| ApiError::unprocessable("invalid_config", e.to_string()))?,
         );
+        // Bounded: a station works on a handful of sessions at a time.
+        if cache.len() >= 256 {
+            cache.clear();
+        }
         cache.insert(session.id.clone(), d.clone());
         Ok(d)
     }
