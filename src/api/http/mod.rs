@@ -428,6 +428,35 @@ fn record_detection_response(record: DetectionRecord) -> Response {
     }
 }
 
+/// Stores one upload's detection and answers with it (422 when nothing was found).
+#[allow(clippy::too_many_arguments)]
+async fn record(
+    s: &AppState,
+    session_id: String,
+    sensor: Sensor,
+    q: &UploadQuery,
+    xy_m: Option<[f64; 2]>,
+    outcome: &impl Serialize,
+    frame: FrameMeta,
+    idempotency_key: Option<String>,
+) -> Result<Response, ApiError> {
+    let detail = serde_json::to_value(outcome).map_err(|e| ApiError::internal(e.to_string()))?;
+    let record = s
+        .store
+        .add_detection(NewDetection {
+            session_id,
+            sensor,
+            position: q.position,
+            timestamp_s: q.timestamp,
+            xy_m,
+            detail,
+            frame,
+            idempotency_key,
+        })
+        .await?;
+    Ok(record_detection_response(record))
+}
+
 async fn run_dsp<T: Send + 'static>(
     s: &AppState,
     f: impl FnOnce() -> T + Send + 'static,
@@ -480,21 +509,7 @@ async fn upload_radar(
         TagOutcome::Found(d) => Some([d.x_m, d.y_m]),
         TagOutcome::NotFound(_) => None,
     };
-    let record = s
-        .store
-        .add_detection(NewDetection {
-            session_id: id,
-            sensor: Sensor::Radar,
-            position: q.position,
-            timestamp_s: q.timestamp,
-            xy_m: xy,
-            detail: serde_json::to_value(&outcome)
-                .map_err(|e| ApiError::internal(e.to_string()))?,
-            frame,
-            idempotency_key: key,
-        })
-        .await?;
-    Ok(record_detection_response(record))
+    record(&s, id, Sensor::Radar, &q, xy, &outcome, frame, key).await
 }
 
 async fn upload_lidar(
@@ -536,21 +551,7 @@ async fn upload_lidar(
         LidarOutcome::Found(d) => Some([d.x_m, d.y_m]),
         LidarOutcome::NotFound(_) => None,
     };
-    let record = s
-        .store
-        .add_detection(NewDetection {
-            session_id: id,
-            sensor: Sensor::Lidar,
-            position: q.position,
-            timestamp_s: q.timestamp,
-            xy_m: xy,
-            detail: serde_json::to_value(&outcome)
-                .map_err(|e| ApiError::internal(e.to_string()))?,
-            frame,
-            idempotency_key: key,
-        })
-        .await?;
-    Ok(record_detection_response(record))
+    record(&s, id, Sensor::Lidar, &q, xy, &outcome, frame, key).await
 }
 
 /// One sensor's aggregate at a position.
