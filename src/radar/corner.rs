@@ -62,6 +62,8 @@ pub struct CornerDetector {
     config: RadarConfig,
     fast_window: Vec<f64>,
     calibration: Vec<Complex64>,
+    /// Band of ±4 range resolutions around the peak, fixed by the config: designed once.
+    decimator: Decimator,
 }
 
 impl CornerDetector {
@@ -73,6 +75,12 @@ impl CornerDetector {
                 .processing
                 .range_window
                 .coefficients(config.samples_per_chirp),
+            decimator: Decimator::design(
+                config.sample_rate_hz,
+                4.0 * config.sample_rate_hz / config.samples_per_chirp as f64,
+                80.0,
+                config.samples_per_chirp,
+            ),
             config: config.clone(),
             calibration,
         })
@@ -228,8 +236,7 @@ impl CornerDetector {
         let fail = |s: &str| CornerNotFound::MusicFailed { detail: s.into() };
         let f0 = c.beat_hz(coarse_r + c.range_bias_m);
         let resolution_hz = c.sample_rate_hz / c.samples_per_chirp as f64;
-        let half_band = 4.0 * resolution_hz;
-        let dec = Decimator::design(c.sample_rate_hz, half_band, 80.0, c.samples_per_chirp);
+        let dec = &self.decimator;
         let centre = f0;
         let mut decimated = Vec::with_capacity(na);
         for s in &zd {
@@ -250,9 +257,8 @@ impl CornerDetector {
         // keeps scatterers at the same range but another angle out of the range estimate.
         let refs: Vec<&[Complex64]> = decimated.iter().map(|s| s.as_slice()).collect();
         let r = music::smoothed_covariance(&refs, l);
-        let probe = NoiseSubspace::new(r.clone(), 1).ok_or_else(|| fail("eigen-decomposition"))?;
-        let order = music::mdl_order(&probe.eigenvalues, na * (k - l + 1), 6).max(1);
-        let ns_all = NoiseSubspace::new(r, order).ok_or_else(|| fail("eigen-decomposition"))?;
+        let (ns_all, order) = NoiseSubspace::with_mdl_order(r, na * (k - l + 1), 6)
+            .ok_or_else(|| fail("eigen-decomposition"))?;
         let taper = crate::radar::config::Window::Hann.coefficients(na);
         let beam: Vec<Complex64> = (0..k)
             .map(|n| {
@@ -268,9 +274,8 @@ impl CornerDetector {
             })
             .collect();
         let rb = music::smoothed_covariance(&[&beam], l);
-        let probe = NoiseSubspace::new(rb.clone(), 1).ok_or_else(|| fail("eigen-decomposition"))?;
-        let beam_order = music::mdl_order(&probe.eigenvalues, k - l + 1, 4).max(1);
-        let ns = NoiseSubspace::new(rb, beam_order).ok_or_else(|| fail("eigen-decomposition"))?;
+        let (ns, _) = NoiseSubspace::with_mdl_order(rb, k - l + 1, 4)
+            .ok_or_else(|| fail("eigen-decomposition"))?;
         let grid_hz = p.music_range_grid_m / c.metres_per_hz();
         let span = resolution_hz / 2.0;
         let (w, _) = ns

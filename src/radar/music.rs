@@ -60,14 +60,37 @@ pub struct NoiseSubspace {
 impl NoiseSubspace {
     /// Eigen-decomposes `r` and keeps the eigenvectors beyond the `signal_dim` largest.
     pub fn new(r: DMatrix<Complex64>, signal_dim: usize) -> Option<NoiseSubspace> {
+        Self::with_order(r, |_| signal_dim).map(|(ns, _)| ns)
+    }
+
+    /// As [`new`](Self::new) with the signal dimension chosen by MDL (at least 1, at most
+    /// `max_dim`) from the same eigen-decomposition. Returns the subspace and the order.
+    pub fn with_mdl_order(
+        r: DMatrix<Complex64>,
+        snapshots: usize,
+        max_dim: usize,
+    ) -> Option<(NoiseSubspace, usize)> {
+        Self::with_order(r, |ev| mdl_order(ev, snapshots, max_dim).max(1))
+    }
+
+    /// Decomposes once; `signal_dim` picks the dimension from the descending eigenvalues.
+    fn with_order(
+        r: DMatrix<Complex64>,
+        signal_dim: impl FnOnce(&[f64]) -> usize,
+    ) -> Option<(NoiseSubspace, usize)> {
         let l = r.nrows();
-        if signal_dim >= l || r.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
+        if r.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
             return None;
         }
         let eig = SymmetricEigen::new(r);
         let mut order: Vec<usize> = (0..l).collect();
         order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-        let rows = order[signal_dim..]
+        let eigenvalues: Vec<f64> = order.iter().map(|&c| eig.eigenvalues[c]).collect();
+        let dim = signal_dim(&eigenvalues);
+        if dim >= l {
+            return None;
+        }
+        let rows = order[dim..]
             .iter()
             .map(|&c| {
                 eig.eigenvectors
@@ -77,10 +100,7 @@ impl NoiseSubspace {
                     .collect()
             })
             .collect();
-        Some(NoiseSubspace {
-            rows,
-            eigenvalues: order.iter().map(|&c| eig.eigenvalues[c]).collect(),
-        })
+        Some((NoiseSubspace { rows, eigenvalues }, dim))
     }
 
     pub fn len(&self) -> usize {
