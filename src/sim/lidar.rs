@@ -205,20 +205,22 @@ impl LidarSim {
         let l = dx.hypot(dy).max(1e-9);
         let towards = [dx / l, dy / l, 0.0];
         let side = [-towards[1], towards[0], 0.0];
+        // A board `depth` in front of the target's reference point, on a tripod mast 3 cm
+        // behind that point reaching up to the board's lower edge.
+        let half = self.board_size_m / 2.0;
+        let board_on_mast = |depth: f64, polys: &mut Vec<Polygon>, poles: &mut Vec<Mast>| {
+            let c = [pos[0] + depth * towards[0], pos[1] + depth * towards[1], h];
+            polys.push(board(c, side, half));
+            poles.push((
+                pos[0] - 0.03 * towards[0],
+                pos[1] - 0.03 * towards[1],
+                0.015,
+                0.0,
+                h - half,
+            ));
+        };
         match scene.target {
-            Target::Tag { .. } => {
-                let s = self.board_size_m / 2.0;
-                let c = [pos[0], pos[1], h];
-                polys.push(board(c, side, s));
-                // Tripod mast behind the board, from the floor to the board's lower edge.
-                poles.push((
-                    pos[0] - 0.03 * towards[0],
-                    pos[1] - 0.03 * towards[1],
-                    0.015,
-                    0.0,
-                    h - s,
-                ));
-            }
+            Target::Tag { .. } => board_on_mast(0.0, &mut polys, &mut poles),
             Target::CornerReflector { .. } if self.corner_mount == CornerMount::Bare => {
                 // Three orthogonal edges whose sum points at the radar: the opening faces it,
                 // and the LiDAR sees the inner faces, never the apex.
@@ -254,20 +256,10 @@ impl LidarSim {
                     h - 0.06,
                 ));
             }
+            // Peršić et al.'s mounting: behind a radar-transparent foam board that the LiDAR
+            // sees; the trihedral's aperture lies in the board, its apex edge/√3 behind.
             Target::CornerReflector { .. } => {
-                // Peršić et al.'s mounting: behind a radar-transparent foam board that the LiDAR
-                // sees; the trihedral's aperture lies in the board, its apex edge/√3 behind.
-                let depth = self.trihedral_edge_m / 3f64.sqrt();
-                let s = self.board_size_m / 2.0;
-                let c = [pos[0] + depth * towards[0], pos[1] + depth * towards[1], h];
-                polys.push(board(c, side, s));
-                poles.push((
-                    pos[0] - 0.03 * towards[0],
-                    pos[1] - 0.03 * towards[1],
-                    0.015,
-                    0.0,
-                    h - s,
-                ));
+                board_on_mast(self.trihedral_edge_m / 3f64.sqrt(), &mut polys, &mut poles)
             }
             Target::None => {}
         }
