@@ -35,3 +35,5 @@ pub mod session;
 pub mod sim;
 #[cfg(feature = "service")]
 pub mod store;
+#[cfg(feature = "service")]
+pub mod telemetry;

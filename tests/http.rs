@@ -216,6 +216,116 @@ async fn every_error_code_answers_with_the_error_body() {
     )
     .await;
     assert_eq!((s, code(&v)), (StatusCode::NOT_FOUND, "not_found"));
+    // Query and path parameters that do not parse, and methods a route does not take.
+    for (method, uri, want) in [
+        (
+            "GET",
+            format!("/v1/sessions/{id}/correspondences/x"),
+            StatusCode::METHOD_NOT_ALLOWED,
+        ),
+        (
+            "PATCH",
+            format!("/v1/sessions/{id}/correspondences/x"),
+            StatusCode::BAD_REQUEST,
+        ),
+        (
+            "GET",
+            "/v1/sessions?limit=-3".to_string(),
+            StatusCode::BAD_REQUEST,
+        ),
+        (
+            "GET",
+            "/v1/sessions?limit=0".to_string(),
+            StatusCode::BAD_REQUEST,
+        ),
+        (
+            "GET",
+            format!("/v1/sessions/{id}/extrinsics?format=pdf"),
+            StatusCode::BAD_REQUEST,
+        ),
+        (
+            "GET",
+            format!("/v1/sessions/{id}/detections?sensor=sonar"),
+            StatusCode::BAD_REQUEST,
+        ),
+        (
+            "POST",
+            format!("/v1/sessions/{id}/lidar?position=two"),
+            StatusCode::BAD_REQUEST,
+        ),
+        (
+            "POST",
+            format!("/v1/sessions/{id}/lidar?timestamp=NaN"),
+            StatusCode::BAD_REQUEST,
+        ),
+        (
+            "PUT",
+            "/v1/sessions".to_string(),
+            StatusCode::METHOD_NOT_ALLOWED,
+        ),
+    ] {
+        let (s, v) = call(&app, method, &uri, Some("application/json"), b"{}".to_vec()).await;
+        assert_eq!(s, want, "{method} {uri}: {v}");
+        assert!(!code(&v).is_empty(), "{method} {uri}: {v}");
+    }
+    // The same Idempotency-Key: a retry stores nothing new; a different upload is a conflict.
+    let send = async |key: &str, position: i64| {
+        let req = Request::builder()
+            .method("POST")
+            .uri(format!("{uri}?position={position}"))
+            .header("content-type", "application/x-npy")
+            .header("idempotency-key", key)
+            .body(Body::from(npy::write(&frame.to_npy())))
+            .unwrap();
+        let resp = app.clone().oneshot(req).await.unwrap();
+        let status = resp.status();
+        let bytes = resp.into_body().collect().await.unwrap().to_bytes();
+        (
+            status,
+            serde_json::from_slice::<serde_json::Value>(&bytes).unwrap(),
+        )
+    };
+    let (s1, first) = send("k-1", 2).await;
+    let (s2, again) = send("k-1", 2).await;
+    assert_eq!(
+        (s1, s2),
+        (
+            StatusCode::UNPROCESSABLE_ENTITY,
+            StatusCode::UNPROCESSABLE_ENTITY
+        )
+    );
+    assert_eq!(
+        first["error"]["detail"]["id"],
+        again["error"]["detail"]["id"]
+    );
+    let (s, v) = send("k-1", 3).await;
+    assert_eq!((s, code(&v)), (StatusCode::CONFLICT, "conflict"), "{v}");
+    let (_, all) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/detections"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(
+        all.as_array().unwrap().len(),
+        2,
+        "one not-found frame, one keyed frame"
+    );
+    // The counters saw these requests.
+    let (s, m) = call(&app, "GET", "/metrics", None, vec![]).await;
+    assert_eq!(s, StatusCode::OK);
+    let m = m.as_str().unwrap();
+    for needle in [
+        "caltag_http_requests_total{",
+        "route=\"/v1/sessions/{id}/radar\"",
+        "caltag_detections_total{sensor=\"radar\",outcome=\"nothing_above_threshold\"}",
+        "caltag_http_request_duration_seconds_bucket{",
+        "caltag_dsp_queue_depth",
+    ] {
+        assert!(m.contains(needle), "{needle} not in\n{m}");
+    }
     let (s, _) = call(&app, "DELETE", &format!("/v1/sessions/{id}"), None, vec![]).await;
     assert_eq!(s, StatusCode::NO_CONTENT);
     let (s, _) = call(&app, "GET", &format!("/v1/sessions/{id}"), None, vec![]).await;
@@ -232,53 +342,44 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
     let mut rsim = RadarSim::paper();
     rsim.pose = radar_pose;
     let lsim = LidarSim::default();
-    let empty = Scene::preset(SceneKind::Cluttered, Target::None);
-    let mut k = 0;
-    for r in [2.5, 4.5, 7.0] {
-        for a in [-30f64, 0.0, 30.0] {
-            let mut p = radar_pose.to_scene([r * a.to_radians().cos(), r * a.to_radians().sin()]);
-            while !(empty.is_clear(p, 0.6) && empty.has_clear_view([0.0, 0.0], p, 0.2)) {
-                p[0] += 0.3;
-            }
-            let scene = Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]))
-                .facing([radar_pose.x, radar_pose.y]);
-            for f in 0..2 {
-                let frame = rsim.simulate(&scene, 100 * k + f);
-                let (s, v) = call(
-                    &app,
-                    "POST",
-                    &format!(
-                        "/v1/sessions/{id}/radar?position={k}&timestamp={}",
-                        f as f64 * 0.1
-                    ),
-                    Some("application/x-npy"),
-                    npy::write(&frame.to_npy()),
-                )
-                .await;
-                assert_eq!(s, StatusCode::OK, "{v}");
-                assert_eq!(v["detail"]["status"], "found");
-            }
-            for f in 0..6 {
-                let scan = lsim.simulate(&scene, 1000 * k + f);
-                let body = caltag::formats::pcd::write(
-                    &scan.cloud.points,
-                    None,
-                    caltag::formats::pcd::Encoding::BinaryCompressed,
-                );
-                let (s, v) = call(
-                    &app,
-                    "POST",
-                    &format!("/v1/sessions/{id}/lidar?position={k}"),
-                    Some("application/x-pcd"),
-                    body,
-                )
-                .await;
-                assert!(
-                    s == StatusCode::OK || code(&v) == "fiducial_not_found",
-                    "{v}"
-                );
-            }
-            k += 1;
+    for (k, p) in places(radar_pose).into_iter().enumerate() {
+        let scene = Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]))
+            .facing([radar_pose.x, radar_pose.y]);
+        for f in 0..2 {
+            let frame = rsim.simulate(&scene, 100 * k as u64 + f);
+            let (s, v) = call(
+                &app,
+                "POST",
+                &format!(
+                    "/v1/sessions/{id}/radar?position={k}&timestamp={}",
+                    f as f64 * 0.1
+                ),
+                Some("application/x-npy"),
+                npy::write(&frame.to_npy()),
+            )
+            .await;
+            assert_eq!(s, StatusCode::OK, "{v}");
+            assert_eq!(v["detail"]["status"], "found");
+        }
+        for f in 0..6 {
+            let scan = lsim.simulate(&scene, 1000 * k as u64 + f);
+            let body = caltag::formats::pcd::write(
+                &scan.cloud.points,
+                None,
+                caltag::formats::pcd::Encoding::BinaryCompressed,
+            );
+            let (s, v) = call(
+                &app,
+                "POST",
+                &format!("/v1/sessions/{id}/lidar?position={k}"),
+                Some("application/x-pcd"),
+                body,
+            )
+            .await;
+            assert!(
+                s == StatusCode::OK || code(&v) == "fiducial_not_found",
+                "{v}"
+            );
         }
     }
     let (s, c) = call(
@@ -313,6 +414,35 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
         yerr
     );
     assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    // 9 well-spread positions meet the default tolerances (1 cm, 0.2°, 3 cm RMSE, 6 inliers).
+    assert_eq!(sol["verdict"]["pass"], true, "{}", sol["verdict"]);
+    // Tightening one tolerance at solve time fails the verdict and names the check.
+    let (_, strict) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/solve"),
+        Some("application/json"),
+        br#"{"method": "kabsch", "tolerances": {"max_rmse_m": 1e-6}}"#.to_vec(),
+    )
+    .await;
+    assert_eq!(strict["verdict"]["pass"], false);
+    let failed: Vec<&str> = strict["verdict"]["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["pass"] == false)
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(failed, ["rmse_m"]);
+    let (_, latest) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/extrinsics"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(latest["solution_id"], strict["solution_id"]);
     for (fmt, needle) in [
         ("yaml", "yaw:"),
         ("urdf", "<joint"),
@@ -466,4 +596,158 @@ async fn station_tokens_isolate_sessions() {
     assert_eq!(s, StatusCode::OK);
     let (s, _) = call_as(&app, None, "GET", "/healthz", None).await;
     assert_eq!(s, StatusCode::OK, "probes need no token");
+}
+
+/// Places on a 3 × 3 pattern in the cluttered scene, nudged clear of clutter, in scene frame.
+fn places(radar_pose: Pose2) -> Vec<[f64; 2]> {
+    let empty = Scene::preset(SceneKind::Cluttered, Target::None);
+    let mut out = Vec::new();
+    for r in [2.5, 4.5, 7.0] {
+        for a in [-30f64, 0.0, 30.0] {
+            let mut p = radar_pose.to_scene([r * a.to_radians().cos(), r * a.to_radians().sin()]);
+            while !(empty.is_clear(p, 0.6) && empty.has_clear_view([0.0, 0.0], p, 0.2)) {
+                p[0] += 0.3;
+            }
+            out.push(p);
+        }
+    }
+    out
+}
+
+#[tokio::test]
+async fn uploads_without_positions_are_paired_by_stillness() {
+    let app = test_app("auto", 80 << 20).await;
+    let mut body: serde_json::Value = serde_json::from_slice(&session_body()).unwrap();
+    body["pairing"] = serde_json::json!({"dwell_s": 0.8});
+    let (s, v) = call(
+        &app,
+        "POST",
+        "/v1/sessions",
+        Some("application/json"),
+        serde_json::to_vec(&body).unwrap(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let id = v["id"].as_str().unwrap().to_string();
+    let radar_pose = Pose2::new(0.05, -0.1, (-3f64).to_radians());
+    let mut rsim = RadarSim::paper();
+    rsim.pose = radar_pose;
+    let lsim = LidarSim::default();
+    let places = places(radar_pose);
+    let mut seed = 0;
+    let mut upload = async |sensor: &str, p: [f64; 2], t: f64| {
+        seed += 1;
+        let scene = Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]))
+            .facing([radar_pose.x, radar_pose.y]);
+        let (ct, body) = if sensor == "radar" {
+            let frame = rsim.simulate(&scene, seed);
+            ("application/x-npy", npy::write(&frame.to_npy()))
+        } else {
+            let scan = lsim.simulate(&scene, seed);
+            (
+                "application/x-pcd",
+                caltag::formats::pcd::write(
+                    &scan.cloud.points,
+                    None,
+                    caltag::formats::pcd::Encoding::Binary,
+                ),
+            )
+        };
+        let (s, v) = call(
+            &app,
+            "POST",
+            &format!("/v1/sessions/{id}/{sensor}?timestamp={t}"),
+            Some(ct),
+            body,
+        )
+        .await;
+        assert!(
+            s == StatusCode::OK || code(&v) == "fiducial_not_found",
+            "{v}"
+        );
+    };
+    // 1.2 s still at each place (radar every 0.4 s, LiDAR every 0.24 s), then 1 s carrying the
+    // tag, with frames of both sensors taken on the way.
+    for (k, &p) in places.iter().enumerate() {
+        let t0 = k as f64 * 2.2;
+        for f in 0..4 {
+            upload("radar", p, t0 + 0.4 * f as f64).await;
+        }
+        for f in 0..6 {
+            upload("lidar", p, t0 + 0.24 * f as f64).await;
+        }
+        if let Some(&q) = places.get(k + 1) {
+            for (f, a) in [0.3, 0.7].into_iter().enumerate() {
+                let m = [p[0] + a * (q[0] - p[0]) + 0.4, p[1] + a * (q[1] - p[1])];
+                upload("radar", m, t0 + 1.5 + 0.4 * f as f64).await;
+                upload("lidar", m, t0 + 1.5 + 0.4 * f as f64).await;
+            }
+        }
+    }
+    let (s, c) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/correspondences"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    let c = c.as_array().unwrap();
+    assert_eq!(c.len(), 9, "{c:#?}");
+    for (k, (c, p)) in c.iter().zip(&places).enumerate() {
+        assert_eq!(c["source"], "automatic");
+        assert_eq!(c["position"], k as i64);
+        // The LiDAR side sits where the tag was (LiDAR frame = scene frame here).
+        let (lx, ly) = (
+            c["lidar"]["x_m"].as_f64().unwrap(),
+            c["lidar"]["y_m"].as_f64().unwrap(),
+        );
+        assert!((lx - p[0]).hypot(ly - p[1]) < 0.03, "position {k}: {c}");
+        assert!(c["radar"]["found"].as_u64().unwrap() >= 3);
+    }
+    let (s, sol) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/solve"),
+        Some("application/json"),
+        br#"{"method": "kabsch"}"#.to_vec(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{sol}");
+    let terr = (sol["x_m"].as_f64().unwrap() - radar_pose.x)
+        .hypot(sol["y_m"].as_f64().unwrap() - radar_pose.y);
+    let yerr = (sol["yaw_rad"].as_f64().unwrap() - radar_pose.yaw)
+        .abs()
+        .to_degrees();
+    println!(
+        "automatic pairing: extrinsic error {:.2} mm, {:.4}°",
+        terr * 1e3,
+        yerr
+    );
+    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+}
+
+#[tokio::test]
+async fn a_panicking_handler_answers_500_in_the_error_shape() {
+    let app = axum::Router::new()
+        .route(
+            "/boom",
+            axum::routing::get(|| async {
+                let v: Vec<u8> = Vec::new();
+                let i = v.len() + 3;
+                format!("{}", v[i])
+            }),
+        )
+        .layer(tower_http::catch_panic::CatchPanicLayer::custom(
+            caltag::api::http::panic_response,
+        ));
+    let (s, v) = call(&app, "GET", "/boom", None, vec![]).await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::INTERNAL_SERVER_ERROR, "internal")
+    );
+    // The service keeps answering.
+    let (s, _) = call(&app, "GET", "/boom", None, vec![]).await;
+    assert_eq!(s, StatusCode::INTERNAL_SERVER_ERROR);
 }

@@ -23,6 +23,8 @@ fn new_session(station: &str) -> NewSession {
             radar: RadarConfig::paper(),
             lidar: Default::default(),
             solver: Default::default(),
+            pairing: Default::default(),
+            tolerances: Default::default(),
         },
     }
 }

@@ -6,6 +6,7 @@ use rand::seq::index::sample;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 pub struct MeanStd {
     pub mean: f64,
     pub std: f64,
@@ -27,6 +28,7 @@ impl MeanStd {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 pub struct Protocol {
     pub train_size: usize,
     pub repeats: usize,
@@ -152,6 +154,7 @@ pub fn leave_one_out(pairs: &[Pair]) -> Result<Vec<f64>, CalibError> {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 pub struct Geometry {
     /// Smaller over larger singular value of the centred radar positions: 0 for collinear.
     pub spread_ratio: f64,

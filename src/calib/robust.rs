@@ -115,6 +115,7 @@ pub fn ransac(pairs: &[Pair], threshold_m: f64, seed: u64) -> Result<Consensus, 
 
 /// Measurement noise for the weighted refinement.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(default)]
 pub struct NoiseModel {
     pub sigma_range_m: f64,

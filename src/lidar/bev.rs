@@ -6,6 +6,7 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(tag = "mode", rename_all = "snake_case")]
 pub enum GroundRemoval {
     /// RANSAC plane fit to the dominant near-horizontal plane, refined by least squares.
@@ -25,6 +26,7 @@ impl Default for GroundRemoval {
 
 /// Optional region of interest in the LiDAR frame.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct Roi {
     pub min_range_m: f64,
@@ -35,6 +37,7 @@ pub struct Roi {
 
 /// A floor plane n·p + d = 0 with n pointing up.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 pub struct Plane {
     pub normal: [f64; 3],
     pub d: f64,

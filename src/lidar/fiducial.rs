@@ -8,6 +8,7 @@ use super::cluster::dbscan;
 use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(default, deny_unknown_fields)]
 pub struct LidarConfig {
     pub ground: GroundRemoval,
@@ -133,6 +134,7 @@ impl LidarConfig {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum LidarVerdict {
     /// One candidate clearly tighter than any other.
@@ -142,6 +144,7 @@ pub enum LidarVerdict {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 pub struct LidarDetection {
     pub x_m: f64,
     pub y_m: f64,
@@ -159,6 +162,7 @@ pub struct LidarDetection {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(tag = "reason", rename_all = "snake_case")]
 pub enum LidarNotFound {
     #[error("no floor plane found (try ground.mode = fixed_height)")]
@@ -179,6 +183,7 @@ pub enum LidarNotFound {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(tag = "status", rename_all = "snake_case")]
 pub enum LidarOutcome {
     Found(LidarDetection),

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 pub const C: f64 = 299_792_458.0;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(rename_all = "lowercase")]
 pub enum Sampling {
     /// Real IF samples (one ADC per receiver), as the paper's radar.
@@ -17,6 +18,7 @@ pub enum Sampling {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct TagConfig {
     /// Nominal ON-OFF modulation frequency f_m of the tag (Hz).
@@ -31,6 +33,7 @@ pub struct TagConfig {
 
 /// Per-receiver complex gain from the radar's factory calibration; the detector divides it out.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct RxCalibration {
     pub gain: f64,
@@ -38,6 +41,7 @@ pub struct RxCalibration {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Window {
     Rectangular,
@@ -63,6 +67,7 @@ impl Window {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum DopplerSide {
     /// Only the side of zero Doppler where f_m · T_r puts the first harmonic.
@@ -74,6 +79,7 @@ pub enum DopplerSide {
 
 /// Processing knobs; every field has a documented default.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(default, deny_unknown_fields)]
 pub struct Processing {
     /// Range FFT length (zero-padded; ≥ samples_per_chirp). Default 1024.
@@ -132,6 +138,7 @@ impl Default for Processing {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct RadarConfig {
     pub carrier_hz: f64,

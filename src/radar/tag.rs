@@ -19,6 +19,7 @@ use std::sync::Arc;
 
 /// One cell of the range–Doppler map.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 pub struct Cell {
     pub range_bin: usize,
     pub doppler_bin: usize,
@@ -30,6 +31,7 @@ pub struct Cell {
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum Verdict {
     /// Both harmonics found with SNR to spare.
@@ -39,6 +41,7 @@ pub enum Verdict {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 pub struct Quality {
     pub verdict: Verdict,
     pub notes: Vec<String>,
@@ -46,6 +49,7 @@ pub struct Quality {
 
 /// A tag found in a frame, in the radar frame (x along boresight, y left).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 pub struct Detection {
     pub range_m: f64,
     pub azimuth_rad: f64,
@@ -68,6 +72,7 @@ pub struct Detection {
 
 /// Why no tag was reported.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(tag = "reason", rename_all = "snake_case")]
 pub enum NotFound {
     #[error(
@@ -91,6 +96,7 @@ pub enum NotFound {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(tag = "status", rename_all = "snake_case")]
 pub enum TagOutcome {
     Found(Detection),

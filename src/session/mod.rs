@@ -1,3 +1,5 @@
 //! Calibration sessions: what a station creates per vehicle, and what is recorded in it.
 
+pub mod export;
 pub mod model;
+pub mod pairing;

@@ -35,6 +35,12 @@ impl ApiError {
     pub fn not_found(m: impl Into<String>) -> ApiError {
         ApiError::new(StatusCode::NOT_FOUND, "not_found", m)
     }
+    pub fn method_not_allowed(m: impl Into<String>) -> ApiError {
+        ApiError::new(StatusCode::METHOD_NOT_ALLOWED, "method_not_allowed", m)
+    }
+    pub fn conflict(m: impl Into<String>) -> ApiError {
+        ApiError::new(StatusCode::CONFLICT, "conflict", m)
+    }
     pub fn unsupported_media(m: impl Into<String>) -> ApiError {
         ApiError::new(
             StatusCode::UNSUPPORTED_MEDIA_TYPE,
@@ -70,19 +76,41 @@ impl From<StoreError> for ApiError {
                 ApiError::not_found(format!("session {id} not found"))
             }
             StoreError::Backend(m) | StoreError::Corrupt(m) => {
+                crate::telemetry::store_error();
                 ApiError::unavailable(format!("storage: {m}"))
             }
         }
     }
 }
 
+/// The body of every error answer.
+#[derive(Debug, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct ErrorBody {
+    pub error: ErrorInfo,
+}
+
+#[derive(Debug, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
+pub struct ErrorInfo {
+    /// Stable, machine-readable: malformed_request, unauthorized, forbidden, not_found,
+    /// method_not_allowed, conflict, payload_too_large, unsupported_media_type, invalid_body,
+    /// invalid_config, invalid_frame, invalid_scan, shape_mismatch, unsupported_dtype,
+    /// fiducial_not_found, degenerate_pairs, internal, unavailable.
+    pub code: String,
+    /// For a person: what is wrong and, where it helps, what to do.
+    pub message: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub detail: Option<serde_json::Value>,
+}
+
 impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
-        let mut error = serde_json::json!({"code": self.code, "message": self.message});
-        if let Some(d) = self.detail {
-            error["detail"] = d;
-        }
-        let body = serde_json::json!({ "error": error });
+        let body = ErrorBody {
+            error: ErrorInfo {
+                code: self.code.to_string(),
+                message: self.message,
+                detail: self.detail,
+            },
+        };
         (self.status, Json(body)).into_response()
     }
 }

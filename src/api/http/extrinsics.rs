@@ -1,58 +1,70 @@
 //! The latest solution as JSON, YAML, a URDF joint, or a ROS 2 static transform.
 
-use super::AppState;
-use super::error::ApiError;
-use axum::extract::{Path, Query, State};
+use super::error::{ApiError, ErrorBody};
+use super::solve::SolutionResponse;
+use super::{AppState, Loaded};
+use crate::session::export::{self, Format, Pose};
+use axum::Json;
+use axum::extract::rejection::QueryRejection;
+use axum::extract::{Query, State};
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
 use serde::Deserialize;
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct FormatQuery {
+    /// json (default), yaml, urdf or tf.
     format: Option<String>,
 }
 
+#[utoipa::path(
+    get,
+    path = "/v1/sessions/{id}/extrinsics",
+    tag = "solve",
+    params(("id" = String, Path, description = "Session id"), FormatQuery),
+    responses(
+        (status = 200, description = "The latest solution", content(
+            (SolutionResponse = "application/json"),
+            (String = "application/yaml"),
+            (String = "application/xml"),
+            (String = "text/plain"),
+        )),
+        (status = 400, description = "Unknown format", body = ErrorBody),
+        (status = 404, description = "Unknown session, or no solution yet", body = ErrorBody),
+    ),
+    security((), ("station_token" = [])),
+)]
 pub async fn get_extrinsics(
     State(s): State<AppState>,
-    Path(id): Path<String>,
-    Query(q): Query<FormatQuery>,
+    Loaded(session): Loaded,
+    query: Result<Query<FormatQuery>, QueryRejection>,
 ) -> Result<Response, ApiError> {
-    let record = s.store.latest_solution(&id).await?.ok_or_else(|| {
+    let Query(q) = query.map_err(|r| ApiError::malformed(r.body_text()))?;
+    let format =
+        Format::parse(q.format.as_deref().unwrap_or("json")).map_err(ApiError::malformed)?;
+    let id = &session.id;
+    let record = s.store.latest_solution(id).await?.ok_or_else(|| {
         ApiError::not_found(format!(
             "session {id} has no solution yet: POST …/solve first"
         ))
     })?;
-    let v = &record.solution;
-    let num = |k: &str| v.get(k).and_then(|x| x.as_f64()).unwrap_or(f64::NAN);
-    let (x, y, yaw) = (num("x_m"), num("y_m"), num("yaw_rad"));
-    let rmse = num("rmse_m");
-    let text =
-        |ct: &'static str, body: String| ([(header::CONTENT_TYPE, ct)], body).into_response();
-    Ok(match q.format.as_deref().unwrap_or("json") {
-        "json" => axum::Json(record.solution.clone()).into_response(),
-        "yaml" => text(
-            "application/yaml",
-            format!(
-                "# CalTag extrinsic: p_lidar = R(yaw) p_radar + t\nsession: {id}\nsolution_id: {}\nparent_frame: lidar\nchild_frame: radar\ntranslation: {{x: {x}, y: {y}, z: 0.0}}\nrotation: {{roll: 0.0, pitch: 0.0, yaw: {yaw}}}\nrmse_m: {rmse}\n",
-                record.id
-            ),
-        ),
-        "urdf" => text(
-            "application/xml",
-            format!(
-                "<joint name=\"lidar_to_radar\" type=\"fixed\">\n  <parent link=\"lidar\"/>\n  <child link=\"radar\"/>\n  <origin xyz=\"{x} {y} 0\" rpy=\"0 0 {yaw}\"/>\n</joint>\n"
-            ),
-        ),
-        "tf" => text(
-            "text/plain",
-            format!(
-                "ros2 run tf2_ros static_transform_publisher --x {x} --y {y} --z 0 --roll 0 --pitch 0 --yaw {yaw} --frame-id lidar --child-frame-id radar\n"
-            ),
-        ),
-        other => {
-            return Err(ApiError::malformed(format!(
-                "unknown format `{other}` (json, yaml, urdf, tf)"
-            )));
-        }
-    })
+    let sol = SolutionResponse::from_record(&record)?;
+    if format == Format::Json {
+        return Ok(Json(sol).into_response());
+    }
+    let pose = Pose {
+        session: id.clone(),
+        solution_id: sol.solution_id,
+        x_m: sol.solution.x_m,
+        y_m: sol.solution.y_m,
+        yaw_rad: sol.solution.yaw_rad,
+        rmse_m: sol.solution.rmse_m,
+        pass: sol.verdict.pass,
+    };
+    Ok((
+        [(header::CONTENT_TYPE, format.media_type())],
+        export::render(format, &pose),
+    )
+        .into_response())
 }

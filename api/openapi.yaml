@@ -1,0 +1,2018 @@
+openapi: 3.1.0
+info:
+  title: CalTag calibration service
+  description: 'Radar–LiDAR extrinsic calibration with mmWave backscatter tags. Stations create a session per vehicle, upload radar frames and LiDAR scans while an operator moves the tag, and solve for the extrinsic. Every error answers `{"error": {"code", "message", "detail"?}}`. With station tokens configured, every `/v1` route needs `Authorization: Bearer <token>` and a station sees only its own sessions. Units are SI (metres, seconds, radians).'
+  license:
+    name: Apache-2.0
+    identifier: Apache-2.0
+  version: 0.1.0
+paths:
+  /healthz:
+    get:
+      tags:
+      - operations
+      operationId: healthz
+      responses:
+        '200':
+          description: The process is up
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Status'
+  /metrics:
+    get:
+      tags:
+      - operations
+      operationId: metrics
+      responses:
+        '200':
+          description: 'Prometheus text exposition: requests, latencies, detections by outcome, DSP queue depth, store errors'
+          content:
+            text/plain:
+              schema:
+                type: string
+  /readyz:
+    get:
+      tags:
+      - operations
+      operationId: readyz
+      responses:
+        '200':
+          description: The store answers
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Status'
+        '503':
+          description: The store does not answer
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+  /v1/sessions:
+    get:
+      tags:
+      - sessions
+      operationId: list_sessions
+      parameters:
+      - name: station
+        in: query
+        description: Only this station's sessions (with tokens on, always the caller's).
+        required: false
+        schema:
+          type: string
+      - name: after
+        in: query
+        description: The `next` cursor of the previous page.
+        required: false
+        schema:
+          type: string
+      - name: limit
+        in: query
+        description: Page size, 1–1000 (default 100).
+        required: false
+        schema:
+          type: integer
+          maximum: 1000
+          minimum: 1
+      responses:
+        '200':
+          description: One page of sessions
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/SessionPage'
+        '400':
+          description: Malformed query
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Asked for another station's sessions
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+    post:
+      tags:
+      - sessions
+      operationId: create_session
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/CreateSession'
+        required: true
+      responses:
+        '201':
+          description: The session, stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Session'
+        '400':
+          description: Malformed JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: Tokens are on and none (or an unknown one) was sent
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: The token belongs to another station
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: Body over the limit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Invalid configuration (`invalid_config`) or body (`invalid_body`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}:
+    get:
+      tags:
+      - sessions
+      operationId: get_session
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          description: The session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Session'
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Another station's session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+    delete:
+      tags:
+      - sessions
+      operationId: delete_session
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      responses:
+        '204':
+          description: Deleted with everything recorded in it
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Another station's session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/correspondences:
+    get:
+      tags:
+      - correspondences
+      operationId: list_correspondences
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          description: Explicit positions in order, then automatic ones in time order
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  $ref: '#/components/schemas/Correspondence'
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Another station's session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/correspondences/{k}:
+    delete:
+      tags:
+      - correspondences
+      operationId: drop_correspondence
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      - name: k
+        in: path
+        description: Position
+        required: true
+        schema:
+          type: integer
+          format: int64
+      responses:
+        '204':
+          description: 'Dropped: its detections no longer form a correspondence'
+        '400':
+          description: Malformed position
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Another station's session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session or position
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+    patch:
+      tags:
+      - correspondences
+      operationId: patch_correspondence
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      - name: k
+        in: path
+        description: Position
+        required: true
+        schema:
+          type: integer
+          format: int64
+      requestBody:
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/PatchCorrespondence'
+        required: true
+      responses:
+        '200':
+          description: The correspondence as it now is
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Correspondence'
+        '400':
+          description: Malformed JSON or position
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Another station's session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session or position
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: 'Body is not {"excluded": bool}'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/detections:
+    get:
+      tags:
+      - uploads
+      operationId: list_detections
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      - name: sensor
+        in: query
+        description: 'Only this sensor''s detections: radar or lidar.'
+        required: false
+        schema:
+          type: string
+      responses:
+        '200':
+          description: Every recorded detection, found or not, in the order stored
+          content:
+            application/json:
+              schema:
+                type: array
+                items:
+                  $ref: '#/components/schemas/DetectionRecord'
+        '400':
+          description: Malformed query
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Another station's session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/extrinsics:
+    get:
+      tags:
+      - solve
+      operationId: get_extrinsics
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      - name: format
+        in: query
+        description: json (default), yaml, urdf or tf.
+        required: false
+        schema:
+          type: string
+      responses:
+        '200':
+          description: The latest solution
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/SolutionResponse'
+            application/yaml:
+              schema:
+                type: string
+            application/xml:
+              schema:
+                type: string
+            text/plain:
+              schema:
+                type: string
+        '400':
+          description: Unknown format
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session, or no solution yet
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/lidar:
+    post:
+      tags:
+      - uploads
+      operationId: upload_lidar
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      - name: position
+        in: query
+        description: The position this frame belongs to; without it the session pairs by stillness.
+        required: false
+        schema:
+          type: integer
+          format: int64
+      - name: timestamp
+        in: query
+        description: Capture time (s) on a clock shared by both sensors; without it, the receive time.
+        required: false
+        schema:
+          type: number
+          format: double
+      - name: dtype
+        in: query
+        description: |-
+          Sample type of an `application/octet-stream` body: int16 (default for real sampling),
+          float32, float64, complex64 (default for complex sampling).
+        required: false
+        schema:
+          type: string
+      - name: Idempotency-Key
+        in: header
+        description: A client retry with the same key stores nothing new and answers with the first record
+        required: false
+        schema:
+          type:
+          - string
+          - 'null'
+      requestBody:
+        description: 'One LiDAR scan: N×3 or N×4 .npy, or PCD (ascii, binary, binary_compressed)'
+        content:
+          application/x-npy: {}
+          application/x-pcd: {}
+      responses:
+        '200':
+          description: The fiducial was found; the detection is stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/DetectionRecord'
+        '400':
+          description: Malformed query or header
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Another station's session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: The Idempotency-Key was used for a different upload
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: Body over the limit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Unsupported media type
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: '`fiducial_not_found` (stored; `detail` is the record), or an unusable scan: `invalid_scan`'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/radar:
+    post:
+      tags:
+      - uploads
+      operationId: upload_radar
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      - name: position
+        in: query
+        description: The position this frame belongs to; without it the session pairs by stillness.
+        required: false
+        schema:
+          type: integer
+          format: int64
+      - name: timestamp
+        in: query
+        description: Capture time (s) on a clock shared by both sensors; without it, the receive time.
+        required: false
+        schema:
+          type: number
+          format: double
+      - name: dtype
+        in: query
+        description: |-
+          Sample type of an `application/octet-stream` body: int16 (default for real sampling),
+          float32, float64, complex64 (default for complex sampling).
+        required: false
+        schema:
+          type: string
+      - name: Idempotency-Key
+        in: header
+        description: A client retry with the same key stores nothing new and answers with the first record
+        required: false
+        schema:
+          type:
+          - string
+          - 'null'
+      requestBody:
+        description: One radar frame, rx × chirps × samples
+        content:
+          application/octet-stream: {}
+          application/x-npy: {}
+      responses:
+        '200':
+          description: The tag was found; the detection is stored
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/DetectionRecord'
+        '400':
+          description: Malformed query or header
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Another station's session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '409':
+          description: The Idempotency-Key was used for a different upload
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '413':
+          description: Body over the limit
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Unsupported media type
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: '`fiducial_not_found` (stored; `detail` is the record), or an unusable frame: `invalid_frame`, `shape_mismatch`, `unsupported_dtype`'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/solve:
+    post:
+      tags:
+      - solve
+      operationId: solve
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      requestBody:
+        description: Overrides of the session's solver options and tolerances; `{}` solves with the session's
+        content:
+          application/json:
+            schema:
+              $ref: '#/components/schemas/SolveRequest'
+        required: true
+      responses:
+        '200':
+          description: The solution, stored; GET …/extrinsics returns it until the next solve
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/SolutionResponse'
+        '400':
+          description: Malformed JSON
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '415':
+          description: Not application/json
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '422':
+          description: Invalid options (`invalid_body`) or too few / degenerate usable pairs (`degenerate_pairs`)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+components:
+  schemas:
+    Cell:
+      type: object
+      description: One cell of the range–Doppler map.
+      required:
+      - range_bin
+      - doppler_bin
+      - beat_hz
+      - doppler_hz
+      - power_db
+      properties:
+        range_bin:
+          type: integer
+          minimum: 0
+        doppler_bin:
+          type: integer
+          minimum: 0
+        beat_hz:
+          type: number
+          format: double
+          description: Beat frequency of the range bin (Hz; negative bins for complex sampling).
+        doppler_hz:
+          type: number
+          format: double
+        power_db:
+          type: number
+          format: double
+          description: Power summed over antennas (dB, arbitrary reference shared by all cells of a frame).
+    Check:
+      type: object
+      description: One tolerance checked against a solution.
+      required:
+      - name
+      - value
+      - limit
+      - pass
+      properties:
+        name:
+          type: string
+        value:
+          type: number
+          format: double
+        limit:
+          type: number
+          format: double
+        pass:
+          type: boolean
+    Correspondence:
+      type: object
+      required:
+      - position
+      - source
+      - excluded
+      properties:
+        position:
+          type: integer
+          format: int64
+        source:
+          $ref: '#/components/schemas/PairingSource'
+        radar:
+          oneOf:
+          - $ref: '#/components/schemas/SideAggregate'
+          - type: 'null'
+        lidar:
+          oneOf:
+          - $ref: '#/components/schemas/SideAggregate'
+          - type: 'null'
+        excluded:
+          type: boolean
+          description: Left out of solves (kept for the record).
+        t_start_s:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: The time span the aggregates cover (s; automatic positions only).
+        t_end_s:
+          type:
+          - number
+          - 'null'
+          format: double
+    CreateSession:
+      type: object
+      required:
+      - station
+      - radar
+      properties:
+        station:
+          type: string
+          description: The calibration station (1–128 characters); with tokens on, the caller's own.
+        vehicle:
+          type:
+          - string
+          - 'null'
+          description: The vehicle being calibrated, e.g. its VIN.
+        radar:
+          $ref: '#/components/schemas/RadarConfig'
+        lidar:
+          $ref: '#/components/schemas/LidarConfig'
+        solver:
+          $ref: '#/components/schemas/SolveOptions'
+        pairing:
+          $ref: '#/components/schemas/PairingConfig'
+        tolerances:
+          $ref: '#/components/schemas/Tolerances'
+      additionalProperties: false
+    Detection:
+      type: object
+      description: A tag found in a frame, in the radar frame (x along boresight, y left).
+      required:
+      - range_m
+      - azimuth_rad
+      - x_m
+      - y_m
+      - doppler_hz
+      - modulation_hz
+      - upper_hz
+      - snr_db
+      - peak_to_clutter_db
+      - upper_cell
+      - quality
+      properties:
+        range_m:
+          type: number
+          format: double
+        azimuth_rad:
+          type: number
+          format: double
+        x_m:
+          type: number
+          format: double
+        y_m:
+          type: number
+          format: double
+        doppler_hz:
+          type: number
+          format: double
+        modulation_hz:
+          type: number
+          format: double
+          description: The tag's modulation frequency as measured (midpoint of the two harmonics).
+        upper_hz:
+          type: number
+          format: double
+          description: Refined frequencies of the upper and lower harmonic (Hz).
+        lower_hz:
+          type:
+          - number
+          - 'null'
+          format: double
+        snr_db:
+          type: number
+          format: double
+          description: Peak cell over the median of the search region (dB).
+        peak_to_clutter_db:
+          type: number
+          format: double
+          description: Peak cell over the strongest zero-Doppler (static clutter) cell of the frame (dB).
+        upper_cell:
+          $ref: '#/components/schemas/Cell'
+        lower_cell:
+          oneOf:
+          - $ref: '#/components/schemas/Cell'
+          - type: 'null'
+        quality:
+          $ref: '#/components/schemas/Quality'
+    DetectionDetail:
+      oneOf:
+      - $ref: '#/components/schemas/TagOutcome'
+      - $ref: '#/components/schemas/LidarOutcome'
+      description: 'The detector output kept with a detection: the radar''s or the LiDAR''s.'
+    DetectionRecord:
+      type: object
+      required:
+      - id
+      - session_id
+      - sensor
+      - received_at_s
+      - detail
+      - frame
+      properties:
+        id:
+          type: integer
+          format: int64
+        session_id:
+          type: string
+        sensor:
+          $ref: '#/components/schemas/Sensor'
+        position:
+          type:
+          - integer
+          - 'null'
+          format: int64
+        timestamp_s:
+          type:
+          - number
+          - 'null'
+          format: double
+        received_at_s:
+          type: number
+          format: double
+        xy_m:
+          type:
+          - array
+          - 'null'
+          items:
+            type: number
+            format: double
+        detail:
+          $ref: '#/components/schemas/DetectionDetail'
+          description: The detector's output, found or not found.
+        frame:
+          $ref: '#/components/schemas/FrameMeta'
+    DopplerSide:
+      type: string
+      enum:
+      - expected
+      - both
+    ErrorBody:
+      type: object
+      description: The body of every error answer.
+      required:
+      - error
+      properties:
+        error:
+          $ref: '#/components/schemas/ErrorInfo'
+    ErrorInfo:
+      type: object
+      required:
+      - code
+      - message
+      properties:
+        code:
+          type: string
+          description: |-
+            Stable, machine-readable: malformed_request, unauthorized, forbidden, not_found,
+            method_not_allowed, conflict, payload_too_large, unsupported_media_type, invalid_body,
+            invalid_config, invalid_frame, invalid_scan, shape_mismatch, unsupported_dtype,
+            fiducial_not_found, degenerate_pairs, internal, unavailable.
+        message:
+          type: string
+          description: 'For a person: what is wrong and, where it helps, what to do.'
+        detail: {}
+    FrameMeta:
+      type: object
+      description: 'What is kept of an uploaded frame or scan: its description, never its samples.'
+      required:
+      - bytes
+      - media_type
+      - shape
+      properties:
+        bytes:
+          type: integer
+          format: int64
+          minimum: 0
+        media_type:
+          type: string
+        dtype:
+          type:
+          - string
+          - 'null'
+        shape:
+          type: array
+          items:
+            type: integer
+            minimum: 0
+    Geometry:
+      type: object
+      required:
+      - spread_ratio
+      - warnings
+      - empty_sectors
+      properties:
+        spread_ratio:
+          type: number
+          format: double
+          description: 'Smaller over larger singular value of the centred radar positions: 0 for collinear.'
+        warnings:
+          type: array
+          items:
+            type: string
+        empty_sectors:
+          type: array
+          items:
+            type: string
+          description: Sectors of the field of view with no position, e.g. "far left (10–15 m, > 20°)".
+    GroundRemoval:
+      oneOf:
+      - type: object
+        description: RANSAC plane fit to the dominant near-horizontal plane, refined by least squares.
+        required:
+        - threshold_m
+        - max_tilt_rad
+        - mode
+        properties:
+          threshold_m:
+            type: number
+            format: double
+          max_tilt_rad:
+            type: number
+            format: double
+          mode:
+            type: string
+            enum:
+            - auto
+      - type: object
+        description: The floor is z = `floor_z_m` in the LiDAR frame.
+        required:
+        - floor_z_m
+        - mode
+        properties:
+          floor_z_m:
+            type: number
+            format: double
+          mode:
+            type: string
+            enum:
+            - fixed_height
+    LidarConfig:
+      type: object
+      properties:
+        ground:
+          $ref: '#/components/schemas/GroundRemoval'
+          default:
+            max_tilt_rad: 0.2617993877991494
+            mode: auto
+            threshold_m: 0.06
+        min_height_m:
+          type: number
+          format: double
+          description: Height band above the floor kept for the bird's-eye view (m).
+          default: 0.15
+        max_height_m:
+          type: number
+          format: double
+          default: 2.5
+        roi:
+          oneOf:
+          - $ref: '#/components/schemas/Roi'
+          - type: 'null'
+          default: null
+        eps_m:
+          type: number
+          format: double
+          description: DBSCAN neighbourhood radius (m) and core-point count.
+          default: 0.1
+        min_points:
+          type: integer
+          default: 3
+          minimum: 0
+        fiducial_size_m:
+          type: number
+          format: double
+          description: 'Expected horizontal size of the fiducial (m): 0.2 for the tag board.'
+          default: 0.2
+        min_extent_ratio:
+          type: number
+          format: double
+          description: |-
+            A candidate's width across the line of sight, at the fiducial's height, must lie within
+            these multiples of the size.
+          default: 0.4
+        max_extent_ratio:
+          type: number
+          format: double
+          default: 1.8
+        fiducial_height_m:
+          type: number
+          format: double
+          description: 'Height of the fiducial''s centre in the LiDAR frame (m): 0 when mounted at sensor height.'
+          default: 0.0
+        max_top_above_fiducial_m:
+          type: number
+          format: double
+          description: |-
+            A candidate may reach at most this far above the fiducial's centre (m): taller things
+            (walls, columns, posts) are not the fiducial.
+          default: 0.3
+        centroid_half_height_m:
+          type: number
+          format: double
+          description: |-
+            The centroid uses the cluster's points within this of the fiducial's height (m), leaving
+            out the tripod below.
+          default: 0.15
+        max_mount_extent_m:
+          type: number
+          format: double
+          description: |-
+            Below the fiducial only a thin mount may appear: the points of a candidate beneath its
+            centroid band must span at most this across the line of sight (m; along it, range noise
+            smears even a thin mast). Box faces and wall slivers,
+            which reach down to the floor over their whole width, fail it.
+          default: 0.08
+        depth_offset_m:
+          type: number
+          format: double
+          description: |-
+            The reference point lies this far behind the visible surface's centroid along the line
+            of sight (m): 0 for the tag board, edge/√3 for a trihedral behind its foam board.
+          default: 0.0
+        seed:
+          type: integer
+          format: int64
+          default: 0
+          minimum: 0
+      additionalProperties: false
+    LidarDetection:
+      type: object
+      required:
+      - x_m
+      - y_m
+      - z_m
+      - points
+      - cluster_points
+      - spread_m
+      - extent_m
+      - candidates
+      - verdict
+      - floor
+      properties:
+        x_m:
+          type: number
+          format: double
+        y_m:
+          type: number
+          format: double
+        z_m:
+          type: number
+          format: double
+        points:
+          type: integer
+          description: Points of the cluster used for the centroid, and of the whole cluster.
+          minimum: 0
+        cluster_points:
+          type: integer
+          minimum: 0
+        spread_m:
+          type: array
+          items:
+            type: number
+            format: double
+          description: Standard deviation of those points in x and y (m).
+        extent_m:
+          type: number
+          format: double
+          description: Width across the line of sight at the fiducial's height (m).
+        candidates:
+          type: integer
+          minimum: 0
+        verdict:
+          $ref: '#/components/schemas/LidarVerdict'
+        floor:
+          $ref: '#/components/schemas/Plane'
+    LidarNotFound:
+      oneOf:
+      - type: object
+        required:
+        - reason
+        properties:
+          reason:
+            type: string
+            enum:
+            - no_floor
+      - type: object
+        required:
+        - reason
+        properties:
+          reason:
+            type: string
+            enum:
+            - nothing_in_band
+      - type: object
+        required:
+        - clusters
+        - too_small
+        - too_large
+        - too_tall
+        - off_height
+        - wide_base
+        - reason
+        properties:
+          clusters:
+            type: integer
+            minimum: 0
+          too_small:
+            type: integer
+            minimum: 0
+          too_large:
+            type: integer
+            minimum: 0
+          too_tall:
+            type: integer
+            minimum: 0
+          off_height:
+            type: integer
+            minimum: 0
+          wide_base:
+            type: integer
+            minimum: 0
+          reason:
+            type: string
+            enum:
+            - no_candidate
+    LidarOutcome:
+      oneOf:
+      - allOf:
+        - $ref: '#/components/schemas/LidarDetection'
+        - type: object
+          required:
+          - status
+          properties:
+            status:
+              type: string
+              enum:
+              - found
+      - allOf:
+        - $ref: '#/components/schemas/LidarNotFound'
+        - type: object
+          required:
+          - status
+          properties:
+            status:
+              type: string
+              enum:
+              - not_found
+    LidarVerdict:
+      type: string
+      enum:
+      - good
+      - ambiguous
+    MeanStd:
+      type: object
+      required:
+      - mean
+      - std
+      properties:
+        mean:
+          type: number
+          format: double
+        std:
+          type: number
+          format: double
+    Method:
+      type: string
+      enum:
+      - kabsch
+      - robust
+      - weighted
+    NoiseModel:
+      type: object
+      description: Measurement noise for the weighted refinement.
+      properties:
+        sigma_range_m:
+          type: number
+          format: double
+          default: 0.01
+        sigma_azimuth_rad:
+          type: number
+          format: double
+          default: 0.004363323129985824
+        sigma_lidar_m:
+          type: number
+          format: double
+          description: Isotropic noise of the LiDAR centroid (m), folded into the radar's polar terms.
+          default: 0.01
+    NotFound:
+      oneOf:
+      - type: object
+        required:
+        - peak_db
+        - threshold_db
+        - reason
+        properties:
+          peak_db:
+            type: number
+            format: double
+          threshold_db:
+            type: number
+            format: double
+          reason:
+            type: string
+            enum:
+            - nothing_above_threshold
+      - type: object
+        required:
+        - edge
+        - beat_hz
+        - doppler_hz
+        - reason
+        properties:
+          edge:
+            type: string
+          beat_hz:
+            type: number
+            format: double
+          doppler_hz:
+            type: number
+            format: double
+          reason:
+            type: string
+            enum:
+            - peak_on_region_edge
+      - type: object
+        required:
+        - expected_hz
+        - reason
+        properties:
+          expected_hz:
+            type: number
+            format: double
+          reason:
+            type: string
+            enum:
+            - lower_harmonic_missing
+      - type: object
+        required:
+        - detail
+        - reason
+        properties:
+          detail:
+            type: string
+          reason:
+            type: string
+            enum:
+            - music_failed
+      description: Why no tag was reported.
+    PairingConfig:
+      type: object
+      properties:
+        still_tolerance_m:
+          type: number
+          format: double
+          description: How far a detection may lie from its segment's median and still belong to it (m).
+          default: 0.05
+        dwell_s:
+          type: number
+          format: double
+          description: How long both sensors must be still for a position to count (s).
+          default: 1.0
+        min_frames:
+          type: integer
+          description: Fewest found detections per sensor in a position.
+          default: 3
+          minimum: 0
+        break_frames:
+          type: integer
+          description: Consecutive detections away from a segment that end it (fewer are strays).
+          default: 2
+          minimum: 0
+      additionalProperties: false
+    PairingSource:
+      type: string
+      enum:
+      - explicit
+      - automatic
+    PatchCorrespondence:
+      type: object
+      required:
+      - excluded
+      properties:
+        excluded:
+          type: boolean
+          description: Leave the position out of solves (true) or put it back (false).
+      additionalProperties: false
+    Plane:
+      type: object
+      description: A floor plane n·p + d = 0 with n pointing up.
+      required:
+      - normal
+      - d
+      properties:
+        normal:
+          type: array
+          items:
+            type: number
+            format: double
+        d:
+          type: number
+          format: double
+    Processing:
+      type: object
+      description: Processing knobs; every field has a documented default.
+      properties:
+        range_fft_size:
+          type: integer
+          description: Range FFT length (zero-padded; ≥ samples_per_chirp). Default 1024.
+          default: 1024
+          minimum: 0
+        doppler_fft_size:
+          type: integer
+          description: Doppler FFT length (zero-padded; ≥ chirps_per_frame). Default 1024.
+          default: 1024
+          minimum: 0
+        range_window:
+          $ref: '#/components/schemas/Window'
+          description: Fast-time window of the coarse range FFT. Default Hann.
+          default: hann
+        doppler_window:
+          $ref: '#/components/schemas/Window'
+          description: Slow-time window of the coarse Doppler FFT. Default Hann.
+          default: hann
+        refine_window:
+          $ref: '#/components/schemas/Window'
+          description: |-
+            Slow-time window of the refinement's DFT at the tag's Doppler. Default rectangular: the
+            tag's band holds no static clutter, so the window only costs SNR there.
+          default: rectangular
+        music_range_grid_m:
+          type: number
+          format: double
+          description: MUSIC range grid step (m). Default 0.02.
+          default: 0.02
+        music_angle_grid_rad:
+          type: number
+          format: double
+          description: MUSIC angle grid step (rad). Default 0.25° = 0.004363 rad.
+          default: 0.004363323129985824
+        off_grid_refinement:
+          type: boolean
+          description: Refine MUSIC peaks off the grid (golden-section on the pseudo-spectrum). Default true.
+          default: true
+        subarray_len:
+          type:
+          - integer
+          - 'null'
+          description: MUSIC subarray length in decimated samples; `null` picks ~40 % of the decimated length.
+          default: null
+          minimum: 0
+        detection_threshold_db:
+          type: number
+          format: double
+          description: Peak power over the region's median power needed to declare a detection (dB). Default 10.
+          default: 10.0
+        lower_harmonic_max_drop_db:
+          type: number
+          format: double
+          description: The lower harmonic is accepted when no more than this below the upper one (dB). Default 12.
+          default: 12.0
+        require_lower_harmonic:
+          type: boolean
+          description: Make a missing lower harmonic a not-found instead of falling back to upper − f_m.
+          default: false
+        doppler_side:
+          $ref: '#/components/schemas/DopplerSide'
+          description: Which Doppler side(s) to search. Default `expected`.
+          default: expected
+        angle_snapshot_groups:
+          type: integer
+          description: Chirp groups that give the angle MUSIC its snapshots. Default 4.
+          default: 4
+          minimum: 0
+        max_oscillator_offset_ppm:
+          type: number
+          format: double
+          description: Largest oscillator offset the search tolerates (ppm). Default 2000.
+          default: 2000.0
+      additionalProperties: false
+    Protocol:
+      type: object
+      required:
+      - train_size
+      - repeats
+      - train_rmse
+      - test_rmse
+      properties:
+        train_size:
+          type: integer
+          minimum: 0
+        repeats:
+          type: integer
+          minimum: 0
+        train_rmse:
+          $ref: '#/components/schemas/MeanStd'
+          description: RMSE on the pairs each Kabsch fit was solved on, and on the held-out rest (m).
+        test_rmse:
+          $ref: '#/components/schemas/MeanStd'
+    Quality:
+      type: object
+      required:
+      - verdict
+      - notes
+      properties:
+        verdict:
+          $ref: '#/components/schemas/Verdict'
+        notes:
+          type: array
+          items:
+            type: string
+    RadarConfig:
+      type: object
+      required:
+      - carrier_hz
+      - bandwidth_hz
+      - sample_rate_hz
+      - samples_per_chirp
+      - chirps_per_frame
+      - chirp_interval_s
+      - rx_antennas
+      - antenna_spacing_wavelengths
+      - sampling
+      - tag
+      properties:
+        carrier_hz:
+          type: number
+          format: double
+        bandwidth_hz:
+          type: number
+          format: double
+        sample_rate_hz:
+          type: number
+          format: double
+        samples_per_chirp:
+          type: integer
+          minimum: 0
+        chirps_per_frame:
+          type: integer
+          minimum: 0
+        chirp_interval_s:
+          type: number
+          format: double
+          description: Start-to-start time of consecutive chirps T_r (s).
+        rx_antennas:
+          type: integer
+          minimum: 0
+        antenna_spacing_wavelengths:
+          type: number
+          format: double
+          description: Element spacing d in carrier wavelengths.
+        sampling:
+          $ref: '#/components/schemas/Sampling'
+        tag:
+          $ref: '#/components/schemas/TagConfig'
+        processing:
+          $ref: '#/components/schemas/Processing'
+        rx_calibration:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/RxCalibration'
+          description: Factory calibration of the receivers, one per antenna; absent means ideal receivers.
+        range_bias_m:
+          type: number
+          format: double
+          description: Known constant range offset of this radar (m), subtracted from every measured range.
+      additionalProperties: false
+    Roi:
+      type: object
+      description: Optional region of interest in the LiDAR frame.
+      required:
+      - min_range_m
+      - max_range_m
+      - min_azimuth_rad
+      - max_azimuth_rad
+      properties:
+        min_range_m:
+          type: number
+          format: double
+        max_range_m:
+          type: number
+          format: double
+        min_azimuth_rad:
+          type: number
+          format: double
+        max_azimuth_rad:
+          type: number
+          format: double
+      additionalProperties: false
+    RxCalibration:
+      type: object
+      description: Per-receiver complex gain from the radar's factory calibration; the detector divides it out.
+      required:
+      - gain
+      - phase_rad
+      properties:
+        gain:
+          type: number
+          format: double
+        phase_rad:
+          type: number
+          format: double
+      additionalProperties: false
+    Sampling:
+      type: string
+      enum:
+      - real
+      - complex
+    Sensor:
+      type: string
+      enum:
+      - radar
+      - lidar
+    Session:
+      type: object
+      required:
+      - id
+      - station
+      - config
+      - created_at_s
+      properties:
+        id:
+          type: string
+        station:
+          type: string
+        vehicle:
+          type:
+          - string
+          - 'null'
+        config:
+          $ref: '#/components/schemas/SessionConfig'
+        created_at_s:
+          type: number
+          format: double
+          description: Unix time (s).
+    SessionConfig:
+      type: object
+      description: Everything fixed when a session is created.
+      required:
+      - radar
+      properties:
+        radar:
+          $ref: '#/components/schemas/RadarConfig'
+        lidar:
+          $ref: '#/components/schemas/LidarConfig'
+        solver:
+          $ref: '#/components/schemas/SolveOptions'
+        pairing:
+          $ref: '#/components/schemas/PairingConfig'
+        tolerances:
+          $ref: '#/components/schemas/Tolerances'
+    SessionPage:
+      type: object
+      required:
+      - items
+      properties:
+        items:
+          type: array
+          items:
+            $ref: '#/components/schemas/Session'
+          description: Oldest first.
+        next:
+          type:
+          - string
+          - 'null'
+          description: Cursor of the next page; absent on the last.
+    SideAggregate:
+      type: object
+      description: One sensor's aggregate at a position.
+      required:
+      - x_m
+      - y_m
+      - found
+      - frames
+      - spread_m
+      properties:
+        x_m:
+          type: number
+          format: double
+          description: Per-axis median of the found detections (robust to a stray frame), in the sensor's frame.
+        y_m:
+          type: number
+          format: double
+        found:
+          type: integer
+          description: Found detections aggregated.
+          minimum: 0
+        frames:
+          type: integer
+          description: Frames uploaded for this position, found or not.
+          minimum: 0
+        spread_m:
+          type: array
+          items:
+            type: number
+            format: double
+          description: Standard deviation of the found detections per axis (m).
+    Solution:
+      type: object
+      required:
+      - method
+      - x_m
+      - y_m
+      - yaw_rad
+      - matrix
+      - rmse_m
+      - residuals_m
+      - inliers
+      - covariance
+      - geometry
+      properties:
+        method:
+          $ref: '#/components/schemas/Method'
+        x_m:
+          type: number
+          format: double
+        y_m:
+          type: number
+          format: double
+        yaw_rad:
+          type: number
+          format: double
+        matrix:
+          type: array
+          items:
+            type: array
+            items:
+              type: number
+              format: double
+        rmse_m:
+          type: number
+          format: double
+          description: RMSE over the inliers (m).
+        residuals_m:
+          type: array
+          items:
+            type: number
+            format: double
+          description: Residual of every pair under the solution (m), outliers included.
+        inliers:
+          type: array
+          items:
+            type: integer
+            minimum: 0
+        covariance:
+          type: array
+          items:
+            type: array
+            items:
+              type: number
+              format: double
+          description: |-
+            Covariance of (x, y, yaw[, range bias]) under the noise model, from the weighted
+            refinement of the inliers (computed for every method).
+        range_bias_m:
+          type:
+          - number
+          - 'null'
+          format: double
+        protocol:
+          oneOf:
+          - $ref: '#/components/schemas/Protocol'
+          - type: 'null'
+        leave_one_out_m:
+          type:
+          - array
+          - 'null'
+          items:
+            type: number
+            format: double
+        geometry:
+          $ref: '#/components/schemas/Geometry'
+    SolutionResponse:
+      allOf:
+      - $ref: '#/components/schemas/Solution'
+      - type: object
+        required:
+        - positions
+        - verdict
+        - tolerances
+        - solution_id
+        - created_at_s
+        properties:
+          positions:
+            type: array
+            items:
+              type: integer
+              format: int64
+            description: The positions (correspondence numbers) the solve used, in pair order.
+          verdict:
+            $ref: '#/components/schemas/Verdict'
+          tolerances:
+            $ref: '#/components/schemas/Tolerances'
+          solution_id:
+            type: integer
+            format: int64
+          created_at_s:
+            type: number
+            format: double
+            description: Unix time (s).
+      description: A stored solution as the API answers it.
+    SolveOptions:
+      type: object
+      properties:
+        method:
+          $ref: '#/components/schemas/Method'
+          default: robust
+        inlier_threshold_m:
+          type: number
+          format: double
+          description: RANSAC inlier threshold (m).
+          default: 0.1
+        noise:
+          $ref: '#/components/schemas/NoiseModel'
+          default:
+            sigma_azimuth_rad: 0.004363323129985824
+            sigma_lidar_m: 0.01
+            sigma_range_m: 0.01
+        estimate_range_bias:
+          type: boolean
+          default: false
+        protocol_train:
+          type: integer
+          description: 'The paper''s protocol: train size and repeats (skipped when there are too few pairs).'
+          default: 6
+          minimum: 0
+        protocol_repeats:
+          type: integer
+          default: 50
+          minimum: 0
+        seed:
+          type: integer
+          format: int64
+          default: 0
+          minimum: 0
+        max_range_m:
+          type: number
+          format: double
+          description: Farthest fiducial range, for the field-of-view guidance (m).
+          default: 15.0
+      additionalProperties: false
+    SolveRequest:
+      allOf:
+      - oneOf:
+        - $ref: '#/components/schemas/SolveOptions'
+        - type: 'null'
+      - type: object
+        properties:
+          tolerances:
+            oneOf:
+            - $ref: '#/components/schemas/Tolerances'
+            - type: 'null'
+      description: |-
+        The request: any of the solver options (overriding the session's for this solve) and
+        optionally `tolerances` (likewise).
+    Status:
+      type: object
+      required:
+      - status
+      properties:
+        status:
+          type: string
+          description: '`ok` (alive) or `ready` (the store answers).'
+    TagConfig:
+      type: object
+      required:
+      - modulation_hz
+      - max_range_m
+      - range_margin_m
+      - min_doppler_hz
+      properties:
+        modulation_hz:
+          type: number
+          format: double
+          description: Nominal ON-OFF modulation frequency f_m of the tag (Hz).
+        max_range_m:
+          type: number
+          format: double
+          description: Farthest range at which the tag is placed (m); sets Δf_max of the search region.
+        range_margin_m:
+          type: number
+          format: double
+          description: Tolerance α added beyond `max_range_m` (m).
+        min_doppler_hz:
+          type: number
+          format: double
+          description: 'β: the search region excludes |Doppler| below this (Hz), keeping static clutter out.'
+      additionalProperties: false
+    TagOutcome:
+      oneOf:
+      - allOf:
+        - $ref: '#/components/schemas/Detection'
+        - type: object
+          required:
+          - status
+          properties:
+            status:
+              type: string
+              enum:
+              - found
+      - allOf:
+        - $ref: '#/components/schemas/NotFound'
+        - type: object
+          required:
+          - status
+          properties:
+            status:
+              type: string
+              enum:
+              - not_found
+    Tolerances:
+      type: object
+      description: What a solution must meet for its verdict to be `pass`.
+      properties:
+        max_rmse_m:
+          type: number
+          format: double
+          description: Largest RMSE over the inliers (m).
+          default: 0.03
+        max_test_rmse_m:
+          type: number
+          format: double
+          description: Largest protocol test RMSE (mean over the repeats, m), when the protocol ran.
+          default: 0.05
+        max_sigma_xy_m:
+          type: number
+          format: double
+          description: Largest one-sigma uncertainty of x and y (m) and of the yaw (rad).
+          default: 0.01
+        max_sigma_yaw_rad:
+          type: number
+          format: double
+          default: 0.003490658503988659
+        min_inliers:
+          type: integer
+          description: Fewest inlier correspondences.
+          default: 6
+          minimum: 0
+      additionalProperties: false
+    Verdict:
+      type: object
+      required:
+      - pass
+      - checks
+      properties:
+        pass:
+          type: boolean
+          description: Every check passed.
+        checks:
+          type: array
+          items:
+            $ref: '#/components/schemas/Check'
+    Window:
+      type: string
+      enum:
+      - rectangular
+      - hann
+      - blackman
+  securitySchemes:
+    station_token:
+      type: http
+      scheme: bearer
+      description: A station's token from the service config ([tokens] station = "…")
+tags:
+- name: sessions
+  description: A calibration session per vehicle
+- name: uploads
+  description: Radar frames and LiDAR scans
+- name: correspondences
+  description: Radar/LiDAR pairs by position
+- name: solve
+  description: Extrinsic solutions and their exports
+- name: operations
+  description: Health, readiness, metrics

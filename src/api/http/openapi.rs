@@ -1,0 +1,102 @@
+//! The OpenAPI 3.1 document, generated from the handlers' and wire types' annotations.
+//!
+//! `api/openapi.yaml` is this document as checked in; `tests/openapi.rs` fails when the two
+//! differ, and `CALTAG_UPDATE_OPENAPI=1 cargo test --test openapi` rewrites the file.
+
+use super::Status;
+use super::correspondences::{self, PatchCorrespondence};
+use super::error::{ErrorBody, ErrorInfo};
+use super::extrinsics;
+use super::sessions::{self, CreateSession, SessionPage};
+use super::solve::{self, SolutionResponse, SolveRequest};
+use super::uploads;
+use crate::session::model::{DetectionDetail, DetectionRecord, FrameMeta, Sensor, Session};
+use crate::session::pairing::{Correspondence, SideAggregate};
+use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
+use utoipa::{Modify, OpenApi};
+
+#[derive(OpenApi)]
+#[openapi(
+    info(
+        title = "CalTag calibration service",
+        description = "Radar–LiDAR extrinsic calibration with mmWave backscatter tags. Stations create a session per vehicle, upload radar frames and LiDAR scans while an operator moves the tag, and solve for the extrinsic. Every error answers `{\"error\": {\"code\", \"message\", \"detail\"?}}`. With station tokens configured, every `/v1` route needs `Authorization: Bearer <token>` and a station sees only its own sessions. Units are SI (metres, seconds, radians).",
+        license(name = "Apache-2.0", identifier = "Apache-2.0"),
+    ),
+    paths(
+        super::healthz,
+        super::readyz,
+        super::metrics,
+        sessions::create_session,
+        sessions::list_sessions,
+        sessions::get_session,
+        sessions::delete_session,
+        uploads::upload_radar,
+        uploads::upload_lidar,
+        uploads::list_detections,
+        correspondences::list_correspondences,
+        correspondences::patch_correspondence,
+        correspondences::drop_correspondence,
+        solve::solve,
+        extrinsics::get_extrinsics,
+    ),
+    components(schemas(
+        Status,
+        ErrorBody,
+        ErrorInfo,
+        CreateSession,
+        Session,
+        SessionPage,
+        Sensor,
+        FrameMeta,
+        DetectionRecord,
+        DetectionDetail,
+        Correspondence,
+        SideAggregate,
+        PatchCorrespondence,
+        SolveRequest,
+        SolutionResponse,
+    )),
+    modifiers(&StationToken),
+    tags(
+        (name = "sessions", description = "A calibration session per vehicle"),
+        (name = "uploads", description = "Radar frames and LiDAR scans"),
+        (name = "correspondences", description = "Radar/LiDAR pairs by position"),
+        (name = "solve", description = "Extrinsic solutions and their exports"),
+        (name = "operations", description = "Health, readiness, metrics"),
+    ),
+)]
+pub struct ApiDoc;
+
+struct StationToken;
+
+impl Modify for StationToken {
+    fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
+        let components = doc.components.get_or_insert_with(Default::default);
+        components.add_security_scheme(
+            "station_token",
+            SecurityScheme::Http(
+                HttpBuilder::new()
+                    .scheme(HttpAuthScheme::Bearer)
+                    .description(Some(
+                        "A station's token from the service config ([tokens] station = \"…\")",
+                    ))
+                    .build(),
+            ),
+        );
+    }
+}
+
+impl ApiDoc {
+    pub fn openapi_doc() -> utoipa::openapi::OpenApi {
+        let mut doc = <ApiDoc as OpenApi>::openapi();
+        doc.info.version = env!("CARGO_PKG_VERSION").to_string();
+        doc
+    }
+}
+
+/// The document as YAML, as `api/openapi.yaml` holds it.
+pub fn yaml() -> String {
+    ApiDoc::openapi_doc()
+        .to_yaml()
+        .expect("the generated document serialises")
+}

@@ -1,0 +1,108 @@
+//! Prometheus metrics shared by the HTTP and Zenoh doors.
+//!
+//! One process-wide recorder (the `metrics` facade is global); [`handle`] installs it on first
+//! use. Should an embedding program have installed its own recorder first, ours stays detached
+//! and `/metrics` shows nothing: the host's recorder gets the counts instead.
+
+use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle};
+use std::sync::OnceLock;
+
+/// Request latency buckets (s): a detection takes milliseconds, a 64 MiB upload much longer.
+const LATENCY_BUCKETS: &[f64] = &[
+    0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0,
+];
+
+pub fn handle() -> &'static PrometheusHandle {
+    static HANDLE: OnceLock<PrometheusHandle> = OnceLock::new();
+    HANDLE.get_or_init(|| {
+        let builder = PrometheusBuilder::new()
+            .set_buckets(LATENCY_BUCKETS)
+            .expect("bucket list is not empty");
+        let recorder = builder.build_recorder();
+        let handle = recorder.handle();
+        let _ = metrics::set_global_recorder(recorder);
+        describe();
+        handle
+    })
+}
+
+/// The exposition text, after folding pending histogram samples in.
+pub fn render() -> String {
+    let h = handle();
+    h.run_upkeep();
+    h.render()
+}
+
+fn describe() {
+    metrics::describe_counter!(
+        "caltag_http_requests_total",
+        "HTTP requests by method, route template and status"
+    );
+    metrics::describe_histogram!(
+        "caltag_http_request_duration_seconds",
+        metrics::Unit::Seconds,
+        "HTTP request latency by route template"
+    );
+    metrics::describe_counter!(
+        "caltag_detections_total",
+        "Detections recorded, by sensor and outcome (found or the not-found reason)"
+    );
+    metrics::describe_gauge!(
+        "caltag_dsp_queue_depth",
+        "Detections and solves waiting for a DSP thread"
+    );
+    metrics::describe_gauge!(
+        "caltag_dsp_in_flight",
+        "Detections and solves running on the DSP threads"
+    );
+    metrics::describe_counter!(
+        "caltag_store_errors_total",
+        "Store operations that failed (backend unreachable or a corrupt record)"
+    );
+}
+
+pub fn request(method: &str, route: &str, status: u16, seconds: f64) {
+    metrics::counter!("caltag_http_requests_total", "method" => method.to_string(), "route" => route.to_string(), "status" => status.to_string()).increment(1);
+    metrics::histogram!("caltag_http_request_duration_seconds", "route" => route.to_string())
+        .record(seconds);
+}
+
+pub fn detection(sensor: &'static str, outcome: &str) {
+    metrics::counter!("caltag_detections_total", "sensor" => sensor, "outcome" => outcome.to_string()).increment(1);
+}
+
+pub fn store_error() {
+    metrics::counter!("caltag_store_errors_total").increment(1);
+}
+
+/// Counts a task in the DSP queue for as long as it lives.
+pub struct Queued;
+
+impl Queued {
+    pub fn enter() -> Queued {
+        metrics::gauge!("caltag_dsp_queue_depth").increment(1.0);
+        Queued
+    }
+}
+
+impl Drop for Queued {
+    fn drop(&mut self) {
+        metrics::gauge!("caltag_dsp_queue_depth").decrement(1.0);
+    }
+}
+
+/// Counts a task on a DSP thread for as long as it lives.
+pub struct Running;
+
+impl Running {
+    pub fn enter() -> Running {
+        metrics::gauge!("caltag_dsp_in_flight").increment(1.0);
+        Running
+    }
+}
+
+impl Drop for Running {
+    fn drop(&mut self) {
+        metrics::gauge!("caltag_dsp_in_flight").decrement(1.0);
+    }
+}
