@@ -112,6 +112,40 @@ paths:
           application/json:
             schema:
               $ref: '#/components/schemas/CreateSession'
+            example:
+              radar:
+                antenna_spacing_wavelengths: 0.5
+                bandwidth_hz: 250000000.0
+                carrier_hz: 24000000000.0
+                chirp_interval_s: 0.00052
+                chirps_per_frame: 128
+                processing:
+                  angle_snapshot_groups: 4
+                  detection_threshold_db: 10.0
+                  doppler_fft_size: 1024
+                  doppler_side: expected
+                  doppler_window: hann
+                  lower_harmonic_max_drop_db: 12.0
+                  max_oscillator_offset_ppm: 2000.0
+                  music_angle_grid_rad: 0.004363323129985824
+                  music_range_grid_m: 0.02
+                  off_grid_refinement: true
+                  range_fft_size: 1024
+                  range_window: hann
+                  refine_window: rectangular
+                  require_lower_harmonic: false
+                  subarray_len: null
+                rx_antennas: 8
+                sample_rate_hz: 2000000.0
+                samples_per_chirp: 992
+                sampling: real
+                tag:
+                  max_range_m: 15.0
+                  min_doppler_hz: 60.0
+                  modulation_hz: 500200.0
+                  range_margin_m: 1.0
+              station: eol-1
+              vehicle: WVW00000000000042
         required: true
       responses:
         '201':
@@ -120,6 +154,39 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/Session'
+          links:
+            DeleteSession:
+              operationId: delete_session
+              parameters:
+                id: $response.body#/id
+            GetExtrinsics:
+              operationId: get_extrinsics
+              parameters:
+                id: $response.body#/id
+            GetSession:
+              operationId: get_session
+              parameters:
+                id: $response.body#/id
+            ListCorrespondences:
+              operationId: list_correspondences
+              parameters:
+                id: $response.body#/id
+            ListDetections:
+              operationId: list_detections
+              parameters:
+                id: $response.body#/id
+            Solve:
+              operationId: solve
+              parameters:
+                id: $response.body#/id
+            UploadLidar:
+              operationId: upload_lidar
+              parameters:
+                id: $response.body#/id
+            UploadRadar:
+              operationId: upload_radar
+              parameters:
+                id: $response.body#/id
         '400':
           description: Malformed JSON
           content:
@@ -543,8 +610,13 @@ paths:
       requestBody:
         description: 'One LiDAR scan: N×3 or N×4 .npy, or PCD (ascii, binary, binary_compressed)'
         content:
-          application/x-npy: {}
-          application/x-pcd: {}
+          application/x-npy:
+            schema:
+              $ref: '#/components/schemas/Binary'
+          application/x-pcd:
+            schema:
+              $ref: '#/components/schemas/Binary'
+        required: true
       responses:
         '200':
           description: The fiducial was found; the detection is stored
@@ -648,8 +720,13 @@ paths:
       requestBody:
         description: One radar frame, rx × chirps × samples
         content:
-          application/octet-stream: {}
-          application/x-npy: {}
+          application/octet-stream:
+            schema:
+              $ref: '#/components/schemas/Binary'
+          application/x-npy:
+            schema:
+              $ref: '#/components/schemas/Binary'
+        required: true
       responses:
         '200':
           description: The tag was found; the detection is stored
@@ -763,6 +840,10 @@ paths:
       - station_token: []
 components:
   schemas:
+    Binary:
+      type: string
+      format: binary
+      description: A request body of raw bytes, for the document only.
     Cell:
       type: object
       description: One cell of the range–Doppler map.
@@ -795,15 +876,17 @@ components:
       description: One tolerance checked against a solution.
       required:
       - name
-      - value
       - limit
       - pass
       properties:
         name:
           type: string
         value:
-          type: number
+          type:
+          - number
+          - 'null'
           format: double
+          description: Absent when the solve could not compute it (no protocol with too few pairs).
         limit:
           type: number
           format: double
@@ -851,7 +934,10 @@ components:
       properties:
         station:
           type: string
-          description: The calibration station (1–128 characters); with tokens on, the caller's own.
+          description: The calibration station; with tokens on, the caller's own.
+          maxLength: 128
+          minLength: 1
+          pattern: \S
         vehicle:
           type:
           - string
@@ -1015,7 +1101,7 @@ components:
       properties:
         bytes:
           type: integer
-          format: int64
+          format: u-int64
           minimum: 0
         media_type:
           type: string
@@ -1165,7 +1251,7 @@ components:
           default: 0.0
         seed:
           type: integer
-          format: int64
+          format: u-int64
           default: 0
           minimum: 0
       additionalProperties: false
@@ -1874,7 +1960,7 @@ components:
           minimum: 0
         seed:
           type: integer
-          format: int64
+          format: u-int64
           default: 0
           minimum: 0
         max_range_m:

@@ -487,6 +487,46 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
             .unwrap()
             .contains(&serde_json::json!(4))
     );
+    // Down to 3 usable positions: still a solution, but the protocol cannot run and the
+    // verdict says so.
+    for k in [0, 1, 2, 3, 5] {
+        let (s, _) = call(
+            &app,
+            "PATCH",
+            &format!("/v1/sessions/{id}/correspondences/{k}"),
+            Some("application/json"),
+            br#"{"excluded": true}"#.to_vec(),
+        )
+        .await;
+        assert_eq!(s, StatusCode::OK);
+    }
+    let (s, sol) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/solve"),
+        Some("application/json"),
+        b"{}".to_vec(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{sol}");
+    assert_eq!(sol["positions"], serde_json::json!([6, 7, 8]));
+    let checks = sol["verdict"]["checks"].as_array().unwrap();
+    let test_rmse = checks.iter().find(|c| c["name"] == "test_rmse_m").unwrap();
+    assert!(
+        test_rmse["value"].is_null() && test_rmse["pass"] == false,
+        "{test_rmse}"
+    );
+    assert_eq!(sol["verdict"]["pass"], false);
+    let (s, ext) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/extrinsics?format=yaml"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    assert!(ext.as_str().unwrap().contains("verdict: fail"));
 }
 
 #[tokio::test]

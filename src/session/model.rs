@@ -165,7 +165,8 @@ pub struct SolutionRecord {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Check {
     pub name: String,
-    pub value: f64,
+    /// Absent when the solve could not compute it (no protocol with too few pairs).
+    pub value: Option<f64>,
     pub limit: f64,
     pub pass: bool,
 }
@@ -185,21 +186,20 @@ impl Tolerances {
             s.covariance
                 .get(k)
                 .and_then(|r| r.get(k))
-                .map_or(f64::INFINITY, |v| v.max(0.0).sqrt())
+                .filter(|v| v.is_finite())
+                .map(|v| v.max(0.0).sqrt())
         };
-        let at_most = |name: &str, value: f64, limit: f64| Check {
+        let at_most = |name: &str, value: Option<f64>, limit: f64| Check {
             name: name.into(),
-            value,
+            value: value.filter(|v| v.is_finite()),
             limit,
-            pass: value <= limit,
+            pass: value.is_some_and(|v| v <= limit),
         };
         let checks = vec![
-            at_most("rmse_m", s.rmse_m, self.max_rmse_m),
+            at_most("rmse_m", Some(s.rmse_m), self.max_rmse_m),
             at_most(
                 "test_rmse_m",
-                s.protocol
-                    .as_ref()
-                    .map_or(f64::INFINITY, |p| p.test_rmse.mean),
+                s.protocol.as_ref().map(|p| p.test_rmse.mean),
                 self.max_test_rmse_m,
             ),
             at_most("sigma_x_m", sigma(0), self.max_sigma_xy_m),
@@ -207,7 +207,7 @@ impl Tolerances {
             at_most("sigma_yaw_rad", sigma(2), self.max_sigma_yaw_rad),
             Check {
                 name: "inliers".into(),
-                value: s.inliers.len() as f64,
+                value: Some(s.inliers.len() as f64),
                 limit: self.min_inliers as f64,
                 pass: s.inliers.len() >= self.min_inliers,
             },

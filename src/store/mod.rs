@@ -21,6 +21,26 @@ pub enum StoreError {
     Backend(String),
     #[error("stored record is corrupt: {0}")]
     Corrupt(String),
+    #[error("invalid page cursor `{0}`: pass a previous page's `next` unchanged")]
+    InvalidCursor(String),
+}
+
+/// A page cursor: the last item's creation time and id, so that it stays valid when that
+/// session is deleted, and stable under concurrent inserts.
+pub(crate) fn cursor(s: &Session) -> String {
+    format!("{:016x}.{}", s.created_at_s.to_bits(), s.id)
+}
+
+pub(crate) fn parse_cursor(c: &str) -> Result<(f64, String), StoreError> {
+    let bad = || StoreError::InvalidCursor(c.chars().take(80).collect());
+    let (t, id) = c.split_once('.').ok_or_else(bad)?;
+    let t = u64::from_str_radix(t, 16).map_err(|_| bad())?;
+    let t = f64::from_bits(t);
+    if t.is_finite() && !id.is_empty() {
+        Ok((t, id.to_string()))
+    } else {
+        Err(bad())
+    }
 }
 
 /// One page of a listing, with the cursor of the next page.

@@ -169,10 +169,7 @@ impl Store for SqliteStore {
             let limit = limit.clamp(1, 1000);
             // The cursor is the last item's (created_at, id): stable under concurrent inserts.
             let (after_t, after_id) = match after {
-                Some(id) => {
-                    let s = self.session(id).await?;
-                    (s.created_at_s, s.id)
-                }
+                Some(c) => super::parse_cursor(c)?,
                 None => (f64::NEG_INFINITY, String::new()),
             };
             let rows = sqlx::query(
@@ -193,7 +190,7 @@ impl Store for SqliteStore {
                 .collect::<Result<Vec<_>, _>>()?;
             let next = if items.len() > limit {
                 items.truncate(limit);
-                items.last().map(|s| s.id.clone())
+                items.last().map(super::cursor)
             } else {
                 None
             };

@@ -15,7 +15,8 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CreateSession {
-    /// The calibration station (1–128 characters); with tokens on, the caller's own.
+    /// The calibration station; with tokens on, the caller's own.
+    #[schema(min_length = 1, max_length = 128, pattern = r"\S")]
     pub station: String,
     /// The vehicle being calibrated, e.g. its VIN.
     pub vehicle: Option<String>,
@@ -34,9 +35,22 @@ pub struct CreateSession {
     post,
     path = "/v1/sessions",
     tag = "sessions",
-    request_body = CreateSession,
+    request_body(content = CreateSession, example = json!({
+        "station": "eol-1",
+        "vehicle": "WVW00000000000042",
+        "radar": crate::radar::RadarConfig::paper(),
+    })),
     responses(
-        (status = 201, description = "The session, stored", body = Session),
+        (status = 201, description = "The session, stored", body = Session, links(
+            ("GetSession" = (operation_id = "get_session", parameters(("id" = "$response.body#/id")))),
+            ("DeleteSession" = (operation_id = "delete_session", parameters(("id" = "$response.body#/id")))),
+            ("UploadRadar" = (operation_id = "upload_radar", parameters(("id" = "$response.body#/id")))),
+            ("UploadLidar" = (operation_id = "upload_lidar", parameters(("id" = "$response.body#/id")))),
+            ("ListDetections" = (operation_id = "list_detections", parameters(("id" = "$response.body#/id")))),
+            ("ListCorrespondences" = (operation_id = "list_correspondences", parameters(("id" = "$response.body#/id")))),
+            ("Solve" = (operation_id = "solve", parameters(("id" = "$response.body#/id")))),
+            ("GetExtrinsics" = (operation_id = "get_extrinsics", parameters(("id" = "$response.body#/id")))),
+        )),
         (status = 400, description = "Malformed JSON", body = ErrorBody),
         (status = 401, description = "Tokens are on and none (or an unknown one) was sent", body = ErrorBody),
         (status = 403, description = "The token belongs to another station", body = ErrorBody),
@@ -147,7 +161,7 @@ pub async fn list_sessions(
         .store
         .list_sessions(
             station.as_deref(),
-            q.after.as_deref(),
+            q.after.as_deref().filter(|c| !c.is_empty()),
             match q.limit {
                 None => 100,
                 Some(n @ 1..=1000) => n,

@@ -50,6 +50,11 @@ impl axum::extract::FromRequest<AppState> for Upload {
     }
 }
 
+/// A request body of raw bytes, for the document only.
+#[derive(utoipa::ToSchema)]
+#[schema(value_type = String, format = Binary)]
+pub struct Binary(#[allow(dead_code)] Vec<u8>);
+
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct UploadQuery {
@@ -240,8 +245,8 @@ fn check_timestamp(q: &UploadQuery) -> Result<(), ApiError> {
     params(("id" = String, Path, description = "Session id"), UploadQuery,
         ("Idempotency-Key" = Option<String>, Header, description = "A client retry with the same key stores nothing new and answers with the first record")),
     request_body(description = "One radar frame, rx × chirps × samples", content(
-        ("application/x-npy"),
-        ("application/octet-stream"),
+        (Binary = "application/x-npy"),
+        (Binary = "application/octet-stream"),
     )),
     responses(
         (status = 200, description = "The tag was found; the detection is stored", body = DetectionRecord),
@@ -295,8 +300,8 @@ pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<R
     params(("id" = String, Path, description = "Session id"), UploadQuery,
         ("Idempotency-Key" = Option<String>, Header, description = "A client retry with the same key stores nothing new and answers with the first record")),
     request_body(description = "One LiDAR scan: N×3 or N×4 .npy, or PCD (ascii, binary, binary_compressed)", content(
-        ("application/x-npy"),
-        ("application/x-pcd"),
+        (Binary = "application/x-npy"),
+        (Binary = "application/x-pcd"),
     )),
     responses(
         (status = 200, description = "The fiducial was found; the detection is stored", body = DetectionRecord),
