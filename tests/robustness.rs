@@ -91,3 +91,61 @@ proptest! {
         }
     }
 }
+
+fn sample_cloud_message(n: usize, step: u32) -> caltag::formats::cdr::PointCloud2 {
+    let xyz: Vec<[f64; 3]> = (0..n).map(|k| [k as f64, -(k as f64), 0.5]).collect();
+    let inten: Vec<f64> = (0..n).map(|k| k as f64).collect();
+    caltag::formats::cdr::cloud_message(&xyz, Some(&inten), step, false)
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 2000, ..ProptestConfig::default() })]
+
+    #[test]
+    fn cdr_decoder_never_panics_on_random_bytes(bytes in proptest::collection::vec(any::<u8>(), 0..512)) {
+        let _ = caltag::lidar::PointCloud::from_pointcloud2(&bytes);
+    }
+
+    /// Random bytes overwritten anywhere in a valid message: an error or a cloud, never a panic.
+    #[test]
+    fn cdr_decoder_never_panics_on_corrupted_messages(
+        n in 0usize..40,
+        big in any::<bool>(),
+        edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..8),
+    ) {
+        let mut bytes = caltag::formats::cdr::encode_pointcloud2(&sample_cloud_message(n, 16), big);
+        let len = bytes.len();
+        for (at, v) in edits {
+            bytes[at % len] = v;
+        }
+        if let Ok(m) = caltag::formats::cdr::decode_pointcloud2(&bytes) {
+            let _ = m.points();
+        }
+    }
+
+    /// Every proper prefix of a message is refused as truncated.
+    #[test]
+    fn truncated_cdr_messages_are_refused(n in 0usize..40, cut in any::<usize>(), big in any::<bool>()) {
+        let bytes = caltag::formats::cdr::encode_pointcloud2(&sample_cloud_message(n, 16), big);
+        let cut = cut % bytes.len();
+        let r = caltag::formats::cdr::decode_pointcloud2(&bytes[..cut]);
+        prop_assert!(r.is_err(), "a {cut}-byte prefix of {} decoded", bytes.len());
+    }
+
+    /// A row_step or point_step that does not fit the data or the fields is refused.
+    #[test]
+    fn lying_steps_are_refused(
+        n in 1usize..40,
+        row_step in prop_oneof![0u32..1000, any::<u32>()],
+        point_step in prop_oneof![0u32..64, any::<u32>()],
+    ) {
+        let mut m = sample_cloud_message(n, 16);
+        m.row_step = row_step;
+        m.point_step = point_step;
+        let fits = point_step >= 16
+            && (row_step as u64) >= n as u64 * point_step as u64
+            && (row_step as u64) <= m.data.len() as u64;
+        let r = caltag::formats::cdr::decode_pointcloud2(&caltag::formats::cdr::encode_pointcloud2(&m, false));
+        prop_assert_eq!(r.is_ok(), fits, "row_step {} point_step {}", row_step, point_step);
+    }
+}

@@ -17,6 +17,8 @@ pub enum CloudError {
     Npy(#[from] NpyError),
     #[error(transparent)]
     Pcd(#[from] PcdError),
+    #[error(transparent)]
+    Cdr(#[from] crate::formats::cdr::CdrError),
     #[error("point cloud array has shape {0:?}; expected N×3 or N×4 (x, y, z[, intensity])")]
     Shape(Vec<usize>),
     #[error("point cloud dtype {0} is not supported (float32 or float64)")]
@@ -49,6 +51,12 @@ impl PointCloud {
             intensity: kept_i,
             dropped_non_finite: dropped,
         })
+    }
+
+    /// A ROS 2 `sensor_msgs/msg/PointCloud2` in CDR; NaN points (no return) are dropped.
+    pub fn from_pointcloud2(bytes: &[u8]) -> Result<PointCloud, CloudError> {
+        let p = crate::formats::cdr::decode_pointcloud2(bytes)?.points()?;
+        PointCloud::new(p.xyz, p.intensity)
     }
 
     pub fn from_npy(array: NpyArray) -> Result<PointCloud, CloudError> {
