@@ -540,7 +540,7 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/SolutionResponse'
+                $ref: '#/components/schemas/SolutionView'
             application/yaml:
               schema:
                 type: string
@@ -810,7 +810,7 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/SolutionResponse'
+                $ref: '#/components/schemas/SolutionView'
         '400':
           description: Malformed JSON
           content:
@@ -928,6 +928,7 @@ components:
           format: double
     CreateSession:
       type: object
+      description: A session as a station asks for it.
       required:
       - station
       - radar
@@ -1900,7 +1901,7 @@ components:
             format: double
         geometry:
           $ref: '#/components/schemas/Geometry'
-    SolutionResponse:
+    SolutionView:
       allOf:
       - $ref: '#/components/schemas/Solution'
       - type: object
@@ -1928,7 +1929,7 @@ components:
             type: number
             format: double
             description: Unix time (s).
-      description: A stored solution as the API answers it.
+      description: A stored solution as the APIs answer it.
     SolveOptions:
       type: object
       properties:

@@ -3,6 +3,7 @@
 
 use crate::api::http::{AppState, app};
 use crate::config::ServiceConfig;
+use crate::session::manager::Manager;
 use crate::store::sqlite::SqliteStore;
 use std::future::Future;
 use std::sync::Arc;
@@ -23,8 +24,8 @@ pub async fn run(
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
     let store = Arc::new(SqliteStore::open(&config.data_dir).await?);
-    let state = AppState::new(store.clone(), config.dsp_threads(), config.max_body_bytes)
-        .with_tokens(&config.tokens);
+    let manager = Arc::new(Manager::new(store.clone(), config.dsp_threads()));
+    let state = AppState::new(manager.clone(), config.max_body_bytes).with_tokens(&config.tokens);
     tracing::info!(addr = %listener.local_addr()?, data = %config.data_dir.display(), "caltag serving");
     axum::serve(listener, app(state))
         .with_graceful_shutdown(shutdown)

@@ -5,6 +5,7 @@ use axum::body::Body;
 use axum::http::{Request, StatusCode};
 use caltag::api::http::{AppState, app};
 use caltag::formats::npy;
+use caltag::session::manager::Manager;
 use caltag::sim::lidar::LidarSim;
 use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
 use caltag::store::sqlite::SqliteStore;
@@ -16,7 +17,7 @@ async fn test_app(tag: &str, max_body: usize) -> axum::Router {
     let dir = std::env::temp_dir().join(format!("caltag-http-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let store = Arc::new(SqliteStore::open(&dir).await.unwrap());
-    app(AppState::new(store, 2, max_body))
+    app(AppState::new(Arc::new(Manager::new(store, 2)), max_body))
 }
 
 async fn call(
@@ -591,7 +592,7 @@ async fn station_tokens_isolate_sessions() {
         ("B".to_string(), "token-bbbbbbbbbbbbbbbb".to_string()),
     ]
     .into();
-    let app = app(AppState::new(store, 2, 1 << 20).with_tokens(&tokens));
+    let app = app(AppState::new(Arc::new(Manager::new(store, 2)), 1 << 20).with_tokens(&tokens));
     let (a, b) = (
         Some("token-aaaaaaaaaaaaaaaa"),
         Some("token-bbbbbbbbbbbbbbbb"),

@@ -1,5 +1,6 @@
 //! Calibration sessions: what a station creates per vehicle, and what is recorded in it.
 
 pub mod export;
+pub mod manager;
 pub mod model;
 pub mod pairing;

@@ -2,28 +2,13 @@
 
 use super::error::{ApiError, ErrorBody};
 use super::{AppState, Loaded, json_body};
-use crate::session::model::{Override, Session};
-use crate::session::pairing::{self, Correspondence};
-use crate::store::Store;
+use crate::session::model::Override;
+use crate::session::pairing::Correspondence;
 use axum::Json;
 use axum::extract::rejection::{JsonRejection, PathRejection};
 use axum::extract::{Path, State};
 use axum::http::StatusCode;
 use serde::Deserialize;
-
-/// Correspondences of a session as pairing makes them now.
-pub async fn correspondences(
-    store: &dyn Store,
-    session: &Session,
-) -> Result<Vec<Correspondence>, ApiError> {
-    let detections = store.list_detections(&session.id).await?;
-    let overrides = store.list_overrides(&session.id).await?;
-    Ok(pairing::correspondences(
-        &detections,
-        &overrides,
-        &session.config.pairing,
-    ))
-}
 
 #[utoipa::path(
     get,
@@ -42,7 +27,7 @@ pub async fn list_correspondences(
     State(s): State<AppState>,
     Loaded(session): Loaded,
 ) -> Result<Json<Vec<Correspondence>>, ApiError> {
-    Ok(Json(correspondences(s.store.as_ref(), &session).await?))
+    Ok(Json(s.manager.correspondences(&session).await?))
 }
 
 #[derive(Debug, Deserialize, utoipa::ToSchema)]
@@ -50,18 +35,6 @@ pub async fn list_correspondences(
 pub struct PatchCorrespondence {
     /// Leave the position out of solves (true) or put it back (false).
     excluded: bool,
-}
-
-async fn find_position(
-    s: &AppState,
-    session: &Session,
-    k: i64,
-) -> Result<Correspondence, ApiError> {
-    correspondences(s.store.as_ref(), session)
-        .await?
-        .into_iter()
-        .find(|c| c.position == k)
-        .ok_or_else(|| ApiError::not_found(format!("no correspondence at position {k}")))
 }
 
 #[utoipa::path(
@@ -89,11 +62,10 @@ pub async fn patch_correspondence(
 ) -> Result<Json<Correspondence>, ApiError> {
     let Path((_, k)) = path.map_err(|r| ApiError::malformed(r.body_text()))?;
     let req = json_body(body)?;
-    find_position(&s, &session, k).await?;
-    s.store
-        .set_override(&session.id, k, req.excluded.then_some(Override::Excluded))
+    s.manager
+        .set_override(&session, k, req.excluded.then_some(Override::Excluded))
         .await?;
-    find_position(&s, &session, k).await.map(Json)
+    Ok(Json(s.manager.correspondence(&session, k).await?))
 }
 
 #[utoipa::path(
@@ -116,9 +88,8 @@ pub async fn drop_correspondence(
     path: Result<Path<(String, i64)>, PathRejection>,
 ) -> Result<StatusCode, ApiError> {
     let Path((_, k)) = path.map_err(|r| ApiError::malformed(r.body_text()))?;
-    find_position(&s, &session, k).await?;
-    s.store
-        .set_override(&session.id, k, Some(Override::Dropped))
+    s.manager
+        .set_override(&session, k, Some(Override::Dropped))
         .await?;
     Ok(StatusCode::NO_CONTENT)
 }

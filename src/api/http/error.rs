@@ -69,6 +69,27 @@ impl ApiError {
     }
 }
 
+impl From<crate::session::manager::SessionError> for ApiError {
+    fn from(e: crate::session::manager::SessionError) -> ApiError {
+        use crate::session::manager::SessionError as E;
+        match e {
+            E::Store(e) => e.into(),
+            E::Unprocessable {
+                code,
+                message,
+                detail,
+            } => ApiError {
+                detail,
+                ..ApiError::unprocessable(code, message)
+            },
+            E::NotFound(m) => ApiError::not_found(m),
+            E::Conflict(m) => ApiError::conflict(m),
+            E::Unavailable => ApiError::unavailable("shutting down"),
+            E::Internal(m) => ApiError::internal(m),
+        }
+    }
+}
+
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> ApiError {
         match e {

@@ -1,7 +1,7 @@
 //! The latest solution as JSON, YAML, a URDF joint, or a ROS 2 static transform.
 
 use super::error::{ApiError, ErrorBody};
-use super::solve::SolutionResponse;
+use super::solve::SolutionView;
 use super::{AppState, Loaded};
 use crate::session::export::{self, Format, Pose};
 use axum::Json;
@@ -25,7 +25,7 @@ pub struct FormatQuery {
     params(("id" = String, Path, description = "Session id"), FormatQuery),
     responses(
         (status = 200, description = "The latest solution", content(
-            (SolutionResponse = "application/json"),
+            (SolutionView = "application/json"),
             (String = "application/yaml"),
             (String = "application/xml"),
             (String = "text/plain"),
@@ -44,12 +44,11 @@ pub async fn get_extrinsics(
     let format =
         Format::parse(q.format.as_deref().unwrap_or("json")).map_err(ApiError::malformed)?;
     let id = &session.id;
-    let record = s.store.latest_solution(id).await?.ok_or_else(|| {
+    let sol = s.manager.latest_solution(&session).await?.ok_or_else(|| {
         ApiError::not_found(format!(
             "session {id} has no solution yet: POST …/solve first"
         ))
     })?;
-    let sol = SolutionResponse::from_record(&record)?;
     if format == Format::Json {
         return Ok(Json(sol).into_response());
     }

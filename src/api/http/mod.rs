@@ -8,11 +8,8 @@ mod sessions;
 mod solve;
 mod uploads;
 
-pub use correspondences::correspondences;
-
-use crate::radar::TagDetector;
+use crate::session::manager::Manager;
 use crate::session::model::Session;
-use crate::store::Store;
 use axum::body::Bytes;
 use axum::extract::rejection::{BytesRejection, JsonRejection};
 use axum::extract::{DefaultBodyLimit, State};
@@ -22,32 +19,25 @@ use axum::routing::{get, patch, post};
 use axum::{Json, Router};
 use error::ApiError;
 use std::collections::{BTreeMap, HashMap};
-use std::sync::{Arc, Mutex};
-use tokio::sync::Semaphore;
+use std::sync::Arc;
 
 /// Shared by every request.
 #[derive(Clone)]
 pub struct AppState {
-    pub store: Arc<dyn Store>,
-    /// Bounds concurrent detections to the DSP threads.
-    pub dsp: Arc<Semaphore>,
+    pub manager: Arc<Manager>,
     pub max_body_bytes: usize,
     /// Bearer token → station; empty: no authentication.
     tokens: Arc<HashMap<String, String>>,
-    /// Detectors (FFT plans, windows) built once per session.
-    pub(crate) detectors: Arc<Mutex<HashMap<String, Arc<TagDetector>>>>,
 }
 
 impl AppState {
-    pub fn new(store: Arc<dyn Store>, dsp_threads: usize, max_body_bytes: usize) -> AppState {
+    pub fn new(manager: Arc<Manager>, max_body_bytes: usize) -> AppState {
         // Installed before the first request, so nothing is counted into the void.
         crate::telemetry::handle();
         AppState {
-            store,
-            dsp: Arc::new(Semaphore::new(dsp_threads.max(1))),
+            manager,
             max_body_bytes,
             tokens: Arc::new(HashMap::new()),
-            detectors: Arc::new(Mutex::new(HashMap::new())),
         }
     }
 
@@ -61,26 +51,6 @@ impl AppState {
                 .collect(),
         );
         self
-    }
-
-    pub(crate) fn tag_detector(&self, session: &Session) -> Result<Arc<TagDetector>, ApiError> {
-        let mut cache = self
-            .detectors
-            .lock()
-            .map_err(|_| ApiError::internal("detector cache poisoned"))?;
-        if let Some(d) = cache.get(&session.id) {
-            return Ok(d.clone());
-        }
-        let d = Arc::new(
-            TagDetector::new(&session.config.radar)
-                .map_err(|e| ApiError::unprocessable("invalid_config", e.to_string()))?,
-        );
-        // Bounded: a station works on a handful of sessions at a time.
-        if cache.len() >= 256 {
-            cache.clear();
-        }
-        cache.insert(session.id.clone(), d.clone());
-        Ok(d)
     }
 }
 
@@ -115,7 +85,7 @@ async fn authorize(
         .strip_prefix("/v1/sessions/")
         .and_then(|rest| rest.split('/').next());
     if let Some(id) = id
-        && let Ok(session) = s.store.get_session(id).await
+        && let Ok(session) = s.manager.store.get_session(id).await
     {
         if session.station != station {
             return ApiError::forbidden(format!("session {id} belongs to another station"))
@@ -146,7 +116,7 @@ impl axum::extract::FromRequestParts<AppState> for Loaded {
             .strip_prefix("/v1/sessions/")
             .and_then(|rest| rest.split('/').next())
             .ok_or_else(|| ApiError::internal("route without a session id"))?;
-        Ok(Loaded(s.store.get_session(id).await?))
+        Ok(Loaded(s.manager.store.get_session(id).await?))
     }
 }
 
@@ -278,7 +248,7 @@ pub fn panic_response(err: Box<dyn std::any::Any + Send + 'static>) -> Response 
     ),
 )]
 pub async fn readyz(State(s): State<AppState>) -> Result<Json<Status>, ApiError> {
-    s.store.ping().await?;
+    s.manager.store.ping().await?;
     Ok(Json(Status {
         status: "ready".into(),
     }))
@@ -298,22 +268,4 @@ pub(crate) fn bytes_body(body: Result<Bytes, BytesRejection>) -> Result<Bytes, A
         StatusCode::PAYLOAD_TOO_LARGE => ApiError::too_large(r.body_text()),
         _ => ApiError::malformed(r.body_text()),
     })
-}
-
-/// Runs DSP on the blocking pool, at most as many at once as there are DSP threads.
-pub(crate) async fn run_dsp<T: Send + 'static>(
-    s: &AppState,
-    f: impl FnOnce() -> T + Send + 'static,
-) -> Result<T, ApiError> {
-    let queued = crate::telemetry::Queued::enter();
-    let _permit = s
-        .dsp
-        .acquire()
-        .await
-        .map_err(|_| ApiError::unavailable("shutting down"))?;
-    drop(queued);
-    let _running = crate::telemetry::Running::enter();
-    tokio::task::spawn_blocking(f)
-        .await
-        .map_err(|e| ApiError::internal(format!("detection task failed: {e}")))
 }

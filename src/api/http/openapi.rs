@@ -8,7 +8,7 @@ use super::correspondences::{self, PatchCorrespondence};
 use super::error::{ErrorBody, ErrorInfo};
 use super::extrinsics;
 use super::sessions::{self, CreateSession, SessionPage};
-use super::solve::{self, SolutionResponse, SolveRequest};
+use super::solve::{self, SolutionView, SolveRequest};
 use super::uploads;
 use crate::session::model::{DetectionDetail, DetectionRecord, FrameMeta, Sensor, Session};
 use crate::session::pairing::{Correspondence, SideAggregate};
@@ -54,7 +54,7 @@ use utoipa::{Modify, OpenApi};
         SideAggregate,
         PatchCorrespondence,
         SolveRequest,
-        SolutionResponse,
+        SolutionView,
     )),
     modifiers(&StationToken),
     tags(

@@ -2,34 +2,13 @@
 
 use super::error::{ApiError, ErrorBody};
 use super::{AppState, Caller, Loaded, json_body};
-use crate::calib::SolveOptions;
-use crate::lidar;
-use crate::session::model::{NewSession, Session, SessionConfig, Tolerances};
-use crate::session::pairing::PairingConfig;
+pub use crate::session::manager::CreateSession;
+use crate::session::model::Session;
 use axum::Json;
 use axum::extract::rejection::{JsonRejection, QueryRejection};
 use axum::extract::{Query, State};
 use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
-
-#[derive(Debug, Deserialize, utoipa::ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct CreateSession {
-    /// The calibration station; with tokens on, the caller's own.
-    #[schema(min_length = 1, max_length = 128, pattern = r"\S")]
-    pub station: String,
-    /// The vehicle being calibrated, e.g. its VIN.
-    pub vehicle: Option<String>,
-    pub radar: crate::radar::RadarConfig,
-    #[serde(default)]
-    pub lidar: lidar::LidarConfig,
-    #[serde(default)]
-    pub solver: SolveOptions,
-    #[serde(default)]
-    pub pairing: PairingConfig,
-    #[serde(default)]
-    pub tolerances: Tolerances,
-}
 
 #[utoipa::path(
     post,
@@ -74,39 +53,7 @@ pub async fn create_session(
             req.station
         )));
     }
-    if req.station.trim().is_empty() || req.station.len() > 128 {
-        return Err(ApiError::unprocessable(
-            "invalid_body",
-            "`station` must be 1–128 characters",
-        ));
-    }
-    req.radar
-        .validate()
-        .map_err(|e| ApiError::unprocessable("invalid_config", e.to_string()))?;
-    req.lidar
-        .validate()
-        .map_err(|e| ApiError::unprocessable("invalid_config", e))?;
-    req.pairing
-        .validate()
-        .map_err(|e| ApiError::unprocessable("invalid_config", e))?;
-    req.tolerances
-        .validate()
-        .map_err(|e| ApiError::unprocessable("invalid_config", e))?;
-    let new = NewSession {
-        station: req.station,
-        vehicle: req.vehicle,
-        config: SessionConfig {
-            radar: req.radar,
-            lidar: req.lidar,
-            solver: req.solver,
-            pairing: req.pairing,
-            tolerances: req.tolerances,
-        },
-    };
-    Ok((
-        StatusCode::CREATED,
-        Json(s.store.create_session(new).await?),
-    ))
+    Ok((StatusCode::CREATED, Json(s.manager.create(req).await?)))
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
@@ -158,6 +105,7 @@ pub async fn list_sessions(
         (None, asked) => asked,
     };
     let page = s
+        .manager
         .store
         .list_sessions(
             station.as_deref(),
@@ -213,9 +161,6 @@ pub async fn delete_session(
     State(s): State<AppState>,
     Loaded(session): Loaded,
 ) -> Result<StatusCode, ApiError> {
-    s.store.delete_session(&session.id).await?;
-    if let Ok(mut c) = s.detectors.lock() {
-        c.remove(&session.id);
-    }
+    s.manager.delete(&session.id).await?;
     Ok(StatusCode::NO_CONTENT)
 }

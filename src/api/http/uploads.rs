@@ -1,18 +1,17 @@
 //! Radar frame and LiDAR scan uploads: decoded, detected on the DSP pool, recorded.
 
 use super::error::{ApiError, ErrorBody};
-use super::{AppState, Loaded, bytes_body, run_dsp};
-use crate::formats::npy::{self, NpyArray, NpyData};
-use crate::lidar::{self, LidarOutcome, PointCloud};
-use crate::radar::config::Sampling;
-use crate::radar::{Cube, TagOutcome};
-use crate::session::model::{DetectionRecord, FrameMeta, NewDetection, Sensor, Session};
+use super::{AppState, Loaded, bytes_body};
+use crate::formats::npy::{self, NpyArray};
+use crate::lidar::PointCloud;
+use crate::session::manager::{self, UploadMeta};
+use crate::session::model::{DetectionRecord, FrameMeta, Sensor, Session};
 use axum::Json;
 use axum::body::Bytes;
 use axum::extract::{FromRequestParts, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 /// What every upload route starts from: its session, query, idempotency key, media type and
 /// body (read once, within the body limit).
@@ -22,6 +21,20 @@ pub struct Upload {
     key: Option<String>,
     media_type: String,
     body: Bytes,
+}
+
+impl Upload {
+    fn meta(&self) -> UploadMeta {
+        UploadMeta {
+            position: self.query.position,
+            timestamp_s: self.query.timestamp,
+            idempotency_key: self.key.clone(),
+        }
+    }
+}
+
+fn raw_cube(bytes: &[u8], session: &Session, dtype: Option<&str>) -> Result<NpyArray, ApiError> {
+    Ok(manager::raw_cube(bytes, session, dtype)?)
 }
 
 impl axum::extract::FromRequest<AppState> for Upload {
@@ -98,67 +111,6 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
     }
 }
 
-/// A raw little-endian body shaped by the session's radar config.
-fn raw_cube(bytes: &[u8], session: &Session, dtype: Option<&str>) -> Result<NpyArray, ApiError> {
-    let c = &session.config.radar;
-    let shape = vec![c.rx_antennas, c.chirps_per_frame, c.samples_per_chirp];
-    let n = shape.iter().product::<usize>();
-    let default = if c.sampling == Sampling::Real {
-        "int16"
-    } else {
-        "complex64"
-    };
-    let dtype = dtype.unwrap_or(default);
-    let size = match dtype {
-        "int16" => 2,
-        "float32" => 4,
-        "float64" | "complex64" => 8,
-        other => {
-            return Err(ApiError::unprocessable(
-                "unsupported_dtype",
-                format!("dtype `{other}` (int16, float32, float64, complex64)"),
-            ));
-        }
-    };
-    if bytes.len() != n * size {
-        return Err(ApiError::unprocessable(
-            "shape_mismatch",
-            format!(
-                "{} bytes, but {shape:?} of {dtype} needs {}",
-                bytes.len(),
-                n * size
-            ),
-        ));
-    }
-    let f32s = |b: &[u8]| {
-        b.chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-            .collect::<Vec<_>>()
-    };
-    let data = match dtype {
-        "int16" => NpyData::I16(
-            bytes
-                .chunks_exact(2)
-                .map(|c| i16::from_le_bytes([c[0], c[1]]))
-                .collect(),
-        ),
-        "float32" => NpyData::F32(f32s(bytes)),
-        "float64" => NpyData::F64(
-            bytes
-                .chunks_exact(8)
-                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
-                .collect(),
-        ),
-        _ => NpyData::C64(
-            f32s(bytes)
-                .chunks_exact(2)
-                .map(|c| rustfft::num_complex::Complex32::new(c[0], c[1]))
-                .collect(),
-        ),
-    };
-    Ok(NpyArray { shape, data })
-}
-
 fn record_detection_response(record: DetectionRecord) -> Response {
     let found = record.xy_m.is_some();
     if found {
@@ -178,55 +130,6 @@ fn record_detection_response(record: DetectionRecord) -> Response {
         .with_detail(detail)
         .into_response()
     }
-}
-
-/// Stores one upload's detection and answers with it (422 when nothing was found). A retry
-/// with a used `Idempotency-Key` answers with the first record; the same key on a different
-/// upload is a conflict.
-async fn record(
-    s: &AppState,
-    up: &Upload,
-    sensor: Sensor,
-    xy_m: Option<[f64; 2]>,
-    outcome: &impl Serialize,
-    frame: FrameMeta,
-) -> Result<Response, ApiError> {
-    let detail = serde_json::to_value(outcome).map_err(|e| ApiError::internal(e.to_string()))?;
-    let record = s
-        .store
-        .add_detection(NewDetection {
-            session_id: up.session.id.clone(),
-            sensor,
-            position: up.query.position,
-            timestamp_s: up.query.timestamp,
-            xy_m,
-            detail,
-            frame: frame.clone(),
-            idempotency_key: up.key.clone(),
-        })
-        .await?;
-    let outcome = match (
-        &record.xy_m,
-        record.detail.get("reason").and_then(|r| r.as_str()),
-    ) {
-        (Some(_), _) => "found",
-        (None, Some(reason)) => reason,
-        (None, None) => "not_found",
-    };
-    crate::telemetry::detection(sensor.as_str(), outcome);
-    if up.key.is_some()
-        && (record.sensor != sensor
-            || record.position != up.query.position
-            || record.timestamp_s != up.query.timestamp
-            || record.frame != frame)
-    {
-        return Err(ApiError::conflict(format!(
-            "Idempotency-Key `{}` was used for a different upload (detection {})",
-            up.key.as_deref().unwrap_or_default(),
-            record.id
-        )));
-    }
-    Ok(record_detection_response(record))
 }
 
 fn check_timestamp(q: &UploadQuery) -> Result<(), ApiError> {
@@ -280,17 +183,11 @@ pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<R
         shape: array.shape.clone(),
     };
     up.body = Bytes::new();
-    let cube = Cube::from_npy(array, &up.session.config.radar)
-        .map_err(|e| ApiError::unprocessable("invalid_frame", e.to_string()))?;
-    let det = s.tag_detector(&up.session)?;
-    let outcome = run_dsp(&s, move || det.detect(&cube, &mut det.workspace()))
-        .await?
-        .map_err(|e| ApiError::unprocessable("invalid_frame", e.to_string()))?;
-    let xy = match &outcome {
-        TagOutcome::Found(d) => Some([d.x_m, d.y_m]),
-        TagOutcome::NotFound(_) => None,
-    };
-    record(&s, &up, Sensor::Radar, xy, &outcome, frame).await
+    let record = s
+        .manager
+        .record_radar(&up.session, array, frame, &up.meta())
+        .await?;
+    Ok(record_detection_response(record))
 }
 
 #[utoipa::path(
@@ -340,13 +237,11 @@ pub async fn upload_lidar(State(s): State<AppState>, mut up: Upload) -> Result<R
         shape: vec![cloud.points.len(), 3],
     };
     up.body = Bytes::new();
-    let cfg = up.session.config.lidar.clone();
-    let outcome = run_dsp(&s, move || lidar::detect(&cloud, &cfg)).await?;
-    let xy = match &outcome {
-        LidarOutcome::Found(d) => Some([d.x_m, d.y_m]),
-        LidarOutcome::NotFound(_) => None,
-    };
-    record(&s, &up, Sensor::Lidar, xy, &outcome, frame).await
+    let record = s
+        .manager
+        .record_lidar(&up.session, cloud, frame, &up.meta())
+        .await?;
+    Ok(record_detection_response(record))
 }
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
@@ -382,9 +277,5 @@ pub async fn list_detections(
             ApiError::malformed(format!("`sensor` is radar or lidar, not `{name}`"))
         })?),
     };
-    let mut all = s.store.list_detections(&session.id).await?;
-    if let Some(sensor) = sensor {
-        all.retain(|d| d.sensor == sensor);
-    }
-    Ok(Json(all))
+    Ok(Json(s.manager.detections(&session, sensor).await?))
 }

@@ -1,0 +1,516 @@
+//! What a session does, whichever door a request came in by (HTTP or Zenoh): create, decode and
+//! detect frames on the bounded DSP pool, record, pair, solve, judge.
+//!
+//! The APIs only translate their wire formats to these calls and [`SessionError`] to their
+//! error answers, so a session fed over Zenoh reads and solves the same over HTTP.
+
+use crate::calib::{self, Pair, SolveOptions};
+use crate::formats::npy::{NpyArray, NpyData};
+use crate::lidar::{self, LidarConfig, LidarOutcome, PointCloud};
+use crate::radar::config::Sampling;
+use crate::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
+use crate::session::model::{
+    DetectionRecord, FrameMeta, NewDetection, NewSession, Override, Sensor, Session, SessionConfig,
+    SolutionRecord, Tolerances, Verdict,
+};
+use crate::session::pairing::{self, Correspondence, PairingConfig};
+use crate::store::{Store, StoreError};
+use serde::{Deserialize, Serialize};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+use tokio::sync::Semaphore;
+
+#[derive(Debug, thiserror::Error)]
+pub enum SessionError {
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    /// Data or options that cannot be used; `code` is the API's error code.
+    #[error("{message}")]
+    Unprocessable {
+        code: &'static str,
+        message: String,
+        detail: Option<serde_json::Value>,
+    },
+    #[error("{0}")]
+    NotFound(String),
+    #[error("{0}")]
+    Conflict(String),
+    #[error("shutting down")]
+    Unavailable,
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl SessionError {
+    pub fn unprocessable(code: &'static str, message: impl Into<String>) -> SessionError {
+        SessionError::Unprocessable {
+            code,
+            message: message.into(),
+            detail: None,
+        }
+    }
+}
+
+/// A session as a station asks for it.
+#[derive(Debug, Clone, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct CreateSession {
+    /// The calibration station; with tokens on, the caller's own.
+    #[schema(min_length = 1, max_length = 128, pattern = r"\S")]
+    pub station: String,
+    /// The vehicle being calibrated, e.g. its VIN.
+    pub vehicle: Option<String>,
+    pub radar: RadarConfig,
+    #[serde(default)]
+    pub lidar: LidarConfig,
+    #[serde(default)]
+    pub solver: SolveOptions,
+    #[serde(default)]
+    pub pairing: PairingConfig,
+    #[serde(default)]
+    pub tolerances: Tolerances,
+}
+
+/// Where and when an upload was taken, and the client's retry key.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct UploadMeta {
+    pub position: Option<i64>,
+    pub timestamp_s: Option<f64>,
+    pub idempotency_key: Option<String>,
+}
+
+/// A stored solution as the APIs answer it.
+#[derive(Debug, Clone, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct SolutionView {
+    #[serde(flatten)]
+    pub solution: calib::Solution,
+    /// The positions (correspondence numbers) the solve used, in pair order.
+    pub positions: Vec<i64>,
+    pub verdict: Verdict,
+    pub tolerances: Tolerances,
+    pub solution_id: i64,
+    /// Unix time (s).
+    pub created_at_s: f64,
+}
+
+impl SolutionView {
+    pub fn from_record(r: &SolutionRecord) -> Result<SolutionView, SessionError> {
+        let mut v = r.solution.clone();
+        v["solution_id"] = serde_json::json!(r.id);
+        v["created_at_s"] = serde_json::json!(r.created_at_s);
+        serde_json::from_value(v).map_err(|e| {
+            SessionError::Internal(format!("stored solution {} is unreadable: {e}", r.id))
+        })
+    }
+}
+
+/// What is stored of a solve (the id and time come from the store).
+#[derive(Serialize)]
+struct StoredSolution<'a> {
+    #[serde(flatten)]
+    solution: &'a calib::Solution,
+    positions: &'a [i64],
+    verdict: &'a Verdict,
+    tolerances: &'a Tolerances,
+}
+
+pub struct Manager {
+    pub store: Arc<dyn Store>,
+    /// Bounds concurrent detections and solves to the DSP threads.
+    dsp: Semaphore,
+    /// Detectors (FFT plans, windows) built once per session.
+    detectors: Mutex<HashMap<String, Arc<TagDetector>>>,
+}
+
+impl Manager {
+    pub fn new(store: Arc<dyn Store>, dsp_threads: usize) -> Manager {
+        Manager {
+            store,
+            dsp: Semaphore::new(dsp_threads.max(1)),
+            detectors: Mutex::new(HashMap::new()),
+        }
+    }
+
+    /// Stops handing out DSP threads: waiting work answers `Unavailable`.
+    pub fn close(&self) {
+        self.dsp.close();
+    }
+
+    /// Runs DSP on the blocking pool, at most as many at once as there are DSP threads.
+    pub async fn run_dsp<T: Send + 'static>(
+        &self,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, SessionError> {
+        let queued = crate::telemetry::Queued::enter();
+        let _permit = self
+            .dsp
+            .acquire()
+            .await
+            .map_err(|_| SessionError::Unavailable)?;
+        drop(queued);
+        let _running = crate::telemetry::Running::enter();
+        tokio::task::spawn_blocking(f)
+            .await
+            .map_err(|e| SessionError::Internal(format!("DSP task failed: {e}")))
+    }
+
+    pub async fn create(&self, req: CreateSession) -> Result<Session, SessionError> {
+        if req.station.trim().is_empty() || req.station.len() > 128 {
+            return Err(SessionError::unprocessable(
+                "invalid_body",
+                "`station` must be 1–128 characters",
+            ));
+        }
+        let invalid = |e: String| SessionError::unprocessable("invalid_config", e);
+        req.radar.validate().map_err(|e| invalid(e.to_string()))?;
+        req.lidar.validate().map_err(invalid)?;
+        req.pairing.validate().map_err(invalid)?;
+        req.tolerances.validate().map_err(invalid)?;
+        let new = NewSession {
+            station: req.station,
+            vehicle: req.vehicle,
+            config: SessionConfig {
+                radar: req.radar,
+                lidar: req.lidar,
+                solver: req.solver,
+                pairing: req.pairing,
+                tolerances: req.tolerances,
+            },
+        };
+        Ok(self.store.create_session(new).await?)
+    }
+
+    pub async fn get(&self, id: &str) -> Result<Session, SessionError> {
+        Ok(self.store.get_session(id).await?)
+    }
+
+    pub async fn delete(&self, id: &str) -> Result<(), SessionError> {
+        self.store.delete_session(id).await?;
+        if let Ok(mut c) = self.detectors.lock() {
+            c.remove(id);
+        }
+        Ok(())
+    }
+
+    fn tag_detector(&self, session: &Session) -> Result<Arc<TagDetector>, SessionError> {
+        let mut cache = self
+            .detectors
+            .lock()
+            .map_err(|_| SessionError::Internal("detector cache poisoned".into()))?;
+        if let Some(d) = cache.get(&session.id) {
+            return Ok(d.clone());
+        }
+        let d = Arc::new(
+            TagDetector::new(&session.config.radar)
+                .map_err(|e| SessionError::unprocessable("invalid_config", e.to_string()))?,
+        );
+        // Bounded: a station works on a handful of sessions at a time.
+        if cache.len() >= 256 {
+            cache.clear();
+        }
+        cache.insert(session.id.clone(), d.clone());
+        Ok(d)
+    }
+
+    /// Detects the tag in a decoded frame and records the outcome, found or not.
+    pub async fn record_radar(
+        &self,
+        session: &Session,
+        array: NpyArray,
+        frame: FrameMeta,
+        meta: &UploadMeta,
+    ) -> Result<DetectionRecord, SessionError> {
+        check_timestamp(meta)?;
+        let cube = Cube::from_npy(array, &session.config.radar)
+            .map_err(|e| SessionError::unprocessable("invalid_frame", e.to_string()))?;
+        let det = self.tag_detector(session)?;
+        let outcome = self
+            .run_dsp(move || det.detect(&cube, &mut det.workspace()))
+            .await?
+            .map_err(|e| SessionError::unprocessable("invalid_frame", e.to_string()))?;
+        let xy = match &outcome {
+            TagOutcome::Found(d) => Some([d.x_m, d.y_m]),
+            TagOutcome::NotFound(_) => None,
+        };
+        self.record(session, Sensor::Radar, xy, &outcome, frame, meta)
+            .await
+    }
+
+    /// Detects the fiducial in a decoded scan and records the outcome, found or not.
+    pub async fn record_lidar(
+        &self,
+        session: &Session,
+        cloud: PointCloud,
+        frame: FrameMeta,
+        meta: &UploadMeta,
+    ) -> Result<DetectionRecord, SessionError> {
+        check_timestamp(meta)?;
+        let cfg = session.config.lidar.clone();
+        let outcome = self.run_dsp(move || lidar::detect(&cloud, &cfg)).await?;
+        let xy = match &outcome {
+            LidarOutcome::Found(d) => Some([d.x_m, d.y_m]),
+            LidarOutcome::NotFound(_) => None,
+        };
+        self.record(session, Sensor::Lidar, xy, &outcome, frame, meta)
+            .await
+    }
+
+    /// Stores a detection. A retry with a used idempotency key returns the first record; the
+    /// same key on a different upload is a conflict.
+    async fn record(
+        &self,
+        session: &Session,
+        sensor: Sensor,
+        xy_m: Option<[f64; 2]>,
+        outcome: &impl Serialize,
+        frame: FrameMeta,
+        meta: &UploadMeta,
+    ) -> Result<DetectionRecord, SessionError> {
+        let detail =
+            serde_json::to_value(outcome).map_err(|e| SessionError::Internal(e.to_string()))?;
+        let record = self
+            .store
+            .add_detection(NewDetection {
+                session_id: session.id.clone(),
+                sensor,
+                position: meta.position,
+                timestamp_s: meta.timestamp_s,
+                xy_m,
+                detail,
+                frame: frame.clone(),
+                idempotency_key: meta.idempotency_key.clone(),
+            })
+            .await?;
+        let outcome = match (
+            &record.xy_m,
+            record.detail.get("reason").and_then(|r| r.as_str()),
+        ) {
+            (Some(_), _) => "found",
+            (None, Some(reason)) => reason,
+            (None, None) => "not_found",
+        };
+        crate::telemetry::detection(sensor.as_str(), outcome);
+        if let Some(key) = &meta.idempotency_key
+            && (record.sensor != sensor
+                || record.position != meta.position
+                || record.timestamp_s != meta.timestamp_s
+                || record.frame != frame)
+        {
+            return Err(SessionError::Conflict(format!(
+                "Idempotency-Key `{key}` was used for a different upload (detection {})",
+                record.id
+            )));
+        }
+        Ok(record)
+    }
+
+    pub async fn detections(
+        &self,
+        session: &Session,
+        sensor: Option<Sensor>,
+    ) -> Result<Vec<DetectionRecord>, SessionError> {
+        let mut all = self.store.list_detections(&session.id).await?;
+        if let Some(sensor) = sensor {
+            all.retain(|d| d.sensor == sensor);
+        }
+        Ok(all)
+    }
+
+    /// Correspondences as pairing makes them now.
+    pub async fn correspondences(
+        &self,
+        session: &Session,
+    ) -> Result<Vec<Correspondence>, SessionError> {
+        let detections = self.store.list_detections(&session.id).await?;
+        let overrides = self.store.list_overrides(&session.id).await?;
+        Ok(pairing::correspondences(
+            &detections,
+            &overrides,
+            &session.config.pairing,
+        ))
+    }
+
+    pub async fn correspondence(
+        &self,
+        session: &Session,
+        k: i64,
+    ) -> Result<Correspondence, SessionError> {
+        self.correspondences(session)
+            .await?
+            .into_iter()
+            .find(|c| c.position == k)
+            .ok_or_else(|| SessionError::NotFound(format!("no correspondence at position {k}")))
+    }
+
+    /// Excludes (or re-includes) a position, or drops it; it must exist now.
+    pub async fn set_override(
+        &self,
+        session: &Session,
+        k: i64,
+        state: Option<Override>,
+    ) -> Result<(), SessionError> {
+        self.correspondence(session, k).await?;
+        Ok(self.store.set_override(&session.id, k, state).await?)
+    }
+
+    /// Solves with the session's options overlaid by `overlay` (any solver option, and
+    /// `tolerances`), judges, stores.
+    pub async fn solve(
+        &self,
+        session: &Session,
+        mut overlay: serde_json::Map<String, serde_json::Value>,
+    ) -> Result<SolutionView, SessionError> {
+        let tolerances = overlay.remove("tolerances");
+        let opts: SolveOptions = overlaid(
+            &session.config.solver,
+            Some(serde_json::Value::Object(overlay)),
+            "solve options",
+        )?;
+        let tolerances: Tolerances =
+            overlaid(&session.config.tolerances, tolerances, "tolerances")?;
+        tolerances
+            .validate()
+            .map_err(|e| SessionError::unprocessable("invalid_body", e))?;
+        let corr = self.correspondences(session).await?;
+        let (positions, pairs): (Vec<i64>, Vec<Pair>) = corr
+            .iter()
+            .filter_map(|c| {
+                c.usable()
+                    .map(|(radar, lidar)| (c.position, Pair { radar, lidar }))
+            })
+            .unzip();
+        let usable = positions.len();
+        let solution = self
+            .run_dsp(move || calib::solve(&pairs, &opts))
+            .await?
+            .map_err(|e| SessionError::Unprocessable {
+                code: "degenerate_pairs",
+                message: e.to_string(),
+                detail: Some(
+                    serde_json::json!({"usable_positions": usable, "positions": corr.len()}),
+                ),
+            })?;
+        let verdict = tolerances.judge(&solution);
+        let value = serde_json::to_value(StoredSolution {
+            solution: &solution,
+            positions: &positions,
+            verdict: &verdict,
+            tolerances: &tolerances,
+        })
+        .map_err(|e| SessionError::Internal(e.to_string()))?;
+        let record = self.store.add_solution(&session.id, value).await?;
+        SolutionView::from_record(&record)
+    }
+
+    pub async fn latest_solution(
+        &self,
+        session: &Session,
+    ) -> Result<Option<SolutionView>, SessionError> {
+        self.store
+            .latest_solution(&session.id)
+            .await?
+            .map(|r| SolutionView::from_record(&r))
+            .transpose()
+    }
+}
+
+fn check_timestamp(meta: &UploadMeta) -> Result<(), SessionError> {
+    match meta.timestamp_s {
+        Some(t) if !t.is_finite() => Err(SessionError::unprocessable(
+            "invalid_body",
+            "`timestamp` must be a finite number of seconds",
+        )),
+        _ => Ok(()),
+    }
+}
+
+/// Overlays a JSON object on stored defaults, so a request names only what it changes.
+fn overlaid<T: Serialize + serde::de::DeserializeOwned>(
+    base: &T,
+    over: Option<serde_json::Value>,
+    what: &str,
+) -> Result<T, SessionError> {
+    let mut v = serde_json::to_value(base).map_err(|e| SessionError::Internal(e.to_string()))?;
+    match over {
+        Some(serde_json::Value::Object(m)) => {
+            for (k, x) in m {
+                v[k] = x;
+            }
+        }
+        None | Some(serde_json::Value::Null) => {}
+        Some(_) => {
+            return Err(SessionError::unprocessable(
+                "invalid_body",
+                format!("{what} must be a JSON object"),
+            ));
+        }
+    }
+    serde_json::from_value(v)
+        .map_err(|e| SessionError::unprocessable("invalid_body", format!("{what}: {e}")))
+}
+
+/// A raw little-endian radar frame shaped by the session's config; `dtype` defaults to int16
+/// for real sampling and complex64 for complex.
+pub fn raw_cube(
+    bytes: &[u8],
+    session: &Session,
+    dtype: Option<&str>,
+) -> Result<NpyArray, SessionError> {
+    let c = &session.config.radar;
+    let shape = vec![c.rx_antennas, c.chirps_per_frame, c.samples_per_chirp];
+    let n = shape.iter().product::<usize>();
+    let default = if c.sampling == Sampling::Real {
+        "int16"
+    } else {
+        "complex64"
+    };
+    let dtype = dtype.unwrap_or(default);
+    let size = match dtype {
+        "int16" => 2,
+        "float32" => 4,
+        "float64" | "complex64" => 8,
+        other => {
+            return Err(SessionError::unprocessable(
+                "unsupported_dtype",
+                format!("dtype `{other}` (int16, float32, float64, complex64)"),
+            ));
+        }
+    };
+    if bytes.len() != n * size {
+        return Err(SessionError::unprocessable(
+            "shape_mismatch",
+            format!(
+                "{} bytes, but {shape:?} of {dtype} needs {}",
+                bytes.len(),
+                n * size
+            ),
+        ));
+    }
+    let f32s = |b: &[u8]| {
+        b.chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
+            .collect::<Vec<_>>()
+    };
+    let data = match dtype {
+        "int16" => NpyData::I16(
+            bytes
+                .chunks_exact(2)
+                .map(|c| i16::from_le_bytes([c[0], c[1]]))
+                .collect(),
+        ),
+        "float32" => NpyData::F32(f32s(bytes)),
+        "float64" => NpyData::F64(
+            bytes
+                .chunks_exact(8)
+                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
+                .collect(),
+        ),
+        _ => NpyData::C64(
+            f32s(bytes)
+                .chunks_exact(2)
+                .map(|c| rustfft::num_complex::Complex32::new(c[0], c[1]))
+                .collect(),
+        ),
+    };
+    Ok(NpyArray { shape, data })
+}
