@@ -933,6 +933,16 @@ components:
       - station
       - radar
       properties:
+        id:
+          type:
+          - string
+          - 'null'
+          description: |-
+            A chosen id (1–64 of A–Z a–z 0–9 _ -), e.g. the vehicle's name on Zenoh; generated
+            when absent. An id in use is a conflict.
+          maxLength: 64
+          minLength: 1
+          pattern: ^[A-Za-z0-9_-]+$
         station:
           type: string
           description: The calibration station; with tokens on, the caller's own.

@@ -21,6 +21,57 @@ pub struct ServiceConfig {
     pub insecure: bool,
     /// Bearer token per station; empty means no authentication.
     pub tokens: BTreeMap<String, String>,
+    pub zenoh: ZenohConfig,
+}
+
+/// The Zenoh door: a session opened next to HTTP, sharing sessions and store.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ZenohConfig {
+    pub enabled: bool,
+    /// peer, client (of the routers in `connect`) or router.
+    pub mode: String,
+    /// Endpoints to listen on, e.g. `tcp/127.0.0.1:7447`.
+    pub listen: Vec<String>,
+    /// Endpoints (routers or peers) to connect to.
+    pub connect: Vec<String>,
+    /// UDP multicast scouting: off by default, so nothing is discovered beyond `connect`.
+    pub multicast_scouting: bool,
+    /// First key-expression segment of every key the service uses.
+    pub prefix: String,
+    /// Frames waiting per session; when full the oldest is dropped and counted.
+    pub queue_depth: usize,
+    /// Session settings per station (everything of a session but `station` and `id`), so a
+    /// vehicle publishing to a session that does not exist yet gets one.
+    pub station_defaults: BTreeMap<String, toml::Value>,
+    /// LiDAR topics as ROS 2 publishes them (sensor_msgs/msg/PointCloud2 in CDR), each mapped
+    /// onto one session.
+    pub ros_lidar: Vec<RosLidarTopic>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RosLidarTopic {
+    /// E.g. `0/points/**` (rmw_zenoh) or `rt/points` (zenoh-bridge-ros2dds).
+    pub key_expr: String,
+    pub station: String,
+    pub session: String,
+}
+
+impl Default for ZenohConfig {
+    fn default() -> Self {
+        ZenohConfig {
+            enabled: true,
+            mode: "peer".into(),
+            listen: vec!["tcp/127.0.0.1:7447".into()],
+            connect: Vec::new(),
+            multicast_scouting: false,
+            prefix: "caltag".into(),
+            queue_depth: 8,
+            station_defaults: BTreeMap::new(),
+            ros_lidar: Vec::new(),
+        }
+    }
 }
 
 impl Default for ServiceConfig {
@@ -32,6 +83,7 @@ impl Default for ServiceConfig {
             dsp_threads: 0,
             insecure: false,
             tokens: BTreeMap::new(),
+            zenoh: ZenohConfig::default(),
         }
     }
 }
@@ -47,14 +99,39 @@ pub enum ConfigError {
     Invalid(String),
 }
 
-/// Environment variables read, and the config keys they set.
-pub const ENV_KEYS: [(&str, &str); 5] = [
+/// Environment variables read, and the config keys they set (dotted: nested; the Zenoh
+/// endpoint lists are comma-separated).
+pub const ENV_KEYS: [(&str, &str); 9] = [
     ("CALTAG_LISTEN", "listen"),
     ("CALTAG_DATA", "data_dir"),
     ("CALTAG_MAX_BODY_BYTES", "max_body_bytes"),
     ("CALTAG_DSP_THREADS", "dsp_threads"),
     ("CALTAG_INSECURE", "insecure"),
+    ("CALTAG_ZENOH", "zenoh.enabled"),
+    ("CALTAG_ZENOH_MODE", "zenoh.mode"),
+    ("CALTAG_ZENOH_LISTEN", "zenoh.listen"),
+    ("CALTAG_ZENOH_CONNECT", "zenoh.connect"),
 ];
+
+/// Sets `a.b.c` in a table, creating the inner tables.
+fn insert_dotted(table: &mut toml::Table, key: &str, value: toml::Value) {
+    match key.split_once('.') {
+        None => {
+            table.insert(key.to_string(), value);
+        }
+        Some((head, rest)) => {
+            let inner = table
+                .entry(head.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if !inner.is_table() {
+                *inner = toml::Value::Table(toml::Table::new());
+            }
+            if let toml::Value::Table(t) = inner {
+                insert_dotted(t, rest, value);
+            }
+        }
+    }
+}
 
 fn env_value(raw: &str) -> toml::Value {
     match raw.parse::<i64>() {
@@ -87,11 +164,22 @@ impl ServiceConfig {
         let env: BTreeMap<String, String> = env.into_iter().collect();
         for (var, key) in ENV_KEYS {
             if let Some(v) = env.get(var) {
-                table.insert(key.to_string(), env_value(v));
+                let value = if key == "zenoh.listen" || key == "zenoh.connect" {
+                    toml::Value::Array(
+                        v.split(',')
+                            .map(str::trim)
+                            .filter(|e| !e.is_empty())
+                            .map(|e| toml::Value::String(e.to_string()))
+                            .collect(),
+                    )
+                } else {
+                    env_value(v)
+                };
+                insert_dotted(&mut table, key, value);
             }
         }
         for (key, value) in flags {
-            table.insert(key.to_string(), value.clone());
+            insert_dotted(&mut table, key, value.clone());
         }
         let config: ServiceConfig = toml::Value::Table(table)
             .try_into()
@@ -112,9 +200,37 @@ impl ServiceConfig {
                 self.listen
             )));
         }
+        self.validate_zenoh()?;
         if let Some((station, _)) = self.tokens.iter().find(|(_, t)| t.len() < 16) {
             return Err(ConfigError::Invalid(format!(
                 "token of station `{station}` is shorter than 16 characters"
+            )));
+        }
+        Ok(())
+    }
+
+    fn validate_zenoh(&self) -> Result<(), ConfigError> {
+        let z = &self.zenoh;
+        if !["peer", "client", "router"].contains(&z.mode.as_str()) {
+            return Err(ConfigError::Invalid(format!(
+                "zenoh.mode is peer, client or router, not `{}`",
+                z.mode
+            )));
+        }
+        if z.mode == "client" && z.connect.is_empty() {
+            return Err(ConfigError::Invalid(
+                "zenoh.mode = \"client\" needs zenoh.connect (the routers' endpoints)".into(),
+            ));
+        }
+        if z.queue_depth == 0 || z.queue_depth > 1024 {
+            return Err(ConfigError::Invalid(
+                "zenoh.queue_depth must be 1–1024".into(),
+            ));
+        }
+        if z.prefix.is_empty() || z.prefix.contains(['/', '*', '$', '?', '#']) {
+            return Err(ConfigError::Invalid(format!(
+                "zenoh.prefix `{}` must be one key-expression segment",
+                z.prefix
             )));
         }
         Ok(())

@@ -48,6 +48,15 @@ enum Command {
         /// Allow a non-loopback address without station tokens.
         #[arg(long)]
         insecure: bool,
+        /// Serve HTTP only, without the Zenoh session.
+        #[arg(long)]
+        no_zenoh: bool,
+        /// Zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7447.
+        #[arg(long)]
+        zenoh_listen: Vec<String>,
+        /// Zenoh endpoint to connect to (repeatable), e.g. a depot router.
+        #[arg(long)]
+        zenoh_connect: Vec<String>,
     },
     /// Solve the extrinsic from radar/LiDAR pairs (JSON).
     Solve {
@@ -466,13 +475,37 @@ fn experiment(which: ExperimentKind, out: &Path, seed: u64, trials: usize) -> Re
 }
 
 #[cfg(feature = "service")]
-fn serve(
-    config: Option<&Path>,
+struct ServeFlags {
     listen: Option<String>,
     data: Option<PathBuf>,
     insecure: bool,
-) -> Result<ExitCode> {
+    no_zenoh: bool,
+    zenoh_listen: Vec<String>,
+    zenoh_connect: Vec<String>,
+}
+
+#[cfg(feature = "service")]
+fn serve(config: Option<&Path>, f: ServeFlags) -> Result<ExitCode> {
+    let ServeFlags {
+        listen,
+        data,
+        insecure,
+        no_zenoh,
+        zenoh_listen,
+        zenoh_connect,
+    } = f;
     let mut flags: Vec<(&str, toml::Value)> = Vec::new();
+    let list =
+        |v: Vec<String>| toml::Value::Array(v.into_iter().map(toml::Value::String).collect());
+    if no_zenoh {
+        flags.push(("zenoh.enabled", toml::Value::Boolean(false)));
+    }
+    if !zenoh_listen.is_empty() {
+        flags.push(("zenoh.listen", list(zenoh_listen)));
+    }
+    if !zenoh_connect.is_empty() {
+        flags.push(("zenoh.connect", list(zenoh_connect)));
+    }
     if let Some(l) = listen {
         flags.push(("listen", toml::Value::String(l)));
     }
@@ -542,7 +575,20 @@ fn run() -> Result<ExitCode> {
             listen,
             data,
             insecure,
-        } => serve(config.as_deref(), listen, data, insecure),
+            no_zenoh,
+            zenoh_listen,
+            zenoh_connect,
+        } => serve(
+            config.as_deref(),
+            ServeFlags {
+                listen,
+                data,
+                insecure,
+                no_zenoh,
+                zenoh_listen,
+                zenoh_connect,
+            },
+        ),
         Command::Solve {
             pairs,
             options,

@@ -2,6 +2,7 @@
 //! start it on port 0.
 
 use crate::api::http::{AppState, app};
+use crate::api::zenoh::ZenohApi;
 use crate::config::ServiceConfig;
 use crate::session::manager::Manager;
 use crate::store::sqlite::SqliteStore;
@@ -15,6 +16,8 @@ pub enum ServerError {
     Store(#[from] crate::store::StoreError),
     #[error("serving: {0}")]
     Io(#[from] std::io::Error),
+    #[error(transparent)]
+    Zenoh(#[from] crate::api::zenoh::ZenohError),
 }
 
 /// Serves until `shutdown` resolves, lets in-flight requests finish, then checkpoints the store.
@@ -26,10 +29,19 @@ pub async fn run(
     let store = Arc::new(SqliteStore::open(&config.data_dir).await?);
     let manager = Arc::new(Manager::new(store.clone(), config.dsp_threads()));
     let state = AppState::new(manager.clone(), config.max_body_bytes).with_tokens(&config.tokens);
-    tracing::info!(addr = %listener.local_addr()?, data = %config.data_dir.display(), "caltag serving");
+    let zenoh = if config.zenoh.enabled {
+        Some(ZenohApi::start(&config.zenoh, manager.clone()).await?)
+    } else {
+        None
+    };
+    tracing::info!(addr = %listener.local_addr()?, data = %config.data_dir.display(), zenoh = config.zenoh.enabled, "caltag serving");
     axum::serve(listener, app(state))
         .with_graceful_shutdown(shutdown)
         .await?;
+    if let Some(z) = zenoh {
+        z.close().await;
+    }
+    manager.close();
     store.close().await;
     tracing::info!("caltag stopped; store flushed");
     Ok(())

@@ -56,6 +56,18 @@ fn describe() {
         "Detections and solves running on the DSP threads"
     );
     metrics::describe_counter!(
+        "caltag_zenoh_samples_total",
+        "Frames and scans received over Zenoh, by sensor"
+    );
+    metrics::describe_counter!(
+        "caltag_zenoh_dropped_total",
+        "Zenoh frames dropped because their session's queue was full (oldest first)"
+    );
+    metrics::describe_counter!(
+        "caltag_zenoh_errors_total",
+        "Zenoh samples and queries refused, by error code"
+    );
+    metrics::describe_counter!(
         "caltag_store_errors_total",
         "Store operations that failed (backend unreachable or a corrupt record)"
     );
@@ -105,4 +117,16 @@ impl Drop for Running {
     fn drop(&mut self) {
         metrics::gauge!("caltag_dsp_in_flight").decrement(1.0);
     }
+}
+
+pub fn zenoh_sample(sensor: &'static str) {
+    metrics::counter!("caltag_zenoh_samples_total", "sensor" => sensor).increment(1);
+}
+
+pub fn zenoh_dropped() {
+    metrics::counter!("caltag_zenoh_dropped_total").increment(1);
+}
+
+pub fn zenoh_error(code: &str) {
+    metrics::counter!("caltag_zenoh_errors_total", "code" => code.to_string()).increment(1);
 }

@@ -537,6 +537,10 @@ async fn run_serves_on_port_zero_and_shuts_down_cleanly() {
     let _ = std::fs::remove_dir_all(&dir);
     let config = caltag::config::ServiceConfig {
         data_dir: dir,
+        zenoh: caltag::config::ZenohConfig {
+            enabled: false,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();

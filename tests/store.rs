@@ -17,6 +17,7 @@ fn temp_dir(tag: &str) -> std::path::PathBuf {
 
 fn new_session(station: &str) -> NewSession {
     NewSession {
+        id: None,
         station: station.into(),
         vehicle: Some("VIN123".into()),
         config: SessionConfig {

@@ -1,3 +1,4 @@
-//! Network APIs over the session store. `http` and (to come) `zenoh` never import each other.
+//! Network APIs over the session manager. `http` and `zenoh` never import each other.
 
 pub mod http;
+pub mod zenoh;

@@ -55,6 +55,10 @@ impl SessionError {
 #[derive(Debug, Clone, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CreateSession {
+    /// A chosen id (1–64 of A–Z a–z 0–9 _ -), e.g. the vehicle's name on Zenoh; generated
+    /// when absent. An id in use is a conflict.
+    #[schema(min_length = 1, max_length = 64, pattern = "^[A-Za-z0-9_-]+$")]
+    pub id: Option<String>,
     /// The calibration station; with tokens on, the caller's own.
     #[schema(min_length = 1, max_length = 128, pattern = r"\S")]
     pub station: String,
@@ -161,12 +165,21 @@ impl Manager {
                 "`station` must be 1–128 characters",
             ));
         }
+        if let Some(id) = &req.id
+            && !valid_name(id)
+        {
+            return Err(SessionError::unprocessable(
+                "invalid_body",
+                "`id` must be 1–64 characters of A–Z, a–z, 0–9, `_` and `-`",
+            ));
+        }
         let invalid = |e: String| SessionError::unprocessable("invalid_config", e);
         req.radar.validate().map_err(|e| invalid(e.to_string()))?;
         req.lidar.validate().map_err(invalid)?;
         req.pairing.validate().map_err(invalid)?;
         req.tolerances.validate().map_err(invalid)?;
         let new = NewSession {
+            id: req.id,
             station: req.station,
             vehicle: req.vehicle,
             config: SessionConfig {
@@ -412,6 +425,13 @@ impl Manager {
             .map(|r| SolutionView::from_record(&r))
             .transpose()
     }
+}
+
+/// A name fit for a key-expression segment and a URL path segment.
+pub fn valid_name(s: &str) -> bool {
+    (1..=64).contains(&s.len())
+        && s.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
 }
 
 fn check_timestamp(meta: &UploadMeta) -> Result<(), SessionError> {

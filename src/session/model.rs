@@ -66,6 +66,8 @@ impl Tolerances {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct NewSession {
+    /// A client-chosen id (Zenoh key segments name sessions); generated when absent.
+    pub id: Option<String>,
     pub station: String,
     pub vehicle: Option<String>,
     pub config: SessionConfig,

@@ -17,6 +17,8 @@ pub type BoxFuture<'a, T> = Pin<Box<dyn Future<Output = T> + Send + 'a>>;
 pub enum StoreError {
     #[error("session {0} not found")]
     SessionNotFound(String),
+    #[error("session {0} already exists")]
+    SessionExists(String),
     #[error("storage failure: {0}")]
     Backend(String),
     #[error("stored record is corrupt: {0}")]

@@ -134,7 +134,7 @@ impl Store for SqliteStore {
     fn create_session(&self, new: NewSession) -> BoxFuture<'_, Result<Session, StoreError>> {
         Box::pin(async move {
             let s = Session {
-                id: new_id(),
+                id: new.id.clone().unwrap_or_else(new_id),
                 station: new.station,
                 vehicle: new.vehicle,
                 config: new.config,
@@ -150,7 +150,12 @@ impl Store for SqliteStore {
                 .bind(s.created_at_s)
                 .execute(&self.pool)
                 .await
-                .map_err(backend)?;
+                .map_err(|e| match &e {
+                    sqlx::Error::Database(d) if d.is_unique_violation() => {
+                        StoreError::SessionExists(s.id.clone())
+                    }
+                    _ => backend(e),
+                })?;
             Ok(s)
         })
     }

@@ -17,10 +17,11 @@ impl Drop for Server {
     }
 }
 
+#[cfg(feature = "cli")]
 pub fn start(data: &Path, log: &Path) -> Server {
     let out = std::fs::File::create(log).unwrap();
     let child = Command::new(env!("CARGO_BIN_EXE_caltag"))
-        .args(["serve", "--listen", "127.0.0.1:0", "--data"])
+        .args(["serve", "--no-zenoh", "--listen", "127.0.0.1:0", "--data"])
         .arg(data)
         .env("RUST_LOG", "info")
         .stdout(out.try_clone().unwrap())
@@ -73,7 +74,9 @@ pub fn http(
         .and_then(|h| h.split_whitespace().nth(1))
         .and_then(|c| c.parse().ok())
         .ok_or_else(|| std::io::Error::other("no status line"))?;
-    let json = serde_json::from_slice(&resp[split + 4..]).unwrap_or(serde_json::Value::Null);
+    let body = &resp[split + 4..];
+    let json = serde_json::from_slice(body)
+        .unwrap_or_else(|_| serde_json::Value::String(String::from_utf8_lossy(body).into_owned()));
     Ok((status, json))
 }
 
@@ -97,4 +100,22 @@ pub fn external_tool(var: &str, name: &str) -> Option<std::path::PathBuf> {
         eprintln!("\n*** SKIPPED: {name} not found (set {var} or put it on PATH) ***\n");
     }
     found
+}
+
+/// Nine places on a 3 × 3 pattern in the radar's view (2.5–7 m, ±30°), nudged clear of the
+/// cluttered scene's objects, in scene (= LiDAR) coordinates.
+pub fn places(radar_pose: caltag::sim::Pose2) -> Vec<[f64; 2]> {
+    use caltag::sim::{Scene, SceneKind, Target};
+    let empty = Scene::preset(SceneKind::Cluttered, Target::None);
+    let mut out = Vec::new();
+    for r in [2.5, 4.5, 7.0] {
+        for a in [-30f64, 0.0, 30.0] {
+            let mut p = radar_pose.to_scene([r * a.to_radians().cos(), r * a.to_radians().sin()]);
+            while !(empty.is_clear(p, 0.6) && empty.has_clear_view([0.0, 0.0], p, 0.2)) {
+                p[0] += 0.3;
+            }
+            out.push(p);
+        }
+    }
+    out
 }

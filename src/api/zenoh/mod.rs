@@ -1,0 +1,614 @@
+//! The Zenoh door: vehicles publish frames and scans, the service answers with detections,
+//! correspondences and extrinsics, over the same sessions and store as HTTP.
+//!
+//! Keys (`P` = `zenoh.prefix`, default `caltag`; `S` station, `N` session id):
+//! - ingest: `P/S/N/radar`, `P/S/N/lidar` (payload `.npy`, raw little-endian with the dtype of
+//!   the attachment or the config, PCD, or PointCloud2 CDR), attachment JSON
+//!   `{"position"?, "timestamp"?, "idempotency_key"?, "dtype"?}`;
+//! - published: `P/S/N/detection/radar|lidar`, `P/S/N/correspondence`, `P/S/N/extrinsics`,
+//!   `P/S/N/error` (JSON);
+//! - queryables: `P/S/N/state`, `P/S/N/solve` (payload: solve options), `P/S/N/extrinsics`
+//!   (`?format=`), `P/S/N/create` (payload: the session config).
+//!
+//! Flow control: one bounded queue per session between the subscriber callback and a worker
+//! task; the callback only pushes (never waits on DSP); a full queue drops its oldest frame and
+//! counts it. Correspondences are derived from stored detections, so dropping a frame never
+//! drops a correspondence.
+
+mod wire;
+
+use crate::config::ZenohConfig;
+use crate::formats::npy;
+use crate::lidar::PointCloud;
+use crate::session::export::{self, Format, Pose};
+use crate::session::manager::{self, CreateSession, Manager, SessionError, UploadMeta};
+use crate::session::model::{FrameMeta, Sensor, Session};
+use std::collections::{HashMap, VecDeque};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use tokio::sync::Notify;
+use wire::{Attachment, ErrorBody};
+use zenoh::bytes::ZBytes;
+
+#[derive(Debug, thiserror::Error)]
+pub enum ZenohError {
+    #[error("zenoh config: {0}")]
+    Config(String),
+    #[error("zenoh: {0}")]
+    Zenoh(String),
+}
+
+fn zerr(e: zenoh::Error) -> ZenohError {
+    ZenohError::Zenoh(e.to_string())
+}
+
+/// One frame or scan waiting for DSP.
+struct Item {
+    sensor: Sensor,
+    payload: ZBytes,
+    attachment: Option<ZBytes>,
+}
+
+/// A session's queue between the Zenoh callback and its worker.
+#[derive(Default)]
+struct Queue {
+    items: Mutex<VecDeque<Item>>,
+    wake: Notify,
+    dropped: AtomicU64,
+    processed: AtomicU64,
+    /// The correspondences last published, to publish only changes.
+    last_correspondences: Mutex<String>,
+}
+
+struct Shared {
+    manager: Arc<Manager>,
+    zenoh: zenoh::Session,
+    prefix: String,
+    depth: usize,
+    defaults: HashMap<String, serde_json::Value>,
+    queues: Mutex<HashMap<(String, String), Arc<Queue>>>,
+    runtime: tokio::runtime::Handle,
+}
+
+/// The running Zenoh door; [`ZenohApi::close`] undeclares everything and closes the session.
+pub struct ZenohApi {
+    shared: Arc<Shared>,
+    _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+}
+
+/// Builds the Zenoh config: mode, endpoints, scouting; everything else Zenoh's defaults.
+pub fn zenoh_config(c: &ZenohConfig) -> Result<zenoh::Config, ZenohError> {
+    let mut z = zenoh::Config::default();
+    let set = |z: &mut zenoh::Config, k: &str, v: String| {
+        z.insert_json5(k, &v)
+            .map_err(|e| ZenohError::Config(format!("{k} = {v}: {e}")))
+    };
+    let list = |v: &[String]| serde_json::to_string(v).expect("strings serialise");
+    set(&mut z, "mode", format!("\"{}\"", c.mode))?;
+    set(&mut z, "listen/endpoints", list(&c.listen))?;
+    set(&mut z, "connect/endpoints", list(&c.connect))?;
+    set(
+        &mut z,
+        "scouting/multicast/enabled",
+        c.multicast_scouting.to_string(),
+    )?;
+    Ok(z)
+}
+
+impl ZenohApi {
+    pub async fn start(c: &ZenohConfig, manager: Arc<Manager>) -> Result<ZenohApi, ZenohError> {
+        let zenoh = zenoh::open(zenoh_config(c)?).await.map_err(zerr)?;
+        let mut defaults = HashMap::new();
+        for (station, v) in &c.station_defaults {
+            let json = serde_json::to_value(v)
+                .map_err(|e| ZenohError::Config(format!("station_defaults.{station}: {e}")))?;
+            // Checked now, so a bad default fails at start, not at a vehicle's first frame.
+            let mut probe = json.clone();
+            probe["station"] = serde_json::json!(station);
+            serde_json::from_value::<CreateSession>(probe)
+                .map_err(|e| ZenohError::Config(format!("station_defaults.{station}: {e}")))?;
+            defaults.insert(station.clone(), json);
+        }
+        let shared = Arc::new(Shared {
+            manager,
+            zenoh: zenoh.clone(),
+            prefix: c.prefix.clone(),
+            depth: c.queue_depth,
+            defaults,
+            queues: Mutex::new(HashMap::new()),
+            runtime: tokio::runtime::Handle::current(),
+        });
+        let mut subscribers = Vec::new();
+        let s = shared.clone();
+        subscribers.push(
+            zenoh
+                .declare_subscriber(format!("{}/*/*/*", c.prefix))
+                .callback(move |sample| s.on_sample(sample))
+                .await
+                .map_err(zerr)?,
+        );
+        for topic in &c.ros_lidar {
+            let (s, station, session) =
+                (shared.clone(), topic.station.clone(), topic.session.clone());
+            subscribers.push(
+                zenoh
+                    .declare_subscriber(topic.key_expr.clone())
+                    .callback(move |sample| {
+                        s.enqueue(
+                            &station,
+                            &session,
+                            Item {
+                                sensor: Sensor::Lidar,
+                                payload: sample.payload().clone(),
+                                attachment: sample.attachment().cloned(),
+                            },
+                        )
+                    })
+                    .await
+                    .map_err(zerr)?,
+            );
+        }
+        let queryable = zenoh
+            .declare_queryable(format!("{}/*/*/*", c.prefix))
+            .await
+            .map_err(zerr)?;
+        let s = shared.clone();
+        let tasks = vec![tokio::spawn(async move {
+            while let Ok(query) = queryable.recv_async().await {
+                let s = s.clone();
+                tokio::spawn(async move { s.on_query(query).await });
+            }
+        })];
+        tracing::info!(mode = %c.mode, listen = ?c.listen, connect = ?c.connect, prefix = %c.prefix, "zenoh open");
+        Ok(ZenohApi {
+            shared,
+            _subscribers: subscribers,
+            tasks,
+        })
+    }
+
+    /// Frames dropped and processed so far for a session (also in its `state` query).
+    pub fn queue_counts(&self, station: &str, session: &str) -> Option<(u64, u64)> {
+        let q = self.shared.queues.lock().ok()?;
+        q.get(&(station.to_string(), session.to_string())).map(|q| {
+            (
+                q.dropped.load(Ordering::Relaxed),
+                q.processed.load(Ordering::Relaxed),
+            )
+        })
+    }
+
+    pub async fn close(self) {
+        for t in &self.tasks {
+            t.abort();
+        }
+        drop(self._subscribers);
+        if let Err(e) = self.shared.zenoh.close().await {
+            tracing::warn!(error = %e, "closing zenoh");
+        }
+    }
+}
+
+/// `P/S/N/kind` → (S, N, kind), when it is one of ours.
+fn split_key<'a>(prefix: &str, key: &'a str) -> Option<(&'a str, &'a str, &'a str)> {
+    let mut it = key.split('/');
+    if it.next()? != prefix {
+        return None;
+    }
+    let (st, se, kind) = (it.next()?, it.next()?, it.next()?);
+    it.next().is_none().then_some((st, se, kind))
+}
+
+impl Shared {
+    fn key(&self, station: &str, session: &str, rest: &str) -> String {
+        format!("{}/{station}/{session}/{rest}", self.prefix)
+    }
+
+    fn on_sample(self: &Arc<Self>, sample: zenoh::sample::Sample) {
+        let key = sample.key_expr().as_str().to_string();
+        let Some((station, session, kind)) = split_key(&self.prefix, &key) else {
+            return;
+        };
+        let sensor = match kind {
+            "radar" => Sensor::Radar,
+            "lidar" => Sensor::Lidar,
+            // Our own publications on the same pattern.
+            "correspondence" | "extrinsics" | "error" => return,
+            other => {
+                self.publish_error(
+                    station,
+                    session,
+                    ErrorBody::new(
+                        "unknown_key",
+                        format!("`{key}`: publish frames on …/radar or …/lidar, not …/{other}"),
+                    ),
+                );
+                return;
+            }
+        };
+        self.enqueue(
+            station,
+            session,
+            Item {
+                sensor,
+                payload: sample.payload().clone(),
+                attachment: sample.attachment().cloned(),
+            },
+        );
+    }
+
+    /// Never waits: a full queue loses its oldest frame, counted.
+    fn enqueue(self: &Arc<Self>, station: &str, session: &str, item: Item) {
+        crate::telemetry::zenoh_sample(item.sensor.as_str());
+        let (queue, fresh) = {
+            let Ok(mut queues) = self.queues.lock() else {
+                return;
+            };
+            let k = (station.to_string(), session.to_string());
+            match queues.get(&k) {
+                Some(q) => (q.clone(), false),
+                None => {
+                    let q = Arc::new(Queue::default());
+                    queues.insert(k, q.clone());
+                    (q, true)
+                }
+            }
+        };
+        if let Ok(mut items) = queue.items.lock() {
+            items.push_back(item);
+            while items.len() > self.depth {
+                items.pop_front();
+                queue.dropped.fetch_add(1, Ordering::Relaxed);
+                crate::telemetry::zenoh_dropped();
+            }
+        }
+        queue.wake.notify_one();
+        if fresh {
+            let (s, q) = (self.clone(), queue);
+            let (st, se) = (station.to_string(), session.to_string());
+            self.runtime.spawn(async move { s.work(st, se, q).await });
+        }
+    }
+
+    async fn work(self: Arc<Self>, station: String, session: String, queue: Arc<Queue>) {
+        loop {
+            let next = queue.items.lock().ok().and_then(|mut i| i.pop_front());
+            let Some(item) = next else {
+                queue.wake.notified().await;
+                continue;
+            };
+            let sensor = item.sensor;
+            match self.process(&station, &session, item).await {
+                Ok(record) => {
+                    let json = serde_json::to_vec(&record).unwrap_or_default();
+                    self.put(
+                        self.key(
+                            &station,
+                            &session,
+                            &format!("detection/{}", sensor.as_str()),
+                        ),
+                        json,
+                    )
+                    .await;
+                    self.publish_correspondences(&station, &session, &queue)
+                        .await;
+                }
+                Err(e) => self.publish_error(&station, &session, e),
+            }
+            queue.processed.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// The session a key names, created from the station's defaults when it does not exist.
+    async fn session(&self, station: &str, id: &str) -> Result<Session, ErrorBody> {
+        match self.manager.get(id).await {
+            Ok(s) if s.station == station => Ok(s),
+            Ok(s) => Err(ErrorBody::new(
+                "forbidden",
+                format!("session {id} belongs to station `{}`", s.station),
+            )),
+            Err(SessionError::Store(crate::store::StoreError::SessionNotFound(_))) => {
+                let Some(default) = self.defaults.get(station) else {
+                    return Err(ErrorBody::new(
+                        "unknown_session",
+                        format!(
+                            "no session {id} and no default config for station `{station}`: \
+                             create it (query …/create, or POST /v1/sessions)"
+                        ),
+                    ));
+                };
+                let mut req = default.clone();
+                req["station"] = serde_json::json!(station);
+                req["id"] = serde_json::json!(id);
+                let req: CreateSession = serde_json::from_value(req)
+                    .map_err(|e| ErrorBody::new("invalid_config", e.to_string()))?;
+                match self.manager.create(req).await {
+                    Ok(s) => Ok(s),
+                    // Another replica or request created it first.
+                    Err(SessionError::Store(crate::store::StoreError::SessionExists(_))) => {
+                        self.manager.get(id).await.map_err(ErrorBody::from)
+                    }
+                    Err(e) => Err(e.into()),
+                }
+            }
+            Err(e) => Err(e.into()),
+        }
+    }
+
+    async fn process(
+        &self,
+        station: &str,
+        id: &str,
+        item: Item,
+    ) -> Result<crate::session::model::DetectionRecord, ErrorBody> {
+        let session = self.session(station, id).await?;
+        let att = match &item.attachment {
+            None => Attachment::default(),
+            Some(a) => serde_json::from_slice::<Attachment>(&a.to_bytes()).map_err(|e| {
+                ErrorBody::new(
+                    "invalid_attachment",
+                    format!("attachment is not the expected JSON: {e}"),
+                )
+            })?,
+        };
+        let meta = UploadMeta {
+            position: att.position,
+            timestamp_s: att.timestamp,
+            idempotency_key: att.idempotency_key.clone(),
+        };
+        let bytes = item.payload.to_bytes();
+        let len = bytes.len() as u64;
+        match item.sensor {
+            Sensor::Radar => {
+                let (array, media_type) = if bytes.starts_with(b"\x93NUMPY") {
+                    (
+                        npy::read(&bytes)
+                            .map_err(|e| ErrorBody::new("invalid_frame", e.to_string()))?,
+                        "application/x-npy",
+                    )
+                } else {
+                    (
+                        manager::raw_cube(&bytes, &session, att.dtype.as_deref())?,
+                        "application/octet-stream",
+                    )
+                };
+                drop(bytes);
+                let frame = FrameMeta {
+                    bytes: len,
+                    media_type: media_type.into(),
+                    dtype: Some(array.data.dtype_name().to_string()),
+                    shape: array.shape.clone(),
+                };
+                Ok(self
+                    .manager
+                    .record_radar(&session, array, frame, &meta)
+                    .await?)
+            }
+            Sensor::Lidar => {
+                let invalid = |e: crate::lidar::cloud::CloudError| {
+                    ErrorBody::new("invalid_scan", e.to_string())
+                };
+                let (cloud, media_type) = if bytes.starts_with(b"\x93NUMPY") {
+                    let a = npy::read(&bytes)
+                        .map_err(|e| ErrorBody::new("invalid_scan", e.to_string()))?;
+                    (
+                        PointCloud::from_npy(a).map_err(invalid)?,
+                        "application/x-npy",
+                    )
+                } else if bytes.starts_with(&[0, 0]) || bytes.starts_with(&[0, 1]) {
+                    (
+                        PointCloud::from_pointcloud2(&bytes).map_err(invalid)?,
+                        "application/x-ros2-pointcloud2-cdr",
+                    )
+                } else {
+                    (
+                        PointCloud::from_pcd(&bytes).map_err(invalid)?,
+                        "application/x-pcd",
+                    )
+                };
+                drop(bytes);
+                let frame = FrameMeta {
+                    bytes: len,
+                    media_type: media_type.into(),
+                    dtype: None,
+                    shape: vec![cloud.points.len(), 3],
+                };
+                Ok(self
+                    .manager
+                    .record_lidar(&session, cloud, frame, &meta)
+                    .await?)
+            }
+        }
+    }
+
+    async fn publish_correspondences(&self, station: &str, id: &str, queue: &Queue) {
+        let Ok(session) = self.manager.get(id).await else {
+            return;
+        };
+        let Ok(c) = self.manager.correspondences(&session).await else {
+            return;
+        };
+        let json = serde_json::to_string(&c).unwrap_or_default();
+        let changed = match queue.last_correspondences.lock() {
+            Ok(mut last) if *last != json => {
+                *last = json.clone();
+                true
+            }
+            _ => false,
+        };
+        if changed {
+            self.put(self.key(station, id, "correspondence"), json.into_bytes())
+                .await;
+        }
+    }
+
+    async fn put(&self, key: String, payload: Vec<u8>) {
+        if let Err(e) = self
+            .zenoh
+            .put(&key, payload)
+            .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+            .await
+        {
+            tracing::warn!(key, error = %e, "zenoh publish failed");
+        }
+    }
+
+    fn publish_error(&self, station: &str, session: &str, e: ErrorBody) {
+        crate::telemetry::zenoh_error(&e.error.code);
+        tracing::info!(station, session, code = %e.error.code, message = %e.error.message, "zenoh sample refused");
+        let key = self.key(station, session, "error");
+        let payload = serde_json::to_vec(&e).unwrap_or_default();
+        let z = self.zenoh.clone();
+        self.runtime.spawn(async move {
+            let _ = z
+                .put(&key, payload)
+                .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
+                .await;
+        });
+    }
+
+    async fn on_query(self: Arc<Self>, query: zenoh::query::Query) {
+        let key = query.key_expr().as_str().to_string();
+        let Some((station, id, kind)) = split_key(&self.prefix, &key) else {
+            return;
+        };
+        let (station, id, kind) = (station.to_string(), id.to_string(), kind.to_string());
+        let payload = query.payload().map(|p| p.to_bytes().into_owned());
+        let answer: Result<Vec<u8>, ErrorBody> = async {
+            match kind.as_str() {
+                "create" => {
+                    let mut req: serde_json::Value =
+                        serde_json::from_slice(payload.as_deref().unwrap_or(b"{}")).map_err(
+                            |e| ErrorBody::new("malformed_request", format!("payload: {e}")),
+                        )?;
+                    if !req.is_object() {
+                        return Err(ErrorBody::new(
+                            "invalid_body",
+                            "the payload is a session config object",
+                        ));
+                    }
+                    req["station"] = serde_json::json!(station);
+                    req["id"] = serde_json::json!(id);
+                    let req: CreateSession = serde_json::from_value(req)
+                        .map_err(|e| ErrorBody::new("invalid_body", e.to_string()))?;
+                    let s = self.manager.create(req).await?;
+                    Ok(serde_json::to_vec(&s).unwrap_or_default())
+                }
+                "state" => {
+                    let session = self.session_existing(&station, &id).await?;
+                    let (dropped, processed, queued) = self.queue_state(&station, &id);
+                    let detections = self.manager.detections(&session, None).await?;
+                    let correspondences = self.manager.correspondences(&session).await?;
+                    let latest = self.manager.latest_solution(&session).await?;
+                    Ok(serde_json::to_vec(&serde_json::json!({
+                        "session": session,
+                        "detections": {
+                            "radar": detections.iter().filter(|d| d.sensor == Sensor::Radar).count(),
+                            "lidar": detections.iter().filter(|d| d.sensor == Sensor::Lidar).count(),
+                            "found": detections.iter().filter(|d| d.xy_m.is_some()).count(),
+                        },
+                        "queue": {"queued": queued, "dropped": dropped, "processed": processed},
+                        "correspondences": correspondences,
+                        "latest_solution": latest,
+                    }))
+                    .unwrap_or_default())
+                }
+                "solve" => {
+                    let session = self.session_existing(&station, &id).await?;
+                    let overlay = match payload.as_deref() {
+                        None | Some(b"") => serde_json::Map::new(),
+                        Some(b) => match serde_json::from_slice(b) {
+                            Ok(serde_json::Value::Object(m)) => m,
+                            Ok(_) => {
+                                return Err(ErrorBody::new(
+                                    "invalid_body",
+                                    "solve options must be a JSON object",
+                                ));
+                            }
+                            Err(e) => {
+                                return Err(ErrorBody::new(
+                                    "malformed_request",
+                                    format!("payload: {e}"),
+                                ));
+                            }
+                        },
+                    };
+                    let sol = self.manager.solve(&session, overlay).await?;
+                    let json = serde_json::to_vec(&sol).unwrap_or_default();
+                    self.put(self.key(&station, &id, "extrinsics"), json.clone())
+                        .await;
+                    Ok(json)
+                }
+                "extrinsics" => {
+                    let session = self.session_existing(&station, &id).await?;
+                    let format =
+                        Format::parse(query.parameters().get("format").unwrap_or("json"))
+                            .map_err(|m| ErrorBody::new("malformed_request", m))?;
+                    let sol = self.manager.latest_solution(&session).await?.ok_or_else(|| {
+                        ErrorBody::new(
+                            "not_found",
+                            format!("session {id} has no solution yet: query …/solve first"),
+                        )
+                    })?;
+                    if format == Format::Json {
+                        return Ok(serde_json::to_vec(&sol).unwrap_or_default());
+                    }
+                    let pose = Pose {
+                        session: id.clone(),
+                        solution_id: sol.solution_id,
+                        x_m: sol.solution.x_m,
+                        y_m: sol.solution.y_m,
+                        yaw_rad: sol.solution.yaw_rad,
+                        rmse_m: sol.solution.rmse_m,
+                        pass: sol.verdict.pass,
+                    };
+                    Ok(export::render(format, &pose).into_bytes())
+                }
+                other => Err(ErrorBody::new(
+                    "unknown_key",
+                    format!("no query `…/{other}` (state, solve, extrinsics, create)"),
+                )),
+            }
+        }
+        .await;
+        let result = match answer {
+            Ok(bytes) => query.reply(query.key_expr().clone(), bytes).await,
+            Err(e) => {
+                crate::telemetry::zenoh_error(&e.error.code);
+                query
+                    .reply_err(serde_json::to_vec(&e).unwrap_or_default())
+                    .await
+            }
+        };
+        if let Err(e) = result {
+            tracing::warn!(key, error = %e, "zenoh reply failed");
+        }
+    }
+
+    async fn session_existing(&self, station: &str, id: &str) -> Result<Session, ErrorBody> {
+        let s = self.manager.get(id).await?;
+        if s.station != station {
+            return Err(ErrorBody::new(
+                "forbidden",
+                format!("session {id} belongs to station `{}`", s.station),
+            ));
+        }
+        Ok(s)
+    }
+
+    fn queue_state(&self, station: &str, id: &str) -> (u64, u64, usize) {
+        let queues = match self.queues.lock() {
+            Ok(q) => q,
+            Err(_) => return (0, 0, 0),
+        };
+        match queues.get(&(station.to_string(), id.to_string())) {
+            Some(q) => (
+                q.dropped.load(Ordering::Relaxed),
+                q.processed.load(Ordering::Relaxed),
+                q.items.lock().map_or(0, |i| i.len()),
+            ),
+            None => (0, 0, 0),
+        }
+    }
+}

@@ -1,0 +1,403 @@
+//! A whole calibration over Zenoh (two sessions on loopback, multicast off, an explicit TCP
+//! endpoint on a free port), then the same session read over HTTP; and a flood that the
+//! bounded queue absorbs by dropping frames, never correspondences.
+#![cfg(feature = "service")]
+
+mod common;
+
+use caltag::formats::{cdr, npy};
+use caltag::sim::lidar::LidarSim;
+use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
+use std::time::Duration;
+use zenoh::qos::CongestionControl;
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+struct Running {
+    http: std::net::SocketAddr,
+    client: zenoh::Session,
+    stop: tokio::sync::oneshot::Sender<()>,
+    server: tokio::task::JoinHandle<Result<(), caltag::server::ServerError>>,
+}
+
+async fn start(tag: &str, queue_depth: usize) -> Running {
+    start_with(tag, queue_depth, |_| {}).await
+}
+
+async fn start_with(
+    tag: &str,
+    queue_depth: usize,
+    tweak: impl FnOnce(&mut caltag::config::ZenohConfig),
+) -> Running {
+    let dir = std::env::temp_dir().join(format!("caltag-zenoh-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut zenoh = caltag::config::ZenohConfig {
+        listen: vec![endpoint.clone()],
+        queue_depth,
+        ..Default::default()
+    };
+    tweak(&mut zenoh);
+    let config = caltag::config::ServiceConfig {
+        data_dir: dir,
+        dsp_threads: 1,
+        zenoh,
+        ..Default::default()
+    };
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let http = listener.local_addr().unwrap();
+    let (stop, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(caltag::server::run(config, listener, async {
+        let _ = rx.await;
+    }));
+    let client_config = caltag::api::zenoh::zenoh_config(&caltag::config::ZenohConfig {
+        listen: vec![],
+        connect: vec![endpoint],
+        ..Default::default()
+    })
+    .unwrap();
+    // The service's listener comes up inside `run`; retry until the client connects.
+    let mut client = None;
+    for _ in 0..100 {
+        let c = zenoh::open(client_config.clone()).await.unwrap();
+        if c.info().peers_zid().await.next().is_some() {
+            client = Some(c);
+            break;
+        }
+        c.close().await.unwrap();
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    Running {
+        http,
+        client: client.expect("the service's Zenoh endpoint never came up"),
+        stop,
+        server,
+    }
+}
+
+async fn query(
+    z: &zenoh::Session,
+    selector: &str,
+    payload: Option<Vec<u8>>,
+) -> Result<Vec<u8>, String> {
+    let mut get = z.get(selector).timeout(Duration::from_secs(60));
+    if let Some(p) = payload {
+        get = get.payload(p);
+    }
+    let replies = get.await.unwrap();
+    let reply = replies
+        .recv_async()
+        .await
+        .map_err(|e| format!("no reply: {e}"))?;
+    match reply.into_result() {
+        Ok(s) => Ok(s.payload().to_bytes().into_owned()),
+        Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
+    }
+}
+
+fn json(b: &[u8]) -> serde_json::Value {
+    serde_json::from_slice(b).unwrap()
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
+    let run = start("flow", 8).await;
+    let z = &run.client;
+    let created = query(
+        z,
+        "caltag/eol-7/veh-1/create",
+        Some(
+            serde_json::to_vec(&serde_json::json!({"radar": caltag::radar::RadarConfig::paper()}))
+                .unwrap(),
+        ),
+    )
+    .await
+    .unwrap();
+    assert_eq!(json(&created)["id"], "veh-1");
+    let detections = z
+        .declare_subscriber("caltag/eol-7/veh-1/detection/*")
+        .await
+        .unwrap();
+    let errors = z
+        .declare_subscriber("caltag/eol-7/veh-1/error")
+        .await
+        .unwrap();
+
+    let radar_pose = Pose2::new(0.12, -0.07, 3f64.to_radians());
+    let mut rsim = RadarSim::paper();
+    rsim.pose = radar_pose;
+    let lsim = LidarSim::default();
+    for (k, p) in common::places(radar_pose).into_iter().enumerate() {
+        let scene = Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]))
+            .facing([radar_pose.x, radar_pose.y]);
+        let att = serde_json::to_vec(&serde_json::json!({"position": k})).unwrap();
+        let mut sent = 0;
+        for f in 0..2 {
+            let frame = rsim.simulate(&scene, 10 * k as u64 + f);
+            z.put("caltag/eol-7/veh-1/radar", npy::write(&frame.to_npy()))
+                .attachment(att.clone())
+                .congestion_control(CongestionControl::Block)
+                .await
+                .unwrap();
+            sent += 1;
+        }
+        for f in 0..5 {
+            let scan = lsim.simulate(&scene, 100 * k as u64 + f);
+            let msg = cdr::cloud_message(&scan.cloud.points, None, 16, false);
+            z.put(
+                "caltag/eol-7/veh-1/lidar",
+                cdr::encode_pointcloud2(&msg, false),
+            )
+            .attachment(att.clone())
+            .congestion_control(CongestionControl::Block)
+            .await
+            .unwrap();
+            sent += 1;
+        }
+        // One answer per upload, found or not (a not-found is a stored detection too).
+        for _ in 0..sent {
+            let s = tokio::time::timeout(Duration::from_secs(60), detections.recv_async())
+                .await
+                .expect("a detection is published for every upload")
+                .unwrap();
+            assert!(
+                s.key_expr()
+                    .as_str()
+                    .starts_with("caltag/eol-7/veh-1/detection/")
+            );
+        }
+    }
+    assert!(
+        errors.try_recv().unwrap().is_none(),
+        "an upload was refused"
+    );
+    let sol = json(
+        &query(
+            z,
+            "caltag/eol-7/veh-1/solve",
+            Some(br#"{"method": "kabsch"}"#.to_vec()),
+        )
+        .await
+        .unwrap(),
+    );
+    let terr = (sol["x_m"].as_f64().unwrap() - radar_pose.x)
+        .hypot(sol["y_m"].as_f64().unwrap() - radar_pose.y);
+    let yerr = (sol["yaw_rad"].as_f64().unwrap() - radar_pose.yaw)
+        .abs()
+        .to_degrees();
+    println!(
+        "over Zenoh: extrinsic error {:.2} mm, {:.4}°",
+        terr * 1e3,
+        yerr
+    );
+    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    let urdf = query(z, "caltag/eol-7/veh-1/extrinsics?format=urdf", None)
+        .await
+        .unwrap();
+    assert!(String::from_utf8(urdf).unwrap().contains("<joint"));
+
+    // The same session over HTTP: its correspondences and the solution made over Zenoh.
+    let addr = run.http;
+    let (c, e) = tokio::task::spawn_blocking(move || {
+        (
+            common::http(addr, "GET", "/v1/sessions/veh-1/correspondences", &[], &[]).unwrap(),
+            common::http(addr, "GET", "/v1/sessions/veh-1/extrinsics", &[], &[]).unwrap(),
+        )
+    })
+    .await
+    .unwrap();
+    assert_eq!(c.0, 200);
+    assert_eq!(c.1.as_array().unwrap().len(), 9);
+    assert_eq!((e.0, &e.1["solution_id"]), (200, &sol["solution_id"]));
+
+    // Bad samples answer on …/error and are counted; nothing crashes.
+    z.put("caltag/eol-7/veh-1/lidar", vec![0u8, 1, 0, 0, 9])
+        .await
+        .unwrap();
+    z.put("caltag/eol-7/veh-1/sonar", vec![1u8]).await.unwrap();
+    let mut codes = Vec::new();
+    for _ in 0..2 {
+        let s = tokio::time::timeout(Duration::from_secs(30), errors.recv_async())
+            .await
+            .expect("a bad sample answers on …/error")
+            .unwrap();
+        codes.push(
+            json(&s.payload().to_bytes())["error"]["code"]
+                .as_str()
+                .unwrap()
+                .to_string(),
+        );
+    }
+    codes.sort();
+    assert_eq!(codes, ["invalid_scan", "unknown_key"], "{codes:?}");
+    let other = z
+        .declare_subscriber("caltag/eol-7/nobody/error")
+        .await
+        .unwrap();
+    z.put("caltag/eol-7/nobody/radar", vec![1u8]).await.unwrap();
+    let s = tokio::time::timeout(Duration::from_secs(30), other.recv_async())
+        .await
+        .unwrap()
+        .unwrap();
+    assert_eq!(
+        json(&s.payload().to_bytes())["error"]["code"],
+        "unknown_session"
+    );
+    let refused = query(z, "caltag/eol-7/veh-1/solve", Some(b"[1]".to_vec())).await;
+    assert!(refused.unwrap_err().contains("invalid_body"));
+    let (s, m) = tokio::task::spawn_blocking(move || {
+        common::http(addr, "GET", "/metrics", &[], &[]).unwrap()
+    })
+    .await
+    .unwrap();
+    assert_eq!(s, 200);
+    let m = m.as_str().map(str::to_string).unwrap_or_default();
+    assert!(
+        m.contains("caltag_zenoh_errors_total{code=\"unknown_session\"}"),
+        "{m}"
+    );
+    run.client.close().await.unwrap();
+    let _ = run.stop.send(());
+    run.server.await.unwrap().unwrap();
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_flood_drops_frames_never_correspondences() {
+    let depth = 3;
+    let run = start("flood", depth).await;
+    let z = &run.client;
+    query(
+        z,
+        "caltag/eol-8/veh-2/create",
+        Some(
+            serde_json::to_vec(&serde_json::json!({"radar": caltag::radar::RadarConfig::paper()}))
+                .unwrap(),
+        ),
+    )
+    .await
+    .unwrap();
+    let scene = Scene::preset(SceneKind::Open, Target::tag(5.0, 0.5));
+    let body = npy::write(&RadarSim::paper().simulate(&scene, 1).to_npy());
+    // Positions 0 and 1 first, waited for: the correspondences that must survive the flood.
+    let detections = z
+        .declare_subscriber("caltag/eol-8/veh-2/detection/*")
+        .await
+        .unwrap();
+    for k in 0..2 {
+        let att = serde_json::to_vec(&serde_json::json!({"position": k})).unwrap();
+        z.put("caltag/eol-8/veh-2/radar", body.clone())
+            .attachment(att)
+            .congestion_control(CongestionControl::Block)
+            .await
+            .unwrap();
+        tokio::time::timeout(Duration::from_secs(60), detections.recv_async())
+            .await
+            .unwrap()
+            .unwrap();
+    }
+    let sent = 80;
+    let mut max_queued = 0;
+    for i in 0..sent {
+        let att = serde_json::to_vec(&serde_json::json!({"position": 2 + i % 3})).unwrap();
+        z.put("caltag/eol-8/veh-2/radar", body.clone())
+            .attachment(att)
+            .congestion_control(CongestionControl::Block)
+            .await
+            .unwrap();
+        if i % 10 == 0 {
+            let st = json(&query(z, "caltag/eol-8/veh-2/state", None).await.unwrap());
+            max_queued = max_queued.max(st["queue"]["queued"].as_u64().unwrap());
+        }
+    }
+    // Drain: every frame is either processed or dropped.
+    let mut st = serde_json::Value::Null;
+    for _ in 0..600 {
+        st = json(&query(z, "caltag/eol-8/veh-2/state", None).await.unwrap());
+        let q = &st["queue"];
+        if q["processed"].as_u64().unwrap() + q["dropped"].as_u64().unwrap() == sent + 2 {
+            break;
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    let q = &st["queue"];
+    let (processed, dropped) = (
+        q["processed"].as_u64().unwrap(),
+        q["dropped"].as_u64().unwrap(),
+    );
+    println!(
+        "flood: {sent} frames, {processed} processed, {dropped} dropped, queue peak {max_queued} (depth {depth})"
+    );
+    assert_eq!(processed + dropped, sent + 2, "{st}");
+    assert!(dropped > 0, "the flood should outrun one DSP thread: {st}");
+    assert!(max_queued <= depth as u64);
+    assert_eq!(
+        st["detections"]["radar"].as_u64().unwrap(),
+        processed,
+        "{st}"
+    );
+    let positions: Vec<i64> = st["correspondences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["position"].as_i64().unwrap())
+        .collect();
+    assert!(positions.starts_with(&[0, 1]), "{positions:?}");
+    run.client.close().await.unwrap();
+    let _ = run.stop.send(());
+    run.server.await.unwrap().unwrap();
+}
+
+/// A vehicle that just publishes: its station's default config creates the session, and a
+/// ROS 2 LiDAR topic (PointCloud2 in CDR, big-endian encapsulation here) lands in it.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn station_defaults_and_a_ros_topic_need_no_create() {
+    let radar = toml::Value::try_from(caltag::radar::RadarConfig::paper()).unwrap();
+    let mut defaults = toml::Table::new();
+    defaults.insert("radar".into(), radar);
+    let run = start_with("ros", 8, |z| {
+        z.station_defaults
+            .insert("depot-3".into(), toml::Value::Table(defaults));
+        z.ros_lidar.push(caltag::config::RosLidarTopic {
+            key_expr: "rt/veh9/points".into(),
+            station: "depot-3".into(),
+            session: "veh-9".into(),
+        });
+    })
+    .await;
+    let z = &run.client;
+    let detections = z
+        .declare_subscriber("caltag/depot-3/veh-9/detection/lidar")
+        .await
+        .unwrap();
+    let scene = Scene::preset(SceneKind::Open, Target::tag(4.0, -1.0));
+    let scan = LidarSim::default().simulate(&scene, 3);
+    let msg = cdr::cloud_message(&scan.cloud.points, None, 16, true);
+    z.put("rt/veh9/points", cdr::encode_pointcloud2(&msg, true))
+        .congestion_control(CongestionControl::Block)
+        .await
+        .unwrap();
+    let s = tokio::time::timeout(Duration::from_secs(60), detections.recv_async())
+        .await
+        .expect("the ROS scan is detected")
+        .unwrap();
+    let d = json(&s.payload().to_bytes());
+    assert_eq!(d["session_id"], "veh-9");
+    assert_eq!(
+        d["frame"]["media_type"],
+        "application/x-ros2-pointcloud2-cdr"
+    );
+    let xy = d["xy_m"].as_array().expect("found");
+    let (x, y) = (xy[0].as_f64().unwrap(), xy[1].as_f64().unwrap());
+    assert!((x - 4.0).hypot(y + 1.0) < 0.05, "{d}");
+    let st = json(&query(z, "caltag/depot-3/veh-9/state", None).await.unwrap());
+    assert_eq!(st["session"]["station"], "depot-3");
+    run.client.close().await.unwrap();
+    let _ = run.stop.send(());
+    run.server.await.unwrap().unwrap();
+}
