@@ -1,0 +1,124 @@
+//! A real Zenoh client, not our code: the Python package eclipse-zenoh (same 1.x protocol as
+//! the crate) publishes simulated radar frames as `.npy` and LiDAR scans as PointCloud2
+//! serialised by rosbags, then solves with a Zenoh query. `.ci/run` provides a venv with both
+//! (CALTAG_INTEROP_PYTHON); elsewhere the test is skipped with a loud line.
+#![cfg(feature = "service")]
+
+mod common;
+
+use caltag::formats::npy;
+use caltag::sim::lidar::LidarSim;
+use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
+use std::process::Command;
+
+fn python_with_interop_packages() -> Option<String> {
+    let python = std::env::var("CALTAG_INTEROP_PYTHON").unwrap_or_else(|_| "python3".into());
+    let ok = Command::new(&python)
+        .args(["-c", "import zenoh, rosbags, numpy"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if ok {
+        return Some(python);
+    }
+    assert!(
+        std::env::var_os("CI").is_none(),
+        "`{python}` lacks eclipse-zenoh, rosbags or numpy under CI (.ci/run installs them)"
+    );
+    eprintln!(
+        "\n*** SKIPPED: {python} lacks eclipse-zenoh, rosbags or numpy (set CALTAG_INTEROP_PYTHON) ***\n"
+    );
+    None
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
+    let Some(python) = python_with_interop_packages() else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("caltag-interop-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let data = dir.join("frames");
+    std::fs::create_dir_all(&data).unwrap();
+    let radar_pose = Pose2::new(-0.05, 0.09, (-2f64).to_radians());
+    let mut rsim = RadarSim::paper();
+    rsim.pose = radar_pose;
+    let lsim = LidarSim::default();
+    for (k, p) in common::places(radar_pose).into_iter().enumerate() {
+        let scene = Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]))
+            .facing([radar_pose.x, radar_pose.y]);
+        let frame = rsim.simulate(&scene, k as u64);
+        std::fs::write(
+            data.join(format!("radar_{k}_0.npy")),
+            npy::write(&frame.to_npy()),
+        )
+        .unwrap();
+        for f in 0..5 {
+            let scan = lsim.simulate(&scene, 100 * k as u64 + f);
+            let flat: Vec<f32> = scan
+                .cloud
+                .points
+                .iter()
+                .flat_map(|p| p.map(|v| v as f32))
+                .collect();
+            let arr = npy::NpyArray {
+                shape: vec![scan.cloud.points.len(), 3],
+                data: npy::NpyData::F32(flat),
+            };
+            std::fs::write(data.join(format!("lidar_{k}_{f}.npy")), npy::write(&arr)).unwrap();
+        }
+    }
+    std::fs::write(
+        data.join("radar.json"),
+        serde_json::to_vec(&caltag::radar::RadarConfig::paper()).unwrap(),
+    )
+    .unwrap();
+
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let config = caltag::config::ServiceConfig {
+        data_dir: dir.join("db"),
+        zenoh: caltag::config::ZenohConfig {
+            listen: vec![endpoint.clone()],
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let (stop, rx) = tokio::sync::oneshot::channel::<()>();
+    let server = tokio::spawn(caltag::server::run(config, listener, async {
+        let _ = rx.await;
+    }));
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/interop/zenoh_client.py");
+    let out = tokio::process::Command::new(&python)
+        .args([script, &endpoint, "eol-py", "veh-py"])
+        .arg(&data)
+        .output()
+        .await
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "python client failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sol: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let terr = (sol["x_m"].as_f64().unwrap() - radar_pose.x)
+        .hypot(sol["y_m"].as_f64().unwrap() - radar_pose.y);
+    let yerr = (sol["yaw_rad"].as_f64().unwrap() - radar_pose.yaw)
+        .abs()
+        .to_degrees();
+    println!(
+        "python client over Zenoh: {:.2} mm, {:.4}°",
+        terr * 1e3,
+        yerr
+    );
+    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    assert_eq!(sol["positions"].as_array().unwrap().len(), 9);
+    let _ = stop.send(());
+    server.await.unwrap().unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+}
