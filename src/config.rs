@@ -13,6 +13,12 @@ pub struct ServiceConfig {
     pub listen: SocketAddr,
     /// Where the embedded database lives.
     pub data_dir: PathBuf,
+    /// A shared database for replicas (`postgres://user@host:port/db`); unset: the embedded
+    /// SQLite file in `data_dir` (`sqlite://DIR` names another directory).
+    pub database_url: Option<String>,
+    /// Pool size per replica: the DSP threads plus a few for reads is plenty; PostgreSQL's
+    /// `max_connections` must cover every replica's pool.
+    pub database_max_connections: u32,
     /// Largest accepted request body (bytes); the default fits a 64 MiB frame.
     pub max_body_bytes: usize,
     /// Threads for detection (0: one per core). DSP never runs on the async reactor.
@@ -79,6 +85,8 @@ impl Default for ServiceConfig {
         ServiceConfig {
             listen: SocketAddr::from(([127, 0, 0, 1], 8080)),
             data_dir: PathBuf::from("caltag-data"),
+            database_url: None,
+            database_max_connections: 8,
             max_body_bytes: 72 << 20,
             dsp_threads: 0,
             insecure: false,
@@ -101,9 +109,10 @@ pub enum ConfigError {
 
 /// Environment variables read, and the config keys they set (dotted: nested; the Zenoh
 /// endpoint lists are comma-separated).
-pub const ENV_KEYS: [(&str, &str); 9] = [
+pub const ENV_KEYS: [(&str, &str); 10] = [
     ("CALTAG_LISTEN", "listen"),
     ("CALTAG_DATA", "data_dir"),
+    ("CALTAG_DATABASE_URL", "database_url"),
     ("CALTAG_MAX_BODY_BYTES", "max_body_bytes"),
     ("CALTAG_DSP_THREADS", "dsp_threads"),
     ("CALTAG_INSECURE", "insecure"),

@@ -5,7 +5,6 @@ use crate::api::http::{AppState, app};
 use crate::api::zenoh::ZenohApi;
 use crate::config::ServiceConfig;
 use crate::session::manager::Manager;
-use crate::store::sqlite::SqliteStore;
 use std::future::Future;
 use std::sync::Arc;
 use tokio::net::TcpListener;
@@ -26,7 +25,12 @@ pub async fn run(
     listener: TcpListener,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServerError> {
-    let store = Arc::new(SqliteStore::open(&config.data_dir).await?);
+    let store = crate::store::open(
+        config.database_url.as_deref(),
+        &config.data_dir,
+        config.database_max_connections,
+    )
+    .await?;
     let manager = Arc::new(Manager::new(store.clone(), config.dsp_threads()));
     let state = AppState::new(manager.clone(), config.max_body_bytes).with_tokens(&config.tokens);
     let zenoh = if config.zenoh.enabled {

@@ -1,19 +1,133 @@
-//! The embedded store: every record round-trips, listings page, idempotency keys deduplicate,
-//! deletes cascade, and acknowledged writes survive reopening.
+//! Both stores (SQLite, PostgreSQL) pass the same tests: every record round-trips, listings
+//! page, idempotency keys deduplicate (also under concurrent writers), deletes cascade, and
+//! acknowledged writes survive reopening. PostgreSQL tests create a database of their own on
+//! `CALTAG_TEST_POSTGRES_URL` (default `postgres://postgres@127.0.0.1:5432/postgres`); without a
+//! server they print a loud SKIPPED line, and under `CI` they fail instead.
 #![cfg(feature = "service")]
 
 use caltag::radar::RadarConfig;
 use caltag::session::model::{
     FrameMeta, NewDetection, NewSession, Override, Sensor, SessionConfig,
 };
+use caltag::store::postgres::PostgresStore;
 use caltag::store::sqlite::SqliteStore;
 use caltag::store::{Store, StoreError};
+use std::sync::Arc;
 
-fn temp_dir(tag: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("caltag-store-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
+#[derive(Clone, Copy)]
+enum Backend {
+    Sqlite,
+    Postgres,
 }
+
+/// A fresh, empty store location: a directory, or a database of its own.
+enum Fixture {
+    Sqlite(std::path::PathBuf),
+    Postgres {
+        admin: String,
+        db: String,
+        url: String,
+    },
+}
+
+fn postgres_admin_url() -> String {
+    std::env::var("CALTAG_TEST_POSTGRES_URL")
+        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".into())
+}
+
+impl Fixture {
+    async fn new(b: Backend, tag: &str) -> Option<Fixture> {
+        match b {
+            Backend::Sqlite => {
+                let d =
+                    std::env::temp_dir().join(format!("caltag-store-{tag}-{}", std::process::id()));
+                let _ = std::fs::remove_dir_all(&d);
+                Some(Fixture::Sqlite(d))
+            }
+            Backend::Postgres => {
+                use sqlx::Connection;
+                let admin = postgres_admin_url();
+                let mut conn = match sqlx::PgConnection::connect(&admin).await {
+                    Ok(c) => c,
+                    Err(e) => {
+                        assert!(
+                            std::env::var_os("CI").is_none(),
+                            "PostgreSQL at {admin} is required under CI: {e}"
+                        );
+                        eprintln!(
+                            "\n*** SKIPPED PostgreSQL store test `{tag}`: {admin}: {e} ***\n"
+                        );
+                        return None;
+                    }
+                };
+                let db = format!("caltag_store_{tag}_{}", std::process::id());
+                sqlx::raw_sql(sqlx::AssertSqlSafe(format!(
+                    "DROP DATABASE IF EXISTS {db} WITH (FORCE)"
+                )))
+                .execute(&mut conn)
+                .await
+                .unwrap();
+                sqlx::raw_sql(sqlx::AssertSqlSafe(format!("CREATE DATABASE {db}")))
+                    .execute(&mut conn)
+                    .await
+                    .unwrap();
+                let base = admin.rsplit_once('/').map_or(admin.as_str(), |(b, _)| b);
+                let url = format!("{base}/{db}");
+                Some(Fixture::Postgres { admin, db, url })
+            }
+        }
+    }
+
+    async fn open(&self) -> Arc<dyn Store> {
+        match self {
+            Fixture::Sqlite(d) => Arc::new(SqliteStore::open(d).await.unwrap()),
+            Fixture::Postgres { url, .. } => {
+                Arc::new(PostgresStore::connect(url, 8).await.unwrap())
+            }
+        }
+    }
+
+    async fn cleanup(self) {
+        match self {
+            Fixture::Sqlite(d) => {
+                let _ = std::fs::remove_dir_all(d);
+            }
+            Fixture::Postgres { admin, db, .. } => {
+                use sqlx::Connection;
+                if let Ok(mut c) = sqlx::PgConnection::connect(&admin).await {
+                    let _ = sqlx::raw_sql(sqlx::AssertSqlSafe(format!(
+                        "DROP DATABASE IF EXISTS {db} WITH (FORCE)"
+                    )))
+                    .execute(&mut c)
+                    .await;
+                }
+            }
+        }
+    }
+}
+
+/// Runs one test body against each backend.
+macro_rules! on_both_backends {
+    ($($name:ident),* $(,)?) => {
+        $(mod $name {
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn sqlite() {
+                super::$name(super::Backend::Sqlite).await
+            }
+            #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+            async fn postgres() {
+                super::$name(super::Backend::Postgres).await
+            }
+        })*
+    };
+}
+
+on_both_backends!(
+    sessions_round_trip_page_and_cascade,
+    idempotency_keys_store_once_and_overrides_toggle,
+    acknowledged_writes_survive_reopening_without_a_clean_close,
+    concurrent_writers_never_lose_or_double_count,
+);
 
 fn new_session(station: &str) -> NewSession {
     NewSession {
@@ -48,10 +162,11 @@ fn detection(session: &str, key: Option<&str>, position: i64) -> NewDetection {
     }
 }
 
-#[tokio::test]
-async fn sessions_round_trip_page_and_cascade() {
-    let dir = temp_dir("sessions");
-    let store = SqliteStore::open(&dir).await.unwrap();
+async fn sessions_round_trip_page_and_cascade(b: Backend) {
+    let Some(f) = Fixture::new(b, "sessions").await else {
+        return;
+    };
+    let store = f.open().await;
     let mut ids = Vec::new();
     for i in 0..5 {
         let s = store
@@ -114,12 +229,15 @@ async fn sessions_round_trip_page_and_cascade() {
         store.add_detection(detection("nope", None, 1)).await,
         Err(StoreError::SessionNotFound(_))
     ));
+    drop(store);
+    f.cleanup().await;
 }
 
-#[tokio::test]
-async fn idempotency_keys_store_once_and_overrides_toggle() {
-    let dir = temp_dir("detections");
-    let store = SqliteStore::open(&dir).await.unwrap();
+async fn idempotency_keys_store_once_and_overrides_toggle(b: Backend) {
+    let Some(f) = Fixture::new(b, "detections").await else {
+        return;
+    };
+    let store = f.open().await;
     let s = store.create_session(new_session("A")).await.unwrap();
     let a = store
         .add_detection(detection(&s.id, Some("k1"), 1))
@@ -189,13 +307,16 @@ async fn idempotency_keys_store_once_and_overrides_toggle() {
         2
     );
     store.ping().await.unwrap();
+    drop(store);
+    f.cleanup().await;
 }
 
-#[tokio::test]
-async fn acknowledged_writes_survive_reopening_without_a_clean_close() {
-    let dir = temp_dir("reopen");
+async fn acknowledged_writes_survive_reopening_without_a_clean_close(b: Backend) {
+    let Some(f) = Fixture::new(b, "reopen").await else {
+        return;
+    };
     let id = {
-        let store = SqliteStore::open(&dir).await.unwrap();
+        let store = f.open().await;
         let s = store.create_session(new_session("A")).await.unwrap();
         for k in 0..20 {
             store
@@ -206,7 +327,51 @@ async fn acknowledged_writes_survive_reopening_without_a_clean_close() {
         s.id
         // Dropped without close(): the WAL is not checkpointed.
     };
-    let store = SqliteStore::open(&dir).await.unwrap();
+    let store = f.open().await;
     assert_eq!(store.list_detections(&id).await.unwrap().len(), 20);
-    store.close().await;
+    drop(store);
+    f.cleanup().await;
+}
+
+/// Two store instances on one location (two replicas' pools), four writers each, every key sent
+/// by writers of both: each key is stored once and every writer gets that one record back.
+async fn concurrent_writers_never_lose_or_double_count(b: Backend) {
+    let Some(f) = Fixture::new(b, "concurrent").await else {
+        return;
+    };
+    let (a, b2) = (f.open().await, f.open().await);
+    let s = a.create_session(new_session("A")).await.unwrap();
+    let mut tasks = Vec::new();
+    for w in 0..8 {
+        let store = if w % 2 == 0 { a.clone() } else { b2.clone() };
+        let id = s.id.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut got = Vec::new();
+            for k in 0..25 {
+                // Writers 0/1, 2/3, … share keys; every writer also sends 5 unkeyed frames.
+                let key = format!("w{}-k{k}", w / 2);
+                let r = store
+                    .add_detection(detection(&id, Some(&key), k))
+                    .await
+                    .unwrap();
+                got.push((key, r.id));
+            }
+            for k in 0..5 {
+                store.add_detection(detection(&id, None, k)).await.unwrap();
+            }
+            got
+        }));
+    }
+    let mut by_key = std::collections::BTreeMap::new();
+    for t in tasks {
+        for (key, id) in t.await.unwrap() {
+            let first = *by_key.entry(key.clone()).or_insert(id);
+            assert_eq!(first, id, "key {key} stored twice");
+        }
+    }
+    let all = a.list_detections(&s.id).await.unwrap();
+    assert_eq!(by_key.len(), 4 * 25);
+    assert_eq!(all.len(), 4 * 25 + 8 * 5, "lost or doubled detections");
+    drop((a, b2));
+    f.cleanup().await;
 }

@@ -3,6 +3,7 @@
 //! A trait so that a fleet backend (PostgreSQL) can sit beside the embedded one; futures are
 //! boxed to keep it object-safe (`Arc<dyn Store>` in the server's state).
 
+pub mod postgres;
 pub mod sqlite;
 
 use crate::session::model::{
@@ -97,10 +98,42 @@ pub trait Store: Send + Sync {
     ) -> BoxFuture<'a, Result<Option<SolutionRecord>, StoreError>>;
     /// Cheap round trip for readiness probes.
     fn ping(&self) -> BoxFuture<'_, Result<(), StoreError>>;
+    /// Flushes and closes, for a clean shutdown (every acknowledged write is durable anyway).
+    fn close(&self) -> BoxFuture<'_, ()>;
+}
+
+/// Opens the store a config names: `postgres://…` (or `postgresql://…`) for a shared fleet
+/// database, else the embedded SQLite file under `data_dir`.
+pub async fn open(
+    url: Option<&str>,
+    data_dir: &std::path::Path,
+    max_connections: u32,
+) -> Result<std::sync::Arc<dyn Store>, StoreError> {
+    match url {
+        Some(u) if u.starts_with("postgres://") || u.starts_with("postgresql://") => Ok(
+            std::sync::Arc::new(postgres::PostgresStore::connect(u, max_connections).await?),
+        ),
+        Some(u) if u.starts_with("sqlite://") => {
+            let dir = std::path::Path::new(u.trim_start_matches("sqlite://"));
+            Ok(std::sync::Arc::new(sqlite::SqliteStore::open(dir).await?))
+        }
+        Some(other) => Err(StoreError::Backend(format!(
+            "database_url `{other}`: expected postgres://… or sqlite://DIR"
+        ))),
+        None => Ok(std::sync::Arc::new(sqlite::SqliteStore::open(data_dir).await?)),
+    }
 }
 
 pub(crate) fn now_s() -> f64 {
     std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// 128 random bits as hex: unguessable, so a session id leaks nothing about others.
+pub(crate) fn new_id() -> String {
+    let mut b = [0u8; 16];
+    use rand::RngCore;
+    rand::rng().fill_bytes(&mut b);
+    b.iter().map(|x| format!("{x:02x}")).collect()
 }

@@ -6,7 +6,6 @@ use crate::session::model::{
     DetectionRecord, FrameMeta, NewDetection, NewSession, Override, Sensor, Session, SessionConfig,
     SolutionRecord,
 };
-use rand::RngCore;
 use sqlx::sqlite::{SqliteConnectOptions, SqliteJournalMode, SqlitePoolOptions, SqliteSynchronous};
 use sqlx::{Row, SqlitePool};
 use std::path::Path;
@@ -49,7 +48,7 @@ impl SqliteStore {
     }
 
     /// Flushes the WAL into the database file; for a clean shutdown.
-    pub async fn close(&self) {
+    async fn shutdown(&self) {
         let _ = sqlx::query("PRAGMA wal_checkpoint(TRUNCATE)")
             .execute(&self.pool)
             .await;
@@ -123,18 +122,11 @@ macro_rules! select_detections {
     };
 }
 
-/// 128 random bits as hex: unguessable, so a session id leaks nothing about others.
-fn new_id() -> String {
-    let mut b = [0u8; 16];
-    rand::rng().fill_bytes(&mut b);
-    b.iter().map(|x| format!("{x:02x}")).collect()
-}
-
 impl Store for SqliteStore {
     fn create_session(&self, new: NewSession) -> BoxFuture<'_, Result<Session, StoreError>> {
         Box::pin(async move {
             let s = Session {
-                id: new.id.clone().unwrap_or_else(new_id),
+                id: new.id.clone().unwrap_or_else(super::new_id),
                 station: new.station,
                 vehicle: new.vehicle,
                 config: new.config,
@@ -393,6 +385,10 @@ impl Store for SqliteStore {
             })
             .transpose()
         })
+    }
+
+    fn close(&self) -> BoxFuture<'_, ()> {
+        Box::pin(self.shutdown())
     }
 
     fn ping(&self) -> BoxFuture<'_, Result<(), StoreError>> {
