@@ -1,6 +1,8 @@
 //! The HTTP API driven with `oneshot` (axum's testing pattern), plus `server::run` on port 0.
 #![cfg(feature = "service")]
 
+mod common;
+
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
 use caltag::api::http::{AppState, app};
@@ -343,7 +345,7 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
     let mut rsim = RadarSim::paper();
     rsim.pose = radar_pose;
     let lsim = LidarSim::default();
-    for (k, p) in places(radar_pose).into_iter().enumerate() {
+    for (k, p) in common::places(radar_pose).into_iter().enumerate() {
         let scene = Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]))
             .facing([radar_pose.x, radar_pose.y]);
         for f in 0..2 {
@@ -643,22 +645,6 @@ async fn station_tokens_isolate_sessions() {
     assert_eq!(s, StatusCode::OK, "probes need no token");
 }
 
-/// Places on a 3 × 3 pattern in the cluttered scene, nudged clear of clutter, in scene frame.
-fn places(radar_pose: Pose2) -> Vec<[f64; 2]> {
-    let empty = Scene::preset(SceneKind::Cluttered, Target::None);
-    let mut out = Vec::new();
-    for r in [2.5, 4.5, 7.0] {
-        for a in [-30f64, 0.0, 30.0] {
-            let mut p = radar_pose.to_scene([r * a.to_radians().cos(), r * a.to_radians().sin()]);
-            while !(empty.is_clear(p, 0.6) && empty.has_clear_view([0.0, 0.0], p, 0.2)) {
-                p[0] += 0.3;
-            }
-            out.push(p);
-        }
-    }
-    out
-}
-
 #[tokio::test]
 async fn uploads_without_positions_are_paired_by_stillness() {
     let app = test_app("auto", 80 << 20).await;
@@ -678,7 +664,7 @@ async fn uploads_without_positions_are_paired_by_stillness() {
     let mut rsim = RadarSim::paper();
     rsim.pose = radar_pose;
     let lsim = LidarSim::default();
-    let places = places(radar_pose);
+    let places = common::places(radar_pose);
     let mut seed = 0;
     let mut upload = async |sensor: &str, p: [f64; 2], t: f64| {
         seed += 1;

@@ -120,7 +120,9 @@ pub async fn open(
         Some(other) => Err(StoreError::Backend(format!(
             "database_url `{other}`: expected postgres://… or sqlite://DIR"
         ))),
-        None => Ok(std::sync::Arc::new(sqlite::SqliteStore::open(data_dir).await?)),
+        None => Ok(std::sync::Arc::new(
+            sqlite::SqliteStore::open(data_dir).await?,
+        )),
     }
 }
 
