@@ -271,6 +271,32 @@ async fn every_error_code_answers_with_the_error_body() {
         assert_eq!(s, want, "{method} {uri}: {v}");
         assert!(!code(&v).is_empty(), "{method} {uri}: {v}");
     }
+    // A chosen session id: taken is a conflict, malformed is refused.
+    let mut chosen: serde_json::Value = serde_json::from_slice(&session_body()).unwrap();
+    chosen["id"] = serde_json::json!("bay-3_veh-7");
+    let body = serde_json::to_vec(&chosen).unwrap();
+    let (s1, v1) = call(
+        &app,
+        "POST",
+        "/v1/sessions",
+        Some("application/json"),
+        body.clone(),
+    )
+    .await;
+    let (s2, v2) = call(&app, "POST", "/v1/sessions", Some("application/json"), body).await;
+    assert_eq!(
+        (s1, &v1["id"]),
+        (StatusCode::CREATED, &serde_json::json!("bay-3_veh-7"))
+    );
+    assert_eq!((s2, code(&v2)), (StatusCode::CONFLICT, "conflict"), "{v2}");
+    chosen["id"] = serde_json::json!("no/slashes");
+    let body = serde_json::to_vec(&chosen).unwrap();
+    let (s, v) = call(&app, "POST", "/v1/sessions", Some("application/json"), body).await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_body"),
+        "{v}"
+    );
     // The same Idempotency-Key: a retry stores nothing new; a different upload is a conflict.
     let send = async |key: &str, position: i64| {
         let req = Request::builder()

@@ -33,6 +33,7 @@ use serde::{Deserialize, Serialize};
         (status = 400, description = "Malformed JSON", body = ErrorBody),
         (status = 401, description = "Tokens are on and none (or an unknown one) was sent", body = ErrorBody),
         (status = 403, description = "The token belongs to another station", body = ErrorBody),
+        (status = 409, description = "The chosen `id` is taken", body = ErrorBody),
         (status = 413, description = "Body over the limit", body = ErrorBody),
         (status = 415, description = "Not application/json", body = ErrorBody),
         (status = 422, description = "Invalid configuration (`invalid_config`) or body (`invalid_body`)", body = ErrorBody),
