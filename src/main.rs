@@ -92,6 +92,25 @@ enum Command {
         #[command(subcommand)]
         sensor: SimulateSensor,
     },
+    /// Time a pipeline on this machine (median per stage, as JSON).
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
+}
+
+#[derive(Subcommand)]
+enum BenchWhat {
+    /// The tag pipeline on a frame (default: a simulated paper-size frame, tag at 7 m), per
+    /// stage and whole, with one real FFT of every chirp as the floor, one thread.
+    Radar {
+        /// A radar cube (.npy); its config with --config.
+        frame: Option<PathBuf>,
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value_t = 200)]
+        iterations: usize,
+    },
 }
 
 #[derive(Subcommand)]
@@ -567,8 +586,116 @@ async fn shutdown_signal() {
     }
 }
 
+/// Median wall time of `f` over `n` runs after one warm-up (ms).
+fn median_ms(n: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    let mut t: Vec<f64> = (0..n.max(1))
+        .map(|_| {
+            let s = std::time::Instant::now();
+            f();
+            s.elapsed().as_secs_f64() * 1e3
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+fn bench_radar(frame: Option<&Path>, config: Option<&Path>, iterations: usize) -> Result<ExitCode> {
+    use caltag::radar::cube::Samples;
+    use std::hint::black_box;
+    let config = load_config(config)?;
+    let cube = match frame {
+        Some(path) => {
+            let bytes =
+                std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+            let array = npy::read(&bytes).with_context(|| format!("in {}", path.display()))?;
+            Cube::from_npy(array, &config).with_context(|| format!("in {}", path.display()))?
+        }
+        None => {
+            let mut sim = caltag::sim::RadarSim::paper();
+            sim.config = config.clone();
+            let f = sim.simulate(
+                &caltag::sim::Scene::preset(
+                    caltag::sim::SceneKind::Cluttered,
+                    caltag::sim::Target::tag(7.0, -1.0),
+                ),
+                1,
+            );
+            caltag::sim::radar::cube_from_frame(&f)
+        }
+    };
+    let det = TagDetector::new(&config)?;
+    let mut ws = det.workspace();
+    let range_doppler = median_ms(iterations, || det.range_doppler(black_box(&cube), &mut ws));
+    det.range_doppler(&cube, &mut ws);
+    let search = median_ms(iterations, || {
+        let _ = black_box(det.search_and_refine(&cube, &mut ws));
+    });
+    let whole = median_ms(iterations, || {
+        let _ = black_box(det.detect(&cube, &mut ws));
+    });
+    // The floor: every sample read and transformed once (real sampling: one real FFT of
+    // each chirp of each antenna at the pipeline's range FFT size).
+    let n = config.processing.range_fft_size.max(cube.samples);
+    let floor = match &cube.data {
+        Samples::Real(v) => {
+            let fft = realfft::RealFftPlanner::<f32>::new().plan_fft_forward(n);
+            let (mut input, mut output, mut scratch) = (
+                fft.make_input_vec(),
+                fft.make_output_vec(),
+                fft.make_scratch_vec(),
+            );
+            median_ms(iterations, || {
+                for chirp in v.chunks_exact(cube.samples) {
+                    input[..cube.samples].copy_from_slice(chirp);
+                    input[cube.samples..].fill(0.0);
+                    let _ = fft.process_with_scratch(&mut input, &mut output, &mut scratch);
+                    black_box(&output);
+                }
+            })
+        }
+        Samples::Complex(v) => {
+            let fft = rustfft::FftPlanner::<f32>::new().plan_fft_forward(n);
+            let mut buf = vec![rustfft::num_complex::Complex32::default(); n];
+            let mut scratch =
+                vec![rustfft::num_complex::Complex32::default(); fft.get_inplace_scratch_len()];
+            median_ms(iterations, || {
+                for chirp in v.chunks_exact(cube.samples) {
+                    buf[..cube.samples].copy_from_slice(chirp);
+                    buf[cube.samples..].fill(Default::default());
+                    fft.process_with_scratch(&mut buf, &mut scratch);
+                    black_box(&buf);
+                }
+            })
+        }
+    };
+    let out = serde_json::json!({
+        "frame": frame.map_or("simulated paper-size frame (cluttered, tag at 7 m)".to_string(), |p| p.display().to_string()),
+        "shape": [cube.antennas, cube.chirps, cube.samples],
+        "iterations": iterations,
+        "threads": 1,
+        "median_ms": {
+            "range_fft_and_region_doppler": range_doppler,
+            "search_and_music": search,
+            "whole": whole,
+            "floor_one_fft_per_chirp": floor,
+        },
+        "whole_over_floor": whole / floor,
+    });
+    println!("{}", serde_json::to_string_pretty(&out)?);
+    Ok(ExitCode::SUCCESS)
+}
+
 fn run() -> Result<ExitCode> {
     match Cli::parse().command {
+        Command::Bench {
+            what:
+                BenchWhat::Radar {
+                    frame,
+                    config,
+                    iterations,
+                },
+        } => bench_radar(frame.as_deref(), config.as_deref(), iterations),
         #[cfg(feature = "service")]
         Command::Serve {
             config,

@@ -230,3 +230,28 @@ fn rand_suffix() -> u64 {
     static N: AtomicU64 = AtomicU64::new(0);
     N.fetch_add(1, Ordering::Relaxed)
 }
+
+#[test]
+fn bench_radar_prints_stage_medians_and_the_floor_ratio() {
+    let out = caltag(&["bench", "radar", "--iterations", "3"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let m = &v["median_ms"];
+    for k in [
+        "range_fft_and_region_doppler",
+        "search_and_music",
+        "whole",
+        "floor_one_fft_per_chirp",
+    ] {
+        assert!(m[k].as_f64().unwrap() > 0.0, "{k}: {v}");
+    }
+    // Speed itself is for benches, not tests: only that the ratio is reported.
+    assert!(v["whole_over_floor"].as_f64().unwrap().is_finite(), "{v}");
+    assert_eq!(v["shape"], serde_json::json!([8, 128, 992]));
+    let bad = caltag(&["bench", "radar", "/nonexistent.npy"]);
+    assert_eq!(bad.status.code(), Some(1));
+}
