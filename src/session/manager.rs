@@ -98,6 +98,19 @@ pub struct SolutionView {
 }
 
 impl SolutionView {
+    /// What the text exports (YAML, URDF, tf) carry.
+    pub fn pose(&self, session_id: &str) -> crate::session::export::Pose {
+        crate::session::export::Pose {
+            session: session_id.to_string(),
+            solution_id: self.solution_id,
+            x_m: self.solution.x_m,
+            y_m: self.solution.y_m,
+            yaw_rad: self.solution.yaw_rad,
+            rmse_m: self.solution.rmse_m,
+            pass: self.verdict.pass,
+        }
+    }
+
     pub fn from_record(r: &SolutionRecord) -> Result<SolutionView, SessionError> {
         let mut v = r.solution.clone();
         v["solution_id"] = serde_json::json!(r.id);

@@ -3,7 +3,7 @@
 use super::error::{ApiError, ErrorBody};
 use super::solve::SolutionView;
 use super::{AppState, Loaded};
-use crate::session::export::{self, Format, Pose};
+use crate::session::export::{self, Format};
 use axum::Json;
 use axum::extract::rejection::QueryRejection;
 use axum::extract::{Query, State};
@@ -52,15 +52,7 @@ pub async fn get_extrinsics(
     if format == Format::Json {
         return Ok(Json(sol).into_response());
     }
-    let pose = Pose {
-        session: id.clone(),
-        solution_id: sol.solution_id,
-        x_m: sol.solution.x_m,
-        y_m: sol.solution.y_m,
-        yaw_rad: sol.solution.yaw_rad,
-        rmse_m: sol.solution.rmse_m,
-        pass: sol.verdict.pass,
-    };
+    let pose = sol.pose(id);
     Ok((
         [(header::CONTENT_TYPE, format.media_type())],
         export::render(format, &pose),

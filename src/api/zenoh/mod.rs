@@ -20,7 +20,7 @@ mod wire;
 use crate::config::ZenohConfig;
 use crate::formats::npy;
 use crate::lidar::PointCloud;
-use crate::session::export::{self, Format, Pose};
+use crate::session::export::{self, Format};
 use crate::session::manager::{self, CreateSession, Manager, SessionError, UploadMeta};
 use crate::session::model::{FrameMeta, Sensor, Session};
 use std::collections::{HashMap, VecDeque};
@@ -554,15 +554,7 @@ impl Shared {
                     if format == Format::Json {
                         return Ok(serde_json::to_vec(&sol).unwrap_or_default());
                     }
-                    let pose = Pose {
-                        session: id.clone(),
-                        solution_id: sol.solution_id,
-                        x_m: sol.solution.x_m,
-                        y_m: sol.solution.y_m,
-                        yaw_rad: sol.solution.yaw_rad,
-                        rmse_m: sol.solution.rmse_m,
-                        pass: sol.verdict.pass,
-                    };
+                    let pose = sol.pose(&id);
                     Ok(export::render(format, &pose).into_bytes())
                 }
                 other => Err(ErrorBody::new(
