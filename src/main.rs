@@ -40,23 +40,8 @@ enum Command {
         /// TOML config file; `CALTAG_*` environment variables and these flags override it.
         #[arg(long)]
         config: Option<PathBuf>,
-        #[arg(long)]
-        listen: Option<String>,
-        /// Data directory (default ./caltag-data).
-        #[arg(long)]
-        data: Option<PathBuf>,
-        /// Allow a non-loopback address without station tokens.
-        #[arg(long)]
-        insecure: bool,
-        /// Serve HTTP only, without the Zenoh session.
-        #[arg(long)]
-        no_zenoh: bool,
-        /// Zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7447.
-        #[arg(long)]
-        zenoh_listen: Vec<String>,
-        /// Zenoh endpoint to connect to (repeatable), e.g. a depot router.
-        #[arg(long)]
-        zenoh_connect: Vec<String>,
+        #[command(flatten)]
+        flags: ServeFlags,
     },
     /// Solve the extrinsic from radar/LiDAR pairs (JSON).
     Solve {
@@ -273,15 +258,20 @@ fn load_config(path: Option<&Path>) -> Result<RadarConfig> {
     Ok(config)
 }
 
+/// A radar cube from a `.npy` file, checked against its config.
+fn load_cube(path: &Path, config: &RadarConfig) -> Result<Cube> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    let array = npy::read(&bytes).with_context(|| format!("in {}", path.display()))?;
+    Cube::from_npy(array, config).with_context(|| format!("in {}", path.display()))
+}
+
 fn detect_radar(
     frame: &Path,
     config: Option<&Path>,
     window: Option<CornerWindow>,
 ) -> Result<ExitCode> {
     let config = load_config(config)?;
-    let bytes = std::fs::read(frame).with_context(|| format!("reading {}", frame.display()))?;
-    let array = npy::read(&bytes).with_context(|| format!("in {}", frame.display()))?;
-    let cube = Cube::from_npy(array, &config).with_context(|| format!("in {}", frame.display()))?;
+    let cube = load_cube(frame, &config)?;
     let (json, found) = match window {
         None => {
             let det = TagDetector::new(&config)?;
@@ -494,12 +484,24 @@ fn experiment(which: ExperimentKind, out: &Path, seed: u64, trials: usize) -> Re
 }
 
 #[cfg(feature = "service")]
+#[derive(clap::Args)]
 struct ServeFlags {
+    #[arg(long)]
     listen: Option<String>,
+    /// Data directory (default ./caltag-data).
+    #[arg(long)]
     data: Option<PathBuf>,
+    /// Allow a non-loopback address without station tokens.
+    #[arg(long)]
     insecure: bool,
+    /// Serve HTTP only, without the Zenoh session.
+    #[arg(long)]
     no_zenoh: bool,
+    /// Zenoh endpoint to listen on (repeatable), e.g. tcp/127.0.0.1:7447.
+    #[arg(long)]
     zenoh_listen: Vec<String>,
+    /// Zenoh endpoint to connect to (repeatable), e.g. a depot router.
+    #[arg(long)]
     zenoh_connect: Vec<String>,
 }
 
@@ -605,12 +607,7 @@ fn bench_radar(frame: Option<&Path>, config: Option<&Path>, iterations: usize) -
     use std::hint::black_box;
     let config = load_config(config)?;
     let cube = match frame {
-        Some(path) => {
-            let bytes =
-                std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
-            let array = npy::read(&bytes).with_context(|| format!("in {}", path.display()))?;
-            Cube::from_npy(array, &config).with_context(|| format!("in {}", path.display()))?
-        }
+        Some(path) => load_cube(path, &config)?,
         None => {
             let mut sim = caltag::sim::RadarSim::paper();
             sim.config = config.clone();
@@ -697,25 +694,7 @@ fn run() -> Result<ExitCode> {
                 },
         } => bench_radar(frame.as_deref(), config.as_deref(), iterations),
         #[cfg(feature = "service")]
-        Command::Serve {
-            config,
-            listen,
-            data,
-            insecure,
-            no_zenoh,
-            zenoh_listen,
-            zenoh_connect,
-        } => serve(
-            config.as_deref(),
-            ServeFlags {
-                listen,
-                data,
-                insecure,
-                no_zenoh,
-                zenoh_listen,
-                zenoh_connect,
-            },
-        ),
+        Command::Serve { config, flags } => serve(config.as_deref(), flags),
         Command::Solve {
             pairs,
             options,
