@@ -168,17 +168,6 @@ impl ZenohApi {
         })
     }
 
-    /// Frames dropped and processed so far for a session (also in its `state` query).
-    pub fn queue_counts(&self, station: &str, session: &str) -> Option<(u64, u64)> {
-        let q = self.shared.queues.lock().ok()?;
-        q.get(&(station.to_string(), session.to_string())).map(|q| {
-            (
-                q.dropped.load(Ordering::Relaxed),
-                q.processed.load(Ordering::Relaxed),
-            )
-        })
-    }
-
     pub async fn close(self) {
         for t in &self.tasks {
             t.abort();
@@ -280,7 +269,7 @@ impl Shared {
             };
             let sensor = item.sensor;
             match self.process(&station, &session, item).await {
-                Ok(record) => {
+                Ok((s, record)) => {
                     let json = serde_json::to_vec(&record).unwrap_or_default();
                     self.put(
                         self.key(
@@ -291,8 +280,7 @@ impl Shared {
                         json,
                     )
                     .await;
-                    self.publish_correspondences(&station, &session, &queue)
-                        .await;
+                    self.publish_correspondences(&s, &queue).await;
                 }
                 Err(e) => self.publish_error(&station, &session, e),
             }
@@ -341,7 +329,7 @@ impl Shared {
         station: &str,
         id: &str,
         item: Item,
-    ) -> Result<crate::session::model::DetectionRecord, ErrorBody> {
+    ) -> Result<(Session, crate::session::model::DetectionRecord), ErrorBody> {
         let session = self.session(station, id).await?;
         let att = match &item.attachment {
             None => Attachment::default(),
@@ -380,10 +368,11 @@ impl Shared {
                     dtype: Some(array.data.dtype_name().to_string()),
                     shape: array.shape.clone(),
                 };
-                Ok(self
+                let r = self
                     .manager
                     .record_radar(&session, array, frame, &meta)
-                    .await?)
+                    .await?;
+                Ok((session, r))
             }
             Sensor::Lidar => {
                 let invalid = |e: crate::lidar::cloud::CloudError| {
@@ -414,19 +403,17 @@ impl Shared {
                     dtype: None,
                     shape: vec![cloud.points.len(), 3],
                 };
-                Ok(self
+                let r = self
                     .manager
                     .record_lidar(&session, cloud, frame, &meta)
-                    .await?)
+                    .await?;
+                Ok((session, r))
             }
         }
     }
 
-    async fn publish_correspondences(&self, station: &str, id: &str, queue: &Queue) {
-        let Ok(session) = self.manager.get(id).await else {
-            return;
-        };
-        let Ok(c) = self.manager.correspondences(&session).await else {
+    async fn publish_correspondences(&self, session: &Session, queue: &Queue) {
+        let Ok(c) = self.manager.correspondences(session).await else {
             return;
         };
         let json = serde_json::to_string(&c).unwrap_or_default();
@@ -438,8 +425,11 @@ impl Shared {
             _ => false,
         };
         if changed {
-            self.put(self.key(station, id, "correspondence"), json.into_bytes())
-                .await;
+            self.put(
+                self.key(&session.station, &session.id, "correspondence"),
+                json.into_bytes(),
+            )
+            .await;
         }
     }
 
