@@ -87,35 +87,28 @@ pub fn store_error() {
     metrics::counter!("caltag_store_errors_total").increment(1);
 }
 
-/// Counts a task in the DSP queue for as long as it lives.
-pub struct Queued;
+/// Holds a gauge one higher for as long as it lives: a task in the DSP queue
+/// ([`Gauge::queued`]) or on a DSP thread ([`Gauge::running`]).
+pub struct Gauge(&'static str);
 
-impl Queued {
-    pub fn enter() -> Queued {
-        metrics::gauge!("caltag_dsp_queue_depth").increment(1.0);
-        Queued
+impl Gauge {
+    fn enter(name: &'static str) -> Gauge {
+        metrics::gauge!(name).increment(1.0);
+        Gauge(name)
+    }
+
+    pub fn queued() -> Gauge {
+        Gauge::enter("caltag_dsp_queue_depth")
+    }
+
+    pub fn running() -> Gauge {
+        Gauge::enter("caltag_dsp_in_flight")
     }
 }
 
-impl Drop for Queued {
+impl Drop for Gauge {
     fn drop(&mut self) {
-        metrics::gauge!("caltag_dsp_queue_depth").decrement(1.0);
-    }
-}
-
-/// Counts a task on a DSP thread for as long as it lives.
-pub struct Running;
-
-impl Running {
-    pub fn enter() -> Running {
-        metrics::gauge!("caltag_dsp_in_flight").increment(1.0);
-        Running
-    }
-}
-
-impl Drop for Running {
-    fn drop(&mut self) {
-        metrics::gauge!("caltag_dsp_in_flight").decrement(1.0);
+        metrics::gauge!(self.0).decrement(1.0);
     }
 }
 

@@ -158,14 +158,14 @@ impl Manager {
         &self,
         f: impl FnOnce() -> T + Send + 'static,
     ) -> Result<T, SessionError> {
-        let queued = crate::telemetry::Queued::enter();
+        let queued = crate::telemetry::Gauge::queued();
         let _permit = self
             .dsp
             .acquire()
             .await
             .map_err(|_| SessionError::Unavailable)?;
         drop(queued);
-        let _running = crate::telemetry::Running::enter();
+        let _running = crate::telemetry::Gauge::running();
         tokio::task::spawn_blocking(f)
             .await
             .map_err(|e| SessionError::Internal(format!("DSP task failed: {e}")))
