@@ -1591,7 +1591,9 @@ components:
           type:
           - integer
           - 'null'
-          description: MUSIC subarray length in decimated samples; `null` picks ~40 % of the decimated length.
+          description: |-
+            MUSIC subarray length in decimated samples; `null` picks 25 % of the decimated length
+            (the corner-reflector baseline: 40 %).
           default: null
           minimum: 0
         detection_threshold_db:

@@ -21,6 +21,10 @@ pub struct ServiceConfig {
     pub database_max_connections: u32,
     /// Largest accepted request body (bytes); the default fits a 64 MiB frame.
     pub max_body_bytes: usize,
+    /// Request bodies held in memory at once, in bytes, across every upload: an upload waits
+    /// for room before its body is read, so peak memory stays bounded however many clients
+    /// send large frames at once. 0: four times `max_body_bytes`.
+    pub max_inflight_body_bytes: usize,
     /// Threads for detection (0: one per core). DSP never runs on the async reactor.
     pub dsp_threads: usize,
     /// Listen on a non-loopback address without tokens.
@@ -88,6 +92,7 @@ impl Default for ServiceConfig {
             database_url: None,
             database_max_connections: 8,
             max_body_bytes: 72 << 20,
+            max_inflight_body_bytes: 0,
             dsp_threads: 0,
             insecure: false,
             tokens: BTreeMap::new(),
@@ -109,11 +114,12 @@ pub enum ConfigError {
 
 /// Environment variables read, and the config keys they set (dotted: nested; the Zenoh
 /// endpoint lists are comma-separated).
-pub const ENV_KEYS: [(&str, &str); 10] = [
+pub const ENV_KEYS: [(&str, &str); 11] = [
     ("CALTAG_LISTEN", "listen"),
     ("CALTAG_DATA", "data_dir"),
     ("CALTAG_DATABASE_URL", "database_url"),
     ("CALTAG_MAX_BODY_BYTES", "max_body_bytes"),
+    ("CALTAG_MAX_INFLIGHT_BODY_BYTES", "max_inflight_body_bytes"),
     ("CALTAG_DSP_THREADS", "dsp_threads"),
     ("CALTAG_INSECURE", "insecure"),
     ("CALTAG_ZENOH", "zenoh.enabled"),
@@ -203,6 +209,11 @@ impl ServiceConfig {
                 "`max_body_bytes` must be at least 1024".into(),
             ));
         }
+        if self.max_inflight_body_bytes != 0 && self.max_inflight_body_bytes < self.max_body_bytes {
+            return Err(ConfigError::Invalid(
+                "`max_inflight_body_bytes` must be 0 (auto) or at least `max_body_bytes`".into(),
+            ));
+        }
         if !self.listen.ip().is_loopback() && self.tokens.is_empty() && !self.insecure {
             return Err(ConfigError::Invalid(format!(
                 "refusing to listen on {} without station tokens: configure `tokens` or pass --insecure",
@@ -243,6 +254,14 @@ impl ServiceConfig {
             )));
         }
         Ok(())
+    }
+
+    pub fn max_inflight_body_bytes(&self) -> usize {
+        if self.max_inflight_body_bytes > 0 {
+            self.max_inflight_body_bytes
+        } else {
+            self.max_body_bytes.saturating_mul(4)
+        }
     }
 
     pub fn dsp_threads(&self) -> usize {

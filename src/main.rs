@@ -603,7 +603,6 @@ fn median_ms(n: usize, mut f: impl FnMut()) -> f64 {
 }
 
 fn bench_radar(frame: Option<&Path>, config: Option<&Path>, iterations: usize) -> Result<ExitCode> {
-    use caltag::radar::cube::Samples;
     use std::hint::black_box;
     let config = load_config(config)?;
     let cube = match frame {
@@ -631,41 +630,12 @@ fn bench_radar(frame: Option<&Path>, config: Option<&Path>, iterations: usize) -
     let whole = median_ms(iterations, || {
         let _ = black_box(det.detect(&cube, &mut ws));
     });
-    // The floor: every sample read and transformed once (real sampling: one real FFT of
-    // each chirp of each antenna at the pipeline's range FFT size).
-    let n = config.processing.range_fft_size.max(cube.samples);
-    let floor = match &cube.data {
-        Samples::Real(v) => {
-            let fft = realfft::RealFftPlanner::<f32>::new().plan_fft_forward(n);
-            let (mut input, mut output, mut scratch) = (
-                fft.make_input_vec(),
-                fft.make_output_vec(),
-                fft.make_scratch_vec(),
-            );
-            median_ms(iterations, || {
-                for chirp in v.chunks_exact(cube.samples) {
-                    input[..cube.samples].copy_from_slice(chirp);
-                    input[cube.samples..].fill(0.0);
-                    let _ = fft.process_with_scratch(&mut input, &mut output, &mut scratch);
-                    black_box(&output);
-                }
-            })
-        }
-        Samples::Complex(v) => {
-            let fft = rustfft::FftPlanner::<f32>::new().plan_fft_forward(n);
-            let mut buf = vec![rustfft::num_complex::Complex32::default(); n];
-            let mut scratch =
-                vec![rustfft::num_complex::Complex32::default(); fft.get_inplace_scratch_len()];
-            median_ms(iterations, || {
-                for chirp in v.chunks_exact(cube.samples) {
-                    buf[..cube.samples].copy_from_slice(chirp);
-                    buf[cube.samples..].fill(Default::default());
-                    fft.process_with_scratch(&mut buf, &mut scratch);
-                    black_box(&buf);
-                }
-            })
-        }
-    };
+    // The floor: every sample read and transformed once (one FFT of each chirp of each
+    // antenna at the pipeline's range FFT size).
+    let mut floor_fft = caltag::radar::spectrum::FloorFft::new(&config);
+    let floor = median_ms(iterations, || {
+        black_box(floor_fft.run(black_box(&cube)));
+    });
     let out = serde_json::json!({
         "frame": frame.map_or("simulated paper-size frame (cluttered, tag at 7 m)".to_string(), |p| p.display().to_string()),
         "shape": [cube.antennas, cube.chirps, cube.samples],

@@ -32,7 +32,9 @@ pub async fn run(
     )
     .await?;
     let manager = Arc::new(Manager::new(store.clone(), config.dsp_threads()));
-    let state = AppState::new(manager.clone(), config.max_body_bytes).with_tokens(&config.tokens);
+    let state = AppState::new(manager.clone(), config.max_body_bytes)
+        .with_body_budget(config.max_inflight_body_bytes())
+        .with_tokens(&config.tokens);
     let zenoh = if config.zenoh.enabled {
         Some(ZenohApi::start(&config.zenoh, manager.clone()).await?)
     } else {

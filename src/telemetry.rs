@@ -104,6 +104,11 @@ impl Gauge {
     pub fn running() -> Gauge {
         Gauge::enter("caltag_dsp_in_flight")
     }
+
+    /// Uploads waiting for room in the in-flight body budget.
+    pub fn body_waiting() -> Gauge {
+        Gauge::enter("caltag_body_budget_waiting")
+    }
 }
 
 impl Drop for Gauge {

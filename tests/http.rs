@@ -808,3 +808,110 @@ async fn a_panicking_handler_answers_500_in_the_error_shape() {
     let (s, _) = call(&app, "GET", "/boom", None, vec![]).await;
     assert_eq!(s, StatusCode::INTERNAL_SERVER_ERROR);
 }
+
+/// A radar frame arrives in pieces (a chunked body, no length): decoded as it comes, it gives
+/// the detection a whole body does; a `.npy` whose header cannot fit the session is refused
+/// from the header alone; and uploads over a budget of one body at a time all succeed, one
+/// after another, instead of holding every body at once.
+#[tokio::test]
+async fn radar_frames_stream_into_the_cube_within_the_body_budget() {
+    let dir = std::env::temp_dir().join(format!("caltag-http-stream-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let store = Arc::new(SqliteStore::open(&dir).await.unwrap());
+    let frame_len = 2 * 8 * 128 * 992 + 128;
+    // Room for one frame only.
+    let state = AppState::new(Arc::new(Manager::new(store, 2)), frame_len + 1024)
+        .with_body_budget(frame_len + 1024);
+    let app = app(state);
+    let id = create(&app).await;
+    let sim = RadarSim::paper();
+    let f = sim.simulate(&Scene::preset(SceneKind::Open, Target::tag(5.0, 1.0)), 4);
+    let bytes = npy::write(&npy::NpyArray {
+        shape: f.shape.to_vec(),
+        data: f.data,
+    });
+    let whole = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/radar?position=1"),
+        Some("application/x-npy"),
+        bytes.clone(),
+    )
+    .await;
+    assert_eq!(whole.0, StatusCode::OK, "{}", whole.1);
+    // 1000-byte pieces: every item split across chunk boundaries somewhere.
+    let pieces: Vec<Result<Vec<u8>, std::io::Error>> =
+        bytes.chunks(1000).map(|c| Ok(c.to_vec())).collect();
+    let req = Request::builder()
+        .method("POST")
+        .uri(format!("/v1/sessions/{id}/radar?position=2"))
+        .header("content-type", "application/x-npy")
+        .body(Body::from_stream(futures_stream(pieces)))
+        .unwrap();
+    let resp = app.clone().oneshot(req).await.unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    let streamed: serde_json::Value =
+        serde_json::from_slice(&resp.into_body().collect().await.unwrap().to_bytes()).unwrap();
+    assert_eq!(streamed["detail"], whole.1["detail"]);
+    assert_eq!(streamed["frame"]["bytes"], whole.1["frame"]["bytes"]);
+
+    // A header for another radar: refused with the shape named, whatever follows.
+    let wrong = npy::write(&npy::NpyArray {
+        shape: vec![4, 128, 992],
+        data: npy::NpyData::I16(vec![0; 4 * 128 * 992]),
+    });
+    let (s, v) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/radar"),
+        Some("application/x-npy"),
+        wrong,
+    )
+    .await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_frame")
+    );
+    assert!(
+        v["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("[4, 128, 992]"),
+        "{v}"
+    );
+
+    // Six at once through a budget of one: each waits its turn, none fails.
+    let uploads = (0..6).map(|i| {
+        let (app, bytes, id) = (app.clone(), bytes.clone(), id.clone());
+        tokio::spawn(async move {
+            call(
+                &app,
+                "POST",
+                &format!("/v1/sessions/{id}/radar?position={}", 3 + i),
+                Some("application/x-npy"),
+                bytes,
+            )
+            .await
+            .0
+        })
+    });
+    for u in uploads {
+        assert_eq!(u.await.unwrap(), StatusCode::OK);
+    }
+}
+
+fn futures_stream(
+    items: Vec<Result<Vec<u8>, std::io::Error>>,
+) -> impl futures_core::Stream<Item = Result<Vec<u8>, std::io::Error>> {
+    struct Iter(std::vec::IntoIter<Result<Vec<u8>, std::io::Error>>);
+    impl futures_core::Stream for Iter {
+        type Item = Result<Vec<u8>, std::io::Error>;
+        fn poll_next(
+            mut self: std::pin::Pin<&mut Self>,
+            _: &mut std::task::Context<'_>,
+        ) -> std::task::Poll<Option<Self::Item>> {
+            std::task::Poll::Ready(self.0.next())
+        }
+    }
+    Iter(items.into_iter())
+}

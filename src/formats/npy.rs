@@ -110,6 +110,17 @@ enum Kind {
 }
 
 impl Kind {
+    fn name(self) -> &'static str {
+        match self {
+            Kind::I16 => "int16",
+            Kind::I32 => "int32",
+            Kind::F32 => "float32",
+            Kind::F64 => "float64",
+            Kind::C64 => "complex64",
+            Kind::C128 => "complex128",
+        }
+    }
+
     fn item_size(self) -> usize {
         match self {
             Kind::I16 => 2,
@@ -140,29 +151,218 @@ pub fn read(bytes: &[u8]) -> Result<NpyArray, NpyError> {
 }
 
 pub fn read_with_limits(bytes: &[u8], limits: ReadLimits) -> Result<NpyArray, NpyError> {
-    if bytes.len() < 8 {
-        if bytes.len() >= MAGIC.len() && &bytes[..MAGIC.len()] != MAGIC {
-            return Err(NpyError::BadMagic);
+    let mut r = NpyReader::new(limits);
+    r.push(bytes)?;
+    r.finish()
+}
+
+/// What a `.npy` header announces.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NpyHeader {
+    pub shape: Vec<usize>,
+    /// The dtype's name (`int16`, `float32`, ...).
+    pub dtype: &'static str,
+    /// Bytes of payload the shape and dtype need.
+    pub payload_bytes: usize,
+    kind: Kind,
+    big_endian: bool,
+    fortran_order: bool,
+    descr: String,
+}
+
+/// Decodes a `.npy` stream chunk by chunk, straight into the array's own storage: the header
+/// is parsed as soon as its bytes are in, so a caller can check the shape and dtype (and
+/// reserve memory) before the payload arrives, and the payload is never held twice.
+pub struct NpyReader {
+    limits: ReadLimits,
+    /// Header bytes until the header is complete; then the bytes of a partial item.
+    pending: Vec<u8>,
+    payload: Option<Payload>,
+}
+
+struct Payload {
+    header: NpyHeader,
+    data: NpyData,
+    received: usize,
+}
+
+impl NpyReader {
+    pub fn new(limits: ReadLimits) -> NpyReader {
+        NpyReader {
+            limits,
+            pending: Vec::new(),
+            payload: None,
         }
-        return Err(NpyError::Truncated(format!(
+    }
+
+    /// A reader for headerless little-endian samples of a known shape and dtype (a raw
+    /// frame), decoded as they arrive like a `.npy` payload.
+    pub fn raw(shape: Vec<usize>, dtype: &str, limits: ReadLimits) -> Result<NpyReader, NpyError> {
+        let kind = match dtype {
+            "int16" => Kind::I16,
+            "int32" => Kind::I32,
+            "float32" => Kind::F32,
+            "float64" => Kind::F64,
+            "complex64" => Kind::C64,
+            "complex128" => Kind::C128,
+            other => return Err(NpyError::UnsupportedDtype(other.to_string())),
+        };
+        let elements = shape
+            .iter()
+            .try_fold(1u128, |acc, &d| acc.checked_mul(d as u128))
+            .unwrap_or(u128::MAX);
+        if elements > limits.max_elements as u128 {
+            return Err(NpyError::TooLarge {
+                shape,
+                elements,
+                limit: limits.max_elements,
+            });
+        }
+        let payload_bytes = elements as usize * kind.item_size();
+        let header = NpyHeader {
+            shape,
+            dtype: kind.name(),
+            payload_bytes,
+            kind,
+            big_endian: false,
+            fortran_order: false,
+            descr: kind.name().to_string(),
+        };
+        Ok(NpyReader {
+            limits,
+            pending: Vec::new(),
+            payload: Some(Payload {
+                data: NpyData::with_capacity(kind, payload_bytes),
+                header,
+                received: 0,
+            }),
+        })
+    }
+
+    /// The header, once its bytes have arrived.
+    pub fn header(&self) -> Option<&NpyHeader> {
+        self.payload.as_ref().map(|p| &p.header)
+    }
+
+    pub fn push(&mut self, mut chunk: &[u8]) -> Result<(), NpyError> {
+        if self.payload.is_none() {
+            let take = chunk
+                .len()
+                .min((MAX_HEADER_LEN + 12).saturating_sub(self.pending.len()));
+            self.pending.extend_from_slice(&chunk[..take]);
+            chunk = &chunk[take..];
+            let Some((header, end)) = preamble(&self.pending, self.limits, false)? else {
+                return Ok(());
+            };
+            let rest = self.pending.split_off(end);
+            self.pending.clear();
+            self.payload = Some(Payload {
+                data: NpyData::with_capacity(header.kind, header.payload_bytes),
+                header,
+                received: 0,
+            });
+            self.feed(&rest)?;
+        }
+        self.feed(chunk)
+    }
+
+    fn feed(&mut self, mut chunk: &[u8]) -> Result<(), NpyError> {
+        let p = self.payload.as_mut().expect("header parsed");
+        if chunk.is_empty() {
+            return Ok(());
+        }
+        if p.received + chunk.len() > p.header.payload_bytes {
+            return Err(p.header.length_mismatch(p.received + chunk.len()));
+        }
+        p.received += chunk.len();
+        let item = p.header.kind.item_size();
+        if !self.pending.is_empty() {
+            let take = (item - self.pending.len()).min(chunk.len());
+            self.pending.extend_from_slice(&chunk[..take]);
+            chunk = &chunk[take..];
+            if self.pending.len() < item {
+                return Ok(());
+            }
+            p.data
+                .append(p.header.kind, p.header.big_endian, &self.pending);
+            self.pending.clear();
+        }
+        let whole = chunk.len() / item * item;
+        p.data
+            .append(p.header.kind, p.header.big_endian, &chunk[..whole]);
+        self.pending.extend_from_slice(&chunk[whole..]);
+        Ok(())
+    }
+
+    /// The array, once every byte the header announced has arrived (and no more).
+    pub fn finish(self) -> Result<NpyArray, NpyError> {
+        let Some(p) = self.payload else {
+            return Err(match preamble(&self.pending, self.limits, true) {
+                Err(e) => e,
+                Ok(_) => NpyError::Truncated("header".into()),
+            });
+        };
+        if p.received != p.header.payload_bytes {
+            return Err(p.header.length_mismatch(p.received));
+        }
+        let mut data = p.data;
+        if p.header.fortran_order && p.header.shape.len() > 1 {
+            data = fortran_to_c(data, &p.header.shape);
+        }
+        Ok(NpyArray {
+            shape: p.header.shape,
+            data,
+        })
+    }
+}
+
+impl NpyHeader {
+    fn length_mismatch(&self, actual: usize) -> NpyError {
+        NpyError::LengthMismatch {
+            shape: self.shape.clone(),
+            dtype: self.descr.clone(),
+            expected: self.payload_bytes,
+            actual,
+        }
+    }
+}
+
+/// Parses the magic, version, length field and header dict from the start of a file.
+/// `Ok(None)` means more bytes are needed; with `complete` the bytes are all there are, and a
+/// short file is a `Truncated` error instead.
+fn preamble(
+    bytes: &[u8],
+    limits: ReadLimits,
+    complete: bool,
+) -> Result<Option<(NpyHeader, usize)>, NpyError> {
+    let short = |what: String| {
+        if complete {
+            Err(NpyError::Truncated(what))
+        } else {
+            Ok(None)
+        }
+    };
+    let m = MAGIC.len().min(bytes.len());
+    if bytes[..m] != MAGIC[..m] {
+        return Err(NpyError::BadMagic);
+    }
+    if bytes.len() < 8 {
+        return short(format!(
             "{} bytes, shorter than the 8-byte preamble",
             bytes.len()
-        )));
-    }
-    if &bytes[..6] != MAGIC {
-        return Err(NpyError::BadMagic);
+        ));
     }
     let (major, minor) = (bytes[6], bytes[7]);
     let (header_len, header_start) = match major {
         1 => {
             if bytes.len() < 10 {
-                return Err(NpyError::Truncated("header length field".into()));
+                return short("header length field".into());
             }
             (u16::from_le_bytes([bytes[8], bytes[9]]) as usize, 10)
         }
         2 | 3 => {
             if bytes.len() < 12 {
-                return Err(NpyError::Truncated("header length field".into()));
+                return short("header length field".into());
             }
             (
                 u32::from_le_bytes([bytes[8], bytes[9], bytes[10], bytes[11]]) as usize,
@@ -179,10 +379,10 @@ pub fn read_with_limits(bytes: &[u8], limits: ReadLimits) -> Result<NpyArray, Np
     }
     let header_end = header_start + header_len;
     if bytes.len() < header_end {
-        return Err(NpyError::Truncated(format!(
+        return short(format!(
             "header announces {header_len} bytes, {} present",
             bytes.len() - header_start
-        )));
+        ));
     }
     let header = std::str::from_utf8(&bytes[header_start..header_end])
         .map_err(|_| NpyError::BadHeader("header is not valid text".into()))?;
@@ -205,25 +405,19 @@ pub fn read_with_limits(bytes: &[u8], limits: ReadLimits) -> Result<NpyArray, Np
             limit: limits.max_elements,
         });
     }
-    let elements = elements as usize;
-    let expected = elements * kind.item_size();
-    let payload = &bytes[header_end..];
-    if payload.len() != expected {
-        return Err(NpyError::LengthMismatch {
-            shape: dict.shape.clone(),
-            dtype: dict.descr.clone(),
-            expected,
-            actual: payload.len(),
-        });
-    }
-    let mut data = decode(kind, big_endian, payload);
-    if dict.fortran_order && dict.shape.len() > 1 {
-        data = fortran_to_c(data, &dict.shape);
-    }
-    Ok(NpyArray {
-        shape: dict.shape,
-        data,
-    })
+    let payload_bytes = elements as usize * kind.item_size();
+    Ok(Some((
+        NpyHeader {
+            shape: dict.shape,
+            dtype: kind.name(),
+            payload_bytes,
+            kind,
+            big_endian,
+            fortran_order: dict.fortran_order,
+            descr: dict.descr,
+        },
+        header_end,
+    )))
 }
 
 struct HeaderDict {
@@ -344,11 +538,24 @@ fn parse_descr(descr: &str) -> Result<(Kind, bool), NpyError> {
     Ok((kind, big))
 }
 
-fn decode(kind: Kind, big: bool, p: &[u8]) -> NpyData {
-    macro_rules! words {
-        ($t:ty, $n:expr) => {
-            p.chunks_exact($n)
-                .map(|c| {
+impl NpyData {
+    fn with_capacity(kind: Kind, payload_bytes: usize) -> NpyData {
+        let n = payload_bytes / kind.item_size();
+        match kind {
+            Kind::I16 => NpyData::I16(Vec::with_capacity(n)),
+            Kind::I32 => NpyData::I32(Vec::with_capacity(n)),
+            Kind::F32 => NpyData::F32(Vec::with_capacity(n)),
+            Kind::F64 => NpyData::F64(Vec::with_capacity(n)),
+            Kind::C64 => NpyData::C64(Vec::with_capacity(n)),
+            Kind::C128 => NpyData::C128(Vec::with_capacity(n)),
+        }
+    }
+
+    /// Appends whole items decoded from `p` (a multiple of the item size).
+    fn append(&mut self, kind: Kind, big: bool, p: &[u8]) {
+        macro_rules! words {
+            ($t:ty, $n:expr) => {
+                p.chunks_exact($n).map(|c| {
                     let a: [u8; $n] = c.try_into().expect("chunk size");
                     if big {
                         <$t>::from_be_bytes(a)
@@ -356,29 +563,22 @@ fn decode(kind: Kind, big: bool, p: &[u8]) -> NpyData {
                         <$t>::from_le_bytes(a)
                     }
                 })
-                .collect::<Vec<$t>>()
-        };
-    }
-    match kind {
-        Kind::I16 => NpyData::I16(words!(i16, 2)),
-        Kind::I32 => NpyData::I32(words!(i32, 4)),
-        Kind::F32 => NpyData::F32(words!(f32, 4)),
-        Kind::F64 => NpyData::F64(words!(f64, 8)),
-        Kind::C64 => {
-            let v = words!(f32, 4);
-            NpyData::C64(
-                v.chunks_exact(2)
-                    .map(|c| Complex32::new(c[0], c[1]))
-                    .collect(),
-            )
+            };
         }
-        Kind::C128 => {
-            let v = words!(f64, 8);
-            NpyData::C128(
-                v.chunks_exact(2)
-                    .map(|c| Complex64::new(c[0], c[1]))
-                    .collect(),
-            )
+        match (kind, self) {
+            (Kind::I16, NpyData::I16(v)) => v.extend(words!(i16, 2)),
+            (Kind::I32, NpyData::I32(v)) => v.extend(words!(i32, 4)),
+            (Kind::F32, NpyData::F32(v)) => v.extend(words!(f32, 4)),
+            (Kind::F64, NpyData::F64(v)) => v.extend(words!(f64, 8)),
+            (Kind::C64, NpyData::C64(v)) => {
+                let w: Vec<f32> = words!(f32, 4).collect();
+                v.extend(w.chunks_exact(2).map(|c| Complex32::new(c[0], c[1])));
+            }
+            (Kind::C128, NpyData::C128(v)) => {
+                let w: Vec<f64> = words!(f64, 8).collect();
+                v.extend(w.chunks_exact(2).map(|c| Complex64::new(c[0], c[1])));
+            }
+            _ => unreachable!("storage is made for its kind"),
         }
     }
 }
@@ -565,6 +765,39 @@ mod tests {
             &1f32.to_le_bytes(),
         );
         assert_eq!(read(&b).unwrap().shape, vec![1]);
+    }
+
+    #[test]
+    fn streaming_in_any_chunking_equals_reading_whole() {
+        let arrays = [
+            NpyArray {
+                shape: vec![2, 3, 5],
+                data: NpyData::I16((0..30).map(|i| i * 1000 - 15000).collect()),
+            },
+            NpyArray {
+                shape: vec![4, 3],
+                data: NpyData::C128((0..12).map(|i| Complex64::new(i as f64, -0.5)).collect()),
+            },
+        ];
+        for a in arrays {
+            let bytes = write(&a);
+            for chunk in [1, 2, 3, 7, 64, 1000] {
+                let mut r = NpyReader::new(ReadLimits::default());
+                for c in bytes.chunks(chunk) {
+                    r.push(c).unwrap();
+                }
+                assert_eq!(r.header().unwrap().shape, a.shape);
+                assert_eq!(r.finish().unwrap(), a, "chunks of {chunk}");
+            }
+            // Short or long payloads are refused, the header alone is known early.
+            let mut r = NpyReader::new(ReadLimits::default());
+            r.push(&bytes[..bytes.len() - 1]).unwrap();
+            assert!(r.header().is_some());
+            assert!(matches!(r.finish(), Err(NpyError::LengthMismatch { .. })));
+            let mut r = NpyReader::new(ReadLimits::default());
+            r.push(&bytes).unwrap();
+            assert!(matches!(r.push(&[0]), Err(NpyError::LengthMismatch { .. })));
+        }
     }
 
     #[test]

@@ -99,7 +99,8 @@ pub struct Processing {
     pub music_angle_grid_rad: f64,
     /// Refine MUSIC peaks off the grid (golden-section on the pseudo-spectrum). Default true.
     pub off_grid_refinement: bool,
-    /// MUSIC subarray length in decimated samples; `null` picks ~40 % of the decimated length.
+    /// MUSIC subarray length in decimated samples; `null` picks 25 % of the decimated length
+    /// (the corner-reflector baseline: 40 %).
     pub subarray_len: Option<usize>,
     /// Peak power over the region's median power needed to declare a detection (dB). Default 10.
     pub detection_threshold_db: f64,

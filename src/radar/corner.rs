@@ -104,6 +104,11 @@ impl CornerDetector {
                 let off = cube.offset(m, l);
                 let acc = &mut out[g][m];
                 match &cube.data {
+                    Samples::Int16(v) => {
+                        for (a, &x) in acc.iter_mut().zip(&v[off..off + nn]) {
+                            a.re += f64::from(x);
+                        }
+                    }
                     Samples::Real(v) => {
                         for (a, &x) in acc.iter_mut().zip(&v[off..off + nn]) {
                             a.re += x as f64;

@@ -4,12 +4,34 @@ use super::config::{RadarConfig, Sampling};
 use crate::formats::npy::{NpyArray, NpyData};
 use rustfft::num_complex::Complex32;
 
-/// Sample storage. int16 and float64 inputs are converted to f32 once, on load: f32 keeps
-/// 24 bits of mantissa, far below any ADC's noise floor, at half the memory of f64.
+/// Sample storage. int16 ADC samples stay int16 (half the memory traffic of f32; the range
+/// FFT converts them while windowing); float64 is converted to f32 once, on load: f32 keeps
+/// 24 bits of mantissa, far below any ADC's noise floor.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Samples {
+    /// Real sampling, raw ADC codes.
+    Int16(Vec<i16>),
     Real(Vec<f32>),
     Complex(Vec<Complex32>),
+}
+
+/// A real sample type the kernels read directly.
+pub(crate) trait RealSample: Copy {
+    fn to_f32(self) -> f32;
+}
+
+impl RealSample for f32 {
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        self
+    }
+}
+
+impl RealSample for i16 {
+    #[inline(always)]
+    fn to_f32(self) -> f32 {
+        f32::from(self)
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]
@@ -71,9 +93,7 @@ impl Cube {
             sampling: format!("{:?}", config.sampling).to_lowercase(),
         };
         let data = match (config.sampling, array.data) {
-            (Sampling::Real, NpyData::I16(v)) => {
-                Samples::Real(v.into_iter().map(f32::from).collect())
-            }
+            (Sampling::Real, NpyData::I16(v)) => Samples::Int16(v),
             (Sampling::Real, NpyData::F32(v)) => Samples::Real(v),
             (Sampling::Real, NpyData::F64(v)) => {
                 Samples::Real(v.into_iter().map(|x| x as f32).collect())
@@ -96,6 +116,7 @@ impl Cube {
             return Err(CubeError::Empty);
         }
         let (len, bad) = match &data {
+            Samples::Int16(v) => (v.len(), None),
             Samples::Real(v) => (v.len(), v.iter().position(|x| !x.is_finite())),
             Samples::Complex(v) => (
                 v.len(),
@@ -133,11 +154,13 @@ impl Cube {
         }
         let ok = matches!(
             (&self.data, config.sampling),
-            (Samples::Real(_), Sampling::Real) | (Samples::Complex(_), Sampling::Complex)
+            (Samples::Int16(_) | Samples::Real(_), Sampling::Real)
+                | (Samples::Complex(_), Sampling::Complex)
         );
         if !ok {
             return Err(CubeError::Dtype {
                 dtype: match self.data {
+                    Samples::Int16(_) => "int16".into(),
                     Samples::Real(_) => "float32".into(),
                     Samples::Complex(_) => "complex64".into(),
                 },

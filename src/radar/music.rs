@@ -8,28 +8,42 @@ use rustfft::num_complex::Complex64;
 
 /// Sample covariance of every length-`l` window of every sequence (spatial smoothing), with
 /// forward–backward averaging. Sequences shorter than `l` contribute nothing.
+///
+/// The windows overlap, so R(i+1, j+1) = R(i, j) + x[i+W]x*[j+W] − x[i]x*[j] (W windows):
+/// only the first row is summed in full, O(l·W + l²) per sequence instead of O(l²·W).
 pub fn smoothed_covariance(sequences: &[&[Complex64]], l: usize) -> DMatrix<Complex64> {
     let mut r = DMatrix::<Complex64>::zeros(l, l);
+    if l == 0 {
+        return r;
+    }
     let mut count = 0usize;
-    for seq in sequences {
-        if seq.len() < l {
-            continue;
-        }
-        for start in 0..=seq.len() - l {
-            let v = &seq[start..start + l];
-            for i in 0..l {
-                let vi = v[i];
-                for j in i..l {
-                    r[(i, j)] += vi * v[j].conj();
-                }
+    let used: Vec<&[Complex64]> = sequences.iter().copied().filter(|s| s.len() >= l).collect();
+    for seq in &used {
+        let w = seq.len() - l + 1;
+        for j in 0..l {
+            let mut acc = Complex64::default();
+            for s in 0..w {
+                acc += seq[s] * seq[s + j].conj();
             }
-            count += 1;
+            r[(0, j)] += acc;
+        }
+        count += w;
+    }
+    for i in 0..l - 1 {
+        for j in i..l - 1 {
+            let mut next = r[(i, j)];
+            for seq in &used {
+                let w = seq.len() - l + 1;
+                next += seq[i + w] * seq[j + w].conj() - seq[i] * seq[j].conj();
+            }
+            r[(i + 1, j + 1)] = next;
         }
     }
     for i in 0..l {
         for j in 0..i {
             r[(i, j)] = r[(j, i)].conj();
         }
+        r[(i, i)].im = 0.0;
     }
     if count > 0 {
         r /= Complex64::new(count as f64, 0.0);
@@ -49,10 +63,12 @@ pub fn forward_backward(r: &mut DMatrix<Complex64>) {
     }
 }
 
-/// The noise subspace of a Hermitian covariance, stored as rows (conjugated eigenvectors).
+/// The noise subspace of a Hermitian covariance, held as the coefficients of its projector's
+/// trigonometric polynomial: aᴴ(ω) P a(ω) = c₀ + 2 Re Σ_{d≥1} c_d e^{jωd} with c_d the sum of
+/// P's d-th superdiagonal, so the pseudo-spectrum costs O(l) per frequency instead of O(l²).
 #[derive(Debug, Clone)]
 pub struct NoiseSubspace {
-    rows: Vec<Vec<Complex64>>,
+    coeffs: Vec<Complex64>,
     /// Eigenvalues in descending order.
     pub eigenvalues: Vec<f64>,
 }
@@ -74,37 +90,58 @@ impl NoiseSubspace {
     }
 
     /// Decomposes once; `signal_dim` picks the dimension from the descending eigenvalues.
+    /// A forward–backward averaged (centro-Hermitian) matrix is decomposed as the real
+    /// symmetric matrix Qᴴ R Q (Q the sparse unitary of Lee's unitary MUSIC): a real
+    /// eigenproblem of the same size, about a quarter of the complex one's work.
     fn with_order(
         r: DMatrix<Complex64>,
         signal_dim: impl FnOnce(&[f64]) -> usize,
     ) -> Option<(NoiseSubspace, usize)> {
         let l = r.nrows();
-        if r.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
+        if l == 0 || r.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
             return None;
         }
-        let eig = SymmetricEigen::new(r);
-        let mut order: Vec<usize> = (0..l).collect();
-        order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-        let eigenvalues: Vec<f64> = order.iter().map(|&c| eig.eigenvalues[c]).collect();
+        let (eigenvalues, vectors) = if is_centro_hermitian(&r) {
+            real_eigen(&r)
+        } else {
+            let eig = SymmetricEigen::new(r);
+            let mut order: Vec<usize> = (0..l).collect();
+            order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+            let values = order.iter().map(|&c| eig.eigenvalues[c]).collect();
+            let vectors = order
+                .iter()
+                .map(|&c| eig.eigenvectors.column(c).iter().copied().collect())
+                .collect();
+            (values, vectors)
+        };
         let dim = signal_dim(&eigenvalues);
         if dim >= l {
             return None;
         }
-        let rows = order[dim..]
-            .iter()
-            .map(|&c| {
-                eig.eigenvectors
-                    .column(c)
-                    .iter()
-                    .map(|z| z.conj())
-                    .collect()
-            })
-            .collect();
-        Some((NoiseSubspace { rows, eigenvalues }, dim))
+        // P_noise = I − U_s U_sᴴ (the eigenvectors are orthonormal): only the signal
+        // vectors' autocorrelations are needed.
+        let mut coeffs = vec![Complex64::default(); l];
+        coeffs[0] = Complex64::new((l - dim) as f64, 0.0);
+        for u in vectors.iter().take(dim) {
+            for (d, c) in coeffs.iter_mut().enumerate().skip(1) {
+                let mut acc = Complex64::default();
+                for i in 0..l - d {
+                    acc += u[i] * u[i + d].conj();
+                }
+                *c -= acc;
+            }
+        }
+        Some((
+            NoiseSubspace {
+                coeffs,
+                eigenvalues,
+            },
+            dim,
+        ))
     }
 
     pub fn len(&self) -> usize {
-        self.rows.first().map_or(0, |r| r.len())
+        self.coeffs.len()
     }
 
     pub fn is_empty(&self) -> bool {
@@ -113,30 +150,14 @@ impl NoiseSubspace {
 
     /// ‖E_nᴴ a(ω)‖² / ‖a‖² with a_n = e^{jωn}; its reciprocal is the pseudo-spectrum.
     pub fn null_power(&self, omega: f64) -> f64 {
-        let l = self.len();
-        let rot = Complex64::from_polar(1.0, omega);
-        let mut a = Vec::with_capacity(l);
-        let mut z = Complex64::new(1.0, 0.0);
-        for n in 0..l {
-            // Re-anchor the recurrence every 16 steps so rounding never accumulates.
-            if n % 16 == 0 {
-                z = Complex64::from_polar(1.0, omega * n as f64);
-            }
-            a.push(z);
-            z *= rot;
+        let l = self.coeffs.len();
+        let z = Complex64::from_polar(1.0, omega);
+        let mut acc = Complex64::default();
+        for c in self.coeffs[1..].iter().rev() {
+            acc = acc * z + c;
         }
-        let total: f64 = self
-            .rows
-            .iter()
-            .map(|row| {
-                row.iter()
-                    .zip(&a)
-                    .map(|(e, x)| e * x)
-                    .sum::<Complex64>()
-                    .norm_sqr()
-            })
-            .sum();
-        total / l as f64
+        acc *= z;
+        ((self.coeffs[0].re + 2.0 * acc.re) / l as f64).max(0.0)
     }
 
     /// Pseudo-spectrum in dB: −10 log10 of the normalised null power.
@@ -192,6 +213,78 @@ impl NoiseSubspace {
     }
 }
 
+/// Whether J R* J = R to rounding (the forward–backward averaged form).
+fn is_centro_hermitian(r: &DMatrix<Complex64>) -> bool {
+    let l = r.nrows();
+    let scale = r.iter().map(|z| z.norm()).fold(0.0, f64::max).max(1e-300);
+    (0..l).all(|i| {
+        (0..l).all(|j| (r[(i, j)] - r[(l - 1 - i, l - 1 - j)].conj()).norm() <= 1e-12 * scale)
+    })
+}
+
+/// Columns of the sparse unitary Q (Lee's unitary MUSIC): each column's (row, value) pairs.
+fn unitary_columns(l: usize) -> Vec<[(usize, Complex64); 2]> {
+    let h = std::f64::consts::FRAC_1_SQRT_2;
+    let k = l / 2;
+    let mut cols = Vec::with_capacity(l);
+    for i in 0..k {
+        cols.push([
+            (i, Complex64::new(h, 0.0)),
+            (l - 1 - i, Complex64::new(h, 0.0)),
+        ]);
+    }
+    if l % 2 == 1 {
+        cols.push([(k, Complex64::new(1.0, 0.0)), (k, Complex64::default())]);
+    }
+    for i in 0..k {
+        cols.push([
+            (i, Complex64::new(0.0, h)),
+            (l - 1 - i, Complex64::new(0.0, -h)),
+        ]);
+    }
+    cols
+}
+
+/// Eigenvalues (descending) and eigenvectors of a centro-Hermitian R through the real
+/// symmetric Re(Qᴴ R Q); the vectors are mapped back, u = Q v.
+fn real_eigen(r: &DMatrix<Complex64>) -> (Vec<f64>, Vec<Vec<Complex64>>) {
+    let l = r.nrows();
+    let q = unitary_columns(l);
+    // RQ, two nonzeros per column of Q.
+    let mut rq = DMatrix::<Complex64>::zeros(l, l);
+    for (c, col) in q.iter().enumerate() {
+        for &(row, v) in col {
+            for i in 0..l {
+                rq[(i, c)] += r[(i, row)] * v;
+            }
+        }
+    }
+    let t = DMatrix::<f64>::from_fn(l, l, |a, b| {
+        q[a].iter()
+            .map(|&(row, v)| (v.conj() * rq[(row, b)]).re)
+            .sum()
+    });
+    let t = (&t + t.transpose()) * 0.5;
+    let eig = SymmetricEigen::new(t);
+    let mut order: Vec<usize> = (0..l).collect();
+    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
+    let values = order.iter().map(|&c| eig.eigenvalues[c]).collect();
+    let vectors = order
+        .iter()
+        .map(|&c| {
+            let v = eig.eigenvectors.column(c);
+            let mut u = vec![Complex64::default(); l];
+            for (col, &vc) in q.iter().zip(v.iter()) {
+                for &(row, qv) in col {
+                    u[row] += qv * vc;
+                }
+            }
+            u
+        })
+        .collect();
+    (values, vectors)
+}
+
 /// Golden-section search for the minimum of a unimodal function on [a, b].
 pub fn golden_min(f: impl Fn(f64) -> f64, mut a: f64, mut b: f64, tol: f64) -> (f64, f64) {
     const INV_PHI: f64 = 0.618_033_988_749_894_9;
@@ -243,20 +336,46 @@ pub fn mdl_order(eigenvalues: &[f64], snapshots: usize, max_dim: usize) -> usize
 
 /// Least-squares complex amplitudes of known tones e^{jω_i n} in `x`.
 pub fn tone_amplitudes(x: &[Complex64], omegas: &[f64]) -> Option<Vec<Complex64>> {
-    let k = omegas.len();
-    let n = x.len();
-    if k == 0 || n < k {
-        return None;
+    ToneFit::new(omegas, x.len())?.fit(x)
+}
+
+/// Least-squares amplitudes of fixed tones over sequences of one length: the pseudo-inverse
+/// (VᴴV)⁻¹Vᴴ is formed once and applied to every sequence.
+#[derive(Debug, Clone)]
+pub struct ToneFit {
+    /// k × n.
+    pinv: DMatrix<Complex64>,
+}
+
+impl ToneFit {
+    pub fn new(omegas: &[f64], n: usize) -> Option<ToneFit> {
+        let k = omegas.len();
+        if k == 0 || n < k {
+            return None;
+        }
+        let v = DMatrix::from_fn(n, k, |r, c| {
+            let (s, co) = (omegas[c] * r as f64).sin_cos();
+            Complex64::new(co, s)
+        });
+        let vh = v.adjoint();
+        let gram = &vh * &v;
+        let pinv = gram.lu().solve(&vh)?;
+        if pinv.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
+            return None;
+        }
+        Some(ToneFit { pinv })
     }
-    let v = DMatrix::from_fn(n, k, |r, c| {
-        let (s, co) = (omegas[c] * r as f64).sin_cos();
-        Complex64::new(co, s)
-    });
-    let vh = v.adjoint();
-    let gram = &vh * &v;
-    let rhs = &vh * nalgebra::DVector::from_column_slice(x);
-    let sol = gram.lu().solve(&rhs)?;
-    Some(sol.iter().copied().collect())
+
+    pub fn fit(&self, x: &[Complex64]) -> Option<Vec<Complex64>> {
+        if x.len() != self.pinv.ncols() {
+            return None;
+        }
+        Some(
+            (0..self.pinv.nrows())
+                .map(|i| self.pinv.row(i).iter().zip(x).map(|(p, v)| p * v).sum())
+                .collect(),
+        )
+    }
 }
 
 #[cfg(test)]

@@ -6,7 +6,8 @@
 //! needs lives in a caller-owned workspace so a worker reuses it frame after frame.
 
 use super::config::{RadarConfig, Sampling, Window};
-use super::cube::{Cube, Samples};
+use super::cube::{Cube, RealSample, Samples};
+use super::kernels::{self, LANES};
 use realfft::{RealFftPlanner, RealToComplex};
 use rustfft::num_complex::{Complex32, Complex64};
 use rustfft::{Fft, FftPlanner};
@@ -28,12 +29,15 @@ enum RangeKind {
     Complex(Arc<dyn Fft<f32>>),
 }
 
-/// Scratch for [`RangeFft::transform`].
+/// Scratch for [`RangeFft::transform`], with the running slow-time sum that
+/// [`RangeFft::transform_summing`] adds each windowed chirp to.
 #[derive(Default)]
 pub struct RangeScratch {
     real_in: Vec<f32>,
     complex_buf: Vec<Complex32>,
     scratch: Vec<Complex32>,
+    sum_real: Vec<f32>,
+    sum_complex: Vec<Complex32>,
 }
 
 impl RangeFft {
@@ -78,10 +82,12 @@ impl RangeFft {
                 s.real_in = p.make_input_vec();
                 s.complex_buf = p.make_output_vec();
                 s.scratch = p.make_scratch_vec();
+                s.sum_real = vec![0.0; self.n];
             }
             RangeKind::Complex(p) => {
                 s.complex_buf = vec![Complex32::default(); self.nfft];
                 s.scratch = vec![Complex32::default(); p.get_inplace_scratch_len()];
+                s.sum_complex = vec![Complex32::default(); self.n];
             }
         }
         s
@@ -96,30 +102,142 @@ impl RangeFft {
         chirp: usize,
         s: &'a mut RangeScratch,
     ) -> &'a [Complex32] {
-        let off = cube.offset(antenna, chirp);
-        match (&self.kind, &cube.data) {
-            (RangeKind::Real(plan), Samples::Real(v)) => {
-                let src = &v[off..off + self.n];
-                for ((d, x), w) in s.real_in.iter_mut().zip(src).zip(&self.window) {
-                    *d = x * w;
-                }
-                s.real_in[self.n..].iter_mut().for_each(|d| *d = 0.0);
-                plan.process_with_scratch(&mut s.real_in, &mut s.complex_buf, &mut s.scratch)
-                    .expect("buffer sizes come from the plan");
+        self.load(cube, antenna, chirp, None, s);
+        self.run(s)
+    }
+
+    /// As [`transform`](Self::transform), also adding `weight` × the windowed chirp to the
+    /// scratch's slow-time sum: by linearity the FFT of that sum
+    /// ([`sum_spectrum`](Self::sum_spectrum)) is the weighted sum of the chirps' spectra, for
+    /// one extra FFT instead of a multiply-add per bin and chirp.
+    pub fn transform_summing<'a>(
+        &self,
+        cube: &Cube,
+        antenna: usize,
+        chirp: usize,
+        weight: f32,
+        s: &'a mut RangeScratch,
+    ) -> &'a [Complex32] {
+        self.load(cube, antenna, chirp, Some(weight), s);
+        self.run(s)
+    }
+
+    /// The spectrum of the slow-time sum, which is then reset to zero.
+    pub fn sum_spectrum<'a>(&self, s: &'a mut RangeScratch) -> &'a [Complex32] {
+        match self.kind {
+            RangeKind::Real(_) => {
+                s.real_in[..self.n].copy_from_slice(&s.sum_real);
+                s.real_in[self.n..].fill(0.0);
+                s.sum_real.fill(0.0);
             }
-            (RangeKind::Complex(plan), Samples::Complex(v)) => {
-                let src = &v[off..off + self.n];
+            RangeKind::Complex(_) => {
+                s.complex_buf[..self.n].copy_from_slice(&s.sum_complex);
+                s.complex_buf[self.n..].fill(Complex32::default());
+                s.sum_complex.fill(Complex32::default());
+            }
+        }
+        self.run(s)
+    }
+
+    /// Converts, windows and zero-pads one chirp into the FFT input, in one pass.
+    fn load(
+        &self,
+        cube: &Cube,
+        antenna: usize,
+        chirp: usize,
+        weight: Option<f32>,
+        s: &mut RangeScratch,
+    ) {
+        let off = cube.offset(antenna, chirp);
+        let n = self.n;
+        match (&self.kind, &cube.data) {
+            (RangeKind::Real(_), Samples::Int16(v)) => {
+                load_real(&v[off..off + n], &self.window, weight, s)
+            }
+            (RangeKind::Real(_), Samples::Real(v)) => {
+                load_real(&v[off..off + n], &self.window, weight, s)
+            }
+            (RangeKind::Complex(_), Samples::Complex(v)) => {
+                let src = &v[off..off + n];
                 for ((d, x), w) in s.complex_buf.iter_mut().zip(src).zip(&self.window) {
                     *d = x * *w;
                 }
-                s.complex_buf[self.n..]
-                    .iter_mut()
-                    .for_each(|d| *d = Complex32::default());
-                plan.process_with_scratch(&mut s.complex_buf, &mut s.scratch);
+                if let Some(wt) = weight {
+                    for (a, d) in s.sum_complex.iter_mut().zip(&s.complex_buf) {
+                        *a += d * wt;
+                    }
+                }
+                s.complex_buf[n..].fill(Complex32::default());
             }
             _ => unreachable!("cube sampling is checked against the config before processing"),
         }
+    }
+
+    fn run<'a>(&self, s: &'a mut RangeScratch) -> &'a [Complex32] {
+        match &self.kind {
+            RangeKind::Real(plan) => {
+                plan.process_with_scratch(&mut s.real_in, &mut s.complex_buf, &mut s.scratch)
+                    .expect("buffer sizes come from the plan");
+            }
+            RangeKind::Complex(plan) => {
+                plan.process_with_scratch(&mut s.complex_buf, &mut s.scratch)
+            }
+        }
         &s.complex_buf
+    }
+}
+
+fn load_real<T: RealSample>(src: &[T], window: &[f32], weight: Option<f32>, s: &mut RangeScratch) {
+    let n = src.len();
+    let sum = weight.map(|w| (&mut s.sum_real[..], w));
+    kernels::window_into(src, window, &mut s.real_in, sum);
+    s.real_in[n..].fill(0.0);
+}
+
+/// The hardware floor the tag pipeline is measured against: every sample read once and one
+/// FFT of every chirp of every antenna at the range FFT size (real-to-complex for real
+/// sampling), with no window, no bookkeeping and nothing kept.
+pub struct FloorFft {
+    fft: RangeFft,
+    scratch: RangeScratch,
+}
+
+impl FloorFft {
+    pub fn new(config: &RadarConfig) -> FloorFft {
+        let fft = RangeFft::new(config, Window::Rectangular);
+        let scratch = fft.scratch();
+        FloorFft { fft, scratch }
+    }
+
+    /// Transforms every chirp of `cube` (which must fit the config); returns the last
+    /// spectrum's first bin so the work cannot be optimised away.
+    pub fn run(&mut self, cube: &Cube) -> Complex32 {
+        let mut last = Complex32::default();
+        for m in 0..cube.antennas {
+            for l in 0..cube.chirps {
+                let off = cube.offset(m, l);
+                let n = cube.samples;
+                let s = &mut self.scratch;
+                match &cube.data {
+                    Samples::Int16(v) => {
+                        for (d, &x) in s.real_in.iter_mut().zip(&v[off..off + n]) {
+                            *d = f32::from(x);
+                        }
+                        s.real_in[n..].fill(0.0);
+                    }
+                    Samples::Real(v) => {
+                        s.real_in[..n].copy_from_slice(&v[off..off + n]);
+                        s.real_in[n..].fill(0.0);
+                    }
+                    Samples::Complex(v) => {
+                        s.complex_buf[..n].copy_from_slice(&v[off..off + n]);
+                        s.complex_buf[n..].fill(Complex32::default());
+                    }
+                }
+                last = self.fft.run(s)[0];
+            }
+        }
+        last
     }
 }
 
@@ -140,45 +258,95 @@ pub fn frequency_bin(f: f64, n: usize, rate: f64) -> usize {
     k.rem_euclid(n as i64) as usize
 }
 
-/// Slow-time DFT at one Doppler frequency for every antenna and fast-time sample, split over
-/// contiguous chirp groups: out[g][m][n] = Σ_{l ∈ g} w_l x[m,l,n] e^{−j2π f_D l T_r}.
-pub fn slow_time_dft(
-    cube: &Cube,
-    window: &[f64],
-    doppler_hz: f64,
-    chirp_interval_s: f64,
-    groups: usize,
-    out: &mut Vec<Vec<Vec<Complex64>>>,
-) {
-    let (m_count, l_count, n_count) = (cube.antennas, cube.chirps, cube.samples);
-    out.resize_with(groups, Vec::new);
-    for g in out.iter_mut() {
-        g.resize_with(m_count, Vec::new);
-        for a in g.iter_mut() {
-            a.clear();
-            a.resize(n_count, Complex64::default());
-        }
-    }
-    for l in 0..l_count {
-        let g = l * groups / l_count;
-        let ph = -2.0 * PI * doppler_hz * l as f64 * chirp_interval_s;
-        let rot = Complex64::from_polar(window[l], ph);
-        for m in 0..m_count {
-            let off = cube.offset(m, l);
-            let acc = &mut out[g][m];
-            match &cube.data {
-                Samples::Real(v) => {
-                    for (a, &x) in acc.iter_mut().zip(&v[off..off + n_count]) {
-                        *a += rot * x as f64;
-                    }
-                }
-                Samples::Complex(v) => {
-                    for (a, x) in acc.iter_mut().zip(&v[off..off + n_count]) {
-                        *a += rot * Complex64::new(x.re as f64, x.im as f64);
+/// The slow-time DFT of a frame at one Doppler frequency, for every antenna and fast-time
+/// sample, per contiguous chirp group: y[g][m][n] = Σ_{l ∈ g} w_l x[m,l,n] e^{−j2π f_D l T_r}.
+/// Real and imaginary parts are stored apart, f32, each row zero-padded to a multiple of
+/// [`LANES`] beyond the samples, so the filters that read it vectorise.
+#[derive(Debug, Clone, Default)]
+pub struct SlowTime {
+    pub groups: usize,
+    pub antennas: usize,
+    pub samples: usize,
+    stride: usize,
+    re: Vec<f32>,
+    im: Vec<f32>,
+}
+
+impl SlowTime {
+    pub fn compute(
+        &mut self,
+        cube: &Cube,
+        window: &[f64],
+        doppler_hz: f64,
+        chirp_interval_s: f64,
+        groups: usize,
+    ) {
+        let (na, nl, nn) = (cube.antennas, cube.chirps, cube.samples);
+        self.groups = groups;
+        self.antennas = na;
+        self.samples = nn;
+        // Room for the longest padded filter read past the last sample.
+        self.stride = nn.div_ceil(LANES) * LANES + 2 * LANES;
+        let len = groups * na * self.stride;
+        self.re.clear();
+        self.re.resize(len, 0.0);
+        self.im.clear();
+        self.im.resize(len, 0.0);
+        let rot: Vec<(f32, f32)> = (0..nl)
+            .map(|l| {
+                let ph = -2.0 * PI * doppler_hz * l as f64 * chirp_interval_s;
+                let z = Complex64::from_polar(window[l], ph);
+                (z.re as f32, z.im as f32)
+            })
+            .collect();
+        // Group by group and antenna, so the accumulated row stays in L1 while the chirps
+        // stream past.
+        for g in 0..groups {
+            let chirps = (0..nl).filter(|l| l * groups / nl == g);
+            for m in 0..na {
+                let row = (g * na + m) * self.stride;
+                let re = &mut self.re[row..row + nn];
+                let im = &mut self.im[row..row + nn];
+                for l in chirps.clone() {
+                    let off = cube.offset(m, l);
+                    let (cr, ci) = rot[l];
+                    match &cube.data {
+                        Samples::Int16(v) => {
+                            kernels::rotate_accumulate(&v[off..off + nn], cr, ci, re, im)
+                        }
+                        Samples::Real(v) => {
+                            kernels::rotate_accumulate(&v[off..off + nn], cr, ci, re, im)
+                        }
+                        Samples::Complex(v) => {
+                            let x = &v[off..off + nn];
+                            for i in 0..nn {
+                                re[i] += cr * x[i].re - ci * x[i].im;
+                                im[i] += cr * x[i].im + ci * x[i].re;
+                            }
+                        }
                     }
                 }
             }
         }
+    }
+
+    /// (re, im) of one group's antenna, padding included.
+    pub fn row(&self, group: usize, antenna: usize) -> (&[f32], &[f32]) {
+        let row = (group * self.antennas + antenna) * self.stride;
+        (
+            &self.re[row..row + self.stride],
+            &self.im[row..row + self.stride],
+        )
+    }
+
+    /// One group's antenna as f64 complex samples (no padding), for tests and slow paths.
+    pub fn to_complex(&self, group: usize, antenna: usize) -> Vec<Complex64> {
+        let (re, im) = self.row(group, antenna);
+        re[..self.samples]
+            .iter()
+            .zip(&im[..self.samples])
+            .map(|(&a, &b)| Complex64::new(a as f64, b as f64))
+            .collect()
     }
 }
 
@@ -188,14 +356,42 @@ pub fn slow_time_dft(
 #[derive(Debug, Clone)]
 pub struct Decimator {
     pub factor: usize,
+    /// Edge of the pass band (Hz either side of the centre).
+    pub half_band_hz: f64,
     taps: Vec<f64>,
     rate_hz: f64,
+}
+
+/// A decimator's taps with the mix to DC folded in, for one centre frequency:
+/// y[k] = e^{−jω₀kF} Σ_t (h_t e^{−jω₀t}) x[kF + t], so no per-sample phasor is computed.
+#[derive(Debug, Clone)]
+pub struct MixedTaps {
+    pub centre_hz: f64,
+    /// Complex taps, zero-padded to a multiple of [`LANES`].
+    re: Vec<f32>,
+    im: Vec<f32>,
+    /// e^{−jω₀kF} for every output the design's input length gives.
+    phase: Vec<Complex64>,
 }
 
 impl Decimator {
     /// Designs for a pass band of ±`half_band_hz` with `stop_db` of rejection of everything
     /// that would alias into it.
     pub fn design(rate_hz: f64, half_band_hz: f64, stop_db: f64, input_len: usize) -> Decimator {
+        Self::design_within(rate_hz, half_band_hz, stop_db, input_len, input_len / 4)
+    }
+
+    /// As [`design`](Self::design) with a filter of at most `max_taps`: the valid outputs
+    /// span the input less the filter's length, so a long filter costs aperture (and a
+    /// frequency estimate's variance grows as the span's cube); the factor is lowered until
+    /// the transition band is wide enough for the filter to fit.
+    pub fn design_within(
+        rate_hz: f64,
+        half_band_hz: f64,
+        stop_db: f64,
+        input_len: usize,
+        max_taps: usize,
+    ) -> Decimator {
         let mut factor = ((rate_hz / (4.0 * half_band_hz)).floor() as usize).max(1);
         loop {
             let out_rate = rate_hz / factor as f64;
@@ -206,12 +402,13 @@ impl Decimator {
             if factor == 1 {
                 return Decimator {
                     factor,
+                    half_band_hz,
                     taps: vec![1.0],
                     rate_hz,
                 };
             }
             let valid = input_len.saturating_sub(ntaps) / factor + 1;
-            if ntaps * 4 <= input_len && valid >= 24 {
+            if ntaps <= max_taps && valid >= 24 {
                 let beta = if stop_db > 50.0 {
                     0.1102 * (stop_db - 8.7)
                 } else if stop_db >= 21.0 {
@@ -238,6 +435,7 @@ impl Decimator {
                 taps.iter_mut().for_each(|t| *t /= sum);
                 return Decimator {
                     factor,
+                    half_band_hz,
                     taps,
                     rate_hz,
                 };
@@ -265,6 +463,49 @@ impl Decimator {
 
     pub fn frequency(&self, omega: f64, centre_hz: f64) -> f64 {
         centre_hz + omega * self.rate_hz / (2.0 * PI * self.factor as f64)
+    }
+
+    /// The taps mixed to `centre_hz`, for inputs of up to `input_len` samples.
+    pub fn mixed(&self, centre_hz: f64, input_len: usize) -> MixedTaps {
+        let w = -2.0 * PI * centre_hz / self.rate_hz;
+        let padded = self.taps.len().div_ceil(LANES) * LANES;
+        let mut re = vec![0.0; padded];
+        let mut im = vec![0.0; padded];
+        for (t, h) in self.taps.iter().enumerate() {
+            let g = Complex64::from_polar(*h, w * t as f64);
+            re[t] = g.re as f32;
+            im[t] = g.im as f32;
+        }
+        let phase = (0..self.output_len(input_len))
+            .map(|k| Complex64::from_polar(1.0, w * (k * self.factor) as f64))
+            .collect();
+        MixedTaps {
+            centre_hz,
+            re,
+            im,
+            phase,
+        }
+    }
+
+    /// Filters and decimates one [`SlowTime`] row (re, im with its padding) of `samples`
+    /// valid samples.
+    pub fn run_mixed(
+        &self,
+        taps: &MixedTaps,
+        (re, im): (&[f32], &[f32]),
+        samples: usize,
+        out: &mut Vec<Complex64>,
+    ) {
+        out.clear();
+        let count = self.output_len(samples).min(taps.phase.len());
+        let width = taps.re.len();
+        for (k, ph) in taps.phase.iter().enumerate().take(count) {
+            let start = k * self.factor;
+            let (xr, xi) = (&re[start..start + width], &im[start..start + width]);
+            let (re, im) = kernels::complex_dot(&taps.re, &taps.im, xr, xi);
+            let acc = Complex64::new(re, im);
+            out.push(acc * ph);
+        }
     }
 
     pub fn run(&self, input: &[Complex64], centre_hz: f64, out: &mut Vec<Complex64>) {

@@ -9,8 +9,8 @@
 
 use super::config::{DopplerSide, RadarConfig, Sampling};
 use super::cube::{Cube, CubeError};
-use super::music::{self, NoiseSubspace};
-use super::spectrum::{Decimator, RangeFft, RangeScratch, bin_frequency, slow_time_dft};
+use super::music::{self, NoiseSubspace, ToneFit};
+use super::spectrum::{Decimator, MixedTaps, RangeFft, RangeScratch, SlowTime, bin_frequency};
 use rustfft::num_complex::{Complex32, Complex64};
 use rustfft::{Fft, FftPlanner};
 use serde::{Deserialize, Serialize};
@@ -103,41 +103,70 @@ pub enum TagOutcome {
     NotFound(NotFound),
 }
 
+/// Longest decimation filter, as a fraction of a chirp's samples. The decimated sequence
+/// spans the chirp less the filter, and a frequency's variance grows as the span's inverse
+/// cube: at 5 % the range RMSE stays within 1.3× the Cramér–Rao bound at −10 dB per-sample SNR
+/// (8 %: 1.42×, 25 %: 1.67×); shorter filters mean a lower decimation factor and a larger
+/// covariance for little further gain.
+const MAX_FILTER_FRACTION: f64 = 0.05;
+
+/// Default MUSIC subarray, as a fraction of the decimated length: measured on the paper's
+/// radar, 25 % gives the lowest range RMSE at −10 dB and matches 40 % at −30 dB, for a
+/// covariance (and eigenproblem) less than half the size.
+const SUBARRAY_FRACTION: f64 = 0.25;
+
 /// Range-bin layout of the search region.
 #[derive(Debug, Clone)]
 struct Region {
-    /// FFT bins processed by the Doppler FFT (the tag region plus guard bins).
+    /// FFT bins kept for the Doppler stage (the tag region plus guard bins).
     bins: Vec<usize>,
-    /// Index into `bins` for every FFT bin, or usize::MAX when not processed.
+    /// Index into `bins` for every FFT bin, or usize::MAX when not kept.
     index_of: Vec<usize>,
     /// Indices into `bins` searched for the upper harmonic.
     upper: Vec<usize>,
-    /// Doppler bins searched.
-    doppler: Vec<usize>,
+    /// Fine Doppler bins searched (of `doppler_fft_size`), as a mask.
+    doppler: Vec<bool>,
+    /// Coarse Doppler bins searched: those whose fine bin is searched.
+    coarse_doppler: Vec<usize>,
 }
 
 /// Plans, windows and the region, built once per radar configuration.
+///
+/// The Doppler stage is two-level: the map over the upper harmonic's bins is computed at the
+/// coarse size (the smallest divisor of `doppler_fft_size` that holds every chirp, 128 for the
+/// paper's 1024), whose bins are every q-th bin of the fine map; the fine map is then
+/// evaluated only around the coarse peaks and wherever the search looks (edges, the lower
+/// harmonic), by direct DFT. Same cells, same values, an eighth of the FFT work.
 pub struct TagDetector {
     config: RadarConfig,
     range_fft: RangeFft,
-    doppler_fft: Arc<dyn Fft<f32>>,
+    coarse_fft: Arc<dyn Fft<f32>>,
+    /// Fine bins per coarse bin.
+    q: usize,
+    /// Power ratio below the coarse maximum that a coarse cell may sit and still hide the fine
+    /// maximum (the Doppler window's worst scalloping loss).
+    scallop: f32,
+    /// e^{−j2πk/nd}, k < nd.
+    fine_twiddles: Vec<Complex32>,
     doppler_window: Vec<f32>,
     slow_window: Vec<f64>,
     region: Region,
-    decimator: Decimator,
     calibration: Vec<Complex64>,
 }
 
 /// Every buffer a frame needs; one per worker, reused across frames.
 pub struct TagWorkspace {
     range: RangeScratch,
+    /// Region bins of every chirp, Doppler window applied, [antenna][bin][chirp].
     spec: Vec<Complex32>,
-    zero_doppler: Vec<Complex32>,
+    clutter_power: f64,
+    zero_power: Vec<f64>,
     dop_buf: Vec<Complex32>,
     dop_scratch: Vec<Complex32>,
-    power: Vec<f32>,
-    slow: Vec<Vec<Vec<Complex64>>>,
-    slow_lower: Vec<Vec<Vec<Complex64>>>,
+    /// Coarse map over the upper bins, [upper index][coarse bin], summed over antennas.
+    coarse: Vec<f32>,
+    slow: SlowTime,
+    slow_lower: SlowTime,
     dec: Vec<Vec<Vec<Complex64>>>,
     dec_lower: Vec<Vec<Vec<Complex64>>>,
     median_buf: Vec<f32>,
@@ -192,10 +221,11 @@ impl TagDetector {
             index_of[b] = i;
         }
         let nd = p.doppler_fft_size;
+        let nl = config.chirps_per_frame;
         let tr = config.chirp_interval_s;
         let expected = config.expected_tag_doppler_hz(f_m);
-        let doppler = (0..nd)
-            .filter(|&j| {
+        let doppler: Vec<bool> = (0..nd)
+            .map(|j| {
                 let f = bin_frequency(j, nd, 1.0 / tr);
                 let side_ok = match p.doppler_side {
                     DopplerSide::Both => true,
@@ -204,25 +234,39 @@ impl TagDetector {
                 side_ok && f.abs() >= config.tag.min_doppler_hz
             })
             .collect();
-        let doppler_fft = FftPlanner::<f32>::new().plan_fft_forward(nd);
-        let doppler_window = p
-            .doppler_window
-            .coefficients(config.chirps_per_frame)
-            .into_iter()
-            .map(|w| w as f32)
+        let nc = (nl..=nd).find(|&c| nd.is_multiple_of(c)).unwrap_or(nd);
+        let q = nd / nc;
+        let coarse_doppler = (0..nc).filter(|&jc| doppler[jc * q]).collect();
+        let coarse_fft = FftPlanner::<f32>::new().plan_fft_forward(nc);
+        let window64 = p.doppler_window.coefficients(nl);
+        // Worst gain between two coarse bins, relative to the gain on a bin.
+        let gain = |frac: f64| -> f64 {
+            window64
+                .iter()
+                .enumerate()
+                .map(|(l, &w)| Complex64::from_polar(w, 2.0 * PI * frac * l as f64 / nc as f64))
+                .sum::<Complex64>()
+                .norm_sqr()
+        };
+        let scallop = (0..=16)
+            .map(|i| gain(i as f64 / 32.0) / gain(0.0))
+            .fold(1.0, f64::min) as f32;
+        let fine_twiddles = (0..nd)
+            .map(|k| {
+                let z = Complex64::from_polar(1.0, -2.0 * PI * k as f64 / nd as f64);
+                Complex32::new(z.re as f32, z.im as f32)
+            })
             .collect();
-        let slow_window = p.refine_window.coefficients(config.chirps_per_frame);
-        let decimator = Decimator::design(
-            fs,
-            band + 2.0 * drift + 2.0 * df,
-            80.0,
-            config.samples_per_chirp,
-        );
+        let doppler_window = window64.iter().map(|&w| w as f32).collect();
+        let slow_window = p.refine_window.coefficients(nl);
         let calibration = config.rx_gains();
         Ok(TagDetector {
             config: config.clone(),
             range_fft,
-            doppler_fft,
+            coarse_fft,
+            q,
+            scallop,
+            fine_twiddles,
             doppler_window,
             slow_window,
             region: Region {
@@ -230,8 +274,8 @@ impl TagDetector {
                 index_of,
                 upper,
                 doppler,
+                coarse_doppler,
             },
-            decimator,
             calibration,
         })
     }
@@ -242,17 +286,18 @@ impl TagDetector {
 
     pub fn workspace(&self) -> TagWorkspace {
         let c = &self.config;
-        let nd = c.processing.doppler_fft_size;
+        let nc = self.coarse_fft.len();
         let nb = self.region.bins.len();
         TagWorkspace {
             range: self.range_fft.scratch(),
             spec: vec![Complex32::default(); c.rx_antennas * nb * c.chirps_per_frame],
-            zero_doppler: vec![Complex32::default(); c.rx_antennas * self.range_fft.bins()],
-            dop_buf: vec![Complex32::default(); nd],
-            dop_scratch: vec![Complex32::default(); self.doppler_fft.get_inplace_scratch_len()],
-            power: vec![0.0; nb * nd],
-            slow: Vec::new(),
-            slow_lower: Vec::new(),
+            clutter_power: 0.0,
+            zero_power: vec![0.0; self.range_fft.bins()],
+            dop_buf: vec![Complex32::default(); nc],
+            dop_scratch: vec![Complex32::default(); self.coarse_fft.get_inplace_scratch_len()],
+            coarse: vec![0.0; self.region.upper.len() * nc],
+            slow: SlowTime::default(),
+            slow_lower: SlowTime::default(),
             dec: Vec::new(),
             dec_lower: Vec::new(),
             median_buf: Vec::new(),
@@ -270,43 +315,40 @@ impl TagDetector {
         })
     }
 
-    /// Stage 1, public for benchmarks: range FFT of every chirp, then the Doppler FFT only
-    /// over the region's bins. The cube must already fit the config.
+    /// Stage 1, public for benchmarks: range FFT of every chirp (its region bins kept), the
+    /// static clutter level from the FFT of the chirps' windowed sum, and the coarse Doppler
+    /// map over the upper harmonic's bins. The cube must already fit the config.
     pub fn range_doppler(&self, cube: &Cube, ws: &mut TagWorkspace) {
         let c = &self.config;
         let (na, nl) = (c.rx_antennas, c.chirps_per_frame);
         let nb = self.region.bins.len();
-        let nk = self.range_fft.bins();
-        ws.zero_doppler
-            .iter_mut()
-            .for_each(|z| *z = Complex32::default());
+        ws.zero_power.fill(0.0);
         for m in 0..na {
             for l in 0..nl {
                 let w = self.doppler_window[l];
-                let spectrum = self.range_fft.transform(cube, m, l, &mut ws.range);
+                let spectrum = self
+                    .range_fft
+                    .transform_summing(cube, m, l, w, &mut ws.range);
                 for (bi, &k) in self.region.bins.iter().enumerate() {
-                    ws.spec[(m * nb + bi) * nl + l] = spectrum[k];
-                }
-                let zd = &mut ws.zero_doppler[m * nk..(m + 1) * nk];
-                for (z, s) in zd.iter_mut().zip(spectrum) {
-                    *z += s * w;
+                    ws.spec[(m * nb + bi) * nl + l] = spectrum[k] * w;
                 }
             }
+            let zero = self.range_fft.sum_spectrum(&mut ws.range);
+            for (p, z) in ws.zero_power.iter_mut().zip(zero) {
+                *p += z.norm_sqr() as f64;
+            }
         }
-        let nd = c.processing.doppler_fft_size;
-        ws.power.iter_mut().for_each(|p| *p = 0.0);
-        for m in 0..na {
-            for bi in 0..nb {
+        ws.clutter_power = ws.zero_power[1..].iter().copied().fold(0.0, f64::max);
+        let nc = self.coarse_fft.len();
+        ws.coarse.fill(0.0);
+        for (ui, &bi) in self.region.upper.iter().enumerate() {
+            let row = &mut ws.coarse[ui * nc..(ui + 1) * nc];
+            for m in 0..na {
                 let src = &ws.spec[(m * nb + bi) * nl..(m * nb + bi + 1) * nl];
-                for ((d, s), w) in ws.dop_buf.iter_mut().zip(src).zip(&self.doppler_window) {
-                    *d = s * *w;
-                }
-                ws.dop_buf[nl..]
-                    .iter_mut()
-                    .for_each(|d| *d = Complex32::default());
-                self.doppler_fft
+                ws.dop_buf[..nl].copy_from_slice(src);
+                ws.dop_buf[nl..].fill(Complex32::default());
+                self.coarse_fft
                     .process_with_scratch(&mut ws.dop_buf, &mut ws.dop_scratch);
-                let row = &mut ws.power[bi * nd..(bi + 1) * nd];
                 for (p, z) in row.iter_mut().zip(&ws.dop_buf) {
                     *p += z.norm_sqr();
                 }
@@ -314,7 +356,31 @@ impl TagDetector {
         }
     }
 
-    fn cell(&self, ws: &TagWorkspace, bi: usize, j: usize) -> Cell {
+    /// Fine-map power of region bin `bi` at Doppler bin `j` (of `doppler_fft_size`), summed
+    /// over antennas: the zero-padded Doppler FFT's value, by direct DFT.
+    fn fine_power(&self, ws: &TagWorkspace, bi: usize, j: usize) -> f32 {
+        let c = &self.config;
+        let (na, nl) = (c.rx_antennas, c.chirps_per_frame);
+        let nb = self.region.bins.len();
+        let nd = self.fine_twiddles.len();
+        let mut total = 0.0;
+        for m in 0..na {
+            let src = &ws.spec[(m * nb + bi) * nl..(m * nb + bi + 1) * nl];
+            let mut acc = Complex32::default();
+            let mut k = 0usize;
+            for x in src {
+                acc += x * self.fine_twiddles[k];
+                k += j;
+                if k >= nd {
+                    k -= nd;
+                }
+            }
+            total += acc.norm_sqr();
+        }
+        total
+    }
+
+    fn cell(&self, bi: usize, j: usize, power: f32) -> Cell {
         let c = &self.config;
         let nd = c.processing.doppler_fft_size;
         let k = self.region.bins[bi];
@@ -323,8 +389,47 @@ impl TagDetector {
             doppler_bin: j,
             beat_hz: bin_frequency(k, self.range_fft.nfft(), c.sample_rate_hz),
             doppler_hz: bin_frequency(j, nd, 1.0 / c.chirp_interval_s),
-            power_db: 10.0 * (ws.power[bi * nd + j] as f64).max(1e-30).log10(),
+            power_db: 10.0 * (power as f64).max(1e-30).log10(),
         }
+    }
+
+    /// The strongest searched fine cell: the coarse maximum and every coarse cell within the
+    /// window's scalloping loss of it are refined over the fine bins around them (at most
+    /// `MAX_CANDIDATES`, strongest first). Returns (bin index, fine Doppler bin, power).
+    fn fine_peak(&self, ws: &TagWorkspace, best_coarse: f32) -> (usize, usize, f32) {
+        const MAX_CANDIDATES: usize = 4;
+        let nc = self.coarse_fft.len();
+        let nd = self.fine_twiddles.len();
+        let q = self.q;
+        let mut candidates: Vec<(f32, usize, usize)> = Vec::new();
+        for (ui, &bi) in self.region.upper.iter().enumerate() {
+            for &jc in &self.region.coarse_doppler {
+                let v = ws.coarse[ui * nc + jc];
+                if v >= best_coarse * self.scallop {
+                    candidates.push((v, bi, jc));
+                }
+            }
+        }
+        candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
+        candidates.truncate(MAX_CANDIDATES);
+        let mut best = (candidates[0].1, candidates[0].2 * q, candidates[0].0);
+        if q == 1 {
+            return best;
+        }
+        for &(_, bi, jc) in &candidates {
+            for off in 1..q {
+                for j in [(jc * q + off) % nd, (jc * q + nd - off) % nd] {
+                    if !self.region.doppler[j] {
+                        continue;
+                    }
+                    let v = self.fine_power(ws, bi, j);
+                    if v > best.2 {
+                        best = (bi, j, v);
+                    }
+                }
+            }
+        }
+        best
     }
 
     /// Stage 2, public for benchmarks: peak search in the map [`range_doppler`](Self::range_doppler)
@@ -340,18 +445,15 @@ impl TagDetector {
         let nfft = self.range_fft.nfft();
         let fs = c.sample_rate_hz;
         let df = fs / nfft as f64;
-        let power = |bi: usize, j: usize| ws.power[bi * nd + j];
+        let nc = self.coarse_fft.len();
 
-        let (mut best, mut best_p) = ((0, 0), f32::MIN);
+        let mut best_coarse = f32::MIN;
         ws.median_buf.clear();
-        for &bi in &self.region.upper {
-            for &j in &self.region.doppler {
-                let v = power(bi, j);
+        for ui in 0..self.region.upper.len() {
+            for &jc in &self.region.coarse_doppler {
+                let v = ws.coarse[ui * nc + jc];
                 ws.median_buf.push(v);
-                if v > best_p {
-                    best_p = v;
-                    best = (bi, j);
-                }
+                best_coarse = best_coarse.max(v);
             }
         }
         let mid = ws.median_buf.len() / 2;
@@ -359,6 +461,8 @@ impl TagDetector {
             .median_buf
             .select_nth_unstable_by(mid, |a, b| a.total_cmp(b))
             .1;
+        let power = |bi: usize, j: usize| self.fine_power(ws, bi, j);
+        let (bi, j, best_p) = self.fine_peak(ws, best_coarse);
         let snr_db = 10.0 * ((best_p as f64) / (median as f64).max(1e-30)).log10();
         if snr_db.is_nan() || snr_db < p.detection_threshold_db {
             return Err(NotFound::NothingAboveThreshold {
@@ -366,8 +470,7 @@ impl TagDetector {
                 threshold_db: p.detection_threshold_db,
             });
         }
-        let (bi, j) = best;
-        let upper_cell = self.cell(ws, bi, j);
+        let upper_cell = self.cell(bi, j, best_p);
 
         // A maximum on the region boundary whose outside neighbour is stronger lies outside.
         let far_edge = *self.region.upper.last().expect("non-empty region");
@@ -383,7 +486,7 @@ impl TagDetector {
         } else {
             (j + 1) % nd
         };
-        if !self.region.doppler.contains(&inward) && power(bi, inward) > best_p {
+        if !self.region.doppler[inward] && power(bi, inward) > best_p {
             return Err(NotFound::PeakOnRegionEdge {
                 edge: "minimum-Doppler".into(),
                 beat_hz: upper_cell.beat_hz,
@@ -448,7 +551,7 @@ impl TagDetector {
                  sensitive to the tag oscillator's offset"
             ));
         }
-        let lower_cell = lower.map(|(li, jj, _)| self.cell(ws, li, jj));
+        let lower_cell = lower.map(|(li, jj, v)| self.cell(li, jj, v));
 
         let refined = self.refine(cube, ws, doppler_hz, &upper_cell, lower_cell.as_ref())?;
         let range_m = (match (c.sampling, refined.lower_hz) {
@@ -467,8 +570,7 @@ impl TagDetector {
                 "SNR {snr_db:.1} dB is within 6 dB of the threshold"
             ));
         }
-        let clutter = self.max_zero_doppler_power(ws);
-        let peak_to_clutter_db = 10.0 * (best_p as f64 / clutter.max(1e-30)).log10();
+        let peak_to_clutter_db = 10.0 * (best_p as f64 / ws.clutter_power.max(1e-30)).log10();
         let az = refined.azimuth_rad;
         Ok(Detection {
             range_m,
@@ -494,18 +596,6 @@ impl TagDetector {
         })
     }
 
-    fn max_zero_doppler_power(&self, ws: &TagWorkspace) -> f64 {
-        let nk = self.range_fft.bins();
-        let na = self.config.rx_antennas;
-        (1..nk)
-            .map(|k| {
-                (0..na)
-                    .map(|m| ws.zero_doppler[m * nk + k].norm_sqr() as f64)
-                    .sum::<f64>()
-            })
-            .fold(0.0, f64::max)
-    }
-
     fn refine(
         &self,
         cube: &Cube,
@@ -524,29 +614,38 @@ impl TagDetector {
             detail: d.to_string(),
         };
 
-        slow_time_dft(
+        ws.slow.compute(
             cube,
             &self.slow_window,
             doppler_hz,
             c.chirp_interval_s,
             groups,
-            &mut ws.slow,
         );
-        decimate_all(&self.decimator, &ws.slow, f_m, &mut ws.dec);
+        // The narrowest pass band that holds both search windows (±1.5 bins around each
+        // harmonic's cell) with a bin to spare: fewer decimated samples, same tones.
+        let half = 1.5 * df;
+        let reach = |cell: &Cell, centre: f64| (cell.beat_hz - centre).abs() + half + df;
+        let need = match (c.sampling, lower) {
+            (Sampling::Real, Some(lo)) => reach(upper, f_m).max(reach(lo, f_m)),
+            (Sampling::Complex, Some(lo)) => reach(upper, f_m).max(reach(lo, -f_m)),
+            (_, None) => reach(upper, f_m),
+        };
+        let n = c.samples_per_chirp;
+        let max_taps = (n as f64 * MAX_FILTER_FRACTION).round() as usize;
+        let dec = &Decimator::design_within(fs, need, 80.0, n, max_taps);
+        decimate_all(dec, &dec.mixed(f_m, n), &ws.slow, &mut ws.dec);
         let two_in_one_band = c.sampling == Sampling::Real && lower.is_some();
         if c.sampling == Sampling::Complex && lower.is_some() {
-            slow_time_dft(
+            ws.slow_lower.compute(
                 cube,
                 &self.slow_window,
                 -doppler_hz,
                 c.chirp_interval_s,
                 groups,
-                &mut ws.slow_lower,
             );
-            decimate_all(&self.decimator, &ws.slow_lower, -f_m, &mut ws.dec_lower);
+            decimate_all(dec, &dec.mixed(-f_m, n), &ws.slow_lower, &mut ws.dec_lower);
         }
 
-        let dec = &self.decimator;
         let grid_hz = p.music_range_grid_m / c.metres_per_hz();
         let step = dec.omega(f_m + grid_hz, f_m);
         let refine = p.off_grid_refinement;
@@ -556,7 +655,7 @@ impl TagDetector {
                 let k = summed.first().map_or(0, |s| s.len());
                 let l = p
                     .subarray_len
-                    .unwrap_or(((k as f64) * 0.4).round() as usize)
+                    .unwrap_or(((k as f64) * SUBARRAY_FRACTION).round() as usize)
                     .clamp(dim + 2, k.max(dim + 2));
                 if l > k {
                     return Err(fail("decimated sequence shorter than the MUSIC subarray"));
@@ -567,7 +666,6 @@ impl TagDetector {
             };
 
         // Search windows: ±1.5 coarse bins around each harmonic, split at their midpoint.
-        let half = 1.5 * df;
         let (upper_hz, lower_hz) = if two_in_one_band {
             let lo_cell = lower.expect("checked");
             let midpoint = (upper.beat_hz + lo_cell.beat_hz) / 2.0;
@@ -621,27 +719,37 @@ impl TagDetector {
         // the lower one (conjugated for real sampling: it carries the conjugate steering).
         let mut snapshots: Vec<Vec<Complex64>> = Vec::new();
         let wu = dec.omega(upper_hz, f_m);
+        let k = ws.dec[0][0].len();
+        let fit_upper = if two_in_one_band {
+            let wl = dec.omega(lower_hz.expect("checked"), f_m);
+            ToneFit::new(&[wu, wl], k)
+        } else {
+            ToneFit::new(&[wu], k)
+        }
+        .ok_or_else(|| fail("amplitudes"))?;
+        let fit_lower = match lower_hz {
+            Some(lhz) if !two_in_one_band => Some(
+                ToneFit::new(&[dec.omega(lhz, -f_m)], ws.dec_lower[0][0].len())
+                    .ok_or_else(|| fail("amplitudes"))?,
+            ),
+            _ => None,
+        };
         for g in 0..groups {
             let mut up = Vec::with_capacity(c.rx_antennas);
             let mut lo = Vec::with_capacity(c.rx_antennas);
             for m in 0..c.rx_antennas {
                 let cal = self.calibration[m];
+                let a = fit_upper
+                    .fit(&ws.dec[g][m])
+                    .ok_or_else(|| fail("amplitudes"))?;
+                up.push(a[0] / cal);
                 if two_in_one_band {
-                    let wl = dec.omega(lower_hz.expect("checked"), f_m);
-                    let a = music::tone_amplitudes(&ws.dec[g][m], &[wu, wl])
-                        .ok_or_else(|| fail("amplitudes"))?;
-                    up.push(a[0] / cal);
                     lo.push(a[1].conj() / cal);
-                } else {
-                    let a = music::tone_amplitudes(&ws.dec[g][m], &[wu])
+                } else if let Some(fit) = &fit_lower {
+                    let b = fit
+                        .fit(&ws.dec_lower[g][m])
                         .ok_or_else(|| fail("amplitudes"))?;
-                    up.push(a[0] / cal);
-                    if let Some(lhz) = lower_hz {
-                        let wl = dec.omega(lhz, -f_m);
-                        let b = music::tone_amplitudes(&ws.dec_lower[g][m], &[wl])
-                            .ok_or_else(|| fail("amplitudes"))?;
-                        lo.push(b[0] / cal);
-                    }
+                    lo.push(b[0] / cal);
                 }
             }
             snapshots.push(up);
@@ -672,15 +780,15 @@ struct Refined {
 
 fn decimate_all(
     dec: &Decimator,
-    input: &[Vec<Vec<Complex64>>],
-    centre: f64,
+    taps: &MixedTaps,
+    input: &SlowTime,
     out: &mut Vec<Vec<Vec<Complex64>>>,
 ) {
-    out.resize_with(input.len(), Vec::new);
-    for (g, og) in input.iter().zip(out.iter_mut()) {
-        og.resize_with(g.len(), Vec::new);
-        for (seq, o) in g.iter().zip(og.iter_mut()) {
-            dec.run(seq, centre, o);
+    out.resize_with(input.groups, Vec::new);
+    for (g, og) in out.iter_mut().enumerate() {
+        og.resize_with(input.antennas, Vec::new);
+        for (m, o) in og.iter_mut().enumerate() {
+            dec.run_mixed(taps, input.row(g, m), input.samples, o);
         }
     }
 }

@@ -5,9 +5,10 @@
 //! error answers, so a session fed over Zenoh reads and solves the same over HTTP.
 
 use crate::calib::{self, Pair, SolveOptions};
-use crate::formats::npy::{NpyArray, NpyData};
+use crate::formats::npy::{NpyArray, NpyError, NpyReader};
 use crate::lidar::{self, LidarConfig, LidarOutcome, PointCloud};
 use crate::radar::config::Sampling;
+use crate::radar::tag::TagWorkspace;
 use crate::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
 use crate::session::model::{
     DetectionRecord, FrameMeta, NewDetection, NewSession, Override, Sensor, Session, SessionConfig,
@@ -135,8 +136,32 @@ pub struct Manager {
     pub store: Arc<dyn Store>,
     /// Bounds concurrent detections and solves to the DSP threads.
     dsp: Semaphore,
-    /// Detectors (FFT plans, windows) built once per session.
-    detectors: Mutex<HashMap<String, Arc<TagDetector>>>,
+    /// Detectors (FFT plans, windows) built once per session, with their workspaces.
+    detectors: Mutex<HashMap<String, Arc<DetectorSlot>>>,
+    dsp_threads: usize,
+}
+
+/// A session's detector and the workspaces of the DSP workers that ran it: a worker takes one
+/// (or makes the first), detects, and puts it back, so a frame allocates nothing and there are
+/// never more workspaces than DSP threads.
+pub struct DetectorSlot {
+    pub detector: TagDetector,
+    spare: Mutex<Vec<TagWorkspace>>,
+    keep: usize,
+}
+
+impl DetectorSlot {
+    fn detect(&self, cube: &Cube) -> Result<TagOutcome, crate::radar::cube::CubeError> {
+        let taken = self.spare.lock().ok().and_then(|mut v| v.pop());
+        let mut ws = taken.unwrap_or_else(|| self.detector.workspace());
+        let out = self.detector.detect(cube, &mut ws);
+        if let Ok(mut v) = self.spare.lock()
+            && v.len() < self.keep
+        {
+            v.push(ws);
+        }
+        out
+    }
 }
 
 impl Manager {
@@ -145,6 +170,7 @@ impl Manager {
             store,
             dsp: Semaphore::new(dsp_threads.max(1)),
             detectors: Mutex::new(HashMap::new()),
+            dsp_threads: dsp_threads.max(1),
         }
     }
 
@@ -218,7 +244,7 @@ impl Manager {
         Ok(())
     }
 
-    fn tag_detector(&self, session: &Session) -> Result<Arc<TagDetector>, SessionError> {
+    fn tag_detector(&self, session: &Session) -> Result<Arc<DetectorSlot>, SessionError> {
         let mut cache = self
             .detectors
             .lock()
@@ -226,10 +252,12 @@ impl Manager {
         if let Some(d) = cache.get(&session.id) {
             return Ok(d.clone());
         }
-        let d = Arc::new(
-            TagDetector::new(&session.config.radar)
+        let d = Arc::new(DetectorSlot {
+            detector: TagDetector::new(&session.config.radar)
                 .map_err(|e| SessionError::unprocessable("invalid_config", e.to_string()))?,
-        );
+            spare: Mutex::new(Vec::new()),
+            keep: self.dsp_threads,
+        });
         // Bounded: a station works on a handful of sessions at a time.
         if cache.len() >= 256 {
             cache.clear();
@@ -251,7 +279,7 @@ impl Manager {
             .map_err(|e| SessionError::unprocessable("invalid_frame", e.to_string()))?;
         let det = self.tag_detector(session)?;
         let outcome = self
-            .run_dsp(move || det.detect(&cube, &mut det.workspace()))
+            .run_dsp(move || det.detect(&cube))
             .await?
             .map_err(|e| SessionError::unprocessable("invalid_frame", e.to_string()))?;
         let xy = match &outcome {
@@ -489,61 +517,41 @@ pub fn raw_cube(
     session: &Session,
     dtype: Option<&str>,
 ) -> Result<NpyArray, SessionError> {
+    let mut r = raw_reader(session, dtype)?;
+    r.push(bytes).map_err(raw_error)?;
+    r.finish().map_err(raw_error)
+}
+
+/// The streaming decoder of a raw frame for this session (see [`raw_cube`]).
+pub fn raw_reader(session: &Session, dtype: Option<&str>) -> Result<NpyReader, SessionError> {
     let c = &session.config.radar;
     let shape = vec![c.rx_antennas, c.chirps_per_frame, c.samples_per_chirp];
-    let n = shape.iter().product::<usize>();
     let default = if c.sampling == Sampling::Real {
         "int16"
     } else {
         "complex64"
     };
     let dtype = dtype.unwrap_or(default);
-    let size = match dtype {
-        "int16" => 2,
-        "float32" => 4,
-        "float64" | "complex64" => 8,
-        other => {
-            return Err(SessionError::unprocessable(
-                "unsupported_dtype",
-                format!("dtype `{other}` (int16, float32, float64, complex64)"),
-            ));
-        }
-    };
-    if bytes.len() != n * size {
+    if !["int16", "float32", "float64", "complex64"].contains(&dtype) {
         return Err(SessionError::unprocessable(
-            "shape_mismatch",
-            format!(
-                "{} bytes, but {shape:?} of {dtype} needs {}",
-                bytes.len(),
-                n * size
-            ),
+            "unsupported_dtype",
+            format!("dtype `{dtype}` (int16, float32, float64, complex64)"),
         ));
     }
-    let f32s = |b: &[u8]| {
-        b.chunks_exact(4)
-            .map(|c| f32::from_le_bytes(c.try_into().expect("4 bytes")))
-            .collect::<Vec<_>>()
-    };
-    let data = match dtype {
-        "int16" => NpyData::I16(
-            bytes
-                .chunks_exact(2)
-                .map(|c| i16::from_le_bytes([c[0], c[1]]))
-                .collect(),
+    NpyReader::raw(shape, dtype, Default::default()).map_err(raw_error)
+}
+
+fn raw_error(e: NpyError) -> SessionError {
+    match e {
+        NpyError::LengthMismatch {
+            shape,
+            dtype,
+            expected,
+            actual,
+        } => SessionError::unprocessable(
+            "shape_mismatch",
+            format!("{actual} bytes, but {shape:?} of {dtype} needs {expected}"),
         ),
-        "float32" => NpyData::F32(f32s(bytes)),
-        "float64" => NpyData::F64(
-            bytes
-                .chunks_exact(8)
-                .map(|c| f64::from_le_bytes(c.try_into().expect("8 bytes")))
-                .collect(),
-        ),
-        _ => NpyData::C64(
-            f32s(bytes)
-                .chunks_exact(2)
-                .map(|c| rustfft::num_complex::Complex32::new(c[0], c[1]))
-                .collect(),
-        ),
-    };
-    Ok(NpyArray { shape, data })
+        other => SessionError::unprocessable("invalid_frame", other.to_string()),
+    }
 }

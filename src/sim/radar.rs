@@ -507,7 +507,7 @@ impl RadarSim {
 /// Wraps simulated samples as a cube without a round trip through `.npy`.
 pub fn cube_from_frame(frame: &SimFrame) -> Cube {
     let data = match &frame.data {
-        NpyData::I16(v) => Samples::Real(v.iter().map(|&x| x as f32).collect()),
+        NpyData::I16(v) => Samples::Int16(v.clone()),
         NpyData::F32(v) => Samples::Real(v.clone()),
         NpyData::F64(v) => Samples::Real(v.iter().map(|&x| x as f32).collect()),
         NpyData::C64(v) => Samples::Complex(v.clone()),

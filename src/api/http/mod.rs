@@ -10,8 +10,7 @@ mod uploads;
 
 use crate::session::manager::Manager;
 use crate::session::model::Session;
-use axum::body::Bytes;
-use axum::extract::rejection::{BytesRejection, JsonRejection};
+use axum::extract::rejection::JsonRejection;
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
@@ -26,6 +25,9 @@ use std::sync::Arc;
 pub struct AppState {
     pub manager: Arc<Manager>,
     pub max_body_bytes: usize,
+    /// Room for request bodies in memory, in KiB (see `max_inflight_body_bytes`).
+    body_budget: Arc<tokio::sync::Semaphore>,
+    body_budget_kib: usize,
     /// Bearer token → station; empty: no authentication.
     tokens: Arc<HashMap<String, String>>,
 }
@@ -37,8 +39,32 @@ impl AppState {
         AppState {
             manager,
             max_body_bytes,
+            body_budget: Arc::new(tokio::sync::Semaphore::new(0)),
+            body_budget_kib: 0,
             tokens: Arc::new(HashMap::new()),
         }
+        .with_body_budget(max_body_bytes.saturating_mul(4))
+    }
+
+    /// At most `bytes` of request bodies in memory at once (at least one largest body).
+    pub fn with_body_budget(mut self, bytes: usize) -> AppState {
+        let kib = bytes.max(self.max_body_bytes).div_ceil(1024);
+        self.body_budget = Arc::new(tokio::sync::Semaphore::new(kib));
+        self.body_budget_kib = kib;
+        self
+    }
+
+    /// Waits until `bytes` more of request body fit in memory.
+    pub(crate) async fn reserve_body(&self, bytes: usize) -> Result<BodyPermit, ApiError> {
+        let kib = bytes.div_ceil(1024).clamp(1, self.body_budget_kib);
+        let kib = u32::try_from(kib).map_err(|_| ApiError::too_large("body too large"))?;
+        let _waiting = crate::telemetry::Gauge::body_waiting();
+        self.body_budget
+            .clone()
+            .acquire_many_owned(kib)
+            .await
+            .map(BodyPermit)
+            .map_err(|_| ApiError::unavailable("shutting down"))
     }
 
     /// Station tokens (station → token); with any, every `/v1` request needs a bearer token
@@ -53,6 +79,9 @@ impl AppState {
         self
     }
 }
+
+/// Room reserved for one request body; released when dropped.
+pub(crate) struct BodyPermit(#[allow(dead_code)] tokio::sync::OwnedSemaphorePermit);
 
 /// The authenticated station, when tokens are configured.
 #[derive(Debug, Clone)]
@@ -259,13 +288,6 @@ pub(crate) fn json_body<T>(body: Result<Json<T>, JsonRejection>) -> Result<T, Ap
         StatusCode::UNSUPPORTED_MEDIA_TYPE => ApiError::unsupported_media(r.body_text()),
         StatusCode::PAYLOAD_TOO_LARGE => ApiError::too_large(r.body_text()),
         StatusCode::UNPROCESSABLE_ENTITY => ApiError::unprocessable("invalid_body", r.body_text()),
-        _ => ApiError::malformed(r.body_text()),
-    })
-}
-
-pub(crate) fn bytes_body(body: Result<Bytes, BytesRejection>) -> Result<Bytes, ApiError> {
-    body.map_err(|r| match r.status() {
-        StatusCode::PAYLOAD_TOO_LARGE => ApiError::too_large(r.body_text()),
         _ => ApiError::malformed(r.body_text()),
     })
 }

@@ -1,26 +1,29 @@
 //! Radar frame and LiDAR scan uploads: decoded, detected on the DSP pool, recorded.
 
 use super::error::{ApiError, ErrorBody};
-use super::{AppState, Loaded, bytes_body};
+use super::{AppState, BodyPermit, Loaded};
 use crate::formats::npy::{self, NpyArray};
 use crate::lidar::PointCloud;
 use crate::session::manager::{self, UploadMeta};
 use crate::session::model::{DetectionRecord, FrameMeta, Sensor, Session};
 use axum::Json;
-use axum::body::Bytes;
+use axum::body::{Body, Bytes};
 use axum::extract::{FromRequestParts, Query, State};
 use axum::http::{HeaderMap, StatusCode, header};
 use axum::response::{IntoResponse, Response};
+use http_body_util::BodyExt;
 use serde::Deserialize;
 
 /// What every upload route starts from: its session, query, idempotency key, media type and
-/// body (read once, within the body limit).
+/// the body, not yet read: a radar frame is decoded as it arrives, straight into the cube's
+/// buffer, and every body waits for room in the in-flight budget before it is read.
 pub struct Upload {
     session: Session,
     query: UploadQuery,
     key: Option<String>,
     media_type: String,
-    body: Bytes,
+    content_length: Option<u64>,
+    body: Body,
 }
 
 impl Upload {
@@ -31,10 +34,116 @@ impl Upload {
             idempotency_key: self.key.clone(),
         }
     }
+
+    fn too_large(&self, s: &AppState, bytes: u64) -> ApiError {
+        ApiError::too_large(format!(
+            "body of {bytes} bytes is over the {}-byte limit",
+            s.max_body_bytes
+        ))
+    }
+
+    /// The whole body (LiDAR scans), once there is room for it.
+    async fn bytes(&mut self, s: &AppState) -> Result<(Bytes, BodyPermit), ApiError> {
+        let limit = s.max_body_bytes;
+        if let Some(n) = self.content_length.filter(|&n| n > limit as u64) {
+            return Err(self.too_large(s, n));
+        }
+        let permit = s
+            .reserve_body(self.content_length.map_or(limit, |n| n as usize))
+            .await?;
+        let body = std::mem::take(&mut self.body);
+        let bytes = axum::body::to_bytes(body, limit).await.map_err(|e| {
+            if std::error::Error::source(&e)
+                .is_some_and(|c| c.is::<http_body_util::LengthLimitError>())
+            {
+                ApiError::too_large(format!("body over the {limit}-byte limit"))
+            } else {
+                ApiError::malformed(format!("reading the body: {e}"))
+            }
+        })?;
+        Ok((bytes, permit))
+    }
+
+    /// A radar frame (`.npy` or raw), decoded chunk by chunk into its final buffer. A `.npy`
+    /// header is checked against the session's radar before any of the payload is kept, and
+    /// room for the payload is reserved once its size is known.
+    async fn radar_frame(&mut self, s: &AppState) -> Result<(NpyArray, u64, BodyPermit), ApiError> {
+        let limit = s.max_body_bytes as u64;
+        if let Some(n) = self.content_length.filter(|&n| n > limit) {
+            return Err(self.too_large(s, n));
+        }
+        let invalid = |e: npy::NpyError| ApiError::unprocessable("invalid_frame", e.to_string());
+        let (mut reader, mut permit) = match self.media_type.as_str() {
+            "application/x-npy" => (npy::NpyReader::new(Default::default()), None),
+            "application/octet-stream" => {
+                let r = manager::raw_reader(&self.session, self.query.dtype.as_deref())?;
+                let need = r.header().map_or(0, |h| h.payload_bytes);
+                if need as u64 > limit {
+                    return Err(self.too_large(s, need as u64));
+                }
+                let p = s.reserve_body(need).await?;
+                (r, Some(p))
+            }
+            other => {
+                return Err(ApiError::unsupported_media(format!(
+                    "radar frames are application/x-npy or application/octet-stream, not `{other}`"
+                )));
+            }
+        };
+        let mut body = std::mem::take(&mut self.body);
+        let mut received = 0u64;
+        while let Some(frame) = body.frame().await {
+            let frame = frame.map_err(|e| ApiError::malformed(format!("reading the body: {e}")))?;
+            let Ok(data) = frame.into_data() else {
+                continue;
+            };
+            received += data.len() as u64;
+            if received > limit {
+                return Err(self.too_large(s, received));
+            }
+            reader.push(&data).map_err(|e| match e {
+                npy::NpyError::LengthMismatch { .. } if permit.is_some() => {
+                    ApiError::unprocessable("shape_mismatch", e.to_string())
+                }
+                e => invalid(e),
+            })?;
+            if permit.is_none()
+                && let Some(h) = reader.header()
+            {
+                check_header(h, &self.session)?;
+                if h.payload_bytes as u64 > limit {
+                    return Err(self.too_large(s, h.payload_bytes as u64));
+                }
+                permit = Some(s.reserve_body(h.payload_bytes).await?);
+            }
+        }
+        let raw = self.media_type == "application/octet-stream";
+        let array = reader.finish().map_err(|e| match e {
+            npy::NpyError::LengthMismatch { .. } if raw => {
+                ApiError::unprocessable("shape_mismatch", e.to_string())
+            }
+            e => invalid(e),
+        })?;
+        let permit = permit.ok_or_else(|| ApiError::internal("frame without a reservation"))?;
+        Ok((array, received, permit))
+    }
 }
 
-fn raw_cube(bytes: &[u8], session: &Session, dtype: Option<&str>) -> Result<NpyArray, ApiError> {
-    Ok(manager::raw_cube(bytes, session, dtype)?)
+/// Refuses a `.npy` frame whose header cannot fit the session's radar, before its payload
+/// is read.
+fn check_header(h: &npy::NpyHeader, session: &Session) -> Result<(), ApiError> {
+    let c = &session.config.radar;
+    let expected = [c.rx_antennas, c.chirps_per_frame, c.samples_per_chirp];
+    if h.shape[..] != expected[..] {
+        return Err(ApiError::unprocessable(
+            "invalid_frame",
+            format!(
+                "cube shape {:?} does not match the config's (antennas, chirps, samples) = {expected:?}",
+                h.shape
+            ),
+        ));
+    }
+    Ok(())
 }
 
 impl axum::extract::FromRequest<AppState> for Upload {
@@ -51,13 +160,17 @@ impl axum::extract::FromRequest<AppState> for Upload {
             .map_err(|r| ApiError::malformed(r.body_text()))?;
         let key = idempotency_key(&parts.headers)?;
         let media_type = media_type(&parts.headers);
-        let req = axum::extract::Request::from_parts(parts, body);
-        let body = bytes_body(Bytes::from_request(req, s).await)?;
+        let content_length = parts
+            .headers
+            .get(header::CONTENT_LENGTH)
+            .and_then(|v| v.to_str().ok())
+            .and_then(|v| v.parse().ok());
         Ok(Upload {
             session,
             query,
             key,
             media_type,
+            content_length,
             body,
         })
     }
@@ -166,23 +279,13 @@ fn check_timestamp(q: &UploadQuery) -> Result<(), ApiError> {
 )]
 pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<Response, ApiError> {
     check_timestamp(&up.query)?;
-    let array = match up.media_type.as_str() {
-        "application/x-npy" => npy::read(&up.body)
-            .map_err(|e| ApiError::unprocessable("invalid_frame", e.to_string()))?,
-        "application/octet-stream" => raw_cube(&up.body, &up.session, up.query.dtype.as_deref())?,
-        other => {
-            return Err(ApiError::unsupported_media(format!(
-                "radar frames are application/x-npy or application/octet-stream, not `{other}`"
-            )));
-        }
-    };
+    let (array, bytes, _room) = up.radar_frame(&s).await?;
     let frame = FrameMeta {
-        bytes: up.body.len() as u64,
+        bytes,
         media_type: up.media_type.clone(),
         dtype: Some(array.data.dtype_name().to_string()),
         shape: array.shape.clone(),
     };
-    up.body = Bytes::new();
     let record = s
         .manager
         .record_radar(&up.session, array, frame, &up.meta())
@@ -215,28 +318,30 @@ pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<R
 )]
 pub async fn upload_lidar(State(s): State<AppState>, mut up: Upload) -> Result<Response, ApiError> {
     check_timestamp(&up.query)?;
+    if !["application/x-npy", "application/x-pcd"].contains(&up.media_type.as_str()) {
+        return Err(ApiError::unsupported_media(format!(
+            "LiDAR scans are application/x-npy or application/x-pcd, not `{}`",
+            up.media_type
+        )));
+    }
+    let (body, _room) = up.bytes(&s).await?;
     let cloud = match up.media_type.as_str() {
-        "application/x-npy" => npy::read(&up.body)
+        "application/x-npy" => npy::read(&body)
             .map_err(|e| ApiError::unprocessable("invalid_scan", e.to_string()))
             .and_then(|a| {
                 PointCloud::from_npy(a)
                     .map_err(|e| ApiError::unprocessable("invalid_scan", e.to_string()))
             })?,
-        "application/x-pcd" => PointCloud::from_pcd(&up.body)
+        _ => PointCloud::from_pcd(&body)
             .map_err(|e| ApiError::unprocessable("invalid_scan", e.to_string()))?,
-        other => {
-            return Err(ApiError::unsupported_media(format!(
-                "LiDAR scans are application/x-npy or application/x-pcd, not `{other}`"
-            )));
-        }
     };
     let frame = FrameMeta {
-        bytes: up.body.len() as u64,
+        bytes: body.len() as u64,
         media_type: up.media_type.clone(),
         dtype: None,
         shape: vec![cloud.points.len(), 3],
     };
-    up.body = Bytes::new();
+    drop(body);
     let record = s
         .manager
         .record_lidar(&up.session, cloud, frame, &up.meta())

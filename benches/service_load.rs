@@ -1,0 +1,243 @@
+//! Load on the real service: `caltag serve` (release build, embedded store, no Zenoh) on
+//! loopback, 32 clients each on its own keep-alive connection uploading radar frames for a
+//! bounded time. Run: `cargo bench --bench service_load` (CALTAG_LOAD_SECONDS, default 20 per
+//! phase; CALTAG_LOAD_CLIENTS, default 32).
+//!
+//! Two phases, one JSON line each: paper-size frames (8 × 128 × 992 int16, 2 MB), reporting
+//! frames/s, p50/p99 latency and the server's peak RSS; then 64 MiB frames
+//! (8 × 4096 × 1024 int16) from every client at once, reporting the peak RSS against what 32
+//! bodies held at once would take: the in-flight body budget (default 4 × the 72 MiB body
+//! limit) is what keeps it bounded.
+
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use caltag::formats::npy;
+use caltag::radar::RadarConfig;
+use caltag::sim::{RadarSim, Scene, SceneKind, Target};
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::{SocketAddr, TcpStream};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// One keep-alive HTTP/1.1 connection.
+struct Conn {
+    reader: BufReader<TcpStream>,
+    writer: TcpStream,
+}
+
+impl Conn {
+    fn open(addr: SocketAddr) -> Conn {
+        let s = TcpStream::connect(addr).unwrap();
+        s.set_nodelay(true).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(300))).unwrap();
+        Conn {
+            reader: BufReader::new(s.try_clone().unwrap()),
+            writer: s,
+        }
+    }
+
+    fn post(&mut self, path: &str, media: &str, body: &[u8]) -> std::io::Result<(u16, Vec<u8>)> {
+        let head = format!(
+            "POST {path} HTTP/1.1\r\nhost: caltag\r\ncontent-type: {media}\r\ncontent-length: {}\r\n\r\n",
+            body.len()
+        );
+        self.writer.write_all(head.as_bytes())?;
+        self.writer.write_all(body)?;
+        let mut line = String::new();
+        self.reader.read_line(&mut line)?;
+        let status = line
+            .split_whitespace()
+            .nth(1)
+            .and_then(|c| c.parse().ok())
+            .ok_or_else(|| std::io::Error::other(format!("bad status line {line:?}")))?;
+        let mut len = 0usize;
+        loop {
+            line.clear();
+            self.reader.read_line(&mut line)?;
+            if line == "\r\n" || line.is_empty() {
+                break;
+            }
+            if let Some((k, v)) = line.split_once(':')
+                && k.eq_ignore_ascii_case("content-length")
+            {
+                len = v.trim().parse().unwrap_or(0);
+            }
+        }
+        let mut resp = vec![0; len];
+        self.reader.read_exact(&mut resp)?;
+        Ok((status, resp))
+    }
+}
+
+/// Resident set of a process, now and at its peak (bytes), from /proc.
+fn rss(pid: u32) -> (u64, u64) {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).unwrap_or_default();
+    let field = |name: &str| {
+        status
+            .lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse::<u64>().ok())
+            .map_or(0, |kib| kib * 1024)
+    };
+    (field("VmRSS:"), field("VmHWM:"))
+}
+
+fn create_session(addr: SocketAddr, radar: &RadarConfig) -> String {
+    let body = serde_json::json!({"station": "load", "radar": radar});
+    let (status, json) = common::http(
+        addr,
+        "POST",
+        "/v1/sessions",
+        &[("content-type", "application/json")],
+        body.to_string().as_bytes(),
+    )
+    .unwrap();
+    assert_eq!(status, 201, "{json}");
+    json["id"].as_str().unwrap().to_string()
+}
+
+struct Phase {
+    frames: u64,
+    seconds: f64,
+    latencies_ms: Vec<f64>,
+    statuses: Vec<(u16, u64)>,
+    peak_rss: u64,
+    start_rss: u64,
+}
+
+fn run_phase(
+    addr: SocketAddr,
+    pid: u32,
+    session: &str,
+    frame: Arc<Vec<u8>>,
+    clients: usize,
+    seconds: f64,
+) -> Phase {
+    let stop = Arc::new(AtomicBool::new(false));
+    let frames = Arc::new(AtomicU64::new(0));
+    let latencies = Arc::new(Mutex::new(Vec::new()));
+    let statuses = Arc::new(Mutex::new(std::collections::BTreeMap::<u16, u64>::new()));
+    let start_rss = rss(pid).0;
+    let t0 = Instant::now();
+    let workers: Vec<_> = (0..clients)
+        .map(|c| {
+            let (stop, frames, latencies, statuses, frame) = (
+                stop.clone(),
+                frames.clone(),
+                latencies.clone(),
+                statuses.clone(),
+                frame.clone(),
+            );
+            let path = format!("/v1/sessions/{session}/radar?position={}", c + 1);
+            std::thread::spawn(move || {
+                let mut conn = Conn::open(addr);
+                let mut mine = Vec::new();
+                while !stop.load(Ordering::Relaxed) {
+                    let t = Instant::now();
+                    let (status, _) = conn.post(&path, "application/x-npy", &frame).unwrap();
+                    mine.push(t.elapsed().as_secs_f64() * 1e3);
+                    *statuses.lock().unwrap().entry(status).or_default() += 1;
+                    frames.fetch_add(1, Ordering::Relaxed);
+                }
+                latencies.lock().unwrap().extend(mine);
+            })
+        })
+        .collect();
+    let mut peak_rss = 0;
+    while t0.elapsed().as_secs_f64() < seconds {
+        std::thread::sleep(Duration::from_millis(20));
+        peak_rss = peak_rss.max(rss(pid).0);
+    }
+    stop.store(true, Ordering::Relaxed);
+    for w in workers {
+        w.join().unwrap();
+    }
+    let elapsed = t0.elapsed().as_secs_f64();
+    let mut latencies_ms = std::mem::take(&mut *latencies.lock().unwrap());
+    latencies_ms.sort_by(f64::total_cmp);
+    Phase {
+        frames: frames.load(Ordering::Relaxed),
+        seconds: elapsed,
+        latencies_ms,
+        statuses: statuses
+            .lock()
+            .unwrap()
+            .iter()
+            .map(|(&k, &v)| (k, v))
+            .collect(),
+        peak_rss: peak_rss.max(rss(pid).0),
+        start_rss,
+    }
+}
+
+fn report(name: &str, p: &Phase, frame_bytes: usize, clients: usize) {
+    let q = |f: f64| p.latencies_ms[((p.latencies_ms.len() as f64 - 1.0) * f).round() as usize];
+    println!(
+        "{}",
+        serde_json::json!({
+            "phase": name,
+            "clients": clients,
+            "frame_bytes": frame_bytes,
+            "seconds": p.seconds,
+            "frames": p.frames,
+            "frames_per_s": p.frames as f64 / p.seconds,
+            "p50_ms": q(0.5),
+            "p99_ms": q(0.99),
+            "statuses": p.statuses.iter().map(|(s, n)| (s.to_string(), *n)).collect::<std::collections::BTreeMap<_, _>>(),
+            "server_rss_before_mib": p.start_rss as f64 / 1048576.0,
+            "server_peak_rss_mib": p.peak_rss as f64 / 1048576.0,
+            "bodies_if_all_held_mib": (frame_bytes * clients) as f64 / 1048576.0,
+        })
+    );
+}
+
+fn frame_bytes(config: &RadarConfig, seed: u64) -> Vec<u8> {
+    let mut sim = RadarSim::paper();
+    sim.config = config.clone();
+    let f = sim.simulate(
+        &Scene::preset(SceneKind::Cluttered, Target::tag(7.0, -1.0)),
+        seed,
+    );
+    npy::write(&npy::NpyArray {
+        shape: f.shape.to_vec(),
+        data: f.data,
+    })
+}
+
+fn main() {
+    if std::env::args().any(|a| a == "--list") {
+        return;
+    }
+    let seconds: f64 = std::env::var("CALTAG_LOAD_SECONDS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(20.0);
+    let clients: usize = std::env::var("CALTAG_LOAD_CLIENTS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(32);
+    let dir = std::env::temp_dir().join(format!("caltag-load-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let server = common::start(&dir.join("data"), &dir.join("server.log"));
+    let (addr, pid) = (server.1, server.0.id());
+
+    let paper = RadarConfig::paper();
+    let frame = Arc::new(frame_bytes(&paper, 1));
+    let session = create_session(addr, &paper);
+    let p = run_phase(addr, pid, &session, frame.clone(), clients, seconds);
+    report("paper_frames", &p, frame.len(), clients);
+
+    let mut big = RadarConfig::paper();
+    big.chirps_per_frame = 4096;
+    big.samples_per_chirp = 1024;
+    big.processing.doppler_fft_size = 4096;
+    let frame = Arc::new(frame_bytes(&big, 2));
+    let session = create_session(addr, &big);
+    let p = run_phase(addr, pid, &session, frame.clone(), clients, seconds);
+    report("64_mib_frames", &p, frame.len(), clients);
+    drop(server);
+    let _ = std::fs::remove_dir_all(&dir);
+}
