@@ -20,12 +20,20 @@ pub fn smoothed_covariance(sequences: &[&[Complex64]], l: usize) -> DMatrix<Comp
     let used: Vec<&[Complex64]> = sequences.iter().copied().filter(|s| s.len() >= l).collect();
     for seq in &used {
         let w = seq.len() - l + 1;
+        let re: Vec<f64> = seq.iter().map(|z| z.re).collect();
+        let im: Vec<f64> = seq.iter().map(|z| z.im).collect();
         for j in 0..l {
-            let mut acc = Complex64::default();
+            // x[s]·x*[s+j], summed in four lanes so the loop vectorises.
+            let (a_re, a_im) = (&re[..w], &im[..w]);
+            let (b_re, b_im) = (&re[j..j + w], &im[j..j + w]);
+            let mut sr = [0.0f64; 4];
+            let mut si = [0.0f64; 4];
             for s in 0..w {
-                acc += seq[s] * seq[s + j].conj();
+                let lane = s % 4;
+                sr[lane] += a_re[s] * b_re[s] + a_im[s] * b_im[s];
+                si[lane] += a_im[s] * b_re[s] - a_re[s] * b_im[s];
             }
-            r[(0, j)] += acc;
+            r[(0, j)] += Complex64::new(sr.iter().sum(), si.iter().sum());
         }
         count += w;
     }
@@ -343,8 +351,8 @@ pub fn tone_amplitudes(x: &[Complex64], omegas: &[f64]) -> Option<Vec<Complex64>
 /// (VᴴV)⁻¹Vᴴ is formed once and applied to every sequence.
 #[derive(Debug, Clone)]
 pub struct ToneFit {
-    /// k × n.
-    pinv: DMatrix<Complex64>,
+    /// The k rows of the pseudo-inverse, each n long.
+    rows: Vec<Vec<Complex64>>,
 }
 
 impl ToneFit {
@@ -363,16 +371,20 @@ impl ToneFit {
         if pinv.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
             return None;
         }
-        Some(ToneFit { pinv })
+        let rows = (0..k)
+            .map(|i| pinv.row(i).iter().copied().collect())
+            .collect();
+        Some(ToneFit { rows })
     }
 
     pub fn fit(&self, x: &[Complex64]) -> Option<Vec<Complex64>> {
-        if x.len() != self.pinv.ncols() {
+        if self.rows.first().is_none_or(|r| r.len() != x.len()) {
             return None;
         }
         Some(
-            (0..self.pinv.nrows())
-                .map(|i| self.pinv.row(i).iter().zip(x).map(|(p, v)| p * v).sum())
+            self.rows
+                .iter()
+                .map(|r| r.iter().zip(x).map(|(p, v)| p * v).sum())
                 .collect(),
         )
     }

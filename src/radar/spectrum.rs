@@ -25,8 +25,19 @@ pub struct RangeFft {
 
 #[derive(Clone)]
 enum RangeKind {
-    Real(Arc<dyn RealToComplex<f32>>),
+    Real(Arc<dyn RealToComplex<f32>>, Option<Pruned>),
     Complex(Arc<dyn Fft<f32>>),
+}
+
+/// The real FFT split by hand, for spectra needed at a few bins only: the N/2-point complex
+/// FFT of the samples packed in pairs, then the even/odd separation realfft runs over every
+/// bin done for the wanted bins alone (for the tag's 62 of 513, most of a real FFT's
+/// post-processing is skipped).
+#[derive(Clone)]
+struct Pruned {
+    half: Arc<dyn Fft<f32>>,
+    /// e^{−j2πk/N}, k ≤ N/2.
+    twiddles: Vec<Complex32>,
 }
 
 /// Scratch for [`RangeFft::transform`], with the running slow-time sum that
@@ -38,6 +49,15 @@ pub struct RangeScratch {
     scratch: Vec<Complex32>,
     sum_real: Vec<f32>,
     sum_complex: Vec<Complex32>,
+    packed: Vec<Complex32>,
+    half_scratch: Vec<Complex32>,
+}
+
+/// The f32 pairs of a complex slice, for writing real samples two to a complex value.
+fn as_floats(z: &mut [Complex32]) -> &mut [f32] {
+    // SAFETY: Complex<f32> is #[repr(C)] { re: f32, im: f32 }, so n of them are 2n
+    // contiguous, aligned f32; the borrow is carried over to the result.
+    unsafe { std::slice::from_raw_parts_mut(z.as_mut_ptr().cast::<f32>(), z.len() * 2) }
 }
 
 impl RangeFft {
@@ -50,7 +70,18 @@ impl RangeFft {
             .map(|w| w as f32)
             .collect();
         let kind = match config.sampling {
-            Sampling::Real => RangeKind::Real(RealFftPlanner::<f32>::new().plan_fft_forward(nfft)),
+            Sampling::Real => {
+                let pruned = (nfft % 2 == 0).then(|| Pruned {
+                    half: FftPlanner::<f32>::new().plan_fft_forward(nfft / 2),
+                    twiddles: (0..=nfft / 2)
+                        .map(|k| {
+                            let z = Complex64::from_polar(1.0, -2.0 * PI * k as f64 / nfft as f64);
+                            Complex32::new(z.re as f32, z.im as f32)
+                        })
+                        .collect(),
+                });
+                RangeKind::Real(RealFftPlanner::<f32>::new().plan_fft_forward(nfft), pruned)
+            }
             Sampling::Complex => {
                 RangeKind::Complex(FftPlanner::<f32>::new().plan_fft_forward(nfft))
             }
@@ -66,7 +97,7 @@ impl RangeFft {
     /// Number of output bins: nfft/2 + 1 for real input, nfft for complex.
     pub fn bins(&self) -> usize {
         match self.kind {
-            RangeKind::Real(_) => self.nfft / 2 + 1,
+            RangeKind::Real(..) => self.nfft / 2 + 1,
             RangeKind::Complex(_) => self.nfft,
         }
     }
@@ -78,11 +109,15 @@ impl RangeFft {
     pub fn scratch(&self) -> RangeScratch {
         let mut s = RangeScratch::default();
         match &self.kind {
-            RangeKind::Real(p) => {
+            RangeKind::Real(p, pruned) => {
                 s.real_in = p.make_input_vec();
                 s.complex_buf = p.make_output_vec();
                 s.scratch = p.make_scratch_vec();
                 s.sum_real = vec![0.0; self.n];
+                if let Some(h) = pruned {
+                    s.packed = vec![Complex32::default(); self.nfft / 2];
+                    s.half_scratch = vec![Complex32::default(); h.half.get_inplace_scratch_len()];
+                }
             }
             RangeKind::Complex(p) => {
                 s.complex_buf = vec![Complex32::default(); self.nfft];
@@ -122,10 +157,54 @@ impl RangeFft {
         self.run(s)
     }
 
+    /// As [`transform_summing`](Self::transform_summing), but only the spectrum's values at
+    /// `bins` are computed, handed to `out(i, X[bins[i]])` (a pruned real FFT for real
+    /// sampling; the full complex FFT for complex).
+    pub fn transform_bins_summing(
+        &self,
+        cube: &Cube,
+        antenna: usize,
+        chirp: usize,
+        weight: f32,
+        bins: &[usize],
+        s: &mut RangeScratch,
+        mut out: impl FnMut(usize, Complex32),
+    ) {
+        let RangeKind::Real(_, Some(p)) = &self.kind else {
+            let spectrum = self.transform_summing(cube, antenna, chirp, weight, s);
+            for (i, &k) in bins.iter().enumerate() {
+                out(i, spectrum[k]);
+            }
+            return;
+        };
+        let off = cube.offset(antenna, chirp);
+        let n = self.n;
+        let packed = as_floats(&mut s.packed);
+        let sum = Some((&mut s.sum_real[..], weight));
+        match &cube.data {
+            Samples::Int16(v) => kernels::window_into(&v[off..off + n], &self.window, packed, sum),
+            Samples::Real(v) => kernels::window_into(&v[off..off + n], &self.window, packed, sum),
+            Samples::Complex(_) => {
+                unreachable!("cube sampling is checked against the config before processing")
+            }
+        }
+        packed[n..].fill(0.0);
+        p.half
+            .process_with_scratch(&mut s.packed, &mut s.half_scratch);
+        let h = s.packed.len();
+        for (i, &k) in bins.iter().enumerate() {
+            let z = s.packed[k % h];
+            let zc = s.packed[(h - k % h) % h].conj();
+            let even = (z + zc) * 0.5;
+            let odd = (z - zc) * Complex32::new(0.0, -0.5);
+            out(i, even + p.twiddles[k] * odd);
+        }
+    }
+
     /// The spectrum of the slow-time sum, which is then reset to zero.
     pub fn sum_spectrum<'a>(&self, s: &'a mut RangeScratch) -> &'a [Complex32] {
         match self.kind {
-            RangeKind::Real(_) => {
+            RangeKind::Real(..) => {
                 s.real_in[..self.n].copy_from_slice(&s.sum_real);
                 s.real_in[self.n..].fill(0.0);
                 s.sum_real.fill(0.0);
@@ -151,10 +230,10 @@ impl RangeFft {
         let off = cube.offset(antenna, chirp);
         let n = self.n;
         match (&self.kind, &cube.data) {
-            (RangeKind::Real(_), Samples::Int16(v)) => {
+            (RangeKind::Real(..), Samples::Int16(v)) => {
                 load_real(&v[off..off + n], &self.window, weight, s)
             }
-            (RangeKind::Real(_), Samples::Real(v)) => {
+            (RangeKind::Real(..), Samples::Real(v)) => {
                 load_real(&v[off..off + n], &self.window, weight, s)
             }
             (RangeKind::Complex(_), Samples::Complex(v)) => {
@@ -175,7 +254,7 @@ impl RangeFft {
 
     fn run<'a>(&self, s: &'a mut RangeScratch) -> &'a [Complex32] {
         match &self.kind {
-            RangeKind::Real(plan) => {
+            RangeKind::Real(plan, _) => {
                 plan.process_with_scratch(&mut s.real_in, &mut s.complex_buf, &mut s.scratch)
                     .expect("buffer sizes come from the plan");
             }
@@ -584,6 +663,33 @@ mod tests {
                     "bin {k}"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn pruned_bins_match_the_full_real_fft() {
+        let mut c = RadarConfig::paper();
+        c.rx_antennas = 1;
+        c.chirps_per_frame = 2;
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+        let data: Vec<i16> = (0..2 * 992)
+            .map(|_| rng.random_range(-2000..2000))
+            .collect();
+        let cube = Cube::new([1, 2, 992], Samples::Int16(data)).unwrap();
+        let fft = RangeFft::new(&c, Window::Hann);
+        let mut s = fft.scratch();
+        let bins: Vec<usize> = (0..=512).collect();
+        let mut got = vec![Complex32::default(); bins.len()];
+        fft.transform_bins_summing(&cube, 0, 1, 1.0, &bins, &mut s, |i, x| got[i] = x);
+        let want = fft.transform(&cube, 0, 1, &mut s).to_vec();
+        let scale = want.iter().map(|z| z.norm()).fold(0.0, f32::max);
+        for k in bins {
+            assert!(
+                (got[k] - want[k]).norm() <= 1e-5 * scale,
+                "bin {k}: {} vs {}",
+                got[k],
+                want[k]
+            );
         }
     }
 

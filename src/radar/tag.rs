@@ -326,12 +326,16 @@ impl TagDetector {
         for m in 0..na {
             for l in 0..nl {
                 let w = self.doppler_window[l];
-                let spectrum = self
-                    .range_fft
-                    .transform_summing(cube, m, l, w, &mut ws.range);
-                for (bi, &k) in self.region.bins.iter().enumerate() {
-                    ws.spec[(m * nb + bi) * nl + l] = spectrum[k] * w;
-                }
+                let spec = &mut ws.spec;
+                self.range_fft.transform_bins_summing(
+                    cube,
+                    m,
+                    l,
+                    w,
+                    &self.region.bins,
+                    &mut ws.range,
+                    |bi, x| spec[(m * nb + bi) * nl + l] = x * w,
+                );
             }
             let zero = self.range_fft.sum_spectrum(&mut ws.range);
             for (p, z) in ws.zero_power.iter_mut().zip(zero) {
