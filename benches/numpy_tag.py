@@ -6,8 +6,8 @@ What a competent researcher would write from the paper, vectorised, not delibera
 range FFT (np.fft.rfft) of every chirp, Doppler FFT (np.fft.fft, zero-padded to the config's
 size) over the tag's range bins only, peak search in the tag region with the lower harmonic
 beside it, the slow-time DFT at the tag's Doppler, range MUSIC on the full-rate fast-time
-sequence (spatially smoothed, forward-backward averaged, subarray of 128, np.linalg.eigh,
-pseudo-spectrum on a grid then a finer grid), least-squares amplitudes per chirp group and
+sequence (spatially smoothed, forward-backward averaged, subarray of 128, np.linalg.eigh, model
+order from the eigenvalues, pseudo-spectrum on a grid then a finer grid), least-squares amplitudes per chirp group and
 antenna, and angle MUSIC across the 8 antennas (eigh, grid, finer grid).
 
 Usage:
@@ -46,6 +46,14 @@ def window(kind, n):
 def music_noise(R, dim):
     w, v = np.linalg.eigh(R)
     return v[:, : R.shape[0] - dim]  # eigh sorts ascending
+
+
+def music_noise_auto(R, min_dim):
+    """Noise subspace with the order counted from the eigenvalues: the full-rate sequence
+    holds the residual of every static scatterer besides the tag's tones."""
+    w, v = np.linalg.eigh(R)
+    dim = max(min_dim, int(np.sum(w > 10.0 * np.median(w))))
+    return v[:, : R.shape[0] - min(dim, R.shape[0] // 2)]
 
 
 def pseudo(En, omegas):
@@ -131,7 +139,7 @@ def detect(cube, cfg):
     R = snaps.T @ snaps.conj() / snaps.shape[0]
     J = np.eye(sub_len)[::-1]
     R = 0.5 * (R + J @ R.conj() @ J)
-    En = music_noise(R, 2 if lower_hz is not None else 1)
+    En = music_noise_auto(R, 2 if lower_hz is not None else 1)
     w_of = lambda f: 2 * np.pi * f / fs
     grid = w_of(p.get("music_range_grid_m", 0.02) / m_per_hz)
     wu = peak_on_grid(En, w_of(upper_hz - 1.5 * df), w_of(upper_hz + 1.5 * df), grid)

@@ -30,32 +30,6 @@ fn radar(c: &mut Criterion) {
     g.bench_function("floor_one_fft_per_chirp", |b| {
         b.iter(|| floor.run(black_box(&cube)))
     });
-    // The irreducible part of that floor: realfft's N/2-point complex FFT of the samples
-    // packed in pairs, without its post-processing (which the pipeline prunes to the tag's
-    // bins). Reported so the pipeline's ratio to both can be read.
-    let half = rustfft::FftPlanner::<f32>::new()
-        .plan_fft_forward(sim.config.processing.range_fft_size / 2);
-    let mut packed = vec![rustfft::num_complex::Complex32::default(); half.len()];
-    let mut scratch =
-        vec![rustfft::num_complex::Complex32::default(); half.get_inplace_scratch_len()];
-    g.bench_function("floor_packed_half_size_complex_fft", |b| {
-        b.iter(|| {
-            let caltag::radar::cube::Samples::Int16(v) = &cube.data else {
-                unreachable!("simulated frames are int16")
-            };
-            for chirp in v.chunks_exact(cube.samples) {
-                for (z, p) in packed.iter_mut().zip(chirp.chunks(2)) {
-                    *z = rustfft::num_complex::Complex32::new(
-                        f32::from(p[0]),
-                        p.get(1).map_or(0.0, |&x| f32::from(x)),
-                    );
-                }
-                packed[cube.samples.div_ceil(2)..].fill(Default::default());
-                half.process_with_scratch(&mut packed, &mut scratch);
-                black_box(&packed);
-            }
-        })
-    });
     g.bench_function("range_doppler", |b| {
         b.iter(|| det.range_doppler(black_box(&cube), &mut ws))
     });

@@ -71,7 +71,7 @@ impl RangeFft {
             .collect();
         let kind = match config.sampling {
             Sampling::Real => {
-                let pruned = (nfft % 2 == 0).then(|| Pruned {
+                let pruned = nfft.is_multiple_of(2).then(|| Pruned {
                     half: FftPlanner::<f32>::new().plan_fft_forward(nfft / 2),
                     twiddles: (0..=nfft / 2)
                         .map(|k| {
@@ -163,8 +163,7 @@ impl RangeFft {
     pub fn transform_bins_summing(
         &self,
         cube: &Cube,
-        antenna: usize,
-        chirp: usize,
+        (antenna, chirp): (usize, usize),
         weight: f32,
         bins: &[usize],
         s: &mut RangeScratch,
@@ -680,7 +679,7 @@ mod tests {
         let mut s = fft.scratch();
         let bins: Vec<usize> = (0..=512).collect();
         let mut got = vec![Complex32::default(); bins.len()];
-        fft.transform_bins_summing(&cube, 0, 1, 1.0, &bins, &mut s, |i, x| got[i] = x);
+        fft.transform_bins_summing(&cube, (0, 1), 1.0, &bins, &mut s, |i, x| got[i] = x);
         let want = fft.transform(&cube, 0, 1, &mut s).to_vec();
         let scale = want.iter().map(|z| z.norm()).fold(0.0, f32::max);
         for k in bins {

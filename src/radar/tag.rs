@@ -329,8 +329,7 @@ impl TagDetector {
                 let spec = &mut ws.spec;
                 self.range_fft.transform_bins_summing(
                     cube,
-                    m,
-                    l,
+                    (m, l),
                     w,
                     &self.region.bins,
                     &mut ws.range,
