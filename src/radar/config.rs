@@ -233,6 +233,15 @@ impl RadarConfig {
         }
     }
 
+    /// A frame's (antennas, chirps, samples).
+    pub fn cube_shape(&self) -> [usize; 3] {
+        [
+            self.rx_antennas,
+            self.chirps_per_frame,
+            self.samples_per_chirp,
+        ]
+    }
+
     /// Duration of the sampled part of a chirp, N / f_s (s).
     pub fn chirp_duration_s(&self) -> f64 {
         self.samples_per_chirp as f64 / self.sample_rate_hz

@@ -71,23 +71,8 @@ impl Cube {
         if array.data.is_empty() {
             return Err(CubeError::Empty);
         }
-        if array.shape.len() != 3 {
-            return Err(CubeError::Rank {
-                got: array.shape.len(),
-                shape: array.shape,
-            });
-        }
-        let expected = [
-            config.rx_antennas,
-            config.chirps_per_frame,
-            config.samples_per_chirp,
-        ];
-        if array.shape[..] != expected[..] {
-            return Err(CubeError::Shape {
-                got: array.shape,
-                expected,
-            });
-        }
+        Cube::check_shape(&array.shape, config)?;
+        let expected = config.cube_shape();
         let dtype_err = |d: &NpyData| CubeError::Dtype {
             dtype: d.dtype_name().to_string(),
             sampling: format!("{:?}", config.sampling).to_lowercase(),
@@ -141,17 +126,28 @@ impl Cube {
         })
     }
 
+    /// Checks that a shape (as a `.npy` header gives it, before any sample is read) is the
+    /// config's (antennas, chirps, samples).
+    pub fn check_shape(shape: &[usize], config: &RadarConfig) -> Result<(), CubeError> {
+        if shape.len() != 3 {
+            return Err(CubeError::Rank {
+                got: shape.len(),
+                shape: shape.to_vec(),
+            });
+        }
+        let expected = config.cube_shape();
+        if shape != expected {
+            return Err(CubeError::Shape {
+                got: shape.to_vec(),
+                expected,
+            });
+        }
+        Ok(())
+    }
+
     /// Checks that this cube fits a config (shape and sampling kind).
     pub fn check(&self, config: &RadarConfig) -> Result<(), CubeError> {
-        let expected = [
-            config.rx_antennas,
-            config.chirps_per_frame,
-            config.samples_per_chirp,
-        ];
-        let got = vec![self.antennas, self.chirps, self.samples];
-        if got[..] != expected[..] {
-            return Err(CubeError::Shape { got, expected });
-        }
+        Cube::check_shape(&[self.antennas, self.chirps, self.samples], config)?;
         let ok = matches!(
             (&self.data, config.sampling),
             (Samples::Int16(_) | Samples::Real(_), Sampling::Real)

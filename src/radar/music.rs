@@ -113,14 +113,9 @@ impl NoiseSubspace {
             real_eigen(&r)
         } else {
             let eig = SymmetricEigen::new(r);
-            let mut order: Vec<usize> = (0..l).collect();
-            order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-            let values = order.iter().map(|&c| eig.eigenvalues[c]).collect();
-            let vectors = order
-                .iter()
-                .map(|&c| eig.eigenvectors.column(c).iter().copied().collect())
-                .collect();
-            (values, vectors)
+            descending(eig.eigenvalues.as_slice(), |c| {
+                eig.eigenvectors.column(c).iter().copied().collect()
+            })
         };
         let dim = signal_dim(&eigenvalues);
         if dim >= l {
@@ -274,23 +269,29 @@ fn real_eigen(r: &DMatrix<Complex64>) -> (Vec<f64>, Vec<Vec<Complex64>>) {
     });
     let t = (&t + t.transpose()) * 0.5;
     let eig = SymmetricEigen::new(t);
-    let mut order: Vec<usize> = (0..l).collect();
-    order.sort_by(|&a, &b| eig.eigenvalues[b].total_cmp(&eig.eigenvalues[a]));
-    let values = order.iter().map(|&c| eig.eigenvalues[c]).collect();
-    let vectors = order
-        .iter()
-        .map(|&c| {
-            let v = eig.eigenvectors.column(c);
-            let mut u = vec![Complex64::default(); l];
-            for (col, &vc) in q.iter().zip(v.iter()) {
-                for &(row, qv) in col {
-                    u[row] += qv * vc;
-                }
+    descending(eig.eigenvalues.as_slice(), |c| {
+        let v = eig.eigenvectors.column(c);
+        let mut u = vec![Complex64::default(); l];
+        for (col, &vc) in q.iter().zip(v.iter()) {
+            for &(row, qv) in col {
+                u[row] += qv * vc;
             }
-            u
-        })
-        .collect();
-    (values, vectors)
+        }
+        u
+    })
+}
+
+/// Eigenvalues in descending order with their eigenvectors, `vector(c)` giving column c's.
+fn descending(
+    values: &[f64],
+    vector: impl Fn(usize) -> Vec<Complex64>,
+) -> (Vec<f64>, Vec<Vec<Complex64>>) {
+    let mut order: Vec<usize> = (0..values.len()).collect();
+    order.sort_by(|&a, &b| values[b].total_cmp(&values[a]));
+    (
+        order.iter().map(|&c| values[c]).collect(),
+        order.iter().map(|&c| vector(c)).collect(),
+    )
 }
 
 /// Golden-section search for the minimum of a unimodal function on [a, b].

@@ -416,16 +416,6 @@ impl SlowTime {
             &self.im[row..row + self.stride],
         )
     }
-
-    /// One group's antenna as f64 complex samples (no padding), for tests and slow paths.
-    pub fn to_complex(&self, group: usize, antenna: usize) -> Vec<Complex64> {
-        let (re, im) = self.row(group, antenna);
-        re[..self.samples]
-            .iter()
-            .zip(&im[..self.samples])
-            .map(|(&a, &b)| Complex64::new(a as f64, b as f64))
-            .collect()
-    }
 }
 
 /// Mixes a band centred on `centre_hz` down to DC, low-passes it with a Kaiser-windowed sinc
@@ -434,8 +424,6 @@ impl SlowTime {
 #[derive(Debug, Clone)]
 pub struct Decimator {
     pub factor: usize,
-    /// Edge of the pass band (Hz either side of the centre).
-    pub half_band_hz: f64,
     taps: Vec<f64>,
     rate_hz: f64,
 }
@@ -444,7 +432,6 @@ pub struct Decimator {
 /// y[k] = e^{−jω₀kF} Σ_t (h_t e^{−jω₀t}) x[kF + t], so no per-sample phasor is computed.
 #[derive(Debug, Clone)]
 pub struct MixedTaps {
-    pub centre_hz: f64,
     /// Complex taps, zero-padded to a multiple of [`LANES`].
     re: Vec<f32>,
     im: Vec<f32>,
@@ -480,7 +467,6 @@ impl Decimator {
             if factor == 1 {
                 return Decimator {
                     factor,
-                    half_band_hz,
                     taps: vec![1.0],
                     rate_hz,
                 };
@@ -513,7 +499,6 @@ impl Decimator {
                 taps.iter_mut().for_each(|t| *t /= sum);
                 return Decimator {
                     factor,
-                    half_band_hz,
                     taps,
                     rate_hz,
                 };
@@ -557,12 +542,7 @@ impl Decimator {
         let phase = (0..self.output_len(input_len))
             .map(|k| Complex64::from_polar(1.0, w * (k * self.factor) as f64))
             .collect();
-        MixedTaps {
-            centre_hz,
-            re,
-            im,
-            phase,
-        }
+        MixedTaps { re, im, phase }
     }
 
     /// Filters and decimates one [`SlowTime`] row (re, im with its padding) of `samples`

@@ -525,7 +525,7 @@ pub fn raw_cube(
 /// The streaming decoder of a raw frame for this session (see [`raw_cube`]).
 pub fn raw_reader(session: &Session, dtype: Option<&str>) -> Result<NpyReader, SessionError> {
     let c = &session.config.radar;
-    let shape = vec![c.rx_antennas, c.chirps_per_frame, c.samples_per_chirp];
+    let shape = c.cube_shape().to_vec();
     let default = if c.sampling == Sampling::Real {
         "int16"
     } else {

@@ -4,6 +4,7 @@ use super::error::{ApiError, ErrorBody};
 use super::{AppState, BodyPermit, Loaded};
 use crate::formats::npy::{self, NpyArray};
 use crate::lidar::PointCloud;
+use crate::radar::Cube;
 use crate::session::manager::{self, UploadMeta};
 use crate::session::model::{DetectionRecord, FrameMeta, Sensor, Session};
 use axum::Json;
@@ -72,7 +73,14 @@ impl Upload {
         if let Some(n) = self.content_length.filter(|&n| n > limit) {
             return Err(self.too_large(s, n));
         }
-        let invalid = |e: npy::NpyError| ApiError::unprocessable("invalid_frame", e.to_string());
+        // A raw frame's length is fixed by the session's shape; a `.npy` states its own.
+        let raw = self.media_type == "application/octet-stream";
+        let decode_error = |e: npy::NpyError| match e {
+            npy::NpyError::LengthMismatch { .. } if raw => {
+                ApiError::unprocessable("shape_mismatch", e.to_string())
+            }
+            e => ApiError::unprocessable("invalid_frame", e.to_string()),
+        };
         let (mut reader, mut permit) = match self.media_type.as_str() {
             "application/x-npy" => (npy::NpyReader::new(Default::default()), None),
             "application/octet-stream" => {
@@ -101,49 +109,22 @@ impl Upload {
             if received > limit {
                 return Err(self.too_large(s, received));
             }
-            reader.push(&data).map_err(|e| match e {
-                npy::NpyError::LengthMismatch { .. } if permit.is_some() => {
-                    ApiError::unprocessable("shape_mismatch", e.to_string())
-                }
-                e => invalid(e),
-            })?;
+            reader.push(&data).map_err(decode_error)?;
             if permit.is_none()
                 && let Some(h) = reader.header()
             {
-                check_header(h, &self.session)?;
+                Cube::check_shape(&h.shape, &self.session.config.radar)
+                    .map_err(|e| ApiError::unprocessable("invalid_frame", e.to_string()))?;
                 if h.payload_bytes as u64 > limit {
                     return Err(self.too_large(s, h.payload_bytes as u64));
                 }
                 permit = Some(s.reserve_body(h.payload_bytes).await?);
             }
         }
-        let raw = self.media_type == "application/octet-stream";
-        let array = reader.finish().map_err(|e| match e {
-            npy::NpyError::LengthMismatch { .. } if raw => {
-                ApiError::unprocessable("shape_mismatch", e.to_string())
-            }
-            e => invalid(e),
-        })?;
+        let array = reader.finish().map_err(decode_error)?;
         let permit = permit.ok_or_else(|| ApiError::internal("frame without a reservation"))?;
         Ok((array, received, permit))
     }
-}
-
-/// Refuses a `.npy` frame whose header cannot fit the session's radar, before its payload
-/// is read.
-fn check_header(h: &npy::NpyHeader, session: &Session) -> Result<(), ApiError> {
-    let c = &session.config.radar;
-    let expected = [c.rx_antennas, c.chirps_per_frame, c.samples_per_chirp];
-    if h.shape[..] != expected[..] {
-        return Err(ApiError::unprocessable(
-            "invalid_frame",
-            format!(
-                "cube shape {:?} does not match the config's (antennas, chirps, samples) = {expected:?}",
-                h.shape
-            ),
-        ));
-    }
-    Ok(())
 }
 
 impl axum::extract::FromRequest<AppState> for Upload {
