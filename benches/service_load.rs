@@ -8,6 +8,11 @@
 //! (8 × 4096 × 1024 int16) from every client at once, reporting the peak RSS against what 32
 //! bodies held at once would take: the in-flight body budget (default 4 × the 72 MiB body
 //! limit) is what keeps it bounded.
+//!
+//! With `CALTAG_LOAD_REPLICAS=1,2,3` (and PostgreSQL on `CALTAG_TEST_POSTGRES_URL`, default
+//! `postgres://postgres@127.0.0.1:5432/postgres`), a third phase per count: that many replicas
+//! on one fresh PostgreSQL database, the clients spread round-robin over them, paper frames;
+//! frames/s, latencies and the replicas' summed peak RSS.
 
 #[path = "../tests/common/mod.rs"]
 mod common;
@@ -108,9 +113,9 @@ struct Phase {
     start_rss: u64,
 }
 
+/// `servers`: (address, pid) of each replica; client `c` talks to replica `c % n`.
 fn run_phase(
-    addr: SocketAddr,
-    pid: u32,
+    servers: &[(SocketAddr, u32)],
     session: &str,
     frame: Arc<Vec<u8>>,
     clients: usize,
@@ -120,7 +125,8 @@ fn run_phase(
     let frames = Arc::new(AtomicU64::new(0));
     let latencies = Arc::new(Mutex::new(Vec::new()));
     let statuses = Arc::new(Mutex::new(std::collections::BTreeMap::<u16, u64>::new()));
-    let start_rss = rss(pid).0;
+    let total_rss = || servers.iter().map(|s| rss(s.1).0).sum::<u64>();
+    let start_rss = total_rss();
     let t0 = Instant::now();
     let workers: Vec<_> = (0..clients)
         .map(|c| {
@@ -132,6 +138,7 @@ fn run_phase(
                 frame.clone(),
             );
             let path = format!("/v1/sessions/{session}/radar?position={}", c + 1);
+            let addr = servers[c % servers.len()].0;
             std::thread::spawn(move || {
                 let mut conn = Conn::open(addr);
                 let mut mine = Vec::new();
@@ -149,7 +156,7 @@ fn run_phase(
     let mut peak_rss = 0;
     while t0.elapsed().as_secs_f64() < seconds {
         std::thread::sleep(Duration::from_millis(20));
-        peak_rss = peak_rss.max(rss(pid).0);
+        peak_rss = peak_rss.max(total_rss());
     }
     stop.store(true, Ordering::Relaxed);
     for w in workers {
@@ -168,17 +175,18 @@ fn run_phase(
             .iter()
             .map(|(&k, &v)| (k, v))
             .collect(),
-        peak_rss: peak_rss.max(rss(pid).0),
+        peak_rss: peak_rss.max(total_rss()),
         start_rss,
     }
 }
 
-fn report(name: &str, p: &Phase, frame_bytes: usize, clients: usize) {
+fn report(name: &str, replicas: usize, p: &Phase, frame_bytes: usize, clients: usize) {
     let q = |f: f64| p.latencies_ms[((p.latencies_ms.len() as f64 - 1.0) * f).round() as usize];
     println!(
         "{}",
         serde_json::json!({
             "phase": name,
+            "replicas": replicas,
             "clients": clients,
             "frame_bytes": frame_bytes,
             "seconds": p.seconds,
@@ -227,8 +235,8 @@ fn main() {
     let paper = RadarConfig::paper();
     let frame = Arc::new(frame_bytes(&paper, 1));
     let session = create_session(addr, &paper);
-    let p = run_phase(addr, pid, &session, frame.clone(), clients, seconds);
-    report("paper_frames", &p, frame.len(), clients);
+    let p = run_phase(&[(addr, pid)], &session, frame.clone(), clients, seconds);
+    report("paper_frames", 1, &p, frame.len(), clients);
 
     let mut big = RadarConfig::paper();
     big.chirps_per_frame = 4096;
@@ -236,8 +244,36 @@ fn main() {
     big.processing.doppler_fft_size = 4096;
     let frame = Arc::new(frame_bytes(&big, 2));
     let session = create_session(addr, &big);
-    let p = run_phase(addr, pid, &session, frame.clone(), clients, seconds);
-    report("64_mib_frames", &p, frame.len(), clients);
+    let p = run_phase(&[(addr, pid)], &session, frame.clone(), clients, seconds);
+    report("64_mib_frames", 1, &p, frame.len(), clients);
     drop(server);
+
+    let counts = std::env::var("CALTAG_LOAD_REPLICAS").unwrap_or_default();
+    let frame = Arc::new(frame_bytes(&paper, 1));
+    for n in counts
+        .split(',')
+        .filter_map(|c| c.trim().parse::<usize>().ok())
+    {
+        let rt = tokio::runtime::Runtime::new().unwrap();
+        let Some(db) = rt.block_on(common::PgDatabase::create("load")) else {
+            return;
+        };
+        let servers: Vec<common::Server> = (0..n)
+            .map(|i| {
+                let data = dir.join(format!("replica{i}"));
+                let args = ["serve", "--no-zenoh", "--listen", "127.0.0.1:0", "--data"];
+                let mut args = args.to_vec();
+                args.push(data.to_str().unwrap());
+                let env = [("CALTAG_DATABASE_URL", db.url.as_str())];
+                common::spawn_server(&args, &env, &dir.join(format!("replica{i}.log")))
+            })
+            .collect();
+        let ends: Vec<(SocketAddr, u32)> = servers.iter().map(|s| (s.1, s.0.id())).collect();
+        let session = create_session(ends[0].0, &paper);
+        let p = run_phase(&ends, &session, frame.clone(), clients, seconds);
+        report("replicas_on_postgres", n, &p, frame.len(), clients);
+        drop(servers);
+        rt.block_on(db.drop_it());
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,7 +1,9 @@
 # Two caltag replicas on one PostgreSQL, behind an eclipse/zenoh router.
 # From the repository root: docker compose -f docker/compose.yaml up --build
 # HTTP: replica 1 on 127.0.0.1:8081, replica 2 on 127.0.0.1:8082 (any replica serves any
-# session). Zenoh: vehicles and stations connect to the router on 7447.
+# session). Zenoh: vehicles and stations connect to the router on 7447; both replicas are its
+# clients and split the stations by leases in PostgreSQL (a dead replica's stations are taken
+# over within CALTAG_ZENOH_LEASE_TTL_S, 3 s by default).
 
 name: caltag
 
@@ -56,9 +58,8 @@ services:
     environment:
       CALTAG_DATABASE_URL: postgres://caltag:caltag@postgres:5432/caltag
       CALTAG_INSECURE: "true"
-      # Zenoh ingest stays on replica 1 until station ownership by lease lands (issue 7):
-      # today every subscribed replica would process every sample.
-      CALTAG_ZENOH: "false"
+      CALTAG_ZENOH_MODE: client
+      CALTAG_ZENOH_CONNECT: tcp/zenoh-router:7447
     volumes:
       - caltag2:/var/lib/caltag
     ports:
@@ -66,7 +67,7 @@ services:
     depends_on:
       postgres:
         condition: service_healthy
-      caltag-1:
+      zenoh-router:
         condition: service_started
     restart: unless-stopped
 

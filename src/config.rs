@@ -51,6 +51,9 @@ pub struct ZenohConfig {
     pub prefix: String,
     /// Frames waiting per session; when full the oldest is dropped and counted.
     pub queue_depth: usize,
+    /// Seconds a replica's station lease lasts unrenewed (renewed every third of it): a dead
+    /// replica's stations are taken over within about this long.
+    pub lease_ttl_s: f64,
     /// Session settings per station (everything of a session but `station` and `id`), so a
     /// vehicle publishing to a session that does not exist yet gets one.
     pub station_defaults: BTreeMap<String, toml::Value>,
@@ -78,6 +81,7 @@ impl Default for ZenohConfig {
             multicast_scouting: false,
             prefix: "caltag".into(),
             queue_depth: 8,
+            lease_ttl_s: 3.0,
             station_defaults: BTreeMap::new(),
             ros_lidar: Vec::new(),
         }
@@ -114,7 +118,7 @@ pub enum ConfigError {
 
 /// Environment variables read, and the config keys they set (dotted: nested; the Zenoh
 /// endpoint lists are comma-separated).
-pub const ENV_KEYS: [(&str, &str); 11] = [
+pub const ENV_KEYS: [(&str, &str); 12] = [
     ("CALTAG_LISTEN", "listen"),
     ("CALTAG_DATA", "data_dir"),
     ("CALTAG_DATABASE_URL", "database_url"),
@@ -126,6 +130,7 @@ pub const ENV_KEYS: [(&str, &str); 11] = [
     ("CALTAG_ZENOH_MODE", "zenoh.mode"),
     ("CALTAG_ZENOH_LISTEN", "zenoh.listen"),
     ("CALTAG_ZENOH_CONNECT", "zenoh.connect"),
+    ("CALTAG_ZENOH_LEASE_TTL_S", "zenoh.lease_ttl_s"),
 ];
 
 /// Sets `a.b.c` in a table, creating the inner tables.
@@ -149,9 +154,12 @@ fn insert_dotted(table: &mut toml::Table, key: &str, value: toml::Value) {
 }
 
 fn env_value(raw: &str) -> toml::Value {
-    match raw.parse::<i64>() {
-        Ok(i) => toml::Value::Integer(i),
-        Err(_) => match raw {
+    if let Ok(i) = raw.parse::<i64>() {
+        return toml::Value::Integer(i);
+    }
+    match raw.parse::<f64>() {
+        Ok(f) if f.is_finite() => toml::Value::Float(f),
+        _ => match raw {
             "true" => toml::Value::Boolean(true),
             "false" => toml::Value::Boolean(false),
             _ => toml::Value::String(raw.to_string()),
@@ -246,6 +254,12 @@ impl ServiceConfig {
             return Err(ConfigError::Invalid(
                 "zenoh.queue_depth must be 1–1024".into(),
             ));
+        }
+        if !(0.5..=3600.0).contains(&z.lease_ttl_s) {
+            return Err(ConfigError::Invalid(format!(
+                "zenoh.lease_ttl_s must be 0.5–3600 seconds, not {}",
+                z.lease_ttl_s
+            )));
         }
         if z.prefix.is_empty() || z.prefix.contains(['/', '*', '$', '?', '#']) {
             return Err(ConfigError::Invalid(format!(

@@ -1,13 +1,15 @@
 //! Both stores (SQLite, PostgreSQL) pass the same tests: every record round-trips, listings
 //! page, idempotency keys deduplicate (also under concurrent writers), deletes cascade, and
-//! acknowledged writes survive reopening. PostgreSQL tests create a database of their own on
+//! acknowledged writes survive reopening, station leases exclude, expire and fence writes. PostgreSQL tests create a database of their own on
 //! `CALTAG_TEST_POSTGRES_URL` (default `postgres://postgres@127.0.0.1:5432/postgres`); without a
 //! server they print a loud SKIPPED line, and under `CI` they fail instead.
 #![cfg(feature = "service")]
 
+mod common;
+
 use caltag::radar::RadarConfig;
 use caltag::session::model::{
-    FrameMeta, NewDetection, NewSession, Override, Sensor, SessionConfig,
+    Fence, FrameMeta, NewDetection, NewSession, Override, Sensor, SessionConfig,
 };
 use caltag::store::postgres::PostgresStore;
 use caltag::store::sqlite::SqliteStore;
@@ -23,16 +25,7 @@ enum Backend {
 /// A fresh, empty store location: a directory, or a database of its own.
 enum Fixture {
     Sqlite(std::path::PathBuf),
-    Postgres {
-        admin: String,
-        db: String,
-        url: String,
-    },
-}
-
-fn postgres_admin_url() -> String {
-    std::env::var("CALTAG_TEST_POSTGRES_URL")
-        .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".into())
+    Postgres(common::PgDatabase),
 }
 
 impl Fixture {
@@ -44,46 +37,16 @@ impl Fixture {
                 let _ = std::fs::remove_dir_all(&d);
                 Some(Fixture::Sqlite(d))
             }
-            Backend::Postgres => {
-                use sqlx::Connection;
-                let admin = postgres_admin_url();
-                let mut conn = match sqlx::PgConnection::connect(&admin).await {
-                    Ok(c) => c,
-                    Err(e) => {
-                        assert!(
-                            std::env::var_os("CI").is_none(),
-                            "PostgreSQL at {admin} is required under CI: {e}"
-                        );
-                        eprintln!(
-                            "\n*** SKIPPED PostgreSQL store test `{tag}`: {admin}: {e} ***\n"
-                        );
-                        return None;
-                    }
-                };
-                let db = format!("caltag_store_{tag}_{}", std::process::id());
-                sqlx::raw_sql(sqlx::AssertSqlSafe(format!(
-                    "DROP DATABASE IF EXISTS {db} WITH (FORCE)"
-                )))
-                .execute(&mut conn)
+            Backend::Postgres => common::PgDatabase::create(&format!("store_{tag}"))
                 .await
-                .unwrap();
-                sqlx::raw_sql(sqlx::AssertSqlSafe(format!("CREATE DATABASE {db}")))
-                    .execute(&mut conn)
-                    .await
-                    .unwrap();
-                let base = admin.rsplit_once('/').map_or(admin.as_str(), |(b, _)| b);
-                let url = format!("{base}/{db}");
-                Some(Fixture::Postgres { admin, db, url })
-            }
+                .map(Fixture::Postgres),
         }
     }
 
     async fn open(&self) -> Arc<dyn Store> {
         match self {
             Fixture::Sqlite(d) => Arc::new(SqliteStore::open(d).await.unwrap()),
-            Fixture::Postgres { url, .. } => {
-                Arc::new(PostgresStore::connect(url, 8).await.unwrap())
-            }
+            Fixture::Postgres(db) => Arc::new(PostgresStore::connect(&db.url, 8).await.unwrap()),
         }
     }
 
@@ -92,16 +55,7 @@ impl Fixture {
             Fixture::Sqlite(d) => {
                 let _ = std::fs::remove_dir_all(d);
             }
-            Fixture::Postgres { admin, db, .. } => {
-                use sqlx::Connection;
-                if let Ok(mut c) = sqlx::PgConnection::connect(&admin).await {
-                    let _ = sqlx::raw_sql(sqlx::AssertSqlSafe(format!(
-                        "DROP DATABASE IF EXISTS {db} WITH (FORCE)"
-                    )))
-                    .execute(&mut c)
-                    .await;
-                }
-            }
+            Fixture::Postgres(db) => db.drop_it().await,
         }
     }
 }
@@ -127,6 +81,8 @@ on_both_backends!(
     idempotency_keys_store_once_and_overrides_toggle,
     acknowledged_writes_survive_reopening_without_a_clean_close,
     concurrent_writers_never_lose_or_double_count,
+    station_leases_exclude_take_over_on_expiry_and_fence_writes,
+    racing_replicas_take_an_expired_lease_once,
 );
 
 fn new_session(station: &str) -> NewSession {
@@ -159,6 +115,17 @@ fn detection(session: &str, key: Option<&str>, position: i64) -> NewDetection {
             shape: vec![8, 128, 992],
         },
         idempotency_key: key.map(String::from),
+        fence: None,
+    }
+}
+
+fn fenced(session: &str, key: Option<&str>, position: i64, owner: &str) -> NewDetection {
+    NewDetection {
+        fence: Some(Fence {
+            station: "A".into(),
+            owner: owner.into(),
+        }),
+        ..detection(session, key, position)
     }
 }
 
@@ -373,5 +340,124 @@ async fn concurrent_writers_never_lose_or_double_count(b: Backend) {
     assert_eq!(by_key.len(), 4 * 25);
     assert_eq!(all.len(), 4 * 25 + 8 * 5, "lost or doubled detections");
     drop((a, b2));
+    f.cleanup().await;
+}
+
+async fn station_leases_exclude_take_over_on_expiry_and_fence_writes(b: Backend) {
+    let Some(f) = Fixture::new(b, "leases").await else {
+        return;
+    };
+    // Two replicas' pools on one database.
+    let (r1, r2) = (f.open().await, f.open().await);
+    let s = r1.create_session(new_session("A")).await.unwrap();
+    let ttl = 0.6;
+    assert!(r1.acquire_lease("A", "one", ttl).await.unwrap());
+    assert!(
+        !r2.acquire_lease("A", "two", ttl).await.unwrap(),
+        "a live lease was taken"
+    );
+    assert!(
+        r2.acquire_lease("B", "two", ttl).await.unwrap(),
+        "stations are independent"
+    );
+    assert!(
+        r1.acquire_lease("A", "one", ttl).await.unwrap(),
+        "the holder renews"
+    );
+
+    // Under its lease the holder writes; the other replica's fenced write is refused.
+    let ok = r1
+        .add_detection(fenced(&s.id, None, 1, "one"))
+        .await
+        .unwrap();
+    assert_eq!(ok.position, Some(1));
+    let refused = r2.add_detection(fenced(&s.id, None, 2, "two")).await;
+    assert!(
+        matches!(refused, Err(StoreError::LeaseLost(ref st)) if st == "A"),
+        "{refused:?}"
+    );
+
+    // Expired: the other replica takes it over, and the old holder's writes are fenced off,
+    // unkeyed or with a fresh key; a key the old holder already stored answers its record.
+    r1.add_detection(fenced(&s.id, Some("k1"), 3, "one"))
+        .await
+        .unwrap();
+    tokio::time::sleep(std::time::Duration::from_secs_f64(ttl + 0.3)).await;
+    let late = r1.add_detection(fenced(&s.id, None, 4, "one")).await;
+    assert!(
+        matches!(late, Err(StoreError::LeaseLost(_))),
+        "an expired lease wrote: {late:?}"
+    );
+    assert!(
+        r2.acquire_lease("A", "two", ttl).await.unwrap(),
+        "no takeover on expiry"
+    );
+    assert!(
+        !r1.acquire_lease("A", "one", ttl).await.unwrap(),
+        "the old holder took it back"
+    );
+    let stale = r1.add_detection(fenced(&s.id, Some("k2"), 5, "one")).await;
+    assert!(matches!(stale, Err(StoreError::LeaseLost(_))), "{stale:?}");
+    let replay = r2
+        .add_detection(fenced(&s.id, Some("k1"), 3, "two"))
+        .await
+        .unwrap();
+    assert_eq!(replay.position, Some(3));
+    r2.add_detection(fenced(&s.id, Some("k2"), 5, "two"))
+        .await
+        .unwrap();
+
+    // Released: free at once.
+    r2.release_lease("A", "two").await.unwrap();
+    assert!(
+        r1.acquire_lease("A", "one", ttl).await.unwrap(),
+        "a released lease stayed held"
+    );
+    r2.release_lease("A", "two").await.unwrap();
+    assert!(
+        !r2.acquire_lease("A", "two", ttl).await.unwrap(),
+        "a non-holder released it"
+    );
+
+    let positions: Vec<_> = r1
+        .list_detections(&s.id)
+        .await
+        .unwrap()
+        .iter()
+        .map(|d| d.position.unwrap())
+        .collect();
+    assert_eq!(positions, vec![1, 3, 5], "fenced writes stored or lost");
+    drop((r1, r2));
+    f.cleanup().await;
+}
+
+async fn racing_replicas_take_an_expired_lease_once(b: Backend) {
+    let Some(f) = Fixture::new(b, "leaserace").await else {
+        return;
+    };
+    let (r1, r2) = (f.open().await, f.open().await);
+    for round in 0..20 {
+        let station = format!("S{round}");
+        let mut tasks = Vec::new();
+        for w in 0..6 {
+            let store = if w % 2 == 0 { r1.clone() } else { r2.clone() };
+            let station = station.clone();
+            tasks.push(tokio::spawn(async move {
+                store
+                    .acquire_lease(&station, &format!("w{w}"), 30.0)
+                    .await
+                    .unwrap()
+            }));
+        }
+        let mut winners = 0;
+        for t in tasks {
+            winners += usize::from(t.await.unwrap());
+        }
+        assert_eq!(
+            winners, 1,
+            "station {station}: {winners} replicas took one lease"
+        );
+    }
+    drop((r1, r2));
     f.cleanup().await;
 }

@@ -56,26 +56,10 @@ async fn start_with(
     let server = tokio::spawn(caltag::server::run(config, listener, async {
         let _ = rx.await;
     }));
-    let client_config = caltag::api::zenoh::zenoh_config(&caltag::config::ZenohConfig {
-        listen: vec![],
-        connect: vec![endpoint],
-        ..Default::default()
-    })
-    .unwrap();
-    // The service's listener comes up inside `run`; retry until the client connects.
-    let mut client = None;
-    for _ in 0..100 {
-        let c = zenoh::open(client_config.clone()).await.unwrap();
-        if c.info().peers_zid().await.next().is_some() {
-            client = Some(c);
-            break;
-        }
-        c.close().await.unwrap();
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let client = common::zenoh_peer(&[endpoint]).await;
     Running {
         http,
-        client: client.expect("the service's Zenoh endpoint never came up"),
+        client,
         stop,
         server,
     }

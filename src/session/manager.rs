@@ -11,8 +11,8 @@ use crate::radar::config::Sampling;
 use crate::radar::tag::TagWorkspace;
 use crate::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
 use crate::session::model::{
-    DetectionRecord, FrameMeta, NewDetection, NewSession, Override, Sensor, Session, SessionConfig,
-    SolutionRecord, Tolerances, Verdict,
+    DetectionRecord, Fence, FrameMeta, NewDetection, NewSession, Override, Sensor, Session,
+    SessionConfig, SolutionRecord, Tolerances, Verdict,
 };
 use crate::session::pairing::{self, Correspondence, PairingConfig};
 use crate::store::{Store, StoreError};
@@ -82,6 +82,8 @@ pub struct UploadMeta {
     pub position: Option<i64>,
     pub timestamp_s: Option<f64>,
     pub idempotency_key: Option<String>,
+    /// The station lease the write needs (Zenoh ingest, where replicas split the stations).
+    pub fence: Option<Fence>,
 }
 
 /// A stored solution as the APIs answer it.
@@ -333,6 +335,7 @@ impl Manager {
                 detail,
                 frame: frame.clone(),
                 idempotency_key: meta.idempotency_key.clone(),
+                fence: meta.fence.clone(),
             })
             .await?;
         let outcome = match (

@@ -1,6 +1,7 @@
 //! Calibration sessions: what a station creates per vehicle, and what is recorded in it.
 
 pub mod export;
+pub mod lease;
 pub mod manager;
 pub mod model;
 pub mod pairing;

@@ -129,6 +129,17 @@ pub struct NewDetection {
     pub frame: FrameMeta,
     /// A client's `Idempotency-Key`: a retry with the same key stores nothing new.
     pub idempotency_key: Option<String>,
+    /// Stored only while this lease is held: a replica that lost a station's key space (paused,
+    /// cut off) cannot commit what its successor now owns.
+    #[serde(skip)]
+    pub fence: Option<Fence>,
+}
+
+/// A station lease that a write requires.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fence {
+    pub station: String,
+    pub owner: String,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]

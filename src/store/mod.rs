@@ -24,6 +24,8 @@ pub enum StoreError {
     Backend(String),
     #[error("stored record is corrupt: {0}")]
     Corrupt(String),
+    #[error("station {0}'s lease is held by another replica")]
+    LeaseLost(String),
     #[error("invalid page cursor `{0}`: pass a previous page's `next` unchanged")]
     InvalidCursor(String),
 }
@@ -67,7 +69,8 @@ pub trait Store: Send + Sync {
     /// Deletes a session and everything recorded in it.
     fn delete_session<'a>(&'a self, id: &'a str) -> BoxFuture<'a, Result<(), StoreError>>;
     /// Records a detection; with an idempotency key already used in this session, returns the
-    /// record stored the first time and stores nothing.
+    /// record stored the first time and stores nothing. With a fence, stores only while that
+    /// lease is held ([`StoreError::LeaseLost`] otherwise), atomically with the check.
     fn add_detection(
         &self,
         new: NewDetection,
@@ -96,6 +99,20 @@ pub trait Store: Send + Sync {
         &'a self,
         session_id: &'a str,
     ) -> BoxFuture<'a, Result<Option<SolutionRecord>, StoreError>>;
+    /// Takes or renews `station`'s lease for `owner` for `ttl_s` seconds by the store's clock;
+    /// true when `owner` holds it afterwards. Another owner's lease is taken only once expired.
+    fn acquire_lease<'a>(
+        &'a self,
+        station: &'a str,
+        owner: &'a str,
+        ttl_s: f64,
+    ) -> BoxFuture<'a, Result<bool, StoreError>>;
+    /// Gives a held lease up at once, so another replica need not wait for it to expire.
+    fn release_lease<'a>(
+        &'a self,
+        station: &'a str,
+        owner: &'a str,
+    ) -> BoxFuture<'a, Result<(), StoreError>>;
     /// Cheap round trip for readiness probes.
     fn ping(&self) -> BoxFuture<'_, Result<(), StoreError>>;
     /// Flushes and closes, for a clean shutdown (every acknowledged write is durable anyway).

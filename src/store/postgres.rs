@@ -210,9 +210,20 @@ impl Store for PostgresStore {
             let frame =
                 serde_json::to_string(&new.frame).map_err(|e| corrupt("frame metadata", e))?;
             let (x, y) = new.xy_m.map_or((None, None), |p| (Some(p[0]), Some(p[1])));
+            let (fence_station, fence_owner) = new
+                .fence
+                .as_ref()
+                .map_or((None, None), |f| (Some(&f.station), Some(&f.owner)));
+            // FOR SHARE holds the lease row until this insert commits, so a takeover (an UPDATE
+            // of that row) cannot commit in between.
             let inserted = sqlx::query(
                 "INSERT INTO detections (session_id, sensor, position, timestamp, received_at, found, x, y, detail, frame, idempotency_key)
-                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)
+                 SELECT $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11
+                 WHERE $12::text IS NULL OR EXISTS (
+                     SELECT 1 FROM station_leases
+                     WHERE station = $12 AND owner = $13
+                       AND expires_at > extract(epoch FROM clock_timestamp())
+                     FOR SHARE)
                  ON CONFLICT (session_id, idempotency_key) DO NOTHING
                  RETURNING id",
             )
@@ -227,6 +238,8 @@ impl Store for PostgresStore {
             .bind(detail)
             .bind(frame)
             .bind(&new.idempotency_key)
+            .bind(fence_station)
+            .bind(fence_owner)
             .fetch_optional(&self.pool)
             .await
             .map_err(backend)?;
@@ -235,16 +248,22 @@ impl Store for PostgresStore {
                     .bind(inserted.get::<i64, _>("id"))
                     .fetch_one(&self.pool)
                     .await
+                    .map_err(backend)?
             } else {
+                let lost = || StoreError::LeaseLost(fence_station.cloned().unwrap_or_default());
+                let Some(key) = &new.idempotency_key else {
+                    return Err(lost());
+                };
                 sqlx::query(select_detections!(
                     "WHERE session_id = $1 AND idempotency_key = $2"
                 ))
                 .bind(&new.session_id)
-                .bind(&new.idempotency_key)
-                .fetch_one(&self.pool)
+                .bind(key)
+                .fetch_optional(&self.pool)
                 .await
-            }
-            .map_err(backend)?;
+                .map_err(backend)?
+                .ok_or_else(lost)?
+            };
             detection_from_row(&row)
         })
     }
@@ -375,6 +394,49 @@ impl Store for PostgresStore {
                 })
             })
             .transpose()
+        })
+    }
+
+    fn acquire_lease<'a>(
+        &'a self,
+        station: &'a str,
+        owner: &'a str,
+        ttl_s: f64,
+    ) -> BoxFuture<'a, Result<bool, StoreError>> {
+        Box::pin(async move {
+            // The row lock ON CONFLICT takes makes racing replicas queue; each re-checks the
+            // WHERE against the winner's row, so one of them gets an expired lease.
+            let row = sqlx::query(
+                "INSERT INTO station_leases (station, owner, expires_at)
+                 VALUES ($1, $2, extract(epoch FROM clock_timestamp()) + $3)
+                 ON CONFLICT (station) DO UPDATE SET owner = excluded.owner, expires_at = excluded.expires_at
+                 WHERE station_leases.owner = excluded.owner
+                    OR station_leases.expires_at <= extract(epoch FROM clock_timestamp())
+                 RETURNING owner",
+            )
+            .bind(station)
+            .bind(owner)
+            .bind(ttl_s)
+            .fetch_optional(&self.pool)
+            .await
+            .map_err(backend)?;
+            Ok(row.is_some())
+        })
+    }
+
+    fn release_lease<'a>(
+        &'a self,
+        station: &'a str,
+        owner: &'a str,
+    ) -> BoxFuture<'a, Result<(), StoreError>> {
+        Box::pin(async move {
+            sqlx::query("DELETE FROM station_leases WHERE station = $1 AND owner = $2")
+                .bind(station)
+                .bind(owner)
+                .execute(&self.pool)
+                .await
+                .map_err(backend)?;
+            Ok(())
         })
     }
 

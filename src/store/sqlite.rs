@@ -111,6 +111,14 @@ fn detection_from_row(row: &sqlx::sqlite::SqliteRow) -> Result<DetectionRecord, 
     })
 }
 
+/// The store's clock in seconds since the epoch, with sub-second resolution (a literal macro:
+/// sqlx only takes static SQL).
+macro_rules! now_sql {
+    () => {
+        "((julianday('now') - 2440587.5) * 86400.0)"
+    };
+}
+
 /// A detections query with every column `detection_from_row` reads (a literal: sqlx only takes
 /// static SQL).
 macro_rules! select_detections {
@@ -220,11 +228,20 @@ impl Store for SqliteStore {
             let frame =
                 serde_json::to_string(&new.frame).map_err(|e| corrupt("frame metadata", e))?;
             let (x, y) = new.xy_m.map_or((None, None), |p| (Some(p[0]), Some(p[1])));
-            let inserted = sqlx::query(
+            let (fence_station, fence_owner) = new
+                .fence
+                .as_ref()
+                .map_or((None, None), |f| (Some(&f.station), Some(&f.owner)));
+            let inserted = sqlx::query(concat!(
                 "INSERT INTO detections (session_id, sensor, position, timestamp, received_at, found, x, y, detail, frame, idempotency_key)
-                 VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11)
-                 ON CONFLICT (session_id, idempotency_key) DO NOTHING",
-            )
+                 SELECT $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11
+                 WHERE $12 IS NULL OR EXISTS (
+                     SELECT 1 FROM station_leases
+                     WHERE station = $12 AND owner = $13 AND expires_at > ",
+                now_sql!(),
+                ")
+                 ON CONFLICT (session_id, idempotency_key) DO NOTHING"
+            ))
             .bind(&new.session_id)
             .bind(new.sensor.as_str())
             .bind(new.position)
@@ -236,6 +253,8 @@ impl Store for SqliteStore {
             .bind(detail)
             .bind(frame)
             .bind(&new.idempotency_key)
+            .bind(fence_station)
+            .bind(fence_owner)
             .execute(&self.pool)
             .await
             .map_err(backend)?;
@@ -244,16 +263,22 @@ impl Store for SqliteStore {
                     .bind(inserted.last_insert_rowid())
                     .fetch_one(&self.pool)
                     .await
+                    .map_err(backend)?
             } else {
+                let lost = || StoreError::LeaseLost(fence_station.cloned().unwrap_or_default());
+                let Some(key) = &new.idempotency_key else {
+                    return Err(lost());
+                };
                 sqlx::query(select_detections!(
                     "WHERE session_id = $1 AND idempotency_key = $2"
                 ))
                 .bind(&new.session_id)
-                .bind(&new.idempotency_key)
-                .fetch_one(&self.pool)
+                .bind(key)
+                .fetch_optional(&self.pool)
                 .await
-            }
-            .map_err(backend)?;
+                .map_err(backend)?
+                .ok_or_else(lost)?
+            };
             detection_from_row(&row)
         })
     }
@@ -384,6 +409,47 @@ impl Store for SqliteStore {
                 })
             })
             .transpose()
+        })
+    }
+
+    fn acquire_lease<'a>(
+        &'a self,
+        station: &'a str,
+        owner: &'a str,
+        ttl_s: f64,
+    ) -> BoxFuture<'a, Result<bool, StoreError>> {
+        Box::pin(async move {
+            let r = sqlx::query(concat!(
+                "INSERT INTO station_leases (station, owner, expires_at) VALUES ($1, $2, ",
+                now_sql!(),
+                " + $3)
+                 ON CONFLICT (station) DO UPDATE SET owner = excluded.owner, expires_at = excluded.expires_at
+                 WHERE station_leases.owner = excluded.owner OR station_leases.expires_at <= ",
+                now_sql!()
+            ))
+            .bind(station)
+            .bind(owner)
+            .bind(ttl_s)
+            .execute(&self.pool)
+            .await
+            .map_err(backend)?;
+            Ok(r.rows_affected() == 1)
+        })
+    }
+
+    fn release_lease<'a>(
+        &'a self,
+        station: &'a str,
+        owner: &'a str,
+    ) -> BoxFuture<'a, Result<(), StoreError>> {
+        Box::pin(async move {
+            sqlx::query("DELETE FROM station_leases WHERE station = $1 AND owner = $2")
+                .bind(station)
+                .bind(owner)
+                .execute(&self.pool)
+                .await
+                .map_err(backend)?;
+            Ok(())
         })
     }
 

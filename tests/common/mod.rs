@@ -19,10 +19,18 @@ impl Drop for Server {
 
 #[cfg(feature = "cli")]
 pub fn start(data: &Path, log: &Path) -> Server {
+    let mut args = vec!["serve", "--no-zenoh", "--listen", "127.0.0.1:0", "--data"];
+    args.push(data.to_str().unwrap());
+    spawn_server(&args, &[], log)
+}
+
+/// Runs `caltag ARGS` with `env` added, logging to `log`, and waits for its HTTP address.
+#[cfg(feature = "cli")]
+pub fn spawn_server(args: &[&str], env: &[(&str, &str)], log: &Path) -> Server {
     let out = std::fs::File::create(log).unwrap();
     let child = Command::new(env!("CARGO_BIN_EXE_caltag"))
-        .args(["serve", "--no-zenoh", "--listen", "127.0.0.1:0", "--data"])
-        .arg(data)
+        .args(args)
+        .envs(env.iter().copied())
         .env("RUST_LOG", "info")
         .stdout(out.try_clone().unwrap())
         .stderr(out)
@@ -38,8 +46,66 @@ pub fn start(data: &Path, log: &Path) -> Server {
             server.1 = rest.split_whitespace().next().unwrap().parse().unwrap();
             return server;
         }
-        assert!(Instant::now() < deadline, "server did not start:\n{text}");
+        assert!(
+            server.0.try_wait().unwrap().is_none() && Instant::now() < deadline,
+            "server did not start:\n{text}"
+        );
         std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A PostgreSQL database of a test's own on `CALTAG_TEST_POSTGRES_URL` (default
+/// `postgres://postgres@127.0.0.1:5432/postgres`), dropped by [`PgDatabase::drop_it`]. Without
+/// a server: a loud SKIPPED line and `None`, except under CI, where it fails.
+#[cfg(feature = "service")]
+pub struct PgDatabase {
+    pub admin: String,
+    pub name: String,
+    pub url: String,
+}
+
+#[cfg(feature = "service")]
+impl PgDatabase {
+    pub async fn create(tag: &str) -> Option<PgDatabase> {
+        use sqlx::Connection;
+        let admin = std::env::var("CALTAG_TEST_POSTGRES_URL")
+            .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".into());
+        let mut conn = match sqlx::PgConnection::connect(&admin).await {
+            Ok(c) => c,
+            Err(e) => {
+                assert!(
+                    std::env::var_os("CI").is_none(),
+                    "PostgreSQL at {admin} is required under CI: {e}"
+                );
+                eprintln!("\n*** SKIPPED PostgreSQL test `{tag}`: {admin}: {e} ***\n");
+                return None;
+            }
+        };
+        let name = format!("caltag_{tag}_{}", std::process::id());
+        for sql in [
+            format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)"),
+            format!("CREATE DATABASE {name}"),
+        ] {
+            sqlx::raw_sql(sqlx::AssertSqlSafe(sql))
+                .execute(&mut conn)
+                .await
+                .unwrap();
+        }
+        let base = admin.rsplit_once('/').map_or(admin.as_str(), |(b, _)| b);
+        let url = format!("{base}/{name}");
+        Some(PgDatabase { admin, name, url })
+    }
+
+    pub async fn drop_it(self) {
+        use sqlx::Connection;
+        if let Ok(mut c) = sqlx::PgConnection::connect(&self.admin).await {
+            let _ = sqlx::raw_sql(sqlx::AssertSqlSafe(format!(
+                "DROP DATABASE IF EXISTS {} WITH (FORCE)",
+                self.name
+            )))
+            .execute(&mut c)
+            .await;
+        }
     }
 }
 
@@ -118,4 +184,25 @@ pub fn places(radar_pose: caltag::sim::Pose2) -> Vec<[f64; 2]> {
         }
     }
     out
+}
+
+/// A Zenoh peer connected to `endpoints`, retried until one of them answers (a service's
+/// listener comes up inside `run`, after the test started it).
+#[cfg(feature = "service")]
+pub async fn zenoh_peer(endpoints: &[String]) -> zenoh::Session {
+    let config = caltag::api::zenoh::zenoh_config(&caltag::config::ZenohConfig {
+        listen: vec![],
+        connect: endpoints.to_vec(),
+        ..Default::default()
+    })
+    .unwrap();
+    for _ in 0..100 {
+        let c = zenoh::open(config.clone()).await.unwrap();
+        if c.info().peers_zid().await.next().is_some() {
+            return c;
+        }
+        c.close().await.unwrap();
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    panic!("no Zenoh endpoint of {endpoints:?} came up");
 }

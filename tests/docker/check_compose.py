@@ -54,6 +54,11 @@ def main():
             problems.append(f"{name}: no volume for /var/lib/caltag (durable state)")
         if pg and pg[0] not in (s.get("depends_on") or {}):
             problems.append(f"{name}: does not wait for {pg[0]}")
+        if str(env.get("CALTAG_ZENOH", "true")).lower() != "false" and zr:
+            if env.get("CALTAG_ZENOH_MODE") != "client":
+                problems.append(f"{name}: Zenoh on but CALTAG_ZENOH_MODE is not client")
+            if f"/{zr[0]}:" not in str(env.get("CALTAG_ZENOH_CONNECT", "")):
+                problems.append(f"{name}: CALTAG_ZENOH_CONNECT does not name the {zr[0]} router")
     if pg and "healthcheck" not in services[pg[0]]:
         problems.append("postgres: no healthcheck for the replicas to wait on")
     for p in problems:

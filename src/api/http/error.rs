@@ -97,7 +97,9 @@ impl From<StoreError> for ApiError {
                 ApiError::not_found(format!("session {id} not found"))
             }
             e @ StoreError::InvalidCursor(_) => ApiError::malformed(e.to_string()),
-            e @ StoreError::SessionExists(_) => ApiError::conflict(e.to_string()),
+            e @ (StoreError::SessionExists(_) | StoreError::LeaseLost(_)) => {
+                ApiError::conflict(e.to_string())
+            }
             StoreError::Backend(m) | StoreError::Corrupt(m) => {
                 crate::telemetry::store_error();
                 ApiError::unavailable(format!("storage: {m}"))

@@ -14,6 +14,14 @@
 //! task; the callback only pushes (never waits on DSP); a full queue drops its oldest frame and
 //! counts it. Correspondences are derived from stored detections, so dropping a frame never
 //! drops a correspondence.
+//!
+//! Replicas: every replica subscribed to `P/*/*/*` sees every sample, so each station is owned
+//! by one replica at a time through a lease in the store ([`crate::session::lease`]); the others
+//! keep the station's recent samples on standby (three lease ttls, at most `queue_depth`) and
+//! replay them when they take the lease over, so samples the dead holder had not committed are
+//! processed by its successor. A sample's identity for that replay is its attachment's
+//! `idempotency_key`, else its Zenoh timestamp (routers stamp every sample by default), so a
+//! replayed sample the holder had already committed is stored once.
 
 mod wire;
 
@@ -21,11 +29,13 @@ use crate::config::ZenohConfig;
 use crate::formats::npy;
 use crate::lidar::PointCloud;
 use crate::session::export::{self, Format};
+use crate::session::lease::Leases;
 use crate::session::manager::{self, CreateSession, Manager, SessionError, UploadMeta};
 use crate::session::model::{FrameMeta, Sensor, Session};
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 use tokio::sync::Notify;
 use wire::{Attachment, ErrorBody};
 use zenoh::bytes::ZBytes;
@@ -47,7 +57,34 @@ struct Item {
     sensor: Sensor,
     payload: ZBytes,
     attachment: Option<ZBytes>,
+    /// The sample's Zenoh timestamp (time and stamping source): unique per sample.
+    timestamp: Option<String>,
+    arrived: Instant,
 }
+
+impl Item {
+    fn of(sensor: Sensor, sample: &zenoh::sample::Sample) -> Item {
+        Item {
+            sensor,
+            payload: sample.payload().clone(),
+            attachment: sample.attachment().cloned(),
+            timestamp: sample.timestamp().map(|t| t.to_string()),
+            arrived: Instant::now(),
+        }
+    }
+
+    /// Whether the store can tell a replay of this sample from a new one.
+    fn identified(&self) -> bool {
+        self.timestamp.is_some()
+            || self.attachment.as_ref().is_some_and(|a| {
+                serde_json::from_slice::<Attachment>(&a.to_bytes())
+                    .is_ok_and(|a| a.idempotency_key.is_some())
+            })
+    }
+}
+
+/// Samples of one station that another replica holds, kept for a takeover.
+type Standby = VecDeque<(String, Item)>;
 
 /// A session's queue between the Zenoh callback and its worker.
 #[derive(Default)]
@@ -67,6 +104,8 @@ struct Shared {
     depth: usize,
     defaults: HashMap<String, serde_json::Value>,
     queues: Mutex<HashMap<(String, String), Arc<Queue>>>,
+    standby: Mutex<HashMap<String, Standby>>,
+    leases: Arc<Leases>,
     runtime: tokio::runtime::Handle,
 }
 
@@ -111,12 +150,17 @@ impl ZenohApi {
             defaults.insert(station.clone(), json);
         }
         let shared = Arc::new(Shared {
-            manager,
+            manager: manager.clone(),
             zenoh: zenoh.clone(),
             prefix: c.prefix.clone(),
             depth: c.queue_depth,
             defaults,
             queues: Mutex::new(HashMap::new()),
+            standby: Mutex::new(HashMap::new()),
+            leases: Arc::new(Leases::new(
+                manager.store.clone(),
+                Duration::from_secs_f64(c.lease_ttl_s),
+            )),
             runtime: tokio::runtime::Handle::current(),
         });
         let mut subscribers = Vec::new();
@@ -135,15 +179,7 @@ impl ZenohApi {
                 zenoh
                     .declare_subscriber(topic.key_expr.clone())
                     .callback(move |sample| {
-                        s.enqueue(
-                            &station,
-                            &session,
-                            Item {
-                                sensor: Sensor::Lidar,
-                                payload: sample.payload().clone(),
-                                attachment: sample.attachment().cloned(),
-                            },
-                        )
+                        s.enqueue(&station, &session, Item::of(Sensor::Lidar, &sample))
                     })
                     .await
                     .map_err(zerr)?,
@@ -154,13 +190,26 @@ impl ZenohApi {
             .await
             .map_err(zerr)?;
         let s = shared.clone();
-        let tasks = vec![tokio::spawn(async move {
-            while let Ok(query) = queryable.recv_async().await {
-                let s = s.clone();
-                tokio::spawn(async move { s.on_query(query).await });
-            }
-        })];
-        tracing::info!(mode = %c.mode, listen = ?c.listen, connect = ?c.connect, prefix = %c.prefix, "zenoh open");
+        let (leases, keeper) = (shared.leases.clone(), shared.clone());
+        let idle = leases.ttl() * 10;
+        let tasks = vec![
+            tokio::spawn(async move {
+                while let Ok(query) = queryable.recv_async().await {
+                    let s = s.clone();
+                    tokio::spawn(async move { s.on_query(query).await });
+                }
+            }),
+            tokio::spawn(async move {
+                let mut tick = tokio::time::interval(leases.renew_every());
+                tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+                loop {
+                    tick.tick().await;
+                    leases.renew(idle).await;
+                    keeper.prune_standby();
+                }
+            }),
+        ];
+        tracing::info!(mode = %c.mode, listen = ?c.listen, connect = ?c.connect, prefix = %c.prefix, owner = shared.leases.owner(), "zenoh open");
         Ok(ZenohApi {
             shared,
             _subscribers: subscribers,
@@ -173,6 +222,7 @@ impl ZenohApi {
             t.abort();
         }
         drop(self._subscribers);
+        self.shared.leases.release_all().await;
         if let Err(e) = self.shared.zenoh.close().await {
             tracing::warn!(error = %e, "closing zenoh");
         }
@@ -205,6 +255,9 @@ impl Shared {
             // Our own publications on the same pattern.
             "correspondence" | "extrinsics" | "error" => return,
             other => {
+                if !self.leases.held(station) {
+                    return;
+                }
                 self.publish_error(
                     station,
                     session,
@@ -216,19 +269,20 @@ impl Shared {
                 return;
             }
         };
-        self.enqueue(
-            station,
-            session,
-            Item {
-                sensor,
-                payload: sample.payload().clone(),
-                attachment: sample.attachment().cloned(),
-            },
-        );
+        self.enqueue(station, session, Item::of(sensor, &sample));
     }
 
-    /// Never waits: a full queue loses its oldest frame, counted.
+    /// Never waits: a station held elsewhere goes to standby (and this replica tries to take
+    /// it, at most once per ttl/4); a full queue loses its oldest frame, counted.
     fn enqueue(self: &Arc<Self>, station: &str, session: &str, item: Item) {
+        if !self.leases.held(station) {
+            self.keep_on_standby(station, session, item);
+            if self.leases.should_try(station) {
+                let (s, st) = (self.clone(), station.to_string());
+                self.runtime.spawn(async move { s.take_over(st).await });
+            }
+            return;
+        }
         crate::telemetry::zenoh_sample(item.sensor.as_str());
         let (queue, fresh) = {
             let Ok(mut queues) = self.queues.lock() else {
@@ -260,6 +314,70 @@ impl Shared {
         }
     }
 
+    fn keep_on_standby(&self, station: &str, session: &str, item: Item) {
+        let Ok(mut standby) = self.standby.lock() else {
+            return;
+        };
+        let kept = standby.entry(station.to_string()).or_default();
+        kept.push_back((session.to_string(), item));
+        let horizon = self.leases.ttl() * 3;
+        while kept.len() > self.depth
+            || kept
+                .front()
+                .is_some_and(|(_, i)| i.arrived.elapsed() > horizon)
+        {
+            kept.pop_front();
+        }
+    }
+
+    /// Forgets standby samples past the takeover horizon, also of stations gone quiet.
+    fn prune_standby(&self) {
+        let horizon = self.leases.ttl() * 3;
+        if let Ok(mut standby) = self.standby.lock() {
+            standby.retain(|_, kept| {
+                kept.retain(|(_, i)| i.arrived.elapsed() <= horizon);
+                !kept.is_empty()
+            });
+        }
+    }
+
+    /// Takes `station`'s lease if it is free or expired, then replays what is on standby:
+    /// identified samples always (a replay the old holder committed is stored once); the others
+    /// only when no other holder was seen within the standby horizon (a station's first
+    /// traffic, or after it went idle), since nothing could tell them from a duplicate.
+    async fn take_over(self: Arc<Self>, station: String) {
+        let horizon = self.leases.ttl() * 3;
+        let clean = !self.leases.refused_within(&station, horizon);
+        match self.leases.acquire(&station).await {
+            Ok(true) => {
+                let kept = self
+                    .standby
+                    .lock()
+                    .ok()
+                    .and_then(|mut s| s.remove(&station))
+                    .unwrap_or_default();
+                let (mut replayed, mut skipped) = (0, 0);
+                for (session, item) in kept {
+                    if item.arrived.elapsed() <= horizon && (clean || item.identified()) {
+                        self.enqueue(&station, &session, item);
+                        replayed += 1;
+                    } else {
+                        skipped += 1;
+                    }
+                }
+                tracing::info!(
+                    station,
+                    replayed,
+                    skipped,
+                    owner = self.leases.owner(),
+                    "station lease taken"
+                );
+            }
+            Ok(false) => {}
+            Err(e) => tracing::warn!(station, error = %e, "taking station lease"),
+        }
+    }
+
     async fn work(self: Arc<Self>, station: String, session: String, queue: Arc<Queue>) {
         loop {
             let next = queue.items.lock().ok().and_then(|mut i| i.pop_front());
@@ -281,6 +399,10 @@ impl Shared {
                     )
                     .await;
                     self.publish_correspondences(&s, &queue).await;
+                }
+                // The successor holds this sample on standby and processes it.
+                Err(e) if e.error.code == "lease_lost" => {
+                    tracing::info!(station, session, "sample left to the station's new holder");
                 }
                 Err(e) => self.publish_error(&station, &session, e),
             }
@@ -343,7 +465,11 @@ impl Shared {
         let meta = UploadMeta {
             position: att.position,
             timestamp_s: att.timestamp,
-            idempotency_key: att.idempotency_key.clone(),
+            idempotency_key: att
+                .idempotency_key
+                .clone()
+                .or_else(|| item.timestamp.as_ref().map(|t| format!("zenoh:{t}"))),
+            fence: Some(self.leases.fence(station)),
         };
         let bytes = item.payload.to_bytes();
         let len = bytes.len() as u64;
@@ -464,6 +590,16 @@ impl Shared {
             return;
         };
         let (station, id, kind) = (station.to_string(), id.to_string(), kind.to_string());
+        // One replica answers: the station's holder (dropping the query tells the querier this
+        // one has nothing).
+        match self.leases.ensure(&station).await {
+            Ok(true) => {}
+            Ok(false) => return,
+            Err(e) => {
+                tracing::warn!(station, error = %e, "station lease for a query");
+                return;
+            }
+        }
         let payload = query.payload().map(|p| p.to_bytes().into_owned());
         let answer: Result<Vec<u8>, ErrorBody> = async {
             match kind.as_str() {

@@ -46,6 +46,7 @@ impl From<SessionError> for ErrorBody {
             SessionError::Store(StoreError::SessionNotFound(_)) => "not_found",
             SessionError::Store(StoreError::SessionExists(_)) => "conflict",
             SessionError::Store(StoreError::InvalidCursor(_)) => "malformed_request",
+            SessionError::Store(StoreError::LeaseLost(_)) => "lease_lost",
             SessionError::Store(_) => "unavailable",
             SessionError::Unprocessable { code, .. } => code,
             SessionError::NotFound(_) => "not_found",
