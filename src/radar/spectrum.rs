@@ -36,8 +36,9 @@ enum RangeKind {
 #[derive(Clone)]
 struct Pruned {
     half: Arc<dyn Fft<f32>>,
-    /// e^{−j2πk/N}, k ≤ N/2.
-    twiddles: Vec<Complex32>,
+    /// Per bin k ≤ N/2: the half-size spectrum's index of k and of its mirror, and
+    /// −j/2 · e^{−j2πk/N}, so the split is X[k] = (Z[a] + Z*[b])/2 + t·(Z[a] − Z*[b]).
+    split: Vec<(u32, u32, Complex32)>,
 }
 
 /// Scratch for [`RangeFft::transform`], with the running slow-time sum that
@@ -71,12 +72,15 @@ impl RangeFft {
             .collect();
         let kind = match config.sampling {
             Sampling::Real => {
+                let h = nfft / 2;
                 let pruned = nfft.is_multiple_of(2).then(|| Pruned {
-                    half: FftPlanner::<f32>::new().plan_fft_forward(nfft / 2),
-                    twiddles: (0..=nfft / 2)
+                    half: FftPlanner::<f32>::new().plan_fft_forward(h),
+                    split: (0..=h)
                         .map(|k| {
-                            let z = Complex64::from_polar(1.0, -2.0 * PI * k as f64 / nfft as f64);
-                            Complex32::new(z.re as f32, z.im as f32)
+                            let z = Complex64::from_polar(0.5, -2.0 * PI * k as f64 / nfft as f64)
+                                * Complex64::new(0.0, -1.0);
+                            let (a, b) = (k % h, (h - k % h) % h);
+                            (a as u32, b as u32, Complex32::new(z.re as f32, z.im as f32))
                         })
                         .collect(),
                 });
@@ -190,13 +194,11 @@ impl RangeFft {
         packed[n..].fill(0.0);
         p.half
             .process_with_scratch(&mut s.packed, &mut s.half_scratch);
-        let h = s.packed.len();
+        let z = &s.packed[..];
         for (i, &k) in bins.iter().enumerate() {
-            let z = s.packed[k % h];
-            let zc = s.packed[(h - k % h) % h].conj();
-            let even = (z + zc) * 0.5;
-            let odd = (z - zc) * Complex32::new(0.0, -0.5);
-            out(i, even + p.twiddles[k] * odd);
+            let (a, b, t) = p.split[k];
+            let (za, zb) = (z[a as usize], z[b as usize].conj());
+            out(i, (za + zb) * 0.5 + t * (za - zb));
         }
     }
 
