@@ -67,6 +67,14 @@ fn describe() {
         "caltag_zenoh_errors_total",
         "Zenoh samples and queries refused, by error code"
     );
+    metrics::describe_gauge!(
+        "caltag_zenoh_stations_held",
+        "Stations whose Zenoh key space this replica holds the lease of"
+    );
+    metrics::describe_counter!(
+        "caltag_zenoh_leases_taken_total",
+        "Station leases this replica took: a station's first traffic, or a lease another replica let expire or released"
+    );
     metrics::describe_counter!(
         "caltag_store_errors_total",
         "Store operations that failed (backend unreachable or a corrupt record)"
@@ -127,4 +135,12 @@ pub fn zenoh_dropped() {
 
 pub fn zenoh_error(code: &str) {
     metrics::counter!("caltag_zenoh_errors_total", "code" => code.to_string()).increment(1);
+}
+
+pub fn zenoh_stations_held(n: usize) {
+    metrics::gauge!("caltag_zenoh_stations_held").set(n as f64);
+}
+
+pub fn zenoh_lease_taken() {
+    metrics::counter!("caltag_zenoh_leases_taken_total").increment(1);
 }

@@ -544,6 +544,29 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
         assert!(terr < 0.01 && yerr < 0.2, "station {i}: {sol}");
     }
 
+    // Every Zenoh station is held by one survivor (the solves just used them all); the gauges
+    // are refreshed on each renewal, a third of the ttl.
+    tokio::time::sleep(Duration::from_secs_f64(LEASE_TTL_S)).await;
+    let mut held = 0.0;
+    for (i, s) in servers.iter().enumerate() {
+        let Some(s) = s else { continue };
+        let addr = s.1;
+        let (status, m) =
+            tokio::task::spawn_blocking(move || http(addr, "GET", "/metrics", &[], &[]))
+                .await
+                .unwrap()
+                .unwrap();
+        assert_eq!(status, 200);
+        let text = m.as_str().unwrap_or_default().to_string();
+        let n: f64 = text
+            .lines()
+            .find_map(|l| l.strip_prefix("caltag_zenoh_stations_held "))
+            .and_then(|v| v.trim().parse().ok())
+            .unwrap_or_else(|| panic!("replica {i}: no caltag_zenoh_stations_held in\n{text}"));
+        held += n;
+    }
+    assert_eq!(held, 4.0, "the survivors should hold the 4 Zenoh stations");
+
     for z in vehicles {
         z.close().await.unwrap();
     }

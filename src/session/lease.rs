@@ -154,6 +154,7 @@ impl Leases {
         for station in drop {
             self.release(&station).await;
         }
+        crate::telemetry::zenoh_stations_held(self.held_stations().len());
     }
 
     async fn release(&self, station: &str) {

@@ -350,6 +350,7 @@ impl Shared {
         let clean = !self.leases.refused_within(&station, horizon);
         match self.leases.acquire(&station).await {
             Ok(true) => {
+                crate::telemetry::zenoh_lease_taken();
                 let kept = self
                     .standby
                     .lock()
