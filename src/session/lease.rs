@@ -131,19 +131,24 @@ impl Leases {
         self.acquire(station).await
     }
 
+    /// The stations whose entry passes `pick`, sorted.
+    fn stations_where(&self, pick: impl Fn(&Entry) -> bool) -> Vec<String> {
+        let mut v: Vec<String> = self
+            .entries()
+            .iter()
+            .filter(|(_, e)| pick(e))
+            .map(|(s, _)| s.clone())
+            .collect();
+        v.sort();
+        v
+    }
+
     /// Renews the leases in use within the last `idle`, gives up the others.
     pub async fn renew(&self, idle: Duration) {
         let now = Instant::now();
-        let (keep, drop): (Vec<String>, Vec<String>) = {
-            let entries = self.entries();
-            let held = entries.iter().filter(|(_, e)| e.valid_until.is_some());
-            let (k, d): (Vec<_>, Vec<_>) =
-                held.partition(|(_, e)| e.last_used.is_some_and(|t| now < t + idle));
-            (
-                k.into_iter().map(|(s, _)| s.clone()).collect(),
-                d.into_iter().map(|(s, _)| s.clone()).collect(),
-            )
-        };
+        let used = |e: &Entry| e.last_used.is_some_and(|t| now < t + idle);
+        let keep = self.stations_where(|e| e.valid_until.is_some() && used(e));
+        let drop = self.stations_where(|e| e.valid_until.is_some() && !used(e));
         for station in keep {
             match self.acquire(&station).await {
                 Ok(true) => {}
@@ -168,13 +173,7 @@ impl Leases {
 
     /// Gives every held lease up, for a clean shutdown: the others take over at once.
     pub async fn release_all(&self) {
-        let held: Vec<String> = self
-            .entries()
-            .iter()
-            .filter(|(_, e)| e.valid_until.is_some())
-            .map(|(s, _)| s.clone())
-            .collect();
-        for station in held {
+        for station in self.stations_where(|e| e.valid_until.is_some()) {
             self.release(&station).await;
         }
     }
@@ -182,13 +181,6 @@ impl Leases {
     /// Stations this replica holds now.
     pub fn held_stations(&self) -> Vec<String> {
         let now = Instant::now();
-        let mut v: Vec<String> = self
-            .entries()
-            .iter()
-            .filter(|(_, e)| e.valid_until.is_some_and(|t| now < t))
-            .map(|(s, _)| s.clone())
-            .collect();
-        v.sort();
-        v
+        self.stations_where(|e| e.valid_until.is_some_and(|t| now < t))
     }
 }

@@ -314,28 +314,32 @@ impl Shared {
         }
     }
 
+    /// How long standby samples are kept: three lease ttls cover a dead holder's last renewal,
+    /// its lease's expiry and the retry spacing.
+    fn standby_horizon(&self) -> Duration {
+        self.leases.ttl() * 3
+    }
+
+    fn recent(&self, item: &Item) -> bool {
+        item.arrived.elapsed() <= self.standby_horizon()
+    }
+
     fn keep_on_standby(&self, station: &str, session: &str, item: Item) {
         let Ok(mut standby) = self.standby.lock() else {
             return;
         };
         let kept = standby.entry(station.to_string()).or_default();
         kept.push_back((session.to_string(), item));
-        let horizon = self.leases.ttl() * 3;
-        while kept.len() > self.depth
-            || kept
-                .front()
-                .is_some_and(|(_, i)| i.arrived.elapsed() > horizon)
-        {
+        while kept.len() > self.depth || kept.front().is_some_and(|(_, i)| !self.recent(i)) {
             kept.pop_front();
         }
     }
 
     /// Forgets standby samples past the takeover horizon, also of stations gone quiet.
     fn prune_standby(&self) {
-        let horizon = self.leases.ttl() * 3;
         if let Ok(mut standby) = self.standby.lock() {
             standby.retain(|_, kept| {
-                kept.retain(|(_, i)| i.arrived.elapsed() <= horizon);
+                kept.retain(|(_, i)| self.recent(i));
                 !kept.is_empty()
             });
         }
@@ -346,8 +350,7 @@ impl Shared {
     /// only when no other holder was seen within the standby horizon (a station's first
     /// traffic, or after it went idle), since nothing could tell them from a duplicate.
     async fn take_over(self: Arc<Self>, station: String) {
-        let horizon = self.leases.ttl() * 3;
-        let clean = !self.leases.refused_within(&station, horizon);
+        let clean = !self.leases.refused_within(&station, self.standby_horizon());
         match self.leases.acquire(&station).await {
             Ok(true) => {
                 crate::telemetry::zenoh_lease_taken();
@@ -359,7 +362,7 @@ impl Shared {
                     .unwrap_or_default();
                 let (mut replayed, mut skipped) = (0, 0);
                 for (session, item) in kept {
-                    if item.arrived.elapsed() <= horizon && (clean || item.identified()) {
+                    if self.recent(&item) && (clean || item.identified()) {
                         self.enqueue(&station, &session, item);
                         replayed += 1;
                     } else {
