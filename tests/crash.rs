@@ -7,17 +7,10 @@ mod common;
 
 use caltag::formats::npy;
 use caltag::sim::{RadarSim, Scene, SceneKind, Target};
-use common::{Server, http, start};
+use common::{Server, detection_id, http, start};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-
-/// The detection id in an upload's answer (found: the record; not found: the error's detail).
-fn detection_id(v: &serde_json::Value) -> Option<i64> {
-    v["id"]
-        .as_i64()
-        .or_else(|| v["error"]["detail"]["id"].as_i64())
-}
 
 #[test]
 fn acknowledged_detections_survive_sigkill() {

@@ -14,7 +14,7 @@ mod common;
 use caltag::formats::{cdr, npy, pcd};
 use caltag::sim::lidar::LidarSim;
 use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
-use common::{PgDatabase, Server, http};
+use common::{InProcess, PgDatabase, Server, detection_id, http};
 use std::collections::{BTreeMap, BTreeSet};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -26,14 +26,6 @@ const REPLICAS: usize = 3;
 const LEASE_TTL_S: f64 = 2.0;
 /// A vehicle republishes an upload not acknowledged within this.
 const ACK_WAIT: Duration = Duration::from_secs(3);
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 /// One upload of a station's run; `tag` (also sent as its timestamp) names it in the store.
 #[derive(Clone)]
@@ -132,12 +124,6 @@ impl Replicas {
             }
         }
     }
-}
-
-fn detection_id(v: &serde_json::Value) -> Option<i64> {
-    v["id"]
-        .as_i64()
-        .or_else(|| v["error"]["detail"]["id"].as_i64())
 }
 
 fn http_station(replicas: &Replicas, index: usize, uploads: &[Upload], acks: &Acks) -> String {
@@ -306,7 +292,7 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
     std::fs::create_dir_all(&dir).unwrap();
 
     // The depot router: a Zenoh session in router mode, the same routing code as zenohd.
-    let router_ep = format!("tcp/127.0.0.1:{}", free_port());
+    let router_ep = format!("tcp/127.0.0.1:{}", common::free_port());
     let zc = |mode: &str, listen: Vec<String>, connect: Vec<String>| {
         caltag::api::zenoh::zenoh_config(&caltag::config::ZenohConfig {
             mode: mode.into(),
@@ -576,14 +562,8 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
-async fn replica(
-    db: &str,
-    endpoint: &str,
-) -> (
-    tokio::sync::oneshot::Sender<()>,
-    tokio::task::JoinHandle<Result<(), caltag::server::ServerError>>,
-) {
-    let config = caltag::config::ServiceConfig {
+async fn replica(db: &str, endpoint: &str) -> InProcess {
+    InProcess::start(caltag::config::ServiceConfig {
         data_dir: std::env::temp_dir().join(format!("caltag-fleet-ip-{}", std::process::id())),
         database_url: Some(db.to_string()),
         dsp_threads: 1,
@@ -593,13 +573,8 @@ async fn replica(
             ..Default::default()
         },
         ..Default::default()
-    };
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let (stop, rx) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(caltag::server::run(config, listener, async {
-        let _ = rx.await;
-    }));
-    (stop, server)
+    })
+    .await
 }
 
 /// Samples with no identity (no idempotency key; peers, so no router timestamp) are processed
@@ -612,10 +587,10 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
         return;
     };
     let (ep_a, ep_b) = (
-        format!("tcp/127.0.0.1:{}", free_port()),
-        format!("tcp/127.0.0.1:{}", free_port()),
+        format!("tcp/127.0.0.1:{}", common::free_port()),
+        format!("tcp/127.0.0.1:{}", common::free_port()),
     );
-    let (stop_a, server_a) = replica(&db.url, &ep_a).await;
+    let replica_a = replica(&db.url, &ep_a).await;
     let z = common::zenoh_peer(&[ep_a.clone(), ep_b.clone()]).await;
     // A alone when the session is created: A holds the station.
     let config =
@@ -631,7 +606,7 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
         .await
         .unwrap();
     assert!(created.into_result().is_ok());
-    let (stop_b, server_b) = replica(&db.url, &ep_b).await;
+    let replica_b = replica(&db.url, &ep_b).await;
     let deadline = Instant::now() + Duration::from_secs(30);
     while z.info().peers_zid().await.count() < 2 {
         assert!(Instant::now() < deadline, "replica B never connected");
@@ -671,8 +646,7 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
     for k in 0..4 {
         publish_until_answered(k).await;
     }
-    let _ = stop_a.send(());
-    server_a.await.unwrap().unwrap();
+    replica_a.stop().await;
     for k in 4..8 {
         publish_until_answered(k).await;
     }
@@ -697,7 +671,6 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
     assert_eq!(answers, 8, "a sample was processed by two replicas");
     store.close().await;
     z.close().await.unwrap();
-    let _ = stop_b.send(());
-    server_b.await.unwrap().unwrap();
+    replica_b.stop().await;
     db.drop_it().await;
 }

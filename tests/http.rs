@@ -571,13 +571,8 @@ async fn run_serves_on_port_zero_and_shuts_down_cleanly() {
         },
         ..Default::default()
     };
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let addr = listener.local_addr().unwrap();
-    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(caltag::server::run(config, listener, async {
-        let _ = rx.await;
-    }));
-    let mut stream = tokio::net::TcpStream::connect(addr).await.unwrap();
+    let server = common::InProcess::start(config).await;
+    let mut stream = tokio::net::TcpStream::connect(server.http).await.unwrap();
     stream
         .write_all(b"GET /readyz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n")
         .await
@@ -586,8 +581,7 @@ async fn run_serves_on_port_zero_and_shuts_down_cleanly() {
     stream.read_to_string(&mut resp).await.unwrap();
     assert!(resp.starts_with("HTTP/1.1 200"), "{resp}");
     assert!(resp.contains("ready"));
-    tx.send(()).unwrap();
-    server.await.unwrap().unwrap();
+    server.stop().await;
 }
 
 async fn call_as(

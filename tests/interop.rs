@@ -73,11 +73,7 @@ async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
     )
     .unwrap();
 
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
+    let port = common::free_port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let config = caltag::config::ServiceConfig {
         data_dir: dir.join("db"),
@@ -87,11 +83,7 @@ async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
         },
         ..Default::default()
     };
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let (stop, rx) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(caltag::server::run(config, listener, async {
-        let _ = rx.await;
-    }));
+    let server = common::InProcess::start(config).await;
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/interop/zenoh_client.py");
     let out = tokio::process::Command::new(&python)
         .args([script, &endpoint, "eol-py", "veh-py"])
@@ -118,7 +110,6 @@ async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
     );
     assert!(terr < 0.01 && yerr < 0.2, "{sol}");
     assert_eq!(sol["positions"].as_array().unwrap().len(), 9);
-    let _ = stop.send(());
-    server.await.unwrap().unwrap();
+    server.stop().await;
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -11,19 +11,9 @@ use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
 use std::time::Duration;
 use zenoh::qos::CongestionControl;
 
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
 struct Running {
-    http: std::net::SocketAddr,
     client: zenoh::Session,
-    stop: tokio::sync::oneshot::Sender<()>,
-    server: tokio::task::JoinHandle<Result<(), caltag::server::ServerError>>,
+    server: common::InProcess,
 }
 
 async fn start(tag: &str, queue_depth: usize) -> Running {
@@ -37,7 +27,7 @@ async fn start_with(
 ) -> Running {
     let dir = std::env::temp_dir().join(format!("caltag-zenoh-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let endpoint = format!("tcp/127.0.0.1:{}", common::free_port());
     let mut zenoh = caltag::config::ZenohConfig {
         listen: vec![endpoint.clone()],
         queue_depth,
@@ -50,19 +40,9 @@ async fn start_with(
         zenoh,
         ..Default::default()
     };
-    let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
-    let http = listener.local_addr().unwrap();
-    let (stop, rx) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(caltag::server::run(config, listener, async {
-        let _ = rx.await;
-    }));
+    let server = common::InProcess::start(config).await;
     let client = common::zenoh_peer(&[endpoint]).await;
-    Running {
-        http,
-        client,
-        stop,
-        server,
-    }
+    Running { client, server }
 }
 
 async fn query(
@@ -187,7 +167,7 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
     assert!(String::from_utf8(urdf).unwrap().contains("<joint"));
 
     // The same session over HTTP: its correspondences and the solution made over Zenoh.
-    let addr = run.http;
+    let addr = run.server.http;
     let (c, e) = tokio::task::spawn_blocking(move || {
         (
             common::http(addr, "GET", "/v1/sessions/veh-1/correspondences", &[], &[]).unwrap(),
@@ -247,8 +227,7 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
         "{m}"
     );
     run.client.close().await.unwrap();
-    let _ = run.stop.send(());
-    run.server.await.unwrap().unwrap();
+    run.server.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -333,8 +312,7 @@ async fn a_flood_drops_frames_never_correspondences() {
         .collect();
     assert!(positions.starts_with(&[0, 1]), "{positions:?}");
     run.client.close().await.unwrap();
-    let _ = run.stop.send(());
-    run.server.await.unwrap().unwrap();
+    run.server.stop().await;
 }
 
 /// A vehicle that just publishes: its station's default config creates the session, and a
@@ -382,6 +360,5 @@ async fn station_defaults_and_a_ros_topic_need_no_create() {
     let st = json(&query(z, "caltag/depot-3/veh-9/state", None).await.unwrap());
     assert_eq!(st["session"]["station"], "depot-3");
     run.client.close().await.unwrap();
-    let _ = run.stop.send(());
-    run.server.await.unwrap().unwrap();
+    run.server.stop().await;
 }

@@ -206,3 +206,48 @@ pub async fn zenoh_peer(endpoints: &[String]) -> zenoh::Session {
     }
     panic!("no Zenoh endpoint of {endpoints:?} came up");
 }
+
+/// A port free on loopback now (for a listener the code under test binds itself).
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// The detection id in an upload's answer (found: the record; not found: the error's detail).
+pub fn detection_id(v: &serde_json::Value) -> Option<i64> {
+    v["id"]
+        .as_i64()
+        .or_else(|| v["error"]["detail"]["id"].as_i64())
+}
+
+/// `caltag::server::run` in this process on a port-0 listener, stopped by [`InProcess::stop`].
+#[cfg(feature = "service")]
+pub struct InProcess {
+    pub http: SocketAddr,
+    stop: tokio::sync::oneshot::Sender<()>,
+    server: tokio::task::JoinHandle<Result<(), caltag::server::ServerError>>,
+}
+
+#[cfg(feature = "service")]
+impl InProcess {
+    pub async fn start(config: caltag::config::ServiceConfig) -> InProcess {
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let http = listener.local_addr().unwrap();
+        let (stop, rx) = tokio::sync::oneshot::channel::<()>();
+        let server = tokio::spawn(caltag::server::run(config, listener, async {
+            let _ = rx.await;
+        }));
+        InProcess { http, stop, server }
+    }
+
+    /// Graceful shutdown; panics if the server had already stopped or `run` failed.
+    pub async fn stop(self) {
+        self.stop
+            .send(())
+            .expect("the server stopped before it was told to");
+        self.server.await.unwrap().unwrap();
+    }
+}
