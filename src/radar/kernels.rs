@@ -3,11 +3,13 @@
 //! full vector width on the machines that have it, and still runs everywhere.
 
 use super::cube::RealSample;
+use rustfft::num_complex::Complex32;
 
 /// a·b + c, fused where the code is compiled for FMA, plain otherwise (an `fma` libm call
 /// would be slower than both).
 trait MulAdd {
     fn mul_add(a: f32, b: f32, c: f32) -> f32;
+    fn mul_add64(a: f64, b: f64, c: f64) -> f64;
 }
 
 struct Fused;
@@ -18,11 +20,19 @@ impl MulAdd for Fused {
     fn mul_add(a: f32, b: f32, c: f32) -> f32 {
         a.mul_add(b, c)
     }
+    #[inline(always)]
+    fn mul_add64(a: f64, b: f64, c: f64) -> f64 {
+        a.mul_add(b, c)
+    }
 }
 
 impl MulAdd for Plain {
     #[inline(always)]
     fn mul_add(a: f32, b: f32, c: f32) -> f32 {
+        a * b + c
+    }
+    #[inline(always)]
+    fn mul_add64(a: f64, b: f64, c: f64) -> f64 {
         a * b + c
     }
 }
@@ -101,6 +111,93 @@ dispatched! {
     } with M
 }
 
+dispatched! {
+    /// rotate_accumulate of four chirps in one pass: the accumulators are loaded and stored
+    /// once per four chirps, which is what bounds the single-chirp loop.
+    fn rotate_accumulate4<T: RealSample>(
+        src: [&[T]; 4],
+        rot: [(f32, f32); 4],
+        re: &mut [f32],
+        im: &mut [f32],
+    ) {
+        let n = re.len().min(im.len());
+        let (re, im) = (&mut re[..n], &mut im[..n]);
+        let [a, b, c, d] = src.map(|x| &x[..n]);
+        let [(ar, ai), (br, bi), (cr, ci), (dr, di)] = rot;
+        for i in 0..n {
+            let (xa, xb, xc, xd) = (a[i].to_f32(), b[i].to_f32(), c[i].to_f32(), d[i].to_f32());
+            let r = M::mul_add(ar, xa, M::mul_add(br, xb, M::mul_add(cr, xc, M::mul_add(dr, xd, re[i]))));
+            let m = M::mul_add(ai, xa, M::mul_add(bi, xb, M::mul_add(ci, xc, M::mul_add(di, xd, im[i]))));
+            re[i] = r;
+            im[i] = m;
+        }
+    } with M
+}
+
+dispatched! {
+    /// Σ_s a[s]·conj(b[s]) over split f64 slices (b at least as long as a), as (re, im); in
+    /// eight lanes, so the loop vectorises.
+    fn correlate<>(a_re: &[f64], a_im: &[f64], b_re: &[f64], b_im: &[f64]) -> (f64, f64) {
+        const W: usize = 8;
+        let n = a_re.len();
+        let (ar, ai, br, bi) = (&a_re[..n], &a_im[..n], &b_re[..n], &b_im[..n]);
+        let mut sr = [0.0f64; W];
+        let mut si = [0.0f64; W];
+        let full = n / W * W;
+        for c in (0..full).step_by(W) {
+            for i in 0..W {
+                let k = c + i;
+                sr[i] = M::mul_add64(ar[k], br[k], M::mul_add64(ai[k], bi[k], sr[i]));
+                si[i] = M::mul_add64(ai[k], br[k], M::mul_add64(-ar[k], bi[k], si[i]));
+            }
+        }
+        let (mut re, mut im) = (sr.iter().sum::<f64>(), si.iter().sum::<f64>());
+        for k in full..n {
+            re += ar[k] * br[k] + ai[k] * bi[k];
+            im += ai[k] * br[k] - ar[k] * bi[k];
+        }
+        (re, im)
+    } with M
+}
+
+dispatched! {
+    /// Σ x[l]·t[l] for interleaved complex `x` and the twiddles given as (re, re, …) and
+    /// (im, im, …) duplicated per lane pair, so every term is two plain multiply-adds and the
+    /// loop vectorises; as (re, im).
+    fn complex_dot_dup<>(x: &[f32], t_re: &[f32], t_im: &[f32]) -> (f32, f32) {
+        const W: usize = 8;
+        let len = x.len() & !1;
+        let (x, t_re, t_im) = (&x[..len], &t_re[..len], &t_im[..len]);
+        let n = len / W * W;
+        // a = (xr·tr, xi·tr, …), b = (xr·ti, xi·ti, …)
+        let mut a = [0.0f32; W];
+        let mut b = [0.0f32; W];
+        for c in (0..n).step_by(W) {
+            for i in 0..W {
+                a[i] = M::mul_add(x[c + i], t_re[c + i], a[i]);
+                b[i] = M::mul_add(x[c + i], t_im[c + i], b[i]);
+            }
+        }
+        for k in n..len {
+            a[k - n] = M::mul_add(x[k], t_re[k], a[k - n]);
+            b[k - n] = M::mul_add(x[k], t_im[k], b[k - n]);
+        }
+        let (mut re, mut im) = (0.0, 0.0);
+        for i in (0..W).step_by(2) {
+            re += a[i] - b[i + 1];
+            im += a[i + 1] + b[i];
+        }
+        (re, im)
+    } with M
+}
+
+/// The f32 pairs of a complex slice.
+pub(crate) fn complex_floats(z: &[Complex32]) -> &[f32] {
+    // SAFETY: Complex<f32> is #[repr(C)] { re: f32, im: f32 }, so n of them are 2n
+    // contiguous, aligned f32; the borrow is carried over to the result.
+    unsafe { std::slice::from_raw_parts(z.as_ptr().cast::<f32>(), z.len() * 2) }
+}
+
 /// Lanes of the accumulators in [`complex_dot`]; slices it reads are multiples of this.
 pub const LANES: usize = 8;
 
@@ -166,6 +263,108 @@ fn complex_dot_avx2(gr: &[f32], gi: &[f32], xr: &[f32], xi: &[f32]) -> (f64, f64
     )
 }
 
+/// The even/odd split of a real FFT packed into an h-point complex one, for the contiguous bins
+/// k0 ≤ k < k0 + len (0 < k0, k0 + len ≤ h, so neither a bin nor its mirror h − k wraps):
+/// out[i·stride] = scale·((Z[k] + Z*[h−k])/2 + t[i]·(Z[k] − Z*[h−k])), k = k0 + i.
+/// Written with intrinsics: the mirror runs backwards, which the autovectoriser leaves scalar.
+pub(crate) fn split_band(
+    z: &[Complex32],
+    k0: usize,
+    t: &[Complex32],
+    scale: f32,
+    out: &mut [Complex32],
+    stride: usize,
+) {
+    let (h, len) = (z.len(), t.len());
+    assert!(
+        k0 >= 1 && k0 + len <= h && (len == 0 || (len - 1) * stride < out.len()),
+        "split_band: bins {k0}..{} of {h}, {} outputs at stride {stride}",
+        k0 + len,
+        out.len()
+    );
+    let mut done = 0;
+    #[cfg(target_arch = "x86_64")]
+    if avx2_fma() {
+        // SAFETY: the CPU has AVX2 and FMA, checked just above; the bounds are asserted.
+        done = unsafe { split_band_avx2(z, k0, t, scale, out, stride) };
+    }
+    split_band_scalar(z, k0, t, scale, out, stride, done);
+}
+
+fn split_band_scalar(
+    z: &[Complex32],
+    k0: usize,
+    t: &[Complex32],
+    scale: f32,
+    out: &mut [Complex32],
+    stride: usize,
+    from: usize,
+) {
+    let h = z.len();
+    for (i, &ti) in t.iter().enumerate().skip(from) {
+        let k = k0 + i;
+        let (za, zb) = (z[k], z[h - k].conj());
+        out[i * stride] = ((za + zb) * 0.5 + ti * (za - zb)) * scale;
+    }
+}
+
+/// The 4-bin groups of [`split_band`]; returns how many bins it wrote.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+fn split_band_avx2(
+    z: &[Complex32],
+    k0: usize,
+    t: &[Complex32],
+    scale: f32,
+    out: &mut [Complex32],
+    stride: usize,
+) -> usize {
+    use std::arch::x86_64::*;
+    let (h, len) = (z.len(), t.len());
+    let groups = len / 4;
+    let conj = _mm256_setr_ps(0.0, -0.0, 0.0, -0.0, 0.0, -0.0, 0.0, -0.0);
+    let half = _mm256_set1_ps(0.5);
+    let s = _mm256_set1_ps(scale);
+    let (zp, tp, op) = (
+        z.as_ptr().cast::<f32>(),
+        t.as_ptr().cast::<f32>(),
+        out.as_mut_ptr(),
+    );
+    for g in 0..groups {
+        let i = 4 * g;
+        let k = k0 + i;
+        // SAFETY (every access below): split_band asserted k0 ≥ 1 and k0 + len ≤ h, so bins
+        // k..k+4 and mirrors h−k−3..=h−k lie in z; i + 3 < len ≤ t.len(); and
+        // (i + 3)·stride < out.len().
+        unsafe {
+            let za = _mm256_loadu_ps(zp.add(2 * k));
+            let back = _mm256_loadu_ps(zp.add(2 * (h - k - 3)));
+            let zb = _mm256_castpd_ps(_mm256_permute4x64_pd(_mm256_castps_pd(back), 0x1B));
+            let zb = _mm256_xor_ps(zb, conj);
+            let (u, v) = (_mm256_add_ps(za, zb), _mm256_sub_ps(za, zb));
+            let tw = _mm256_loadu_ps(tp.add(2 * i));
+            let swapped = _mm256_permute_ps(v, 0xB1);
+            let tv = _mm256_fmaddsub_ps(
+                _mm256_moveldup_ps(tw),
+                v,
+                _mm256_mul_ps(_mm256_movehdup_ps(tw), swapped),
+            );
+            let x = _mm256_mul_ps(_mm256_fmadd_ps(u, half, tv), s);
+            if stride == 1 {
+                _mm256_storeu_ps(op.add(i).cast::<f32>(), x);
+                continue;
+            }
+            let lo = _mm256_castpd256_pd128(_mm256_castps_pd(x));
+            let hi = _mm256_extractf128_pd(_mm256_castps_pd(x), 1);
+            _mm_store_sd(op.add(i * stride).cast::<f64>(), lo);
+            _mm_storeh_pd(op.add((i + 1) * stride).cast::<f64>(), lo);
+            _mm_store_sd(op.add((i + 2) * stride).cast::<f64>(), hi);
+            _mm_storeh_pd(op.add((i + 3) * stride).cast::<f64>(), hi);
+        }
+    }
+    groups * 4
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -186,6 +385,49 @@ mod tests {
         rotate_accumulate(&src, 0.6, -0.8, &mut re, &mut im);
         assert!((re[5] - 0.6 * src[5] as f32).abs() < 1e-3);
         assert!((im[5] + 0.8 * src[5] as f32).abs() < 1e-3);
+        let a: Vec<f64> = (0..21).map(|i| i as f64 * 0.5 - 3.0).collect();
+        let b: Vec<f64> = (0..23).map(|i| 2.0 - i as f64 * 0.25).collect();
+        let (r, i) = correlate(&a, &b, &b, &a);
+        let (mut wr, mut wi) = (0.0, 0.0);
+        for k in 0..21 {
+            // a = a + jb, b = b + ja
+            wr += a[k] * b[k] + b[k] * a[k];
+            wi += b[k] * b[k] - a[k] * a[k];
+        }
+        assert!(
+            (r - wr).abs() < 1e-9 && (i - wi).abs() < 1e-9,
+            "{r} {i} vs {wr} {wi}"
+        );
+        let z: Vec<f32> = (0..22).map(|i| (i as f32 * 0.7).sin()).collect();
+        let (t_re, t_im): (Vec<f32>, Vec<f32>) = (0..22)
+            .map(|i| {
+                let k = i / 2;
+                ((k as f32 * 0.3).cos(), -(k as f32 * 0.3).sin())
+            })
+            .unzip();
+        let (r, i) = complex_dot_dup(&z, &t_re, &t_im);
+        let (mut wr, mut wi) = (0.0, 0.0);
+        for k in 0..11 {
+            let (xr, xi, tr, ti) = (z[2 * k], z[2 * k + 1], t_re[2 * k], t_im[2 * k]);
+            wr += xr * tr - xi * ti;
+            wi += xr * ti + xi * tr;
+        }
+        assert!(
+            (r - wr).abs() < 1e-4 && (i - wi).abs() < 1e-4,
+            "{r} {i} vs {wr} {wi}"
+        );
+        let rev: Vec<i16> = src.iter().rev().copied().collect();
+        let rot = [(0.1, 0.2), (-0.3, 0.4), (0.5, -0.6), (0.7, 0.8)];
+        rotate_accumulate4([&src, &rev, &src, &rev], rot, &mut re, &mut im);
+        for i in 0..37 {
+            let (x, y) = (src[i] as f32, rev[i] as f32);
+            let want_re = 0.6 * x + (0.1 + 0.5) * x + (-0.3 + 0.7) * y;
+            let want_im = -0.8 * x + (0.2 - 0.6) * x + (0.4 + 0.8) * y;
+            assert!(
+                (re[i] - want_re).abs() < 1e-2 && (im[i] - want_im).abs() < 1e-2,
+                "{i}"
+            );
+        }
         let g: Vec<f32> = (0..16).map(|i| i as f32).collect();
         let x: Vec<f32> = (0..16).map(|i| 1.0 - i as f32 / 8.0).collect();
         let (r, i) = complex_dot(&g, &x, &x, &g);
@@ -199,5 +441,37 @@ mod tests {
             (r - wr).abs() < 1e-3 && (i - wi).abs() < 1e-3,
             "{r} {i} vs {wr} {wi}"
         );
+    }
+
+    #[test]
+    fn split_band_matches_the_formula_in_both_builds() {
+        let h = 64;
+        let z: Vec<Complex32> = (0..h)
+            .map(|i| Complex32::new((i * 37 % 23) as f32 - 11.0, (i * 13 % 17) as f32 - 8.0))
+            .collect();
+        let (k0, len, stride) = (3, 22, 5);
+        let t: Vec<Complex32> = (0..len)
+            .map(|i| Complex32::from_polar(0.5, 0.3 * i as f32))
+            .collect();
+        let want: Vec<Complex32> = (0..len)
+            .map(|i| {
+                let (a, b) = (z[k0 + i], z[h - k0 - i].conj());
+                ((a + b) * 0.5 + t[i] * (a - b)) * 0.75
+            })
+            .collect();
+        let mut wide = vec![Complex32::new(9.0, 9.0); len * stride];
+        split_band(&z, k0, &t, 0.75, &mut wide, stride);
+        let mut scalar = vec![Complex32::new(9.0, 9.0); len * stride];
+        split_band_scalar(&z, k0, &t, 0.75, &mut scalar, stride, 0);
+        for (i, w) in want.iter().enumerate() {
+            for got in [wide[i * stride], scalar[i * stride]] {
+                assert!((got - w).norm() < 1e-4, "bin {}: {got} vs {w}", k0 + i);
+            }
+            assert_eq!(
+                wide[i * stride + 1],
+                Complex32::new(9.0, 9.0),
+                "wrote off stride"
+            );
+        }
     }
 }

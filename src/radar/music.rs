@@ -3,6 +3,7 @@
 //! Both uses share one model, x[n] = Σ_i s_i e^{jω_i n} + noise, so one implementation serves
 //! range (ω in radians per decimated sample) and angle (ω = 2π d sin θ per element).
 
+use super::kernels;
 use nalgebra::{DMatrix, SymmetricEigen};
 use rustfft::num_complex::Complex64;
 
@@ -23,17 +24,9 @@ pub fn smoothed_covariance(sequences: &[&[Complex64]], l: usize) -> DMatrix<Comp
         let re: Vec<f64> = seq.iter().map(|z| z.re).collect();
         let im: Vec<f64> = seq.iter().map(|z| z.im).collect();
         for j in 0..l {
-            // x[s]·x*[s+j], summed in four lanes so the loop vectorises.
-            let (a_re, a_im) = (&re[..w], &im[..w]);
-            let (b_re, b_im) = (&re[j..j + w], &im[j..j + w]);
-            let mut sr = [0.0f64; 4];
-            let mut si = [0.0f64; 4];
-            for s in 0..w {
-                let lane = s % 4;
-                sr[lane] += a_re[s] * b_re[s] + a_im[s] * b_im[s];
-                si[lane] += a_im[s] * b_re[s] - a_re[s] * b_im[s];
-            }
-            r[(0, j)] += Complex64::new(sr.iter().sum(), si.iter().sum());
+            // Σ_s x[s]·x*[s+j]
+            let (sr, si) = kernels::correlate(&re[..w], &im[..w], &re[j..j + w], &im[j..j + w]);
+            r[(0, j)] += Complex64::new(sr, si);
         }
         count += w;
     }

@@ -36,9 +36,23 @@ enum RangeKind {
 #[derive(Clone)]
 struct Pruned {
     half: Arc<dyn Fft<f32>>,
-    /// Per bin k ≤ N/2: the half-size spectrum's index of k and of its mirror, and
-    /// −j/2 · e^{−j2πk/N}, so the split is X[k] = (Z[a] + Z*[b])/2 + t·(Z[a] − Z*[b]).
-    split: Vec<(u32, u32, Complex32)>,
+    /// Per bin k ≤ N/2: t = −j/2 · e^{−j2πk/N}, so the split is
+    /// X[k] = (Z[k] + Z*[h−k])/2 + t·(Z[k] − Z*[h−k]), indices mod h = N/2.
+    twiddles: Vec<Complex32>,
+}
+
+/// Range bins for [`RangeFft::transform_bins_summing`], with whether they form one band inside
+/// the half spectrum that the vectorised split can take, decided once instead of per chirp.
+#[derive(Debug, Clone)]
+pub struct BinSet {
+    bins: Vec<usize>,
+    band: bool,
+}
+
+impl BinSet {
+    pub fn bins(&self) -> &[usize] {
+        &self.bins
+    }
 }
 
 /// Scratch for [`RangeFft::transform`], with the running slow-time sum that
@@ -75,12 +89,11 @@ impl RangeFft {
                 let h = nfft / 2;
                 let pruned = nfft.is_multiple_of(2).then(|| Pruned {
                     half: FftPlanner::<f32>::new().plan_fft_forward(h),
-                    split: (0..=h)
+                    twiddles: (0..=h)
                         .map(|k| {
                             let z = Complex64::from_polar(0.5, -2.0 * PI * k as f64 / nfft as f64)
                                 * Complex64::new(0.0, -1.0);
-                            let (a, b) = (k % h, (h - k % h) % h);
-                            (a as u32, b as u32, Complex32::new(z.re as f32, z.im as f32))
+                            Complex32::new(z.re as f32, z.im as f32)
                         })
                         .collect(),
                 });
@@ -108,6 +121,18 @@ impl RangeFft {
 
     pub fn nfft(&self) -> usize {
         self.nfft
+    }
+
+    /// `bins` (each below [`bins`](Self::bins)) prepared for
+    /// [`transform_bins_summing`](Self::transform_bins_summing).
+    pub fn bin_set(&self, bins: Vec<usize>) -> BinSet {
+        let h = self.nfft / 2;
+        let k0 = bins.first().copied().unwrap_or(0);
+        let band = matches!(self.kind, RangeKind::Real(_, Some(_)))
+            && k0 >= 1
+            && k0 + bins.len() <= h
+            && bins.iter().enumerate().all(|(i, &k)| k == k0 + i);
+        BinSet { bins, band }
     }
 
     pub fn scratch(&self) -> RangeScratch {
@@ -162,21 +187,24 @@ impl RangeFft {
     }
 
     /// As [`transform_summing`](Self::transform_summing), but only the spectrum's values at
-    /// `bins` are computed, handed to `out(i, X[bins[i]])` (a pruned real FFT for real
-    /// sampling; the full complex FFT for complex).
+    /// `bins` are computed, scaled by `weight` (the spectrum of the weighted chirp, which is
+    /// what the sum receives) and written to `out[i · stride]` for `bins[i]`: a pruned real
+    /// FFT for real sampling (vectorised where the bins are contiguous, as the tag's region
+    /// is), the full complex FFT for complex.
     pub fn transform_bins_summing(
         &self,
         cube: &Cube,
         (antenna, chirp): (usize, usize),
         weight: f32,
-        bins: &[usize],
+        bins: &BinSet,
         s: &mut RangeScratch,
-        mut out: impl FnMut(usize, Complex32),
+        (out, stride): (&mut [Complex32], usize),
     ) {
+        let (band, bins) = (bins.band, &bins.bins[..]);
         let RangeKind::Real(_, Some(p)) = &self.kind else {
             let spectrum = self.transform_summing(cube, antenna, chirp, weight, s);
             for (i, &k) in bins.iter().enumerate() {
-                out(i, spectrum[k]);
+                out[i * stride] = spectrum[k] * weight;
             }
             return;
         };
@@ -195,10 +223,17 @@ impl RangeFft {
         p.half
             .process_with_scratch(&mut s.packed, &mut s.half_scratch);
         let z = &s.packed[..];
+        let h = z.len();
+        if band {
+            let k0 = bins[0];
+            let t = &p.twiddles[k0..k0 + bins.len()];
+            kernels::split_band(z, k0, t, weight, out, stride);
+            return;
+        }
         for (i, &k) in bins.iter().enumerate() {
-            let (a, b, t) = p.split[k];
-            let (za, zb) = (z[a as usize], z[b as usize].conj());
-            out(i, (za + zb) * 0.5 + t * (za - zb));
+            let (a, b) = (k % h, (h - k % h) % h);
+            let (za, zb) = (z[a], z[b].conj());
+            out[i * stride] = ((za + zb) * 0.5 + p.twiddles[k] * (za - zb)) * weight;
         }
     }
 
@@ -382,23 +417,19 @@ impl SlowTime {
         // Group by group and antenna, so the accumulated row stays in L1 while the chirps
         // stream past.
         for g in 0..groups {
-            let chirps = (0..nl).filter(|l| l * groups / nl == g);
+            let chirps = (g * nl).div_ceil(groups)..((g + 1) * nl).div_ceil(groups);
             for m in 0..na {
                 let row = (g * na + m) * self.stride;
                 let re = &mut self.re[row..row + nn];
                 let im = &mut self.im[row..row + nn];
-                for l in chirps.clone() {
-                    let off = cube.offset(m, l);
-                    let (cr, ci) = rot[l];
-                    match &cube.data {
-                        Samples::Int16(v) => {
-                            kernels::rotate_accumulate(&v[off..off + nn], cr, ci, re, im)
-                        }
-                        Samples::Real(v) => {
-                            kernels::rotate_accumulate(&v[off..off + nn], cr, ci, re, im)
-                        }
-                        Samples::Complex(v) => {
-                            let x = &v[off..off + nn];
+                let at = |l: usize| cube.offset(m, l);
+                match &cube.data {
+                    Samples::Int16(v) => accumulate_real(v, chirps.clone(), at, &rot, re, im),
+                    Samples::Real(v) => accumulate_real(v, chirps.clone(), at, &rot, re, im),
+                    Samples::Complex(v) => {
+                        for l in chirps.clone() {
+                            let x = &v[at(l)..at(l) + nn];
+                            let (cr, ci) = rot[l];
                             for i in 0..nn {
                                 re[i] += cr * x[i].re - ci * x[i].im;
                                 im[i] += cr * x[i].im + ci * x[i].re;
@@ -417,6 +448,30 @@ impl SlowTime {
             &self.re[row..row + self.stride],
             &self.im[row..row + self.stride],
         )
+    }
+}
+
+/// re + j·im += Σ_{l ∈ chirps} rot[l]·x_l for real chirps starting at `at(l)` in `v`, four
+/// chirps per pass.
+fn accumulate_real<T: RealSample>(
+    v: &[T],
+    chirps: std::ops::Range<usize>,
+    at: impl Fn(usize) -> usize,
+    rot: &[(f32, f32)],
+    re: &mut [f32],
+    im: &mut [f32],
+) {
+    let nn = re.len();
+    let chirp = |l: usize| &v[at(l)..at(l) + nn];
+    let mut l = chirps.start;
+    while l + 4 <= chirps.end {
+        let r = [rot[l], rot[l + 1], rot[l + 2], rot[l + 3]];
+        kernels::rotate_accumulate4([0, 1, 2, 3].map(|k| chirp(l + k)), r, re, im);
+        l += 4;
+    }
+    for l in l..chirps.end {
+        let (cr, ci) = rot[l];
+        kernels::rotate_accumulate(chirp(l), cr, ci, re, im);
     }
 }
 
@@ -659,18 +714,25 @@ mod tests {
         let cube = Cube::new([1, 2, 992], Samples::Int16(data)).unwrap();
         let fft = RangeFft::new(&c, Window::Hann);
         let mut s = fft.scratch();
-        let bins: Vec<usize> = (0..=512).collect();
-        let mut got = vec![Complex32::default(); bins.len()];
-        fft.transform_bins_summing(&cube, (0, 1), 1.0, &bins, &mut s, |i, x| got[i] = x);
         let want = fft.transform(&cube, 0, 1, &mut s).to_vec();
         let scale = want.iter().map(|z| z.norm()).fold(0.0, f32::max);
-        for k in bins {
-            assert!(
-                (got[k] - want[k]).norm() <= 1e-5 * scale,
-                "bin {k}: {} vs {}",
-                got[k],
-                want[k]
-            );
+        // Every bin (the table path, through both ends), a contiguous band inside (the
+        // vectorised path, with a tail), and a scattered set.
+        let sets: [Vec<usize>; 3] = [
+            (0..=512).collect(),
+            (201..264).collect(),
+            vec![7, 3, 500, 0, 256],
+        ];
+        for (bins, band) in sets.into_iter().zip([false, true, false]) {
+            assert_eq!(fft.bin_set(bins.clone()).band, band, "{bins:?}");
+            let stride = 3;
+            let mut got = vec![Complex32::default(); bins.len() * stride];
+            let set = fft.bin_set(bins.clone());
+            fft.transform_bins_summing(&cube, (0, 1), 0.5, &set, &mut s, (&mut got, stride));
+            for (i, &k) in bins.iter().enumerate() {
+                let (g, w) = (got[i * stride], want[k] * 0.5);
+                assert!((g - w).norm() <= 1e-5 * scale, "bin {k}: {g} vs {w}");
+            }
         }
     }
 

@@ -9,11 +9,15 @@
 
 use super::config::{DopplerSide, RadarConfig, Sampling};
 use super::cube::{Cube, CubeError};
+use super::kernels;
 use super::music::{self, NoiseSubspace, ToneFit};
-use super::spectrum::{Decimator, MixedTaps, RangeFft, RangeScratch, SlowTime, bin_frequency};
+use super::spectrum::{
+    BinSet, Decimator, MixedTaps, RangeFft, RangeScratch, SlowTime, bin_frequency,
+};
 use rustfft::num_complex::{Complex32, Complex64};
 use rustfft::{Fft, FftPlanner};
 use serde::{Deserialize, Serialize};
+use std::cell::RefCell;
 use std::f64::consts::PI;
 use std::sync::Arc;
 
@@ -115,6 +119,12 @@ const MAX_FILTER_FRACTION: f64 = 0.05;
 /// covariance (and eigenproblem) less than half the size.
 const SUBARRAY_FRACTION: f64 = 0.25;
 
+/// Chirps whose region bins are staged chirp-major before they are written bin-major into the
+/// workspace's map: 8 complex f32 fill a cache line, so each bin's row is written a line at a
+/// time. Written one chirp at a time, every value missed L1 (62 rows of 1 KiB, ≈ 0.18 ms per
+/// frame on the paper's radar).
+const STAGED_CHIRPS: usize = 8;
+
 /// Range-bin layout of the search region.
 #[derive(Debug, Clone)]
 struct Region {
@@ -140,6 +150,8 @@ struct Region {
 pub struct TagDetector {
     config: RadarConfig,
     range_fft: RangeFft,
+    /// The region's bins, as the range FFT computes them.
+    region_bins: BinSet,
     coarse_fft: Arc<dyn Fft<f32>>,
     /// Fine bins per coarse bin.
     q: usize,
@@ -159,6 +171,11 @@ pub struct TagWorkspace {
     range: RangeScratch,
     /// Region bins of every chirp, Doppler window applied, [antenna][bin][chirp].
     spec: Vec<Complex32>,
+    /// [`STAGED_CHIRPS`] chirps' region bins, [chirp][bin].
+    stage: Vec<Complex32>,
+    /// One fine Doppler bin's twiddles for [`kernels::complex_dot_dup`], (re, re, …) then
+    /// (im, im, …); a cell so the search's read-only borrow of the workspace can use it.
+    fine_tw: RefCell<Vec<f32>>,
     clutter_power: f64,
     zero_power: Vec<f64>,
     dop_buf: Vec<Complex32>,
@@ -262,6 +279,7 @@ impl TagDetector {
         let calibration = config.rx_gains();
         Ok(TagDetector {
             config: config.clone(),
+            region_bins: range_fft.bin_set(bins.clone()),
             range_fft,
             coarse_fft,
             q,
@@ -291,6 +309,8 @@ impl TagDetector {
         TagWorkspace {
             range: self.range_fft.scratch(),
             spec: vec![Complex32::default(); c.rx_antennas * nb * c.chirps_per_frame],
+            stage: vec![Complex32::default(); STAGED_CHIRPS * nb],
+            fine_tw: RefCell::new(Vec::new()),
             clutter_power: 0.0,
             zero_power: vec![0.0; self.range_fft.bins()],
             dop_buf: vec![Complex32::default(); nc],
@@ -324,17 +344,24 @@ impl TagDetector {
         let nb = self.region.bins.len();
         ws.zero_power.fill(0.0);
         for m in 0..na {
-            for l in 0..nl {
-                let w = self.doppler_window[l];
-                let spec = &mut ws.spec;
-                self.range_fft.transform_bins_summing(
-                    cube,
-                    (m, l),
-                    w,
-                    &self.region.bins,
-                    &mut ws.range,
-                    |bi, x| spec[(m * nb + bi) * nl + l] = x * w,
-                );
+            let rows = &mut ws.spec[m * nb * nl..(m + 1) * nb * nl];
+            for l0 in (0..nl).step_by(STAGED_CHIRPS) {
+                let staged = STAGED_CHIRPS.min(nl - l0);
+                for c in 0..staged {
+                    self.range_fft.transform_bins_summing(
+                        cube,
+                        (m, l0 + c),
+                        self.doppler_window[l0 + c],
+                        &self.region_bins,
+                        &mut ws.range,
+                        (&mut ws.stage[c * nb..(c + 1) * nb], 1),
+                    );
+                }
+                for (bi, row) in rows.chunks_exact_mut(nl).enumerate() {
+                    for (c, d) in row[l0..l0 + staged].iter_mut().enumerate() {
+                        *d = ws.stage[c * nb + bi];
+                    }
+                }
             }
             let zero = self.range_fft.sum_spectrum(&mut ws.range);
             for (p, z) in ws.zero_power.iter_mut().zip(zero) {
@@ -366,19 +393,24 @@ impl TagDetector {
         let (na, nl) = (c.rx_antennas, c.chirps_per_frame);
         let nb = self.region.bins.len();
         let nd = self.fine_twiddles.len();
+        let mut tw = ws.fine_tw.borrow_mut();
+        tw.resize(4 * nl, 0.0);
+        let (t_re, t_im) = tw.split_at_mut(2 * nl);
+        let mut k = 0usize;
+        for l in 0..nl {
+            let t = self.fine_twiddles[k];
+            (t_re[2 * l], t_re[2 * l + 1]) = (t.re, t.re);
+            (t_im[2 * l], t_im[2 * l + 1]) = (t.im, t.im);
+            k += j;
+            if k >= nd {
+                k -= nd;
+            }
+        }
         let mut total = 0.0;
         for m in 0..na {
-            let src = &ws.spec[(m * nb + bi) * nl..(m * nb + bi + 1) * nl];
-            let mut acc = Complex32::default();
-            let mut k = 0usize;
-            for x in src {
-                acc += x * self.fine_twiddles[k];
-                k += j;
-                if k >= nd {
-                    k -= nd;
-                }
-            }
-            total += acc.norm_sqr();
+            let row = &ws.spec[(m * nb + bi) * nl..(m * nb + bi + 1) * nl];
+            let (re, im) = kernels::complex_dot_dup(kernels::complex_floats(row), t_re, t_im);
+            total += re * re + im * im;
         }
         total
     }
