@@ -37,6 +37,13 @@ impl MulAdd for Plain {
     }
 }
 
+/// A `chunks_exact` chunk as an array, so the loop over it has a length the compiler knows and
+/// vectorises without bounds checks.
+#[inline(always)]
+fn chunk<T, const W: usize>(c: &[T]) -> &[T; W] {
+    c.try_into().expect("chunks_exact yields W elements")
+}
+
 #[cfg(target_arch = "x86_64")]
 fn avx2_fma() -> bool {
     std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
@@ -144,11 +151,16 @@ dispatched! {
         let mut sr = [0.0f64; W];
         let mut si = [0.0f64; W];
         let full = n / W * W;
-        for c in (0..full).step_by(W) {
+        for (((ar, ai), br), bi) in ar[..full]
+            .chunks_exact(W)
+            .zip(ai[..full].chunks_exact(W))
+            .zip(br[..full].chunks_exact(W))
+            .zip(bi[..full].chunks_exact(W))
+        {
+            let (ar, ai, br, bi) = (chunk::<_, W>(ar), chunk::<_, W>(ai), chunk::<_, W>(br), chunk::<_, W>(bi));
             for i in 0..W {
-                let k = c + i;
-                sr[i] = M::mul_add64(ar[k], br[k], M::mul_add64(ai[k], bi[k], sr[i]));
-                si[i] = M::mul_add64(ai[k], br[k], M::mul_add64(-ar[k], bi[k], si[i]));
+                sr[i] = M::mul_add64(ar[i], br[i], M::mul_add64(ai[i], bi[i], sr[i]));
+                si[i] = M::mul_add64(ai[i], br[i], M::mul_add64(-ar[i], bi[i], si[i]));
             }
         }
         let (mut re, mut im) = (sr.iter().sum::<f64>(), si.iter().sum::<f64>());
@@ -172,10 +184,15 @@ dispatched! {
         // a = (xr·tr, xi·tr, …), b = (xr·ti, xi·ti, …)
         let mut a = [0.0f32; W];
         let mut b = [0.0f32; W];
-        for c in (0..n).step_by(W) {
+        for ((x, tr), ti) in x[..n]
+            .chunks_exact(W)
+            .zip(t_re[..n].chunks_exact(W))
+            .zip(t_im[..n].chunks_exact(W))
+        {
+            let (x, tr, ti) = (chunk::<_, W>(x), chunk::<_, W>(tr), chunk::<_, W>(ti));
             for i in 0..W {
-                a[i] = M::mul_add(x[c + i], t_re[c + i], a[i]);
-                b[i] = M::mul_add(x[c + i], t_im[c + i], b[i]);
+                a[i] = M::mul_add(x[i], tr[i], a[i]);
+                b[i] = M::mul_add(x[i], ti[i], b[i]);
             }
         }
         for k in n..len {

@@ -4,6 +4,7 @@
 pub mod config;
 pub mod corner;
 pub mod cube;
+mod eigen;
 mod kernels;
 pub mod music;
 pub mod spectrum;

@@ -3,6 +3,7 @@
 //! Both uses share one model, x[n] = Σ_i s_i e^{jω_i n} + noise, so one implementation serves
 //! range (ω in radians per decimated sample) and angle (ω = 2π d sin θ per element).
 
+use super::eigen::Tridiagonal;
 use super::kernels;
 use nalgebra::{DMatrix, SymmetricEigen};
 use rustfft::num_complex::Complex64;
@@ -102,15 +103,16 @@ impl NoiseSubspace {
         if l == 0 || r.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
             return None;
         }
-        let (eigenvalues, vectors) = if is_centro_hermitian(&r) {
-            real_eigen(&r)
+        let (eigenvalues, vectors, dim) = if is_centro_hermitian(&r) {
+            real_eigen(&r, signal_dim)?
         } else {
             let eig = SymmetricEigen::new(r);
-            descending(eig.eigenvalues.as_slice(), |c| {
+            let (values, vectors) = descending(eig.eigenvalues.as_slice(), |c| {
                 eig.eigenvectors.column(c).iter().copied().collect()
-            })
+            });
+            let dim = signal_dim(&values);
+            (values, vectors, dim)
         };
-        let dim = signal_dim(&eigenvalues);
         if dim >= l {
             return None;
         }
@@ -212,9 +214,13 @@ impl NoiseSubspace {
 /// Whether J R* J = R to rounding (the forward–backward averaged form).
 fn is_centro_hermitian(r: &DMatrix<Complex64>) -> bool {
     let l = r.nrows();
-    let scale = r.iter().map(|z| z.norm()).fold(0.0, f64::max).max(1e-300);
+    let scale = r
+        .iter()
+        .map(|z| z.norm_sqr())
+        .fold(0.0, f64::max)
+        .max(1e-300);
     (0..l).all(|i| {
-        (0..l).all(|j| (r[(i, j)] - r[(l - 1 - i, l - 1 - j)].conj()).norm() <= 1e-12 * scale)
+        (0..l).all(|j| (r[(i, j)] - r[(l - 1 - i, l - 1 - j)].conj()).norm_sqr() <= 1e-24 * scale)
     })
 }
 
@@ -241,9 +247,16 @@ fn unitary_columns(l: usize) -> Vec<[(usize, Complex64); 2]> {
     cols
 }
 
-/// Eigenvalues (descending) and eigenvectors of a centro-Hermitian R through the real
-/// symmetric Re(Qᴴ R Q); the vectors are mapped back, u = Q v.
-fn real_eigen(r: &DMatrix<Complex64>) -> (Vec<f64>, Vec<Vec<Complex64>>) {
+/// Eigenvalues (descending) of a centro-Hermitian R through the real symmetric Re(Qᴴ R Q),
+/// the signal dimension `signal_dim` picks from them, and the eigenvectors of the signal
+/// subspace only (all that the noise projector needs), mapped back, u = Q v. None if a value
+/// is non-finite or the dimension is not below R's size.
+type Decomposition = (Vec<f64>, Vec<Vec<Complex64>>, usize);
+
+fn real_eigen(
+    r: &DMatrix<Complex64>,
+    signal_dim: impl FnOnce(&[f64]) -> usize,
+) -> Option<Decomposition> {
     let l = r.nrows();
     let q = unitary_columns(l);
     // RQ, two nonzeros per column of Q.
@@ -261,17 +274,36 @@ fn real_eigen(r: &DMatrix<Complex64>) -> (Vec<f64>, Vec<Vec<Complex64>>) {
             .sum()
     });
     let t = (&t + t.transpose()) * 0.5;
-    let eig = SymmetricEigen::new(t);
-    descending(eig.eigenvalues.as_slice(), |c| {
-        let v = eig.eigenvectors.column(c);
+    let to_complex = |v: &[f64]| {
         let mut u = vec![Complex64::default(); l];
-        for (col, &vc) in q.iter().zip(v.iter()) {
+        for (col, &vc) in q.iter().zip(v) {
             for &(row, qv) in col {
                 u[row] += qv * vc;
             }
         }
         u
-    })
+    };
+    let tri = Tridiagonal::new(t.clone());
+    let (values, vectors) = match tri.eigenvalues() {
+        Some(values) => {
+            let dim = signal_dim(&values);
+            if dim >= l {
+                return None;
+            }
+            let vectors = tri.eigenvectors(&values[..dim]);
+            return Some((values, vectors.iter().map(|v| to_complex(v)).collect(), dim));
+        }
+        // Not seen: the QR iteration converges for every symmetric matrix in theory; the
+        // full decomposition stays as the fallback should rounding ever defeat it.
+        None => {
+            let eig = SymmetricEigen::new(t);
+            descending(eig.eigenvalues.as_slice(), |c| {
+                to_complex(eig.eigenvectors.column(c).as_slice())
+            })
+        }
+    };
+    let dim = signal_dim(&values);
+    Some((values, vectors, dim))
 }
 
 /// Eigenvalues in descending order with their eigenvectors, `vector(c)` giving column c's.
