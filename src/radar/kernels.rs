@@ -106,14 +106,30 @@ dispatched! {
 }
 
 dispatched! {
-    /// re[i] += cr·x[i], im[i] += ci·x[i].
-    fn rotate_accumulate<T: RealSample>(src: &[T], cr: f32, ci: f32, re: &mut [f32], im: &mut [f32]) {
+    /// re[i] += cr·x[i], im[i] += ci·x[i]; with `overwrite`, = instead of += (the first
+    /// chirp of a sum, so the accumulators need no zeroing pass).
+    fn rotate_accumulate<T: RealSample>(
+        src: &[T],
+        rot: (f32, f32),
+        re: &mut [f32],
+        im: &mut [f32],
+        overwrite: bool,
+    ) {
+        let (cr, ci) = rot;
         let n = src.len();
         let (re, im) = (&mut re[..n], &mut im[..n]);
-        for i in 0..n {
-            let x = src[i].to_f32();
-            re[i] = M::mul_add(cr, x, re[i]);
-            im[i] = M::mul_add(ci, x, im[i]);
+        if overwrite {
+            for i in 0..n {
+                let x = src[i].to_f32();
+                re[i] = cr * x;
+                im[i] = ci * x;
+            }
+        } else {
+            for i in 0..n {
+                let x = src[i].to_f32();
+                re[i] = M::mul_add(cr, x, re[i]);
+                im[i] = M::mul_add(ci, x, im[i]);
+            }
         }
     } with M
 }
@@ -126,17 +142,26 @@ dispatched! {
         rot: [(f32, f32); 4],
         re: &mut [f32],
         im: &mut [f32],
+        overwrite: bool,
     ) {
         let n = re.len().min(im.len());
         let (re, im) = (&mut re[..n], &mut im[..n]);
         let [a, b, c, d] = src.map(|x| &x[..n]);
         let [(ar, ai), (br, bi), (cr, ci), (dr, di)] = rot;
-        for i in 0..n {
+        let term = |i: usize, (r0, m0): (f32, f32)| {
             let (xa, xb, xc, xd) = (a[i].to_f32(), b[i].to_f32(), c[i].to_f32(), d[i].to_f32());
-            let r = M::mul_add(ar, xa, M::mul_add(br, xb, M::mul_add(cr, xc, M::mul_add(dr, xd, re[i]))));
-            let m = M::mul_add(ai, xa, M::mul_add(bi, xb, M::mul_add(ci, xc, M::mul_add(di, xd, im[i]))));
-            re[i] = r;
-            im[i] = m;
+            let r = M::mul_add(ar, xa, M::mul_add(br, xb, M::mul_add(cr, xc, M::mul_add(dr, xd, r0))));
+            let m = M::mul_add(ai, xa, M::mul_add(bi, xb, M::mul_add(ci, xc, M::mul_add(di, xd, m0))));
+            (r, m)
+        };
+        if overwrite {
+            for i in 0..n {
+                (re[i], im[i]) = term(i, (0.0, 0.0));
+            }
+        } else {
+            for i in 0..n {
+                (re[i], im[i]) = term(i, (re[i], im[i]));
+            }
         }
     } with M
 }
@@ -218,66 +243,80 @@ pub(crate) fn complex_floats(z: &[Complex32]) -> &[f32] {
 /// Lanes of the accumulators in [`complex_dot`]; slices it reads are multiples of this.
 pub const LANES: usize = 8;
 
-/// Σ g·x over split complex slices (lengths a multiple of [`LANES`]), as (re, im) in f64.
-pub(crate) fn complex_dot(gr: &[f32], gi: &[f32], xr: &[f32], xi: &[f32]) -> (f64, f64) {
-    let n = gr.len() / LANES * LANES;
-    let (gr, gi, xr, xi) = (&gr[..n], &gi[..n], &xr[..n], &xi[..n]);
+/// out[k] = Σ_t g[t]·x[k·step + t] over split complex slices: a filter run at a decimated
+/// rate. g's length is a multiple of [`LANES`] and x must hold every window.
+pub(crate) fn strided_dots(
+    (gr, gi): (&[f32], &[f32]),
+    (xr, xi): (&[f32], &[f32]),
+    step: usize,
+    out: &mut [(f32, f32)],
+) {
+    let w = gr.len();
+    let need = out.len().checked_sub(1).map_or(0, |k| k * step + w);
+    assert!(
+        w.is_multiple_of(LANES) && gi.len() == w && xr.len() >= need && xi.len() >= need,
+        "strided_dots: {w} taps, {} outputs at step {step} over {} samples",
+        out.len(),
+        xr.len().min(xi.len())
+    );
     #[cfg(target_arch = "x86_64")]
     if avx2_fma() {
-        // SAFETY: the CPU has AVX2 and FMA, checked just above.
-        return unsafe { complex_dot_avx2(gr, gi, xr, xi) };
+        // SAFETY: the CPU has AVX2 and FMA, checked just above; lengths asserted.
+        return unsafe { strided_dots_avx2((gr, gi), (xr, xi), step, out) };
     }
-    let mut a = [0f32; LANES];
-    let mut b = [0f32; LANES];
-    for c in (0..n).step_by(LANES) {
-        for i in 0..LANES {
-            let k = c + i;
-            a[i] += gr[k] * xr[k] - gi[k] * xi[k];
-            b[i] += gr[k] * xi[k] + gi[k] * xr[k];
+    for (k, o) in out.iter_mut().enumerate() {
+        let (xr, xi) = (&xr[k * step..k * step + w], &xi[k * step..k * step + w]);
+        let mut a = [0f32; LANES];
+        let mut b = [0f32; LANES];
+        for c in (0..w).step_by(LANES) {
+            for i in 0..LANES {
+                let t = c + i;
+                a[i] += gr[t] * xr[t] - gi[t] * xi[t];
+                b[i] += gr[t] * xi[t] + gi[t] * xr[t];
+            }
         }
+        *o = (a.iter().sum(), b.iter().sum());
     }
-    (
-        a.iter().map(|&v| v as f64).sum(),
-        b.iter().map(|&v| v as f64).sum(),
-    )
 }
 
 /// The autovectoriser pairs the real and imaginary sums instead of widening each, so this
-/// one is written with intrinsics.
+/// one is written with intrinsics; the lanes are summed in registers.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-fn complex_dot_avx2(gr: &[f32], gi: &[f32], xr: &[f32], xi: &[f32]) -> (f64, f64) {
+fn strided_dots_avx2(
+    (gr, gi): (&[f32], &[f32]),
+    (xr, xi): (&[f32], &[f32]),
+    step: usize,
+    out: &mut [(f32, f32)],
+) {
     use std::arch::x86_64::*;
-    let n = gr.len();
-    assert!(gi.len() == n && xr.len() == n && xi.len() == n && n.is_multiple_of(LANES));
-    let mut a = _mm256_setzero_ps();
-    let mut b = _mm256_setzero_ps();
-    for c in (0..n).step_by(LANES) {
-        // SAFETY: c + LANES ≤ n, the length of every slice (asserted above).
-        let (g_r, g_i, x_r, x_i) = unsafe {
-            (
-                _mm256_loadu_ps(gr.as_ptr().add(c)),
-                _mm256_loadu_ps(gi.as_ptr().add(c)),
-                _mm256_loadu_ps(xr.as_ptr().add(c)),
-                _mm256_loadu_ps(xi.as_ptr().add(c)),
-            )
-        };
-        a = _mm256_fmadd_ps(g_r, x_r, a);
-        a = _mm256_fnmadd_ps(g_i, x_i, a);
-        b = _mm256_fmadd_ps(g_r, x_i, b);
-        b = _mm256_fmadd_ps(g_i, x_r, b);
+    let w = gr.len();
+    for (k, o) in out.iter_mut().enumerate() {
+        let base = k * step;
+        let mut a = _mm256_setzero_ps();
+        let mut b = _mm256_setzero_ps();
+        for c in (0..w).step_by(LANES) {
+            // SAFETY: c + LANES ≤ w = the taps' length, and base + w ≤ the samples' length
+            // (asserted by strided_dots).
+            let (g_r, g_i, x_r, x_i) = unsafe {
+                (
+                    _mm256_loadu_ps(gr.as_ptr().add(c)),
+                    _mm256_loadu_ps(gi.as_ptr().add(c)),
+                    _mm256_loadu_ps(xr.as_ptr().add(base + c)),
+                    _mm256_loadu_ps(xi.as_ptr().add(base + c)),
+                )
+            };
+            a = _mm256_fmadd_ps(g_r, x_r, a);
+            a = _mm256_fnmadd_ps(g_i, x_i, a);
+            b = _mm256_fmadd_ps(g_r, x_i, b);
+            b = _mm256_fmadd_ps(g_i, x_r, b);
+        }
+        // [a01 a23 b01 b23 | a45 a67 b45 b67] → [a0123 b0123 … | a4567 b4567 …]
+        let h = _mm256_hadd_ps(a, b);
+        let h = _mm256_hadd_ps(h, h);
+        let s = _mm_add_ps(_mm256_castps256_ps128(h), _mm256_extractf128_ps(h, 1));
+        *o = (_mm_cvtss_f32(s), _mm_cvtss_f32(_mm_movehdup_ps(s)));
     }
-    let mut la = [0f32; LANES];
-    let mut lb = [0f32; LANES];
-    // SAFETY: both arrays hold LANES f32.
-    unsafe {
-        _mm256_storeu_ps(la.as_mut_ptr(), a);
-        _mm256_storeu_ps(lb.as_mut_ptr(), b);
-    }
-    (
-        la.iter().map(|&v| v as f64).sum(),
-        lb.iter().map(|&v| v as f64).sum(),
-    )
 }
 
 /// The even/odd split of a real FFT packed into an h-point complex one, for the contiguous bins
@@ -399,7 +438,7 @@ mod tests {
             assert!((sum[i] - (1.0 + 0.25 * v)).abs() <= 1e-3);
         }
         let (mut re, mut im) = (vec![0.0; 37], vec![0.0; 37]);
-        rotate_accumulate(&src, 0.6, -0.8, &mut re, &mut im);
+        rotate_accumulate(&src, (0.6, -0.8), &mut re, &mut im, false);
         assert!((re[5] - 0.6 * src[5] as f32).abs() < 1e-3);
         assert!((im[5] + 0.8 * src[5] as f32).abs() < 1e-3);
         let a: Vec<f64> = (0..21).map(|i| i as f64 * 0.5 - 3.0).collect();
@@ -433,9 +472,21 @@ mod tests {
             (r - wr).abs() < 1e-4 && (i - wi).abs() < 1e-4,
             "{r} {i} vs {wr} {wi}"
         );
+        let (mut re2, mut im2) = (vec![f32::NAN; 37], vec![f32::NAN; 37]);
+        rotate_accumulate(&src, (0.6, -0.8), &mut re2, &mut im2, true);
+        assert_eq!(
+            (re2[5], im2[5]),
+            (re[5], im[5]),
+            "overwrite ignores the old value"
+        );
+        let (mut re4, mut im4) = (vec![f32::NAN; 37], vec![f32::NAN; 37]);
+        rotate_accumulate4([&src; 4], [(0.25, 0.5); 4], &mut re4, &mut im4, true);
+        assert!(
+            (re4[7] - src[7] as f32).abs() < 1e-3 && (im4[7] - 2.0 * src[7] as f32).abs() < 1e-2
+        );
         let rev: Vec<i16> = src.iter().rev().copied().collect();
         let rot = [(0.1, 0.2), (-0.3, 0.4), (0.5, -0.6), (0.7, 0.8)];
-        rotate_accumulate4([&src, &rev, &src, &rev], rot, &mut re, &mut im);
+        rotate_accumulate4([&src, &rev, &src, &rev], rot, &mut re, &mut im, false);
         for i in 0..37 {
             let (x, y) = (src[i] as f32, rev[i] as f32);
             let want_re = 0.6 * x + (0.1 + 0.5) * x + (-0.3 + 0.7) * y;
@@ -446,18 +497,23 @@ mod tests {
             );
         }
         let g: Vec<f32> = (0..16).map(|i| i as f32).collect();
-        let x: Vec<f32> = (0..16).map(|i| 1.0 - i as f32 / 8.0).collect();
-        let (r, i) = complex_dot(&g, &x, &x, &g);
-        let (mut wr, mut wi) = (0.0f64, 0.0f64);
-        for k in 0..16 {
-            let (gr, gi, xr, xi) = (g[k] as f64, x[k] as f64, x[k] as f64, g[k] as f64);
-            wr += gr * xr - gi * xi;
-            wi += gr * xi + gi * xr;
+        let x: Vec<f32> = (0..40).map(|i| 1.0 - i as f32 / 8.0).collect();
+        let y: Vec<f32> = (0..40).map(|i| (i as f32 * 0.3).sin()).collect();
+        let mut out = vec![(0.0, 0.0); 4];
+        strided_dots((&g, &x[..16]), (&x, &y), 7, &mut out);
+        for (k, &(r, i)) in out.iter().enumerate() {
+            let (mut wr, mut wi) = (0.0f64, 0.0f64);
+            for t in 0..16 {
+                let (gr, gi) = (g[t] as f64, x[t] as f64);
+                let (xr, xi) = (x[7 * k + t] as f64, y[7 * k + t] as f64);
+                wr += gr * xr - gi * xi;
+                wi += gr * xi + gi * xr;
+            }
+            assert!(
+                (r as f64 - wr).abs() < 1e-3 && (i as f64 - wi).abs() < 1e-3,
+                "output {k}: {r} {i} vs {wr} {wi}"
+            );
         }
-        assert!(
-            (r - wr).abs() < 1e-3 && (i - wi).abs() < 1e-3,
-            "{r} {i} vs {wr} {wi}"
-        );
     }
 
     #[test]

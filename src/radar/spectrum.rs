@@ -402,11 +402,16 @@ impl SlowTime {
         self.samples = nn;
         // Room for the longest padded filter read past the last sample.
         self.stride = nn.div_ceil(LANES) * LANES + 2 * LANES;
+        // Only the padding is zeroed here: every row's samples are overwritten by its group's
+        // first chirp (zeroing all of it cost a quarter of this pass).
         let len = groups * na * self.stride;
-        self.re.clear();
         self.re.resize(len, 0.0);
-        self.im.clear();
         self.im.resize(len, 0.0);
+        for row in 0..groups * na {
+            let pad = row * self.stride + nn..(row + 1) * self.stride;
+            self.re[pad.clone()].fill(0.0);
+            self.im[pad].fill(0.0);
+        }
         let rot: Vec<(f32, f32)> = (0..nl)
             .map(|l| {
                 let ph = -2.0 * PI * doppler_hz * l as f64 * chirp_interval_s;
@@ -427,6 +432,8 @@ impl SlowTime {
                     Samples::Int16(v) => accumulate_real(v, chirps.clone(), at, &rot, re, im),
                     Samples::Real(v) => accumulate_real(v, chirps.clone(), at, &rot, re, im),
                     Samples::Complex(v) => {
+                        re.fill(0.0);
+                        im.fill(0.0);
                         for l in chirps.clone() {
                             let x = &v[at(l)..at(l) + nn];
                             let (cr, ci) = rot[l];
@@ -463,15 +470,19 @@ fn accumulate_real<T: RealSample>(
 ) {
     let nn = re.len();
     let chirp = |l: usize| &v[at(l)..at(l) + nn];
+    if chirps.is_empty() {
+        re.fill(0.0);
+        im.fill(0.0);
+    }
     let mut l = chirps.start;
     while l + 4 <= chirps.end {
         let r = [rot[l], rot[l + 1], rot[l + 2], rot[l + 3]];
-        kernels::rotate_accumulate4([0, 1, 2, 3].map(|k| chirp(l + k)), r, re, im);
+        let first = l == chirps.start;
+        kernels::rotate_accumulate4([0, 1, 2, 3].map(|k| chirp(l + k)), r, re, im, first);
         l += 4;
     }
     for l in l..chirps.end {
-        let (cr, ci) = rot[l];
-        kernels::rotate_accumulate(chirp(l), cr, ci, re, im);
+        kernels::rotate_accumulate(chirp(l), rot[l], re, im, l == chirps.start);
     }
 }
 
@@ -611,16 +622,15 @@ impl Decimator {
         samples: usize,
         out: &mut Vec<Complex64>,
     ) {
-        out.clear();
         let count = self.output_len(samples).min(taps.phase.len());
-        let width = taps.re.len();
-        for (k, ph) in taps.phase.iter().enumerate().take(count) {
-            let start = k * self.factor;
-            let (xr, xi) = (&re[start..start + width], &im[start..start + width]);
-            let (re, im) = kernels::complex_dot(&taps.re, &taps.im, xr, xi);
-            let acc = Complex64::new(re, im);
-            out.push(acc * ph);
-        }
+        let mut dots = vec![(0.0f32, 0.0f32); count];
+        kernels::strided_dots((&taps.re, &taps.im), (re, im), self.factor, &mut dots);
+        out.clear();
+        out.extend(
+            dots.iter()
+                .zip(&taps.phase)
+                .map(|(&(r, i), ph)| Complex64::new(r as f64, i as f64) * ph),
+        );
     }
 
     pub fn run(&self, input: &[Complex64], centre_hz: f64, out: &mut Vec<Complex64>) {
