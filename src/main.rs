@@ -588,18 +588,25 @@ async fn shutdown_signal() {
     }
 }
 
-/// Median wall time of `f` over `n` runs after one warm-up (ms).
-fn median_ms(n: usize, mut f: impl FnMut()) -> f64 {
-    f();
-    let mut t: Vec<f64> = (0..n.max(1))
-        .map(|_| {
+/// Median wall time (ms) of each of `stages` over `n` rounds after one warm-up round; the
+/// stages take turns within a round, so a slower spell of a shared machine hits them alike
+/// and their ratios hold.
+fn interleaved_medians<const N: usize>(n: usize, mut stages: [&mut dyn FnMut(); N]) -> [f64; N] {
+    for f in stages.iter_mut() {
+        f();
+    }
+    let mut times = [(); N].map(|_| Vec::with_capacity(n.max(1)));
+    for _ in 0..n.max(1) {
+        for (f, t) in stages.iter_mut().zip(times.iter_mut()) {
             let s = std::time::Instant::now();
             f();
-            s.elapsed().as_secs_f64() * 1e3
-        })
-        .collect();
-    t.sort_by(f64::total_cmp);
-    t[t.len() / 2]
+            t.push(s.elapsed().as_secs_f64() * 1e3);
+        }
+    }
+    times.map(|mut t| {
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    })
 }
 
 fn bench_radar(frame: Option<&Path>, config: Option<&Path>, iterations: usize) -> Result<ExitCode> {
@@ -622,20 +629,26 @@ fn bench_radar(frame: Option<&Path>, config: Option<&Path>, iterations: usize) -
     };
     let det = TagDetector::new(&config)?;
     let mut ws = det.workspace();
-    let range_doppler = median_ms(iterations, || det.range_doppler(black_box(&cube), &mut ws));
-    det.range_doppler(&cube, &mut ws);
-    let search = median_ms(iterations, || {
-        let _ = black_box(det.search_and_refine(&cube, &mut ws));
-    });
-    let whole = median_ms(iterations, || {
-        let _ = black_box(det.detect(&cube, &mut ws));
-    });
+    // The two stages share a workspace (the search reads the map stage 1 left), whole has its own.
+    let stage_ws = std::cell::RefCell::new(det.workspace());
     // The floor: every sample read and transformed once (one FFT of each chirp of each
     // antenna at the pipeline's range FFT size).
     let mut floor_fft = caltag::radar::spectrum::FloorFft::new(&config);
-    let floor = median_ms(iterations, || {
-        black_box(floor_fft.run(black_box(&cube)));
-    });
+    let [range_doppler, search, whole, floor] = interleaved_medians(
+        iterations,
+        [
+            &mut || det.range_doppler(black_box(&cube), &mut stage_ws.borrow_mut()),
+            &mut || {
+                let _ = black_box(det.search_and_refine(&cube, &mut stage_ws.borrow_mut()));
+            },
+            &mut || {
+                let _ = black_box(det.detect(&cube, &mut ws));
+            },
+            &mut || {
+                black_box(floor_fft.run(black_box(&cube)));
+            },
+        ],
+    );
     let out = serde_json::json!({
         "frame": frame.map_or("simulated paper-size frame (cluttered, tag at 7 m)".to_string(), |p| p.display().to_string()),
         "shape": [cube.antennas, cube.chirps, cube.samples],
