@@ -231,7 +231,8 @@ impl RangeFft {
             return;
         }
         for (i, &k) in bins.iter().enumerate() {
-            let (a, b) = (k % h, (h - k % h) % h);
+            // Z is h-periodic: bin h reads Z[0], and so does the mirror of bins 0 and h.
+            let (a, b) = if k == 0 || k == h { (0, 0) } else { (k, h - k) };
             let (za, zb) = (z[a], z[b].conj());
             out[i * stride] = ((za + zb) * 0.5 + p.twiddles[k] * (za - zb)) * weight;
         }
