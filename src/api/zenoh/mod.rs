@@ -52,6 +52,42 @@ fn zerr(e: zenoh::Error) -> ZenohError {
     ZenohError::Zenoh(e.to_string())
 }
 
+/// Why a sample was not stored: an error to publish, or a fenced-off write that the
+/// station's new holder will make from its standby copy (published, it would reach the
+/// vehicle as a spurious error).
+enum Failure {
+    Reply(ErrorBody),
+    LeaseLost,
+}
+
+impl From<ErrorBody> for Failure {
+    fn from(e: ErrorBody) -> Failure {
+        Failure::Reply(e)
+    }
+}
+
+impl From<SessionError> for Failure {
+    fn from(e: SessionError) -> Failure {
+        match e {
+            SessionError::Store(crate::store::StoreError::LeaseLost(_)) => Failure::LeaseLost,
+            e => Failure::Reply(e.into()),
+        }
+    }
+}
+
+/// `s` if it belongs to `station`: a key names both, and a station reaches only its own
+/// sessions.
+fn owned_by(station: &str, s: Session) -> Result<Session, ErrorBody> {
+    if s.station == station {
+        Ok(s)
+    } else {
+        Err(ErrorBody::new(
+            "forbidden",
+            format!("session {} belongs to station `{}`", s.id, s.station),
+        ))
+    }
+}
+
 /// One frame or scan waiting for DSP.
 struct Item {
     sensor: Sensor,
@@ -405,10 +441,10 @@ impl Shared {
                     self.publish_correspondences(&s, &queue).await;
                 }
                 // The successor holds this sample on standby and processes it.
-                Err(e) if e.error.code == "lease_lost" => {
+                Err(Failure::LeaseLost) => {
                     tracing::info!(station, session, "sample left to the station's new holder");
                 }
-                Err(e) => self.publish_error(&station, &session, e),
+                Err(Failure::Reply(e)) => self.publish_error(&station, &session, e),
             }
             queue.processed.fetch_add(1, Ordering::Relaxed);
         }
@@ -417,11 +453,7 @@ impl Shared {
     /// The session a key names, created from the station's defaults when it does not exist.
     async fn session(&self, station: &str, id: &str) -> Result<Session, ErrorBody> {
         match self.manager.get(id).await {
-            Ok(s) if s.station == station => Ok(s),
-            Ok(s) => Err(ErrorBody::new(
-                "forbidden",
-                format!("session {id} belongs to station `{}`", s.station),
-            )),
+            Ok(s) => owned_by(station, s),
             Err(SessionError::Store(crate::store::StoreError::SessionNotFound(_))) => {
                 let Some(default) = self.defaults.get(station) else {
                     return Err(ErrorBody::new(
@@ -439,9 +471,10 @@ impl Shared {
                     .map_err(|e| ErrorBody::new("invalid_config", e.to_string()))?;
                 match self.manager.create(req).await {
                     Ok(s) => Ok(s),
-                    // Another replica or request created it first.
+                    // Another replica or request created it first (perhaps for another
+                    // station: the same check as any existing session).
                     Err(SessionError::Store(crate::store::StoreError::SessionExists(_))) => {
-                        self.manager.get(id).await.map_err(ErrorBody::from)
+                        self.session_existing(station, id).await
                     }
                     Err(e) => Err(e.into()),
                 }
@@ -455,7 +488,7 @@ impl Shared {
         station: &str,
         id: &str,
         item: Item,
-    ) -> Result<(Session, crate::session::model::DetectionRecord), ErrorBody> {
+    ) -> Result<(Session, crate::session::model::DetectionRecord), Failure> {
         let session = self.session(station, id).await?;
         let att = match &item.attachment {
             None => Attachment::default(),
@@ -709,14 +742,7 @@ impl Shared {
     }
 
     async fn session_existing(&self, station: &str, id: &str) -> Result<Session, ErrorBody> {
-        let s = self.manager.get(id).await?;
-        if s.station != station {
-            return Err(ErrorBody::new(
-                "forbidden",
-                format!("session {id} belongs to station `{}`", s.station),
-            ));
-        }
-        Ok(s)
+        owned_by(station, self.manager.get(id).await?)
     }
 
     fn queue_state(&self, station: &str, id: &str) -> (u64, u64, usize) {
