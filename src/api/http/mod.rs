@@ -20,14 +20,30 @@ use error::ApiError;
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
 
+/// Room for request bodies in memory, in KiB (see `max_inflight_body_bytes`).
+#[derive(Clone)]
+struct BodyBudget {
+    permits: Arc<tokio::sync::Semaphore>,
+    kib: usize,
+}
+
+impl BodyBudget {
+    /// `bytes`, but never less than one body of `max_body_bytes`, so every body can be read.
+    fn new(bytes: usize, max_body_bytes: usize) -> BodyBudget {
+        let kib = bytes.max(max_body_bytes).div_ceil(1024);
+        BodyBudget {
+            permits: Arc::new(tokio::sync::Semaphore::new(kib)),
+            kib,
+        }
+    }
+}
+
 /// Shared by every request.
 #[derive(Clone)]
 pub struct AppState {
     pub manager: Arc<Manager>,
     pub max_body_bytes: usize,
-    /// Room for request bodies in memory, in KiB (see `max_inflight_body_bytes`).
-    body_budget: Arc<tokio::sync::Semaphore>,
-    body_budget_kib: usize,
+    body_budget: BodyBudget,
     /// Bearer token → station; empty: no authentication.
     tokens: Arc<HashMap<String, String>>,
 }
@@ -39,27 +55,24 @@ impl AppState {
         AppState {
             manager,
             max_body_bytes,
-            body_budget: Arc::new(tokio::sync::Semaphore::new(0)),
-            body_budget_kib: 0,
+            body_budget: BodyBudget::new(max_body_bytes.saturating_mul(4), max_body_bytes),
             tokens: Arc::new(HashMap::new()),
         }
-        .with_body_budget(max_body_bytes.saturating_mul(4))
     }
 
     /// At most `bytes` of request bodies in memory at once (at least one largest body).
     pub fn with_body_budget(mut self, bytes: usize) -> AppState {
-        let kib = bytes.max(self.max_body_bytes).div_ceil(1024);
-        self.body_budget = Arc::new(tokio::sync::Semaphore::new(kib));
-        self.body_budget_kib = kib;
+        self.body_budget = BodyBudget::new(bytes, self.max_body_bytes);
         self
     }
 
     /// Waits until `bytes` more of request body fit in memory.
     pub(crate) async fn reserve_body(&self, bytes: usize) -> Result<BodyPermit, ApiError> {
-        let kib = bytes.div_ceil(1024).clamp(1, self.body_budget_kib);
+        let kib = bytes.div_ceil(1024).clamp(1, self.body_budget.kib);
         let kib = u32::try_from(kib).map_err(|_| ApiError::too_large("body too large"))?;
         let _waiting = crate::telemetry::Gauge::body_waiting();
         self.body_budget
+            .permits
             .clone()
             .acquire_many_owned(kib)
             .await
