@@ -67,37 +67,51 @@ fn code(v: &serde_json::Value) -> &str {
     v["error"]["code"].as_str().unwrap_or("")
 }
 
+/// `call`, asserting the answer is the error `want` (status and code); returns the body.
+async fn expect_error(
+    app: &axum::Router,
+    method: &str,
+    uri: &str,
+    content_type: Option<&str>,
+    body: Vec<u8>,
+    want: (StatusCode, &str),
+) -> serde_json::Value {
+    let (s, v) = call(app, method, uri, content_type, body).await;
+    assert_eq!((s, code(&v)), want, "{method} {uri}: {v}");
+    v
+}
+
 #[tokio::test]
 async fn every_error_code_answers_with_the_error_body() {
     let app = test_app("errors", 4 << 20).await;
     let id = create(&app).await;
-    let (s, v) = call(&app, "GET", "/v1/sessions/0123", None, vec![]).await;
-    assert_eq!((s, code(&v)), (StatusCode::NOT_FOUND, "not_found"));
-    let (s, v) = call(
+    expect_error(
+        &app,
+        "GET",
+        "/v1/sessions/0123",
+        None,
+        vec![],
+        (StatusCode::NOT_FOUND, "not_found"),
+    )
+    .await;
+    expect_error(
         &app,
         "POST",
         "/v1/sessions",
         Some("application/json"),
         b"{not json".to_vec(),
+        (StatusCode::BAD_REQUEST, "malformed_request"),
     )
     .await;
-    assert_eq!(
-        (s, code(&v)),
-        (StatusCode::BAD_REQUEST, "malformed_request"),
-        "{v}"
-    );
-    let (s, v) = call(
+    expect_error(
         &app,
         "POST",
         "/v1/sessions",
         Some("text/plain"),
         session_body(),
+        (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type"),
     )
     .await;
-    assert_eq!(
-        (s, code(&v)),
-        (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type")
-    );
     let mut bad = caltag::radar::RadarConfig::paper();
     bad.bandwidth_hz = -1.0;
     let body = serde_json::to_vec(&serde_json::json!({"station": "x", "radar": bad})).unwrap();
@@ -118,30 +132,24 @@ async fn every_error_code_answers_with_the_error_body() {
         (s, code(&v)),
         (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type")
     );
-    let (s, v) = call(
+    expect_error(
         &app,
         "POST",
         &uri,
         Some("application/octet-stream"),
         vec![0; 1000],
+        (StatusCode::UNPROCESSABLE_ENTITY, "shape_mismatch"),
     )
     .await;
-    assert_eq!(
-        (s, code(&v)),
-        (StatusCode::UNPROCESSABLE_ENTITY, "shape_mismatch")
-    );
-    let (s, v) = call(
+    expect_error(
         &app,
         "POST",
         &uri,
         Some("application/x-npy"),
         b"\x93NUMPY garbage".to_vec(),
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_frame"),
     )
     .await;
-    assert_eq!(
-        (s, code(&v)),
-        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_frame")
-    );
     let mut nan = vec![0f32; 8 * 128 * 992];
     nan[17] = f32::NAN;
     let body = npy::write(&npy::NpyArray {
@@ -159,34 +167,26 @@ async fn every_error_code_answers_with_the_error_body() {
             .unwrap()
             .contains("not finite")
     );
-    let (s, v) = call(
+    expect_error(
         &app,
         "POST",
         &uri,
         Some("application/octet-stream"),
         vec![0; 5 << 20],
+        (StatusCode::PAYLOAD_TOO_LARGE, "payload_too_large"),
     )
     .await;
-    assert_eq!(
-        (s, code(&v)),
-        (StatusCode::PAYLOAD_TOO_LARGE, "payload_too_large"),
-        "{v}"
-    );
     // A frame without a tag: 422, and still recorded.
     let frame = RadarSim::paper().simulate(&Scene::preset(SceneKind::Open, Target::None), 1);
-    let (s, v) = call(
+    expect_error(
         &app,
         "POST",
         &format!("{uri}?position=1"),
         Some("application/x-npy"),
         npy::write(&frame.to_npy()),
+        (StatusCode::UNPROCESSABLE_ENTITY, "fiducial_not_found"),
     )
     .await;
-    assert_eq!(
-        (s, code(&v)),
-        (StatusCode::UNPROCESSABLE_ENTITY, "fiducial_not_found"),
-        "{v}"
-    );
     let (_, c) = call(
         &app,
         "GET",
@@ -197,19 +197,15 @@ async fn every_error_code_answers_with_the_error_body() {
     .await;
     assert_eq!(c[0]["position"], 1);
     assert!(c[0]["radar"].is_null());
-    let (s, v) = call(
+    expect_error(
         &app,
         "POST",
         &format!("/v1/sessions/{id}/solve"),
         Some("application/json"),
         b"{}".to_vec(),
+        (StatusCode::UNPROCESSABLE_ENTITY, "degenerate_pairs"),
     )
     .await;
-    assert_eq!(
-        (s, code(&v)),
-        (StatusCode::UNPROCESSABLE_ENTITY, "degenerate_pairs"),
-        "{v}"
-    );
     let (s, v) = call(
         &app,
         "GET",
@@ -854,18 +850,15 @@ async fn radar_frames_stream_into_the_cube_within_the_body_budget() {
         shape: vec![4, 128, 992],
         data: npy::NpyData::I16(vec![0; 4 * 128 * 992]),
     });
-    let (s, v) = call(
+    let v = expect_error(
         &app,
         "POST",
         &format!("/v1/sessions/{id}/radar"),
         Some("application/x-npy"),
         wrong,
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_frame"),
     )
     .await;
-    assert_eq!(
-        (s, code(&v)),
-        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_frame")
-    );
     assert!(
         v["error"]["message"]
             .as_str()
