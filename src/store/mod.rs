@@ -4,6 +4,7 @@
 //! boxed to keep it object-safe (`Arc<dyn Store>` in the server's state).
 
 pub mod postgres;
+mod sql;
 pub mod sqlite;
 
 use crate::session::model::{
