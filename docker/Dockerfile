@@ -24,9 +24,12 @@ RUN apt-get update \
 COPY --from=build /src/target/release/caltag /usr/local/bin/caltag
 USER 10001:10001
 WORKDIR /var/lib/caltag
-# Config by environment (README, "Service (HTTP)"): listen on every interface inside the
-# container; the embedded store under the volume unless CALTAG_DATABASE_URL names PostgreSQL.
+# Config by environment (README, "Service (HTTP)"): HTTP and Zenoh listen on every interface
+# inside the container (the service's loopback defaults would be unreachable through a
+# published port); the embedded store under the volume unless CALTAG_DATABASE_URL names
+# PostgreSQL. Zenoh has no tokens: publish 7447 only to the vehicles' network.
 ENV CALTAG_LISTEN=0.0.0.0:8080 \
+    CALTAG_ZENOH_LISTEN=tcp/0.0.0.0:7447 \
     CALTAG_DATA=/var/lib/caltag/data \
     CALTAG_LOG_FORMAT=json
 VOLUME ["/var/lib/caltag"]

@@ -32,6 +32,8 @@ fn dockerfile_passes_hadolint() {
         "\nHEALTHCHECK",
         "/readyz",
         "FROM debian:bookworm-slim",
+        // The service's loopback default would make EXPOSE 7447 unreachable (docker/smoke.sh).
+        "CALTAG_ZENOH_LISTEN=tcp/0.0.0.0:7447",
     ] {
         assert!(text.contains(needed), "Dockerfile lacks {needed:?}");
     }
