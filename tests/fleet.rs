@@ -674,3 +674,82 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
     replica_b.stop().await;
     db.drop_it().await;
 }
+
+/// A replica that takes a station over by answering a query — the holder died with its lease
+/// unexpired, and no later sample came to trigger the takeover — still replays what it kept on
+/// standby meanwhile: the sample the dead holder never processed is stored once.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_takeover_by_query_replays_the_standby_samples() {
+    use caltag::session::model::{NewSession, SessionConfig};
+    use caltag::store::Store;
+    let Some(db) = PgDatabase::create("fleet_query_takeover").await else {
+        return;
+    };
+    let ep = format!("tcp/127.0.0.1:{}", common::free_port());
+    let replica_b = replica(&db.url, &ep).await;
+    let z = common::zenoh_peer(std::slice::from_ref(&ep)).await;
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while z.info().peers_zid().await.count() < 1 {
+        assert!(Instant::now() < deadline, "the replica never connected");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let store = caltag::store::postgres::PostgresStore::connect(&db.url, 2)
+        .await
+        .unwrap();
+    store
+        .create_session(NewSession {
+            id: Some("veh".into()),
+            station: "qt".into(),
+            vehicle: None,
+            config: SessionConfig {
+                radar: caltag::radar::RadarConfig::paper(),
+                lidar: Default::default(),
+                solver: Default::default(),
+                pairing: Default::default(),
+                tolerances: Default::default(),
+            },
+        })
+        .await
+        .unwrap();
+    // The dead holder: a lease nobody renews, expiring 1 s from now.
+    assert!(store.acquire_lease("qt", "dead-holder", 1.0).await.unwrap());
+    let scene = Scene::preset(SceneKind::Open, Target::tag(5.0, 0.5));
+    let body = npy::write(&RadarSim::paper().simulate(&scene, 3).to_npy());
+    let att =
+        serde_json::to_vec(&serde_json::json!({"position": 0, "idempotency_key": "qt-0"})).unwrap();
+    z.put("caltag/qt/veh/radar", body)
+        .attachment(att)
+        .congestion_control(CongestionControl::Block)
+        .await
+        .unwrap();
+    // Past the dead lease's expiry, within the replica's standby horizon (3 × its 1 s ttl).
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    let state = z
+        .get("caltag/qt/veh/state")
+        .timeout(Duration::from_secs(30))
+        .await
+        .unwrap()
+        .recv_async()
+        .await
+        .unwrap();
+    assert!(state.into_result().is_ok(), "the state query was refused");
+    let deadline = Instant::now() + Duration::from_secs(20);
+    let stored = loop {
+        let d = store.list_detections("veh").await.unwrap();
+        if !d.is_empty() || Instant::now() > deadline {
+            break d;
+        }
+        tokio::time::sleep(Duration::from_millis(100)).await;
+    };
+    let positions: Vec<Option<i64>> = stored.iter().map(|d| d.position).collect();
+    assert_eq!(
+        positions,
+        vec![Some(0)],
+        "the standby sample was not replayed once"
+    );
+    store.close().await;
+    z.close().await.unwrap();
+    replica_b.stop().await;
+    db.drop_it().await;
+}

@@ -123,14 +123,6 @@ impl Leases {
             .is_some_and(|t| t.elapsed() <= d)
     }
 
-    /// Held, or taken now when free or expired.
-    pub async fn ensure(&self, station: &str) -> Result<bool, StoreError> {
-        if self.held(station) {
-            return Ok(true);
-        }
-        self.acquire(station).await
-    }
-
     /// The stations whose entry passes `pick`, sorted.
     fn stations_where(&self, pick: impl Fn(&Entry) -> bool) -> Vec<String> {
         let mut v: Vec<String> = self

@@ -315,7 +315,9 @@ impl Shared {
             self.keep_on_standby(station, session, item);
             if self.leases.should_try(station) {
                 let (s, st) = (self.clone(), station.to_string());
-                self.runtime.spawn(async move { s.take_over(st).await });
+                self.runtime.spawn(async move {
+                    s.take_over(st).await;
+                });
             }
             return;
         }
@@ -385,7 +387,9 @@ impl Shared {
     /// identified samples always (a replay the old holder committed is stored once); the others
     /// only when no other holder was seen within the standby horizon (a station's first
     /// traffic, or after it went idle), since nothing could tell them from a duplicate.
-    async fn take_over(self: Arc<Self>, station: String) {
+    /// True when this replica holds the lease afterwards. Every path that takes a station
+    /// (a sample, a query) comes through here, so none leaves standby samples behind.
+    async fn take_over(self: Arc<Self>, station: String) -> bool {
         let clean = !self.leases.refused_within(&station, self.standby_horizon());
         match self.leases.acquire(&station).await {
             Ok(true) => {
@@ -412,9 +416,13 @@ impl Shared {
                     owner = self.leases.owner(),
                     "station lease taken"
                 );
+                true
             }
-            Ok(false) => {}
-            Err(e) => tracing::warn!(station, error = %e, "taking station lease"),
+            Ok(false) => false,
+            Err(e) => {
+                tracing::warn!(station, error = %e, "taking station lease");
+                false
+            }
         }
     }
 
@@ -628,14 +636,10 @@ impl Shared {
         };
         let (station, id, kind) = (station.to_string(), id.to_string(), kind.to_string());
         // One replica answers: the station's holder (dropping the query tells the querier this
-        // one has nothing).
-        match self.leases.ensure(&station).await {
-            Ok(true) => {}
-            Ok(false) => return,
-            Err(e) => {
-                tracing::warn!(station, error = %e, "station lease for a query");
-                return;
-            }
+        // one has nothing). A free or expired lease is taken as a sample would take it, standby
+        // replay included: samples kept while the old holder was dying are not left behind.
+        if !self.leases.held(&station) && !self.clone().take_over(station.clone()).await {
+            return;
         }
         let payload = query.payload().map(|p| p.to_bytes().into_owned());
         let answer: Result<Vec<u8>, ErrorBody> = async {
