@@ -3,8 +3,9 @@
 # simulated calibration (4 positions of radar and LiDAR) over HTTP and solves it to the
 # simulated pose, stops cleanly on SIGTERM, and a new container on the same volume still has
 # every detection. A Zenoh client on the host (tests/interop/zenoh_client.py, eclipse-zenoh)
-# then runs the same calibration through the container's published Zenoh port. With a PostgreSQL URL it runs the same walk against that database
-# (the container on the host network).
+# then runs the same calibration through the container's published Zenoh port. With a
+# PostgreSQL URL it runs the HTTP walk again against that database (the container on the host
+# network).
 #
 #   docker build -f docker/Dockerfile -t caltag .
 #   bash docker/smoke.sh [IMAGE] [postgres://user@127.0.0.1:5432/db]
@@ -63,39 +64,6 @@ api() { # api METHOD PATH [curl args...]
   curl -fsS -X "$method" "http://127.0.0.1:$port$path" "$@"
 }
 
-walk() { # walk LABEL: create a session, upload 4 positions, solve, check the pose
-  local label=$1
-  [ "$(docker exec "$name" id -u)" = 10001 ] || fail "$label: the service does not run as uid 10001"
-  local sid
-  sid=$(api POST /v1/sessions -H 'content-type: application/json' \
-    -d "{\"station\": \"smoke\", \"radar\": $(cat "$work/radar.json")}" | jq -r .id)
-  for k in 0 1 2 3; do
-    api POST "/v1/sessions/$sid/radar?position=$k" -H 'content-type: application/x-npy' \
-      --data-binary "@$work/r$k.npy" | jq -e '.xy_m != null' >/dev/null || fail "$label: radar $k not found"
-    api POST "/v1/sessions/$sid/lidar?position=$k" -H 'content-type: application/x-pcd' \
-      --data-binary "@$work/l$k.pcd" | jq -e '.xy_m != null' >/dev/null || fail "$label: lidar $k not found"
-  done
-  api POST "/v1/sessions/$sid/solve" -H 'content-type: application/json' -d '{}' >"$work/solution.json"
-  check_pose "$label" "$work/solution.json"
-  echo "$sid"
-}
-
-# The frames: simulated by the image's own CLI, a tag at four places seen from the pose.
-places=("4,1.5" "6,-1" "8,2" "10,-2")
-mkdir -p "$work/zenoh"
-for k in 0 1 2 3; do
-  extra=()
-  [ "$k" = 0 ] && extra=(--config-out radar.json)
-  caltag_cli simulate radar --scene cluttered --target tag --at "${places[$k]}" \
-    --pose "$pose_x,$pose_y,$pose_yaw_deg" --seed "$((k + 1))" -o "r$k.npy" "${extra[@]}" >/dev/null
-  caltag_cli simulate lidar --scene cluttered --target tag --at "${places[$k]}" \
-    --seed "$((k + 1))" --format pcd -o "l$k.pcd" >/dev/null
-  caltag_cli simulate lidar --scene cluttered --target tag --at "${places[$k]}" \
-    --seed "$((k + 1))" --format npy -o "zenoh/lidar_${k}_1.npy" >/dev/null
-  cp "$work/r$k.npy" "$work/zenoh/radar_${k}_1.npy"
-done
-cp "$work/radar.json" "$work/zenoh/radar.json"
-
 check_pose() { # check_pose LABEL SOLUTION.json
   # Loose bounds: this checks that the container works end to end; accuracy against the
   # Cramér–Rao bound is tests/radar_tag.rs's job (4 positions here give centimetre-level fits).
@@ -105,6 +73,41 @@ check_pose() { # check_pose LABEL SOLUTION.json
     || fail "$1: solve did not recover the pose: $(jq -c '{x_m, y_m, yaw_rad}' "$2")"
   echo "smoke: $1: solved $(jq -c '{x_m, y_m, yaw_rad, rmse_m}' "$2")" >&2
 }
+
+walk() { # walk LABEL: create a session, upload 4 positions, solve, check the pose
+  local label=$1
+  [ "$(docker exec "$name" id -u)" = 10001 ] || fail "$label: the service does not run as uid 10001"
+  local sid
+  sid=$(api POST /v1/sessions -H 'content-type: application/json' \
+    -d "{\"station\": \"smoke\", \"radar\": $(cat "$frames/radar.json")}" | jq -r .id)
+  for k in 0 1 2 3; do
+    api POST "/v1/sessions/$sid/radar?position=$k" -H 'content-type: application/x-npy' \
+      --data-binary "@$frames/radar_${k}_1.npy" | jq -e '.xy_m != null' >/dev/null \
+      || fail "$label: radar $k not found"
+    api POST "/v1/sessions/$sid/lidar?position=$k" -H 'content-type: application/x-npy' \
+      --data-binary "@$frames/lidar_${k}_1.npy" | jq -e '.xy_m != null' >/dev/null \
+      || fail "$label: lidar $k not found"
+  done
+  api POST "/v1/sessions/$sid/solve" -H 'content-type: application/json' -d '{}' >"$work/solution.json"
+  check_pose "$label" "$work/solution.json"
+  echo "$sid"
+}
+
+# The frames: simulated by the image's own CLI, a tag at four places seen from the pose, named
+# as tests/interop/zenoh_client.py reads them (radar_K_F.npy, lidar_K_F.npy, radar.json), so
+# the HTTP and Zenoh walks send the same files.
+places=("4,1.5" "6,-1" "8,2" "10,-2")
+frames=$work/frames
+mkdir -p "$frames"
+for k in 0 1 2 3; do
+  extra=()
+  [ "$k" = 0 ] && extra=(--config-out frames/radar.json)
+  caltag_cli simulate radar --scene cluttered --target tag --at "${places[$k]}" \
+    --pose "$pose_x,$pose_y,$pose_yaw_deg" --seed "$((k + 1))" -o "frames/radar_${k}_1.npy" \
+    "${extra[@]}" >/dev/null
+  caltag_cli simulate lidar --scene cluttered --target tag --at "${places[$k]}" \
+    --seed "$((k + 1))" --format npy -o "frames/lidar_${k}_1.npy" >/dev/null
+done
 
 # Embedded store on the volume.
 start -p "127.0.0.1:$port:8080"
@@ -125,7 +128,7 @@ echo "smoke: embedded: clean stop, restart kept all 8 detections and the solutio
 cleanup_now
 start -p "127.0.0.1:$port:8080" -p "127.0.0.1:$zenoh_port:7447"
 timeout 300 "$python" tests/interop/zenoh_client.py "tcp/127.0.0.1:$zenoh_port" smoke zenoh-walk \
-  "$work/zenoh" >"$work/zenoh-solution.json" || fail "zenoh: the client failed"
+  "$frames" >"$work/zenoh-solution.json" || fail "zenoh: the client failed"
 check_pose zenoh "$work/zenoh-solution.json"
 zenoh_detections=$(api GET /v1/sessions/zenoh-walk/detections | jq length)
 [ "$zenoh_detections" = 8 ] || fail "zenoh: $zenoh_detections detections stored, expected 8"

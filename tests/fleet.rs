@@ -687,12 +687,8 @@ async fn a_takeover_by_query_replays_the_standby_samples() {
     };
     let ep = format!("tcp/127.0.0.1:{}", common::free_port());
     let replica_b = replica(&db.url, &ep).await;
+    // zenoh_peer returns once connected to the replica; its subscriber must be up too.
     let z = common::zenoh_peer(std::slice::from_ref(&ep)).await;
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while z.info().peers_zid().await.count() < 1 {
-        assert!(Instant::now() < deadline, "the replica never connected");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
     tokio::time::sleep(Duration::from_millis(500)).await;
     let store = caltag::store::postgres::PostgresStore::connect(&db.url, 2)
         .await
