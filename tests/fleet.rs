@@ -517,11 +517,7 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
         } else {
             zenoh_solve(&vehicles[i - 4], i).await
         };
-        let terr =
-            (sol["x_m"].as_f64().unwrap() - pose.x).hypot(sol["y_m"].as_f64().unwrap() - pose.y);
-        let yerr = (sol["yaw_rad"].as_f64().unwrap() - pose.yaw)
-            .abs()
-            .to_degrees();
+        let (terr, yerr) = common::pose_error(&sol, *pose);
         eprintln!(
             "station {i}: extrinsic error {:.2} mm, {:.4}°",
             terr * 1e3,
@@ -596,16 +592,8 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
     let config =
         serde_json::to_vec(&serde_json::json!({"radar": caltag::radar::RadarConfig::paper()}))
             .unwrap();
-    let created = z
-        .get("caltag/ho/veh/create")
-        .payload(config)
-        .timeout(Duration::from_secs(30))
-        .await
-        .unwrap()
-        .recv_async()
-        .await
-        .unwrap();
-    assert!(created.into_result().is_ok());
+    let created = common::query(&z, "caltag/ho/veh/create", Some(config)).await;
+    assert!(created.is_ok(), "{created:?}");
     let replica_b = replica(&db.url, &ep_b).await;
     let deadline = Instant::now() + Duration::from_secs(30);
     while z.info().peers_zid().await.count() < 2 {
@@ -675,6 +663,28 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
     db.drop_it().await;
 }
 
+/// One in-process replica on a fresh database, a Zenoh peer connected to it (after a pause for
+/// its subscriber and queryable, which come up after its listener), and the test's own handle
+/// on the store. None when there is no PostgreSQL (PgDatabase says so loudly).
+async fn lone_replica(
+    tag: &str,
+) -> Option<(
+    PgDatabase,
+    InProcess,
+    zenoh::Session,
+    caltag::store::postgres::PostgresStore,
+)> {
+    let db = PgDatabase::create(tag).await?;
+    let ep = format!("tcp/127.0.0.1:{}", common::free_port());
+    let replica = replica(&db.url, &ep).await;
+    let z = common::zenoh_peer(std::slice::from_ref(&ep)).await;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let store = caltag::store::postgres::PostgresStore::connect(&db.url, 2)
+        .await
+        .unwrap();
+    Some((db, replica, z, store))
+}
+
 /// A replica that takes a station over by answering a query — the holder died with its lease
 /// unexpired, and no later sample came to trigger the takeover — still replays what it kept on
 /// standby meanwhile: the sample the dead holder never processed is stored once.
@@ -682,17 +692,9 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
 async fn a_takeover_by_query_replays_the_standby_samples() {
     use caltag::session::model::{NewSession, SessionConfig};
     use caltag::store::Store;
-    let Some(db) = PgDatabase::create("fleet_query_takeover").await else {
+    let Some((db, replica_b, z, store)) = lone_replica("fleet_query_takeover").await else {
         return;
     };
-    let ep = format!("tcp/127.0.0.1:{}", common::free_port());
-    let replica_b = replica(&db.url, &ep).await;
-    // zenoh_peer returns once connected to the replica; its subscriber must be up too.
-    let z = common::zenoh_peer(std::slice::from_ref(&ep)).await;
-    tokio::time::sleep(Duration::from_millis(500)).await;
-    let store = caltag::store::postgres::PostgresStore::connect(&db.url, 2)
-        .await
-        .unwrap();
     store
         .create_session(NewSession {
             id: Some("veh".into()),
@@ -721,15 +723,8 @@ async fn a_takeover_by_query_replays_the_standby_samples() {
         .unwrap();
     // Past the dead lease's expiry, within the replica's standby horizon (3 × its 1 s ttl).
     tokio::time::sleep(Duration::from_millis(1500)).await;
-    let state = z
-        .get("caltag/qt/veh/state")
-        .timeout(Duration::from_secs(30))
-        .await
-        .unwrap()
-        .recv_async()
-        .await
-        .unwrap();
-    assert!(state.into_result().is_ok(), "the state query was refused");
+    let state = common::query(&z, "caltag/qt/veh/state", None).await;
+    assert!(state.is_ok(), "the state query was not answered: {state:?}");
     let deadline = Instant::now() + Duration::from_secs(20);
     let stored = loop {
         let d = store.list_detections("veh").await.unwrap();
@@ -744,6 +739,67 @@ async fn a_takeover_by_query_replays_the_standby_samples() {
         vec![Some(0)],
         "the standby sample was not replayed once"
     );
+    store.close().await;
+    z.close().await.unwrap();
+    replica_b.stop().await;
+    db.drop_it().await;
+}
+
+/// A station held by another replica costs this one no store round trip per query: once
+/// refused, it asks the store again at most once per retry spacing (ttl / 4). The attempts are
+/// counted by a trigger on the lease table (BEFORE INSERT fires for every `INSERT … ON
+/// CONFLICT`, taken or not).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn queries_for_a_station_held_elsewhere_cost_no_store_round_trip_each() {
+    use caltag::store::Store;
+    use sqlx::Connection;
+    let Some((db, replica_b, z, store)) = lone_replica("fleet_query_spacing").await else {
+        return;
+    };
+    // Another replica's lease, live for the whole test.
+    assert!(store.acquire_lease("qs", "other", 120.0).await.unwrap());
+    let mut c = sqlx::PgConnection::connect(&db.url).await.unwrap();
+    sqlx::raw_sql(
+        "CREATE TABLE lease_attempts (at timestamptz NOT NULL DEFAULT clock_timestamp());
+         CREATE FUNCTION count_lease_attempt() RETURNS trigger LANGUAGE plpgsql AS $$
+           BEGIN INSERT INTO lease_attempts DEFAULT VALUES; RETURN NEW; END $$;
+         CREATE TRIGGER count_lease_attempt BEFORE INSERT ON station_leases
+           FOR EACH ROW EXECUTE FUNCTION count_lease_attempt();",
+    )
+    .execute(&mut c)
+    .await
+    .unwrap();
+
+    let queries = 60;
+    let start = Instant::now();
+    for _ in 0..queries {
+        let replies = z
+            .get("caltag/qs/veh/state")
+            .timeout(Duration::from_secs(5))
+            .await
+            .unwrap();
+        assert!(
+            replies.recv_async().await.is_err(),
+            "a replica answered for a station it does not hold"
+        );
+    }
+    let elapsed = start.elapsed().as_secs_f64();
+    let attempts: i64 = sqlx::query_scalar("SELECT count(*) FROM lease_attempts")
+        .fetch_one(&mut c)
+        .await
+        .unwrap();
+    let bound = 1 + (elapsed / 0.25).ceil() as i64;
+    eprintln!("{queries} queries in {elapsed:.2} s: {attempts} lease attempts (bound {bound})");
+    assert!(attempts >= 1, "the replica never asked the store");
+    assert!(
+        bound < queries,
+        "queries too slow ({elapsed:.2} s) for the count to tell one attempt per query from the spacing"
+    );
+    assert!(
+        attempts <= bound,
+        "{attempts} lease attempts for {queries} queries"
+    );
+    c.close().await.unwrap();
     store.close().await;
     z.close().await.unwrap();
     replica_b.stop().await;

@@ -762,11 +762,7 @@ async fn uploads_without_positions_are_paired_by_stillness() {
     )
     .await;
     assert_eq!(s, StatusCode::OK, "{sol}");
-    let terr = (sol["x_m"].as_f64().unwrap() - radar_pose.x)
-        .hypot(sol["y_m"].as_f64().unwrap() - radar_pose.y);
-    let yerr = (sol["yaw_rad"].as_f64().unwrap() - radar_pose.yaw)
-        .abs()
-        .to_degrees();
+    let (terr, yerr) = common::pose_error(&sol, radar_pose);
     println!(
         "automatic pairing: extrinsic error {:.2} mm, {:.4}°",
         terr * 1e3,

@@ -98,11 +98,7 @@ async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
         String::from_utf8_lossy(&out.stderr)
     );
     let sol: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
-    let terr = (sol["x_m"].as_f64().unwrap() - radar_pose.x)
-        .hypot(sol["y_m"].as_f64().unwrap() - radar_pose.y);
-    let yerr = (sol["yaw_rad"].as_f64().unwrap() - radar_pose.yaw)
-        .abs()
-        .to_degrees();
+    let (terr, yerr) = common::pose_error(&sol, radar_pose);
     println!(
         "python client over Zenoh: {:.2} mm, {:.4}°",
         terr * 1e3,

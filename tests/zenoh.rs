@@ -8,6 +8,7 @@ mod common;
 use caltag::formats::{cdr, npy};
 use caltag::sim::lidar::LidarSim;
 use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
+use common::query;
 use std::time::Duration;
 use zenoh::qos::CongestionControl;
 
@@ -43,26 +44,6 @@ async fn start_with(
     let server = common::InProcess::start(config).await;
     let client = common::zenoh_peer(&[endpoint]).await;
     Running { client, server }
-}
-
-async fn query(
-    z: &zenoh::Session,
-    selector: &str,
-    payload: Option<Vec<u8>>,
-) -> Result<Vec<u8>, String> {
-    let mut get = z.get(selector).timeout(Duration::from_secs(60));
-    if let Some(p) = payload {
-        get = get.payload(p);
-    }
-    let replies = get.await.unwrap();
-    let reply = replies
-        .recv_async()
-        .await
-        .map_err(|e| format!("no reply: {e}"))?;
-    match reply.into_result() {
-        Ok(s) => Ok(s.payload().to_bytes().into_owned()),
-        Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
-    }
 }
 
 fn json(b: &[u8]) -> serde_json::Value {
@@ -150,11 +131,7 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
         .await
         .unwrap(),
     );
-    let terr = (sol["x_m"].as_f64().unwrap() - radar_pose.x)
-        .hypot(sol["y_m"].as_f64().unwrap() - radar_pose.y);
-    let yerr = (sol["yaw_rad"].as_f64().unwrap() - radar_pose.yaw)
-        .abs()
-        .to_degrees();
+    let (terr, yerr) = common::pose_error(&sol, radar_pose);
     println!(
         "over Zenoh: extrinsic error {:.2} mm, {:.4}°",
         terr * 1e3,

@@ -80,13 +80,23 @@ impl Leases {
         e.valid_until.is_some_and(|t| now < t)
     }
 
+    /// The spacing of attempts on a station another replica holds: what a dead holder's
+    /// takeover may be delayed by, traded for one store round trip per spacing instead of one
+    /// per sample or query.
+    pub fn retry_spacing(&self) -> Duration {
+        self.ttl / 4
+    }
+
     /// Claims an attempt to take `station`: false while another attempt is recent (at most one
-    /// per `ttl / 4`, so a busy station does not hammer the store while another replica owns it).
+    /// per `retry_spacing`, so a busy station does not hammer the store while another replica
+    /// owns it).
     pub fn should_try(&self, station: &str) -> bool {
         let now = Instant::now();
         let mut entries = self.entries();
         let e = entries.entry(station.to_string()).or_default();
-        if e.last_attempt.is_some_and(|t| now < t + self.ttl / 4) {
+        if e.last_attempt
+            .is_some_and(|t| now < t + self.retry_spacing())
+        {
             return false;
         }
         e.last_attempt = Some(now);

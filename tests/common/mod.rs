@@ -186,6 +186,42 @@ pub fn places(radar_pose: caltag::sim::Pose2) -> Vec<[f64; 2]> {
     out
 }
 
+/// A solution's distance from the simulated pose: translation (m) and yaw (degrees, for the
+/// failure message a person reads), the yaw wrapped to ±180°.
+pub fn pose_error(sol: &serde_json::Value, truth: caltag::sim::Pose2) -> (f64, f64) {
+    let num = |k: &str| {
+        sol[k]
+            .as_f64()
+            .unwrap_or_else(|| panic!("no number `{k}` in the solution {sol}"))
+    };
+    let t = (num("x_m") - truth.x).hypot(num("y_m") - truth.y);
+    let d = num("yaw_rad") - truth.yaw;
+    (t, d.sin().atan2(d.cos()).abs().to_degrees())
+}
+
+/// One query's first reply: its payload, or the error reply's text (or "no reply: …" when no
+/// replica answered within 60 s).
+#[cfg(feature = "service")]
+pub async fn query(
+    z: &zenoh::Session,
+    selector: &str,
+    payload: Option<Vec<u8>>,
+) -> Result<Vec<u8>, String> {
+    let mut get = z.get(selector).timeout(Duration::from_secs(60));
+    if let Some(p) = payload {
+        get = get.payload(p);
+    }
+    let replies = get.await.unwrap();
+    let reply = replies
+        .recv_async()
+        .await
+        .map_err(|e| format!("no reply: {e}"))?;
+    match reply.into_result() {
+        Ok(s) => Ok(s.payload().to_bytes().into_owned()),
+        Err(e) => Err(String::from_utf8_lossy(&e.payload().to_bytes()).into_owned()),
+    }
+}
+
 /// A Zenoh peer connected to `endpoints`, retried until one of them answers (a service's
 /// listener comes up inside `run`, after the test started it).
 #[cfg(feature = "service")]

@@ -638,7 +638,14 @@ impl Shared {
         // One replica answers: the station's holder (dropping the query tells the querier this
         // one has nothing). A free or expired lease is taken as a sample would take it, standby
         // replay included: samples kept while the old holder was dying are not left behind.
-        if !self.leases.held(&station) && !self.clone().take_over(station.clone()).await {
+        // Found held elsewhere within the retry spacing, it is not asked again: a station's
+        // queries would otherwise cost every other replica a store round trip each.
+        if !self.leases.held(&station)
+            && (self
+                .leases
+                .refused_within(&station, self.leases.retry_spacing())
+                || !self.clone().take_over(station.clone()).await)
+        {
             return;
         }
         let payload = query.payload().map(|p| p.to_bytes().into_owned());
