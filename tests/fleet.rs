@@ -558,6 +558,9 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The in-process replicas' lease ttl (s): short, so takeovers fit in a test.
+const IN_PROCESS_TTL_S: f64 = 1.0;
+
 async fn replica(db: &str, endpoint: &str) -> InProcess {
     InProcess::start(caltag::config::ServiceConfig {
         data_dir: std::env::temp_dir().join(format!("caltag-fleet-ip-{}", std::process::id())),
@@ -565,7 +568,7 @@ async fn replica(db: &str, endpoint: &str) -> InProcess {
         dsp_threads: 1,
         zenoh: caltag::config::ZenohConfig {
             listen: vec![endpoint.to_string()],
-            lease_ttl_s: 1.0,
+            lease_ttl_s: IN_PROCESS_TTL_S,
             ..Default::default()
         },
         ..Default::default()
@@ -788,7 +791,8 @@ async fn queries_for_a_station_held_elsewhere_cost_no_store_round_trip_each() {
         .fetch_one(&mut c)
         .await
         .unwrap();
-    let bound = 1 + (elapsed / 0.25).ceil() as i64;
+    // Leases::retry_spacing.
+    let bound = 1 + (elapsed / (IN_PROCESS_TTL_S / 4.0)).ceil() as i64;
     eprintln!("{queries} queries in {elapsed:.2} s: {attempts} lease attempts (bound {bound})");
     assert!(attempts >= 1, "the replica never asked the store");
     assert!(
