@@ -50,13 +50,16 @@ impl Plane {
 }
 
 /// Fits the floor: RANSAC over triples (seeded), planes tilted more than `max_tilt` from
-/// horizontal refused, lowest plane preferred among equals, then a least-squares refit.
+/// horizontal refused, then a least-squares refit. Planes are scored by the area their inliers
+/// cover (each point weighted by its squared horizontal range, as sample density falls with it),
+/// not by their count: a car roof under a roof-mounted sensor holds more points than the
+/// floor, never more area. The lowest plane wins among equals.
 pub fn fit_floor(points: &[[f64; 3]], threshold: f64, max_tilt: f64, seed: u64) -> Option<Plane> {
     if points.len() < 3 {
         return None;
     }
     let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-    let mut best: Option<(usize, Plane)> = None;
+    let mut best: Option<(f64, Plane)> = None;
     let stride = (points.len() / 20_000).max(1);
     for _ in 0..200 {
         let s: Vec<[f64; 3]> = (0..3)
@@ -84,11 +87,12 @@ pub fn fit_floor(points: &[[f64; 3]], threshold: f64, max_tilt: f64, seed: u64) 
             normal: n,
             d: -(n[0] * s[0][0] + n[1] * s[0][1] + n[2] * s[0][2]),
         };
-        let count = points
+        let count: f64 = points
             .iter()
             .step_by(stride)
             .filter(|p| plane.height(p).abs() <= threshold)
-            .count();
+            .map(|p| (p[0] * p[0] + p[1] * p[1]).min(2500.0))
+            .sum();
         let better = match &best {
             None => true,
             Some((c, b)) => count > *c || (count == *c && plane.d > b.d),

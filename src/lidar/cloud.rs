@@ -9,6 +9,8 @@ pub struct PointCloud {
     pub intensity: Option<Vec<f64>>,
     /// Points dropped on load because a coordinate was NaN or infinite (no-return markers).
     pub dropped_non_finite: usize,
+    /// Scans merged into this cloud (a dwell); 1 for one scan.
+    pub scans: usize,
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -50,6 +52,7 @@ impl PointCloud {
             points,
             intensity: kept_i,
             dropped_non_finite: dropped,
+            scans: 1,
         })
     }
 
@@ -99,6 +102,7 @@ impl PointCloud {
         for c in clouds {
             out.points.extend_from_slice(&c.points);
             out.dropped_non_finite += c.dropped_non_finite;
+            out.scans += c.scans.max(1);
             if let Some(i) = &c.intensity {
                 inten.extend_from_slice(i);
             }

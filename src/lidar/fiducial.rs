@@ -1,67 +1,96 @@
-//! The fiducial in a LiDAR scan: floor removed, height band and region of interest, bird's-eye
-//! view, DBSCAN, then the paper's rule (the cluster with the smallest spread in x and y) among
-//! clusters whose size and height fit the fiducial, so wall slivers and pole edges never win.
+//! The fiducial in a LiDAR scan, found as what it is: a small, roughly flat patch of about the
+//! board's size standing free at some height, held up by whatever is below it.
+//!
+//! The floor is fitted and removed; the remaining points are split into rings (the beams of a
+//! spinning head share one elevation angle as seen from its origin) and every ring into
+//! segments of surface (points linked along the ring). A segment as wide as the board, densely
+//! covered, seeds a candidate; the candidate grows up and down through the segments of the
+//! neighbouring rings in front of it while they are as wide as the board. It is the board when
+//! the stack is no taller than the board, nothing else stands within a clearance at its height,
+//! it is not bulging towards the sensor (heads, cones, poles are convex), and what holds it up
+//! directly below is thin (a mast, a column, a hub, legs) rather than a solid body wider than it
+//! (a person under a head, a seat under a bag). No height, mount or region need be configured;
+//! given, they narrow the search.
 
-use super::bev::{GroundRemoval, Plane, Roi, fit_floor, project};
+use super::bev::{GroundRemoval, Plane, Roi, fit_floor};
 use super::cloud::PointCloud;
-use super::cluster::dbscan;
 use serde::{Deserialize, Serialize};
+use std::f64::consts::{PI, TAU};
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(default, deny_unknown_fields)]
 pub struct LidarConfig {
     pub ground: GroundRemoval,
-    /// Height band above the floor kept for the bird's-eye view (m).
+    /// Height band above the floor searched (m).
     pub min_height_m: f64,
     pub max_height_m: f64,
     pub roi: Option<Roi>,
-    /// DBSCAN neighbourhood radius (m) and core-point count.
-    pub eps_m: f64,
-    pub min_points: usize,
-    /// Expected horizontal size of the fiducial (m): 0.2 for the tag board.
+    /// Edge of the square fiducial board (m): 0.2 for the tag board.
     pub fiducial_size_m: f64,
-    /// A candidate's width across the line of sight, at the fiducial's height, must lie within
-    /// these multiples of the size.
+    /// A ring's crossing of the board is this many sizes wide at least and at most (turned
+    /// boards look narrower, sampling trims the edges).
     pub min_extent_ratio: f64,
     pub max_extent_ratio: f64,
-    /// Height of the fiducial's centre in the LiDAR frame (m): 0 when mounted at sensor height.
-    pub fiducial_height_m: f64,
-    /// A candidate may reach at most this far above the fiducial's centre (m): taller things
-    /// (walls, columns, posts) are not the fiducial.
-    pub max_top_above_fiducial_m: f64,
-    /// The centroid uses the cluster's points within this of the fiducial's height (m), leaving
-    /// out the tripod below.
-    pub centroid_half_height_m: f64,
-    /// Below the fiducial only a thin mount may appear: the points of a candidate beneath its
-    /// centroid band must span at most this across the line of sight (m; along it, range noise
-    /// smears even a thin mast). Box faces and wall slivers,
-    /// which reach down to the floor over their whole width, fail it.
-    pub max_mount_extent_m: f64,
+    /// Prior: the fiducial's centre height in the LiDAR frame (m), e.g. 0 for a board at the
+    /// sensor's height.
+    pub fiducial_height_m: Option<f64>,
+    /// Prior: the fiducial's centre height above the floor (m).
+    pub fiducial_height_above_floor_m: Option<f64>,
+    /// Prior: the radar's mounting height above the floor (m); the tag stands at about it.
+    pub radar_height_above_floor_m: Option<f64>,
+    /// How far the fiducial's centre may lie from a height prior (m).
+    pub height_tolerance_m: f64,
+    /// Nothing else may stand within this distance of the board at its height (m).
+    pub clearance_m: f64,
+    /// Largest curvature towards the sensor across the line of sight (1/m): a flat board is 0,
+    /// a 22 cm head 9. `null` turns the check off.
+    pub max_curvature_per_m: Option<f64>,
     /// The reference point lies this far behind the visible surface's centroid along the line
     /// of sight (m): 0 for the tag board, edge/√3 for a trihedral behind its foam board.
     pub depth_offset_m: f64,
     pub seed: u64,
+    /// Settings of the former cluster-based detector, still read from stored configs; unused.
+    #[serde(skip_serializing)]
+    #[cfg_attr(feature = "service", schema(ignore))]
+    pub eps_m: Option<f64>,
+    #[serde(skip_serializing)]
+    #[cfg_attr(feature = "service", schema(ignore))]
+    pub min_points: Option<usize>,
+    #[serde(skip_serializing)]
+    #[cfg_attr(feature = "service", schema(ignore))]
+    pub max_top_above_fiducial_m: Option<f64>,
+    #[serde(skip_serializing)]
+    #[cfg_attr(feature = "service", schema(ignore))]
+    pub centroid_half_height_m: Option<f64>,
+    #[serde(skip_serializing)]
+    #[cfg_attr(feature = "service", schema(ignore))]
+    pub max_mount_extent_m: Option<f64>,
 }
 
 impl Default for LidarConfig {
     fn default() -> Self {
         LidarConfig {
             ground: GroundRemoval::default(),
-            min_height_m: 0.15,
+            min_height_m: 0.1,
             max_height_m: 2.5,
             roi: None,
-            eps_m: 0.1,
-            min_points: 3,
             fiducial_size_m: 0.2,
-            min_extent_ratio: 0.4,
-            max_extent_ratio: 1.8,
-            fiducial_height_m: 0.0,
-            max_top_above_fiducial_m: 0.3,
-            centroid_half_height_m: 0.15,
-            max_mount_extent_m: 0.08,
+            min_extent_ratio: 0.5,
+            max_extent_ratio: 1.4,
+            fiducial_height_m: None,
+            fiducial_height_above_floor_m: None,
+            radar_height_above_floor_m: None,
+            height_tolerance_m: 0.15,
+            clearance_m: 0.25,
+            max_curvature_per_m: Some(2.0),
             depth_offset_m: 0.0,
             seed: 0,
+            eps_m: None,
+            min_points: None,
+            max_top_above_fiducial_m: None,
+            centroid_half_height_m: None,
+            max_mount_extent_m: None,
         }
     }
 }
@@ -76,13 +105,14 @@ impl LidarConfig {
         }
     }
 
-    /// For a bare trihedral of edge `edge_m`: the inner faces' centroid lies 2·edge/(3√3) in
-    /// front of the apex along the trihedral's axis (pointing at the sensors).
+    /// For a bare trihedral of edge `edge_m`: its opening (a triangle of side edge·√2) is the
+    /// patch; the inner faces' centroid lies 2·edge/(3√3) in front of the apex along the
+    /// trihedral's axis (pointing at the sensors). The faces are concave, never convex, so the
+    /// curvature check stays on.
     pub fn bare_corner_reflector(edge_m: f64) -> Self {
         LidarConfig {
-            fiducial_size_m: edge_m * 1.4,
-            min_extent_ratio: 0.2,
-            centroid_half_height_m: edge_m,
+            fiducial_size_m: edge_m * 2f64.sqrt(),
+            min_extent_ratio: 0.35,
             depth_offset_m: 2.0 * edge_m / (3.0 * 3f64.sqrt()),
             ..LidarConfig::default()
         }
@@ -103,31 +133,53 @@ impl LidarConfig {
                 Err(format!("lidar config: `{n}` must be positive, got {v}"))
             }
         };
-        pos("eps_m", self.eps_m)?;
         pos("fiducial_size_m", self.fiducial_size_m)?;
         pos("max_extent_ratio", self.max_extent_ratio)?;
-        pos("centroid_half_height_m", self.centroid_half_height_m)?;
-        pos("max_mount_extent_m", self.max_mount_extent_m)?;
+        pos("height_tolerance_m", self.height_tolerance_m)?;
+        pos("clearance_m", self.clearance_m)?;
+        if self.fiducial_size_m > 2.0 {
+            return Err(format!(
+                "lidar config: `fiducial_size_m` {} m is no fiducial board (at most 2 m)",
+                self.fiducial_size_m
+            ));
+        }
+        if self.clearance_m > 5.0 {
+            return Err("lidar config: `clearance_m` must be at most 5 m".into());
+        }
         if !(self.min_height_m.is_finite()
             && self.max_height_m.is_finite()
             && self.min_height_m < self.max_height_m)
         {
             return Err("lidar config: `min_height_m` must be below `max_height_m`".into());
         }
-        if self.min_points == 0 {
-            return Err("lidar config: `min_points` must be at least 1".into());
-        }
         if !(self.min_extent_ratio >= 0.0 && self.min_extent_ratio < self.max_extent_ratio) {
             return Err("lidar config: `min_extent_ratio` must be in [0, max_extent_ratio)".into());
         }
+        if let Some(c) = self.max_curvature_per_m {
+            pos("max_curvature_per_m", c)?;
+        }
         for (n, v) in [
             ("fiducial_height_m", self.fiducial_height_m),
-            ("max_top_above_fiducial_m", self.max_top_above_fiducial_m),
-            ("depth_offset_m", self.depth_offset_m),
+            (
+                "fiducial_height_above_floor_m",
+                self.fiducial_height_above_floor_m,
+            ),
+            ("radar_height_above_floor_m", self.radar_height_above_floor_m),
+            ("depth_offset_m", Some(self.depth_offset_m)),
         ] {
-            if !v.is_finite() {
+            if v.is_some_and(|v| !v.is_finite()) {
                 return Err(format!("lidar config: `{n}` must be finite"));
             }
+        }
+        if let Some(r) = &self.roi
+            && !(r.min_range_m.is_finite()
+                && r.max_range_m.is_finite()
+                && r.min_range_m < r.max_range_m
+                && r.min_azimuth_rad.is_finite()
+                && r.max_azimuth_rad.is_finite()
+                && r.min_azimuth_rad < r.max_azimuth_rad)
+        {
+            return Err("lidar config: `roi` needs min below max for range and azimuth".into());
         }
         Ok(())
     }
@@ -137,9 +189,9 @@ impl LidarConfig {
 #[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum LidarVerdict {
-    /// One candidate clearly tighter than any other.
+    /// One candidate passed every check.
     Good,
-    /// Another candidate's spread is within 1.5× of the chosen one's.
+    /// Two or more distinct candidates passed; the most board-like is reported.
     Ambiguous,
 }
 
@@ -148,14 +200,27 @@ pub enum LidarVerdict {
 pub struct LidarDetection {
     pub x_m: f64,
     pub y_m: f64,
+    /// Mean height of the board's points in the LiDAR frame; the board's centre only when
+    /// `z_determined` (two rings or more crossed it).
     pub z_m: f64,
-    /// Points of the cluster used for the centroid, and of the whole cluster.
+    pub z_determined: bool,
+    /// Height of the board's points above the fitted floor (m).
+    pub height_above_floor_m: f64,
+    /// Points on the board, in the whole (merged) cloud and per scan.
     pub points: usize,
+    pub points_per_scan: f64,
+    pub scans: usize,
+    /// Rings (beams) that crossed the board.
+    pub rings: usize,
+    /// Points of the board and of its mount seen directly below it.
     pub cluster_points: usize,
-    /// Standard deviation of those points in x and y (m).
+    /// Standard deviation of the board's points in x and y (m).
     pub spread_m: [f64; 2],
-    /// Width across the line of sight at the fiducial's height (m).
+    /// Widest ring crossing across the line of sight (m).
     pub extent_m: f64,
+    /// Curvature towards the sensor across the line of sight (1/m) and its standard error;
+    /// `null` with too few points to fit it.
+    pub curvature_per_m: Option<[f64; 2]>,
     pub candidates: usize,
     pub verdict: LidarVerdict,
     pub floor: Plane,
@@ -170,15 +235,23 @@ pub enum LidarNotFound {
     #[error("no point inside the height band and region of interest")]
     NothingInBand,
     #[error(
-        "{clusters} clusters, none fits the fiducial ({too_small} too small, {too_large} too large, {too_tall} too tall, {off_height} with no point at the fiducial's height, {wide_base} wide below it)"
+        "{segments} surface segments, {board_wide} as wide as the board; none is the board ({too_tall} taller than it, {crowded} with something within the clearance, {curved} curved towards the sensor, {on_solid_base} on a solid body wider than it, {part_of_larger} under a wider one)"
     )]
     NoCandidate {
-        clusters: usize,
-        too_small: usize,
-        too_large: usize,
+        segments: usize,
+        board_wide: usize,
         too_tall: usize,
-        off_height: usize,
-        wide_base: usize,
+        crowded: usize,
+        curved: usize,
+        on_solid_base: usize,
+        part_of_larger: usize,
+    },
+    #[error(
+        "{candidates} board-like candidates, none where the height prior puts the fiducial (their centres at {heights_above_floor_m:?} m above the floor)"
+    )]
+    PriorExcludes {
+        candidates: usize,
+        heights_above_floor_m: Vec<f64>,
     },
 }
 
@@ -191,13 +264,264 @@ pub enum LidarOutcome {
 }
 
 pub fn detect(cloud: &PointCloud, config: &LidarConfig) -> LidarOutcome {
-    match run(cloud, config) {
+    match run(cloud, config, &mut None, None) {
         Ok(d) => LidarOutcome::Found(d),
         Err(e) => LidarOutcome::NotFound(e),
     }
 }
 
-fn run(cloud: &PointCloud, c: &LidarConfig) -> Result<LidarDetection, LidarNotFound> {
+/// As [`detect`], also returning one line per board-wide segment examined (where it is and
+/// what became of it) and per segment within 0.5 m of `near`, for finding out why a board was
+/// missed.
+pub fn detect_explained(
+    cloud: &PointCloud,
+    config: &LidarConfig,
+    near: Option<[f64; 2]>,
+) -> (LidarOutcome, Vec<String>) {
+    let mut trace = Some(Vec::new());
+    let out = match run(cloud, config, &mut trace, near) {
+        Ok(d) => LidarOutcome::Found(d),
+        Err(e) => LidarOutcome::NotFound(e),
+    };
+    (out, trace.unwrap_or_default())
+}
+
+/// A point kept for the search.
+#[derive(Debug, Clone, Copy)]
+struct Pt {
+    p: [f64; 3],
+    h: f64,
+    range: f64,
+    az: f64,
+}
+
+/// A run of points along one ring, linked where neighbours lie within a few sample spacings.
+#[derive(Debug, Clone)]
+struct Segment {
+    ring: usize,
+    points: Vec<u32>,
+    /// Azimuth interval (unwrapped around `az_min`), ranges and mean range.
+    az_min: f64,
+    az_max: f64,
+    r_min: f64,
+    r_max: f64,
+    r_mean: f64,
+    z_mean: f64,
+    /// Width across the line of sight (m) and the fraction of its column steps holding a
+    /// sample.
+    span: f64,
+    coverage: f64,
+    /// One scan's azimuth step between samples of the ring (rad).
+    step: f64,
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + PI).rem_euclid(TAU) - PI
+}
+
+/// Rings found by gaps in elevation: points of one beam share its elevation as seen from the
+/// origin, whatever their range.
+const RING_GAP_RAD: f64 = 0.0007;
+/// A ring group spanning more elevation than this is no single beam (a non-spinning head, or
+/// beams with offsets); it is cut into slices this tall.
+const RING_MAX_SPAN_RAD: f64 = 0.003;
+
+fn rings(pts: &[Pt]) -> Vec<Vec<u32>> {
+    let mut order: Vec<(f64, u32)> = pts
+        .iter()
+        .enumerate()
+        .map(|(i, q)| (q.p[2].atan2(q.range), i as u32))
+        .collect();
+    order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let mut out: Vec<Vec<u32>> = Vec::new();
+    let mut start = 0;
+    for k in 1..=order.len() {
+        let split = k == order.len()
+            || order[k].0 - order[k - 1].0 > RING_GAP_RAD
+            || order[k].0 - order[start].0 > RING_MAX_SPAN_RAD;
+        if split {
+            out.push(order[start..k].iter().map(|e| e.1).collect());
+            start = k;
+        }
+    }
+    out
+}
+
+struct UnionFind(Vec<u32>);
+
+impl UnionFind {
+    fn find(&mut self, mut i: u32) -> u32 {
+        while self.0[i as usize] != i {
+            let p = self.0[i as usize];
+            self.0[i as usize] = self.0[p as usize];
+            i = p;
+        }
+        i
+    }
+    fn union(&mut self, a: u32, b: u32) {
+        let (a, b) = (self.find(a), self.find(b));
+        if a != b {
+            self.0[a.max(b) as usize] = a.min(b);
+        }
+    }
+}
+
+
+fn segments_of_ring(
+    pts: &[Pt],
+    ring: usize,
+    scans: usize,
+    members: &mut [u32],
+    out: &mut Vec<Segment>,
+) {
+    members.sort_unstable_by(|a, b| pts[*a as usize].az.total_cmp(&pts[*b as usize].az));
+    let n = members.len();
+    if n == 0 {
+        return;
+    }
+    // One scan's column step: a solid surface gets exactly one sample per step from each of
+    // the dwell's scans, so the `scans`-th next sample lies one step on, whatever the phases.
+    let k_next = scans.max(1);
+    let mut steps: Vec<f64> = (k_next..n)
+        .map(|k| pts[members[k] as usize].az - pts[members[k - k_next] as usize].az)
+        .filter(|g| *g > 0.0)
+        .collect();
+    let step = if steps.is_empty() {
+        1e-3
+    } else {
+        let m = steps.len() / 2;
+        *steps.select_nth_unstable_by(m, f64::total_cmp).1
+    };
+    let window = (2 * k_next + 6).min(64);
+    let mut uf = UnionFind((0..n as u32).collect());
+    let dist2 = |a: &Pt, b: &Pt| {
+        (a.p[0] - b.p[0]).powi(2) + (a.p[1] - b.p[1]).powi(2) + (a.p[2] - b.p[2]).powi(2)
+    };
+    for k in 0..n {
+        let a = &pts[members[k] as usize];
+        let link = (1.5 * a.range * step + 0.06).clamp(0.1, 0.3);
+        // A merged dwell interleaves its scans, and an object's edge interleaves with what lies
+        // behind it: compare with the previous samples within the link distance.
+        for j in 1..=window.min(n - 1) {
+            let (kk, wrapped) = if k >= j { (k - j, false) } else { (n + k - j, true) };
+            let b = &pts[members[kk] as usize];
+            let daz = if wrapped { a.az - b.az + TAU } else { a.az - b.az };
+            if daz * a.range > link {
+                break;
+            }
+            if dist2(a, b) <= link * link {
+                uf.union(k as u32, kk as u32);
+            }
+        }
+    }
+    let mut by_root: std::collections::HashMap<u32, Vec<u32>> = std::collections::HashMap::new();
+    for k in 0..n {
+        let r = uf.find(k as u32);
+        by_root.entry(r).or_default().push(k as u32);
+    }
+    let mut groups: Vec<Vec<u32>> = by_root.into_values().collect();
+    groups.sort_unstable_by_key(|g| g[0]);
+    for g in groups {
+        let first = pts[members[g[0] as usize] as usize].az;
+        let mut azs: Vec<f64> = g
+            .iter()
+            .map(|&k| {
+                let a = pts[members[k as usize] as usize].az;
+                first + wrap(a - first)
+            })
+            .collect();
+        azs.sort_unstable_by(f64::total_cmp);
+        let (az_min, az_max) = (azs[0], azs[azs.len() - 1]);
+        let idx: Vec<u32> = g.iter().map(|&k| members[k as usize]).collect();
+        let m = idx.len() as f64;
+        let (mut r_min, mut r_max, mut r_sum, mut z_sum) =
+            (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0.0);
+        for &i in &idx {
+            let q = &pts[i as usize];
+            r_min = r_min.min(q.range);
+            r_max = r_max.max(q.range);
+            r_sum += q.range;
+            z_sum += q.p[2];
+        }
+        let r_mean = r_sum / m;
+        let width = az_max - az_min;
+        let bins = ((width / step).round() as usize).max(1);
+        let mut hit = vec![false; bins];
+        for a in &azs {
+            hit[(((a - az_min) / width.max(1e-12)) * bins as f64).min(bins as f64 - 1.0) as usize] =
+                true;
+        }
+        let coverage = hit.iter().filter(|h| **h).count() as f64 / bins as f64;
+        out.push(Segment {
+            ring,
+            points: idx,
+            az_min,
+            az_max,
+            r_min,
+            r_max,
+            r_mean,
+            z_mean: z_sum / m,
+            span: width * r_mean,
+            coverage,
+            step,
+        });
+    }
+}
+
+/// `b`'s azimuth interval moved into `a`'s unwrapped frame.
+fn interval_near(a: &Segment, b: &Segment) -> (f64, f64) {
+    let (ac, bc) = (
+        (a.az_min + a.az_max) / 2.0,
+        (b.az_min + b.az_max) / 2.0,
+    );
+    let shift = ac + wrap(bc - ac) - bc;
+    (b.az_min + shift, b.az_max + shift)
+}
+
+/// Lateral overlap of two segments' azimuth intervals (each widened by `margin`), as a
+/// fraction of the narrower.
+fn overlap(a: &Segment, b: &Segment, margin: f64) -> f64 {
+    let (b0, b1) = interval_near(a, b);
+    let lo = a.az_min.max(b0) - margin;
+    let hi = a.az_max.min(b1) + margin;
+    let narrower = (a.az_max - a.az_min).min(b1 - b0) + 2.0 * margin;
+    ((hi - lo) / narrower).max(0.0)
+}
+
+/// Gap between two segments in the floor plane (m), from their azimuth and range intervals.
+fn gap(a: &Segment, b: &Segment) -> f64 {
+    let (b0, b1) = interval_near(a, b);
+    let daz = (b0 - a.az_max).max(a.az_min - b1).max(0.0);
+    let lateral = daz * a.r_mean.min(b.r_mean);
+    let radial = (a.r_min - b.r_max).max(b.r_min - a.r_max).max(0.0);
+    lateral.hypot(radial)
+}
+
+/// What stands directly above or below a board overlaps its ranges within this (m): a board
+/// tilted 20° spans 7 cm in range, noise adds a few more; a person 0.6 m behind is not under
+/// it.
+const RANGE_MARGIN_M: f64 = 0.08;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Reject {
+    TooTall,
+    Crowded,
+    Curved,
+    OnSolidBase,
+    PartOfLarger,
+}
+
+struct Candidate {
+    det: LidarDetection,
+    score: f64,
+}
+
+fn run(
+    cloud: &PointCloud,
+    c: &LidarConfig,
+    trace: &mut Option<Vec<String>>,
+    near: Option<[f64; 2]>,
+) -> Result<LidarDetection, LidarNotFound> {
     let floor = match c.ground {
         GroundRemoval::Auto {
             threshold_m,
@@ -209,108 +533,262 @@ fn run(cloud: &PointCloud, c: &LidarConfig) -> Result<LidarDetection, LidarNotFo
             d: -floor_z_m,
         },
     };
-    let bev = project(
-        cloud,
-        &floor,
-        c.min_height_m,
-        c.max_height_m,
-        c.roi.as_ref(),
-    );
-    if bev.is_empty() {
+    let pts: Vec<Pt> = cloud
+        .points
+        .iter()
+        .filter_map(|p| {
+            let h = floor.height(p);
+            if h < c.min_height_m || h > c.max_height_m {
+                return None;
+            }
+            let range = p[0].hypot(p[1]);
+            if range < 1e-6 {
+                return None;
+            }
+            let az = p[1].atan2(p[0]);
+            if let Some(r) = &c.roi
+                && (range < r.min_range_m
+                    || range > r.max_range_m
+                    || az < r.min_azimuth_rad
+                    || az > r.max_azimuth_rad)
+            {
+                return None;
+            }
+            Some(Pt {
+                p: *p,
+                h,
+                range,
+                az,
+            })
+        })
+        .collect();
+    if pts.is_empty() {
         return Err(LidarNotFound::NothingInBand);
     }
-    let xy: Vec<[f64; 2]> = bev.iter().map(|p| p.xy).collect();
-    let labels = dbscan(&xy, c.eps_m, c.min_points);
-    let nclusters = labels.iter().flatten().max().map_or(0, |m| m + 1);
-    let mut members: Vec<Vec<usize>> = vec![Vec::new(); nclusters];
-    for (i, l) in labels.iter().enumerate() {
-        if let Some(k) = l {
-            members[*k].push(i);
+    let mut segs: Vec<Segment> = Vec::new();
+    let ring_members = rings(&pts);
+    for (k, mut m) in ring_members.into_iter().enumerate() {
+        segments_of_ring(&pts, k, cloud.scans, &mut m, &mut segs);
+    }
+    let nrings = segs.iter().map(|s| s.ring + 1).max().unwrap_or(0);
+    let mut by_ring: Vec<Vec<usize>> = vec![Vec::new(); nrings];
+    for (i, s) in segs.iter().enumerate() {
+        by_ring[s.ring].push(i);
+    }
+    if let (Some(t), Some(q)) = (trace.as_mut(), near) {
+        for s in &segs {
+            let a = (s.az_min + s.az_max) / 2.0;
+            let (x, y) = (s.r_mean * a.cos(), s.r_mean * a.sin());
+            if (x - q[0]).hypot(y - q[1]) < 0.5 {
+                t.push(format!(
+                    "near: ring {} step {:.5} ({:.2}, {:.2}, z {:.2}) span {:.3} cover {:.2} n {} r {:.2}..{:.2}",
+                    s.ring,
+                    s.step,
+                    x,
+                    y,
+                    s.z_mean,
+                    s.span,
+                    s.coverage,
+                    s.points.len(),
+                    s.r_min,
+                    s.r_max
+                ));
+            }
         }
     }
-    let (mut too_small, mut too_large, mut too_tall, mut off_height, mut wide_base) =
-        (0, 0, 0, 0, 0);
-    let mut candidates: Vec<(f64, LidarDetection)> = Vec::new();
-    let lo = c.min_extent_ratio * c.fiducial_size_m;
-    let hi = c.max_extent_ratio * c.fiducial_size_m;
-    for m in &members {
-        let top = m.iter().map(|&i| bev[i].z).fold(f64::MIN, f64::max);
-        if top > c.fiducial_height_m + c.max_top_above_fiducial_m {
-            too_tall += 1;
+    let size = c.fiducial_size_m;
+    let (lo, hi) = (c.min_extent_ratio * size, c.max_extent_ratio * size);
+    let solid = |s: &Segment| s.coverage >= 0.6 && s.points.len() >= 2;
+    let board_wide = |s: &Segment| solid(s) && s.span >= lo && s.span <= hi;
+    let mut seeds: Vec<usize> = (0..segs.len()).filter(|&i| board_wide(&segs[i])).collect();
+    seeds.sort_unstable_by(|a, b| segs[*b].points.len().cmp(&segs[*a].points.len()));
+    let mut used = vec![false; segs.len()];
+    let mut rejects: Vec<Reject> = Vec::new();
+    let mut candidates: Vec<Candidate> = Vec::new();
+    let max_span_z = 1.1 * size + 0.03;
+    for &seed in &seeds {
+        if used[seed] {
             continue;
         }
-        let near: Vec<usize> = m
-            .iter()
-            .copied()
-            .filter(|&i| (bev[i].z - c.fiducial_height_m).abs() <= c.centroid_half_height_m)
-            .collect();
-        if near.len() < c.min_points {
-            off_height += 1;
+        let s0 = &segs[seed];
+        let margin = 0.05 / s0.r_mean;
+        // Segments of a neighbouring ring in front of, behind or beside the stack, within
+        // reach of the board's footprint.
+        let in_footprint = |ring: usize, run: &[usize]| -> Vec<usize> {
+            by_ring[ring]
+                .iter()
+                .copied()
+                .filter(|&j| {
+                    let t = &segs[j];
+                    run.iter().any(|&r| {
+                        overlap(&segs[r], t, margin) > 0.0
+                            && t.r_min < segs[r].r_max + RANGE_MARGIN_M
+                            && t.r_max > segs[r].r_min - RANGE_MARGIN_M
+                    })
+                })
+                .collect()
+        };
+        let mut run = vec![seed];
+        let mut mount_points = 0;
+        let mut reject = None;
+        for dir in [1i64, -1] {
+            let mut ring = s0.ring as i64;
+            loop {
+                ring += dir;
+                if ring < 0 || ring >= nrings as i64 {
+                    break;
+                }
+                let found = in_footprint(ring as usize, &run);
+                let Some(&next) = found.iter().max_by_key(|&&j| segs[j].points.len()) else {
+                    break;
+                };
+                let t = &segs[next];
+                if board_wide(t) && overlap(&segs[run[0]], t, margin) >= 0.5 {
+                    let (zmin, zmax) = run
+                        .iter()
+                        .map(|&r| segs[r].z_mean)
+                        .fold((t.z_mean, t.z_mean), |a, z| (a.0.min(z), a.1.max(z)));
+                    if zmax - zmin > max_span_z {
+                        reject = Some(Reject::TooTall);
+                        break;
+                    }
+                    run.push(next);
+                    continue;
+                }
+                if solid(t) && t.span > hi {
+                    reject = Some(if dir > 0 {
+                        Reject::PartOfLarger
+                    } else {
+                        Reject::OnSolidBase
+                    });
+                } else if dir < 0 {
+                    mount_points += found.iter().map(|&j| segs[j].points.len()).sum::<usize>();
+                }
+                break;
+            }
+            if reject.is_some() {
+                break;
+            }
+        }
+        for &r in &run {
+            used[r] = true;
+        }
+        if let Some(t) = trace.as_mut() {
+            let a = (s0.az_min + s0.az_max) / 2.0;
+            t.push(format!(
+                "seed at ({:.2}, {:.2}, z {:.2}) span {:.3} cover {:.2} n {}: run of {} rings, {:?}",
+                s0.r_mean * a.cos(),
+                s0.r_mean * a.sin(),
+                s0.z_mean,
+                s0.span,
+                s0.coverage,
+                s0.points.len(),
+                run.len(),
+                reject
+            ));
+        }
+        if let Some(r) = reject {
+            rejects.push(r);
             continue;
         }
-        // Sizes are measured across the line of sight: along it, range noise smears every
-        // surface, and a box face or wall seen at a grazing angle looks deep but narrow.
-        let extent = lateral_extent(near.iter().map(|&i| xy[i]));
-        if extent < lo {
-            too_small += 1;
-            continue;
-        }
-        if extent > hi {
-            too_large += 1;
-            continue;
-        }
-        let base = lateral_extent(
-            m.iter()
-                .filter(|&&i| bev[i].z < c.fiducial_height_m - c.centroid_half_height_m)
-                .map(|&i| xy[i]),
-        );
-        if base > c.max_mount_extent_m {
-            wide_base += 1;
-            continue;
-        }
-        let n = near.len() as f64;
-        let (mx, my, mz) = near.iter().fold((0.0, 0.0, 0.0), |a, &i| {
-            (a.0 + xy[i][0] / n, a.1 + xy[i][1] / n, a.2 + bev[i].z / n)
+        let crowded = run.iter().any(|&r| {
+            let a = &segs[r];
+            by_ring[a.ring].iter().any(|&j| {
+                j != r
+                    && !run.contains(&j)
+                    && segs[j].points.len() >= 2.max(a.points.len() / 10)
+                    && gap(a, &segs[j]) < c.clearance_m
+            })
         });
-        let sx = (near.iter().map(|&i| (xy[i][0] - mx).powi(2)).sum::<f64>() / n).sqrt();
-        let sy = (near.iter().map(|&i| (xy[i][1] - my).powi(2)).sum::<f64>() / n).sqrt();
-        let r = mx.hypot(my).max(1e-9);
-        let (x, y) = (
-            mx + c.depth_offset_m * mx / r,
-            my + c.depth_offset_m * my / r,
+        if crowded {
+            if let Some(t) = trace.as_mut() {
+                t.push("  crowded".into());
+            }
+            rejects.push(Reject::Crowded);
+            continue;
+        }
+        let board: Vec<&Pt> = run
+            .iter()
+            .flat_map(|&r| segs[r].points.iter().map(|&i| &pts[i as usize]))
+            .collect();
+        let curvature = curvature(&board);
+        if let (Some(max), Some([k, sk])) = (c.max_curvature_per_m, curvature)
+            && k > max
+            && k > 3.0 * sk
+        {
+            if let Some(t) = trace.as_mut() {
+                t.push(format!("  curved {k:.2} ± {sk:.2}"));
+            }
+            rejects.push(Reject::Curved);
+            continue;
+        }
+        let n = board.len() as f64;
+        let mean = |f: &dyn Fn(&Pt) -> f64| board.iter().map(|q| f(q)).sum::<f64>() / n;
+        let (mx, my, mz, mh) = (
+            mean(&|q| q.p[0]),
+            mean(&|q| q.p[1]),
+            mean(&|q| q.p[2]),
+            mean(&|q| q.h),
         );
-        candidates.push((
-            sx.hypot(sy),
-            LidarDetection {
-                x_m: x,
-                y_m: y,
+        let sx = mean(&|q| (q.p[0] - mx).powi(2)).sqrt();
+        let sy = mean(&|q| (q.p[1] - my).powi(2)).sqrt();
+        let r = mx.hypot(my).max(1e-9);
+        let extent = run.iter().map(|&k| segs[k].span).fold(0.0, f64::max);
+        let mean_span = run.iter().map(|&k| segs[k].span).sum::<f64>() / run.len() as f64;
+        let scans = cloud.scans.max(1);
+        candidates.push(Candidate {
+            score: (mean_span - size).abs() / size
+                + curvature.map_or(0.0, |[k, _]| k.max(0.0) * size),
+            det: LidarDetection {
+                x_m: mx + c.depth_offset_m * mx / r,
+                y_m: my + c.depth_offset_m * my / r,
                 z_m: mz,
-                points: near.len(),
-                cluster_points: m.len(),
+                z_determined: run.len() >= 2,
+                height_above_floor_m: mh,
+                points: board.len(),
+                points_per_scan: n / scans as f64,
+                scans,
+                rings: run.len(),
+                cluster_points: board.len() + mount_points,
                 spread_m: [sx, sy],
                 extent_m: extent,
+                curvature_per_m: curvature,
                 candidates: 0,
                 verdict: LidarVerdict::Good,
                 floor,
             },
-        ));
-    }
-    if candidates.is_empty() {
-        return Err(LidarNotFound::NoCandidate {
-            clusters: nclusters,
-            too_small,
-            too_large,
-            too_tall,
-            off_height,
-            wide_base,
         });
     }
-    candidates.sort_by(|a, b| a.0.total_cmp(&b.0));
+    if candidates.is_empty() {
+        let count = |r: Reject| rejects.iter().filter(|x| **x == r).count();
+        return Err(LidarNotFound::NoCandidate {
+            segments: segs.len(),
+            board_wide: seeds.len(),
+            too_tall: count(Reject::TooTall),
+            crowded: count(Reject::Crowded),
+            curved: count(Reject::Curved),
+            on_solid_base: count(Reject::OnSolidBase),
+            part_of_larger: count(Reject::PartOfLarger),
+        });
+    }
+    let all = candidates.len();
+    let mut heights: Vec<f64> = candidates
+        .iter()
+        .map(|k| k.det.height_above_floor_m)
+        .collect();
+    candidates.retain(|k| fits_priors(&k.det, c));
+    if candidates.is_empty() {
+        heights.sort_by(f64::total_cmp);
+        return Err(LidarNotFound::PriorExcludes {
+            candidates: all,
+            heights_above_floor_m: heights,
+        });
+    }
+    candidates.sort_by(|a, b| a.score.total_cmp(&b.score));
     let count = candidates.len();
-    let ambiguous = count > 1 && candidates[1].0 < 1.5 * candidates[0].0;
-    let mut best = candidates.swap_remove(0).1;
+    let mut best = candidates.swap_remove(0).det;
     best.candidates = count;
-    best.verdict = if ambiguous {
+    best.verdict = if count > 1 {
         LidarVerdict::Ambiguous
     } else {
         LidarVerdict::Good
@@ -318,22 +796,130 @@ fn run(cloud: &PointCloud, c: &LidarConfig) -> Result<LidarDetection, LidarNotFo
     Ok(best)
 }
 
-/// Extent across the line of sight from the sensor, which range noise does not inflate.
-fn lateral_extent(points: impl Iterator<Item = [f64; 2]> + Clone) -> f64 {
-    let n = points.clone().count() as f64;
-    if n < 2.0 {
-        return 0.0;
+/// Whether a candidate sits where the height priors put the fiducial. A board crossed by one
+/// ring is known in height only to within half its size.
+fn fits_priors(d: &LidarDetection, c: &LidarConfig) -> bool {
+    let slack = c.height_tolerance_m
+        + if d.z_determined {
+            0.0
+        } else {
+            c.fiducial_size_m / 2.0
+        };
+    let near = |v: f64, prior: Option<f64>| prior.is_none_or(|p| (v - p).abs() <= slack);
+    near(d.z_m, c.fiducial_height_m)
+        && near(d.height_above_floor_m, c.fiducial_height_above_floor_m)
+        && near(d.height_above_floor_m, c.radar_height_above_floor_m)
+}
+
+/// Curvature of the surface towards the sensor across the line of sight, with its standard
+/// error: depth = a + b·u + e·v + κ/2·u² fitted by least squares (u across, v up). Positive
+/// when the middle is nearer than the edges (a head, a cone, a pole), about 0 for a board, turned
+/// or tilted, negative for a concave corner.
+fn curvature(points: &[&Pt]) -> Option<[f64; 2]> {
+    let n = points.len();
+    if n < 8 {
+        return None;
     }
-    let (mx, my) = points
-        .clone()
-        .fold((0.0, 0.0), |a, p| (a.0 + p[0] / n, a.1 + p[1] / n));
+    let (mx, my, mz) = points.iter().fold((0.0, 0.0, 0.0), |a, q| {
+        (
+            a.0 + q.p[0] / n as f64,
+            a.1 + q.p[1] / n as f64,
+            a.2 + q.p[2] / n as f64,
+        )
+    });
     let r = mx.hypot(my).max(1e-9);
-    let (ux, uy) = (-my / r, mx / r);
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for p in points {
-        let t = p[0] * ux + p[1] * uy;
-        lo = lo.min(t);
-        hi = hi.max(t);
+    let (los, side) = ([mx / r, my / r], [-my / r, mx / r]);
+    let rows: Vec<([f64; 4], f64)> = points
+        .iter()
+        .map(|q| {
+            let (dx, dy) = (q.p[0] - mx, q.p[1] - my);
+            let u = dx * side[0] + dy * side[1];
+            let w = dx * los[0] + dy * los[1];
+            ([1.0, u, q.p[2] - mz, u * u / 2.0], w)
+        })
+        .collect();
+    let vert = rows.iter().map(|(x, _)| x[2] * x[2]).sum::<f64>() / n as f64;
+    let cols: &[usize] = if vert.sqrt() < 0.01 {
+        &[0, 1, 3]
+    } else {
+        &[0, 1, 2, 3]
+    };
+    let m = cols.len();
+    let mut a = nalgebra::DMatrix::<f64>::zeros(m, m);
+    let mut b = nalgebra::DVector::<f64>::zeros(m);
+    for (x, w) in &rows {
+        for (i, &ci) in cols.iter().enumerate() {
+            b[i] += x[ci] * w;
+            for (j, &cj) in cols.iter().enumerate() {
+                a[(i, j)] += x[ci] * x[cj];
+            }
+        }
     }
-    hi - lo
+    let inv = a.clone().try_inverse()?;
+    let sol = &inv * &b;
+    let resid: f64 = rows
+        .iter()
+        .map(|(x, w)| {
+            let fit: f64 = cols.iter().enumerate().map(|(i, &ci)| sol[i] * x[ci]).sum();
+            (w - fit).powi(2)
+        })
+        .sum();
+    let dof = (n - m).max(1) as f64;
+    let var = resid / dof;
+    let k = sol[m - 1];
+    let sk = (var * inv[(m - 1, m - 1)]).max(0.0).sqrt();
+    (k.is_finite() && sk.is_finite()).then_some([k, sk])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pt(x: f64, y: f64, z: f64) -> Pt {
+        Pt {
+            p: [x, y, z],
+            h: z + 1.0,
+            range: x.hypot(y),
+            az: y.atan2(x),
+        }
+    }
+
+    #[test]
+    fn curvature_tells_a_board_from_a_head() {
+        let mut board = Vec::new();
+        let mut head = Vec::new();
+        for i in 0..21 {
+            for j in 0..3 {
+                let u = -0.1 + 0.01 * i as f64;
+                let z = -0.05 + 0.05 * j as f64;
+                board.push(pt(6.0 + 0.3 * u, u, z));
+                let rr: f64 = 0.11f64 * 0.11 - u * u - z * z;
+                if rr > 0.0 {
+                    head.push(pt(6.0 - rr.sqrt(), u, z));
+                }
+            }
+        }
+        let b: Vec<&Pt> = board.iter().collect();
+        let h: Vec<&Pt> = head.iter().collect();
+        let [kb, _] = curvature(&b).unwrap();
+        let [kh, sh] = curvature(&h).unwrap();
+        assert!(kb.abs() < 1e-6, "board {kb}");
+        assert!(kh > 5.0 && kh > 10.0 * sh, "head {kh} ± {sh}");
+    }
+
+    #[test]
+    fn rings_split_at_elevation_gaps_and_slice_wide_ones() {
+        let mut pts = Vec::new();
+        for el in [-0.1f64, -0.09, 0.02] {
+            for k in 0..50 {
+                let r = 2.0 + k as f64 * 0.2;
+                pts.push(pt(r, 0.01 * k as f64, r * el.tan()));
+            }
+        }
+        assert_eq!(rings(&pts).len(), 3);
+        let smooth: Vec<Pt> = (0..100)
+            .map(|k| pt(5.0, 0.0, 5.0 * (k as f64 * 1e-4).tan()))
+            .collect();
+        assert_eq!(rings(&smooth).len(), 4);
+    }
 }

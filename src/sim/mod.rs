@@ -1,6 +1,7 @@
 //! Simulation: scenes, the FMCW radar model, and the Cramér–Rao bounds tests measure against.
 
 pub mod crb;
+pub mod geometry;
 pub mod lidar;
 pub mod radar;
 pub mod scenes;

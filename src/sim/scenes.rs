@@ -134,6 +134,104 @@ impl FromStr for SceneKind {
     }
 }
 
+/// What holds the board (or the corner reflector's foam board) up. Dimensions are those of
+/// common station gear; every mount stands plumb on the floor below the target.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Mount {
+    /// A 3 cm mast straight down to the floor, 3 cm behind the board.
+    Mast,
+    /// A photo tripod: three 2.4 cm legs splayed 0.35 m from the centre down to the floor, a
+    /// 7 cm hub 0.45 m up (lower under a low board) and a 3 cm centre column up to the board.
+    Tripod { leg_phase_rad: f64 },
+    /// A light stand: three 2 cm legs splayed 0.45 m from a collar 0.6 m up (lower under a low
+    /// board), a 3.5 cm tube from just below the collar up to the board.
+    LightStand { leg_phase_rad: f64 },
+    /// A 4 cm mast on a round cast base 0.5 m across and 6 cm thick.
+    MastOnBase,
+    /// A 3 cm pole from the floor to a hand 1.1 m up, held by a person (0.4 m wide body, head
+    /// above) standing 0.55 m from the pole, `bearing_rad` off straight behind the board.
+    HandHeld { bearing_rad: f64 },
+}
+
+/// Things that are not the fiducial but could pass for it at a glance.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Distractor {
+    /// A 0.42 m square sign, its centre 1.9 m up, on a 6 cm post.
+    SignOnPole { position: [f64; 2], facing_rad: f64 },
+    /// A 0.3 × 0.18 × 0.42 m backpack on the seat of a chair (seat 0.45 m up, backrest).
+    BackpackOnChair { position: [f64; 2], yaw_rad: f64 },
+    /// A person: a 0.4 m wide body up to the neck and a 0.22 m head, `height_m` tall.
+    Person { position: [f64; 2], height_m: f64 },
+    /// A 0.7 m traffic cone on a 0.38 m square base.
+    Cone { position: [f64; 2] },
+}
+
+impl Distractor {
+    pub fn position(&self) -> [f64; 2] {
+        match *self {
+            Distractor::SignOnPole { position, .. }
+            | Distractor::BackpackOnChair { position, .. }
+            | Distractor::Person { position, .. }
+            | Distractor::Cone { position } => position,
+        }
+    }
+
+    /// Radius of the floor footprint (m).
+    pub fn footprint_m(&self) -> f64 {
+        match self {
+            Distractor::SignOnPole { .. } => 0.25,
+            Distractor::BackpackOnChair { .. } => 0.35,
+            Distractor::Person { .. } => 0.25,
+            Distractor::Cone { .. } => 0.27,
+        }
+    }
+
+    /// Radar cross-section at 24 GHz (m²): a metal sign, a chair with a bag, a person, a
+    /// plastic cone.
+    pub fn rcs_m2(&self) -> f64 {
+        match self {
+            Distractor::SignOnPole { .. } => 3.0,
+            Distractor::BackpackOnChair { .. } => 0.5,
+            Distractor::Person { .. } => 1.0,
+            Distractor::Cone { .. } => 0.05,
+        }
+    }
+}
+
+/// A raised level area with a vertical edge: a kerb and its pavement, a platform.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Step {
+    pub min: [f64; 2],
+    pub max: [f64; 2],
+    pub height_m: f64,
+}
+
+/// A ramp rising along +x from `min[0]` (floor level) to `max[0]` (`rise_m` up), with
+/// vertical side walls.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Ramp {
+    pub min: [f64; 2],
+    pub max: [f64; 2],
+    pub rise_m: f64,
+}
+
+/// The floor plane through the scene origin: it rises `tilt_rad` towards `direction_rad`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+pub struct Floor {
+    pub tilt_rad: f64,
+    pub direction_rad: f64,
+}
+
+impl Floor {
+    /// Height of the floor under the scene point `p`.
+    pub fn z(&self, p: [f64; 2]) -> f64 {
+        let (s, c) = self.direction_rad.sin_cos();
+        self.tilt_rad.tan() * (p[0] * c + p[1] * s)
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Scene {
     pub kind: SceneKind,
@@ -142,11 +240,20 @@ pub struct Scene {
     pub crates: Vec<Crate>,
     pub points: Vec<PointScatterer>,
     pub target: Target,
-    /// Height of the radar, LiDAR and target centre above the floor (m).
-    pub sensor_height_m: f64,
+    /// Height of the target's centre above the floor (m).
+    pub target_height_m: f64,
+    pub mount: Mount,
+    /// The board leans back from vertical by this angle (negative: forward), and is turned
+    /// this far about the vertical away from facing `target_facing` (rad).
+    pub board_tilt_rad: f64,
+    pub board_turn_rad: f64,
     /// Scene point the target's face (board) or opening (trihedral) is turned towards: the
     /// radar's position.
     pub target_facing: [f64; 2],
+    pub floor: Floor,
+    pub steps: Vec<Step>,
+    pub ramps: Vec<Ramp>,
+    pub distractors: Vec<Distractor>,
 }
 
 impl Scene {
@@ -154,6 +261,108 @@ impl Scene {
     pub fn facing(mut self, p: [f64; 2]) -> Scene {
         self.target_facing = p;
         self
+    }
+
+    pub fn with_mount(mut self, mount: Mount) -> Scene {
+        self.mount = mount;
+        self
+    }
+
+    pub fn with_target_height(mut self, h: f64) -> Scene {
+        self.target_height_m = h;
+        self
+    }
+
+    /// Leans the board back by `tilt` and turns it by `turn` away from facing the radar.
+    pub fn with_board_pose(mut self, tilt: f64, turn: f64) -> Scene {
+        self.board_tilt_rad = tilt;
+        self.board_turn_rad = turn;
+        self
+    }
+
+    pub fn with_floor(mut self, floor: Floor) -> Scene {
+        self.floor = floor;
+        self
+    }
+
+    /// A calibration station as it is found: the preset's hall or yard with a kerb (open) or a
+    /// loading ramp (halls), and a sign on a post, a backpack on a chair, a person and a
+    /// traffic cone standing about the field of view (seeded), clear of the sight lines from
+    /// `sensors` to the target. The target stands on a photo tripod, its centre `height_m`
+    /// above the floor.
+    pub fn station(
+        kind: SceneKind,
+        target: Target,
+        height_m: f64,
+        sensors: &[[f64; 2]],
+        seed: u64,
+    ) -> Scene {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed ^ 0x57a7_1011);
+        let mut s = Scene::preset(kind, target)
+            .with_target_height(height_m)
+            .with_mount(Mount::Tripod {
+                leg_phase_rad: rng.random_range(0.0..std::f64::consts::TAU),
+            });
+        match kind {
+            SceneKind::Open => s.steps.push(Step {
+                min: [-6.0, 8.0],
+                max: [30.0, 11.0],
+                height_m: 0.15,
+            }),
+            SceneKind::Indoor | SceneKind::Cluttered => s.ramps.push(Ramp {
+                min: [12.0, -10.5],
+                max: [18.0, -7.5],
+                rise_m: 0.9,
+            }),
+        }
+        let target_xy = s.target.position();
+        let mut placed: Vec<Distractor> = Vec::new();
+        for k in 0..4 {
+            for _ in 0..2000 {
+                let r: f64 = rng.random_range(2.0..13.0);
+                let a: f64 = rng.random_range(-65f64..65.0).to_radians();
+                let p = [r * a.cos(), r * a.sin()];
+                let d = match k {
+                    0 => Distractor::SignOnPole {
+                        position: p,
+                        facing_rad: a + std::f64::consts::PI + rng.random_range(-0.6..0.6),
+                    },
+                    1 => Distractor::BackpackOnChair {
+                        position: p,
+                        yaw_rad: rng.random_range(0.0..std::f64::consts::TAU),
+                    },
+                    2 => Distractor::Person {
+                        position: p,
+                        height_m: rng.random_range(1.6..1.9),
+                    },
+                    _ => Distractor::Cone { position: p },
+                };
+                let room = d.footprint_m() + 0.5;
+                let clear_of_target = target_xy.is_none_or(|t| {
+                    (t[0] - p[0]).hypot(t[1] - p[1]) > room + 0.7
+                        && sensors
+                            .iter()
+                            .all(|q| segment_distance(p, *q, t) > room)
+                });
+                let clear_of_others = placed.iter().all(|o| {
+                    let q = o.position();
+                    (q[0] - p[0]).hypot(q[1] - p[1]) > room + o.footprint_m() + 0.3
+                });
+                if clear_of_target && clear_of_others && s.is_clear(p, room) {
+                    placed.push(d);
+                    break;
+                }
+            }
+        }
+        for d in &placed {
+            s.points.push(PointScatterer {
+                position: d.position(),
+                rcs_m2: d.rcs_m2(),
+            });
+        }
+        s.distractors = placed;
+        s
     }
 
     /// The preset scenes. Their region of interest is 1–15 m ahead of the origin within ±50°.
@@ -165,8 +374,15 @@ impl Scene {
             crates: Vec::new(),
             points: Vec::new(),
             target,
-            sensor_height_m: 1.0,
+            target_height_m: 1.0,
+            mount: Mount::Mast,
+            board_tilt_rad: 0.0,
+            board_turn_rad: 0.0,
             target_facing: [0.0, 0.0],
+            floor: Floor::default(),
+            steps: Vec::new(),
+            ramps: Vec::new(),
+            distractors: Vec::new(),
         };
         match kind {
             SceneKind::Open => {
@@ -296,6 +512,21 @@ impl Scene {
                     || (p[1] - c.centre[1]).abs() >= c.size_m[1] / 2.0 + clearance
             })
             && self.points.iter().all(|q| dist(p, q.position) >= clearance)
+            && self
+                .steps
+                .iter()
+                .map(|k| (k.min, k.max))
+                .chain(self.ramps.iter().map(|k| (k.min, k.max)))
+                .all(|(lo, hi)| {
+                    p[0] < lo[0] - clearance
+                        || p[0] > hi[0] + clearance
+                        || p[1] < lo[1] - clearance
+                        || p[1] > hi[1] + clearance
+                })
+            && self
+                .distractors
+                .iter()
+                .all(|d| dist(p, d.position()) >= d.footprint_m() + clearance)
     }
 }
 

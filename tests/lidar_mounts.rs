@@ -1,0 +1,296 @@
+//! The LiDAR fiducial on real mounts, with the default settings: mounts × sensor heights ×
+//! heads × scenes × board poses, each cell a station scene (distractors, kerb or ramp) with the
+//! board at a radar's height 0.3–0.8 m up, placed near, mid and far (1–12 m). Every dwell of
+//! ten scans must give the board's centre within 2 cm in x, y — widened only by what the rings'
+//! sampling of a tilted board makes unobservable — or a typed not-found where the simulator
+//! says no ring crossed enough of the board, and never a distractor.
+//!
+//! `cargo test --test lidar_mounts -- --nocapture` prints the matrix.
+
+use caltag::lidar::{LidarConfig, LidarOutcome, PointCloud, detect};
+use caltag::sim::lidar::{Head, LidarScan, LidarSim, Surface};
+use caltag::sim::scenes::{Floor, Mount};
+use caltag::sim::{Scene, SceneKind, Target};
+use rand::{Rng, SeedableRng};
+use std::fmt::Write as _;
+use std::sync::Mutex;
+
+const DWELL: usize = 10;
+
+#[derive(Clone, Copy, Debug)]
+enum MountKind {
+    Tripod,
+    LightStand,
+    MastOnBase,
+    HandHeld,
+}
+
+#[derive(Default, Clone, Copy)]
+struct Tally {
+    found: usize,
+    out_of_reach: usize,
+    worst_mm: f64,
+}
+
+struct Cell {
+    mount: MountKind,
+    height: f64,
+    head: usize,
+    kind: SceneKind,
+    posed: bool,
+}
+
+/// Where the rings cross the board relative to its centre: the visible centroid of a board
+/// tilted by `tilt` lies `mean(δz)·tan(tilt)` from its centre along the board's normal. No
+/// detector can see past it (the board's edges fall between rings), so it widens the bound.
+fn sampling_offset(scans: &[LidarScan], tilt: f64) -> f64 {
+    let t = scans[0].target_xyz.unwrap();
+    let (mut sum, mut n) = (0.0, 0.0);
+    for s in scans {
+        for (p, su) in s.cloud.points.iter().zip(&s.surfaces) {
+            if *su == Surface::Target {
+                sum += p[2] - t[2];
+                n += 1.0;
+            }
+        }
+    }
+    if n == 0.0 {
+        0.0
+    } else {
+        (sum / n).abs() * tilt.abs().tan()
+    }
+}
+
+/// Whether some ring's crossing of the board covers at least 60% of its width: less, and the
+/// board is out of reach (beyond the beams, hidden behind the bonnet or a distractor).
+fn in_reach(scans: &[LidarScan], size: f64) -> bool {
+    let t = scans[0].target_xyz.unwrap();
+    let los = [t[0] / t[0].hypot(t[1]), t[1] / t[0].hypot(t[1])];
+    let mut rings: Vec<(f64, f64, f64)> = Vec::new();
+    for s in scans {
+        for (p, su) in s.cloud.points.iter().zip(&s.surfaces) {
+            if *su != Surface::Target {
+                continue;
+            }
+            let el = p[2].atan2(p[0].hypot(p[1]));
+            let u = -p[0] * los[1] + p[1] * los[0];
+            match rings.iter_mut().find(|r| (r.0 - el).abs() < 1e-4) {
+                Some(r) => {
+                    r.1 = r.1.min(u);
+                    r.2 = r.2.max(u);
+                }
+                None => rings.push((el, u, u)),
+            }
+        }
+    }
+    rings.iter().any(|r| r.2 - r.1 >= 0.6 * size)
+}
+
+fn heads() -> [Head; 4] {
+    [Head::vlp16(), Head::os1(32), Head::os1(64), Head::os1(128)]
+}
+
+#[test]
+fn mounts_heights_heads_scenes_and_poses() {
+    let mut cells = Vec::new();
+    for mount in [
+        MountKind::Tripod,
+        MountKind::LightStand,
+        MountKind::MastOnBase,
+        MountKind::HandHeld,
+    ] {
+        for height in [0.5, 1.2, 1.8, 2.2] {
+            for head in 0..4 {
+                for kind in [SceneKind::Open, SceneKind::Indoor, SceneKind::Cluttered] {
+                    for posed in [false, true] {
+                        cells.push(Cell {
+                            mount,
+                            height,
+                            head,
+                            kind,
+                            posed,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    let cfg = LidarConfig::default();
+    let results: Mutex<Vec<(usize, Tally, Vec<String>)>> = Mutex::new(Vec::new());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let threads = std::thread::available_parallelism().map_or(2, |n| n.get());
+    std::thread::scope(|s| {
+        for _ in 0..threads {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    if i >= cells.len() {
+                        break;
+                    }
+                    let (t, f) = run_cell(&cells[i], i as u64, &cfg);
+                    results.lock().unwrap().push((i, t, f));
+                }
+            });
+        }
+    });
+    let mut results = results.into_inner().unwrap();
+    results.sort_by_key(|r| r.0);
+    let mut failures = Vec::new();
+    let mut table = String::from(
+        "| mount | LiDAR height (m) | head | found of 3 placements (open, indoor, cluttered; facing, posed) | out of reach | worst error (mm) |\n|---|---|---|---|---|---|\n",
+    );
+    let names = heads().map(|h| h.name);
+    for chunk in results.chunks(6) {
+        let c = &cells[chunk[0].0];
+        let found: Vec<String> = chunk
+            .iter()
+            .map(|r| format!("{}/3", r.1.found))
+            .collect();
+        let oor: usize = chunk.iter().map(|r| r.1.out_of_reach).sum();
+        let worst = chunk.iter().map(|r| r.1.worst_mm).fold(0.0, f64::max);
+        let _ = writeln!(
+            table,
+            "| {:?} | {} | {} | {} | {oor}/18 | {worst:.1} |",
+            c.mount,
+            c.height,
+            names[c.head],
+            found.join(" "),
+        );
+        for r in chunk {
+            failures.extend(r.2.iter().cloned());
+        }
+    }
+    println!("{table}");
+    for f in &failures {
+        println!("FAIL {f}");
+    }
+    assert!(
+        failures.is_empty(),
+        "{} of {} placements failed",
+        failures.len(),
+        cells.len() * 3
+    );
+}
+
+fn run_cell(cell: &Cell, index: u64, cfg: &LidarConfig) -> (Tally, Vec<String>) {
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(0xce11 + index);
+    let roof = cell.height >= 1.5;
+    let head = heads()[cell.head].clone();
+    let sim = if roof {
+        LidarSim::roof(head, cell.height)
+    } else {
+        LidarSim {
+            head,
+            height_m: cell.height,
+            ..LidarSim::default()
+        }
+    };
+    // A bumper radar ahead of a roof LiDAR; beside a LiDAR on a stand or in the bumper.
+    let radar = if roof { [2.0, -0.3] } else { [0.1, -0.3] };
+    let mut tally = Tally::default();
+    let mut failures = Vec::new();
+    for (band, (r0, r1)) in [(1.0, 3.5), (3.5, 7.5), (7.5, 12.0)].into_iter().enumerate() {
+        let seed = index * 10 + band as u64;
+        let empty = Scene::preset(cell.kind, Target::None);
+        let p = loop {
+            let r: f64 = rng.random_range(r0..r1);
+            let a: f64 = rng.random_range(-50f64..50.0).to_radians();
+            let p = [r * a.cos(), r * a.sin()];
+            if empty.is_clear(p, 0.7)
+                && empty.has_clear_view([0.0, 0.0], p, 0.25)
+                && empty.has_clear_view(radar, p, 0.25)
+            {
+                break p;
+            }
+        };
+        let height = rng.random_range(0.3..0.8);
+        let (tilt, turn) = if cell.posed {
+            (
+                rng.random_range(-20f64..20.0).to_radians(),
+                rng.random_range(-30f64..30.0).to_radians(),
+            )
+        } else {
+            (0.0, 0.0)
+        };
+        let phase = rng.random_range(0.0..std::f64::consts::TAU);
+        let mount = match cell.mount {
+            MountKind::Tripod => Mount::Tripod {
+                leg_phase_rad: phase,
+            },
+            MountKind::LightStand => Mount::LightStand {
+                leg_phase_rad: phase,
+            },
+            MountKind::MastOnBase => Mount::MastOnBase,
+            MountKind::HandHeld => Mount::HandHeld {
+                bearing_rad: rng.random_range(-45f64..45.0).to_radians(),
+            },
+        };
+        let floor = if cell.posed {
+            Floor {
+                tilt_rad: rng.random_range(0.0..5f64.to_radians()),
+                direction_rad: rng.random_range(0.0..std::f64::consts::TAU),
+            }
+        } else {
+            Floor::default()
+        };
+        let scene = Scene::station(cell.kind, Target::tag(p[0], p[1]), height, &[[0.0, 0.0], radar], seed)
+            .with_mount(mount)
+            .with_board_pose(tilt, turn)
+            .with_floor(floor)
+            .facing(radar);
+        let label = format!(
+            "{:?} {} m {} {:?} tilt {:.0}° turn {:.0}°: board {:.2} m up at ({:.2}, {:.2})",
+            cell.mount,
+            cell.height,
+            sim.head.name,
+            cell.kind,
+            tilt.to_degrees(),
+            turn.to_degrees(),
+            height,
+            p[0],
+            p[1]
+        );
+        if std::env::var("CALTAG_MATRIX_EXPLAIN").is_ok_and(|w| !label.contains(&w)) {
+            continue;
+        }
+        let scans: Vec<LidarScan> = (0..DWELL as u64)
+            .map(|k| sim.simulate(&scene, seed * 100 + k))
+            .collect();
+        let truth = scans[0].target_xyz.unwrap();
+        let reach = in_reach(&scans, sim.board_size_m);
+        let bound = 0.02 + sampling_offset(&scans, tilt);
+        let cloud = PointCloud::merge(&scans.iter().map(|s| s.cloud.clone()).collect::<Vec<_>>());
+        if let Ok(want) = std::env::var("CALTAG_MATRIX_EXPLAIN")
+            && label.contains(&want)
+        {
+            let (out, trace) = caltag::lidar::fiducial::detect_explained(&cloud, cfg, Some([truth[0], truth[1]]));
+            println!("EXPLAIN {label}\n truth {truth:?}, {} rings on the board", scans[0].target_beams);
+            for t in trace {
+                println!("  {t}");
+            }
+            println!("  => {out:?}");
+        }
+        match detect(&cloud, cfg) {
+            LidarOutcome::Found(d) => {
+                let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
+                if e <= bound {
+                    tally.found += 1;
+                    tally.worst_mm = tally.worst_mm.max(e * 1e3);
+                } else {
+                    failures.push(format!(
+                        "{label}: found {:.3} m off ({:.3}, {:.3}; bound {:.3}; {} rings, {:?}, {} candidates)",
+                        e, d.x_m, d.y_m, bound, d.rings, d.verdict, d.candidates
+                    ));
+                }
+            }
+            LidarOutcome::NotFound(n) => {
+                if reach {
+                    failures.push(format!("{label}: not found ({n})"));
+                } else {
+                    tally.out_of_reach += 1;
+                }
+            }
+        }
+    }
+    (tally, failures)
+}
