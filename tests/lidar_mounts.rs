@@ -277,15 +277,47 @@ fn run_cell(cell: &Cell, index: u64, cfg: &LidarConfig) -> (Tally, Vec<String>) 
                     tally.found += 1;
                     tally.worst_mm = tally.worst_mm.max(e * 1e3);
                 } else {
+                    let what = scans[0]
+                        .cloud
+                        .points
+                        .iter()
+                        .zip(&scans[0].surfaces)
+                        .min_by(|a, b| {
+                            let da = (a.0[0] - d.x_m).hypot(a.0[1] - d.y_m) + (a.0[2] - d.z_m).abs();
+                            let db = (b.0[0] - d.x_m).hypot(b.0[1] - d.y_m) + (b.0[2] - d.z_m).abs();
+                            da.total_cmp(&db)
+                        })
+                        .map(|p| *p.1);
                     failures.push(format!(
-                        "{label}: found {:.3} m off ({:.3}, {:.3}; bound {:.3}; {} rings, {:?}, {} candidates)",
-                        e, d.x_m, d.y_m, bound, d.rings, d.verdict, d.candidates
+                        "{label}: found {:.3} m off ({:.3}, {:.3}, z {:.2}: {what:?}; bound {:.3}; {} rings, {:?}, {} candidates)",
+                        e, d.x_m, d.y_m, d.z_m, bound, d.rings, d.verdict, d.candidates
                     ));
                 }
             }
             LidarOutcome::NotFound(n) => {
                 if reach {
-                    failures.push(format!("{label}: not found ({n})"));
+                    // What became of the board's own crossings, for the failure message.
+                    let (_, trace) =
+                        caltag::lidar::fiducial::detect_explained(&cloud, cfg, None);
+                    let mut mine = Vec::new();
+                    let mut take = false;
+                    for t in trace {
+                        if let Some(rest) = t.strip_prefix("seed at (") {
+                            let xy: Vec<f64> = rest
+                                .split([',', ' '])
+                                .filter_map(|v| v.parse().ok())
+                                .take(2)
+                                .collect();
+                            take = xy.len() == 2
+                                && (xy[0] - truth[0]).hypot(xy[1] - truth[1]) < 0.3;
+                            if take {
+                                mine.push(t);
+                            }
+                        } else if take {
+                            mine.push(t);
+                        }
+                    }
+                    failures.push(format!("{label}: not found ({n}); board's seeds: {mine:?}"));
                 } else {
                     tally.out_of_reach += 1;
                 }

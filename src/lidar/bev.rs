@@ -105,28 +105,33 @@ pub fn fit_floor(points: &[[f64; 3]], threshold: f64, max_tilt: f64, seed: u64) 
     refine_plane(points, &plane, threshold).or(Some(plane))
 }
 
-/// Least-squares plane z = a x + b y + c through the inliers.
+/// Least-squares plane z = a x + b y + c through the inliers, each weighted by the area it
+/// stands for (squared horizontal range) so the far floor, where a small tilt error shows,
+/// counts as much as the dense near floor; refitted once with the inliers of the first fit.
 fn refine_plane(points: &[[f64; 3]], plane: &Plane, threshold: f64) -> Option<Plane> {
-    let inl: Vec<&[f64; 3]> = points
-        .iter()
-        .filter(|p| plane.height(p).abs() <= threshold)
-        .collect();
-    if inl.len() < 3 {
-        return None;
+    let mut plane = *plane;
+    for _ in 0..2 {
+        let mut a = nalgebra::Matrix3::<f64>::zeros();
+        let mut rhs = nalgebra::Vector3::<f64>::zeros();
+        let mut n = 0;
+        for p in points.iter().filter(|p| plane.height(p).abs() <= threshold) {
+            let w = (p[0] * p[0] + p[1] * p[1]).clamp(1.0, 2500.0);
+            let r = nalgebra::Vector3::new(p[0], p[1], 1.0);
+            a += w * r * r.transpose();
+            rhs += w * r * p[2];
+            n += 1;
+        }
+        if n < 3 {
+            return None;
+        }
+        let sol = a.lu().solve(&rhs)?;
+        let nv = nalgebra::Vector3::new(-sol[0], -sol[1], 1.0).normalize();
+        plane = Plane {
+            normal: [nv[0], nv[1], nv[2]],
+            d: -sol[2] * nv[2],
+        };
     }
-    let mut a = nalgebra::Matrix3::<f64>::zeros();
-    let mut rhs = nalgebra::Vector3::<f64>::zeros();
-    for p in &inl {
-        let r = nalgebra::Vector3::new(p[0], p[1], 1.0);
-        a += r * r.transpose();
-        rhs += r * p[2];
-    }
-    let sol = a.lu().solve(&rhs)?;
-    let n = nalgebra::Vector3::new(-sol[0], -sol[1], 1.0).normalize();
-    Some(Plane {
-        normal: [n[0], n[1], n[2]],
-        d: -sol[2] * n[2],
-    })
+    Some(plane)
 }
 
 /// A point kept for the bird's-eye view, with its height above the floor.

@@ -26,6 +26,9 @@ pub struct LidarConfig {
     pub min_height_m: f64,
     pub max_height_m: f64,
     pub roi: Option<Roi>,
+    /// Points nearer than this (horizontal range, m) are ignored: the sensor's own vehicle
+    /// (a roof rack's edge, the body under a roof mount) or stand.
+    pub min_range_m: f64,
     /// Edge of the square fiducial board (m): 0.2 for the tag board.
     pub fiducial_size_m: f64,
     /// A ring's crossing of the board is this many sizes wide at least and at most (turned
@@ -75,6 +78,7 @@ impl Default for LidarConfig {
             min_height_m: 0.1,
             max_height_m: 2.5,
             roi: None,
+            min_range_m: 1.0,
             fiducial_size_m: 0.2,
             min_extent_ratio: 0.5,
             max_extent_ratio: 1.4,
@@ -142,6 +146,9 @@ impl LidarConfig {
                 "lidar config: `fiducial_size_m` {} m is no fiducial board (at most 2 m)",
                 self.fiducial_size_m
             ));
+        }
+        if !(self.min_range_m.is_finite() && self.min_range_m >= 0.0) {
+            return Err("lidar config: `min_range_m` must be a non-negative number".into());
         }
         if self.clearance_m > 5.0 {
             return Err("lidar config: `clearance_m` must be at most 5 m".into());
@@ -235,12 +242,13 @@ pub enum LidarNotFound {
     #[error("no point inside the height band and region of interest")]
     NothingInBand,
     #[error(
-        "{segments} surface segments, {board_wide} as wide as the board; none is the board ({too_tall} taller than it, {crowded} with something within the clearance, {curved} curved towards the sensor, {on_solid_base} on a solid body wider than it, {part_of_larger} under a wider one)"
+        "{segments} surface segments, {board_wide} as wide as the board; none is the board ({too_tall} taller than it, {flat} on a floor-like surface, {crowded} with something within the clearance, {curved} curved towards the sensor, {on_solid_base} on a solid body wider than it, {part_of_larger} under a wider one)"
     )]
     NoCandidate {
         segments: usize,
         board_wide: usize,
         too_tall: usize,
+        flat: usize,
         crowded: usize,
         curved: usize,
         on_solid_base: usize,
@@ -311,6 +319,8 @@ struct Segment {
     /// sample.
     span: f64,
     coverage: f64,
+    /// Something nearer hides one of its ends: its width is only a lower bound.
+    occluded: bool,
     /// One scan's azimuth step between samples of the ring (rad).
     step: f64,
 }
@@ -419,6 +429,11 @@ fn segments_of_ring(
         let r = uf.find(k as u32);
         by_root.entry(r).or_default().push(k as u32);
     }
+    let r_min_of = |g: &[u32]| {
+        g.iter()
+            .map(|&k| pts[members[k as usize] as usize].range)
+            .fold(f64::INFINITY, f64::min)
+    };
     let mut groups: Vec<Vec<u32>> = by_root.into_values().collect();
     groups.sort_unstable_by_key(|g| g[0]);
     for g in groups {
@@ -452,6 +467,16 @@ fn segments_of_ring(
                 true;
         }
         let coverage = hit.iter().filter(|h| **h).count() as f64 / bins as f64;
+        // Samples just beyond either end (within two steps) that lie nearer: an occluder.
+        let (k0, k1) = (g[0] as usize, g[g.len() - 1] as usize);
+        let nearer = |k: usize| pts[members[k] as usize].range < r_min_of(&g) - 0.1;
+        let mut occluded = false;
+        for k in (k0.saturating_sub(window)..k0).chain(k1 + 1..(k1 + 1 + window).min(n)) {
+            let daz = (pts[members[k] as usize].az - pts[members[if k < k0 { k0 } else { k1 }] as usize].az).abs();
+            if daz <= 2.0 * step && nearer(k) {
+                occluded = true;
+            }
+        }
         out.push(Segment {
             ring,
             points: idx,
@@ -463,6 +488,7 @@ fn segments_of_ring(
             z_mean: z_sum / m,
             span: width * r_mean,
             coverage,
+            occluded,
             step,
         });
     }
@@ -488,6 +514,31 @@ fn overlap(a: &Segment, b: &Segment, margin: f64) -> f64 {
     ((hi - lo) / narrower).max(0.0)
 }
 
+/// Range interval of `b`'s samples within `a`'s azimuth interval widened by `margin` (rad):
+/// a long wall behind a board spans every range, but only one behind it.
+fn local_ranges(pts: &[Pt], a: &Segment, b: &Segment, margin: f64) -> Option<(f64, f64)> {
+    local(pts, a, b, margin).map(|l| (l.0, l.1))
+}
+
+/// `b`'s samples within `a`'s azimuth interval widened by `margin` (rad): their least and
+/// greatest range, mean range and mean height.
+fn local(pts: &[Pt], a: &Segment, b: &Segment, margin: f64) -> Option<(f64, f64, f64, f64)> {
+    let ac = (a.az_min + a.az_max) / 2.0;
+    let (mut lo, mut hi, mut r, mut z, mut n) = (f64::INFINITY, f64::NEG_INFINITY, 0.0, 0.0, 0.0);
+    for &i in &b.points {
+        let q = &pts[i as usize];
+        let az = ac + wrap(q.az - ac);
+        if az >= a.az_min - margin && az <= a.az_max + margin {
+            lo = lo.min(q.range);
+            hi = hi.max(q.range);
+            r += q.range;
+            z += q.p[2];
+            n += 1.0;
+        }
+    }
+    (n > 0.0).then(|| (lo, hi, r / n, z / n))
+}
+
 /// Gap between two segments in the floor plane (m), from their azimuth and range intervals.
 fn gap(a: &Segment, b: &Segment) -> f64 {
     let (b0, b1) = interval_near(a, b);
@@ -505,6 +556,7 @@ const RANGE_MARGIN_M: f64 = 0.08;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Reject {
     TooTall,
+    Flat,
     Crowded,
     Curved,
     OnSolidBase,
@@ -542,7 +594,7 @@ fn run(
                 return None;
             }
             let range = p[0].hypot(p[1]);
-            if range < 1e-6 {
+            if range < c.min_range_m.max(1e-6) {
                 return None;
             }
             let az = p[1].atan2(p[0]);
@@ -598,8 +650,11 @@ fn run(
     }
     let size = c.fiducial_size_m;
     let (lo, hi) = (c.min_extent_ratio * size, c.max_extent_ratio * size);
-    let solid = |s: &Segment| s.coverage >= 0.6 && s.points.len() >= 2;
-    let board_wide = |s: &Segment| solid(s) && s.span >= lo && s.span <= hi;
+    // Solid: most column steps across it hold a sample, and it is at least two steps wide
+    // (narrower, one return is all a scan has of it, and nothing tells what it is).
+    let solid =
+        |s: &Segment| s.coverage >= 0.6 && s.points.len() >= 2 && s.span >= 1.5 * s.r_mean * s.step;
+    let board_wide = |s: &Segment| solid(s) && !s.occluded && s.span >= lo && s.span <= hi;
     let mut seeds: Vec<usize> = (0..segs.len()).filter(|&i| board_wide(&segs[i])).collect();
     seeds.sort_unstable_by(|a, b| segs[*b].points.len().cmp(&segs[*a].points.len()));
     let mut used = vec![false; segs.len()];
@@ -614,17 +669,25 @@ fn run(
         let margin = 0.05 / s0.r_mean;
         // Segments of a neighbouring ring in front of, behind or beside the stack, within
         // reach of the board's footprint.
-        let in_footprint = |ring: usize, run: &[usize]| -> Vec<usize> {
+        // `nearer`: how much nearer than the stack a segment may come and still count (below
+        // a board seen from above, a box's front face comes nearer than its top).
+        let in_footprint = |ring: usize, run: &[usize], nearer: f64| -> Vec<(usize, bool)> {
             by_ring[ring]
                 .iter()
-                .copied()
-                .filter(|&j| {
+                .filter_map(|&j| {
                     let t = &segs[j];
-                    run.iter().any(|&r| {
-                        overlap(&segs[r], t, margin) > 0.0
-                            && t.r_min < segs[r].r_max + RANGE_MARGIN_M
-                            && t.r_max > segs[r].r_min - RANGE_MARGIN_M
-                    })
+                    let mut level = false;
+                    let hit = run.iter().any(|&r| {
+                        let a = &segs[r];
+                        overlap(a, t, margin) > 0.0
+                            && local_ranges(&pts, a, t, margin).is_some_and(|(lo, hi)| {
+                                let within = lo < a.r_max + RANGE_MARGIN_M
+                                    && hi > a.r_min - RANGE_MARGIN_M - nearer;
+                                level |= within && hi > a.r_min - RANGE_MARGIN_M;
+                                within
+                            })
+                    });
+                    hit.then_some((j, level))
                 })
                 .collect()
         };
@@ -638,31 +701,44 @@ fn run(
                 if ring < 0 || ring >= nrings as i64 {
                     break;
                 }
-                let found = in_footprint(ring as usize, &run);
-                let Some(&next) = found.iter().max_by_key(|&&j| segs[j].points.len()) else {
+                let found = in_footprint(ring as usize, &run, if dir < 0 { 0.4 } else { 0.0 });
+                let Some(&(next, level)) = found.iter().max_by_key(|(j, _)| segs[*j].points.len())
+                else {
                     break;
                 };
                 let t = &segs[next];
-                if board_wide(t) && overlap(&segs[run[0]], t, margin) >= 0.5 {
+                if level && board_wide(t) && overlap(&segs[run[0]], t, margin) >= 0.5 {
                     let (zmin, zmax) = run
                         .iter()
                         .map(|&r| segs[r].z_mean)
                         .fold((t.z_mean, t.z_mean), |a, z| (a.0.min(z), a.1.max(z)));
                     if zmax - zmin > max_span_z {
-                        reject = Some(Reject::TooTall);
+                        // Rings farther apart than a board is tall cannot tell a taller body
+                        // from a board and what holds it: the board ends here.
+                        let gap_z = run
+                            .iter()
+                            .map(|&r| (segs[r].z_mean - t.z_mean).abs())
+                            .fold(f64::INFINITY, f64::min);
+                        // ... unless it is one compact surface, as a post's or a box's is
+                        // (a tripod's legs spread over their splay).
+                        let compact = local_ranges(&pts, &segs[run[0]], t, margin)
+                            .is_some_and(|(lo, hi)| hi - lo <= 0.2);
+                        if gap_z <= max_span_z || compact {
+                            reject = Some(Reject::TooTall);
+                        }
                         break;
                     }
                     run.push(next);
                     continue;
                 }
-                if solid(t) && t.span > hi {
+                if solid(t) && (t.span > hi || (!level && t.span >= lo)) {
                     reject = Some(if dir > 0 {
                         Reject::PartOfLarger
                     } else {
                         Reject::OnSolidBase
                     });
                 } else if dir < 0 {
-                    mount_points += found.iter().map(|&j| segs[j].points.len()).sum::<usize>();
+                    mount_points += found.iter().map(|(j, _)| segs[*j].points.len()).sum::<usize>();
                 }
                 break;
             }
@@ -691,6 +767,44 @@ fn run(
             rejects.push(r);
             continue;
         }
+        // A ring crossing a floor-like surface (a pavement, a ramp, a roof, a box's top) has the
+        // same surface in the neighbouring rings where their elevation puts it (nearer or
+        // farther by r²·Δel/|z|) at about the same height, where a board has them one ring
+        // spacing (r·Δel) higher or lower. Seen at less than 3° such a surface is no target.
+        let flat = run.iter().any(|&r| {
+            let a = &segs[r];
+            a.z_mean.abs() >= 0.05 * a.r_mean
+                && [a.ring.wrapping_sub(1), a.ring + 1]
+                    .into_iter()
+                    .filter(|&k| k < nrings)
+                    .flat_map(|k| by_ring[k].iter())
+                    .any(|&j| {
+                        let t = &segs[j];
+                        let Some((_, _, tr_mean, tz_mean)) = local(&pts, a, t, margin) else {
+                            return false;
+                        };
+                        let dr = (tr_mean - a.r_mean).abs();
+                        let del = (tz_mean.atan2(tr_mean) - a.z_mean.atan2(a.r_mean)).abs();
+                        let expected = a.r_mean * a.r_mean * del / a.z_mean.abs();
+                        let hit = (dr - expected).abs() <= 0.25 * expected + 0.05
+                            && (tz_mean - a.z_mean).abs()
+                                <= 0.3 * a.r_mean * del + 0.05 * dr + 0.001;
+                        if hit && let Some(tr) = trace.as_mut() {
+                            tr.push(format!(
+                                "  flat against ring {} r {:.2} z {:.3} span {:.3} (seed ring {} r {:.2} z {:.3})",
+                                t.ring, tr_mean, tz_mean, t.span, a.ring, a.r_mean, a.z_mean
+                            ));
+                        }
+                        hit
+                    })
+        });
+        if flat {
+            if let Some(t) = trace.as_mut() {
+                t.push("  flat".into());
+            }
+            rejects.push(Reject::Flat);
+            continue;
+        }
         let crowded = run.iter().any(|&r| {
             let a = &segs[r];
             by_ring[a.ring].iter().any(|&j| {
@@ -698,6 +812,11 @@ fn run(
                     && !run.contains(&j)
                     && segs[j].points.len() >= 2.max(a.points.len() / 10)
                     && gap(a, &segs[j]) < c.clearance_m
+                    && local_ranges(&pts, a, &segs[j], c.clearance_m / a.r_mean).is_some_and(
+                        |(lo, hi)| {
+                            lo < a.r_max + c.clearance_m && hi > a.r_min - c.clearance_m
+                        },
+                    )
             })
         });
         if crowded {
@@ -765,12 +884,29 @@ fn run(
             segments: segs.len(),
             board_wide: seeds.len(),
             too_tall: count(Reject::TooTall),
+            flat: count(Reject::Flat),
             crowded: count(Reject::Crowded),
             curved: count(Reject::Curved),
             on_solid_base: count(Reject::OnSolidBase),
             part_of_larger: count(Reject::PartOfLarger),
         });
     }
+    // A board-wide crossing under another candidate, in its footprint, is its mount (a tripod's
+    // spread legs, a base): the board is the upper one.
+    let above: Vec<bool> = candidates
+        .iter()
+        .map(|a| {
+            candidates.iter().any(|b| {
+                b.det.z_m > a.det.z_m + 0.05
+                    && (b.det.x_m - a.det.x_m).hypot(b.det.y_m - a.det.y_m) < size
+            })
+        })
+        .collect();
+    let mut k = 0;
+    candidates.retain(|_| {
+        k += 1;
+        !above[k - 1]
+    });
     let all = candidates.len();
     let mut heights: Vec<f64> = candidates
         .iter()

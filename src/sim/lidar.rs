@@ -67,22 +67,26 @@ impl Head {
 pub struct Vehicle {
     /// Roof surface this far below the sensor (m).
     pub roof_below_m: f64,
-    /// Cabin from `cabin_x_m[0]` to `[1]` along x, bonnet on to `front_x_m`, `half_width_m`.
+    /// Cabin from `cabin_x_m[0]` to `[1]` along x, bonnet on to `front_x_m`; the body
+    /// `half_width_m` wide each side, the cabin (narrowing towards the roof) `roof_half_width_m`.
     pub cabin_x_m: [f64; 2],
     pub front_x_m: f64,
     pub half_width_m: f64,
+    pub roof_half_width_m: f64,
     /// Bonnet top height above the floor (m).
     pub bonnet_height_m: f64,
 }
 
 impl Vehicle {
-    /// A passenger car with the LiDAR over the front of the cabin and the bumper 2.1 m ahead.
+    /// A passenger car with the LiDAR on a 25 cm roof rack 0.4 m behind the top of the
+    /// windscreen, the bumper 2.1 m ahead: the bonnet hides the floor nearer than about 3 m.
     pub fn car() -> Vehicle {
         Vehicle {
-            roof_below_m: 0.12,
-            cabin_x_m: [-2.2, 0.6],
+            roof_below_m: 0.25,
+            cabin_x_m: [-2.2, 0.4],
             front_x_m: 2.1,
             half_width_m: 0.92,
+            roof_half_width_m: 0.68,
             bonnet_height_m: 0.95,
         }
     }
@@ -240,7 +244,7 @@ fn push_mount(
             out.push((Shape::vertical_cylinder(foot, 0.015, f, grip), m));
             let (s, c) = bearing_rad.sin_cos();
             let dir = [c * behind[0] - s * behind[1], s * behind[0] + c * behind[1]];
-            let body = [foot[0] + 0.55 * dir[0], foot[1] + 0.55 * dir[1]];
+            let body = [foot[0] + 0.8 * dir[0], foot[1] + 0.8 * dir[1]];
             let fb = scene.floor.z(body);
             out.push((Shape::vertical_cylinder(body, 0.2, fb, fb + 1.45), m));
             out.push((
@@ -420,18 +424,29 @@ impl LidarSim {
         if let Some(v) = &self.vehicle {
             let o = self.origin(scene);
             let base = o[2] - self.height_m;
-            let body = |x: [f64; 2], top: f64| {
+            let body = |x: [f64; 2], half: f64, top: f64| {
                 let local = [(x[0] + x[1]) / 2.0, 0.0];
                 Shape::level_box(
                     self.pose.to_scene(local),
-                    [x[1] - x[0], 2.0 * v.half_width_m, top - base - 0.25],
+                    [x[1] - x[0], 2.0 * half, top - base - 0.25],
                     self.pose.yaw,
                     base + 0.25,
                 )
             };
-            out.push((body(v.cabin_x_m, o[2] - v.roof_below_m), Surface::Vehicle));
             out.push((
-                body([v.cabin_x_m[1], v.front_x_m], base + v.bonnet_height_m),
+                body(v.cabin_x_m, v.half_width_m, base + v.bonnet_height_m),
+                Surface::Vehicle,
+            ));
+            out.push((
+                body(v.cabin_x_m, v.roof_half_width_m, o[2] - v.roof_below_m),
+                Surface::Vehicle,
+            ));
+            out.push((
+                body(
+                    [v.cabin_x_m[1], v.front_x_m],
+                    v.half_width_m,
+                    base + v.bonnet_height_m,
+                ),
                 Surface::Vehicle,
             ));
         }

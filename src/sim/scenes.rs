@@ -149,8 +149,8 @@ pub enum Mount {
     LightStand { leg_phase_rad: f64 },
     /// A 4 cm mast on a round cast base 0.5 m across and 6 cm thick.
     MastOnBase,
-    /// A 3 cm pole from the floor to a hand 1.1 m up, held by a person (0.4 m wide body, head
-    /// above) standing 0.55 m from the pole, `bearing_rad` off straight behind the board.
+    /// A 3 cm pole from the floor to a hand 1.1 m up, held at arm's length by a person (0.4 m wide body,
+    /// head above) standing 0.8 m from the pole, `bearing_rad` off straight behind the board.
     HandHeld { bearing_rad: f64 },
 }
 
