@@ -1195,8 +1195,8 @@ components:
         min_height_m:
           type: number
           format: double
-          description: Height band above the floor kept for the bird's-eye view (m).
-          default: 0.15
+          description: Height band above the floor searched (m).
+          default: 0.1
         max_height_m:
           type: number
           format: double
@@ -1206,59 +1206,71 @@ components:
           - $ref: '#/components/schemas/Roi'
           - type: 'null'
           default: null
-        eps_m:
+        min_range_m:
           type: number
           format: double
-          description: DBSCAN neighbourhood radius (m) and core-point count.
-          default: 0.1
-        min_points:
-          type: integer
-          default: 3
-          minimum: 0
+          description: |-
+            Points nearer than this (horizontal range, m) are ignored: the sensor's own vehicle
+            (a roof rack's edge, the body under a roof mount) or stand.
+          default: 1.0
         fiducial_size_m:
           type: number
           format: double
-          description: 'Expected horizontal size of the fiducial (m): 0.2 for the tag board.'
+          description: 'Edge of the square fiducial board (m): 0.2 for the tag board.'
           default: 0.2
         min_extent_ratio:
           type: number
           format: double
           description: |-
-            A candidate's width across the line of sight, at the fiducial's height, must lie within
-            these multiples of the size.
-          default: 0.4
+            A ring's crossing of the board is this many sizes wide at least and at most (turned
+            boards look narrower, sampling trims the edges).
+          default: 0.5
         max_extent_ratio:
           type: number
           format: double
-          default: 1.8
+          default: 1.4
         fiducial_height_m:
-          type: number
-          format: double
-          description: 'Height of the fiducial''s centre in the LiDAR frame (m): 0 when mounted at sensor height.'
-          default: 0.0
-        max_top_above_fiducial_m:
-          type: number
+          type:
+          - number
+          - 'null'
           format: double
           description: |-
-            A candidate may reach at most this far above the fiducial's centre (m): taller things
-            (walls, columns, posts) are not the fiducial.
-          default: 0.3
-        centroid_half_height_m:
+            Prior: the fiducial's centre height in the LiDAR frame (m), e.g. 0 for a board at the
+            sensor's height.
+          default: null
+        fiducial_height_above_floor_m:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: 'Prior: the fiducial''s centre height above the floor (m).'
+          default: null
+        radar_height_above_floor_m:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: 'Prior: the radar''s mounting height above the floor (m); the tag stands at about it.'
+          default: null
+        height_tolerance_m:
           type: number
           format: double
-          description: |-
-            The centroid uses the cluster's points within this of the fiducial's height (m), leaving
-            out the tripod below.
+          description: How far the fiducial's centre may lie from a height prior (m).
           default: 0.15
-        max_mount_extent_m:
+        clearance_m:
           type: number
           format: double
+          description: Nothing else may stand within this distance of the board at its height (m).
+          default: 0.25
+        max_curvature_per_m:
+          type:
+          - number
+          - 'null'
+          format: double
           description: |-
-            Below the fiducial only a thin mount may appear: the points of a candidate beneath its
-            centroid band must span at most this across the line of sight (m; along it, range noise
-            smears even a thin mast). Box faces and wall slivers,
-            which reach down to the floor over their whole width, fail it.
-          default: 0.08
+            Largest curvature towards the sensor across the line of sight (1/m): a flat board is 0,
+            a 22 cm head 9. `null` turns the check off.
+          default: 2.0
         depth_offset_m:
           type: number
           format: double
@@ -1278,7 +1290,12 @@ components:
       - x_m
       - y_m
       - z_m
+      - z_determined
+      - height_above_floor_m
       - points
+      - points_per_scan
+      - scans
+      - rings
       - cluster_points
       - spread_m
       - extent_m
@@ -1295,23 +1312,53 @@ components:
         z_m:
           type: number
           format: double
+          description: |-
+            Mean height of the board's points in the LiDAR frame; the board's centre only when
+            `z_determined` (two rings or more crossed it).
+        z_determined:
+          type: boolean
+        height_above_floor_m:
+          type: number
+          format: double
+          description: Height of the board's points above the fitted floor (m).
         points:
           type: integer
-          description: Points of the cluster used for the centroid, and of the whole cluster.
+          description: Points on the board, in the whole (merged) cloud and per scan.
+          minimum: 0
+        points_per_scan:
+          type: number
+          format: double
+        scans:
+          type: integer
+          minimum: 0
+        rings:
+          type: integer
+          description: Rings (beams) that crossed the board.
           minimum: 0
         cluster_points:
           type: integer
+          description: Points of the board and of its mount seen directly below it.
           minimum: 0
         spread_m:
           type: array
           items:
             type: number
             format: double
-          description: Standard deviation of those points in x and y (m).
+          description: Standard deviation of the board's points in x and y (m).
         extent_m:
           type: number
           format: double
-          description: Width across the line of sight at the fiducial's height (m).
+          description: Widest ring crossing across the line of sight (m).
+        curvature_per_m:
+          type:
+          - array
+          - 'null'
+          items:
+            type: number
+            format: double
+          description: |-
+            Curvature towards the sensor across the line of sight (1/m) and its standard error;
+            `null` with too few points to fit it.
         candidates:
           type: integer
           minimum: 0
@@ -1339,36 +1386,62 @@ components:
             - nothing_in_band
       - type: object
         required:
-        - clusters
-        - too_small
-        - too_large
+        - segments
+        - board_wide
         - too_tall
-        - off_height
-        - wide_base
+        - flat
+        - crowded
+        - curved
+        - on_solid_base
+        - part_of_larger
         - reason
         properties:
-          clusters:
+          segments:
             type: integer
             minimum: 0
-          too_small:
-            type: integer
-            minimum: 0
-          too_large:
+          board_wide:
             type: integer
             minimum: 0
           too_tall:
             type: integer
             minimum: 0
-          off_height:
+          flat:
             type: integer
             minimum: 0
-          wide_base:
+          crowded:
+            type: integer
+            minimum: 0
+          curved:
+            type: integer
+            minimum: 0
+          on_solid_base:
+            type: integer
+            minimum: 0
+          part_of_larger:
             type: integer
             minimum: 0
           reason:
             type: string
             enum:
             - no_candidate
+      - type: object
+        required:
+        - candidates
+        - heights_above_floor_m
+        - reason
+        properties:
+          candidates:
+            type: integer
+            minimum: 0
+          heights_above_floor_m:
+            type: array
+            items:
+              type: number
+              format: double
+          reason:
+            type: string
+            enum:
+            - prior_excludes
     LidarOutcome:
       oneOf:
       - allOf:

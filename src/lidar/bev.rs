@@ -87,6 +87,10 @@ pub fn fit_floor(points: &[[f64; 3]], threshold: f64, max_tilt: f64, seed: u64) 
             normal: n,
             d: -(n[0] * s[0][0] + n[1] * s[0][1] + n[2] * s[0][2]),
         };
+        // The floor is below the sensor: a ceiling, however large, is not it.
+        if plane.d <= 0.0 {
+            continue;
+        }
         let count: f64 = points
             .iter()
             .step_by(stride)

@@ -171,7 +171,10 @@ impl LidarConfig {
                 "fiducial_height_above_floor_m",
                 self.fiducial_height_above_floor_m,
             ),
-            ("radar_height_above_floor_m", self.radar_height_above_floor_m),
+            (
+                "radar_height_above_floor_m",
+                self.radar_height_above_floor_m,
+            ),
             ("depth_offset_m", Some(self.depth_offset_m)),
         ] {
             if v.is_some_and(|v| !v.is_finite()) {
@@ -321,6 +324,9 @@ struct Segment {
     coverage: f64,
     /// Something nearer hides one of its ends: its width is only a lower bound.
     occluded: bool,
+    /// Range change per metre across the line of sight (least squares): 0 facing the sensor,
+    /// tan 30° for a board turned 30°, large for a wall seen at a grazing angle.
+    depth_slope: f64,
     /// One scan's azimuth step between samples of the ring (rad).
     step: f64,
 }
@@ -376,7 +382,6 @@ impl UnionFind {
     }
 }
 
-
 fn segments_of_ring(
     pts: &[Pt],
     ring: usize,
@@ -413,9 +418,17 @@ fn segments_of_ring(
         // A merged dwell interleaves its scans, and an object's edge interleaves with what lies
         // behind it: compare with the previous samples within the link distance.
         for j in 1..=window.min(n - 1) {
-            let (kk, wrapped) = if k >= j { (k - j, false) } else { (n + k - j, true) };
+            let (kk, wrapped) = if k >= j {
+                (k - j, false)
+            } else {
+                (n + k - j, true)
+            };
             let b = &pts[members[kk] as usize];
-            let daz = if wrapped { a.az - b.az + TAU } else { a.az - b.az };
+            let daz = if wrapped {
+                a.az - b.az + TAU
+            } else {
+                a.az - b.az
+            };
             if daz * a.range > link {
                 break;
             }
@@ -459,12 +472,30 @@ fn segments_of_ring(
             z_sum += q.p[2];
         }
         let r_mean = r_sum / m;
+        let depth_slope = {
+            let ac = (az_min + az_max) / 2.0;
+            let (mut su, mut sw, mut suu, mut suw) = (0.0, 0.0, 0.0, 0.0);
+            for &i in &idx {
+                let q = &pts[i as usize];
+                let u = wrap(q.az - ac) * r_mean;
+                su += u;
+                sw += q.range;
+                suu += u * u;
+                suw += u * q.range;
+            }
+            let den = m * suu - su * su;
+            if den > 1e-12 {
+                ((m * suw - su * sw) / den).abs()
+            } else {
+                0.0
+            }
+        };
         let width = az_max - az_min;
         let bins = ((width / step).round() as usize).max(1);
         let mut hit = vec![false; bins];
         for a in &azs {
-            hit[(((a - az_min) / width.max(1e-12)) * bins as f64).min(bins as f64 - 1.0) as usize] =
-                true;
+            hit[(((a - az_min) / width.max(1e-12)) * bins as f64).min(bins as f64 - 1.0)
+                as usize] = true;
         }
         let coverage = hit.iter().filter(|h| **h).count() as f64 / bins as f64;
         // Samples just beyond either end (within two steps) that lie nearer: an occluder.
@@ -472,7 +503,9 @@ fn segments_of_ring(
         let nearer = |k: usize| pts[members[k] as usize].range < r_min_of(&g) - 0.1;
         let mut occluded = false;
         for k in (k0.saturating_sub(window)..k0).chain(k1 + 1..(k1 + 1 + window).min(n)) {
-            let daz = (pts[members[k] as usize].az - pts[members[if k < k0 { k0 } else { k1 }] as usize].az).abs();
+            let daz = (pts[members[k] as usize].az
+                - pts[members[if k < k0 { k0 } else { k1 }] as usize].az)
+                .abs();
             if daz <= 2.0 * step && nearer(k) {
                 occluded = true;
             }
@@ -489,6 +522,7 @@ fn segments_of_ring(
             span: width * r_mean,
             coverage,
             occluded,
+            depth_slope,
             step,
         });
     }
@@ -496,10 +530,7 @@ fn segments_of_ring(
 
 /// `b`'s azimuth interval moved into `a`'s unwrapped frame.
 fn interval_near(a: &Segment, b: &Segment) -> (f64, f64) {
-    let (ac, bc) = (
-        (a.az_min + a.az_max) / 2.0,
-        (b.az_min + b.az_max) / 2.0,
-    );
+    let (ac, bc) = ((a.az_min + a.az_max) / 2.0, (b.az_min + b.az_max) / 2.0);
     let shift = ac + wrap(bc - ac) - bc;
     (b.az_min + shift, b.az_max + shift)
 }
@@ -547,6 +578,9 @@ fn gap(a: &Segment, b: &Segment) -> f64 {
     let radial = (a.r_min - b.r_max).max(b.r_min - a.r_max).max(0.0);
     lateral.hypot(radial)
 }
+
+/// tan 50°: the steepest a board's face may be turned from the line of sight.
+const MAX_DEPTH_SLOPE: f64 = 1.19;
 
 /// What stands directly above or below a board overlaps its ranges within this (m): a board
 /// tilted 20° spans 7 cm in range, noise adds a few more; a person 0.6 m behind is not under
@@ -650,11 +684,22 @@ fn run(
     }
     let size = c.fiducial_size_m;
     let (lo, hi) = (c.min_extent_ratio * size, c.max_extent_ratio * size);
-    // Solid: most column steps across it hold a sample, and it is at least two steps wide
-    // (narrower, one return is all a scan has of it, and nothing tells what it is).
+    // Solid: most column steps across it hold a sample, and it spans at least one step (two
+    // columns; one return is all a scan has of anything narrower).
     let solid =
-        |s: &Segment| s.coverage >= 0.6 && s.points.len() >= 2 && s.span >= 1.5 * s.r_mean * s.step;
-    let board_wide = |s: &Segment| solid(s) && !s.occluded && s.span >= lo && s.span <= hi;
+        |s: &Segment| s.coverage >= 0.6 && s.points.len() >= 2 && s.span >= 0.9 * s.r_mean * s.step;
+    // A board faces the sensor within about ±50° (turned farther it shows less than two thirds
+    // of its width); a wall seen at a grazing angle does not.
+    // Samples a step apart fall short of a surface's edges by up to a step: the width is the
+    // span plus the dwell's mean sample spacing.
+    let scans = cloud.scans.max(1) as f64;
+    let board_wide = |s: &Segment| {
+        solid(s)
+            && !s.occluded
+            && s.depth_slope <= MAX_DEPTH_SLOPE
+            && s.span + s.r_mean * s.step / scans >= lo
+            && s.span <= hi
+    };
     let mut seeds: Vec<usize> = (0..segs.len()).filter(|&i| board_wide(&segs[i])).collect();
     seeds.sort_unstable_by(|a, b| segs[*b].points.len().cmp(&segs[*a].points.len()));
     let mut used = vec![false; segs.len()];
@@ -704,10 +749,24 @@ fn run(
                 let found = in_footprint(ring as usize, &run, if dir < 0 { 0.4 } else { 0.0 });
                 let Some(&(next, level)) = found.iter().max_by_key(|(j, _)| segs[*j].points.len())
                 else {
+                    if let Some(tr) = trace.as_mut() {
+                        tr.push(format!(
+                            "  walk {dir}: ring {ring} has nothing in the footprint"
+                        ));
+                    }
                     break;
                 };
                 let t = &segs[next];
-                if level && board_wide(t) && overlap(&segs[run[0]], t, margin) >= 0.5 {
+                // The same body going on: as wide as the board, or nearly as wide as this
+                // crossing and as compact in range (a mount is much narrower than its board).
+                let same_body = level
+                    && overlap(&segs[run[0]], t, margin) >= 0.5
+                    && (board_wide(t)
+                        || (solid(t)
+                            && t.span >= 0.7 * s0.span
+                            && local_ranges(&pts, s0, t, margin)
+                                .is_some_and(|(lo, hi)| hi - lo <= 0.1 + (s0.r_max - s0.r_min))));
+                if same_body {
                     let (zmin, zmax) = run
                         .iter()
                         .map(|&r| segs[r].z_mean)
@@ -738,7 +797,10 @@ fn run(
                         Reject::OnSolidBase
                     });
                 } else if dir < 0 {
-                    mount_points += found.iter().map(|(j, _)| segs[*j].points.len()).sum::<usize>();
+                    mount_points += found
+                        .iter()
+                        .map(|(j, _)| segs[*j].points.len())
+                        .sum::<usize>();
                 }
                 break;
             }
@@ -813,9 +875,7 @@ fn run(
                     && segs[j].points.len() >= 2.max(a.points.len() / 10)
                     && gap(a, &segs[j]) < c.clearance_m
                     && local_ranges(&pts, a, &segs[j], c.clearance_m / a.r_mean).is_some_and(
-                        |(lo, hi)| {
-                            lo < a.r_max + c.clearance_m && hi > a.r_min - c.clearance_m
-                        },
+                        |(lo, hi)| lo < a.r_max + c.clearance_m && hi > a.r_min - c.clearance_m,
                     )
             })
         });
@@ -856,7 +916,10 @@ fn run(
         let mean_span = run.iter().map(|&k| segs[k].span).sum::<f64>() / run.len() as f64;
         let scans = cloud.scans.max(1);
         candidates.push(Candidate {
-            score: (mean_span - size).abs() / size
+            // Two rings or more are more evidence than one; then the width nearest the board's
+            // and the flattest.
+            score: if run.len() >= 2 { 0.0 } else { 1.0 }
+                + (mean_span - size).abs() / size
                 + curvature.map_or(0.0, |[k, _]| k.max(0.0) * size),
             det: LidarDetection {
                 x_m: mx + c.depth_offset_m * mx / r,

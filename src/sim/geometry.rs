@@ -41,12 +41,26 @@ pub fn rotate(v: V3, k: V3, angle: f64) -> V3 {
 #[derive(Debug, Clone, PartialEq)]
 pub enum Shape {
     /// A flat convex polygon, vertices in order.
-    Polygon { verts: Vec<V3>, normal: V3 },
+    Polygon {
+        verts: Vec<V3>,
+        normal: V3,
+    },
     /// A solid cylinder from `a` to `b` with flat caps.
-    Cylinder { a: V3, b: V3, r: f64 },
-    Sphere { c: V3, r: f64 },
+    Cylinder {
+        a: V3,
+        b: V3,
+        r: f64,
+    },
+    Sphere {
+        c: V3,
+        r: f64,
+    },
     /// A box centred on `c` with orthonormal `axes` and half sizes `half`.
-    Box { c: V3, axes: [V3; 3], half: V3 },
+    Box {
+        c: V3,
+        axes: [V3; 3],
+        half: V3,
+    },
     /// A vertical frustum over (x, y): radius `r0` at `z0`, `r1` at `z1`, top cap closed.
     Cone {
         xy: [f64; 2],
@@ -96,7 +110,9 @@ impl Shape {
     pub fn bounds_xy(&self) -> ([f64; 2], f64) {
         let circle = |pts: &[[f64; 2]]| {
             let n = pts.len() as f64;
-            let c = pts.iter().fold([0.0, 0.0], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n]);
+            let c = pts
+                .iter()
+                .fold([0.0, 0.0], |a, p| [a[0] + p[0] / n, a[1] + p[1] / n]);
             let r = pts
                 .iter()
                 .map(|p| (p[0] - c[0]).hypot(p[1] - c[1]))
@@ -271,7 +287,8 @@ mod tests {
     /// Every shape is hit where a brute-force march along the ray first enters it.
     #[test]
     fn hits_match_a_ray_march() {
-        let inside: Vec<(Shape, Box<dyn Fn(V3) -> bool>)> = vec![
+        type Inside = Box<dyn Fn(V3) -> bool>;
+        let inside: Vec<(Shape, Inside)> = vec![
             (
                 Shape::Cylinder {
                     a: [3.0, 0.2, -1.0],
@@ -345,7 +362,10 @@ mod tests {
                             );
                         }
                         (None, Some(g)) => {
-                            assert!(is_in(add_scaled(o, d, g + 1e-7)), "{shape:?}: hit {g} in nothing");
+                            assert!(
+                                is_in(add_scaled(o, d, g + 1e-7)),
+                                "{shape:?}: hit {g} in nothing"
+                            );
                         }
                     }
                     let (c, r) = shape.bounds_xy();

@@ -184,7 +184,6 @@ pub struct LidarScan {
     pub target_beams: usize,
 }
 
-
 /// The scene as solids, each labelled with what it is.
 struct Solids {
     shapes: Vec<(Shape, Surface)>,
@@ -219,7 +218,7 @@ fn push_mount(
     match scene.mount {
         Mount::Mast => out.push((Shape::vertical_cylinder(foot, 0.015, f, top_z), m)),
         Mount::Tripod { leg_phase_rad } => {
-            let hub = (top_z - f - 0.1).min(0.45).max(0.12);
+            let hub = (top_z - f - 0.1).clamp(0.12, 0.45);
             legs(out, leg_phase_rad, hub, 0.35, 0.012);
             out.push((
                 Shape::vertical_cylinder(foot, 0.035, up(hub - 0.03), up(hub + 0.03)),
@@ -228,7 +227,7 @@ fn push_mount(
             out.push((Shape::vertical_cylinder(foot, 0.015, up(hub), top_z), m));
         }
         Mount::LightStand { leg_phase_rad } => {
-            let collar = (top_z - f - 0.15).min(0.6).max(0.15);
+            let collar = (top_z - f - 0.15).clamp(0.15, 0.6);
             legs(out, leg_phase_rad, collar, 0.45, 0.01);
             out.push((
                 Shape::vertical_cylinder(foot, 0.0175, up(collar - 0.12), top_z),
@@ -292,7 +291,10 @@ fn push_distractor(out: &mut Vec<(Shape, Surface)>, scene: &Scene, d: &Distracto
             for (x, y) in [(0.19, 0.19), (0.19, -0.19), (-0.19, 0.19), (-0.19, -0.19)] {
                 out.push((Shape::vertical_cylinder(at(x, y), 0.012, f, f + 0.43), s));
             }
-            out.push((Shape::level_box(p, [0.42, 0.42, 0.03], yaw_rad, f + 0.43), s));
+            out.push((
+                Shape::level_box(p, [0.42, 0.42, 0.03], yaw_rad, f + 0.43),
+                s,
+            ));
             out.push((
                 Shape::level_box(at(-0.195, 0.0), [0.03, 0.42, 0.42], yaw_rad, f + 0.46),
                 s,
@@ -420,6 +422,18 @@ impl LidarSim {
         }
         for d in &scene.distractors {
             push_distractor(&mut out, scene, d);
+        }
+        if let Some(h) = scene.ceiling_m {
+            out.push((
+                Shape::rectangle(
+                    [0.0, 0.0, h],
+                    [1.0, 0.0, 0.0],
+                    500.0,
+                    [0.0, 1.0, 0.0],
+                    500.0,
+                ),
+                Surface::Wall,
+            ));
         }
         if let Some(v) = &self.vehicle {
             let o = self.origin(scene);
@@ -676,7 +690,9 @@ mod tests {
                 .iter()
                 .filter_map(|(sh, su)| sh.hit(origin, d).map(|t| (t, *su)))
                 .filter(|(t, _)| *t >= sim.min_range_m)
-                .fold((f64::INFINITY, Surface::Floor), |a, b| if b.0 < a.0 { b } else { a });
+                .fold((f64::INFINITY, Surface::Floor), |a, b| {
+                    if b.0 < a.0 { b } else { a }
+                });
             if nearest.0.is_finite() && *s != Surface::Floor {
                 assert_eq!(nearest.1, *s);
                 checked += 1;
@@ -698,7 +714,11 @@ mod tests {
         // four points on a 20 cm board.
         let n = target_points(&scan);
         assert!((12..=25).contains(&n), "{n} points");
-        assert!((3..=5).contains(&scan.target_beams), "{} rings", scan.target_beams);
+        assert!(
+            (3..=5).contains(&scan.target_beams),
+            "{} rings",
+            scan.target_beams
+        );
         for (p, s) in scan.cloud.points.iter().zip(&scan.surfaces) {
             if *s == Surface::Target {
                 assert!((p[0] - t[0]).abs() < 0.1 && (p[1] - t[1]).abs() < 0.13);
@@ -708,6 +728,10 @@ mod tests {
         assert!(scan.surfaces.contains(&Surface::Vehicle));
         assert!(scan.surfaces.contains(&Surface::Mount));
         let near = Scene::preset(SceneKind::Open, Target::tag(2.0, 0.0)).with_target_height(0.5);
-        assert_eq!(target_points(&sim.simulate(&near, 1)), 0, "hidden by the bonnet");
+        assert_eq!(
+            target_points(&sim.simulate(&near, 1)),
+            0,
+            "hidden by the bonnet"
+        );
     }
 }

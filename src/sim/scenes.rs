@@ -254,6 +254,8 @@ pub struct Scene {
     pub steps: Vec<Step>,
     pub ramps: Vec<Ramp>,
     pub distractors: Vec<Distractor>,
+    /// A hall's ceiling this high above the scene origin's floor (m); none outdoors.
+    pub ceiling_m: Option<f64>,
 }
 
 impl Scene {
@@ -285,8 +287,8 @@ impl Scene {
         self
     }
 
-    /// A calibration station as it is found: the preset's hall or yard with a kerb (open) or a
-    /// loading ramp (halls), and a sign on a post, a backpack on a chair, a person and a
+    /// A calibration station as it is found: the preset's hall (with a 6 m ceiling and a
+    /// loading ramp) or yard (with a kerb), and a sign on a post, a backpack on a chair, a person and a
     /// traffic cone standing about the field of view (seeded), clear of the sight lines from
     /// `sensors` to the target. The target stands on a photo tripod, its centre `height_m`
     /// above the floor.
@@ -310,11 +312,14 @@ impl Scene {
                 max: [30.0, 11.0],
                 height_m: 0.15,
             }),
-            SceneKind::Indoor | SceneKind::Cluttered => s.ramps.push(Ramp {
-                min: [12.0, -10.5],
-                max: [18.0, -7.5],
-                rise_m: 0.9,
-            }),
+            SceneKind::Indoor | SceneKind::Cluttered => {
+                s.ramps.push(Ramp {
+                    min: [12.0, -10.5],
+                    max: [18.0, -7.5],
+                    rise_m: 0.9,
+                });
+                s.ceiling_m = Some(6.0);
+            }
         }
         let target_xy = s.target.position();
         let mut placed: Vec<Distractor> = Vec::new();
@@ -341,9 +346,7 @@ impl Scene {
                 let room = d.footprint_m() + 0.5;
                 let clear_of_target = target_xy.is_none_or(|t| {
                     (t[0] - p[0]).hypot(t[1] - p[1]) > room + 0.7
-                        && sensors
-                            .iter()
-                            .all(|q| segment_distance(p, *q, t) > room)
+                        && sensors.iter().all(|q| segment_distance(p, *q, t) > room)
                 });
                 let clear_of_others = placed.iter().all(|o| {
                     let q = o.position();
@@ -383,6 +386,7 @@ impl Scene {
             steps: Vec::new(),
             ramps: Vec::new(),
             distractors: Vec::new(),
+            ceiling_m: None,
         };
         match kind {
             SceneKind::Open => {
