@@ -7,7 +7,7 @@ use caltag::formats::{npy, pcd};
 use caltag::lidar::{LidarConfig, LidarOutcome, PointCloud};
 use caltag::radar::corner::{CornerDetector, CornerOutcome, CornerWindow};
 use caltag::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
-use caltag::sim::lidar::LidarSim;
+use caltag::sim::lidar::{Head, LidarSim};
 use caltag::sim::{Noise, OutputDtype, Pose2, RadarSim, Scene, SceneKind, Target};
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
@@ -173,14 +173,66 @@ struct SceneArgs {
     pose: Option<Pose2>,
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// A station as found: the scene's kerb or loading ramp (a hall's ceiling), a sign on a
+    /// post, a backpack on a chair, a person and a traffic cone placed by --scene-seed clear of
+    /// the sight lines, the target on a photo tripod. Give the radar and LiDAR the same
+    /// --scene-seed to simulate one scene.
+    #[arg(long)]
+    station: bool,
+    #[arg(long, default_value_t = 0)]
+    scene_seed: u64,
+    /// Height of the target's centre above the floor (m); 0.5 with --station, else 1.0.
+    #[arg(long)]
+    target_height: Option<f64>,
+}
+
+impl SceneArgs {
+    /// The scene both simulators see; `radar` is where the target faces and the second sight
+    /// line the distractors keep clear of (the LiDAR sits at the scene origin).
+    fn build(&self, radar: [f64; 2]) -> Result<Scene> {
+        let target = target_of(self.target, self.at)?;
+        let scene = if self.station {
+            Scene::station(
+                self.scene,
+                target,
+                self.target_height.unwrap_or(0.5),
+                &[[0.0, 0.0], radar],
+                self.scene_seed,
+            )
+        } else {
+            let s = Scene::preset(self.scene, target);
+            match self.target_height {
+                Some(h) => s.with_target_height(h),
+                None => s,
+            }
+        };
+        Ok(scene.facing(radar))
+    }
+}
+
+#[derive(Clone, Copy, ValueEnum)]
+enum HeadKind {
+    Vlp16,
+    #[value(name = "os1-32")]
+    Os1_32,
+    #[value(name = "os1-64")]
+    Os1_64,
+    #[value(name = "os1-128")]
+    Os1_128,
 }
 
 #[derive(Subcommand)]
 enum SimulateSensor {
-    /// Simulate one LiDAR scan (Ouster OS1-64-like) of a preset scene.
+    /// Simulate one LiDAR scan of a preset scene or a station.
     Lidar {
         #[command(flatten)]
         scene: SceneArgs,
+        #[arg(long, value_enum, default_value = "os1-64")]
+        head: HeadKind,
+        /// Height of the LiDAR above the floor (m); from 1.5 m it sits on a car's roof, whose
+        /// body it sees and which hides the floor near the car.
+        #[arg(long, default_value_t = 1.0)]
+        height: f64,
         /// Where the target faces (the radar), X,Y.
         #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
         facing: Option<[f64; 2]>,
@@ -695,27 +747,37 @@ fn run() -> Result<ExitCode> {
         Command::Simulate {
             sensor:
                 SimulateSensor::Lidar {
-                    scene:
-                        SceneArgs {
-                            scene,
-                            target,
-                            at,
-                            pose,
-                            seed,
-                        },
+                    scene,
+                    head,
+                    height,
                     facing,
                     format,
                     output,
                 },
         } => {
-            let mut sim = LidarSim::default();
-            if let Some(p) = pose {
+            if !(height.is_finite() && height > 0.0 && height < 10.0) {
+                bail!("--height must be between 0 and 10 m, got {height}");
+            }
+            let head = match head {
+                HeadKind::Vlp16 => Head::vlp16(),
+                HeadKind::Os1_32 => Head::os1(32),
+                HeadKind::Os1_64 => Head::os1(64),
+                HeadKind::Os1_128 => Head::os1(128),
+            };
+            let mut sim = if height >= 1.5 {
+                LidarSim::roof(head, height)
+            } else {
+                LidarSim {
+                    head,
+                    height_m: height,
+                    ..LidarSim::default()
+                }
+            };
+            if let Some(p) = scene.pose {
                 sim.pose = p;
             }
-            let mut scene = Scene::preset(scene, target_of(target, at)?);
-            if let Some(f) = facing {
-                scene = scene.facing(f);
-            }
+            let seed = scene.seed;
+            let scene = scene.build(facing.unwrap_or([0.0, 0.0]))?;
             let scan = sim.simulate(&scene, seed);
             let c = &scan.cloud;
             let bytes = match format {
@@ -753,14 +815,7 @@ fn run() -> Result<ExitCode> {
         Command::Simulate {
             sensor:
                 SimulateSensor::Radar {
-                    scene:
-                        SceneArgs {
-                            scene,
-                            target,
-                            at,
-                            pose,
-                            seed,
-                        },
+                    scene,
                     config,
                     snr_db,
                     dtype,
@@ -772,9 +827,11 @@ fn run() -> Result<ExitCode> {
         } => {
             let mut sim = RadarSim::paper();
             sim.config = load_config(config.as_deref())?;
-            if let Some(p) = pose {
+            if let Some(p) = scene.pose {
                 sim.pose = p;
             }
+            let seed = scene.seed;
+            let scene = scene.build([sim.pose.x, sim.pose.y])?;
             if let Some(db) = snr_db {
                 sim.noise = Noise::SnrDb(db);
             }
@@ -784,7 +841,7 @@ fn run() -> Result<ExitCode> {
                 Dtype::Float32 => OutputDtype::Float32,
                 Dtype::Float64 => OutputDtype::Float64,
             };
-            let frame = sim.simulate(&Scene::preset(scene, target_of(target, at)?), seed);
+            let frame = sim.simulate(&scene, seed);
             std::fs::write(&output, npy::write(&frame.to_npy()))
                 .with_context(|| format!("writing {}", output.display()))?;
             if let Some(p) = config_out {

@@ -215,6 +215,113 @@ fn solve_reads_detections_and_polar_pairs() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("at least 3"));
 }
 
+/// The station as built, through the CLI a user has: a roof LiDAR (OS1-64-like, 1.9 m up), a
+/// bumper radar 2 m ahead (0.5 m up), the tag on a photo tripod at the radar's height in the
+/// cluttered hall with its distractors, nine places 3–10 m ahead of the radar; `caltag detect
+/// lidar` runs without `--config`, then `caltag solve`.
+#[test]
+fn a_roof_lidar_and_bumper_radar_station_calibrates_through_the_cli() {
+    use caltag::sim::{Pose2, Scene, SceneKind, Target};
+    let dir = tempdir();
+    let radar = Pose2::new(2.0, -0.3, 3f64.to_radians());
+    let empty = Scene::preset(SceneKind::Cluttered, Target::None);
+    let mut pairs = Vec::new();
+    let run = |args: &[&str]| {
+        let out = caltag(args);
+        assert!(
+            out.status.success(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        out.stdout
+    };
+    for (k, (r, a)) in [3.0, 6.0, 9.5]
+        .into_iter()
+        .flat_map(|r| [-30f64, 0.0, 30.0].map(move |a| (r, a)))
+        .enumerate()
+    {
+        let mut a = a;
+        let p = loop {
+            let p = radar.to_scene([r * a.to_radians().cos(), r * a.to_radians().sin()]);
+            if empty.is_clear(p, 0.7)
+                && empty.has_clear_view([0.0, 0.0], p, 0.25)
+                && empty.has_clear_view([radar.x, radar.y], p, 0.25)
+            {
+                break p;
+            }
+            a += 3.0;
+        };
+        let at = format!("{},{}", p[0], p[1]);
+        let scene_seed = k.to_string();
+        let common = [
+            "--scene",
+            "cluttered",
+            "--station",
+            "--scene-seed",
+            &scene_seed,
+            "--at",
+            &at,
+        ];
+        let (frame, config) = (dir.join(format!("r{k}.npy")), dir.join("radar.json"));
+        let pose = "2.0,-0.3,3";
+        let seed = (100 + k).to_string();
+        let mut args = vec!["simulate", "radar", "--pose", pose, "--seed", &seed];
+        args.extend(common);
+        args.extend([
+            "-o",
+            frame.to_str().unwrap(),
+            "--config-out",
+            config.to_str().unwrap(),
+        ]);
+        run(&args);
+        let radar_det: serde_json::Value = serde_json::from_slice(&run(&[
+            "detect",
+            "radar",
+            frame.to_str().unwrap(),
+            "--config",
+            config.to_str().unwrap(),
+        ]))
+        .unwrap();
+        let mut scans = Vec::new();
+        for f in 0..5 {
+            let scan = dir.join(format!("l{k}-{f}.pcd"));
+            let seed = (1000 * k + f).to_string();
+            let mut args = vec![
+                "simulate", "lidar", "--height", "1.9", "--head", "os1-64", "--facing", "2.0,-0.3",
+                "--seed", &seed,
+            ];
+            args.extend(common);
+            args.extend(["-o", scan.to_str().unwrap()]);
+            run(&args);
+            scans.push(scan);
+        }
+        let mut args = vec!["detect", "lidar"];
+        args.extend(scans.iter().map(|s| s.to_str().unwrap()));
+        let lidar_det: serde_json::Value = serde_json::from_slice(&run(&args)).unwrap();
+        assert_eq!(lidar_det["scans"], 5, "{lidar_det}");
+        pairs.push(serde_json::json!({"radar": radar_det, "lidar": lidar_det}));
+    }
+    let file = dir.join("pairs.json");
+    std::fs::write(&file, serde_json::to_string(&pairs).unwrap()).unwrap();
+    let sol: serde_json::Value = serde_json::from_slice(&run(&[
+        "solve",
+        file.to_str().unwrap(),
+        "--method",
+        "robust",
+    ]))
+    .unwrap();
+    let terr =
+        (sol["x_m"].as_f64().unwrap() - radar.x).hypot(sol["y_m"].as_f64().unwrap() - radar.y);
+    let yerr = (sol["yaw_rad"].as_f64().unwrap() - radar.yaw)
+        .abs()
+        .to_degrees();
+    println!(
+        "roof LiDAR / bumper radar station through the CLI: {:.2} mm, {yerr:.4}°",
+        terr * 1e3
+    );
+    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+}
+
 fn tempdir() -> std::path::PathBuf {
     let d = std::env::temp_dir().join(format!(
         "caltag-cli-{}-{}",

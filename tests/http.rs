@@ -554,6 +554,103 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
     assert!(ext.as_str().unwrap().contains("verdict: fail"));
 }
 
+/// A station as built: the LiDAR on the car's roof (OS1-64-like, 1.9 m up), the radar in the
+/// bumper 2 m ahead of it and 0.5 m up, the tag on a photo tripod at the radar's height in the
+/// cluttered hall with its distractors, nine places 3–10 m ahead of the radar; the session has
+/// no `lidar` settings, so the detector's defaults must find the boards.
+#[tokio::test]
+async fn a_roof_lidar_and_bumper_radar_station_calibrates_on_default_lidar_settings() {
+    use caltag::sim::lidar::Head;
+    let app = test_app("station", 80 << 20).await;
+    let id = create(&app).await;
+    let radar_pose = Pose2::new(2.0, -0.3, 3f64.to_radians());
+    let mut rsim = RadarSim::paper();
+    rsim.pose = radar_pose;
+    let lsim = LidarSim::roof(Head::os1(64), 1.9);
+    let radar_xy = [radar_pose.x, radar_pose.y];
+    let empty = Scene::preset(SceneKind::Cluttered, Target::None);
+    let mut places = Vec::new();
+    for r in [3.0, 6.0, 9.5] {
+        for a in [-30f64, 0.0, 30.0] {
+            let mut q = [r, a];
+            let p = loop {
+                let p = radar_pose.to_scene([
+                    q[0] * q[1].to_radians().cos(),
+                    q[0] * q[1].to_radians().sin(),
+                ]);
+                if empty.is_clear(p, 0.7)
+                    && empty.has_clear_view([0.0, 0.0], p, 0.25)
+                    && empty.has_clear_view(radar_xy, p, 0.25)
+                {
+                    break p;
+                }
+                q[1] += 3.0;
+            };
+            places.push(p);
+        }
+    }
+    for (k, p) in places.iter().enumerate() {
+        let scene = Scene::station(
+            SceneKind::Cluttered,
+            Target::tag(p[0], p[1]),
+            0.5,
+            &[[0.0, 0.0], radar_xy],
+            k as u64,
+        )
+        .facing(radar_xy);
+        for f in 0..2 {
+            let frame = rsim.simulate(&scene, 100 * k as u64 + f);
+            let (s, v) = call(
+                &app,
+                "POST",
+                &format!(
+                    "/v1/sessions/{id}/radar?position={k}&timestamp={}",
+                    f as f64 * 0.1
+                ),
+                Some("application/x-npy"),
+                npy::write(&frame.to_npy()),
+            )
+            .await;
+            assert_eq!(s, StatusCode::OK, "{v}");
+        }
+        for f in 0..8 {
+            let scan = lsim.simulate(&scene, 1000 * k as u64 + f);
+            let body = caltag::formats::pcd::write(
+                &scan.cloud.points,
+                None,
+                caltag::formats::pcd::Encoding::Binary,
+            );
+            let (s, v) = call(
+                &app,
+                "POST",
+                &format!("/v1/sessions/{id}/lidar?position={k}"),
+                Some("application/x-pcd"),
+                body,
+            )
+            .await;
+            assert!(
+                s == StatusCode::OK || code(&v) == "fiducial_not_found",
+                "{v}"
+            );
+        }
+    }
+    let (s, sol) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/solve"),
+        Some("application/json"),
+        br#"{"method": "robust"}"#.to_vec(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{sol}");
+    let (terr, yerr) = common::pose_error(&sol, radar_pose);
+    println!(
+        "roof LiDAR / bumper radar station over HTTP: {:.2} mm, {yerr:.4}°",
+        terr * 1e3
+    );
+    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+}
+
 #[tokio::test]
 async fn run_serves_on_port_zero_and_shuts_down_cleanly() {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
