@@ -5,7 +5,7 @@
 //!   angle) and the corner-reflector baseline.
 //! - [`sim`]: a physically faithful simulator of radar frames for scenes with clutter.
 //! - [`formats`]: `.npy` and PCD reading and writing.
-//! - [`lidar`]: point clouds → the fiducial (floor removal, bird's-eye view, DBSCAN).
+//! - [`lidar`]: point clouds → the fiducial (floor removal, rings, surface segments, the board).
 //! - [`calib`]: radar/LiDAR pairs → the extrinsic (Kabsch, RANSAC, weighted refinement) and the
 //!   paper's evaluation protocol.
 //! - [`experiment`]: the paper's experiments on the simulator.

@@ -201,3 +201,59 @@ proptest! {
         let _ = caltag::calib::solve(&pairs, &caltag::calib::SolveOptions::default());
     }
 }
+
+/// Height priors narrow the search; one the scan contradicts is a typed not-found naming the
+/// heights the candidates had, never another pick.
+#[test]
+fn a_height_prior_that_contradicts_the_scan_is_a_typed_not_found() {
+    let sim = LidarSim {
+        height_m: 1.2,
+        ..LidarSim::default()
+    };
+    let scene = Scene::station(
+        SceneKind::Indoor,
+        Target::tag(5.0, -0.5),
+        0.55,
+        &[[0.0, 0.0], [0.1, -0.3]],
+        3,
+    )
+    .facing([0.1, -0.3]);
+    let scans: Vec<_> = (0..10)
+        .map(|f| sim.simulate(&scene, 900 + f).cloud)
+        .collect();
+    let cloud = PointCloud::merge(&scans);
+    let right = LidarConfig {
+        fiducial_height_above_floor_m: Some(0.55),
+        ..LidarConfig::default()
+    };
+    let LidarOutcome::Found(d) = detect(&cloud, &right) else {
+        panic!("not found with the right prior")
+    };
+    assert!((d.x_m - 5.0).hypot(d.y_m + 0.5) < 0.02);
+    assert!((d.height_above_floor_m - 0.55).abs() < 0.1);
+    let wrong = LidarConfig {
+        fiducial_height_above_floor_m: Some(1.6),
+        ..LidarConfig::default()
+    };
+    match detect(&cloud, &wrong) {
+        LidarOutcome::NotFound(LidarNotFound::PriorExcludes {
+            candidates,
+            heights_above_floor_m,
+        }) => {
+            assert!(candidates >= 1);
+            assert!(
+                heights_above_floor_m.iter().any(|h| (h - 0.55).abs() < 0.1),
+                "{heights_above_floor_m:?}"
+            );
+        }
+        other => panic!("{other:?}"),
+    }
+    let lidar_frame = LidarConfig {
+        fiducial_height_m: Some(0.55 - 1.2),
+        ..LidarConfig::default()
+    };
+    assert!(matches!(
+        detect(&cloud, &lidar_frame),
+        LidarOutcome::Found(_)
+    ));
+}

@@ -1,4 +1,5 @@
-//! LiDAR processing: point clouds, floor removal and bird's-eye view, DBSCAN, the fiducial.
+//! LiDAR processing: point clouds, floor removal, the fiducial found by rings and surface
+//! segments; the paper's bird's-eye view and DBSCAN are kept beside it.
 
 pub mod bev;
 pub mod cloud;
