@@ -67,6 +67,28 @@ fn code(v: &serde_json::Value) -> &str {
     v["error"]["code"].as_str().unwrap_or("")
 }
 
+/// Uploads one LiDAR scan as PCD for `position`; found or a typed not-found are both fine.
+async fn upload_scan(
+    app: &axum::Router,
+    id: &str,
+    position: usize,
+    points: &[[f64; 3]],
+    encoding: caltag::formats::pcd::Encoding,
+) {
+    let (s, v) = call(
+        app,
+        "POST",
+        &format!("/v1/sessions/{id}/lidar?position={position}"),
+        Some("application/x-pcd"),
+        caltag::formats::pcd::write(points, None, encoding),
+    )
+    .await;
+    assert!(
+        s == StatusCode::OK || code(&v) == "fiducial_not_found",
+        "{v}"
+    );
+}
+
 /// `call`, asserting the answer is the error `want` (status and code); returns the body.
 async fn expect_error(
     app: &axum::Router,
@@ -388,23 +410,14 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
         }
         for f in 0..6 {
             let scan = lsim.simulate(&scene, 1000 * k as u64 + f);
-            let body = caltag::formats::pcd::write(
-                &scan.cloud.points,
-                None,
-                caltag::formats::pcd::Encoding::BinaryCompressed,
-            );
-            let (s, v) = call(
+            upload_scan(
                 &app,
-                "POST",
-                &format!("/v1/sessions/{id}/lidar?position={k}"),
-                Some("application/x-pcd"),
-                body,
+                &id,
+                k,
+                &scan.cloud.points,
+                caltag::formats::pcd::Encoding::BinaryCompressed,
             )
             .await;
-            assert!(
-                s == StatusCode::OK || code(&v) == "fiducial_not_found",
-                "{v}"
-            );
         }
     }
     let (s, c) = call(
@@ -615,23 +628,14 @@ async fn a_roof_lidar_and_bumper_radar_station_calibrates_on_default_lidar_setti
         }
         for f in 0..8 {
             let scan = lsim.simulate(&scene, 1000 * k as u64 + f);
-            let body = caltag::formats::pcd::write(
-                &scan.cloud.points,
-                None,
-                caltag::formats::pcd::Encoding::Binary,
-            );
-            let (s, v) = call(
+            upload_scan(
                 &app,
-                "POST",
-                &format!("/v1/sessions/{id}/lidar?position={k}"),
-                Some("application/x-pcd"),
-                body,
+                &id,
+                k,
+                &scan.cloud.points,
+                caltag::formats::pcd::Encoding::Binary,
             )
             .await;
-            assert!(
-                s == StatusCode::OK || code(&v) == "fiducial_not_found",
-                "{v}"
-            );
         }
     }
     let (s, sol) = call(
