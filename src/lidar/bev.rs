@@ -1,7 +1,6 @@
-//! From a 3D scan to the bird's-eye view the fiducial is sought in: floor removal by a plane fit,
-//! a height band above that floor, and an optional range/azimuth region of interest.
+//! The floor under a scan (a plane fit) and the search's optional range/azimuth region of
+//! interest.
 
-use super::cloud::PointCloud;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
@@ -136,50 +135,6 @@ fn refine_plane(points: &[[f64; 3]], plane: &Plane, threshold: f64) -> Option<Pl
         };
     }
     Some(plane)
-}
-
-/// A point kept for the bird's-eye view, with its height above the floor.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BevPoint {
-    pub xy: [f64; 2],
-    pub z: f64,
-    pub height: f64,
-}
-
-/// Keeps points inside the ROI and the height band [min_h, max_h] above the floor.
-pub fn project(
-    cloud: &PointCloud,
-    floor: &Plane,
-    min_h: f64,
-    max_h: f64,
-    roi: Option<&Roi>,
-) -> Vec<BevPoint> {
-    cloud
-        .points
-        .iter()
-        .filter_map(|p| {
-            let h = floor.height(p);
-            if h < min_h || h > max_h {
-                return None;
-            }
-            if let Some(r) = roi {
-                let range = p[0].hypot(p[1]);
-                let az = p[1].atan2(p[0]);
-                if range < r.min_range_m
-                    || range > r.max_range_m
-                    || az < r.min_azimuth_rad
-                    || az > r.max_azimuth_rad
-                {
-                    return None;
-                }
-            }
-            Some(BevPoint {
-                xy: [p[0], p[1]],
-                z: p[2],
-                height: h,
-            })
-        })
-        .collect()
 }
 
 #[cfg(test)]

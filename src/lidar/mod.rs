@@ -1,9 +1,8 @@
 //! LiDAR processing: point clouds, floor removal, the fiducial found by rings and surface
-//! segments; the paper's bird's-eye view and DBSCAN are kept beside it.
+//! segments.
 
 pub mod bev;
 pub mod cloud;
-pub mod cluster;
 pub mod fiducial;
 
 pub use cloud::PointCloud;
