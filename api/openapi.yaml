@@ -1212,7 +1212,7 @@ components:
           description: |-
             Points nearer than this (horizontal range, m) are ignored: the sensor's own vehicle
             (a roof rack's edge, the body under a roof mount) or stand.
-          default: 1.0
+          default: 0.8
         fiducial_size_m:
           type: number
           format: double
@@ -1404,6 +1404,10 @@ components:
             minimum: 0
           too_tall:
             type: integer
+            minimum: 0
+          too_short:
+            type: integer
+            description: Crossed by fewer rings than the board's height holds at that range.
             minimum: 0
           flat:
             type: integer

@@ -1,4 +1,5 @@
 //! The `caltag` binary end to end: simulate, detect, and its errors.
+#![cfg(feature = "cli")]
 
 use std::process::Command;
 

@@ -91,7 +91,7 @@ fn heads() -> [Head; 4] {
 }
 
 #[test]
-#[ignore = "issue 14 open: 116 of 1152 placements fail (2026-12-16); run with --ignored"]
+#[ignore = "issue 14 open: 57 of 1152 placements fail (2026-12-16); run with --ignored"]
 fn mounts_heights_heads_scenes_and_poses() {
     let mut cells = Vec::new();
     for mount in [
@@ -301,9 +301,21 @@ fn run_cell(cell: &Cell, index: u64, cfg: &LidarConfig) -> (Tally, Vec<String>) 
                             da.total_cmp(&db)
                         })
                         .map(|p| *p.1);
+                    let what = match what {
+                        Some(Surface::Distractor) => scene
+                            .distractors
+                            .iter()
+                            .min_by(|a, b| {
+                                let d = |q: [f64; 2]| (q[0] - d.x_m).hypot(q[1] - d.y_m);
+                                d(a.position()).total_cmp(&d(b.position()))
+                            })
+                            .map(|k| format!("{k:?}")),
+                        w => w.map(|w| format!("{w:?}")),
+                    };
                     failures.push(format!(
-                        "{label}: found {:.3} m off ({:.3}, {:.3}, z {:.2}: {what:?}; bound {:.3}; {} rings, {:?}, {} candidates)",
-                        e, d.x_m, d.y_m, d.z_m, bound, d.rings, d.verdict, d.candidates
+                        "{label}: found {:.3} m off ({:.3}, {:.3}, z {:.2}: {what:?}; bound {:.3}; {} rings, {:?}, {} candidates; board {}in reach, {} of its rings in a scan)",
+                        e, d.x_m, d.y_m, d.z_m, bound, d.rings, d.verdict, d.candidates,
+                        if reach { "" } else { "out of " }, scans[0].target_beams
                     ));
                 }
             }

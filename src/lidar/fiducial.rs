@@ -3,13 +3,16 @@
 //!
 //! The floor is fitted and removed; the remaining points are split into rings (the beams of a
 //! spinning head share one elevation angle as seen from its origin) and every ring into
-//! segments of surface (points linked along the ring). A segment as wide as the board, densely
-//! covered, seeds a candidate; the candidate grows up and down through the segments of the
-//! neighbouring rings in front of it while they are as wide as the board. It is the board when
-//! the stack is no taller than the board, nothing else stands within a clearance at its height,
-//! it is not bulging towards the sensor (heads, cones, poles are convex), and what holds it up
-//! directly below is thin (a mast, a column, a hub, legs) rather than a solid body wider than it
-//! (a person under a head, a seat under a bag). No height, mount or region need be configured;
+//! segments of surface (points linked along the ring). A segment as wide as the board and
+//! solid (a sample at nearly every column of every scan across it) seeds a candidate; the
+//! candidate grows up and down through the crossings of the neighbouring rings at its range
+//! that are as wide as it (all crossings of one board are, whatever its tilt or turn). It is
+//! the board when the stack is no taller than the board and holds as many rings as the board's
+//! height does at that range, nothing solid continues above its top edge (a cone, a bag), what
+//! holds it up directly below is thin or sparse (a mast, a column, a tripod's legs) rather than
+//! a solid body wider than it (a torso under a head, a seat under a bag), it is no floor-like
+//! surface, nothing else stands within a clearance at its height, and it does not bulge towards
+//! the sensor (heads, cones, poles are convex). No height, mount or region need be configured;
 //! given, they narrow the search.
 
 use super::bev::{GroundRemoval, Plane, Roi, fit_floor};
@@ -78,7 +81,7 @@ impl Default for LidarConfig {
             min_height_m: 0.1,
             max_height_m: 2.5,
             roi: None,
-            min_range_m: 1.0,
+            min_range_m: 0.8,
             fiducial_size_m: 0.2,
             min_extent_ratio: 0.5,
             max_extent_ratio: 1.4,
@@ -245,12 +248,15 @@ pub enum LidarNotFound {
     #[error("no point inside the height band and region of interest")]
     NothingInBand,
     #[error(
-        "{segments} surface segments, {board_wide} as wide as the board; none is the board ({too_tall} taller than it, {flat} on a floor-like surface, {crowded} with something within the clearance, {curved} curved towards the sensor, {on_solid_base} on a solid body wider than it, {part_of_larger} under a wider one)"
+        "{segments} surface segments, {board_wide} as wide as the board; none is the board ({too_tall} taller than it, {too_short} shorter, {flat} on a floor-like surface, {crowded} with something within the clearance, {curved} curved towards the sensor, {on_solid_base} on a solid body wider than it, {part_of_larger} part of a larger body)"
     )]
     NoCandidate {
         segments: usize,
         board_wide: usize,
         too_tall: usize,
+        /// Crossed by fewer rings than the board's height holds at that range.
+        #[serde(default)]
+        too_short: usize,
         flat: usize,
         crowded: usize,
         curved: usize,
@@ -322,6 +328,9 @@ struct Segment {
     /// sample.
     span: f64,
     coverage: f64,
+    /// Samples held over samples a solid surface this wide returns in the dwell's scans: about
+    /// 1 for a board (less its dropouts), well under for legs or a lattice.
+    fill: f64,
     /// Something nearer hides one of its ends: its width is only a lower bound.
     occluded: bool,
     /// Range change per metre across the line of sight (least squares): 0 facing the sensor,
@@ -498,6 +507,8 @@ fn segments_of_ring(
                 as usize] = true;
         }
         let coverage = hit.iter().filter(|h| **h).count() as f64 / bins as f64;
+        let span = width * r_mean;
+        let fill = m / (scans.max(1) as f64 * width / step + 1.0);
         // Samples just beyond either end (within two steps) that lie nearer: an occluder.
         let (k0, k1) = (g[0] as usize, g[g.len() - 1] as usize);
         let nearer = |k: usize| pts[members[k] as usize].range < r_min_of(&g) - 0.1;
@@ -519,8 +530,9 @@ fn segments_of_ring(
             r_max,
             r_mean,
             z_mean: z_sum / m,
-            span: width * r_mean,
+            span,
             coverage,
+            fill,
             occluded,
             depth_slope,
             step,
@@ -587,9 +599,15 @@ const MAX_DEPTH_SLOPE: f64 = 1.19;
 /// it.
 const RANGE_MARGIN_M: f64 = 0.08;
 
+/// A solid surface returns a sample at nearly every column of every scan across it (less its
+/// dropouts and the samples its edges trim); a tripod's legs and column, a lattice, the grazed
+/// rim of something below the band return far fewer.
+const MIN_FILL: f64 = 0.6;
+
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Reject {
     TooTall,
+    TooShort,
     Flat,
     Crowded,
     Curved,
@@ -653,6 +671,15 @@ fn run(
     }
     let mut segs: Vec<Segment> = Vec::new();
     let ring_members = rings(&pts);
+    let ring_el: Vec<f64> = ring_members
+        .iter()
+        .map(|m| {
+            m.iter()
+                .map(|&i| pts[i as usize].p[2].atan2(pts[i as usize].range))
+                .sum::<f64>()
+                / m.len() as f64
+        })
+        .collect();
     for (k, mut m) in ring_members.into_iter().enumerate() {
         segments_of_ring(&pts, k, cloud.scans, &mut m, &mut segs);
     }
@@ -667,7 +694,7 @@ fn run(
             let (x, y) = (s.r_mean * a.cos(), s.r_mean * a.sin());
             if (x - q[0]).hypot(y - q[1]) < 0.5 {
                 t.push(format!(
-                    "near: ring {} step {:.5} ({:.2}, {:.2}, z {:.2}) span {:.3} cover {:.2} n {} r {:.2}..{:.2}",
+                    "near: ring {} step {:.5} ({:.2}, {:.2}, z {:.2}) span {:.3} cover {:.2} fill {:.2} n {} r {:.2}..{:.2}",
                     s.ring,
                     s.step,
                     x,
@@ -675,6 +702,7 @@ fn run(
                     s.z_mean,
                     s.span,
                     s.coverage,
+                    s.fill,
                     s.points.len(),
                     s.r_min,
                     s.r_max
@@ -686,8 +714,12 @@ fn run(
     let (lo, hi) = (c.min_extent_ratio * size, c.max_extent_ratio * size);
     // Solid: most column steps across it hold a sample, and it spans at least one step (two
     // columns; one return is all a scan has of anything narrower).
-    let solid =
-        |s: &Segment| s.coverage >= 0.6 && s.points.len() >= 2 && s.span >= 0.9 * s.r_mean * s.step;
+    let solid = |s: &Segment| {
+        s.coverage >= 0.6
+            && s.fill >= MIN_FILL
+            && s.points.len() >= 2
+            && s.span >= 0.9 * s.r_mean * s.step
+    };
     // A board faces the sensor within about ±50° (turned farther it shows less than two thirds
     // of its width); a wall seen at a grazing angle does not.
     // Samples a step apart fall short of a surface's edges by up to a step: the width is the
@@ -700,12 +732,15 @@ fn run(
             && s.span + s.r_mean * s.step / scans >= lo
             && s.span <= hi
     };
+    // Every ring crossing one board is as wide as the others, whatever its tilt or turn, to
+    // within what a sample spacing trims from either edge.
+    let width_tol = |s: &Segment| 0.15 * size + 2.0 * s.r_mean * s.step / scans;
     let mut seeds: Vec<usize> = (0..segs.len()).filter(|&i| board_wide(&segs[i])).collect();
     seeds.sort_unstable_by(|a, b| segs[*b].points.len().cmp(&segs[*a].points.len()));
     let mut used = vec![false; segs.len()];
     let mut rejects: Vec<Reject> = Vec::new();
     let mut candidates: Vec<Candidate> = Vec::new();
-    let max_span_z = 1.1 * size + 0.03;
+    let max_span_z = size + 0.02;
     for &seed in &seeds {
         if used[seed] {
             continue;
@@ -737,6 +772,7 @@ fn run(
                 .collect()
         };
         let mut run = vec![seed];
+        let mut edges = Vec::new();
         let mut mount_points = 0;
         let mut reject = None;
         for dir in [1i64, -1] {
@@ -757,45 +793,55 @@ fn run(
                     break;
                 };
                 let t = &segs[next];
-                // The same body going on: as wide as the board, or nearly as wide as this
-                // crossing and as compact in range (a mount is much narrower than its board).
+                // The same body going on: as wide as this crossing (every crossing of one board
+                // is), as densely sampled and as compact in range.
                 let same_body = level
+                    && solid(t)
                     && overlap(&segs[run[0]], t, margin) >= 0.5
-                    && (board_wide(t)
-                        || (solid(t)
-                            && t.span >= 0.7 * s0.span
-                            && local_ranges(&pts, s0, t, margin)
-                                .is_some_and(|(lo, hi)| hi - lo <= 0.1 + (s0.r_max - s0.r_min))));
+                    && (t.span - s0.span).abs() <= width_tol(s0)
+                    && local_ranges(&pts, s0, t, margin)
+                        .is_some_and(|(lo, hi)| hi - lo <= 0.1 + (s0.r_max - s0.r_min));
+                let (zmin, zmax) = run
+                    .iter()
+                    .map(|&r| segs[r].z_mean)
+                    .fold((t.z_mean, t.z_mean), |a, z| (a.0.min(z), a.1.max(z)));
                 if same_body {
-                    let (zmin, zmax) = run
-                        .iter()
-                        .map(|&r| segs[r].z_mean)
-                        .fold((t.z_mean, t.z_mean), |a, z| (a.0.min(z), a.1.max(z)));
+                    // Two crossings of one board lie at most its height apart.
                     if zmax - zmin > max_span_z {
-                        // Rings farther apart than a board is tall cannot tell a taller body
-                        // from a board and what holds it: the board ends here.
-                        let gap_z = run
-                            .iter()
-                            .map(|&r| (segs[r].z_mean - t.z_mean).abs())
-                            .fold(f64::INFINITY, f64::min);
-                        // ... unless it is one compact surface, as a post's or a box's is
-                        // (a tripod's legs spread over their splay).
-                        let compact = local_ranges(&pts, &segs[run[0]], t, margin)
-                            .is_some_and(|(lo, hi)| hi - lo <= 0.2);
-                        if gap_z <= max_span_z || compact {
-                            reject = Some(Reject::TooTall);
-                        }
+                        reject = Some(Reject::TooTall);
                         break;
                     }
                     run.push(next);
                     continue;
                 }
-                if solid(t) && (t.span > hi || (!level && t.span >= lo)) {
+                // Wider and solid at the board's range above or below: the board is part of a
+                // larger body (a box, a cone's flank, a torso under a head); nearer below and as
+                // wide as a board: a body in front of it.
+                let wider = solid(t)
+                    && ((level && t.span > s0.span + width_tol(s0))
+                        || t.span > hi
+                        || (!level && t.span >= lo));
+                if wider {
                     reject = Some(if dir > 0 {
                         Reject::PartOfLarger
                     } else {
                         Reject::OnSolidBase
                     });
+                } else if dir > 0 && level {
+                    if solid(t) && t.span >= 0.25 * size && zmax - zmin > max_span_z {
+                        // Solid above where the board cannot reach: a taller body narrowing
+                        // upwards (a cone, a bag's top), not a board.
+                        reject = Some(Reject::TooTall);
+                    } else if t.span < s0.span {
+                        // The board's top edge, which a ring leaves partway across (its height
+                        // changes with range across the board): neither a candidate of its own
+                        // nor part of this one's centroid. Above it nothing solid may follow
+                        // but through a thin neck (a held pole, then the hand).
+                        edges.push(next);
+                        if t.span >= 0.25 * size {
+                            continue;
+                        }
+                    }
                 } else if dir < 0 {
                     mount_points += found
                         .iter()
@@ -808,8 +854,40 @@ fn run(
                 break;
             }
         }
-        for &r in &run {
+        for &r in run.iter().chain(&edges) {
             used[r] = true;
+        }
+        // Where the rings lie closer than a board is tall, a board is crossed by every ring
+        // its height spans at its range: a crossing with fewer is something smaller (an arm, a
+        // bag's strap, a rail) whatever holds it. The board may reach up or down from the
+        // crossings seen, and the head's field of view may end inside it: count the fewest
+        // rings any placement of its (tilted, trimmed) height would hold.
+        if reject.is_none() {
+            let h = 0.7 * size;
+            let heights: Vec<f64> = ring_el.iter().map(|e| s0.r_mean * e.tan()).collect();
+            let (zmin, zmax) = run
+                .iter()
+                .map(|&r| segs[r].z_mean)
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |a, z| {
+                    (a.0.min(z), a.1.max(z))
+                });
+            let expected = (0..=40)
+                .map(|i| {
+                    let b = zmax - h + (zmin - zmax + h) * i as f64 / 40.0;
+                    heights.iter().filter(|&&z| z >= b && z <= b + h).count()
+                })
+                .min()
+                .unwrap_or(0);
+            if run.len() + edges.len() < expected {
+                if let Some(t) = trace.as_mut() {
+                    t.push(format!(
+                        "  short: {} rings and {} edges where a board gets {expected}",
+                        run.len(),
+                        edges.len()
+                    ));
+                }
+                reject = Some(Reject::TooShort);
+            }
         }
         if let Some(t) = trace.as_mut() {
             let a = (s0.az_min + s0.az_max) / 2.0;
@@ -833,6 +911,21 @@ fn run(
         // same surface in the neighbouring rings where their elevation puts it (nearer or
         // farther by r²·Δel/|z|) at about the same height, where a board has them one ring
         // spacing (r·Δel) higher or lower. Seen at less than 3° such a surface is no target.
+        // ... unless that surface is upright, crossed by the ring beyond it at its own range
+        // (a person or a wall behind the board, whose height there matches by chance).
+        let vertical = |t: &Segment, from: &Segment| {
+            let beyond = if t.ring > from.ring {
+                t.ring + 1
+            } else {
+                t.ring.wrapping_sub(1)
+            };
+            beyond < nrings
+                && by_ring[beyond].iter().any(|&j| {
+                    local(&pts, t, &segs[j], 0.05 / t.r_mean).is_some_and(|(lo, hi, _, _)| {
+                        lo < t.r_max + RANGE_MARGIN_M && hi > t.r_min - RANGE_MARGIN_M
+                    })
+                })
+        };
         let flat = run.iter().any(|&r| {
             let a = &segs[r];
             a.z_mean.abs() >= 0.05 * a.r_mean
@@ -850,7 +943,8 @@ fn run(
                         let expected = a.r_mean * a.r_mean * del / a.z_mean.abs();
                         let hit = (dr - expected).abs() <= 0.25 * expected + 0.05
                             && (tz_mean - a.z_mean).abs()
-                                <= 0.3 * a.r_mean * del + 0.05 * dr + 0.001;
+                                <= 0.3 * a.r_mean * del + 0.05 * dr + 0.001
+                            && !vertical(t, a);
                         if hit && let Some(tr) = trace.as_mut() {
                             tr.push(format!(
                                 "  flat against ring {} r {:.2} z {:.3} span {:.3} (seed ring {} r {:.2} z {:.3})",
@@ -890,7 +984,17 @@ fn run(
             .iter()
             .flat_map(|&r| segs[r].points.iter().map(|&i| &pts[i as usize]))
             .collect();
-        let curvature = curvature(&board);
+        let ringed: Vec<(&Pt, f64)> = run
+            .iter()
+            .flat_map(|&r| {
+                let (z, pts) = (segs[r].z_mean, &pts);
+                segs[r].points.iter().map(move |&i| (&pts[i as usize], z))
+            })
+            .collect();
+        let curvature = curvature(&ringed);
+        if let Some(t) = trace.as_mut() {
+            t.push(format!("  curvature {curvature:?}"));
+        }
         if let (Some(max), Some([k, sk])) = (c.max_curvature_per_m, curvature)
             && k > max
             && k > 3.0 * sk
@@ -947,6 +1051,7 @@ fn run(
             segments: segs.len(),
             board_wide: seeds.len(),
             too_tall: count(Reject::TooTall),
+            too_short: count(Reject::TooShort),
             flat: count(Reject::Flat),
             crowded: count(Reject::Crowded),
             curved: count(Reject::Curved),
@@ -954,22 +1059,6 @@ fn run(
             part_of_larger: count(Reject::PartOfLarger),
         });
     }
-    // A board-wide crossing under another candidate, in its footprint, is its mount (a tripod's
-    // spread legs, a base): the board is the upper one.
-    let above: Vec<bool> = candidates
-        .iter()
-        .map(|a| {
-            candidates.iter().any(|b| {
-                b.det.z_m > a.det.z_m + 0.05
-                    && (b.det.x_m - a.det.x_m).hypot(b.det.y_m - a.det.y_m) < size
-            })
-        })
-        .collect();
-    let mut k = 0;
-    candidates.retain(|_| {
-        k += 1;
-        !above[k - 1]
-    });
     let all = candidates.len();
     let mut heights: Vec<f64> = candidates
         .iter()
@@ -1011,30 +1100,34 @@ fn fits_priors(d: &LidarDetection, c: &LidarConfig) -> bool {
 }
 
 /// Curvature of the surface towards the sensor across the line of sight, with its standard
-/// error: depth = a + b·u + e·v + κ/2·u² fitted by least squares (u across, v up). Positive
-/// when the middle is nearer than the edges (a head, a cone, a pole), about 0 for a board, turned
-/// or tilted, negative for a concave corner.
-fn curvature(points: &[&Pt]) -> Option<[f64; 2]> {
+/// error: depth = a + b·u + e·v + κ/2·u² fitted by least squares (u across, v the height of
+/// the point's ring). Positive when the middle is nearer than the edges (a head, a cone, a
+/// pole), about 0 for a board, turned or tilted, negative for a concave corner.
+///
+/// `v` is the ring's mean height, never the point's own: range noise moves a point along its
+/// beam, so within one ring its height follows its range exactly, and a fit on it explains any
+/// depth profile (leaving the -1/range of a ring's own circle as the curvature of everything).
+fn curvature(points: &[(&Pt, f64)]) -> Option<[f64; 2]> {
     let n = points.len();
     if n < 8 {
         return None;
     }
-    let (mx, my, mz) = points.iter().fold((0.0, 0.0, 0.0), |a, q| {
+    let (mx, my, mz) = points.iter().fold((0.0, 0.0, 0.0), |a, (q, v)| {
         (
             a.0 + q.p[0] / n as f64,
             a.1 + q.p[1] / n as f64,
-            a.2 + q.p[2] / n as f64,
+            a.2 + v / n as f64,
         )
     });
     let r = mx.hypot(my).max(1e-9);
     let (los, side) = ([mx / r, my / r], [-my / r, mx / r]);
     let rows: Vec<([f64; 4], f64)> = points
         .iter()
-        .map(|q| {
+        .map(|(q, v)| {
             let (dx, dy) = (q.p[0] - mx, q.p[1] - my);
             let u = dx * side[0] + dy * side[1];
             let w = dx * los[0] + dy * los[1];
-            ([1.0, u, q.p[2] - mz, u * u / 2.0], w)
+            ([1.0, u, v - mz, u * u / 2.0], w)
         })
         .collect();
     let vert = rows.iter().map(|(x, _)| x[2] * x[2]).sum::<f64>() / n as f64;
@@ -1098,12 +1191,56 @@ mod tests {
                 }
             }
         }
-        let b: Vec<&Pt> = board.iter().collect();
-        let h: Vec<&Pt> = head.iter().collect();
+        let b: Vec<(&Pt, f64)> = board.iter().map(|q| (q, q.p[2])).collect();
+        let h: Vec<(&Pt, f64)> = head.iter().map(|q| (q, q.p[2])).collect();
         let [kb, _] = curvature(&b).unwrap();
         let [kh, sh] = curvature(&h).unwrap();
         assert!(kb.abs() < 1e-6, "board {kb}");
         assert!(kh > 5.0 && kh > 10.0 * sh, "head {kh} ± {sh}");
+    }
+
+    /// One ring 15° down crossing a flat board 4 m away and a 14 cm cone flank at the same
+    /// range, each point's range off by 2.5 cm along its beam: the board comes out flat, the
+    /// cone convex. Fitting on the points' own heights would give both -1/4 m⁻¹.
+    #[test]
+    fn curvature_of_one_ring_with_range_noise_along_the_beams() {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, Normal};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let noise = Normal::new(0.0, 0.025).unwrap();
+        let el = -15f64.to_radians();
+        let ring = |depth: &dyn Fn(f64) -> Option<f64>, rng: &mut rand_pcg::Pcg64| {
+            let mut out = Vec::new();
+            for k in 0..400 {
+                let az = -0.035 + 0.07 * k as f64 / 399.0;
+                // Horizontal range along this azimuth to the surface, then noise along the beam.
+                let Some(r) = depth(az) else { continue };
+                let slant = r / el.cos() + noise.sample(rng);
+                let h = slant * el.cos();
+                out.push(pt(h * az.cos(), h * az.sin(), slant * el.sin()));
+            }
+            out
+        };
+        let board = ring(&|az: f64| Some(4.0 / az.cos()), &mut rng);
+        let cone = ring(
+            &|az: f64| {
+                let (rc, c) = (0.14f64, 4.0 + 0.14);
+                let b = c * az.sin();
+                (b.abs() < rc).then(|| c * az.cos() - (rc * rc - b * b).sqrt())
+            },
+            &mut rng,
+        );
+        let at = |v: &[Pt]| {
+            let z = v.iter().map(|q| q.p[2]).sum::<f64>() / v.len() as f64;
+            curvature(&v.iter().map(|q| (q, z)).collect::<Vec<_>>()).unwrap()
+        };
+        let [kb, sb] = at(&board);
+        let [kc, sc] = at(&cone);
+        assert!(kb.abs() < 3.0 * sb + 0.5, "board {kb} ± {sb}");
+        assert!(kc > 4.0 && kc > 3.0 * sc, "cone {kc} ± {sc}");
+        let own = board.iter().map(|q| (q, q.p[2])).collect::<Vec<_>>();
+        let [ko, _] = curvature(&own).unwrap();
+        assert!((ko + 0.25).abs() < 0.05, "fitted on own heights: {ko}");
     }
 
     #[test]
