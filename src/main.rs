@@ -2,7 +2,7 @@
 
 use anyhow::{Context, Result, bail};
 use caltag::calib::{Method, Pair, SolveOptions};
-use caltag::experiment::Settings;
+use caltag::experiment::{Geometry, Settings};
 use caltag::formats::{npy, pcd};
 use caltag::lidar::{LidarConfig, LidarOutcome, PointCloud};
 use caltag::radar::corner::{CornerDetector, CornerOutcome, CornerWindow};
@@ -64,6 +64,8 @@ enum Command {
         /// Calibration runs per configuration.
         #[arg(long, default_value_t = 10)]
         trials: usize,
+        #[arg(long, value_enum, default_value_t = GeometryArg::Station)]
+        geometry: GeometryArg,
     },
     /// Demo on simulated data: tag vs corner reflector in the open, indoor and cluttered scenes.
     Demo {
@@ -71,6 +73,8 @@ enum Command {
         trials: u64,
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        #[arg(long, value_enum, default_value_t = GeometryArg::Station)]
+        geometry: GeometryArg,
     },
     /// Write a simulated sensor frame.
     Simulate {
@@ -82,6 +86,25 @@ enum Command {
         #[command(subcommand)]
         what: BenchWhat,
     },
+}
+
+/// Where the sensors sit and what holds the fiducial in simulated runs.
+#[derive(Clone, Copy, ValueEnum)]
+enum GeometryArg {
+    /// Roof LiDAR 1.9 m up, bumper radar 2 m ahead and 0.5 m up, the fiducial on a photo tripod
+    /// at the radar's height in a station with distractors.
+    Station,
+    /// Both sensors side by side 1 m up, the fiducial on a thin mast at their height.
+    Bench,
+}
+
+impl From<GeometryArg> for Geometry {
+    fn from(g: GeometryArg) -> Self {
+        match g {
+            GeometryArg::Station => Geometry::Station,
+            GeometryArg::Bench => Geometry::Bench,
+        }
+    }
 }
 
 #[derive(Subcommand)]
@@ -347,9 +370,10 @@ fn detect_radar(
 
 /// Places the target at random clear spots of each scene and prints how far each method lands
 /// from the truth; the corner reflector gets a 60° × 2 m window centred on the truth.
-fn demo(trials: u64, seed: u64) -> Result<ExitCode> {
+fn demo(trials: u64, seed: u64, geometry: Geometry) -> Result<ExitCode> {
     use rand::{Rng, SeedableRng};
-    let sim = RadarSim::paper();
+    let mut sim = RadarSim::paper();
+    sim.pose = geometry.radar_pose(0.0);
     let tag = TagDetector::new(&sim.config)?;
     let corner = CornerDetector::new(&sim.config)?;
     let mut ws = tag.workspace();
@@ -359,24 +383,26 @@ fn demo(trials: u64, seed: u64) -> Result<ExitCode> {
     );
     println!("|---|---|---|---|---|");
     for kind in [SceneKind::Open, SceneKind::Indoor, SceneKind::Cluttered] {
-        let empty = Scene::preset(kind, Target::None);
         let (mut te, mut ce) = (Vec::new(), Vec::new());
         for t in 0..trials {
+            let empty = geometry.scene(kind, Target::None, &sim.pose, seed + t);
             let p = loop {
                 let r: f64 = rng.random_range(1.5..14.0);
                 let a: f64 = rng.random_range(-45f64..45.0).to_radians();
-                let p = [r * a.cos(), r * a.sin()];
-                if empty.is_clear(p, 0.5) {
+                let p = sim.pose.to_scene([r * a.cos(), r * a.sin()]);
+                if empty.is_clear(p, 0.5) && empty.has_clear_view([sim.pose.x, sim.pose.y], p, 0.2)
+                {
                     break p;
                 }
             };
-            let f = sim.simulate(&Scene::preset(kind, Target::tag(p[0], p[1])), seed + t);
+            let scene = |target| geometry.scene(kind, target, &sim.pose, seed + t);
+            let f = sim.simulate(&scene(Target::tag(p[0], p[1])), seed + t);
             let truth = f.truth.xy_m.expect("target in view");
             te.push(match tag.detect(&f.cube(&sim.config), &mut ws)? {
                 TagOutcome::Found(d) => (d.x_m - truth[0]).hypot(d.y_m - truth[1]),
                 TagOutcome::NotFound(_) => f64::INFINITY,
             });
-            let f = sim.simulate(&Scene::preset(kind, Target::corner(p[0], p[1])), seed + t);
+            let f = sim.simulate(&scene(Target::corner(p[0], p[1])), seed + t);
             let truth = f.truth.xy_m.expect("target in view");
             let w = CornerWindow {
                 range_m: f.truth.range_m.expect("target in view"),
@@ -491,11 +517,18 @@ fn solve(pairs: &Path, options: Option<&Path>, method: Option<SolveMethod>) -> R
     Ok(ExitCode::SUCCESS)
 }
 
-fn experiment(which: ExperimentKind, out: &Path, seed: u64, trials: usize) -> Result<ExitCode> {
+fn experiment(
+    which: ExperimentKind,
+    out: &Path,
+    seed: u64,
+    trials: usize,
+    geometry: Geometry,
+) -> Result<ExitCode> {
     if trials == 0 {
         bail!("--trials must be at least 1");
     }
     let settings = Settings {
+        geometry,
         seed,
         trials,
         ..Settings::default()
@@ -740,7 +773,8 @@ fn run() -> Result<ExitCode> {
             out,
             seed,
             trials,
-        } => experiment(which, &out, seed, trials),
+            geometry,
+        } => experiment(which, &out, seed, trials, geometry.into()),
         Command::Detect {
             sensor: DetectSensor::Lidar { scans, config },
         } => detect_lidar(&scans, config.as_deref()),
@@ -798,11 +832,15 @@ fn run() -> Result<ExitCode> {
                 .with_context(|| format!("writing {}", output.display()))?;
             Ok(ExitCode::SUCCESS)
         }
-        Command::Demo { trials, seed } => {
+        Command::Demo {
+            trials,
+            seed,
+            geometry,
+        } => {
             if trials == 0 {
                 bail!("--trials must be at least 1");
             }
-            demo(trials, seed)
+            demo(trials, seed, geometry.into())
         }
         Command::Detect {
             sensor:

@@ -1,9 +1,10 @@
 use crate::calib::evaluate::{MeanStd, protocol};
 use crate::calib::{Extrinsic, Pair, kabsch, wrap_pi};
+use crate::lidar::fiducial::LidarVerdict;
 use crate::lidar::{LidarConfig, LidarOutcome, PointCloud, detect as lidar_detect};
 use crate::radar::corner::{CornerDetector, CornerOutcome, CornerWindow};
 use crate::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
-use crate::sim::lidar::LidarSim;
+use crate::sim::lidar::{Head, LidarSim};
 use crate::sim::radar::cube_from_frame;
 use crate::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
 use rand::{Rng, SeedableRng};
@@ -20,9 +21,63 @@ pub enum Fiducial {
     CornerReflector,
 }
 
+/// Where the sensors sit and what holds the fiducial.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Geometry {
+    /// A vehicle at an end-of-line station: a 64-beam LiDAR on the roof 1.9 m up, the radar in
+    /// the front bumper 2 m ahead of it, 0.3 m right, 0.5 m up; the fiducial on a photo tripod
+    /// at the radar's height, among the station's distractors, kerb or ramp.
+    #[default]
+    Station,
+    /// Both sensors side by side 1 m up (the radar 12 cm left of the LiDAR, 8 cm behind it), the
+    /// fiducial on a thin mast at their height: a bench setup like the paper's.
+    Bench,
+}
+
+/// Height of a bumper radar above the floor at [`Geometry::Station`] (m).
+pub const STATION_RADAR_HEIGHT_M: f64 = 0.5;
+/// Height of the roof LiDAR above the floor at [`Geometry::Station`] (m).
+pub const STATION_LIDAR_HEIGHT_M: f64 = 1.9;
+
+impl Geometry {
+    /// The radar's pose in the LiDAR (scene) frame for a given yaw: the ground truth.
+    pub fn radar_pose(self, yaw_rad: f64) -> Pose2 {
+        match self {
+            Geometry::Station => Pose2::new(2.0, -0.3, yaw_rad),
+            Geometry::Bench => Pose2::new(-0.08, 0.12, yaw_rad),
+        }
+    }
+
+    pub fn lidar(self) -> LidarSim {
+        match self {
+            Geometry::Station => LidarSim::roof(Head::os1(64), STATION_LIDAR_HEIGHT_M),
+            Geometry::Bench => LidarSim::default(),
+        }
+    }
+
+    /// The scene with `target`, its face turned to the radar; `seed` lays out a station.
+    pub fn scene(self, kind: SceneKind, target: Target, radar: &Pose2, seed: u64) -> Scene {
+        let facing = [radar.x, radar.y];
+        match self {
+            Geometry::Station => Scene::station(
+                kind,
+                target,
+                STATION_RADAR_HEIGHT_M,
+                &[[0.0, 0.0], facing],
+                seed,
+            ),
+            Geometry::Bench => Scene::preset(kind, target),
+        }
+        .facing(facing)
+    }
+}
+
 /// Settings shared by every experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Settings {
+    #[serde(default)]
+    pub geometry: Geometry,
     pub seed: u64,
     /// Calibration runs (independent placements and noise) per configuration.
     pub trials: usize,
@@ -35,6 +90,7 @@ pub struct Settings {
 impl Default for Settings {
     fn default() -> Self {
         Settings {
+            geometry: Geometry::default(),
             seed: 1,
             trials: 10,
             dwell_scans: 5,
@@ -49,16 +105,10 @@ struct Capture {
     lidar: Option<[f64; 2]>,
 }
 
-/// The radar's pose in the LiDAR (scene) frame for a given yaw: 12 cm left, 8 cm back.
-pub fn radar_pose(yaw_rad: f64) -> Pose2 {
-    Pose2::new(-0.08, 0.12, yaw_rad)
-}
-
 /// Rounds of nine positions on a 3 × 3 pattern in the radar's field of view (ranges
 /// 3/7/11.5 m ± 1 m, azimuths −30/0/30° ± 10°), each clear of obstacles and in sight of both
 /// sensors. Later rounds stand in for an operator re-placing the target after a failed one.
-fn positions(kind: SceneKind, radar: &Pose2, rounds: usize, rng: &mut impl Rng) -> Vec<[f64; 2]> {
-    let empty = Scene::preset(kind, Target::None);
+fn positions(empty: &Scene, radar: &Pose2, rounds: usize, rng: &mut impl Rng) -> Vec<[f64; 2]> {
     let mut out = Vec::new();
     for _ in 0..rounds {
         for r in [3.0, 7.0, 11.5] {
@@ -85,6 +135,7 @@ fn positions(kind: SceneKind, radar: &Pose2, rounds: usize, rng: &mut impl Rng) 
 /// simulates the spare positions.
 struct Captures {
     kind: SceneKind,
+    geometry: Geometry,
     fiducial: Fiducial,
     pose: Pose2,
     dwell: usize,
@@ -106,18 +157,20 @@ impl Captures {
         settings: &Settings,
         seed: u64,
     ) -> (Captures, Extrinsic) {
-        let pose = radar_pose(radar_yaw);
+        let pose = settings.geometry.radar_pose(radar_yaw);
         let truth = Extrinsic {
             x_m: pose.x,
             y_m: pose.y,
             yaw_rad: pose.yaw,
         };
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-        let positions = positions(kind, &pose, ROUNDS, &mut rng);
+        let empty = settings.geometry.scene(kind, Target::None, &pose, seed);
+        let positions = positions(&empty, &pose, ROUNDS, &mut rng);
         let n = positions.len();
         (
             Captures {
                 kind,
+                geometry: settings.geometry,
                 fiducial,
                 pose,
                 dwell: settings.dwell_scans,
@@ -138,11 +191,11 @@ impl Captures {
             Fiducial::Tag => Target::tag(p[0], p[1]),
             Fiducial::CornerReflector => Target::corner(p[0], p[1]),
         };
-        let scene = Scene::preset(self.kind, target).facing([self.pose.x, self.pose.y]);
         let s = self.seed.wrapping_mul(1000).wrapping_add(k as u64);
+        let scene = self.geometry.scene(self.kind, target, &self.pose, s);
         let mut rsim = RadarSim::paper();
         rsim.pose = self.pose;
-        let lsim = LidarSim::default();
+        let lsim = self.geometry.lidar();
         let lcfg = match self.fiducial {
             Fiducial::Tag => LidarConfig::default(),
             Fiducial::CornerReflector => LidarConfig::corner_reflector(lsim.trihedral_edge_m),
@@ -151,9 +204,11 @@ impl Captures {
         let scans: Vec<PointCloud> = (0..self.dwell)
             .map(|d| lsim.simulate(&scene, s * 37 + d as u64).cloud)
             .collect();
+        // An ambiguous detection is no valid position: the operator, told so, places the
+        // fiducial again (one of its candidates may be a look-alike).
         let lidar = match lidar_detect(&PointCloud::merge(&scans), &lcfg) {
-            LidarOutcome::Found(d) => Some([d.x_m, d.y_m]),
-            LidarOutcome::NotFound(_) => None,
+            LidarOutcome::Found(d) if d.verdict == LidarVerdict::Good => Some([d.x_m, d.y_m]),
+            LidarOutcome::Found(_) | LidarOutcome::NotFound(_) => None,
         };
         let c = Rc::new(Capture {
             cube: cube_from_frame(&frame),
