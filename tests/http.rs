@@ -573,44 +573,15 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
 /// no `lidar` settings, so the detector's defaults must find the boards.
 #[tokio::test]
 async fn a_roof_lidar_and_bumper_radar_station_calibrates_on_default_lidar_settings() {
-    use caltag::sim::lidar::Head;
     let app = test_app("station", 80 << 20).await;
     let id = create(&app).await;
     let radar_pose = Pose2::new(2.0, -0.3, 3f64.to_radians());
     let mut rsim = RadarSim::paper();
     rsim.pose = radar_pose;
-    let lsim = LidarSim::roof(Head::os1(64), 1.9);
-    let radar_xy = [radar_pose.x, radar_pose.y];
-    let empty = Scene::preset(SceneKind::Cluttered, Target::None);
-    let mut places = Vec::new();
-    for r in [3.0, 6.0, 9.5] {
-        for a in [-30f64, 0.0, 30.0] {
-            let mut q = [r, a];
-            let p = loop {
-                let p = radar_pose.to_scene([
-                    q[0] * q[1].to_radians().cos(),
-                    q[0] * q[1].to_radians().sin(),
-                ]);
-                if empty.is_clear(p, 0.7)
-                    && empty.has_clear_view([0.0, 0.0], p, 0.25)
-                    && empty.has_clear_view(radar_xy, p, 0.25)
-                {
-                    break p;
-                }
-                q[1] += 3.0;
-            };
-            places.push(p);
-        }
-    }
+    let lsim = common::station_lidar();
+    let places = common::station_places(radar_pose);
     for (k, p) in places.iter().enumerate() {
-        let scene = Scene::station(
-            SceneKind::Cluttered,
-            Target::tag(p[0], p[1]),
-            0.5,
-            &[[0.0, 0.0], radar_xy],
-            k as u64,
-        )
-        .facing(radar_xy);
+        let scene = common::station_scene(radar_pose, *p, k);
         for f in 0..2 {
             let frame = rsim.simulate(&scene, 100 * k as u64 + f);
             let (s, v) = call(

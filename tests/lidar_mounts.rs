@@ -91,7 +91,7 @@ fn heads() -> [Head; 4] {
 }
 
 #[test]
-#[ignore = "issue 14 open: 57 of 1152 placements fail (2026-12-16); run with --ignored"]
+#[ignore = "issue 14 open: 46 of 1152 placements fail (2026-12-16); run with --ignored"]
 fn mounts_heights_heads_scenes_and_poses() {
     let mut cells = Vec::new();
     for mount in [

@@ -725,8 +725,11 @@ fn run(
     // Samples a step apart fall short of a surface's edges by up to a step: the width is the
     // span plus the dwell's mean sample spacing.
     let scans = cloud.scans.max(1) as f64;
+    // Beyond where the board spans two columns of one scan its width cannot be measured, and
+    // any blob of two samples would pass for it.
     let board_wide = |s: &Segment| {
-        solid(s)
+        size >= 2.0 * s.r_mean * s.step
+            && solid(s)
             && !s.occluded
             && s.depth_slope <= MAX_DEPTH_SLOPE
             && s.span + s.r_mean * s.step / scans >= lo
@@ -797,7 +800,7 @@ fn run(
                 // is), as densely sampled and as compact in range.
                 let same_body = level
                     && solid(t)
-                    && overlap(&segs[run[0]], t, margin) >= 0.5
+                    && overlap(&segs[run[0]], t, margin) >= 0.8
                     && (t.span - s0.span).abs() <= width_tol(s0)
                     && local_ranges(&pts, s0, t, margin)
                         .is_some_and(|(lo, hi)| hi - lo <= 0.1 + (s0.r_max - s0.r_min));

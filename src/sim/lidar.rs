@@ -491,13 +491,17 @@ impl LidarSim {
         };
         let half = self.board_size_m / 2.0;
         let behind = [-towards[0], -towards[1]];
-        // A board `depth` in front of the reference point, its mount reaching up to its
-        // lower edge 3 cm behind it.
+        // A board `depth` in front of the reference point, its mount reaching up to its lower
+        // edge 3 cm behind the board's rearmost edge (a tilted board leans over its mount; a
+        // held pole that goes on up stays behind it).
         let board = |depth: f64, out: &mut Vec<(Shape, Surface)>| {
             let c = add_scaled(centre, normal, depth);
             out.push((Shape::rectangle(c, side, half, up, half), Surface::Target));
-            let bottom = add_scaled(add_scaled(c, up, -half), towards, -0.03);
-            push_mount(out, scene, [bottom[0], bottom[1]], bottom[2], behind);
+            let (low, high) = (add_scaled(c, up, -half), add_scaled(c, up, half));
+            let ahead = |p: V3| p[0] * towards[0] + p[1] * towards[1];
+            let back = (ahead(low) - ahead(high)).max(0.0);
+            let foot = add_scaled(low, towards, -0.03 - back);
+            push_mount(out, scene, [foot[0], foot[1]], low[2], behind);
         };
         match scene.target {
             Target::Tag { .. } => board(0.0, out),

@@ -186,6 +186,57 @@ pub fn places(radar_pose: caltag::sim::Pose2) -> Vec<[f64; 2]> {
     out
 }
 
+/// A vehicle at a station: a 64-beam LiDAR on the roof 1.9 m up and the radar in the bumper
+/// 2 m ahead of it, 0.3 m right; the tag on a photo tripod at the radar's height (0.5 m).
+pub const STATION_RADAR_HEIGHT_M: f64 = 0.5;
+pub const STATION_LIDAR_HEIGHT_M: f64 = 1.9;
+
+pub fn station_lidar() -> caltag::sim::lidar::LidarSim {
+    caltag::sim::lidar::LidarSim::roof(caltag::sim::lidar::Head::os1(64), STATION_LIDAR_HEIGHT_M)
+}
+
+/// Nine places on a 3 × 3 pattern ahead of a bumper radar (3/6/9.5 m, ±30°), turned further
+/// round until clear of the cluttered hall's objects and in sight of both sensors, in scene
+/// (= LiDAR) coordinates.
+pub fn station_places(radar_pose: caltag::sim::Pose2) -> Vec<[f64; 2]> {
+    use caltag::sim::{Scene, SceneKind, Target};
+    let empty = Scene::preset(SceneKind::Cluttered, Target::None);
+    let radar_xy = [radar_pose.x, radar_pose.y];
+    let mut places = Vec::new();
+    for r in [3.0, 6.0, 9.5] {
+        for a in [-30f64, 0.0, 30.0] {
+            let mut a = a;
+            let p = loop {
+                let p = radar_pose.to_scene([r * a.to_radians().cos(), r * a.to_radians().sin()]);
+                if empty.is_clear(p, 0.7)
+                    && empty.has_clear_view([0.0, 0.0], p, 0.25)
+                    && empty.has_clear_view(radar_xy, p, 0.25)
+                {
+                    break p;
+                }
+                a += 3.0;
+            };
+            places.push(p);
+        }
+    }
+    places
+}
+
+/// The station's scene for place `k`: the cluttered hall as found (ramp, ceiling, distractors),
+/// the tag on its tripod at the radar's height facing the radar.
+pub fn station_scene(radar_pose: caltag::sim::Pose2, p: [f64; 2], k: usize) -> caltag::sim::Scene {
+    use caltag::sim::{Scene, SceneKind, Target};
+    let radar_xy = [radar_pose.x, radar_pose.y];
+    Scene::station(
+        SceneKind::Cluttered,
+        Target::tag(p[0], p[1]),
+        STATION_RADAR_HEIGHT_M,
+        &[[0.0, 0.0], radar_xy],
+        k as u64,
+    )
+    .facing(radar_xy)
+}
+
 /// A solution's distance from the simulated pose: translation (m) and yaw (degrees, for the
 /// failure message a person reads), the yaw wrapped to ±180°.
 pub fn pose_error(sol: &serde_json::Value, truth: caltag::sim::Pose2) -> (f64, f64) {
