@@ -89,6 +89,35 @@ async fn upload_scan(
     );
 }
 
+/// Uploads two radar frames of `scene` for `position` (seeds 100·position and one more, 0.1 s
+/// apart), each answered 200; returns the stored detections.
+async fn upload_frames(
+    app: &axum::Router,
+    id: &str,
+    position: usize,
+    rsim: &RadarSim,
+    scene: &Scene,
+) -> Vec<serde_json::Value> {
+    let mut out = Vec::new();
+    for f in 0..2 {
+        let frame = rsim.simulate(scene, 100 * position as u64 + f);
+        let (s, v) = call(
+            app,
+            "POST",
+            &format!(
+                "/v1/sessions/{id}/radar?position={position}&timestamp={}",
+                f as f64 * 0.1
+            ),
+            Some("application/x-npy"),
+            npy::write(&frame.to_npy()),
+        )
+        .await;
+        assert_eq!(s, StatusCode::OK, "{v}");
+        out.push(v);
+    }
+    out
+}
+
 /// `call`, asserting the answer is the error `want` (status and code); returns the body.
 async fn expect_error(
     app: &axum::Router,
@@ -392,20 +421,7 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
     for (k, p) in common::places(radar_pose).into_iter().enumerate() {
         let scene = Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]))
             .facing([radar_pose.x, radar_pose.y]);
-        for f in 0..2 {
-            let frame = rsim.simulate(&scene, 100 * k as u64 + f);
-            let (s, v) = call(
-                &app,
-                "POST",
-                &format!(
-                    "/v1/sessions/{id}/radar?position={k}&timestamp={}",
-                    f as f64 * 0.1
-                ),
-                Some("application/x-npy"),
-                npy::write(&frame.to_npy()),
-            )
-            .await;
-            assert_eq!(s, StatusCode::OK, "{v}");
+        for v in upload_frames(&app, &id, k, &rsim, &scene).await {
             assert_eq!(v["detail"]["status"], "found");
         }
         for f in 0..6 {
@@ -582,21 +598,7 @@ async fn a_roof_lidar_and_bumper_radar_station_calibrates_on_default_lidar_setti
     let places = common::station_places(radar_pose);
     for (k, p) in places.iter().enumerate() {
         let scene = common::station_scene(radar_pose, *p, k);
-        for f in 0..2 {
-            let frame = rsim.simulate(&scene, 100 * k as u64 + f);
-            let (s, v) = call(
-                &app,
-                "POST",
-                &format!(
-                    "/v1/sessions/{id}/radar?position={k}&timestamp={}",
-                    f as f64 * 0.1
-                ),
-                Some("application/x-npy"),
-                npy::write(&frame.to_npy()),
-            )
-            .await;
-            assert_eq!(s, StatusCode::OK, "{v}");
-        }
+        upload_frames(&app, &id, k, &rsim, &scene).await;
         for f in 0..8 {
             let scan = lsim.simulate(&scene, 1000 * k as u64 + f);
             upload_scan(
