@@ -575,6 +575,7 @@ paths:
     post:
       tags:
       - uploads
+      description: 'The scan is detected merged with the session''s earlier scans of its dwell: those of the same `position`, or, without one, those taken within `pairing.lidar_merge_window_s`; at most `pairing.lidar_merge_scans` scans. The detection''s `scans` says how many merged.'
       operationId: upload_lidar
       parameters:
       - name: id
@@ -614,12 +615,15 @@ paths:
           - string
           - 'null'
       requestBody:
-        description: 'One LiDAR scan: N×3 or N×4 .npy, or PCD (ascii, binary, binary_compressed)'
+        description: 'One LiDAR scan: N×3 or N×4 .npy, PCD (ascii, binary, binary_compressed), or a ROS 2 sensor_msgs/msg/PointCloud2 in CDR (as rmw_zenoh publishes it); at most max_body_bytes / 12 points, and a compressed PCD expands to at most max_body_bytes'
         content:
           application/x-npy:
             schema:
               $ref: '#/components/schemas/Binary'
           application/x-pcd:
+            schema:
+              $ref: '#/components/schemas/Binary'
+          application/x-ros2-pointcloud2-cdr:
             schema:
               $ref: '#/components/schemas/Binary'
         required: true
@@ -954,12 +958,13 @@ components:
           description: The calibration station; with tokens on, the caller's own.
           maxLength: 128
           minLength: 1
-          pattern: \S
+          pattern: ^[A-Za-z0-9_-]+$
         vehicle:
           type:
           - string
           - 'null'
           description: The vehicle being calibrated, e.g. its VIN.
+          maxLength: 128
         radar:
           $ref: '#/components/schemas/RadarConfig'
         lidar:
@@ -1592,6 +1597,18 @@ components:
           description: Consecutive detections away from a segment that end it (fewer are strays).
           default: 2
           minimum: 0
+        lidar_merge_scans:
+          type: integer
+          description: |-
+            Most LiDAR scans merged into one detection (this one included): each scan is detected
+            with the session's earlier scans of its dwell. 1 detects each scan alone; at most 20.
+          default: 10
+          minimum: 0
+        lidar_merge_window_s:
+          type: number
+          format: double
+          description: Scans without a `position` merge when taken within this long of each other (s).
+          default: 1.0
       additionalProperties: false
     PairingSource:
       type: string
@@ -1903,13 +1920,15 @@ components:
         x_m:
           type: number
           format: double
-          description: Per-axis median of the found detections (robust to a stray frame), in the sensor's frame.
+          description: |-
+            Per-axis median (robust to a stray frame) of the found detections made on the most
+            scans, in the sensor's frame.
         y_m:
           type: number
           format: double
         found:
           type: integer
-          description: Found detections aggregated.
+          description: Found detections in the position.
           minimum: 0
         frames:
           type: integer
@@ -1920,7 +1939,11 @@ components:
           items:
             type: number
             format: double
-          description: Standard deviation of the found detections per axis (m).
+          description: Standard deviation per axis (m) of the detections the position is taken from.
+        scans:
+          type: integer
+          description: Scans merged in each of those detections (LiDAR dwells; 1 for radar frames).
+          minimum: 0
     Solution:
       type: object
       required:

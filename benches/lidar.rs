@@ -2,25 +2,21 @@
 //! cluttered station hall: one scan and a ten-scan dwell, one thread. Run:
 //! `cargo bench --bench lidar`.
 
+use caltag::experiment::Geometry;
 use caltag::lidar::{LidarConfig, PointCloud, detect};
 use caltag::sim::lidar::{Head, LidarSim};
-use caltag::sim::{Scene, SceneKind, Target};
+use caltag::sim::{SceneKind, Target};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 
 fn scans(n: u64) -> Vec<PointCloud> {
     let sim = LidarSim {
         dropout: 0.0,
-        ..LidarSim::roof(Head::os1(128), 1.9)
+        ..LidarSim::roof(Head::os1(128), caltag::experiment::STATION_LIDAR_HEIGHT_M)
     };
-    let scene = Scene::station(
-        SceneKind::Cluttered,
-        Target::tag(7.0, -1.0),
-        0.5,
-        &[[0.0, 0.0], [2.0, -0.3]],
-        1,
-    )
-    .facing([2.0, -0.3]);
+    let station = Geometry::Station;
+    let radar = station.radar_pose(0.0);
+    let scene = station.scene(SceneKind::Cluttered, Target::tag(7.0, -1.0), &radar, 1);
     (0..n).map(|k| sim.simulate(&scene, k).cloud).collect()
 }
 

@@ -29,6 +29,9 @@ pub struct ServiceConfig {
     pub dsp_threads: usize,
     /// Listen on a non-loopback address without tokens.
     pub insecure: bool,
+    /// Start an empty store where the data directory held a database that is now missing or
+    /// empty (otherwise refused as damage).
+    pub init: bool,
     /// Bearer token per station; empty means no authentication.
     pub tokens: BTreeMap<String, String>,
     pub zenoh: ZenohConfig,
@@ -99,6 +102,7 @@ impl Default for ServiceConfig {
             max_inflight_body_bytes: 0,
             dsp_threads: 0,
             insecure: false,
+            init: false,
             tokens: BTreeMap::new(),
             zenoh: ZenohConfig::default(),
         }
@@ -118,7 +122,7 @@ pub enum ConfigError {
 
 /// Environment variables read, and the config keys they set (dotted: nested; the Zenoh
 /// endpoint lists are comma-separated).
-pub const ENV_KEYS: [(&str, &str); 12] = [
+pub const ENV_KEYS: [(&str, &str); 13] = [
     ("CALTAG_LISTEN", "listen"),
     ("CALTAG_DATA", "data_dir"),
     ("CALTAG_DATABASE_URL", "database_url"),
@@ -126,6 +130,7 @@ pub const ENV_KEYS: [(&str, &str); 12] = [
     ("CALTAG_MAX_INFLIGHT_BODY_BYTES", "max_inflight_body_bytes"),
     ("CALTAG_DSP_THREADS", "dsp_threads"),
     ("CALTAG_INSECURE", "insecure"),
+    ("CALTAG_INIT", "init"),
     ("CALTAG_ZENOH", "zenoh.enabled"),
     ("CALTAG_ZENOH_MODE", "zenoh.mode"),
     ("CALTAG_ZENOH_LISTEN", "zenoh.listen"),
@@ -234,6 +239,24 @@ impl ServiceConfig {
                 "token of station `{station}` is shorter than 16 characters"
             )));
         }
+        if let Some(station) = self
+            .tokens
+            .keys()
+            .find(|s| !crate::session::manager::valid_station(s))
+        {
+            return Err(ConfigError::Invalid(format!(
+                "station `{}` in `tokens`: a station name is 1–128 characters of A–Z, a–z, 0–9, `_` and `-`",
+                station.escape_debug()
+            )));
+        }
+        let mut seen: BTreeMap<&str, &str> = BTreeMap::new();
+        for (station, token) in &self.tokens {
+            if let Some(other) = seen.insert(token.as_str(), station.as_str()) {
+                return Err(ConfigError::Invalid(format!(
+                    "stations `{other}` and `{station}` have the same token: each station needs its own"
+                )));
+            }
+        }
         Ok(())
     }
 
@@ -261,6 +284,21 @@ impl ServiceConfig {
                 z.lease_ttl_s
             )));
         }
+        if z.enabled
+            && !self.insecure
+            && let Some(open) = z
+                .listen
+                .iter()
+                .chain(&z.connect)
+                .find(|e| !loopback_endpoint(e))
+        {
+            return Err(ConfigError::Invalid(format!(
+                "refusing Zenoh endpoint `{open}`: it is not loopback, and Zenoh carries no station \
+                 tokens, so anyone reaching it reads and writes every station's sessions; keep \
+                 Zenoh on loopback (or a router there), or pass --insecure (CALTAG_INSECURE) on a \
+                 network only the vehicles reach"
+            )));
+        }
         if z.prefix.is_empty() || z.prefix.contains(['/', '*', '$', '?', '#']) {
             return Err(ConfigError::Invalid(format!(
                 "zenoh.prefix `{}` must be one key-expression segment",
@@ -285,6 +323,24 @@ impl ServiceConfig {
             std::thread::available_parallelism().map_or(1, |n| n.get())
         }
     }
+}
+
+/// A Zenoh endpoint (`tcp/127.0.0.1:7447`, `udp/[::1]:7447?…`, `unixsock-stream/…`) that only
+/// this machine can reach.
+fn loopback_endpoint(endpoint: &str) -> bool {
+    let Some((proto, address)) = endpoint.split_once('/') else {
+        return false;
+    };
+    if proto.starts_with("unixsock") {
+        return true;
+    }
+    let address = address.split(['?', '#']).next().unwrap_or_default();
+    let host = address.rsplit_once(':').map_or(address, |(h, _)| h);
+    let host = host.trim_start_matches('[').trim_end_matches(']');
+    host.eq_ignore_ascii_case("localhost")
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback())
 }
 
 #[cfg(test)]
@@ -354,5 +410,71 @@ mod tests {
                 .to_string()
                 .contains("lisen")
         );
+    }
+
+    #[test]
+    fn shared_tokens_and_unaddressable_station_names_are_refused() {
+        let with = |tokens: &[(&str, &str)]| ServiceConfig {
+            tokens: tokens
+                .iter()
+                .map(|(s, t)| (s.to_string(), t.to_string()))
+                .collect(),
+            ..ServiceConfig::default()
+        };
+        let ok = with(&[
+            ("eol-1", "aaaaaaaaaaaaaaaa1"),
+            ("eol-2", "aaaaaaaaaaaaaaaa2"),
+        ]);
+        assert!(ok.validate().is_ok());
+        let e = with(&[
+            ("eol-1", "aaaaaaaaaaaaaaaa1"),
+            ("eol-2", "aaaaaaaaaaaaaaaa1"),
+        ])
+        .validate()
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("eol-1") && e.contains("eol-2") && e.contains("same token"),
+            "{e}"
+        );
+        for bad in ["a/b", "a*", "nul\0", "two words", ""] {
+            let e = with(&[(bad, "aaaaaaaaaaaaaaaa1")])
+                .validate()
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("station name"), "{bad:?}: {e}");
+        }
+    }
+
+    #[test]
+    fn zenoh_off_loopback_needs_insecure() {
+        for (endpoint, local) in [
+            ("tcp/127.0.0.1:7447", true),
+            ("udp/[::1]:7447", true),
+            ("tcp/localhost:7447", true),
+            ("unixsock-stream//tmp/z.sock", true),
+            ("tcp/0.0.0.0:7447", false),
+            ("tcp/[::]:7447", false),
+            ("tcp/192.168.1.4:7447?iface=eth0", false),
+            ("tls/depot.example:7447", false),
+            ("garbage", false),
+        ] {
+            assert_eq!(loopback_endpoint(endpoint), local, "{endpoint}");
+        }
+        let mut c = ServiceConfig::default();
+        c.zenoh.listen = vec!["tcp/0.0.0.0:7447".into()];
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("0.0.0.0") && e.contains("--insecure"), "{e}");
+        c.zenoh.listen = vec!["tcp/127.0.0.1:7447".into()];
+        c.zenoh.connect = vec!["tcp/10.0.0.2:7447".into()];
+        assert!(
+            c.validate().is_err(),
+            "connecting off loopback is as open as listening"
+        );
+        c.insecure = true;
+        assert!(c.validate().is_ok());
+        c.insecure = false;
+        c.zenoh.enabled = false;
+        assert!(c.validate().is_ok(), "a disabled Zenoh door opens nothing");
     }
 }

@@ -579,6 +579,9 @@ struct ServeFlags {
     /// Allow a non-loopback address without station tokens.
     #[arg(long)]
     insecure: bool,
+    /// Begin an empty store where the data directory's database is missing or empty.
+    #[arg(long)]
+    init: bool,
     /// Serve HTTP only, without the Zenoh session.
     #[arg(long)]
     no_zenoh: bool,
@@ -596,6 +599,7 @@ fn serve(config: Option<&Path>, f: ServeFlags) -> Result<ExitCode> {
         listen,
         data,
         insecure,
+        init,
         no_zenoh,
         zenoh_listen,
         zenoh_connect,
@@ -620,6 +624,9 @@ fn serve(config: Option<&Path>, f: ServeFlags) -> Result<ExitCode> {
     }
     if insecure {
         flags.push(("insecure", toml::Value::Boolean(true)));
+    }
+    if init {
+        flags.push(("init", toml::Value::Boolean(true)));
     }
     let config = caltag::config::ServiceConfig::load(config, std::env::vars(), &flags)?;
     use std::io::IsTerminal;

@@ -29,6 +29,7 @@ pub async fn run(
         config.database_url.as_deref(),
         &config.data_dir,
         config.database_max_connections,
+        config.init,
     )
     .await?;
     let manager = Arc::new(Manager::new(store.clone(), config.dsp_threads()));
@@ -36,7 +37,7 @@ pub async fn run(
         .with_body_budget(config.max_inflight_body_bytes())
         .with_tokens(&config.tokens);
     let zenoh = if config.zenoh.enabled {
-        Some(ZenohApi::start(&config.zenoh, manager.clone()).await?)
+        Some(ZenohApi::start(&config.zenoh, manager.clone(), config.max_body_bytes).await?)
     } else {
         None
     };

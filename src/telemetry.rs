@@ -137,6 +137,11 @@ pub fn zenoh_error(code: &str) {
     metrics::counter!("caltag_zenoh_errors_total", "code" => code.to_string()).increment(1);
 }
 
+/// Sessions with a live Zenoh queue and worker (each ends after its idle timeout).
+pub fn zenoh_queues(n: usize) {
+    metrics::gauge!("caltag_zenoh_queues").set(n as f64);
+}
+
 pub fn zenoh_stations_held(n: usize) {
     metrics::gauge!("caltag_zenoh_stations_held").set(n as f64);
 }

@@ -363,3 +363,64 @@ fn bench_radar_prints_stage_medians_and_the_floor_ratio() {
     let bad = caltag(&["bench", "radar", "/nonexistent.npy"]);
     assert_eq!(bad.status.code(), Some(1));
 }
+
+/// `.npy` files whose headers claim 2.1 GB (a LiDAR scan) and 4 GiB (a radar frame) over 16
+/// bytes of data: under a 1 GiB address-space limit each is refused with the size mismatch named,
+/// where a reader that reserves what the header claims aborts on the allocation.
+#[test]
+fn a_npy_header_that_lies_about_its_size_is_refused_without_allocating_it() {
+    let dir = tempdir();
+    let npy = |descr: &str, shape: &str| {
+        let mut dict =
+            format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': {shape}, }}");
+        while (10 + dict.len() + 1) % 64 != 0 {
+            dict.push(' ');
+        }
+        dict.push('\n');
+        let mut b = b"\x93NUMPY\x01\x00".to_vec();
+        b.extend_from_slice(&(dict.len() as u16).to_le_bytes());
+        b.extend_from_slice(dict.as_bytes());
+        b.extend_from_slice(&[0u8; 16]);
+        b
+    };
+    let (scan, frame, config) = (
+        dir.join("scan.npy"),
+        dir.join("frame.npy"),
+        dir.join("r.json"),
+    );
+    std::fs::write(&scan, npy("<f8", "(89478485, 3)")).unwrap();
+    std::fs::write(&frame, npy("<c16", "(8, 128, 262144)")).unwrap();
+    std::fs::write(
+        &config,
+        serde_json::to_vec(&caltag::radar::RadarConfig::paper()).unwrap(),
+    )
+    .unwrap();
+    let run = |args: String| {
+        Command::new("bash")
+            .args([
+                "-c",
+                &format!(
+                    "ulimit -v 1048576 && exec {} {args}",
+                    env!("CARGO_BIN_EXE_caltag")
+                ),
+            ])
+            .output()
+            .expect("run caltag under ulimit")
+    };
+    for args in [
+        format!("detect lidar {}", scan.display()),
+        format!(
+            "detect radar {} --config {}",
+            frame.display(),
+            config.display()
+        ),
+    ] {
+        let out = run(args.clone());
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(1), "{args}: {:?} {err}", out.status);
+        assert!(
+            err.contains("16 bytes") || err.contains("shape"),
+            "{args}: {err}"
+        );
+    }
+}

@@ -163,20 +163,51 @@ async fn every_error_code_answers_with_the_error_body() {
         (StatusCode::UNSUPPORTED_MEDIA_TYPE, "unsupported_media_type"),
     )
     .await;
-    let mut bad = caltag::radar::RadarConfig::paper();
-    bad.bandwidth_hz = -1.0;
-    let body = serde_json::to_vec(&serde_json::json!({"station": "x", "radar": bad})).unwrap();
-    let (s, v) = call(&app, "POST", "/v1/sessions", Some("application/json"), body).await;
-    assert_eq!(
-        (s, code(&v)),
-        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_config")
-    );
-    assert!(
-        v["error"]["message"]
-            .as_str()
-            .unwrap()
-            .contains("bandwidth_hz")
-    );
+    // A bad field, and settings that would hang the DSP pool on the first frame (F1), are
+    // refused at creation naming the field.
+    type Edit = fn(&mut caltag::radar::RadarConfig);
+    let bad_configs: [(&str, Edit); 2] = [
+        ("bandwidth_hz", |c| c.bandwidth_hz = -1.0),
+        ("max_oscillator_offset_ppm", |c| {
+            c.processing.max_oscillator_offset_ppm = 1e15
+        }),
+    ];
+    for (field, edit) in bad_configs {
+        let mut bad = caltag::radar::RadarConfig::paper();
+        edit(&mut bad);
+        let body = serde_json::to_vec(&serde_json::json!({"station": "x", "radar": bad})).unwrap();
+        let (s, v) = call(&app, "POST", "/v1/sessions", Some("application/json"), body).await;
+        assert_eq!(
+            (s, code(&v)),
+            (StatusCode::UNPROCESSABLE_ENTITY, "invalid_config")
+        );
+        assert!(
+            v["error"]["message"].as_str().unwrap().contains(field),
+            "{v}"
+        );
+    }
+    // Station names are Zenoh key segments and log words; vehicles are names, not payloads.
+    let radar = caltag::radar::RadarConfig::paper();
+    for body in [
+        serde_json::json!({"station": "eol/1", "radar": radar}),
+        serde_json::json!({"station": "eol*", "radar": radar}),
+        serde_json::json!({"station": "eol\u{0}", "radar": radar}),
+        serde_json::json!({"station": "x", "vehicle": "V".repeat(129), "radar": radar}),
+    ] {
+        let (s, v) = call(
+            &app,
+            "POST",
+            "/v1/sessions",
+            Some("application/json"),
+            serde_json::to_vec(&body).unwrap(),
+        )
+        .await;
+        assert_eq!(
+            (s, code(&v)),
+            (StatusCode::UNPROCESSABLE_ENTITY, "invalid_body"),
+            "{body}"
+        );
+    }
     let uri = format!("/v1/sessions/{id}/radar");
     let (s, v) = call(&app, "POST", &uri, Some("image/png"), vec![0; 10]).await;
     assert_eq!(
@@ -611,6 +642,18 @@ async fn a_roof_lidar_and_bumper_radar_station_calibrates_on_default_lidar_setti
             .await;
         }
     }
+    let (s, corr) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/correspondences"),
+        None,
+        Vec::new(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    for c in corr.as_array().unwrap() {
+        assert_eq!(c["lidar"]["scans"], 8, "a place's eight scans merge: {c}");
+    }
     let (s, sol) = call(
         &app,
         "POST",
@@ -663,7 +706,13 @@ async fn call_as(
 ) -> (StatusCode, serde_json::Value) {
     let mut req = Request::builder().method(method).uri(uri);
     if let Some(t) = token {
-        req = req.header("authorization", format!("Bearer {t}"));
+        // A bare token goes as `Bearer <token>`; a value with its own scheme goes as it is.
+        let value = if t.contains(' ') {
+            t.to_string()
+        } else {
+            format!("Bearer {t}")
+        };
+        req = req.header("authorization", value);
     }
     let body = match body {
         Some(b) => {
@@ -712,27 +761,226 @@ async fn station_tokens_isolate_sessions() {
     let (s, v) = call_as(&app, a, "POST", "/v1/sessions", body("A")).await;
     assert_eq!(s, StatusCode::CREATED);
     let id = v["id"].as_str().unwrap().to_string();
-    call_as(&app, b, "POST", "/v1/sessions", body("B")).await;
+    let (s, v) = call_as(&app, b, "POST", "/v1/sessions", body("B")).await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let b_id = v["id"].as_str().unwrap().to_string();
     let (s, v) = call_as(&app, b, "GET", &format!("/v1/sessions/{id}"), None).await;
     assert_eq!((s, code(&v)), (StatusCode::FORBIDDEN, "forbidden"));
     let (s, _) = call_as(&app, b, "DELETE", &format!("/v1/sessions/{id}"), None).await;
     assert_eq!(s, StatusCode::FORBIDDEN);
     let (s, v) = call_as(&app, b, "GET", "/v1/sessions", None).await;
     assert_eq!(s, StatusCode::OK);
-    assert!(
-        v["items"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .all(|x| x["station"] == "B"),
-        "{v}"
+    let ids: Vec<&str> = v["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x["id"].as_str().unwrap())
+        .collect();
+    assert_eq!(
+        ids,
+        [b_id.as_str()],
+        "station B lists its own session only: {v}"
     );
+    // The scheme is case-insensitive (RFC 9110); another scheme, a token's prefix or a token
+    // with a character more are refused.
+    let (s, _) = call_as(
+        &app,
+        Some("bearer   token-bbbbbbbbbbbbbbbb"),
+        "GET",
+        "/v1/sessions",
+        None,
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    for wrong in [
+        "Basic token-bbbbbbbbbbbbbbbb",
+        "Bearer token-bbbbbbbbbbbbbbb",
+        "Bearer token-bbbbbbbbbbbbbbbbb",
+        "Bearer  ",
+    ] {
+        let (s, _) = call_as(&app, Some(wrong), "GET", "/v1/sessions", None).await;
+        assert_eq!(s, StatusCode::UNAUTHORIZED, "{wrong}");
+    }
     let (s, _) = call_as(&app, b, "GET", "/v1/sessions?station=A", None).await;
     assert_eq!(s, StatusCode::FORBIDDEN);
     let (s, _) = call_as(&app, a, "GET", &format!("/v1/sessions/{id}"), None).await;
     assert_eq!(s, StatusCode::OK);
     let (s, _) = call_as(&app, None, "GET", "/healthz", None).await;
     assert_eq!(s, StatusCode::OK, "probes need no token");
+}
+
+/// A store whose every other session lookup fails (a pool timeout, a busy database), starting
+/// with the first: a station check skipped on the failure would let the next lookup load
+/// another station's session.
+struct LookupsFail(Arc<SqliteStore>, std::sync::atomic::AtomicUsize);
+
+impl caltag::store::Store for LookupsFail {
+    fn create_session(
+        &self,
+        new: caltag::session::model::NewSession,
+    ) -> caltag::store::BoxFuture<
+        '_,
+        Result<caltag::session::model::Session, caltag::store::StoreError>,
+    > {
+        self.0.create_session(new)
+    }
+    fn get_session<'a>(
+        &'a self,
+        id: &'a str,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<caltag::session::model::Session, caltag::store::StoreError>,
+    > {
+        if self
+            .1
+            .fetch_add(1, std::sync::atomic::Ordering::SeqCst)
+            .is_multiple_of(2)
+        {
+            Box::pin(async { Err(caltag::store::StoreError::Backend("pool timed out".into())) })
+        } else {
+            self.0.get_session(id)
+        }
+    }
+    fn list_sessions<'a>(
+        &'a self,
+        station: Option<&'a str>,
+        after: Option<&'a str>,
+        limit: usize,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<caltag::store::Page<caltag::session::model::Session>, caltag::store::StoreError>,
+    > {
+        self.0.list_sessions(station, after, limit)
+    }
+    fn delete_session<'a>(
+        &'a self,
+        id: &'a str,
+    ) -> caltag::store::BoxFuture<'a, Result<(), caltag::store::StoreError>> {
+        self.0.delete_session(id)
+    }
+    fn add_detection(
+        &self,
+        new: caltag::session::model::NewDetection,
+    ) -> caltag::store::BoxFuture<
+        '_,
+        Result<caltag::session::model::DetectionRecord, caltag::store::StoreError>,
+    > {
+        self.0.add_detection(new)
+    }
+    fn list_detections<'a>(
+        &'a self,
+        session_id: &'a str,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<Vec<caltag::session::model::DetectionRecord>, caltag::store::StoreError>,
+    > {
+        self.0.list_detections(session_id)
+    }
+    fn set_override<'a>(
+        &'a self,
+        session_id: &'a str,
+        position: i64,
+        state: Option<caltag::session::model::Override>,
+    ) -> caltag::store::BoxFuture<'a, Result<(), caltag::store::StoreError>> {
+        self.0.set_override(session_id, position, state)
+    }
+    fn list_overrides<'a>(
+        &'a self,
+        session_id: &'a str,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<Vec<(i64, caltag::session::model::Override)>, caltag::store::StoreError>,
+    > {
+        self.0.list_overrides(session_id)
+    }
+    fn add_solution<'a>(
+        &'a self,
+        session_id: &'a str,
+        solution: serde_json::Value,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<caltag::session::model::SolutionRecord, caltag::store::StoreError>,
+    > {
+        self.0.add_solution(session_id, solution)
+    }
+    fn latest_solution<'a>(
+        &'a self,
+        session_id: &'a str,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<Option<caltag::session::model::SolutionRecord>, caltag::store::StoreError>,
+    > {
+        self.0.latest_solution(session_id)
+    }
+    fn acquire_lease<'a>(
+        &'a self,
+        station: &'a str,
+        owner: &'a str,
+        ttl_s: f64,
+    ) -> caltag::store::BoxFuture<'a, Result<bool, caltag::store::StoreError>> {
+        self.0.acquire_lease(station, owner, ttl_s)
+    }
+    fn release_lease<'a>(
+        &'a self,
+        station: &'a str,
+        owner: &'a str,
+    ) -> caltag::store::BoxFuture<'a, Result<(), caltag::store::StoreError>> {
+        self.0.release_lease(station, owner)
+    }
+    fn ping(&self) -> caltag::store::BoxFuture<'_, Result<(), caltag::store::StoreError>> {
+        self.0.ping()
+    }
+    fn close(&self) -> caltag::store::BoxFuture<'_, ()> {
+        self.0.close()
+    }
+}
+
+#[tokio::test]
+async fn a_failing_session_lookup_fails_the_request_instead_of_skipping_the_station_check() {
+    let dir = std::env::temp_dir().join(format!("caltag-http-lookups-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let inner = Arc::new(SqliteStore::open(&dir).await.unwrap());
+    let tokens: std::collections::BTreeMap<String, String> = [
+        ("A".to_string(), "token-aaaaaaaaaaaaaaaa".to_string()),
+        ("B".to_string(), "token-bbbbbbbbbbbbbbbb".to_string()),
+    ]
+    .into();
+    let radar = serde_json::to_value(caltag::radar::RadarConfig::paper()).unwrap();
+    let store = Arc::new(LookupsFail(inner, Default::default()));
+    let app = app(AppState::new(Arc::new(Manager::new(store, 1)), 1 << 20).with_tokens(&tokens));
+    let (s, v) = call_as(
+        &app,
+        Some("token-aaaaaaaaaaaaaaaa"),
+        "POST",
+        "/v1/sessions",
+        Some(serde_json::json!({"station": "A", "radar": radar})),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let id = v["id"].as_str().unwrap();
+    for method in ["GET", "DELETE", "GET", "DELETE"] {
+        let (s, v) = call_as(
+            &app,
+            Some("token-bbbbbbbbbbbbbbbb"),
+            method,
+            &format!("/v1/sessions/{id}"),
+            None,
+        )
+        .await;
+        assert!(
+            s.is_server_error() || s == StatusCode::FORBIDDEN,
+            "{method}: {s} {v}"
+        );
+    }
+    let (s, v) = call_as(
+        &app,
+        Some("token-aaaaaaaaaaaaaaaa"),
+        "GET",
+        &format!("/v1/sessions/{id}"),
+        None,
+    )
+    .await;
+    assert!(s == StatusCode::OK || s.is_server_error(), "{s} {v}");
 }
 
 #[tokio::test]

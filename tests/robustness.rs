@@ -149,3 +149,69 @@ proptest! {
         prop_assert_eq!(r.is_ok(), fits, "row_step {} point_step {}", row_step, point_step);
     }
 }
+
+/// Processing settings that would make every frame cost seconds, or the detector's setup loop
+/// for minutes (1e15 ppm walks 5e11 candidate bins), are refused when the config is checked,
+/// naming the setting; the finest settings the resolution experiment uses stay valid.
+#[test]
+fn processing_settings_of_unbounded_cost_are_refused_naming_the_setting() {
+    type Edit = fn(&mut RadarConfig);
+    let refused: [(&str, Edit); 8] = [
+        ("processing.max_oscillator_offset_ppm", |c| {
+            c.processing.max_oscillator_offset_ppm = 1e15
+        }),
+        ("processing.max_oscillator_offset_ppm", |c| {
+            c.processing.max_oscillator_offset_ppm = 1e308
+        }),
+        ("processing.max_oscillator_offset_ppm", |c| {
+            c.processing.max_oscillator_offset_ppm = 10_001.0
+        }),
+        ("processing.music_range_grid_m", |c| {
+            c.processing.music_range_grid_m = 2e-7
+        }),
+        ("processing.music_angle_grid_rad", |c| {
+            c.processing.music_angle_grid_rad = 1e-7
+        }),
+        ("processing.range_fft_size", |c| {
+            c.processing.range_fft_size = 1 << 20
+        }),
+        ("processing.doppler_fft_size", |c| {
+            c.processing.doppler_fft_size = 1 << 20
+        }),
+        ("processing.subarray_len", |c| {
+            c.processing.subarray_len = Some(1 << 40)
+        }),
+    ];
+    for (field, edit) in refused {
+        let mut c = RadarConfig::paper();
+        edit(&mut c);
+        let e = TagDetector::new(&c)
+            .err()
+            .unwrap_or_else(|| panic!("{field}: accepted"));
+        assert_eq!(e.field, field, "{e:?}");
+        assert!(c.validate().is_err());
+    }
+    let accepted: [Edit; 4] = [
+        |_| {},
+        |c| c.processing.max_oscillator_offset_ppm = 10_000.0,
+        |c| c.processing.music_range_grid_m = 1e-4,
+        |c| {
+            c.processing.music_range_grid_m = 0.005;
+            c.processing.music_angle_grid_rad = 0.001f64.to_radians();
+        },
+    ];
+    for edit in accepted {
+        let mut c = RadarConfig::paper();
+        edit(&mut c);
+        let ratio = c.cost().total_s() / c.reference_cost().total_s();
+        assert!(
+            TagDetector::new(&c).is_ok(),
+            "{:?} ({ratio:.1}×)",
+            c.processing
+        );
+    }
+    assert_eq!(
+        RadarConfig::paper().cost(),
+        RadarConfig::paper().reference_cost()
+    );
+}

@@ -461,3 +461,57 @@ async fn racing_replicas_take_an_expired_lease_once(b: Backend) {
     drop((r1, r2));
     f.cleanup().await;
 }
+
+/// A data directory whose database was truncated to 0 bytes, deleted, or overwritten is refused
+/// at open with what to do, never served as an empty store; `--init` (open_with(.., true))
+/// begins an empty one on purpose.
+#[tokio::test]
+async fn a_damaged_or_lost_sqlite_database_is_refused_not_started_empty() {
+    let dir = std::env::temp_dir().join(format!("caltag-store-damage-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let db = dir.join("caltag.db");
+    let fill = || async {
+        let store = SqliteStore::open(&dir).await.unwrap();
+        store.create_session(new_session("A")).await.unwrap();
+        store.close().await;
+    };
+    let refused = |why: &str| {
+        let why = why.to_string();
+        let dir = dir.clone();
+        async move {
+            let e = SqliteStore::open(&dir)
+                .await
+                .err()
+                .unwrap_or_else(|| panic!("{why}: opened"));
+            let text = e.to_string();
+            assert!(matches!(e, StoreError::Corrupt(_)), "{why}: {e:?}");
+            assert!(
+                text.contains("--init") && text.contains("backup"),
+                "{why}: {text}"
+            );
+        }
+    };
+    fill().await;
+    std::fs::File::create(&db).unwrap();
+    refused("truncated to 0 bytes").await;
+    for suffix in ["", "-wal", "-shm"] {
+        let _ = std::fs::remove_file(dir.join(format!("caltag.db{suffix}")));
+    }
+    refused("deleted").await;
+    let store = SqliteStore::open_with(&dir, true).await.unwrap();
+    assert!(
+        store
+            .list_sessions(None, None, 10)
+            .await
+            .unwrap()
+            .items
+            .is_empty()
+    );
+    store.create_session(new_session("A")).await.unwrap();
+    store.close().await;
+    let mut bytes = std::fs::read(&db).unwrap();
+    bytes[..16].copy_from_slice(b"not a database!\0");
+    std::fs::write(&db, &bytes).unwrap();
+    refused("header overwritten").await;
+    let _ = std::fs::remove_dir_all(&dir);
+}

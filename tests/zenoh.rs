@@ -74,13 +74,14 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
         .await
         .unwrap();
 
-    let radar_pose = Pose2::new(0.12, -0.07, 3f64.to_radians());
+    // A vehicle at a station, as in the HTTP station test: roof LiDAR, bumper radar, tripods
+    // in the cluttered hall, no `lidar` settings; the service merges each place's scans.
+    let radar_pose = Pose2::new(2.0, -0.3, 3f64.to_radians());
     let mut rsim = RadarSim::paper();
     rsim.pose = radar_pose;
-    let lsim = LidarSim::default();
-    for (k, p) in common::places(radar_pose).into_iter().enumerate() {
-        let scene = Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]))
-            .facing([radar_pose.x, radar_pose.y]);
+    let lsim = common::station_lidar();
+    for (k, p) in common::station_places(radar_pose).into_iter().enumerate() {
+        let scene = common::station_scene(radar_pose, p, k);
         let att = serde_json::to_vec(&serde_json::json!({"position": k})).unwrap();
         let mut sent = 0;
         for f in 0..2 {
@@ -93,7 +94,7 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
             sent += 1;
         }
         for f in 0..5 {
-            let scan = lsim.simulate(&scene, 100 * k as u64 + f);
+            let scan = lsim.simulate(&scene, 100_000 + 100 * k as u64 + f);
             let msg = cdr::cloud_message(&scan.cloud.points, None, 16, false);
             z.put(
                 "caltag/eol-7/veh-1/lidar",
@@ -155,6 +156,12 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
     .unwrap();
     assert_eq!(c.0, 200);
     assert_eq!(c.1.as_array().unwrap().len(), 9);
+    for corr in c.1.as_array().unwrap() {
+        assert_eq!(
+            corr["lidar"]["scans"], 5,
+            "a place's five scans merge: {corr}"
+        );
+    }
     assert_eq!((e.0, &e.1["solution_id"]), (200, &sol["solution_id"]));
 
     // Bad samples answer on …/error and are counted; nothing crashes.
@@ -336,6 +343,66 @@ async fn station_defaults_and_a_ros_topic_need_no_create() {
     assert!((x - 4.0).hypot(y + 1.0) < 0.05, "{d}");
     let st = json(&query(z, "caltag/depot-3/veh-9/state", None).await.unwrap());
     assert_eq!(st["session"]["station"], "depot-3");
+    run.client.close().await.unwrap();
+    run.server.stop().await;
+}
+
+/// Samples for 1 100 sessions nobody created: each is answered `unknown_session` and leaves no
+/// queue or worker behind, so the live-queue cap (1 024) is never reached and a real session
+/// fed afterwards is served.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn keys_of_unknown_sessions_leave_no_queues_behind() {
+    let run = start("unknown", 8).await;
+    let z = &run.client;
+    // Creating the real session first takes the station's lease, so the ghosts' samples are
+    // processed, not held on standby.
+    let created = query(
+        z,
+        "caltag/eol-u/real/create",
+        Some(
+            serde_json::to_vec(&serde_json::json!({"radar": caltag::radar::RadarConfig::paper()}))
+                .unwrap(),
+        ),
+    )
+    .await
+    .unwrap();
+    assert_eq!(json(&created)["id"], "real");
+    let errors = z.declare_subscriber("caltag/eol-u/*/error").await.unwrap();
+    let n = 1100;
+    for k in 0..n {
+        z.put(format!("caltag/eol-u/ghost-{k}/radar"), vec![1u8])
+            .congestion_control(CongestionControl::Block)
+            .await
+            .unwrap();
+    }
+    let mut unknown = 0;
+    while unknown < n {
+        let s = tokio::time::timeout(Duration::from_secs(60), errors.recv_async())
+            .await
+            .unwrap_or_else(|_| panic!("{unknown} of {n} answered"))
+            .unwrap();
+        let code = json(&s.payload().to_bytes())["error"]["code"].clone();
+        assert_eq!(code, "unknown_session", "{}", s.key_expr());
+        unknown += 1;
+    }
+    let detections = z
+        .declare_subscriber("caltag/eol-u/real/detection/*")
+        .await
+        .unwrap();
+    let scene = Scene::preset(SceneKind::Open, Target::tag(4.0, -1.0));
+    let scan = LidarSim::default().simulate(&scene, 3);
+    let msg = cdr::cloud_message(&scan.cloud.points, None, 16, false);
+    z.put(
+        "caltag/eol-u/real/lidar",
+        cdr::encode_pointcloud2(&msg, false),
+    )
+    .congestion_control(CongestionControl::Block)
+    .await
+    .unwrap();
+    tokio::time::timeout(Duration::from_secs(60), detections.recv_async())
+        .await
+        .expect("the real session's scan is detected, not refused for the ghosts' queues")
+        .unwrap();
     run.client.close().await.unwrap();
     run.server.stop().await;
 }

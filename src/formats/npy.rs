@@ -90,6 +90,8 @@ pub enum NpyError {
         elements: u128,
         limit: usize,
     },
+    #[error("no memory for {0} bytes of .npy data")]
+    OutOfMemory(usize),
     #[error(".npy data is {actual} bytes but shape {shape:?} of {dtype} needs {expected}")]
     LengthMismatch {
         shape: Vec<usize>,
@@ -232,7 +234,7 @@ impl NpyReader {
             limits,
             pending: Vec::new(),
             payload: Some(Payload {
-                data: NpyData::with_capacity(kind, payload_bytes),
+                data: NpyData::empty(kind),
                 header,
                 received: 0,
             }),
@@ -242,6 +244,19 @@ impl NpyReader {
     /// The header, once its bytes have arrived.
     pub fn header(&self) -> Option<&NpyHeader> {
         self.payload.as_ref().map(|p| &p.header)
+    }
+
+    /// Allocates the whole payload the header announces at once, for a caller that has checked
+    /// the header and holds a budget for it; otherwise storage grows only as bytes arrive, so a
+    /// header that lies about its size costs nothing.
+    pub fn reserve(&mut self) -> Result<(), NpyError> {
+        match self.payload.as_mut() {
+            Some(p) => {
+                let total = p.header.payload_bytes / p.header.kind.item_size();
+                p.data.grow(total - p.data.len().min(total), total)
+            }
+            None => Ok(()),
+        }
     }
 
     pub fn push(&mut self, mut chunk: &[u8]) -> Result<(), NpyError> {
@@ -257,7 +272,7 @@ impl NpyReader {
             let rest = self.pending.split_off(end);
             self.pending.clear();
             self.payload = Some(Payload {
-                data: NpyData::with_capacity(header.kind, header.payload_bytes),
+                data: NpyData::empty(header.kind),
                 header,
                 received: 0,
             });
@@ -276,6 +291,7 @@ impl NpyReader {
         }
         p.received += chunk.len();
         let item = p.header.kind.item_size();
+        let total = p.header.payload_bytes / item;
         if !self.pending.is_empty() {
             let take = (item - self.pending.len()).min(chunk.len());
             self.pending.extend_from_slice(&chunk[..take]);
@@ -283,11 +299,13 @@ impl NpyReader {
             if self.pending.len() < item {
                 return Ok(());
             }
+            p.data.grow(1, total)?;
             p.data
                 .append(p.header.kind, p.header.big_endian, &self.pending);
             self.pending.clear();
         }
         let whole = chunk.len() / item * item;
+        p.data.grow(whole / item, total)?;
         p.data
             .append(p.header.kind, p.header.big_endian, &chunk[..whole]);
         self.pending.extend_from_slice(&chunk[whole..]);
@@ -539,15 +557,37 @@ fn parse_descr(descr: &str) -> Result<(Kind, bool), NpyError> {
 }
 
 impl NpyData {
-    fn with_capacity(kind: Kind, payload_bytes: usize) -> NpyData {
-        let n = payload_bytes / kind.item_size();
+    fn empty(kind: Kind) -> NpyData {
         match kind {
-            Kind::I16 => NpyData::I16(Vec::with_capacity(n)),
-            Kind::I32 => NpyData::I32(Vec::with_capacity(n)),
-            Kind::F32 => NpyData::F32(Vec::with_capacity(n)),
-            Kind::F64 => NpyData::F64(Vec::with_capacity(n)),
-            Kind::C64 => NpyData::C64(Vec::with_capacity(n)),
-            Kind::C128 => NpyData::C128(Vec::with_capacity(n)),
+            Kind::I16 => NpyData::I16(Vec::new()),
+            Kind::I32 => NpyData::I32(Vec::new()),
+            Kind::F32 => NpyData::F32(Vec::new()),
+            Kind::F64 => NpyData::F64(Vec::new()),
+            Kind::C64 => NpyData::C64(Vec::new()),
+            Kind::C128 => NpyData::C128(Vec::new()),
+        }
+    }
+
+    /// Room for `more` items, growing geometrically up to the `total` the header announced (so a
+    /// stream of small chunks reallocates O(log n) times and never beyond the payload), with
+    /// allocation failure an error, not an abort.
+    fn grow(&mut self, more: usize, total: usize) -> Result<(), NpyError> {
+        fn grow<T>(v: &mut Vec<T>, more: usize, total: usize) -> Result<(), NpyError> {
+            let need = v.len() + more;
+            if need <= v.capacity() {
+                return Ok(());
+            }
+            let target = (2 * v.capacity()).max(4096).min(total).max(need);
+            v.try_reserve_exact(target - v.len())
+                .map_err(|_| NpyError::OutOfMemory(target * std::mem::size_of::<T>()))
+        }
+        match self {
+            NpyData::I16(v) => grow(v, more, total),
+            NpyData::I32(v) => grow(v, more, total),
+            NpyData::F32(v) => grow(v, more, total),
+            NpyData::F64(v) => grow(v, more, total),
+            NpyData::C64(v) => grow(v, more, total),
+            NpyData::C128(v) => grow(v, more, total),
         }
     }
 

@@ -46,7 +46,31 @@ struct Field {
 
 pub const MAX_POINTS: usize = 50_000_000;
 
+/// What a file may make the reader allocate, checked from its header before any of it is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ReadLimits {
+    pub max_points: usize,
+    /// Bytes a binary_compressed block may declare it expands to.
+    pub max_decompressed_bytes: usize,
+}
+
+impl Default for ReadLimits {
+    fn default() -> Self {
+        ReadLimits {
+            max_points: MAX_POINTS,
+            max_decompressed_bytes: 2 << 30,
+        }
+    }
+}
+
+/// An LZF stream yields at most 88 bytes per input byte (a 3-byte back-reference copies 264).
+const LZF_MAX_RATIO: usize = 88;
+
 pub fn read(bytes: &[u8]) -> Result<PcdCloud, PcdError> {
+    read_with_limits(bytes, ReadLimits::default())
+}
+
+pub fn read_with_limits(bytes: &[u8], limits: ReadLimits) -> Result<PcdCloud, PcdError> {
     let mut pos = 0;
     let mut fields: Vec<Field> = Vec::new();
     let (mut sizes, mut types, mut counts) = (None, None, None);
@@ -207,10 +231,10 @@ pub fn read(bytes: &[u8]) -> Result<PcdCloud, PcdError> {
             "WIDTH × HEIGHT = {w} × {h} disagrees with POINTS {n}"
         )));
     }
-    if n > MAX_POINTS {
+    if n > limits.max_points {
         return Err(PcdError::TooLarge {
             points: n as u64,
-            limit: MAX_POINTS,
+            limit: limits.max_points,
         });
     }
     let find = |name: &str| fields.iter().position(|f| f.name == name);
@@ -259,6 +283,17 @@ pub fn read(bytes: &[u8]) -> Result<PcdCloud, PcdError> {
             if usize_ != need {
                 return Err(PcdError::Compressed(format!(
                     "uncompressed size {usize_} but {n} points need {need}"
+                )));
+            }
+            if usize_ > limits.max_decompressed_bytes {
+                return Err(PcdError::Compressed(format!(
+                    "the block expands to {usize_} bytes, more than the {} allowed",
+                    limits.max_decompressed_bytes
+                )));
+            }
+            if usize_ > csize.saturating_mul(LZF_MAX_RATIO).saturating_add(32) {
+                return Err(PcdError::Compressed(format!(
+                    "{csize} compressed bytes cannot expand to the {usize_} declared"
                 )));
             }
             if data.len() < 8 + csize {
@@ -381,6 +416,27 @@ fn read_ascii(
         return Err(PcdError::Truncated(format!("{count} ascii points of {n}")));
     }
     Ok(cols)
+}
+
+/// The bytes a binary_compressed file's block declares it expands to, read off the header
+/// without decoding anything: a caller's memory budget can count them before the work starts.
+/// `None` for other encodings or a header that does not say.
+pub fn declared_expansion(bytes: &[u8]) -> Option<usize> {
+    let head = &bytes[..bytes.len().min(1 << 16)];
+    let mut pos = 0;
+    while pos < head.len() {
+        let end = head[pos..].iter().position(|&b| b == b'\n')? + pos;
+        let line = std::str::from_utf8(&head[pos..end]).ok()?.trim();
+        if let Some(rest) = line.strip_prefix("DATA") {
+            if !rest.trim().eq_ignore_ascii_case("binary_compressed") {
+                return None;
+            }
+            let sizes = bytes.get(end + 1..end + 9)?;
+            return Some(u32::from_le_bytes(sizes[4..8].try_into().ok()?) as usize);
+        }
+        pos = end + 1;
+    }
+    None
 }
 
 /// LZF decompression (liblzf's format, as PCL writes it), bounded by `expected` output bytes.

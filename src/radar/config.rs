@@ -186,6 +186,50 @@ fn err(field: &str, message: impl Into<String>) -> ConfigError {
 /// Largest cube the detector accepts, in samples (antennas × chirps × samples).
 pub const MAX_CUBE_SAMPLES: usize = 1 << 26;
 
+/// Largest oscillator offset a search may allow for (ppm): a tag's crystal is within ±100 ppm, a
+/// free-running RC oscillator within ±1 %.
+pub const MAX_OSCILLATOR_OFFSET_PPM: f64 = 10_000.0;
+
+/// Finest MUSIC grids: 0.1 mm and 1e-5 rad, a hundredth of the Cramér–Rao bound of a strong tag
+/// on the paper's radar (≈ 1 cm and 1e-3 rad at 20 dB); the off-grid refinement goes finer.
+pub const MIN_RANGE_GRID_M: f64 = 1e-4;
+pub const MIN_ANGLE_GRID_RAD: f64 = 1e-5;
+
+/// How many times the default processing's estimated cost for the same radar a session's
+/// processing settings may make one detection cost.
+pub const MAX_COST_RATIO: f64 = 20.0;
+
+/// One detection's estimated cost (s, on one core of the reference machine), term by term, so
+/// a refusal can name the setting that drives it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CostEstimate {
+    /// Range FFT of every chirp of every antenna (`processing.range_fft_size`).
+    pub range_fft_s: f64,
+    /// Doppler FFTs over the search region's bins (`processing.doppler_fft_size`, the region's
+    /// width with `processing.max_oscillator_offset_ppm`).
+    pub doppler_fft_s: f64,
+    /// Range MUSIC pseudo-spectrum over ±1.5 bins around both harmonics
+    /// (`processing.music_range_grid_m`).
+    pub range_music_s: f64,
+    /// Angle MUSIC over ±90° (`processing.music_angle_grid_rad`).
+    pub angle_music_s: f64,
+}
+
+impl CostEstimate {
+    pub fn total_s(&self) -> f64 {
+        self.range_fft_s + self.doppler_fft_s + self.range_music_s + self.angle_music_s
+    }
+
+    fn terms(&self) -> [(&'static str, f64); 4] {
+        [
+            ("processing.range_fft_size", self.range_fft_s),
+            ("processing.doppler_fft_size", self.doppler_fft_s),
+            ("processing.music_range_grid_m", self.range_music_s),
+            ("processing.music_angle_grid_rad", self.angle_music_s),
+        ]
+    }
+}
+
 impl RadarConfig {
     /// The paper's radar (INRAS 24 GHz, 250 MHz, 2 MHz real sampling) with the default tag.
     pub fn paper() -> Self {
@@ -273,6 +317,39 @@ impl RadarConfig {
     /// Beat-frequency extent of the tag region beyond f_m: Δf_max + α (Hz).
     pub fn tag_band_hz(&self) -> f64 {
         self.beat_hz(self.tag.max_range_m + self.tag.range_margin_m)
+    }
+
+    /// Estimated cost of one detection. The rates are measured on the paper's radar (a 1024-point
+    /// real FFT 1.2 µs, a complex one 2.5 µs, 0.5 µs a range-MUSIC point, 0.12 µs an 8-antenna
+    /// angle point); only the ratio to [`RadarConfig::reference_cost`] is used.
+    pub fn cost(&self) -> CostEstimate {
+        let p = &self.processing;
+        let n_log_n = |n: usize| n as f64 * (n.max(2) as f64).log2();
+        let (a, c) = (self.rx_antennas as f64, self.chirps_per_frame as f64);
+        let df = self.sample_rate_hz / p.range_fft_size as f64;
+        let drift = self.tag.modulation_hz * p.max_oscillator_offset_ppm * 1e-6;
+        let region_bins = (2.0 * self.tag_band_hz() + 4.0 * drift) / df + 8.0;
+        let grid_hz = p.music_range_grid_m / self.metres_per_hz();
+        CostEstimate {
+            range_fft_s: a * c * n_log_n(p.range_fft_size) * 0.12e-9,
+            doppler_fft_s: region_bins * a * n_log_n(p.doppler_fft_size) * 0.25e-9,
+            range_music_s: 2.0 * 3.0 * df / grid_hz * 0.5e-6,
+            angle_music_s: std::f64::consts::PI / p.music_angle_grid_rad
+                * 0.12e-6
+                * (a / 8.0).powi(2),
+        }
+    }
+
+    /// The cost of the same radar and tag under the default processing (FFT sizes raised to the
+    /// next power of two that holds the cube where the defaults are too short).
+    pub fn reference_cost(&self) -> CostEstimate {
+        let mut r = self.clone();
+        r.processing = Processing {
+            range_fft_size: self.samples_per_chirp.next_power_of_two().max(1024),
+            doppler_fft_size: self.chirps_per_frame.next_power_of_two().max(1024),
+            ..Processing::default()
+        };
+        r.cost()
     }
 
     /// Checks every field; returns warnings for conditions that do not stop processing.
@@ -385,11 +462,17 @@ impl RadarConfig {
         }
         positive("processing.music_range_grid_m", p.music_range_grid_m)?;
         positive("processing.music_angle_grid_rad", p.music_angle_grid_rad)?;
-        if p.music_range_grid_m > 1.0 {
-            return Err(err("processing.music_range_grid_m", "must be ≤ 1 m"));
+        if !(MIN_RANGE_GRID_M..=1.0).contains(&p.music_range_grid_m) {
+            return Err(err(
+                "processing.music_range_grid_m",
+                format!("must be {MIN_RANGE_GRID_M} to 1 m"),
+            ));
         }
-        if p.music_angle_grid_rad > 0.2 {
-            return Err(err("processing.music_angle_grid_rad", "must be ≤ 0.2 rad"));
+        if !(MIN_ANGLE_GRID_RAD..=0.2).contains(&p.music_angle_grid_rad) {
+            return Err(err(
+                "processing.music_angle_grid_rad",
+                format!("must be {MIN_ANGLE_GRID_RAD} to 0.2 rad"),
+            ));
         }
         if !p.detection_threshold_db.is_finite() {
             return Err(err("processing.detection_threshold_db", "must be finite"));
@@ -403,8 +486,38 @@ impl RadarConfig {
                 "must be between 1 and chirps_per_frame",
             ));
         }
-        if !(p.max_oscillator_offset_ppm.is_finite() && p.max_oscillator_offset_ppm >= 0.0) {
-            return Err(err("processing.max_oscillator_offset_ppm", "must be ≥ 0"));
+        if !(0.0..=MAX_OSCILLATOR_OFFSET_PPM).contains(&p.max_oscillator_offset_ppm) {
+            return Err(err(
+                "processing.max_oscillator_offset_ppm",
+                format!("must be 0 to {MAX_OSCILLATOR_OFFSET_PPM} ppm"),
+            ));
+        }
+        if let Some(l) = p.subarray_len
+            && !(3..=self.samples_per_chirp).contains(&l)
+        {
+            return Err(err(
+                "processing.subarray_len",
+                "must be 3 to samples_per_chirp",
+            ));
+        }
+        let (cost, reference) = (self.cost(), self.reference_cost());
+        let ratio = cost.total_s() / reference.total_s();
+        if ratio.is_nan() || ratio > MAX_COST_RATIO {
+            let (field, _) = cost
+                .terms()
+                .into_iter()
+                .zip(reference.terms())
+                .map(|((f, v), (_, r))| (f, v - r))
+                .max_by(|a, b| a.1.total_cmp(&b.1))
+                .unwrap_or(("processing", 0.0));
+            return Err(err(
+                field,
+                format!(
+                    "makes one detection cost about {ratio:.0}× the default processing's for this radar (≈ {:.1} ms against {:.1} ms); at most {MAX_COST_RATIO}×",
+                    cost.total_s() * 1e3,
+                    reference.total_s() * 1e3
+                ),
+            ));
         }
         if let Some(cal) = &self.rx_calibration {
             if cal.len() != self.rx_antennas {

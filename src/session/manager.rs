@@ -10,6 +10,7 @@ use crate::lidar::{self, LidarConfig, LidarOutcome, PointCloud};
 use crate::radar::config::Sampling;
 use crate::radar::tag::TagWorkspace;
 use crate::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
+use crate::session::dwell::{Board, DwellCache, DwellRule};
 use crate::session::model::{
     DetectionRecord, Fence, FrameMeta, NewDetection, NewSession, Override, Sensor, Session,
     SessionConfig, SolutionRecord, Tolerances, Verdict,
@@ -61,9 +62,10 @@ pub struct CreateSession {
     #[schema(min_length = 1, max_length = 64, pattern = "^[A-Za-z0-9_-]+$")]
     pub id: Option<String>,
     /// The calibration station; with tokens on, the caller's own.
-    #[schema(min_length = 1, max_length = 128, pattern = r"\S")]
+    #[schema(min_length = 1, max_length = 128, pattern = "^[A-Za-z0-9_-]+$")]
     pub station: String,
     /// The vehicle being calibrated, e.g. its VIN.
+    #[schema(max_length = 128)]
     pub vehicle: Option<String>,
     pub radar: RadarConfig,
     #[serde(default)]
@@ -141,6 +143,7 @@ pub struct Manager {
     /// Detectors (FFT plans, windows) built once per session, with their workspaces.
     detectors: Mutex<HashMap<String, Arc<DetectorSlot>>>,
     dsp_threads: usize,
+    dwell: Arc<DwellCache>,
 }
 
 /// A session's detector and the workspaces of the DSP workers that ran it: a worker takes one
@@ -173,6 +176,7 @@ impl Manager {
             dsp: Semaphore::new(dsp_threads.max(1)),
             detectors: Mutex::new(HashMap::new()),
             dsp_threads: dsp_threads.max(1),
+            dwell: Arc::new(DwellCache::default()),
         }
     }
 
@@ -200,10 +204,20 @@ impl Manager {
     }
 
     pub async fn create(&self, req: CreateSession) -> Result<Session, SessionError> {
-        if req.station.trim().is_empty() || req.station.len() > 128 {
+        if !valid_station(&req.station) {
             return Err(SessionError::unprocessable(
                 "invalid_body",
-                "`station` must be 1–128 characters",
+                "`station` must be 1–128 characters of A–Z, a–z, 0–9, `_` and `-`",
+            ));
+        }
+        if req
+            .vehicle
+            .as_ref()
+            .is_some_and(|v| v.chars().count() > 128)
+        {
+            return Err(SessionError::unprocessable(
+                "invalid_body",
+                "`vehicle` must be at most 128 characters",
             ));
         }
         if let Some(id) = &req.id
@@ -243,29 +257,38 @@ impl Manager {
         if let Ok(mut c) = self.detectors.lock() {
             c.remove(id);
         }
+        self.dwell.forget(id);
         Ok(())
     }
 
-    fn tag_detector(&self, session: &Session) -> Result<Arc<DetectorSlot>, SessionError> {
-        let mut cache = self
+    /// The session's detector, built on the DSP pool the first time (its cost is bounded by
+    /// the config's validation), never under the cache's lock.
+    async fn tag_detector(&self, session: &Session) -> Result<Arc<DetectorSlot>, SessionError> {
+        let poisoned = || SessionError::Internal("detector cache poisoned".into());
+        if let Some(d) = self
             .detectors
             .lock()
-            .map_err(|_| SessionError::Internal("detector cache poisoned".into()))?;
-        if let Some(d) = cache.get(&session.id) {
+            .map_err(|_| poisoned())?
+            .get(&session.id)
+        {
             return Ok(d.clone());
         }
+        let config = session.config.radar.clone();
+        let detector = self
+            .run_dsp(move || TagDetector::new(&config))
+            .await?
+            .map_err(|e| SessionError::unprocessable("invalid_config", e.to_string()))?;
         let d = Arc::new(DetectorSlot {
-            detector: TagDetector::new(&session.config.radar)
-                .map_err(|e| SessionError::unprocessable("invalid_config", e.to_string()))?,
+            detector,
             spare: Mutex::new(Vec::new()),
             keep: self.dsp_threads,
         });
+        let mut cache = self.detectors.lock().map_err(|_| poisoned())?;
         // Bounded: a station works on a handful of sessions at a time.
         if cache.len() >= 256 {
             cache.clear();
         }
-        cache.insert(session.id.clone(), d.clone());
-        Ok(d)
+        Ok(cache.entry(session.id.clone()).or_insert(d).clone())
     }
 
     /// Detects the tag in a decoded frame and records the outcome, found or not.
@@ -279,7 +302,7 @@ impl Manager {
         check_timestamp(meta)?;
         let cube = Cube::from_npy(array, &session.config.radar)
             .map_err(|e| SessionError::unprocessable("invalid_frame", e.to_string()))?;
-        let det = self.tag_detector(session)?;
+        let det = self.tag_detector(session).await?;
         let outcome = self
             .run_dsp(move || det.detect(&cube))
             .await?
@@ -292,7 +315,8 @@ impl Manager {
             .await
     }
 
-    /// Detects the fiducial in a decoded scan and records the outcome, found or not.
+    /// Detects the fiducial in a decoded scan merged with the earlier scans of its dwell (see
+    /// [`DwellCache`]) and records the outcome, found or not.
     pub async fn record_lidar(
         &self,
         session: &Session,
@@ -302,7 +326,34 @@ impl Manager {
     ) -> Result<DetectionRecord, SessionError> {
         check_timestamp(meta)?;
         let cfg = session.config.lidar.clone();
-        let outcome = self.run_dsp(move || lidar::detect(&cloud, &cfg)).await?;
+        let rule = DwellRule {
+            scans: session.config.pairing.lidar_merge_scans,
+            window_s: session.config.pairing.lidar_merge_window_s,
+        };
+        let t_s = meta.timestamp_s.unwrap_or_else(crate::store::now_s);
+        let (dwell, id) = (self.dwell.clone(), session.id.clone());
+        let (position, key) = (meta.position, meta.idempotency_key.clone());
+        let outcome = self
+            .run_dsp(move || {
+                let newest = (rule.scans > 1).then(|| cloud.clone());
+                let merged = dwell.merge(&id, cloud, position, t_s, key.as_deref(), rule);
+                let mut outcome = lidar::detect(&merged, &cfg);
+                let size = cfg.fiducial_size_m;
+                if let (LidarOutcome::Found(board), Some(newest)) = (&outcome, newest)
+                    && merged.scans > 1
+                    && !Board::of(board, size).still_there(&newest.points)
+                {
+                    dwell.restart(&id);
+                    outcome = lidar::detect(&newest, &cfg);
+                }
+                let board = match &outcome {
+                    LidarOutcome::Found(d) => Some(Board::of(d, size)),
+                    LidarOutcome::NotFound(_) => None,
+                };
+                dwell.found(&id, board);
+                outcome
+            })
+            .await?;
         let xy = match &outcome {
             LidarOutcome::Found(d) => Some([d.x_m, d.y_m]),
             LidarOutcome::NotFound(_) => None,
@@ -472,6 +523,13 @@ impl Manager {
 }
 
 /// A name fit for a key-expression segment and a URL path segment.
+/// A station name: 1–128 of the id alphabet, so it is one Zenoh key segment and one log word.
+pub fn valid_station(s: &str) -> bool {
+    (1..=128).contains(&s.len())
+        && s.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
+}
+
 pub fn valid_name(s: &str) -> bool {
     (1..=64).contains(&s.len())
         && s.bytes()

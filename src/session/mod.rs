@@ -1,6 +1,8 @@
 //! Calibration sessions: what a station creates per vehicle, and what is recorded in it.
 
+pub mod dwell;
 pub mod export;
+pub mod ingest;
 pub mod lease;
 pub mod manager;
 pub mod model;

@@ -29,6 +29,11 @@ pub struct PairingConfig {
     pub min_frames: usize,
     /// Consecutive detections away from a segment that end it (fewer are strays).
     pub break_frames: usize,
+    /// Most LiDAR scans merged into one detection (this one included): each scan is detected
+    /// with the session's earlier scans of its dwell. 1 detects each scan alone; at most 20.
+    pub lidar_merge_scans: usize,
+    /// Scans without a `position` merge when taken within this long of each other (s).
+    pub lidar_merge_window_s: f64,
 }
 
 impl Default for PairingConfig {
@@ -38,6 +43,8 @@ impl Default for PairingConfig {
             dwell_s: 1.0,
             min_frames: 3,
             break_frames: 2,
+            lidar_merge_scans: 10,
+            lidar_merge_window_s: 1.0,
         }
     }
 }
@@ -53,6 +60,14 @@ impl PairingConfig {
         if self.min_frames == 0 || self.break_frames == 0 {
             return Err("pairing.min_frames and pairing.break_frames must be at least 1".into());
         }
+        if !(1..=20).contains(&self.lidar_merge_scans) {
+            return Err("pairing.lidar_merge_scans must be 1 to 20".into());
+        }
+        if !(self.lidar_merge_window_s.is_finite()
+            && (0.0..=60.0).contains(&self.lidar_merge_window_s))
+        {
+            return Err("pairing.lidar_merge_window_s must be 0 to 60 seconds".into());
+        }
         Ok(())
     }
 }
@@ -60,15 +75,23 @@ impl PairingConfig {
 /// One sensor's aggregate at a position.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct SideAggregate {
-    /// Per-axis median of the found detections (robust to a stray frame), in the sensor's frame.
+    /// Per-axis median (robust to a stray frame) of the found detections made on the most
+    /// scans, in the sensor's frame.
     pub x_m: f64,
     pub y_m: f64,
-    /// Found detections aggregated.
+    /// Found detections in the position.
     pub found: usize,
     /// Frames uploaded for this position, found or not.
     pub frames: usize,
-    /// Standard deviation of the found detections per axis (m).
+    /// Standard deviation per axis (m) of the detections the position is taken from.
     pub spread_m: [f64; 2],
+    /// Scans merged in each of those detections (LiDAR dwells; 1 for radar frames).
+    #[serde(default = "one")]
+    pub scans: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -115,11 +138,27 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
+/// The per-axis median of the found detections made on the most scans: a LiDAR upload is
+/// detected on its dwell so far, so a position's later detections see more of the board than
+/// its first, and they overlap (a median over all would count one scan many times).
 fn aggregate(records: &[&DetectionRecord]) -> Option<SideAggregate> {
-    let pts: Vec<[f64; 2]> = records.iter().filter_map(|r| r.xy_m).collect();
-    if pts.is_empty() {
-        return None;
-    }
+    let scans = |r: &DetectionRecord| {
+        r.detail
+            .get("scans")
+            .and_then(|s| s.as_u64())
+            .map_or(1, |s| s.max(1) as usize)
+    };
+    let found: Vec<&DetectionRecord> = records
+        .iter()
+        .copied()
+        .filter(|r| r.xy_m.is_some())
+        .collect();
+    let most = found.iter().map(|r| scans(r)).max()?;
+    let pts: Vec<[f64; 2]> = found
+        .iter()
+        .filter(|r| scans(r) == most)
+        .filter_map(|r| r.xy_m)
+        .collect();
     let n = pts.len() as f64;
     let std = |k: usize| {
         let m = pts.iter().map(|p| p[k]).sum::<f64>() / n;
@@ -128,9 +167,10 @@ fn aggregate(records: &[&DetectionRecord]) -> Option<SideAggregate> {
     Some(SideAggregate {
         x_m: median(pts.iter().map(|p| p[0]).collect()),
         y_m: median(pts.iter().map(|p| p[1]).collect()),
-        found: pts.len(),
+        found: found.len(),
         frames: records.len(),
         spread_m: [std(0), std(1)],
+        scans: most,
     })
 }
 
@@ -507,5 +547,42 @@ mod tests {
         let c = correspondences(&d, &[], &PairingConfig::default());
         assert_eq!(c.len(), 1);
         assert!(c[0].t_start_s.unwrap() > 1e9);
+    }
+
+    #[test]
+    fn a_position_is_taken_from_its_detections_on_the_most_scans() {
+        // A dwell detected scan by scan: the first two, on one and two scans, picked a
+        // look-alike 1.5 m off; the three on three to five scans found the board.
+        let mut d = Vec::new();
+        for k in 0..5 {
+            let mut r = det(k, Sensor::Lidar, k as f64, None);
+            r.position = Some(0);
+            r.xy_m = Some(if k < 2 {
+                [6.5, 1.0]
+            } else {
+                [5.0, 1.0 + 1e-3 * k as f64]
+            });
+            r.detail = serde_json::json!({"status": "found", "scans": k + 1});
+            d.push(r);
+        }
+        let mut r = det(9, Sensor::Radar, 0.0, Some([4.0, 0.0]));
+        r.position = Some(0);
+        d.push(r);
+        let c = correspondences(&d, &[], &PairingConfig::default());
+        let l = c[0].lidar.as_ref().unwrap();
+        assert_eq!((l.x_m, l.scans, l.found, l.frames), (5.0, 5, 5, 5));
+        assert!((l.y_m - 1.004).abs() < 1e-12, "{}", l.y_m);
+        assert_eq!(l.spread_m, [0.0, 0.0]);
+        assert_eq!(c[0].radar.as_ref().unwrap().scans, 1);
+        // Without merging every detection has one scan: the median over all of them.
+        for r in d.iter_mut().filter(|r| r.sensor == Sensor::Lidar) {
+            r.detail = serde_json::json!({"status": "found", "scans": 1});
+        }
+        let l = correspondences(&d, &[], &PairingConfig::default())[0]
+            .lidar
+            .clone()
+            .unwrap();
+        assert_eq!((l.x_m, l.scans), (5.0, 1));
+        assert!(l.spread_m[0] > 0.5);
     }
 }

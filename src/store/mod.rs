@@ -126,6 +126,7 @@ pub async fn open(
     url: Option<&str>,
     data_dir: &std::path::Path,
     max_connections: u32,
+    init: bool,
 ) -> Result<std::sync::Arc<dyn Store>, StoreError> {
     match url {
         Some(u) if u.starts_with("postgres://") || u.starts_with("postgresql://") => Ok(
@@ -133,13 +134,15 @@ pub async fn open(
         ),
         Some(u) if u.starts_with("sqlite://") => {
             let dir = std::path::Path::new(u.trim_start_matches("sqlite://"));
-            Ok(std::sync::Arc::new(sqlite::SqliteStore::open(dir).await?))
+            Ok(std::sync::Arc::new(
+                sqlite::SqliteStore::open_with(dir, init).await?,
+            ))
         }
         Some(other) => Err(StoreError::Backend(format!(
             "database_url `{other}`: expected postgres://… or sqlite://DIR"
         ))),
         None => Ok(std::sync::Arc::new(
-            sqlite::SqliteStore::open(data_dir).await?,
+            sqlite::SqliteStore::open_with(data_dir, init).await?,
         )),
     }
 }

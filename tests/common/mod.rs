@@ -186,13 +186,11 @@ pub fn places(radar_pose: caltag::sim::Pose2) -> Vec<[f64; 2]> {
     out
 }
 
-/// A vehicle at a station: a 64-beam LiDAR on the roof 1.9 m up and the radar in the bumper
-/// 2 m ahead of it, 0.3 m right; the tag on a photo tripod at the radar's height (0.5 m).
-pub const STATION_RADAR_HEIGHT_M: f64 = 0.5;
-pub const STATION_LIDAR_HEIGHT_M: f64 = 1.9;
-
+/// A vehicle at a station ([`caltag::experiment::Geometry::Station`]): a 64-beam LiDAR on the
+/// roof 1.9 m up and the radar in the bumper 2 m ahead of it, 0.3 m right; the tag on a photo
+/// tripod at the radar's height (0.5 m).
 pub fn station_lidar() -> caltag::sim::lidar::LidarSim {
-    caltag::sim::lidar::LidarSim::roof(caltag::sim::lidar::Head::os1(64), STATION_LIDAR_HEIGHT_M)
+    caltag::experiment::Geometry::Station.lidar()
 }
 
 /// Nine places on a 3 × 3 pattern ahead of a bumper radar (3/6/9.5 m, ±30°), turned further
@@ -225,16 +223,13 @@ pub fn station_places(radar_pose: caltag::sim::Pose2) -> Vec<[f64; 2]> {
 /// The station's scene for place `k`: the cluttered hall as found (ramp, ceiling, distractors),
 /// the tag on its tripod at the radar's height facing the radar.
 pub fn station_scene(radar_pose: caltag::sim::Pose2, p: [f64; 2], k: usize) -> caltag::sim::Scene {
-    use caltag::sim::{Scene, SceneKind, Target};
-    let radar_xy = [radar_pose.x, radar_pose.y];
-    Scene::station(
+    use caltag::sim::{SceneKind, Target};
+    caltag::experiment::Geometry::Station.scene(
         SceneKind::Cluttered,
         Target::tag(p[0], p[1]),
-        STATION_RADAR_HEIGHT_M,
-        &[[0.0, 0.0], radar_xy],
+        &radar_pose,
         k as u64,
     )
-    .facing(radar_xy)
 }
 
 /// A solution's distance from the simulated pose: translation (m) and yaw (degrees, for the

@@ -17,8 +17,11 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, patch, post};
 use axum::{Json, Router};
 use error::ApiError;
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::sync::Arc;
+
+/// Longest an upload waits for room in the body budget.
+pub const BUDGET_WAIT: std::time::Duration = std::time::Duration::from_secs(30);
 
 /// Room for request bodies in memory, in KiB (see `max_inflight_body_bytes`).
 #[derive(Clone)]
@@ -44,8 +47,8 @@ pub struct AppState {
     pub manager: Arc<Manager>,
     pub max_body_bytes: usize,
     body_budget: BodyBudget,
-    /// Bearer token → station; empty: no authentication.
-    tokens: Arc<HashMap<String, String>>,
+    /// (bearer token, station); empty: no authentication.
+    tokens: Arc<Vec<(String, String)>>,
 }
 
 impl AppState {
@@ -56,7 +59,7 @@ impl AppState {
             manager,
             max_body_bytes,
             body_budget: BodyBudget::new(max_body_bytes.saturating_mul(4), max_body_bytes),
-            tokens: Arc::new(HashMap::new()),
+            tokens: Arc::new(Vec::new()),
         }
     }
 
@@ -66,18 +69,41 @@ impl AppState {
         self
     }
 
-    /// Waits until `bytes` more of request body fit in memory.
+    /// Waits until `bytes` more of request body fit in memory, at most [`BUDGET_WAIT`] (then 503
+    /// with `Retry-After`).
     pub(crate) async fn reserve_body(&self, bytes: usize) -> Result<BodyPermit, ApiError> {
-        let kib = bytes.div_ceil(1024).clamp(1, self.body_budget.kib);
-        let kib = u32::try_from(kib).map_err(|_| ApiError::too_large("body too large"))?;
+        let kib = self.budget_kib(bytes)?;
         let _waiting = crate::telemetry::Gauge::body_waiting();
+        let acquire = self.body_budget.permits.clone().acquire_many_owned(kib);
+        match tokio::time::timeout(BUDGET_WAIT, acquire).await {
+            Ok(Ok(p)) => Ok(BodyPermit(p)),
+            Ok(Err(_)) => Err(ApiError::unavailable("shutting down")),
+            Err(_) => Err(ApiError::unavailable(format!(
+                "no room for {bytes} bytes in the in-flight body budget within {} s; retry",
+                BUDGET_WAIT.as_secs()
+            ))),
+        }
+    }
+
+    /// Room for `bytes` more now, or 503: for a request that already holds room, so that
+    /// requests never wait on one another while each holds part of the budget.
+    pub(crate) fn try_reserve_body(&self, bytes: usize) -> Result<BodyPermit, ApiError> {
+        let kib = self.budget_kib(bytes)?;
         self.body_budget
             .permits
             .clone()
-            .acquire_many_owned(kib)
-            .await
+            .try_acquire_many_owned(kib)
             .map(BodyPermit)
-            .map_err(|_| ApiError::unavailable("shutting down"))
+            .map_err(|_| {
+                ApiError::unavailable(format!(
+                    "no room for {bytes} more bytes in the in-flight body budget; retry"
+                ))
+            })
+    }
+
+    fn budget_kib(&self, bytes: usize) -> Result<u32, ApiError> {
+        let kib = bytes.div_ceil(1024).clamp(1, self.body_budget.kib);
+        u32::try_from(kib).map_err(|_| ApiError::too_large("body too large"))
     }
 
     /// Station tokens (station → token); with any, every `/v1` request needs a bearer token
@@ -91,6 +117,35 @@ impl AppState {
         );
         self
     }
+
+    /// The station whose token this is. Every token is compared, each in time independent of
+    /// where the bytes differ, so the answer's timing tells nothing about any token.
+    fn station_of(&self, presented: &str) -> Option<String> {
+        let mut found = None;
+        for (token, station) in self.tokens.iter() {
+            if constant_time_eq(token.as_bytes(), presented.as_bytes()) {
+                found = Some(station.clone());
+            }
+        }
+        found
+    }
+}
+
+fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
+    let mut diff = u8::from(a.len() != b.len());
+    for i in 0..a.len().max(b.len()) {
+        diff |= a.get(i).copied().unwrap_or(0) ^ b.get(i).copied().unwrap_or(0xff);
+    }
+    std::hint::black_box(diff) == 0
+}
+
+/// The credentials of `Authorization: Bearer <token>`; the scheme is case-insensitive.
+fn bearer(value: &str) -> Option<&str> {
+    let (scheme, token) = value.trim().split_once(char::is_whitespace)?;
+    scheme
+        .eq_ignore_ascii_case("bearer")
+        .then(|| token.trim())
+        .filter(|t| !t.is_empty())
 }
 
 /// Room reserved for one request body; released when dropped.
@@ -115,9 +170,8 @@ async fn authorize(
         .headers()
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "))
-        .map(str::trim);
-    let Some(station) = token.and_then(|t| s.tokens.get(t)).cloned() else {
+        .and_then(bearer);
+    let Some(station) = token.and_then(|t| s.station_of(t)) else {
         return ApiError::unauthorized(
             "a valid `Authorization: Bearer <station token>` is required",
         )
@@ -126,14 +180,20 @@ async fn authorize(
     let id = path
         .strip_prefix("/v1/sessions/")
         .and_then(|rest| rest.split('/').next());
-    if let Some(id) = id
-        && let Ok(session) = s.manager.store.get_session(id).await
-    {
-        if session.station != station {
-            return ApiError::forbidden(format!("session {id} belongs to another station"))
-                .into_response();
+    if let Some(id) = id {
+        // Only an unknown session goes on without the check (its handler answers 404); a store
+        // that cannot answer now fails the request rather than skip the station check.
+        match s.manager.store.get_session(id).await {
+            Ok(session) if session.station != station => {
+                return ApiError::forbidden(format!("session {id} belongs to another station"))
+                    .into_response();
+            }
+            Ok(session) => {
+                req.extensions_mut().insert(session);
+            }
+            Err(crate::store::StoreError::SessionNotFound(_)) => {}
+            Err(e) => return ApiError::from(e).into_response(),
         }
-        req.extensions_mut().insert(session);
     }
     req.extensions_mut().insert(Caller(Some(station)));
     next.run(req).await

@@ -3,8 +3,8 @@
 use super::error::{ApiError, ErrorBody};
 use super::{AppState, BodyPermit, Loaded};
 use crate::formats::npy::{self, NpyArray};
-use crate::lidar::PointCloud;
 use crate::radar::Cube;
+use crate::session::ingest::{self, ScanFormat, ScanLimits};
 use crate::session::manager::{self, UploadMeta};
 use crate::session::model::{DetectionRecord, FrameMeta, Sensor, Session};
 use axum::Json;
@@ -91,6 +91,8 @@ impl Upload {
                     return Err(self.too_large(s, need as u64));
                 }
                 let p = s.reserve_body(need).await?;
+                let mut r = r;
+                r.reserve().map_err(decode_error)?;
                 (r, Some(p))
             }
             other => {
@@ -120,6 +122,7 @@ impl Upload {
                     return Err(self.too_large(s, h.payload_bytes as u64));
                 }
                 permit = Some(s.reserve_body(h.payload_bytes).await?);
+                reader.reserve().map_err(decode_error)?;
             }
         }
         let array = reader.finish().map_err(decode_error)?;
@@ -281,9 +284,11 @@ pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<R
     tag = "uploads",
     params(("id" = String, Path, description = "Session id"), UploadQuery,
         ("Idempotency-Key" = Option<String>, Header, description = "A client retry with the same key stores nothing new and answers with the first record")),
-    request_body(description = "One LiDAR scan: N×3 or N×4 .npy, or PCD (ascii, binary, binary_compressed)", content(
+    description = "The scan is detected merged with the session's earlier scans of its dwell: those of the same `position`, or, without one, those taken within `pairing.lidar_merge_window_s`; at most `pairing.lidar_merge_scans` scans. The detection's `scans` says how many merged.",
+    request_body(description = "One LiDAR scan: N×3 or N×4 .npy, PCD (ascii, binary, binary_compressed), or a ROS 2 sensor_msgs/msg/PointCloud2 in CDR (as rmw_zenoh publishes it); at most max_body_bytes / 12 points, and a compressed PCD expands to at most max_body_bytes", content(
         (Binary = "application/x-npy"),
         (Binary = "application/x-pcd"),
+        (Binary = "application/x-ros2-pointcloud2-cdr"),
     )),
     responses(
         (status = 200, description = "The fiducial was found; the detection is stored", body = DetectionRecord),
@@ -300,30 +305,26 @@ pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<R
 )]
 pub async fn upload_lidar(State(s): State<AppState>, mut up: Upload) -> Result<Response, ApiError> {
     check_timestamp(&up.query)?;
-    if !["application/x-npy", "application/x-pcd"].contains(&up.media_type.as_str()) {
+    let Some(format) = ScanFormat::from_media_type(&up.media_type) else {
         return Err(ApiError::unsupported_media(format!(
-            "LiDAR scans are application/x-npy or application/x-pcd, not `{}`",
+            "LiDAR scans are {}, not `{}`",
+            ScanFormat::MEDIA_TYPES.join(", "),
             up.media_type
         )));
-    }
+    };
     let (body, _room) = up.bytes(&s).await?;
-    let cloud = match up.media_type.as_str() {
-        "application/x-npy" => npy::read(&body)
-            .map_err(|e| ApiError::unprocessable("invalid_scan", e.to_string()))
-            .and_then(|a| {
-                PointCloud::from_npy(a)
-                    .map_err(|e| ApiError::unprocessable("invalid_scan", e.to_string()))
-            })?,
-        _ => PointCloud::from_pcd(&body)
-            .map_err(|e| ApiError::unprocessable("invalid_scan", e.to_string()))?,
+    let limits = ScanLimits::for_body_limit(s.max_body_bytes);
+    // What a compressed PCD will expand to counts in the body budget too, before it is made.
+    let _expanded = match crate::formats::pcd::declared_expansion(&body) {
+        Some(n) if format == ScanFormat::Pcd && n <= limits.max_decompressed_bytes => {
+            Some(s.try_reserve_body(n)?)
+        }
+        _ => None,
     };
-    let frame = FrameMeta {
-        bytes: body.len() as u64,
-        media_type: up.media_type.clone(),
-        dtype: None,
-        shape: vec![cloud.points.len(), 3],
-    };
-    drop(body);
+    let (cloud, frame) = s
+        .manager
+        .run_dsp(move || ingest::decode_scan(&body, format, limits))
+        .await??;
     let record = s
         .manager
         .record_lidar(&up.session, cloud, frame, &up.meta())

@@ -27,8 +27,8 @@ mod wire;
 
 use crate::config::ZenohConfig;
 use crate::formats::npy;
-use crate::lidar::PointCloud;
 use crate::session::export::{self, Format};
+use crate::session::ingest::{self, ScanFormat, ScanLimits};
 use crate::session::lease::Leases;
 use crate::session::manager::{self, CreateSession, Manager, SessionError, UploadMeta};
 use crate::session::model::{FrameMeta, Sensor, Session};
@@ -122,6 +122,12 @@ impl Item {
 /// Samples of one station that another replica holds, kept for a takeover.
 type Standby = VecDeque<(String, Item)>;
 
+/// A session's queue and worker end after this long without a sample.
+const QUEUE_IDLE: Duration = Duration::from_secs(30);
+
+/// Sessions fed at once over Zenoh; beyond, a new session's samples are refused (`unavailable`).
+const MAX_QUEUES: usize = 1024;
+
 /// A session's queue between the Zenoh callback and its worker.
 #[derive(Default)]
 struct Queue {
@@ -138,8 +144,13 @@ struct Shared {
     zenoh: zenoh::Session,
     prefix: String,
     depth: usize,
+    /// Largest sample payload, as HTTP's body limit.
+    max_payload_bytes: usize,
     defaults: HashMap<String, serde_json::Value>,
     queues: Mutex<HashMap<(String, String), Arc<Queue>>>,
+    /// (dropped, processed) of known sessions whose queues were retired for idleness, so a
+    /// session's state keeps counting its losses.
+    retired: Mutex<HashMap<(String, String), (u64, u64)>>,
     standby: Mutex<HashMap<String, Standby>>,
     leases: Arc<Leases>,
     runtime: tokio::runtime::Handle,
@@ -172,7 +183,11 @@ pub fn zenoh_config(c: &ZenohConfig) -> Result<zenoh::Config, ZenohError> {
 }
 
 impl ZenohApi {
-    pub async fn start(c: &ZenohConfig, manager: Arc<Manager>) -> Result<ZenohApi, ZenohError> {
+    pub async fn start(
+        c: &ZenohConfig,
+        manager: Arc<Manager>,
+        max_payload_bytes: usize,
+    ) -> Result<ZenohApi, ZenohError> {
         let zenoh = zenoh::open(zenoh_config(c)?).await.map_err(zerr)?;
         let mut defaults = HashMap::new();
         for (station, v) in &c.station_defaults {
@@ -190,8 +205,10 @@ impl ZenohApi {
             zenoh: zenoh.clone(),
             prefix: c.prefix.clone(),
             depth: c.queue_depth,
+            max_payload_bytes,
             defaults,
             queues: Mutex::new(HashMap::new()),
+            retired: Mutex::new(HashMap::new()),
             standby: Mutex::new(HashMap::new()),
             leases: Arc::new(Leases::new(
                 manager.store.clone(),
@@ -305,6 +322,24 @@ impl Shared {
                 return;
             }
         };
+        if sample.payload().len() > self.max_payload_bytes {
+            if self.leases.held(station) {
+                self.publish_error(
+                    station,
+                    session,
+                    ErrorBody::new(
+                        "payload_too_large",
+                        format!(
+                            "a {} payload of {} bytes is over the {}-byte limit",
+                            sensor.as_str(),
+                            sample.payload().len(),
+                            self.max_payload_bytes
+                        ),
+                    ),
+                );
+            }
+            return;
+        }
         self.enqueue(station, session, Item::of(sensor, &sample));
     }
 
@@ -322,34 +357,84 @@ impl Shared {
             return;
         }
         crate::telemetry::zenoh_sample(item.sensor.as_str());
+        // The item goes in under the map's lock, so a worker retiring its empty queue (under
+        // the same lock) never strands it.
         let (queue, fresh) = {
             let Ok(mut queues) = self.queues.lock() else {
                 return;
             };
             let k = (station.to_string(), session.to_string());
-            match queues.get(&k) {
+            let (queue, fresh) = match queues.get(&k) {
                 Some(q) => (q.clone(), false),
+                None if queues.len() >= MAX_QUEUES => {
+                    drop(queues);
+                    self.publish_error(
+                        station,
+                        session,
+                        ErrorBody::new(
+                            "unavailable",
+                            format!("{MAX_QUEUES} sessions are being fed at once; retry later"),
+                        ),
+                    );
+                    return;
+                }
                 None => {
                     let q = Arc::new(Queue::default());
+                    if let Some((dropped, processed)) =
+                        self.retired.lock().ok().and_then(|mut r| r.remove(&k))
+                    {
+                        q.dropped.store(dropped, Ordering::Relaxed);
+                        q.processed.store(processed, Ordering::Relaxed);
+                    }
                     queues.insert(k, q.clone());
+                    crate::telemetry::zenoh_queues(queues.len());
                     (q, true)
                 }
+            };
+            if let Ok(mut items) = queue.items.lock() {
+                items.push_back(item);
+                while items.len() > self.depth {
+                    items.pop_front();
+                    queue.dropped.fetch_add(1, Ordering::Relaxed);
+                    crate::telemetry::zenoh_dropped();
+                }
             }
+            (queue, fresh)
         };
-        if let Ok(mut items) = queue.items.lock() {
-            items.push_back(item);
-            while items.len() > self.depth {
-                items.pop_front();
-                queue.dropped.fetch_add(1, Ordering::Relaxed);
-                crate::telemetry::zenoh_dropped();
-            }
-        }
         queue.wake.notify_one();
         if fresh {
             let (s, q) = (self.clone(), queue);
             let (st, se) = (station.to_string(), session.to_string());
             self.runtime.spawn(async move { s.work(st, se, q).await });
         }
+    }
+
+    /// Removes `queue` if it is still `(station, session)`'s and empty; its worker then ends.
+    /// A known session's counts are kept for its state; an unknown one leaves nothing behind.
+    fn retire(&self, station: &str, session: &str, queue: &Arc<Queue>, known: bool) -> bool {
+        let Ok(mut queues) = self.queues.lock() else {
+            return false;
+        };
+        let k = (station.to_string(), session.to_string());
+        let ours = queues.get(&k).is_some_and(|q| Arc::ptr_eq(q, queue));
+        if !ours || queue.items.lock().map_or(true, |i| !i.is_empty()) {
+            return false;
+        }
+        queues.remove(&k);
+        crate::telemetry::zenoh_queues(queues.len());
+        if known && let Ok(mut r) = self.retired.lock() {
+            if r.len() >= MAX_QUEUES {
+                r.clear();
+            }
+            r.insert(
+                k,
+                (
+                    queue.dropped.load(Ordering::Relaxed),
+                    queue.processed.load(Ordering::Relaxed),
+                ),
+            );
+        }
+        true
     }
 
     /// How long standby samples are kept: three lease ttls cover a dead holder's last renewal,
@@ -430,7 +515,13 @@ impl Shared {
         loop {
             let next = queue.items.lock().ok().and_then(|mut i| i.pop_front());
             let Some(item) = next else {
-                queue.wake.notified().await;
+                if tokio::time::timeout(QUEUE_IDLE, queue.wake.notified())
+                    .await
+                    .is_err()
+                    && self.retire(&station, &session, &queue, true)
+                {
+                    return;
+                }
                 continue;
             };
             let sensor = item.sensor;
@@ -452,7 +543,13 @@ impl Shared {
                 Err(Failure::LeaseLost) => {
                     tracing::info!(station, session, "sample left to the station's new holder");
                 }
-                Err(Failure::Reply(e)) => self.publish_error(&station, &session, e),
+                Err(Failure::Reply(e)) => {
+                    let unknown = e.error.code == "unknown_session";
+                    self.publish_error(&station, &session, e);
+                    if unknown && self.retire(&station, &session, &queue, false) {
+                        return;
+                    }
+                }
             }
             queue.processed.fetch_add(1, Ordering::Relaxed);
         }
@@ -516,23 +613,28 @@ impl Shared {
                 .or_else(|| item.timestamp.as_ref().map(|t| format!("zenoh:{t}"))),
             fence: Some(self.leases.fence(station)),
         };
-        let bytes = item.payload.to_bytes();
+        let bytes = item.payload.to_bytes().into_owned();
         let len = bytes.len() as u64;
         match item.sensor {
             Sensor::Radar => {
-                let (array, media_type) = if bytes.starts_with(b"\x93NUMPY") {
-                    (
-                        npy::read(&bytes)
-                            .map_err(|e| ErrorBody::new("invalid_frame", e.to_string()))?,
-                        "application/x-npy",
-                    )
-                } else {
-                    (
-                        manager::raw_cube(&bytes, &session, att.dtype.as_deref())?,
-                        "application/octet-stream",
-                    )
-                };
-                drop(bytes);
+                let (s, dtype) = (session.clone(), att.dtype.clone());
+                let (array, media_type) = self
+                    .manager
+                    .run_dsp(move || -> Result<_, Failure> {
+                        Ok(if bytes.starts_with(b"\x93NUMPY") {
+                            (
+                                npy::read(&bytes)
+                                    .map_err(|e| ErrorBody::new("invalid_frame", e.to_string()))?,
+                                "application/x-npy",
+                            )
+                        } else {
+                            (
+                                manager::raw_cube(&bytes, &s, dtype.as_deref())?,
+                                "application/octet-stream",
+                            )
+                        })
+                    })
+                    .await??;
                 let frame = FrameMeta {
                     bytes: len,
                     media_type: media_type.into(),
@@ -546,34 +648,12 @@ impl Shared {
                 Ok((session, r))
             }
             Sensor::Lidar => {
-                let invalid = |e: crate::lidar::cloud::CloudError| {
-                    ErrorBody::new("invalid_scan", e.to_string())
-                };
-                let (cloud, media_type) = if bytes.starts_with(b"\x93NUMPY") {
-                    let a = npy::read(&bytes)
-                        .map_err(|e| ErrorBody::new("invalid_scan", e.to_string()))?;
-                    (
-                        PointCloud::from_npy(a).map_err(invalid)?,
-                        "application/x-npy",
-                    )
-                } else if bytes.starts_with(&[0, 0]) || bytes.starts_with(&[0, 1]) {
-                    (
-                        PointCloud::from_pointcloud2(&bytes).map_err(invalid)?,
-                        "application/x-ros2-pointcloud2-cdr",
-                    )
-                } else {
-                    (
-                        PointCloud::from_pcd(&bytes).map_err(invalid)?,
-                        "application/x-pcd",
-                    )
-                };
-                drop(bytes);
-                let frame = FrameMeta {
-                    bytes: len,
-                    media_type: media_type.into(),
-                    dtype: None,
-                    shape: vec![cloud.points.len(), 3],
-                };
+                let limits = ScanLimits::for_body_limit(self.max_payload_bytes);
+                let format = ScanFormat::sniff(&bytes);
+                let (cloud, frame) = self
+                    .manager
+                    .run_dsp(move || ingest::decode_scan(&bytes, format, limits))
+                    .await??;
                 let r = self
                     .manager
                     .record_lidar(&session, cloud, frame, &meta)
@@ -761,13 +841,19 @@ impl Shared {
             Ok(q) => q,
             Err(_) => return (0, 0, 0),
         };
-        match queues.get(&(station.to_string(), id.to_string())) {
+        let k = (station.to_string(), id.to_string());
+        match queues.get(&k) {
             Some(q) => (
                 q.dropped.load(Ordering::Relaxed),
                 q.processed.load(Ordering::Relaxed),
                 q.items.lock().map_or(0, |i| i.len()),
             ),
-            None => (0, 0, 0),
+            None => self
+                .retired
+                .lock()
+                .ok()
+                .and_then(|r| r.get(&k).copied())
+                .map_or((0, 0, 0), |(d, p)| (d, p, 0)),
         }
     }
 }

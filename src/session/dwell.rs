@@ -1,0 +1,481 @@
+//! A session's recent LiDAR scans, so that each upload is detected on its dwell, not alone.
+//!
+//! A still board is crossed by the same rings in every scan of a fixed head, but each scan
+//! samples other azimuths with other noise: the detector's fill, width and curvature tests are
+//! built for the dwell, and one scan of a board 9 m away leaves a look-alike about as likely as
+//! the board. Scans belong to one dwell when they carry the same explicit `position`, or, for
+//! uploads without one, when they lie within `lidar_merge_window_s` of each other; either way a
+//! dwell ends when the scene changes between consecutive scans (near the board once one is
+//! found, anywhere before) or when its newest scan no longer shows the board where the merge
+//! found it: the tag was carried on. Held in memory only: detections are stored, scans never
+//! are, so a restart or a takeover starts each dwell afresh.
+
+use crate::lidar::PointCloud;
+use std::collections::{HashMap, VecDeque};
+use std::sync::{Arc, Mutex};
+
+/// Largest merged cloud: a 10-scan dwell of a 128-beam head is 1.3 M points.
+pub const MAX_DWELL_POINTS: usize = 3_000_000;
+
+/// Points held over all sessions (12 bytes each); the least recently used dwells go first.
+pub const HELD_POINTS_BUDGET: usize = 12_000_000;
+
+/// Where a dwell's board was found, and how many points a scan puts on it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Board {
+    pub centre_m: [f64; 3],
+    pub points_per_scan: f64,
+    pub size_m: f64,
+}
+
+impl Board {
+    pub fn of(d: &crate::lidar::LidarDetection, size_m: f64) -> Board {
+        Board {
+            centre_m: [d.x_m, d.y_m, d.z_m],
+            points_per_scan: d.points_per_scan,
+            size_m,
+        }
+    }
+
+    /// Whether `points` (one scan) still return from here: at least a quarter of the board's
+    /// points per scan within a board's size of its centre. A board carried away leaves its
+    /// place empty in the next scan while the earlier scans still show it there.
+    pub fn still_there(&self, points: &[[f64; 3]]) -> bool {
+        let [x, y, z] = self.centre_m;
+        let near = points
+            .iter()
+            .filter(|p| {
+                (p[0] - x).hypot(p[1] - y) <= self.size_m && (p[2] - z).abs() <= self.size_m
+            })
+            .count();
+        near as f64 >= 0.25 * self.points_per_scan
+    }
+}
+
+/// Change detection between consecutive scans, for a dwell that has not found its board yet (a
+/// found board ends its dwell when it is no longer there, see [`still_there`]): 0.2 m cells
+/// within 15 m of the sensor. A cell has changed when it is occupied in one scan and neither it
+/// nor a neighbour is in the other, so range noise and the scans' differing azimuths do not
+/// count; and only changed cells beside another changed cell count, since a thin pole crossed by
+/// sparse rings flickers one cell at a time while a tag and its mount carried in or out change a
+/// connected run of cells.
+const CELL_M: f64 = 0.2;
+const CHANGE_RANGE_M: f64 = 15.0;
+const CLUSTERED_CHANGES: usize = 3;
+
+type Cell = (i32, i32, i32);
+type Cells = std::collections::HashSet<Cell>;
+
+fn cells(points: &[[f64; 3]]) -> Cells {
+    points
+        .iter()
+        .filter(|p| p[0].hypot(p[1]) <= CHANGE_RANGE_M)
+        .map(|p| {
+            (
+                (p[0] / CELL_M).floor() as i32,
+                (p[1] / CELL_M).floor() as i32,
+                (p[2] / CELL_M).floor() as i32,
+            )
+        })
+        .collect()
+}
+
+fn neighbours(c: Cell) -> impl Iterator<Item = Cell> {
+    (-1..=1).flat_map(move |i| {
+        (-1..=1).flat_map(move |j| (-1..=1).map(move |k| (c.0 + i, c.1 + j, c.2 + k)))
+    })
+}
+
+/// Whether a connected run of cells changed between two scans.
+fn scene_changed(before: &Cells, after: &Cells) -> bool {
+    let unmatched = |a: &Cells, b: &Cells| -> Vec<Cell> {
+        a.iter()
+            .copied()
+            .filter(|&c| !neighbours(c).any(|n| b.contains(&n)))
+            .collect()
+    };
+    let changed: Cells = unmatched(before, after)
+        .into_iter()
+        .chain(unmatched(after, before))
+        .collect();
+    changed
+        .iter()
+        .filter(|&&c| neighbours(c).any(|n| n != c && changed.contains(&n)))
+        .count()
+        >= CLUSTERED_CHANGES
+}
+
+/// What a dwell is keyed by.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DwellRule {
+    /// Most scans merged, this one included; 1 detects each scan alone.
+    pub scans: usize,
+    /// Uploads without a position: how far apart in time two scans of one dwell may lie (s).
+    pub window_s: f64,
+}
+
+struct Held {
+    t_s: f64,
+    idempotency_key: Option<String>,
+    dropped_non_finite: usize,
+    points: Arc<[[f32; 3]]>,
+}
+
+#[derive(Default)]
+struct Dwell {
+    position: Option<i64>,
+    scans: VecDeque<Held>,
+    used: u64,
+    /// Occupied cells of the newest scan, to see what changed in the next.
+    cells: Option<Cells>,
+    /// Where the dwell's last detection found the board.
+    board: Option<Board>,
+}
+
+impl Dwell {
+    fn points(&self) -> usize {
+        self.scans.iter().map(|h| h.points.len()).sum()
+    }
+}
+
+#[derive(Default)]
+struct Inner {
+    sessions: HashMap<String, Dwell>,
+    held_points: usize,
+    tick: u64,
+}
+
+pub struct DwellCache {
+    inner: Mutex<Inner>,
+    budget: usize,
+}
+
+impl Default for DwellCache {
+    fn default() -> Self {
+        DwellCache::new(HELD_POINTS_BUDGET)
+    }
+}
+
+impl DwellCache {
+    pub fn new(budget_points: usize) -> DwellCache {
+        DwellCache {
+            inner: Mutex::new(Inner::default()),
+            budget: budget_points,
+        }
+    }
+
+    /// Adds `cloud` to `session`'s dwell and returns the cloud to detect: the earlier scans of
+    /// the dwell followed by this one. A retry (an idempotency key already held) is not added
+    /// twice. Runs on a DSP thread: it copies up to [`MAX_DWELL_POINTS`] points.
+    pub fn merge(
+        &self,
+        session: &str,
+        cloud: PointCloud,
+        position: Option<i64>,
+        t_s: f64,
+        idempotency_key: Option<&str>,
+        rule: DwellRule,
+    ) -> PointCloud {
+        if rule.scans <= 1 || cloud.points.len() > MAX_DWELL_POINTS {
+            return cloud;
+        }
+        let held = Held {
+            t_s,
+            idempotency_key: idempotency_key.map(str::to_string),
+            dropped_non_finite: cloud.dropped_non_finite,
+            points: cloud
+                .points
+                .iter()
+                .map(|p| [p[0] as f32, p[1] as f32, p[2] as f32])
+                .collect(),
+        };
+        let new_cells = cells(&cloud.points);
+        let earlier = {
+            let Ok(mut inner) = self.inner.lock() else {
+                return cloud;
+            };
+            inner.tick += 1;
+            let tick = inner.tick;
+            let mut dwell = inner.sessions.remove(session).unwrap_or_default();
+            let before = dwell.points();
+            let retry = idempotency_key.is_some()
+                && dwell
+                    .scans
+                    .iter()
+                    .any(|h| h.idempotency_key.as_deref() == idempotency_key);
+            let moved = match dwell.board {
+                Some(b) => !b.still_there(&cloud.points),
+                None => dwell
+                    .cells
+                    .as_ref()
+                    .is_some_and(|before| scene_changed(before, &new_cells)),
+            };
+            if dwell.position != position || moved {
+                dwell.scans.clear();
+                dwell.board = None;
+                dwell.position = position;
+            }
+            dwell.cells = Some(new_cells);
+            if position.is_none() {
+                dwell.scans.retain(|h| (h.t_s - t_s).abs() <= rule.window_s);
+            }
+            let mut earlier = Vec::new();
+            if !retry {
+                // The latest held scans that fit beside this one; older ones leave the dwell.
+                let room = MAX_DWELL_POINTS - held.points.len();
+                let (mut total, mut fit) = (0, 0);
+                for h in dwell.scans.iter().rev().take(rule.scans - 1) {
+                    if total + h.points.len() > room {
+                        break;
+                    }
+                    total += h.points.len();
+                    fit += 1;
+                }
+                while dwell.scans.len() > fit {
+                    dwell.scans.pop_front();
+                }
+                earlier = dwell
+                    .scans
+                    .iter()
+                    .map(|h| (h.points.clone(), h.dropped_non_finite))
+                    .collect();
+                dwell.scans.push_back(held);
+            }
+            dwell.used = tick;
+            let after = dwell.points();
+            inner.held_points = inner.held_points + after - before;
+            inner.sessions.insert(session.to_string(), dwell);
+            while inner.held_points > self.budget {
+                let Some(oldest) = inner
+                    .sessions
+                    .iter()
+                    .filter(|(k, _)| k.as_str() != session)
+                    .min_by_key(|(_, d)| d.used)
+                    .map(|(k, _)| k.clone())
+                else {
+                    break;
+                };
+                if let Some(d) = inner.sessions.remove(&oldest) {
+                    inner.held_points -= d.points();
+                }
+            }
+            earlier
+        };
+        if earlier.is_empty() {
+            return cloud;
+        }
+        let n = earlier.iter().map(|(p, _)| p.len()).sum::<usize>() + cloud.points.len();
+        let mut points = Vec::with_capacity(n);
+        let mut dropped = cloud.dropped_non_finite;
+        for (held, d) in &earlier {
+            points.extend(
+                held.iter()
+                    .map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]),
+            );
+            dropped += d;
+        }
+        points.extend_from_slice(&cloud.points);
+        PointCloud {
+            points,
+            intensity: None,
+            dropped_non_finite: dropped,
+            scans: earlier.len() + 1,
+        }
+    }
+
+    /// Where the latest detection of `session`'s dwell found the board (`None`: not found).
+    pub fn found(&self, session: &str, board: Option<Board>) {
+        if let Ok(mut inner) = self.inner.lock()
+            && let Some(d) = inner.sessions.get_mut(session)
+        {
+            d.board = board;
+        }
+    }
+
+    /// Ends `session`'s dwell before its newest scan (the fiducial moved): only that scan stays.
+    pub fn restart(&self, session: &str) {
+        if let Ok(mut inner) = self.inner.lock() {
+            let Some(d) = inner.sessions.get_mut(session) else {
+                return;
+            };
+            let before = d.points();
+            while d.scans.len() > 1 {
+                d.scans.pop_front();
+            }
+            let gone = before - d.points();
+            inner.held_points -= gone;
+        }
+    }
+
+    /// Drops a deleted session's scans.
+    pub fn forget(&self, session: &str) {
+        if let Ok(mut inner) = self.inner.lock()
+            && let Some(d) = inner.sessions.remove(session)
+        {
+            inner.held_points -= d.points();
+        }
+    }
+
+    /// Points held now, over all sessions.
+    pub fn held_points(&self) -> usize {
+        self.inner.lock().map_or(0, |i| i.held_points)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scan(n: usize, x: f64) -> PointCloud {
+        PointCloud::new(vec![[x, 0.0, 0.0]; n], None).unwrap()
+    }
+
+    const TEN: DwellRule = DwellRule {
+        scans: 10,
+        window_s: 1.0,
+    };
+
+    #[test]
+    fn an_explicit_position_merges_its_scans_and_a_new_one_starts_afresh() {
+        let c = DwellCache::default();
+        for k in 0..12 {
+            let m = c.merge("s", scan(100, 1.0), Some(3), k as f64, None, TEN);
+            assert_eq!(m.scans, (k + 1).min(10));
+            assert_eq!(m.points.len(), 100 * m.scans);
+            assert_eq!(m.points.last(), Some(&[1.0, 0.0, 0.0]));
+        }
+        assert_eq!(c.held_points(), 1000);
+        let m = c.merge("s", scan(100, 2.0), Some(4), 12.0, None, TEN);
+        assert_eq!((m.scans, m.points.len()), (1, 100));
+        assert_eq!(c.held_points(), 100);
+        let other = c.merge("t", scan(50, 1.0), Some(4), 0.0, None, TEN);
+        assert_eq!(other.scans, 1, "sessions never share a dwell");
+    }
+
+    #[test]
+    fn without_a_position_only_scans_within_the_window_merge() {
+        let c = DwellCache::default();
+        for k in 0..5 {
+            c.merge("s", scan(10, 1.0), None, 0.1 * k as f64, None, TEN);
+        }
+        let m = c.merge("s", scan(10, 1.0), None, 1.05, None, TEN);
+        assert_eq!(
+            m.scans, 5,
+            "the scan at 0 s is 1.05 s away, outside the 1 s window"
+        );
+        let m = c.merge("s", scan(10, 1.0), None, 9.0, None, TEN);
+        assert_eq!(m.scans, 1);
+        let m = c.merge("s", scan(10, 1.0), Some(0), 9.1, None, TEN);
+        assert_eq!(
+            m.scans, 1,
+            "an explicit position never merges unplaced scans"
+        );
+    }
+
+    #[test]
+    fn a_retry_is_not_merged_twice_and_one_scan_rules_turn_merging_off() {
+        let c = DwellCache::default();
+        c.merge("s", scan(10, 1.0), Some(0), 0.0, Some("k1"), TEN);
+        c.merge("s", scan(10, 1.0), Some(0), 0.1, Some("k2"), TEN);
+        let again = c.merge("s", scan(10, 1.0), Some(0), 0.1, Some("k2"), TEN);
+        assert_eq!(again.scans, 1);
+        assert_eq!(c.held_points(), 20);
+        let one = DwellRule {
+            scans: 1,
+            window_s: 1.0,
+        };
+        assert_eq!(
+            c.merge("s", scan(10, 1.0), Some(0), 0.2, None, one).scans,
+            1
+        );
+        assert_eq!(c.held_points(), 20);
+    }
+
+    #[test]
+    fn points_are_bounded_per_dwell_and_over_all_sessions() {
+        let c = DwellCache::new(2_500);
+        let big = MAX_DWELL_POINTS / 3 + 1;
+        let cache = DwellCache::default();
+        for k in 0..4 {
+            let m = cache.merge("s", scan(big, 1.0), Some(0), k as f64, None, TEN);
+            assert!(m.points.len() <= MAX_DWELL_POINTS, "{}", m.points.len());
+        }
+        assert_eq!(cache.held_points(), 2 * big);
+        for (k, s) in ["a", "b", "c"].into_iter().enumerate() {
+            c.merge(s, scan(1_000, 1.0), Some(0), k as f64, None, TEN);
+        }
+        assert_eq!(c.held_points(), 2_000, "the least recently used dwell went");
+        let a = c.merge("a", scan(10, 1.0), Some(0), 5.0, None, TEN);
+        assert_eq!(a.scans, 1, "session a's scans were dropped for the budget");
+        c.forget("b");
+        c.forget("c");
+        assert_eq!(c.held_points(), 10);
+    }
+
+    #[test]
+    fn a_restart_keeps_the_newest_scan_and_a_moved_board_is_not_still_there() {
+        let c = DwellCache::default();
+        for k in 0..4 {
+            c.merge("s", scan(10, 1.0), Some(0), k as f64, None, TEN);
+        }
+        assert_eq!(c.held_points(), 40);
+        c.restart("s");
+        assert_eq!(c.held_points(), 10);
+        assert_eq!(
+            c.merge("s", scan(10, 1.0), Some(0), 5.0, None, TEN).scans,
+            2
+        );
+        let board = Board {
+            centre_m: [5.0, 0.0, 0.0],
+            points_per_scan: 8.0,
+            size_m: 0.2,
+        };
+        let at = |x: f64, n: usize| vec![[x, 0.05, 0.02]; n];
+        assert!(board.still_there(&at(5.0, 2)));
+        assert!(!board.still_there(&at(5.0, 1)));
+        assert!(
+            !board.still_there(&at(6.0, 8)),
+            "the board was carried 1 m on"
+        );
+    }
+
+    #[test]
+    fn a_carried_mast_changes_the_scene_and_flickering_sparse_hits_do_not() {
+        // A hall floor sampled at other azimuths in each scan, and a thin pole 11 m away whose
+        // rings (0.4 m apart) hit it in alternate scans.
+        let floor = |phase: f64| -> Vec<[f64; 3]> {
+            (0..400)
+                .flat_map(|i| {
+                    (0..40)
+                        .map(move |j| [0.1 * i as f64 * 0.25 + phase, -2.0 + 0.1 * j as f64, -1.0])
+                })
+                .filter(|p| p[0] < 14.0)
+                .collect()
+        };
+        let pole = |z0: f64| -> Vec<[f64; 3]> {
+            (0..3).map(|k| [11.0, 1.0, z0 + 0.4 * k as f64]).collect()
+        };
+        let mast = |x: f64| -> Vec<[f64; 3]> {
+            (0..20).map(|k| [x, -1.0, -1.0 + 0.05 * k as f64]).collect()
+        };
+        let scene = |phase: f64, z0: f64, at: f64| {
+            let mut p = floor(phase);
+            p.extend(pole(z0));
+            p.extend(mast(at));
+            cells(&p)
+        };
+        let a = scene(0.0, -0.5, 5.0);
+        assert!(
+            !scene_changed(&a, &scene(0.013, -0.5, 5.0)),
+            "other azimuths, same scene"
+        );
+        assert!(
+            !scene_changed(&a, &scene(0.0, -0.3, 5.0)),
+            "the pole's hits flickered"
+        );
+        assert!(
+            scene_changed(&a, &scene(0.0, -0.5, 6.0)),
+            "the mast was carried 1 m on"
+        );
+    }
+}
