@@ -658,6 +658,12 @@ paths:
             application/json:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
+        '408':
+          description: '`request_timeout`: the body stalled or took too long'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
         '409':
           description: The Idempotency-Key was used for a different upload
           content:
@@ -764,6 +770,12 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
           description: Unknown session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '408':
+          description: '`request_timeout`: the body stalled or took too long'
           content:
             application/json:
               schema:
@@ -1108,7 +1120,7 @@ components:
             Stable, machine-readable: malformed_request, unauthorized, forbidden, not_found,
             method_not_allowed, conflict, payload_too_large, unsupported_media_type, invalid_body,
             invalid_config, invalid_frame, invalid_scan, shape_mismatch, unsupported_dtype,
-            fiducial_not_found, degenerate_pairs, internal, unavailable.
+            fiducial_not_found, degenerate_pairs, request_timeout, internal, unavailable.
         message:
           type: string
           description: 'For a person: what is wrong and, where it helps, what to do.'

@@ -27,6 +27,13 @@ pub struct ServiceConfig {
     pub max_inflight_body_bytes: usize,
     /// Threads for detection (0: one per core). DSP never runs on the async reactor.
     pub dsp_threads: usize,
+    /// A connection's next request headers must arrive within this long of it opening or going
+    /// idle (s): also the keep-alive idle timeout.
+    pub header_timeout_s: f64,
+    /// Longest wait for the next bytes of a request body (s).
+    pub body_stall_timeout_s: f64,
+    /// Longest a request body may take in all (s).
+    pub body_timeout_s: f64,
     /// Listen on a non-loopback address without tokens.
     pub insecure: bool,
     /// Start an empty store where the data directory held a database that is now missing or
@@ -101,6 +108,9 @@ impl Default for ServiceConfig {
             max_body_bytes: 72 << 20,
             max_inflight_body_bytes: 0,
             dsp_threads: 0,
+            header_timeout_s: 30.0,
+            body_stall_timeout_s: 30.0,
+            body_timeout_s: 120.0,
             insecure: false,
             init: false,
             tokens: BTreeMap::new(),
@@ -226,6 +236,17 @@ impl ServiceConfig {
             return Err(ConfigError::Invalid(
                 "`max_inflight_body_bytes` must be 0 (auto) or at least `max_body_bytes`".into(),
             ));
+        }
+        for (name, v) in [
+            ("header_timeout_s", self.header_timeout_s),
+            ("body_stall_timeout_s", self.body_stall_timeout_s),
+            ("body_timeout_s", self.body_timeout_s),
+        ] {
+            if !(0.1..=3600.0).contains(&v) {
+                return Err(ConfigError::Invalid(format!(
+                    "`{name}` must be 0.1–3600 seconds, not {v}"
+                )));
+            }
         }
         if !self.listen.ip().is_loopback() && self.tokens.is_empty() && !self.insecure {
             return Err(ConfigError::Invalid(format!(

@@ -149,3 +149,32 @@ pub fn zenoh_stations_held(n: usize) {
 pub fn zenoh_lease_taken() {
     metrics::counter!("caltag_zenoh_leases_taken_total").increment(1);
 }
+
+/// At most 200 bytes of a client-controlled string for a log field (cut on a character
+/// boundary, the full length noted), so a 100 KB path or key cannot make a 100 KB log line.
+pub fn clip(s: &str) -> std::borrow::Cow<'_, str> {
+    const MAX: usize = 200;
+    if s.len() <= MAX {
+        return std::borrow::Cow::Borrowed(s);
+    }
+    let mut end = MAX;
+    while !s.is_char_boundary(end) {
+        end -= 1;
+    }
+    std::borrow::Cow::Owned(format!("{}…({} bytes)", &s[..end], s.len()))
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn long_strings_are_clipped_on_a_character_boundary() {
+        assert_eq!(super::clip("short"), "short");
+        let long = "é".repeat(100_000);
+        let c = super::clip(&long);
+        assert!(
+            c.len() < 260 && c.ends_with("…(200000 bytes)"),
+            "{}",
+            c.len()
+        );
+    }
+}

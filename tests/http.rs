@@ -13,6 +13,7 @@ use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
 use caltag::store::sqlite::SqliteStore;
 use http_body_util::BodyExt;
 use std::sync::Arc;
+use std::time::Duration;
 use tower::ServiceExt;
 
 async fn test_app(tag: &str, max_body: usize) -> axum::Router {
@@ -694,6 +695,131 @@ async fn run_serves_on_port_zero_and_shuts_down_cleanly() {
     stream.read_to_string(&mut resp).await.unwrap();
     assert!(resp.starts_with("HTTP/1.1 200"), "{resp}");
     assert!(resp.contains("ready"));
+    server.stop().await;
+}
+
+/// F3: clients that open a connection and say nothing, keep one idle, stall a body, or trickle
+/// one are cut off by the timeouts, and the body budget they held serves the next upload.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn silent_idle_stalled_and_trickling_clients_time_out_and_give_their_budget_back() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let dir = std::env::temp_dir().join(format!("caltag-timeouts-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let config = caltag::config::ServiceConfig {
+        data_dir: dir,
+        header_timeout_s: 1.0,
+        body_stall_timeout_s: 1.0,
+        body_timeout_s: 3.0,
+        // Room for one 2 MiB body at a time.
+        max_body_bytes: 2 << 20,
+        max_inflight_body_bytes: 2 << 20,
+        zenoh: caltag::config::ZenohConfig {
+            enabled: false,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let server = common::InProcess::start(config).await;
+    let addr = server.http;
+    // Whatever the server sends before it closes the connection; a closed connection reads 0.
+    let until_closed = async |stream: &mut tokio::net::TcpStream| -> String {
+        let mut got = Vec::new();
+        let _ = tokio::time::timeout(Duration::from_secs(30), stream.read_to_end(&mut got))
+            .await
+            .expect("the server closes the connection");
+        String::from_utf8_lossy(&got).into_owned()
+    };
+    let mut silent = tokio::net::TcpStream::connect(addr).await.unwrap();
+    assert_eq!(
+        until_closed(&mut silent).await,
+        "",
+        "a silent client is closed"
+    );
+    let mut idle = tokio::net::TcpStream::connect(addr).await.unwrap();
+    idle.write_all(b"GET /healthz HTTP/1.1\r\nHost: x\r\n\r\n")
+        .await
+        .unwrap();
+    let answered = until_closed(&mut idle).await;
+    assert!(
+        answered.starts_with("HTTP/1.1 200"),
+        "an idle keep-alive connection is closed after its answer: {answered}"
+    );
+
+    let (s, v) = tokio::task::spawn_blocking(move || {
+        common::http(
+            addr,
+            "POST",
+            "/v1/sessions",
+            &[("content-type", "application/json")],
+            &session_body(),
+        )
+    })
+    .await
+    .unwrap()
+    .unwrap();
+    assert_eq!(s, 201, "{v}");
+    let id = v["id"].as_str().unwrap().to_string();
+    let head = |n: usize| {
+        format!(
+            "POST /v1/sessions/{id}/lidar HTTP/1.1\r\nHost: x\r\nContent-Type: application/x-pcd\r\nContent-Length: {n}\r\n\r\n"
+        )
+    };
+    // Declares 2 MiB, sends 10 bytes, stops.
+    let mut stalled = tokio::net::TcpStream::connect(addr).await.unwrap();
+    stalled.write_all(head(2 << 20).as_bytes()).await.unwrap();
+    stalled.write_all(b"# .PCD v0.").await.unwrap();
+    let answer = until_closed(&mut stalled).await;
+    assert!(
+        answer.starts_with("HTTP/1.1 408") && answer.contains("request_timeout"),
+        "{answer}"
+    );
+    // Declares 2 MiB and sends a byte every 0.3 s: never stalled, but past the 3 s total.
+    let (mut rd, mut wr) = tokio::net::TcpStream::connect(addr)
+        .await
+        .unwrap()
+        .into_split();
+    wr.write_all(head(2 << 20).as_bytes()).await.unwrap();
+    let drip = tokio::spawn(async move {
+        for _ in 0..100 {
+            if wr.write_all(b"#").await.is_err() {
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(300)).await;
+        }
+    });
+    let mut got = Vec::new();
+    // A reset after the answer (the drip writes on into a closed socket) still leaves it read.
+    let _ = tokio::time::timeout(Duration::from_secs(30), rd.read_to_end(&mut got))
+        .await
+        .expect("the server answers and closes the trickling connection");
+    drip.abort();
+    let answer = String::from_utf8_lossy(&got);
+    assert!(
+        answer.starts_with("HTTP/1.1 408") && answer.contains("within 3 s"),
+        "{answer}"
+    );
+    // The budget is free again: a whole scan goes through.
+    let scan = caltag::formats::pcd::write(
+        &LidarSim::default()
+            .simulate(&Scene::preset(SceneKind::Open, Target::tag(4.0, 0.5)), 1)
+            .cloud
+            .points,
+        None,
+        caltag::formats::pcd::Encoding::Binary,
+    );
+    let (s, v) = tokio::task::spawn_blocking(move || {
+        common::http(
+            addr,
+            "POST",
+            &format!("/v1/sessions/{id}/lidar"),
+            &[("content-type", "application/x-pcd")],
+            &scan,
+        )
+    })
+    .await
+    .unwrap()
+    .unwrap();
+    assert_eq!(s, 200, "{v}");
     server.stop().await;
 }
 

@@ -54,6 +54,9 @@ impl ApiError {
     pub fn too_large(m: impl Into<String>) -> ApiError {
         ApiError::new(StatusCode::PAYLOAD_TOO_LARGE, "payload_too_large", m)
     }
+    pub fn timeout(m: impl Into<String>) -> ApiError {
+        ApiError::new(StatusCode::REQUEST_TIMEOUT, "request_timeout", m)
+    }
     pub fn internal(m: impl Into<String>) -> ApiError {
         ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", m)
     }
@@ -119,7 +122,7 @@ pub struct ErrorInfo {
     /// Stable, machine-readable: malformed_request, unauthorized, forbidden, not_found,
     /// method_not_allowed, conflict, payload_too_large, unsupported_media_type, invalid_body,
     /// invalid_config, invalid_frame, invalid_scan, shape_mismatch, unsupported_dtype,
-    /// fiducial_not_found, degenerate_pairs, internal, unavailable.
+    /// fiducial_not_found, degenerate_pairs, request_timeout, internal, unavailable.
     pub code: String,
     /// For a person: what is wrong and, where it helps, what to do.
     pub message: String,

@@ -47,6 +47,7 @@ pub struct AppState {
     pub manager: Arc<Manager>,
     pub max_body_bytes: usize,
     body_budget: BodyBudget,
+    body_timeouts: BodyTimeouts,
     /// (bearer token, station); empty: no authentication.
     tokens: Arc<Vec<(String, String)>>,
 }
@@ -59,8 +60,14 @@ impl AppState {
             manager,
             max_body_bytes,
             body_budget: BodyBudget::new(max_body_bytes.saturating_mul(4), max_body_bytes),
+            body_timeouts: BodyTimeouts::default(),
             tokens: Arc::new(Vec::new()),
         }
+    }
+
+    pub fn with_body_timeouts(mut self, t: BodyTimeouts) -> AppState {
+        self.body_timeouts = t;
+        self
     }
 
     /// At most `bytes` of request bodies in memory at once (at least one largest body).
@@ -149,7 +156,32 @@ fn bearer(value: &str) -> Option<&str> {
 }
 
 /// Room reserved for one request body; released when dropped.
-pub(crate) struct BodyPermit(#[allow(dead_code)] tokio::sync::OwnedSemaphorePermit);
+pub(crate) struct BodyPermit(tokio::sync::OwnedSemaphorePermit);
+
+impl BodyPermit {
+    fn grow(&mut self, more: BodyPermit) {
+        self.0.merge(more.0);
+    }
+}
+
+/// How long a request body may stall and take in all: a client that stops sending, or trickles,
+/// gives its room in the body budget back when they run out.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyTimeouts {
+    /// Longest wait for the next bytes of a body.
+    pub stall: std::time::Duration,
+    /// Longest time from the first wait to the last byte.
+    pub total: std::time::Duration,
+}
+
+impl Default for BodyTimeouts {
+    fn default() -> Self {
+        BodyTimeouts {
+            stall: std::time::Duration::from_secs(30),
+            total: std::time::Duration::from_secs(120),
+        }
+    }
+}
 
 /// The authenticated station, when tokens are configured.
 #[derive(Debug, Clone)]
@@ -290,7 +322,8 @@ async fn log_request(req: axum::extract::Request, next: axum::middleware::Next) 
     let seconds = start.elapsed().as_secs_f64();
     let status = resp.status().as_u16();
     crate::telemetry::request(method.as_str(), &route, status, seconds);
-    tracing::info!(%method, path, status, ms = seconds * 1e3, "request");
+    let path = crate::telemetry::clip(&path);
+    tracing::info!(%method, %path, status, ms = seconds * 1e3, "request");
     resp
 }
 
@@ -336,7 +369,7 @@ pub fn panic_response(err: Box<dyn std::any::Any + Send + 'static>) -> Response 
         .map(String::as_str)
         .or_else(|| err.downcast_ref::<&str>().copied())
         .unwrap_or("unknown panic");
-    tracing::error!(panic = what, "handler panicked");
+    tracing::error!(panic = %crate::telemetry::clip(what), "handler panicked");
     ApiError::internal("the request failed inside the service; it has been logged").into_response()
 }
 

@@ -44,26 +44,31 @@ impl Upload {
         ))
     }
 
-    /// The whole body (LiDAR scans), once there is room for it.
+    /// The whole body (LiDAR scans). Room in the body budget is taken as the bytes arrive (a
+    /// MiB at a time), so a client that declares a large body and trickles it holds only what
+    /// it sent, and only until the body timeouts run out.
     async fn bytes(&mut self, s: &AppState) -> Result<(Bytes, BodyPermit), ApiError> {
+        const STEP: usize = 1 << 20;
         let limit = s.max_body_bytes;
         if let Some(n) = self.content_length.filter(|&n| n > limit as u64) {
             return Err(self.too_large(s, n));
         }
-        let permit = s
-            .reserve_body(self.content_length.map_or(limit, |n| n as usize))
-            .await?;
-        let body = std::mem::take(&mut self.body);
-        let bytes = axum::body::to_bytes(body, limit).await.map_err(|e| {
-            if std::error::Error::source(&e)
-                .is_some_and(|c| c.is::<http_body_util::LengthLimitError>())
-            {
-                ApiError::too_large(format!("body over the {limit}-byte limit"))
-            } else {
-                ApiError::malformed(format!("reading the body: {e}"))
+        let mut permit = s.reserve_body(STEP.min(limit)).await?;
+        let mut held = STEP;
+        let mut body = std::mem::take(&mut self.body);
+        let mut out: Vec<u8> = Vec::new();
+        let deadline = tokio::time::Instant::now() + s.body_timeouts.total;
+        while let Some(data) = next_chunk(&mut body, s, deadline).await? {
+            if out.len() + data.len() > limit {
+                return Err(self.too_large(s, (out.len() + data.len()) as u64));
             }
-        })?;
-        Ok((bytes, permit))
+            while out.len() + data.len() > held {
+                permit.grow(s.reserve_body(STEP).await?);
+                held += STEP;
+            }
+            out.extend_from_slice(&data);
+        }
+        Ok((Bytes::from(out), permit))
     }
 
     /// A radar frame (`.npy` or raw), decoded chunk by chunk into its final buffer. A `.npy`
@@ -103,11 +108,8 @@ impl Upload {
         };
         let mut body = std::mem::take(&mut self.body);
         let mut received = 0u64;
-        while let Some(frame) = body.frame().await {
-            let frame = frame.map_err(|e| ApiError::malformed(format!("reading the body: {e}")))?;
-            let Ok(data) = frame.into_data() else {
-                continue;
-            };
+        let deadline = tokio::time::Instant::now() + s.body_timeouts.total;
+        while let Some(data) = next_chunk(&mut body, s, deadline).await? {
             received += data.len() as u64;
             if received > limit {
                 return Err(self.too_large(s, received));
@@ -128,6 +130,48 @@ impl Upload {
         let array = reader.finish().map_err(decode_error)?;
         let permit = permit.ok_or_else(|| ApiError::internal("frame without a reservation"))?;
         Ok((array, received, permit))
+    }
+}
+
+/// The body's next data, waiting at most the stall timeout and never past `deadline`; `None`
+/// at its end.
+async fn next_chunk(
+    body: &mut Body,
+    s: &AppState,
+    deadline: tokio::time::Instant,
+) -> Result<Option<Bytes>, ApiError> {
+    let t = s.body_timeouts;
+    loop {
+        let wait = t
+            .stall
+            .min(deadline.saturating_duration_since(tokio::time::Instant::now()));
+        let frame = match tokio::time::timeout(wait, body.frame()).await {
+            Ok(None) => return Ok(None),
+            Ok(Some(f)) => f.map_err(|e| {
+                if std::error::Error::source(&e)
+                    .is_some_and(|c| c.is::<http_body_util::LengthLimitError>())
+                {
+                    ApiError::too_large(format!("body over the {}-byte limit", s.max_body_bytes))
+                } else {
+                    ApiError::malformed(format!("reading the body: {e}"))
+                }
+            })?,
+            Err(_) if tokio::time::Instant::now() >= deadline => {
+                return Err(ApiError::timeout(format!(
+                    "the body did not arrive within {} s",
+                    t.total.as_secs()
+                )));
+            }
+            Err(_) => {
+                return Err(ApiError::timeout(format!(
+                    "no body bytes for {} s",
+                    t.stall.as_secs()
+                )));
+            }
+        };
+        if let Ok(data) = frame.into_data() {
+            return Ok(Some(data));
+        }
     }
 }
 
@@ -256,6 +300,7 @@ fn check_timestamp(q: &UploadQuery) -> Result<(), ApiError> {
         (status = 403, description = "Another station's session", body = ErrorBody),
         (status = 404, description = "Unknown session", body = ErrorBody),
         (status = 409, description = "The Idempotency-Key was used for a different upload", body = ErrorBody),
+        (status = 408, description = "`request_timeout`: the body stalled or took too long", body = ErrorBody),
         (status = 413, description = "Body over the limit", body = ErrorBody),
         (status = 415, description = "Unsupported media type", body = ErrorBody),
         (status = 422, description = "`fiducial_not_found` (stored; `detail` is the record), or an unusable frame: `invalid_frame`, `shape_mismatch`, `unsupported_dtype`", body = ErrorBody),
@@ -297,6 +342,7 @@ pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<R
         (status = 403, description = "Another station's session", body = ErrorBody),
         (status = 404, description = "Unknown session", body = ErrorBody),
         (status = 409, description = "The Idempotency-Key was used for a different upload", body = ErrorBody),
+        (status = 408, description = "`request_timeout`: the body stalled or took too long", body = ErrorBody),
         (status = 413, description = "Body over the limit", body = ErrorBody),
         (status = 415, description = "Unsupported media type", body = ErrorBody),
         (status = 422, description = "`fiducial_not_found` (stored; `detail` is the record), or an unusable scan: `invalid_scan`", body = ErrorBody),

@@ -541,7 +541,11 @@ impl Shared {
                 }
                 // The successor holds this sample on standby and processes it.
                 Err(Failure::LeaseLost) => {
-                    tracing::info!(station, session, "sample left to the station's new holder");
+                    tracing::info!(
+                        station = %crate::telemetry::clip(&station),
+                        session = %crate::telemetry::clip(&session),
+                        "sample left to the station's new holder"
+                    );
                 }
                 Err(Failure::Reply(e)) => {
                     let unknown = e.error.code == "unknown_session";
@@ -691,13 +695,14 @@ impl Shared {
             .encoding(zenoh::bytes::Encoding::APPLICATION_JSON)
             .await
         {
-            tracing::warn!(key, error = %e, "zenoh publish failed");
+            tracing::warn!(key = %crate::telemetry::clip(&key), error = %e, "zenoh publish failed");
         }
     }
 
     fn publish_error(&self, station: &str, session: &str, e: ErrorBody) {
         crate::telemetry::zenoh_error(&e.error.code);
-        tracing::info!(station, session, code = %e.error.code, message = %e.error.message, "zenoh sample refused");
+        use crate::telemetry::clip;
+        tracing::info!(station = %clip(station), session = %clip(session), code = %e.error.code, message = %clip(&e.error.message), "zenoh sample refused");
         let key = self.key(station, session, "error");
         let payload = serde_json::to_vec(&e).unwrap_or_default();
         let z = self.zenoh.clone();
@@ -828,7 +833,7 @@ impl Shared {
             }
         };
         if let Err(e) = result {
-            tracing::warn!(key, error = %e, "zenoh reply failed");
+            tracing::warn!(key = %crate::telemetry::clip(&key), error = %e, "zenoh reply failed");
         }
     }
 
