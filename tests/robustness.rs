@@ -6,6 +6,66 @@ use caltag::radar::corner::{CornerDetector, CornerWindow};
 use caltag::radar::{Cube, RadarConfig, TagDetector};
 use proptest::prelude::*;
 
+/// Counts the bytes this thread holds, and their peak, so a property can bound what decoding
+/// a payload allocates (another test's thread does not count).
+mod counting {
+    use std::alloc::{GlobalAlloc, Layout, System};
+    use std::cell::Cell;
+
+    pub struct Counting;
+
+    thread_local! {
+        static NOW: Cell<usize> = const { Cell::new(0) };
+        static PEAK: Cell<usize> = const { Cell::new(0) };
+    }
+
+    fn add(n: usize) {
+        let _ = NOW.try_with(|now| {
+            let v = now.get() + n;
+            now.set(v);
+            let _ = PEAK.try_with(|p| p.set(p.get().max(v)));
+        });
+    }
+
+    fn sub(n: usize) {
+        let _ = NOW.try_with(|now| now.set(now.get().saturating_sub(n)));
+    }
+
+    unsafe impl GlobalAlloc for Counting {
+        unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
+            let p = unsafe { System.alloc(layout) };
+            if !p.is_null() {
+                add(layout.size());
+            }
+            p
+        }
+        unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+            unsafe { System.dealloc(ptr, layout) };
+            sub(layout.size());
+        }
+        unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
+            let p = unsafe { System.realloc(ptr, layout, new_size) };
+            if !p.is_null() {
+                sub(layout.size());
+                add(new_size);
+            }
+            p
+        }
+    }
+
+    /// `f`'s result and the most bytes this thread held at once while it ran, above what it
+    /// held before.
+    pub fn peak_during<T>(f: impl FnOnce() -> T) -> (T, usize) {
+        let base = NOW.with(Cell::get);
+        PEAK.with(|p| p.set(base));
+        let out = f();
+        (out, PEAK.with(Cell::get) - base)
+    }
+}
+
+#[global_allocator]
+static ALLOCATOR: counting::Counting = counting::Counting;
+
 fn header(descr: &str, shape: &str) -> Vec<u8> {
     let h = format!("{{'descr': '{descr}', 'fortran_order': False, 'shape': ({shape}), }}\n");
     let mut b = b"\x93NUMPY\x01\x00".to_vec();
@@ -214,4 +274,131 @@ fn processing_settings_of_unbounded_cost_are_refused_naming_the_setting() {
         RadarConfig::paper().cost(),
         RadarConfig::paper().reference_cost()
     );
+}
+
+/// PCD headers of arbitrary fields, sizes, counts, point counts and encodings over arbitrary
+/// data, `.npy` headers of arbitrary shapes, and corrupted PointCloud2 messages, through the
+/// service's one ingest entry: an error or a cloud, never a panic, and never more memory than a
+/// fixed multiple of the body limit, whatever the headers claim (F2, F4).
+#[cfg(feature = "service")]
+mod ingest {
+    use super::counting::peak_during;
+    use caltag::session::ingest::{ScanFormat, ScanLimits, decode_scan};
+    use proptest::prelude::*;
+
+    const BODY_LIMIT: usize = 1 << 20;
+
+    fn pcd(fields: &[(char, u8, u32)], points: u64, encoding: &str, tail: &[u8]) -> Vec<u8> {
+        let names = ["x", "y", "z", "intensity", "ring", "t"];
+        let mut h = String::from("# .PCD v0.7\nVERSION 0.7\nFIELDS");
+        for k in 0..fields.len() {
+            h.push(' ');
+            h.push_str(names[k % names.len()]);
+        }
+        h.push_str("\nSIZE");
+        for f in fields {
+            h.push_str(&format!(" {}", f.1));
+        }
+        h.push_str("\nTYPE");
+        for f in fields {
+            h.push_str(&format!(" {}", f.0));
+        }
+        h.push_str("\nCOUNT");
+        for f in fields {
+            h.push_str(&format!(" {}", f.2));
+        }
+        h.push_str(&format!(
+            "\nWIDTH {points}\nHEIGHT 1\nVIEWPOINT 0 0 0 1 0 0 0\nPOINTS {points}\nDATA {encoding}\n"
+        ));
+        let mut b = h.into_bytes();
+        b.extend_from_slice(tail);
+        b
+    }
+
+    fn check(bytes: &[u8], format: ScanFormat) -> Result<(), TestCaseError> {
+        let limits = ScanLimits::for_body_limit(BODY_LIMIT);
+        let (_, peak) =
+            peak_during(|| decode_scan(bytes, format, limits).map(|(c, _)| c.points.len()));
+        prop_assert!(
+            peak <= 16 * BODY_LIMIT,
+            "{} bytes of {format:?} made the decoder hold {peak} bytes",
+            bytes.len()
+        );
+        Ok(())
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 1000, ..ProptestConfig::default() })]
+
+        #[test]
+        fn arbitrary_pcd_headers_and_data(
+            fields in proptest::collection::vec(
+                (prop_oneof![Just('F'), Just('U'), Just('I'), Just('X')], prop_oneof![Just(1u8), Just(2), Just(4), Just(8), any::<u8>()], prop_oneof![Just(1u32), 0u32..5000]),
+                0..6,
+            ),
+            points in prop_oneof![0u64..100, any::<u32>().prop_map(u64::from), any::<u64>()],
+            encoding in prop_oneof![Just("ascii"), Just("binary"), Just("binary_compressed"), Just("BINARY_COMPRESSED"), Just("x")],
+            sizes in (any::<u32>(), any::<u32>()),
+            tail in proptest::collection::vec(any::<u8>(), 0..2048),
+        ) {
+            let mut data = Vec::new();
+            if encoding.eq_ignore_ascii_case("binary_compressed") {
+                data.extend_from_slice(&sizes.0.to_le_bytes());
+                data.extend_from_slice(&sizes.1.to_le_bytes());
+            }
+            data.extend_from_slice(&tail);
+            check(&pcd(&fields, points, encoding, &data), ScanFormat::Pcd)?;
+        }
+
+        /// A binary_compressed header consistent with itself (the block's declared size is
+        /// exactly what its fields and points need) over a short block: the expansion the
+        /// header promises must not be allocated before it is checked against the limits.
+        #[test]
+        fn consistent_compressed_pcd_headers_claiming_large_expansions(
+            extra in 1u32..5000,
+            points in 1u64..87_000,
+            csize in 0u32..4096,
+            tail in proptest::collection::vec(any::<u8>(), 0..2048),
+        ) {
+            let fields = [('F', 4u8, 1u32), ('F', 4, 1), ('F', 4, 1), ('F', 4, extra)];
+            let step: u64 = 12 + 4 * u64::from(extra);
+            let mut data = csize.to_le_bytes().to_vec();
+            data.extend_from_slice(&((step * points).min(u64::from(u32::MAX)) as u32).to_le_bytes());
+            data.extend_from_slice(&tail);
+            check(&pcd(&fields, points, "binary_compressed", &data), ScanFormat::Pcd)?;
+        }
+
+        #[test]
+        fn arbitrary_npy_headers_and_data(
+            dims in proptest::collection::vec(prop_oneof![0usize..10, any::<u32>().prop_map(|v| v as usize)], 0..4),
+            descr in prop_oneof![Just("<f4"), Just("<f8"), Just(">f8"), Just("<c16"), Just("|u1")],
+            tail in proptest::collection::vec(any::<u8>(), 0..2048),
+        ) {
+            let shape: Vec<String> = dims.iter().map(usize::to_string).collect();
+            let mut b = super::header(descr, &format!("{},", shape.join(", ")));
+            b.extend_from_slice(&tail);
+            check(&b, ScanFormat::Npy)?;
+        }
+
+        #[test]
+        fn corrupted_pointcloud2_messages(
+            n in 0usize..40,
+            big in any::<bool>(),
+            edits in proptest::collection::vec((any::<usize>(), any::<u8>()), 1..8),
+        ) {
+            let mut bytes = caltag::formats::cdr::encode_pointcloud2(&super::sample_cloud_message(n, 16), big);
+            let len = bytes.len();
+            for (at, v) in edits {
+                bytes[at % len] = v;
+            }
+            check(&bytes, ScanFormat::PointCloud2Cdr)?;
+        }
+
+        #[test]
+        fn arbitrary_bytes_in_every_format(bytes in proptest::collection::vec(any::<u8>(), 0..1024)) {
+            for format in [ScanFormat::Npy, ScanFormat::Pcd, ScanFormat::PointCloud2Cdr, ScanFormat::sniff(&bytes)] {
+                check(&bytes, format)?;
+            }
+        }
+    }
 }
