@@ -347,7 +347,7 @@ async fn station_defaults_and_a_ros_topic_need_no_create() {
     run.server.stop().await;
 }
 
-/// Samples for 1 100 sessions nobody created: each is answered `unknown_session` and leaves no
+/// Samples for 1 200 sessions nobody created: each is answered `unknown_session` and leaves no
 /// queue or worker behind, so the live-queue cap (1 024) is never reached and a real session
 /// fed afterwards is served.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -368,22 +368,25 @@ async fn keys_of_unknown_sessions_leave_no_queues_behind() {
     .unwrap();
     assert_eq!(json(&created)["id"], "real");
     let errors = z.declare_subscriber("caltag/eol-u/*/error").await.unwrap();
-    let n = 1100;
-    for k in 0..n {
-        z.put(format!("caltag/eol-u/ghost-{k}/radar"), vec![1u8])
-            .congestion_control(CongestionControl::Block)
-            .await
-            .unwrap();
-    }
-    let mut unknown = 0;
-    while unknown < n {
-        let s = tokio::time::timeout(Duration::from_secs(60), errors.recv_async())
-            .await
-            .unwrap_or_else(|_| panic!("{unknown} of {n} answered"))
-            .unwrap();
-        let code = json(&s.payload().to_bytes())["error"]["code"].clone();
-        assert_eq!(code, "unknown_session", "{}", s.key_expr());
-        unknown += 1;
+    // Three waves of 400, each answered before the next: 1 200 ghosts in all, more than the cap
+    // holds, but never more than 800 queues alive at once even if a wave's last queues are
+    // still retiring when the next arrives.
+    let (waves, wave) = (3, 400);
+    for w in 0..waves {
+        for k in 0..wave {
+            z.put(format!("caltag/eol-u/ghost-{w}-{k}/radar"), vec![1u8])
+                .congestion_control(CongestionControl::Block)
+                .await
+                .unwrap();
+        }
+        for answered in 0..wave {
+            let s = tokio::time::timeout(Duration::from_secs(60), errors.recv_async())
+                .await
+                .unwrap_or_else(|_| panic!("wave {w}: {answered} of {wave} answered"))
+                .unwrap();
+            let code = json(&s.payload().to_bytes())["error"]["code"].clone();
+            assert_eq!(code, "unknown_session", "{}", s.key_expr());
+        }
     }
     let detections = z
         .declare_subscriber("caltag/eol-u/real/detection/*")

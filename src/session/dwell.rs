@@ -5,10 +5,10 @@
 //! built for the dwell, and one scan of a board 9 m away leaves a look-alike about as likely as
 //! the board. Scans belong to one dwell when they carry the same explicit `position`, or, for
 //! uploads without one, when they lie within `lidar_merge_window_s` of each other; either way a
-//! dwell ends when the scene changes between consecutive scans (near the board once one is
-//! found, anywhere before) or when its newest scan no longer shows the board where the merge
-//! found it: the tag was carried on. Held in memory only: detections are stored, scans never
-//! are, so a restart or a takeover starts each dwell afresh.
+//! dwell ends when the tag is carried on: once its board is found, when the newest scan no
+//! longer shows it there; before, when a connected run of cells changed between consecutive
+//! scans. Held in memory only: detections are stored, scans never are, so a restart or a
+//! takeover starts each dwell afresh.
 
 use crate::lidar::PointCloud;
 use std::collections::{HashMap, VecDeque};
@@ -53,7 +53,7 @@ impl Board {
 }
 
 /// Change detection between consecutive scans, for a dwell that has not found its board yet (a
-/// found board ends its dwell when it is no longer there, see [`still_there`]): 0.2 m cells
+/// found board ends its dwell when it is no longer there, see [`Board::still_there`]): 0.2 m cells
 /// within 15 m of the sensor. A cell has changed when it is occupied in one scan and neither it
 /// nor a neighbour is in the other, so range noise and the scans' differing azimuths do not
 /// count; and only changed cells beside another changed cell count, since a thin pole crossed by
@@ -105,7 +105,7 @@ fn scene_changed(before: &Cells, after: &Cells) -> bool {
         >= CLUSTERED_CHANGES
 }
 
-/// What a dwell is keyed by.
+/// How many scans merge, and how far apart in time unplaced ones may lie.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DwellRule {
     /// Most scans merged, this one included; 1 detects each scan alone.

@@ -335,16 +335,23 @@ impl Manager {
         let (position, key) = (meta.position, meta.idempotency_key.clone());
         let outcome = self
             .run_dsp(move || {
-                let newest = (rule.scans > 1).then(|| cloud.clone());
+                let n = cloud.points.len();
                 let merged = dwell.merge(&id, cloud, position, t_s, key.as_deref(), rule);
                 let mut outcome = lidar::detect(&merged, &cfg);
                 let size = cfg.fiducial_size_m;
-                if let (LidarOutcome::Found(board), Some(newest)) = (&outcome, newest)
+                // The merge ends with this scan's points, as they came.
+                let newest = &merged.points[merged.points.len() - n..];
+                if let LidarOutcome::Found(board) = &outcome
                     && merged.scans > 1
-                    && !Board::of(board, size).still_there(&newest.points)
+                    && !Board::of(board, size).still_there(newest)
                 {
                     dwell.restart(&id);
-                    outcome = lidar::detect(&newest, &cfg);
+                    let alone = PointCloud {
+                        points: newest.to_vec(),
+                        scans: 1,
+                        ..PointCloud::default()
+                    };
+                    outcome = lidar::detect(&alone, &cfg);
                 }
                 let board = match &outcome {
                     LidarOutcome::Found(d) => Some(Board::of(d, size)),
