@@ -1419,6 +1419,10 @@ components:
           board_wide:
             type: integer
             minimum: 0
+          scenery:
+            type: integer
+            description: Board-wide segments where the scans with the board elsewhere show something.
+            minimum: 0
           too_tall:
             type: integer
             minimum: 0

@@ -140,6 +140,11 @@ enum DetectSensor {
         /// LiDAR config (JSON); defaults find the tag board.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Scans of one dwell with the tag at another position of the station, comma-separated;
+        /// repeat for more positions. Where their board is found, what they show elsewhere is
+        /// scenery: a look-alike standing still (a bag on a chair, a cone) is not taken.
+        #[arg(long, value_name = "SCANS")]
+        elsewhere: Vec<String>,
     },
 }
 
@@ -439,7 +444,22 @@ fn target_of(kind: TargetKind, at: Option<[f64; 2]>) -> Result<Target> {
     })
 }
 
-fn detect_lidar(scans: &[PathBuf], config: Option<&Path>) -> Result<ExitCode> {
+fn read_clouds<P: AsRef<Path>>(paths: &[P]) -> Result<Vec<PointCloud>> {
+    paths
+        .iter()
+        .map(|p| {
+            let p = p.as_ref();
+            let bytes = std::fs::read(p).with_context(|| format!("reading {}", p.display()))?;
+            PointCloud::from_bytes(&bytes).with_context(|| format!("in {}", p.display()))
+        })
+        .collect()
+}
+
+fn detect_lidar(
+    scans: &[PathBuf],
+    config: Option<&Path>,
+    elsewhere: &[String],
+) -> Result<ExitCode> {
     let config = match config {
         Some(p) => {
             let text =
@@ -450,12 +470,30 @@ fn detect_lidar(scans: &[PathBuf], config: Option<&Path>) -> Result<ExitCode> {
         }
         None => LidarConfig::default(),
     };
-    let mut clouds = Vec::new();
-    for s in scans {
-        let bytes = std::fs::read(s).with_context(|| format!("reading {}", s.display()))?;
-        clouds.push(PointCloud::from_bytes(&bytes).with_context(|| format!("in {}", s.display()))?);
+    let mut scenery = caltag::lidar::Scenery::new();
+    for dwell in elsewhere {
+        let paths: Vec<&str> = dwell.split(',').filter(|p| !p.is_empty()).collect();
+        let clouds = read_clouds(&paths)?;
+        match caltag::lidar::detect(&PointCloud::merge(&clouds), &config) {
+            LidarOutcome::Found(d) => {
+                if !scenery.add_dwell(
+                    clouds.iter().map(|c| c.points.iter().copied()),
+                    [d.x_m, d.y_m],
+                ) {
+                    bail!(
+                        "--elsewhere: the scenery passes {} cells",
+                        caltag::lidar::scenery::MAX_CELLS
+                    );
+                }
+            }
+            LidarOutcome::NotFound(n) => {
+                eprintln!("--elsewhere {dwell}: no board found ({n}); not used as scenery");
+            }
+        }
     }
-    let out = caltag::lidar::detect(&PointCloud::merge(&clouds), &config);
+    let clouds = read_clouds(scans)?;
+    let out =
+        caltag::lidar::detect_with_scenery(&PointCloud::merge(&clouds), &config, Some(&scenery));
     println!("{}", serde_json::to_string_pretty(&out)?);
     Ok(if matches!(out, LidarOutcome::Found(_)) {
         ExitCode::SUCCESS
@@ -783,8 +821,13 @@ fn run() -> Result<ExitCode> {
             geometry,
         } => experiment(which, &out, seed, trials, geometry.into()),
         Command::Detect {
-            sensor: DetectSensor::Lidar { scans, config },
-        } => detect_lidar(&scans, config.as_deref()),
+            sensor:
+                DetectSensor::Lidar {
+                    scans,
+                    config,
+                    elsewhere,
+                },
+        } => detect_lidar(&scans, config.as_deref(), &elsewhere),
         Command::Simulate {
             sensor:
                 SimulateSensor::Lidar {

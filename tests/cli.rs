@@ -424,3 +424,57 @@ fn a_npy_header_that_lies_about_its_size_is_refused_without_allocating_it() {
         );
     }
 }
+
+#[path = "scenes/backpack.rs"]
+mod backpack;
+
+/// `detect lidar --elsewhere`: scans of the station's other positions make a backpack that
+/// stood still at all of them no candidate where the board is out of reach.
+#[test]
+fn detect_lidar_with_the_other_positions_as_scenery() {
+    use caltag::formats::pcd::{Encoding, write};
+    use caltag::sim::lidar::{Head, LidarSim};
+    let dir = tempdir();
+    let sim = LidarSim::roof(Head::vlp16(), 1.8);
+    let dwell = |name: &str, board: [f64; 2], seed: u64| -> String {
+        let scene = backpack::backpack_station(board);
+        (0..10u64)
+            .map(|k| {
+                let path = dir.join(format!("{name}-{k}.pcd"));
+                let scan = sim.simulate(&scene, seed * 100 + k);
+                std::fs::write(&path, write(&scan.cloud.points, None, Encoding::Binary)).unwrap();
+                path.to_str().unwrap().to_string()
+            })
+            .collect::<Vec<_>>()
+            .join(",")
+    };
+    let hidden = dwell("hidden", backpack::HIDDEN, 1);
+    let a = dwell("a", backpack::IN_REACH[0], 2);
+    let b = dwell("b", backpack::IN_REACH[1], 3);
+    let mut args = vec!["detect", "lidar"];
+    args.extend(hidden.split(','));
+    let plain = caltag(&args);
+    assert_eq!(
+        plain.status.code(),
+        Some(0),
+        "the backpack passes for the board"
+    );
+    let v: serde_json::Value = serde_json::from_slice(&plain.stdout).unwrap();
+    let at = [v["x_m"].as_f64().unwrap(), v["y_m"].as_f64().unwrap()];
+    assert!((at[0] - backpack::BACKPACK[0]).hypot(at[1] - backpack::BACKPACK[1]) < 0.4);
+    args.extend(["--elsewhere", &a, "--elsewhere", &b]);
+    let out = caltag(&args);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(out.status.code(), Some(3), "{v}");
+    assert_eq!(v["status"], "not_found");
+    assert!(v["scenery"].as_u64().unwrap() >= 1, "{v}");
+    let missing = caltag(&[
+        "detect",
+        "lidar",
+        a.split(',').next().unwrap(),
+        "--elsewhere",
+        "nope.pcd",
+    ]);
+    assert_eq!(missing.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&missing.stderr).contains("nope.pcd"));
+}

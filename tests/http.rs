@@ -629,7 +629,7 @@ async fn a_roof_lidar_and_bumper_radar_station_calibrates_on_default_lidar_setti
     let lsim = common::station_lidar();
     let places = common::station_places(radar_pose);
     for (k, p) in places.iter().enumerate() {
-        let scene = common::station_scene(radar_pose, *p, k);
+        let scene = common::station_scene(radar_pose, *p);
         upload_frames(&app, &id, k, &rsim, &scene).await;
         for f in 0..8 {
             let scan = lsim.simulate(&scene, 1000 * k as u64 + f);

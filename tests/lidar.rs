@@ -257,3 +257,56 @@ fn a_height_prior_that_contradicts_the_scan_is_a_typed_not_found() {
         LidarOutcome::Found(_)
     ));
 }
+
+#[path = "scenes/backpack.rs"]
+mod backpack;
+use backpack::{BACKPACK, HIDDEN, IN_REACH, backpack_station};
+
+#[test]
+fn the_scenery_of_other_positions_rules_out_a_look_alike_that_stood_still() {
+    use caltag::lidar::{Scenery, detect_with_scenery};
+    let sim = LidarSim::roof(caltag::sim::lidar::Head::vlp16(), 1.8);
+    let cfg = LidarConfig::default();
+    let dwell_of = |board: [f64; 2], seed: u64| {
+        let scans: Vec<_> = (0..10)
+            .map(|k| sim.simulate(&backpack_station(board), seed * 100 + k))
+            .collect();
+        let truth = scans[0].target_xyz.unwrap();
+        (scans, truth)
+    };
+    let merged = |scans: &[caltag::sim::lidar::LidarScan]| {
+        PointCloud::merge(&scans.iter().map(|s| s.cloud.clone()).collect::<Vec<_>>())
+    };
+    let backpack = BACKPACK;
+    let near_backpack = |o: &LidarOutcome| match o {
+        LidarOutcome::Found(d) => (d.x_m - backpack[0]).hypot(d.y_m - backpack[1]) < 0.4,
+        LidarOutcome::NotFound(_) => false,
+    };
+    let (hidden, _) = dwell_of(HIDDEN, 1);
+    assert_eq!(hidden[0].target_beams, 0, "no ring crosses the low board");
+    let alone = detect(&merged(&hidden), &cfg);
+    assert!(
+        near_backpack(&alone),
+        "without the scenery the backpack passes for the board: {alone:?}"
+    );
+    let mut scenery = Scenery::new();
+    for (k, at) in IN_REACH.into_iter().enumerate() {
+        let (scans, truth) = dwell_of(at, 2 + k as u64);
+        let LidarOutcome::Found(d) = detect_with_scenery(&merged(&scans), &cfg, Some(&scenery))
+        else {
+            panic!("the board at {at:?} is in reach");
+        };
+        let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
+        assert!(e < 0.02, "{at:?}: {e} m off, {d:?}");
+        assert!(scenery.add_dwell(
+            scans.iter().map(|s| s.cloud.points.iter().copied()),
+            [d.x_m, d.y_m]
+        ));
+    }
+    match detect_with_scenery(&merged(&hidden), &cfg, Some(&scenery)) {
+        LidarOutcome::NotFound(LidarNotFound::NoCandidate { scenery, .. }) => {
+            assert!(scenery >= 1, "the backpack's crossing is the scenery's")
+        }
+        other => panic!("the board is out of reach and the backpack stood still: {other:?}"),
+    }
+}

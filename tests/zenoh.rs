@@ -81,7 +81,7 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
     rsim.pose = radar_pose;
     let lsim = common::station_lidar();
     for (k, p) in common::station_places(radar_pose).into_iter().enumerate() {
-        let scene = common::station_scene(radar_pose, p, k);
+        let scene = common::station_scene(radar_pose, p);
         let att = serde_json::to_vec(&serde_json::json!({"position": k})).unwrap();
         let mut sent = 0;
         for f in 0..2 {

@@ -17,6 +17,7 @@
 
 use super::bev::{GroundRemoval, Plane, Roi, fit_floor};
 use super::cloud::PointCloud;
+use super::scenery::Scenery;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{PI, TAU};
 
@@ -248,11 +249,14 @@ pub enum LidarNotFound {
     #[error("no point inside the height band and region of interest")]
     NothingInBand,
     #[error(
-        "{segments} surface segments, {board_wide} as wide as the board; none is the board ({too_tall} taller than it, {too_short} shorter, {flat} on a floor-like surface, {crowded} with something within the clearance, {curved} curved towards the sensor, {on_solid_base} on a solid body wider than it, {part_of_larger} part of a larger body)"
+        "{segments} surface segments, {board_wide} as wide as the board; none is the board ({scenery} standing where the scenery shows something, {too_tall} taller than it, {too_short} shorter, {flat} on a floor-like surface, {crowded} with something within the clearance, {curved} curved towards the sensor, {on_solid_base} on a solid body wider than it, {part_of_larger} part of a larger body)"
     )]
     NoCandidate {
         segments: usize,
         board_wide: usize,
+        /// Board-wide segments where the scans with the board elsewhere show something.
+        #[serde(default)]
+        scenery: usize,
         too_tall: usize,
         /// Crossed by fewer rings than the board's height holds at that range.
         #[serde(default)]
@@ -281,7 +285,18 @@ pub enum LidarOutcome {
 }
 
 pub fn detect(cloud: &PointCloud, config: &LidarConfig) -> LidarOutcome {
-    match run(cloud, config, &mut None, None) {
+    detect_with_scenery(cloud, config, None)
+}
+
+/// As [`detect`], taking no seed from a surface that `scenery` (the station's scans with the
+/// board elsewhere) shows standing where it is, and looking past such surfaces beside, above
+/// and below a candidate: what stood still at every position is not the board.
+pub fn detect_with_scenery(
+    cloud: &PointCloud,
+    config: &LidarConfig,
+    scenery: Option<&Scenery>,
+) -> LidarOutcome {
+    match run(cloud, config, scenery, &mut None, None) {
         Ok(d) => LidarOutcome::Found(d),
         Err(e) => LidarOutcome::NotFound(e),
     }
@@ -293,10 +308,11 @@ pub fn detect(cloud: &PointCloud, config: &LidarConfig) -> LidarOutcome {
 pub fn detect_explained(
     cloud: &PointCloud,
     config: &LidarConfig,
+    scenery: Option<&Scenery>,
     near: Option<[f64; 2]>,
 ) -> (LidarOutcome, Vec<String>) {
     let mut trace = Some(Vec::new());
-    let out = match run(cloud, config, &mut trace, near) {
+    let out = match run(cloud, config, scenery, &mut trace, near) {
         Ok(d) => LidarOutcome::Found(d),
         Err(e) => LidarOutcome::NotFound(e),
     };
@@ -333,8 +349,10 @@ struct Segment {
     fill: f64,
     /// Something nearer hides one of its ends: its width is only a lower bound.
     occluded: bool,
-    /// Range change per metre across the line of sight (least squares): 0 facing the sensor,
-    /// tan 30° for a board turned 30°, large for a wall seen at a grazing angle.
+    /// Range change per metre across the line of sight (least squares, less two standard
+    /// errors: range noise on a narrow crossing makes the fitted slope uncertain by tens of
+    /// percent): 0 facing the sensor, tan 30° for a board turned 30°, large for a wall seen at a
+    /// grazing angle.
     depth_slope: f64,
     /// One scan's azimuth step between samples of the ring (rad).
     step: f64,
@@ -391,31 +409,44 @@ impl UnionFind {
     }
 }
 
+/// Sorts a ring's members by azimuth and returns the gaps from each sample to the `scans`-th
+/// next: one scan's column step where a solid surface holds them (it gets exactly one sample
+/// per step from each of the dwell's scans, whatever their phases), more between objects.
+fn column_gaps(pts: &[Pt], members: &mut [u32], scans: usize) -> Vec<f64> {
+    members.sort_unstable_by(|a, b| pts[*a as usize].az.total_cmp(&pts[*b as usize].az));
+    let k_next = scans.max(1);
+    (k_next..members.len())
+        .map(|k| pts[members[k] as usize].az - pts[members[k - k_next] as usize].az)
+        .filter(|g| *g > 0.0)
+        .collect()
+}
+
+fn median(v: &mut [f64]) -> Option<f64> {
+    if v.is_empty() {
+        return None;
+    }
+    let m = v.len() / 2;
+    Some(*v.select_nth_unstable_by(m, f64::total_cmp).1)
+}
+
+/// `head_step`: the column step over all rings, which a spinning head shares; a ring whose
+/// in-band samples are mostly sparse things (legs, poles, a grazed rim) would make its own
+/// median gap many steps wide.
 fn segments_of_ring(
     pts: &[Pt],
     ring: usize,
     scans: usize,
+    head_step: f64,
     members: &mut [u32],
     out: &mut Vec<Segment>,
 ) {
-    members.sort_unstable_by(|a, b| pts[*a as usize].az.total_cmp(&pts[*b as usize].az));
     let n = members.len();
     if n == 0 {
         return;
     }
-    // One scan's column step: a solid surface gets exactly one sample per step from each of
-    // the dwell's scans, so the `scans`-th next sample lies one step on, whatever the phases.
     let k_next = scans.max(1);
-    let mut steps: Vec<f64> = (k_next..n)
-        .map(|k| pts[members[k] as usize].az - pts[members[k - k_next] as usize].az)
-        .filter(|g| *g > 0.0)
-        .collect();
-    let step = if steps.is_empty() {
-        1e-3
-    } else {
-        let m = steps.len() / 2;
-        *steps.select_nth_unstable_by(m, f64::total_cmp).1
-    };
+    let mut steps = column_gaps(pts, members, scans);
+    let step = median(&mut steps).map_or(head_step, |s| s.min(head_step));
     let window = (2 * k_next + 6).min(64);
     let mut uf = UnionFind((0..n as u32).collect());
     let dist2 = |a: &Pt, b: &Pt| {
@@ -493,10 +524,24 @@ fn segments_of_ring(
                 suw += u * q.range;
             }
             let den = m * suu - su * su;
-            if den > 1e-12 {
+            if den <= 1e-12 {
+                0.0
+            } else if m < 10.0 {
+                // Too few samples to know the fit's own scatter: a few returns off a wall at a
+                // grazing angle keep their steep slope.
                 ((m * suw - su * sw) / den).abs()
             } else {
-                0.0
+                let b = (m * suw - su * sw) / den;
+                let a = (sw - b * su) / m;
+                let resid: f64 = idx
+                    .iter()
+                    .map(|&i| {
+                        let q = &pts[i as usize];
+                        (q.range - a - b * wrap(q.az - ac) * r_mean).powi(2)
+                    })
+                    .sum();
+                let se = (resid / (m - 2.0) * m / den).sqrt();
+                (b.abs() - 2.0 * se).max(0.0)
             }
         };
         let width = az_max - az_min;
@@ -591,8 +636,10 @@ fn gap(a: &Segment, b: &Segment) -> f64 {
     lateral.hypot(radial)
 }
 
-/// tan 50°: the steepest a board's face may be turned from the line of sight.
-const MAX_DEPTH_SLOPE: f64 = 1.19;
+/// tan 55°: the steepest a board's face may be turned from the line of sight (it shows 57% of
+/// its width there; a radar-facing board seen by a LiDAR 2 m behind the radar is turned that
+/// far near the car).
+const MAX_DEPTH_SLOPE: f64 = 1.43;
 
 /// What stands directly above or below a board overlaps its ranges within this (m): a board
 /// tilted 20° spans 7 cm in range, noise adds a few more; a person 0.6 m behind is not under
@@ -623,6 +670,7 @@ struct Candidate {
 fn run(
     cloud: &PointCloud,
     c: &LidarConfig,
+    scenery: Option<&Scenery>,
     trace: &mut Option<Vec<String>>,
     near: Option<[f64; 2]>,
 ) -> Result<LidarDetection, LidarNotFound> {
@@ -670,6 +718,7 @@ fn run(
         return Err(LidarNotFound::NothingInBand);
     }
     let mut segs: Vec<Segment> = Vec::new();
+    let mut live: Vec<bool> = Vec::new();
     let ring_members = rings(&pts);
     let ring_el: Vec<f64> = ring_members
         .iter()
@@ -680,13 +729,45 @@ fn run(
                 / m.len() as f64
         })
         .collect();
+    let mut ring_members = ring_members;
+    let mut all_gaps: Vec<f64> = ring_members
+        .iter_mut()
+        .flat_map(|m| column_gaps(&pts, m, cloud.scans))
+        .collect();
+    let head_step = median(&mut all_gaps).unwrap_or(1e-3);
     for (k, mut m) in ring_members.into_iter().enumerate() {
-        segments_of_ring(&pts, k, cloud.scans, &mut m, &mut segs);
+        segments_of_ring(&pts, k, cloud.scans, head_step, &mut m, &mut segs);
     }
     let nrings = segs.iter().map(|s| s.ring + 1).max().unwrap_or(0);
     let mut by_ring: Vec<Vec<usize>> = vec![Vec::new(); nrings];
     for (i, s) in segs.iter().enumerate() {
         by_ring[s.ring].push(i);
+    }
+    // Segments the scenery covers (half their returns or more) stood there with the board
+    // elsewhere; they are dropped from the rings, so neither seed nor neighbour.
+    if let Some(sc) = scenery.filter(|s| !s.is_empty()) {
+        let still: Vec<bool> = segs
+            .iter()
+            .map(|s| {
+                let covered = s
+                    .points
+                    .iter()
+                    .filter(|&&i| sc.covers(&pts[i as usize].p))
+                    .count();
+                2 * covered >= s.points.len()
+            })
+            .collect();
+        for ring in &mut by_ring {
+            ring.retain(|&j| !still[j]);
+        }
+        if let Some(t) = trace.as_mut() {
+            t.push(format!(
+                "scenery covers {} of {} segments",
+                still.iter().filter(|&&x| x).count(),
+                still.len()
+            ));
+        }
+        live = still.iter().map(|x| !x).collect();
     }
     if let (Some(t), Some(q)) = (trace.as_mut(), near) {
         for s in &segs {
@@ -694,7 +775,7 @@ fn run(
             let (x, y) = (s.r_mean * a.cos(), s.r_mean * a.sin());
             if (x - q[0]).hypot(y - q[1]) < 0.5 {
                 t.push(format!(
-                    "near: ring {} step {:.5} ({:.2}, {:.2}, z {:.2}) span {:.3} cover {:.2} fill {:.2} n {} r {:.2}..{:.2}",
+                    "near: ring {} step {:.5} ({:.2}, {:.2}, z {:.2}) span {:.3} cover {:.2} fill {:.2} n {} r {:.2}..{:.2} slope {:.2}{}",
                     s.ring,
                     s.step,
                     x,
@@ -705,7 +786,9 @@ fn run(
                     s.fill,
                     s.points.len(),
                     s.r_min,
-                    s.r_max
+                    s.r_max,
+                    s.depth_slope,
+                    if s.occluded { " occluded" } else { "" }
                 ));
             }
         }
@@ -720,7 +803,7 @@ fn run(
             && s.points.len() >= 2
             && s.span >= 0.9 * s.r_mean * s.step
     };
-    // A board faces the sensor within about ±50° (turned farther it shows less than two thirds
+    // A board faces the sensor within about ±55° (turned farther it shows less than 57%
     // of its width); a wall seen at a grazing angle does not.
     // Samples a step apart fall short of a surface's edges by up to a step: the width is the
     // span plus the dwell's mean sample spacing.
@@ -739,6 +822,26 @@ fn run(
     // within what a sample spacing trims from either edge.
     let width_tol = |s: &Segment| 0.15 * size + 2.0 * s.r_mean * s.step / scans;
     let mut seeds: Vec<usize> = (0..segs.len()).filter(|&i| board_wide(&segs[i])).collect();
+    let board_wide_segments = seeds.len();
+    if !live.is_empty() {
+        seeds.retain(|&i| {
+            if !live[i]
+                && let Some(t) = trace.as_mut()
+            {
+                let s = &segs[i];
+                let a = (s.az_min + s.az_max) / 2.0;
+                t.push(format!(
+                    "seed at ({:.2}, {:.2}, z {:.2}) span {:.3} n {}: the scenery covers it",
+                    s.r_mean * a.cos(),
+                    s.r_mean * a.sin(),
+                    s.z_mean,
+                    s.span,
+                    s.points.len()
+                ));
+            }
+            live[i]
+        });
+    }
     seeds.sort_unstable_by(|a, b| segs[*b].points.len().cmp(&segs[*a].points.len()));
     let mut used = vec![false; segs.len()];
     let mut rejects: Vec<Reject> = Vec::new();
@@ -798,8 +901,11 @@ fn run(
                 let t = &segs[next];
                 // The same body going on: as wide as this crossing (every crossing of one board
                 // is), as densely sampled and as compact in range.
+                // A board's rings are all about as densely sampled (a solid face, fill near 1);
+                // a tripod's splayed legs under it, merged into one run, are not.
                 let same_body = level
                     && solid(t)
+                    && t.fill.min(s0.fill) >= 0.75 * t.fill.max(s0.fill).min(1.0)
                     && overlap(&segs[run[0]], t, margin) >= 0.8
                     && (t.span - s0.span).abs() <= width_tol(s0)
                     && local_ranges(&pts, s0, t, margin)
@@ -831,7 +937,16 @@ fn run(
                         Reject::OnSolidBase
                     });
                 } else if dir > 0 && level {
-                    if solid(t) && t.span >= 0.25 * size && zmax - zmin > max_span_z {
+                    // Where the rings lie farther apart than the board is tall, what the next
+                    // ring finds above is no continuation of this crossing (a holder's arm, a
+                    // hand), and tells nothing of its shape.
+                    let gap = t.z_mean
+                        - run
+                            .iter()
+                            .map(|&r| segs[r].z_mean)
+                            .fold(f64::NEG_INFINITY, f64::max);
+                    if solid(t) && t.span >= 0.25 * size && zmax - zmin > max_span_z && gap <= size
+                    {
                         // Solid above where the board cannot reach: a taller body narrowing
                         // upwards (a cone, a bag's top), not a board.
                         reject = Some(Reject::TooTall);
@@ -867,20 +982,47 @@ fn run(
         // rings any placement of its (tilted, trimmed) height would hold.
         if reject.is_none() {
             let h = 0.7 * size;
-            let heights: Vec<f64> = ring_el.iter().map(|e| s0.r_mean * e.tan()).collect();
             let (zmin, zmax) = run
                 .iter()
                 .map(|&r| segs[r].z_mean)
                 .fold((f64::INFINITY, f64::NEG_INFINITY), |a, z| {
                     (a.0.min(z), a.1.max(z))
                 });
-            let expected = (0..=40)
-                .map(|i| {
-                    let b = zmax - h + (zmin - zmax + h) * i as f64 / 40.0;
-                    heights.iter().filter(|&&z| z >= b && z <= b + h).count()
-                })
-                .min()
-                .unwrap_or(0);
+            let crossed = |heights: &[f64]| {
+                (0..=40)
+                    .map(|i| {
+                        let b = zmax - h + (zmin - zmax + h) * i as f64 / 40.0;
+                        heights.iter().filter(|&&z| z >= b && z <= b + h).count()
+                    })
+                    .min()
+                    .unwrap_or(0)
+            };
+            let heights: Vec<f64> = ring_el.iter().map(|e| s0.r_mean * e.tan()).collect();
+            let mut expected = crossed(&heights);
+            if run.len() + edges.len() < expected {
+                // Rings that something nearer hides across the board's azimuths (a car's
+                // bonnet below a roof LiDAR's view of a low board) cannot cross it.
+                let nearer: Vec<f64> = cloud
+                    .points
+                    .iter()
+                    .filter_map(|p| {
+                        let r = p[0].hypot(p[1]);
+                        let a = s0.az_min + wrap(p[1].atan2(p[0]) - s0.az_min);
+                        (r < s0.r_min - RANGE_MARGIN_M && a >= s0.az_min && a <= s0.az_max)
+                            .then(|| p[2].atan2(r))
+                    })
+                    .collect();
+                let open: Vec<f64> = ring_el
+                    .iter()
+                    .filter(|e| {
+                        !nearer
+                            .iter()
+                            .any(|n| (n - *e).abs() < RING_MAX_SPAN_RAD / 2.0)
+                    })
+                    .map(|e| s0.r_mean * e.tan())
+                    .collect();
+                expected = crossed(&open);
+            }
             if run.len() + edges.len() < expected {
                 if let Some(t) = trace.as_mut() {
                     t.push(format!(
@@ -944,7 +1086,10 @@ fn run(
                         let dr = (tr_mean - a.r_mean).abs();
                         let del = (tz_mean.atan2(tr_mean) - a.z_mean.atan2(a.r_mean)).abs();
                         let expected = a.r_mean * a.r_mean * del / a.z_mean.abs();
-                        let hit = (dr - expected).abs() <= 0.25 * expected + 0.05
+                        // The same surface farther on is about as wide; a sliver of the mount
+                        // seen over a tilted board's top edge is not.
+                        let hit = t.span >= 0.5 * a.span
+                            && (dr - expected).abs() <= 0.25 * expected + 0.05
                             && (tz_mean - a.z_mean).abs()
                                 <= 0.3 * a.r_mean * del + 0.05 * dr + 0.001
                             && !vertical(t, a);
@@ -998,9 +1143,10 @@ fn run(
         if let Some(t) = trace.as_mut() {
             t.push(format!("  curvature {curvature:?}"));
         }
+        // Curved when significantly more so than the limit, not merely than a flat face: two
+        // rings of range noise on a turned board fit a few per metre at 3σ from zero.
         if let (Some(max), Some([k, sk])) = (c.max_curvature_per_m, curvature)
-            && k > max
-            && k > 3.0 * sk
+            && k - 3.0 * sk > max
         {
             if let Some(t) = trace.as_mut() {
                 t.push(format!("  curved {k:.2} ± {sk:.2}"));
@@ -1052,7 +1198,8 @@ fn run(
         let count = |r: Reject| rejects.iter().filter(|x| **x == r).count();
         return Err(LidarNotFound::NoCandidate {
             segments: segs.len(),
-            board_wide: seeds.len(),
+            board_wide: board_wide_segments,
+            scenery: board_wide_segments - seeds.len(),
             too_tall: count(Reject::TooTall),
             too_short: count(Reject::TooShort),
             flat: count(Reject::Flat),

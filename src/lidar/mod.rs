@@ -4,6 +4,8 @@
 pub mod bev;
 pub mod cloud;
 pub mod fiducial;
+pub mod scenery;
 
 pub use cloud::PointCloud;
-pub use fiducial::{LidarConfig, LidarDetection, LidarOutcome, detect};
+pub use fiducial::{LidarConfig, LidarDetection, LidarOutcome, detect, detect_with_scenery};
+pub use scenery::Scenery;

@@ -10,7 +10,7 @@
 //! scans. Held in memory only: detections are stored, scans never are, so a restart or a
 //! takeover starts each dwell afresh.
 
-use crate::lidar::PointCloud;
+use crate::lidar::{PointCloud, Scenery};
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex};
 
@@ -130,12 +130,54 @@ struct Dwell {
     cells: Option<Cells>,
     /// Where the dwell's last detection found the board.
     board: Option<Board>,
+    /// The session's finished dwells whose board was found: what stood still while it moved.
+    scenery: Arc<Scenery>,
 }
 
 impl Dwell {
+    /// Points held, a scenery cell counted as one.
     fn points(&self) -> usize {
-        self.scans.iter().map(|h| h.points.len()).sum()
+        self.scans.iter().map(|h| h.points.len()).sum::<usize>() + self.scenery.cells()
     }
+
+    /// Ends the dwell, keeping its newest `keep` scans; what it held, with where its board was
+    /// found, is handed back to go into the scenery.
+    fn end(&mut self, keep: usize) -> Option<Ended> {
+        let board = self.board.take();
+        let n = self.scans.len().saturating_sub(keep);
+        let scans: Vec<Arc<[[f32; 3]]>> = self.scans.drain(..n).map(|h| h.points).collect();
+        board
+            .filter(|_| !scans.is_empty())
+            .map(|b| Ended { scans, board: b })
+    }
+}
+
+/// A finished dwell whose board was found.
+struct Ended {
+    scans: Vec<Arc<[[f32; 3]]>>,
+    board: Board,
+}
+
+impl Ended {
+    /// Its scenery, built outside the cache's lock (a 10-scan dwell of a 128-beam head is
+    /// 1.3 M points to bin).
+    fn scenery(&self) -> Scenery {
+        let mut s = Scenery::new();
+        s.add_dwell(
+            self.scans.iter().map(|scan| {
+                scan.iter()
+                    .map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])])
+            }),
+            [self.board.centre_m[0], self.board.centre_m[1]],
+        );
+        s
+    }
+}
+
+/// A dwell's merged cloud and the session's scenery to detect it with.
+pub struct Merged {
+    pub cloud: PointCloud,
+    pub scenery: Arc<Scenery>,
 }
 
 #[derive(Default)]
@@ -165,8 +207,9 @@ impl DwellCache {
     }
 
     /// Adds `cloud` to `session`'s dwell and returns the cloud to detect: the earlier scans of
-    /// the dwell followed by this one. A retry (an idempotency key already held) is not added
-    /// twice. Runs on a DSP thread: it copies up to [`MAX_DWELL_POINTS`] points.
+    /// the dwell followed by this one, with the session's scenery (a dwell this upload ends goes
+    /// into it first). A retry (an idempotency key already held) is not added twice. Runs on a
+    /// DSP thread: it copies up to [`MAX_DWELL_POINTS`] points.
     pub fn merge(
         &self,
         session: &str,
@@ -175,9 +218,10 @@ impl DwellCache {
         t_s: f64,
         idempotency_key: Option<&str>,
         rule: DwellRule,
-    ) -> PointCloud {
+    ) -> Merged {
         if rule.scans <= 1 || cloud.points.len() > MAX_DWELL_POINTS {
-            return cloud;
+            let scenery = self.scenery(session);
+            return Merged { cloud, scenery };
         }
         let held = Held {
             t_s,
@@ -190,9 +234,12 @@ impl DwellCache {
                 .collect(),
         };
         let new_cells = cells(&cloud.points);
-        let earlier = {
+        let (earlier, ended, mut scenery) = {
             let Ok(mut inner) = self.inner.lock() else {
-                return cloud;
+                return Merged {
+                    cloud,
+                    scenery: Arc::default(),
+                };
             };
             inner.tick += 1;
             let tick = inner.tick;
@@ -210,9 +257,10 @@ impl DwellCache {
                     .as_ref()
                     .is_some_and(|before| scene_changed(before, &new_cells)),
             };
+            let mut ended = None;
             if dwell.position != position || moved {
+                ended = dwell.end(0);
                 dwell.scans.clear();
-                dwell.board = None;
                 dwell.position = position;
             }
             dwell.cells = Some(new_cells);
@@ -244,25 +292,16 @@ impl DwellCache {
             dwell.used = tick;
             let after = dwell.points();
             inner.held_points = inner.held_points + after - before;
+            let scenery = dwell.scenery.clone();
             inner.sessions.insert(session.to_string(), dwell);
-            while inner.held_points > self.budget {
-                let Some(oldest) = inner
-                    .sessions
-                    .iter()
-                    .filter(|(k, _)| k.as_str() != session)
-                    .min_by_key(|(_, d)| d.used)
-                    .map(|(k, _)| k.clone())
-                else {
-                    break;
-                };
-                if let Some(d) = inner.sessions.remove(&oldest) {
-                    inner.held_points -= d.points();
-                }
-            }
-            earlier
+            evict(&mut inner, self.budget, session);
+            (earlier, ended, scenery)
         };
+        if let Some(e) = ended {
+            scenery = self.add_scenery(session, &e);
+        }
         if earlier.is_empty() {
-            return cloud;
+            return Merged { cloud, scenery };
         }
         let n = earlier.iter().map(|(p, _)| p.len()).sum::<usize>() + cloud.points.len();
         let mut points = Vec::with_capacity(n);
@@ -275,12 +314,43 @@ impl DwellCache {
             dropped += d;
         }
         points.extend_from_slice(&cloud.points);
-        PointCloud {
-            points,
-            intensity: None,
-            dropped_non_finite: dropped,
-            scans: earlier.len() + 1,
+        Merged {
+            cloud: PointCloud {
+                points,
+                intensity: None,
+                dropped_non_finite: dropped,
+                scans: earlier.len() + 1,
+            },
+            scenery,
         }
+    }
+
+    /// `session`'s scenery as it stands.
+    pub fn scenery(&self, session: &str) -> Arc<Scenery> {
+        self.inner
+            .lock()
+            .ok()
+            .and_then(|i| i.sessions.get(session).map(|d| d.scenery.clone()))
+            .unwrap_or_default()
+    }
+
+    /// Bins a finished dwell and adds it to its session's scenery (nothing once the session's
+    /// cells reach [`crate::lidar::scenery::MAX_CELLS`]); returns the scenery.
+    fn add_scenery(&self, session: &str, ended: &Ended) -> Arc<Scenery> {
+        let part = ended.scenery();
+        let Ok(mut inner) = self.inner.lock() else {
+            return Arc::default();
+        };
+        let Some(d) = inner.sessions.get_mut(session) else {
+            return Arc::default();
+        };
+        let before = d.points();
+        Arc::make_mut(&mut d.scenery).absorb(&part);
+        let after = d.points();
+        let scenery = d.scenery.clone();
+        inner.held_points = inner.held_points + after - before;
+        evict(&mut inner, self.budget, session);
+        scenery
     }
 
     /// Where the latest detection of `session`'s dwell found the board (`None`: not found).
@@ -292,19 +362,27 @@ impl DwellCache {
         }
     }
 
-    /// Ends `session`'s dwell before its newest scan (the fiducial moved): only that scan stays.
-    pub fn restart(&self, session: &str) {
-        if let Ok(mut inner) = self.inner.lock() {
+    /// Ends `session`'s dwell before its newest scan (the fiducial moved): only that scan stays,
+    /// and the rest goes into the scenery, which is returned.
+    pub fn restart(&self, session: &str) -> Arc<Scenery> {
+        let ended = {
+            let Ok(mut inner) = self.inner.lock() else {
+                return Arc::default();
+            };
             let Some(d) = inner.sessions.get_mut(session) else {
-                return;
+                return Arc::default();
             };
             let before = d.points();
-            while d.scans.len() > 1 {
-                d.scans.pop_front();
-            }
+            let ended = d.end(1);
             let gone = before - d.points();
+            let scenery = d.scenery.clone();
             inner.held_points -= gone;
-        }
+            match ended {
+                Some(e) => e,
+                None => return scenery,
+            }
+        };
+        self.add_scenery(session, &ended)
     }
 
     /// Drops a deleted session's scans.
@@ -319,6 +397,24 @@ impl DwellCache {
     /// Points held now, over all sessions.
     pub fn held_points(&self) -> usize {
         self.inner.lock().map_or(0, |i| i.held_points)
+    }
+}
+
+/// Drops the least recently used sessions other than `keep` until the held points fit.
+fn evict(inner: &mut Inner, budget: usize, keep: &str) {
+    while inner.held_points > budget {
+        let Some(oldest) = inner
+            .sessions
+            .iter()
+            .filter(|(k, _)| k.as_str() != keep)
+            .min_by_key(|(_, d)| d.used)
+            .map(|(k, _)| k.clone())
+        else {
+            break;
+        };
+        if let Some(d) = inner.sessions.remove(&oldest) {
+            inner.held_points -= d.points();
+        }
     }
 }
 
@@ -339,16 +435,18 @@ mod tests {
     fn an_explicit_position_merges_its_scans_and_a_new_one_starts_afresh() {
         let c = DwellCache::default();
         for k in 0..12 {
-            let m = c.merge("s", scan(100, 1.0), Some(3), k as f64, None, TEN);
+            let m = c
+                .merge("s", scan(100, 1.0), Some(3), k as f64, None, TEN)
+                .cloud;
             assert_eq!(m.scans, (k + 1).min(10));
             assert_eq!(m.points.len(), 100 * m.scans);
             assert_eq!(m.points.last(), Some(&[1.0, 0.0, 0.0]));
         }
         assert_eq!(c.held_points(), 1000);
-        let m = c.merge("s", scan(100, 2.0), Some(4), 12.0, None, TEN);
+        let m = c.merge("s", scan(100, 2.0), Some(4), 12.0, None, TEN).cloud;
         assert_eq!((m.scans, m.points.len()), (1, 100));
         assert_eq!(c.held_points(), 100);
-        let other = c.merge("t", scan(50, 1.0), Some(4), 0.0, None, TEN);
+        let other = c.merge("t", scan(50, 1.0), Some(4), 0.0, None, TEN).cloud;
         assert_eq!(other.scans, 1, "sessions never share a dwell");
     }
 
@@ -358,14 +456,14 @@ mod tests {
         for k in 0..5 {
             c.merge("s", scan(10, 1.0), None, 0.1 * k as f64, None, TEN);
         }
-        let m = c.merge("s", scan(10, 1.0), None, 1.05, None, TEN);
+        let m = c.merge("s", scan(10, 1.0), None, 1.05, None, TEN).cloud;
         assert_eq!(
             m.scans, 5,
             "the scan at 0 s is 1.05 s away, outside the 1 s window"
         );
-        let m = c.merge("s", scan(10, 1.0), None, 9.0, None, TEN);
+        let m = c.merge("s", scan(10, 1.0), None, 9.0, None, TEN).cloud;
         assert_eq!(m.scans, 1);
-        let m = c.merge("s", scan(10, 1.0), Some(0), 9.1, None, TEN);
+        let m = c.merge("s", scan(10, 1.0), Some(0), 9.1, None, TEN).cloud;
         assert_eq!(
             m.scans, 1,
             "an explicit position never merges unplaced scans"
@@ -377,7 +475,9 @@ mod tests {
         let c = DwellCache::default();
         c.merge("s", scan(10, 1.0), Some(0), 0.0, Some("k1"), TEN);
         c.merge("s", scan(10, 1.0), Some(0), 0.1, Some("k2"), TEN);
-        let again = c.merge("s", scan(10, 1.0), Some(0), 0.1, Some("k2"), TEN);
+        let again = c
+            .merge("s", scan(10, 1.0), Some(0), 0.1, Some("k2"), TEN)
+            .cloud;
         assert_eq!(again.scans, 1);
         assert_eq!(c.held_points(), 20);
         let one = DwellRule {
@@ -385,7 +485,9 @@ mod tests {
             window_s: 1.0,
         };
         assert_eq!(
-            c.merge("s", scan(10, 1.0), Some(0), 0.2, None, one).scans,
+            c.merge("s", scan(10, 1.0), Some(0), 0.2, None, one)
+                .cloud
+                .scans,
             1
         );
         assert_eq!(c.held_points(), 20);
@@ -397,7 +499,9 @@ mod tests {
         let big = MAX_DWELL_POINTS / 3 + 1;
         let cache = DwellCache::default();
         for k in 0..4 {
-            let m = cache.merge("s", scan(big, 1.0), Some(0), k as f64, None, TEN);
+            let m = cache
+                .merge("s", scan(big, 1.0), Some(0), k as f64, None, TEN)
+                .cloud;
             assert!(m.points.len() <= MAX_DWELL_POINTS, "{}", m.points.len());
         }
         assert_eq!(cache.held_points(), 2 * big);
@@ -405,7 +509,7 @@ mod tests {
             c.merge(s, scan(1_000, 1.0), Some(0), k as f64, None, TEN);
         }
         assert_eq!(c.held_points(), 2_000, "the least recently used dwell went");
-        let a = c.merge("a", scan(10, 1.0), Some(0), 5.0, None, TEN);
+        let a = c.merge("a", scan(10, 1.0), Some(0), 5.0, None, TEN).cloud;
         assert_eq!(a.scans, 1, "session a's scans were dropped for the budget");
         c.forget("b");
         c.forget("c");
@@ -422,7 +526,9 @@ mod tests {
         c.restart("s");
         assert_eq!(c.held_points(), 10);
         assert_eq!(
-            c.merge("s", scan(10, 1.0), Some(0), 5.0, None, TEN).scans,
+            c.merge("s", scan(10, 1.0), Some(0), 5.0, None, TEN)
+                .cloud
+                .scans,
             2
         );
         let board = Board {
@@ -437,6 +543,59 @@ mod tests {
             !board.still_there(&at(6.0, 8)),
             "the board was carried 1 m on"
         );
+    }
+
+    #[test]
+    fn a_finished_dwell_with_its_board_found_becomes_the_scenery() {
+        let c = DwellCache::default();
+        // A backpack 6 m out; the board 4 m out at position 0.
+        let scene = |board_x: f64| -> PointCloud {
+            let mut p: Vec<[f64; 3]> = (0..20).map(|i| [6.0, 0.01 * i as f64, -1.0]).collect();
+            p.extend((0..20).map(|i| [board_x, 1.0 + 0.01 * i as f64, -1.0]));
+            PointCloud::new(p, None).unwrap()
+        };
+        for k in 0..3 {
+            let m = c.merge("s", scene(4.0), Some(0), k as f64, None, TEN);
+            assert!(m.scenery.is_empty(), "no dwell has ended yet");
+        }
+        let board = Board {
+            centre_m: [4.0, 1.1, -1.0],
+            points_per_scan: 20.0,
+            size_m: 0.2,
+        };
+        c.found("s", Some(board));
+        // The tag goes to position 1: position 0's dwell is the scenery, its board's place
+        // left out.
+        let m = c.merge("s", scene(8.0), Some(1), 3.0, None, TEN);
+        assert_eq!(m.scenery.dwells(), 1);
+        assert!(m.scenery.covers(&[6.0, 0.1, -1.0]));
+        assert!(!m.scenery.covers(&[4.0, 1.1, -1.0]));
+        assert_eq!(
+            c.held_points(),
+            40 + m.scenery.cells(),
+            "cells count against the budget"
+        );
+        // Found at position 1, then carried on within it: the restart adds the earlier scans.
+        c.found(
+            "s",
+            Some(Board {
+                centre_m: [8.0, 1.1, -1.0],
+                ..board
+            }),
+        );
+        c.merge("s", scene(8.0), Some(1), 4.0, None, TEN);
+        let s = c.restart("s");
+        assert_eq!(s.dwells(), 2);
+        assert!(
+            !s.covers(&[4.0, 1.1, -1.0]),
+            "neither dwell saw anything standing at 4 m"
+        );
+        assert!(s.covers(&[6.0, 0.1, -1.0]));
+        // A dwell whose board was never found adds nothing.
+        c.merge("s", scene(8.0), Some(2), 5.0, None, TEN);
+        assert_eq!(c.scenery("s").dwells(), 2);
+        c.forget("s");
+        assert_eq!(c.held_points(), 0);
     }
 
     #[test]

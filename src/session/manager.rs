@@ -10,7 +10,7 @@ use crate::lidar::{self, LidarConfig, LidarOutcome, PointCloud};
 use crate::radar::config::Sampling;
 use crate::radar::tag::TagWorkspace;
 use crate::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
-use crate::session::dwell::{Board, DwellCache, DwellRule};
+use crate::session::dwell::{Board, DwellCache, DwellRule, Merged};
 use crate::session::model::{
     DetectionRecord, Fence, FrameMeta, NewDetection, NewSession, Override, Sensor, Session,
     SessionConfig, SolutionRecord, Tolerances, Verdict,
@@ -336,8 +336,11 @@ impl Manager {
         let outcome = self
             .run_dsp(move || {
                 let n = cloud.points.len();
-                let merged = dwell.merge(&id, cloud, position, t_s, key.as_deref(), rule);
-                let mut outcome = lidar::detect(&merged, &cfg);
+                let Merged {
+                    cloud: merged,
+                    scenery,
+                } = dwell.merge(&id, cloud, position, t_s, key.as_deref(), rule);
+                let mut outcome = lidar::detect_with_scenery(&merged, &cfg, Some(&scenery));
                 let size = cfg.fiducial_size_m;
                 // The merge ends with this scan's points, as they came.
                 let newest = &merged.points[merged.points.len() - n..];
@@ -345,13 +348,13 @@ impl Manager {
                     && merged.scans > 1
                     && !Board::of(board, size).still_there(newest)
                 {
-                    dwell.restart(&id);
+                    let scenery = dwell.restart(&id);
                     let alone = PointCloud {
                         points: newest.to_vec(),
                         scans: 1,
                         ..PointCloud::default()
                     };
-                    outcome = lidar::detect(&alone, &cfg);
+                    outcome = lidar::detect_with_scenery(&alone, &cfg, Some(&scenery));
                 }
                 let board = match &outcome {
                     LidarOutcome::Found(d) => Some(Board::of(d, size)),

@@ -299,9 +299,26 @@ impl Scene {
         sensors: &[[f64; 2]],
         seed: u64,
     ) -> Scene {
+        let places: Vec<[f64; 2]> = target.position().into_iter().collect();
+        let mut s = Scene::station_for(kind, &places, height_m, sensors, seed);
+        s.target = target;
+        s
+    }
+
+    /// The station of [`Scene::station`] laid out once for every place the tag will stand at,
+    /// its distractors clear of each place and of its sight lines, so that the same seed gives
+    /// the same hall whichever place the tag is carried to (set `target` for each). Without a
+    /// target.
+    pub fn station_for(
+        kind: SceneKind,
+        places: &[[f64; 2]],
+        height_m: f64,
+        sensors: &[[f64; 2]],
+        seed: u64,
+    ) -> Scene {
         use rand::{Rng, SeedableRng};
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed ^ 0x57a7_1011);
-        let mut s = Scene::preset(kind, target)
+        let mut s = Scene::preset(kind, Target::None)
             .with_target_height(height_m)
             .with_mount(Mount::Tripod {
                 leg_phase_rad: rng.random_range(0.0..std::f64::consts::TAU),
@@ -321,7 +338,6 @@ impl Scene {
                 s.ceiling_m = Some(6.0);
             }
         }
-        let target_xy = s.target.position();
         let mut placed: Vec<Distractor> = Vec::new();
         for k in 0..4 {
             for _ in 0..2000 {
@@ -344,9 +360,9 @@ impl Scene {
                     _ => Distractor::Cone { position: p },
                 };
                 let room = d.footprint_m() + 0.5;
-                let clear_of_target = target_xy.is_none_or(|t| {
+                let clear_of_target = places.iter().all(|t| {
                     (t[0] - p[0]).hypot(t[1] - p[1]) > room + 0.7
-                        && sensors.iter().all(|q| segment_distance(p, *q, t) > room)
+                        && sensors.iter().all(|q| segment_distance(p, *q, *t) > room)
                 });
                 let clear_of_others = placed.iter().all(|o| {
                     let q = o.position();

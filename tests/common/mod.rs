@@ -220,16 +220,23 @@ pub fn station_places(radar_pose: caltag::sim::Pose2) -> Vec<[f64; 2]> {
     places
 }
 
-/// The station's scene for place `k`: the cluttered hall as found (ramp, ceiling, distractors),
-/// the tag on its tripod at the radar's height facing the radar.
-pub fn station_scene(radar_pose: caltag::sim::Pose2, p: [f64; 2], k: usize) -> caltag::sim::Scene {
-    use caltag::sim::{SceneKind, Target};
-    caltag::experiment::Geometry::Station.scene(
+/// The station's scene with the tag at place `p`: the cluttered hall as found (ramp, ceiling,
+/// distractors), laid out once for all of `station_places` so that nothing but the tag moves
+/// between places; the tag on its tripod at the radar's height facing the radar.
+pub fn station_scene(radar_pose: caltag::sim::Pose2, p: [f64; 2]) -> caltag::sim::Scene {
+    use caltag::experiment::STATION_RADAR_HEIGHT_M;
+    use caltag::sim::{Scene, SceneKind, Target};
+    let facing = [radar_pose.x, radar_pose.y];
+    let mut s = Scene::station_for(
         SceneKind::Cluttered,
-        Target::tag(p[0], p[1]),
-        &radar_pose,
-        k as u64,
+        &station_places(radar_pose),
+        STATION_RADAR_HEIGHT_M,
+        &[[0.0, 0.0], facing],
+        7,
     )
+    .facing(facing);
+    s.target = Target::tag(p[0], p[1]);
+    s
 }
 
 /// A solution's distance from the simulated pose: translation (m) and yaw (degrees, for the
