@@ -1117,10 +1117,11 @@ components:
         code:
           type: string
           description: |-
-            Stable, machine-readable: malformed_request, unauthorized, forbidden, not_found,
-            method_not_allowed, conflict, payload_too_large, unsupported_media_type, invalid_body,
-            invalid_config, invalid_frame, invalid_scan, shape_mismatch, unsupported_dtype,
-            fiducial_not_found, degenerate_pairs, request_timeout, internal, unavailable.
+            Stable, machine-readable, the same over Zenoh: malformed_request, unauthorized,
+            forbidden, not_found, method_not_allowed, conflict, lease_lost, payload_too_large,
+            unsupported_media_type, invalid_body, invalid_config, invalid_frame, invalid_scan,
+            shape_mismatch, unsupported_dtype, fiducial_not_found, degenerate_pairs,
+            request_timeout, internal, unavailable (Zenoh only: unknown_key, invalid_attachment).
         message:
           type: string
           description: 'For a person: what is wrong and, where it helps, what to do.'

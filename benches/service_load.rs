@@ -9,6 +9,9 @@
 //! bodies held at once would take: the in-flight body budget (default 4 × the 72 MiB body
 //! limit) is what keeps it bounded.
 //!
+//! Then 64 clients with paper frames, alone and beside 4 slow clients whose bodies trickle in at
+//! 16 KiB/s: p50/p99 of the 64 in both runs and the ratio of the p99s.
+//!
 //! With `CALTAG_LOAD_REPLICAS=1,2,3` (and PostgreSQL on `CALTAG_TEST_POSTGRES_URL`, default
 //! `postgres://postgres@127.0.0.1:5432/postgres`), a third phase per count: that many replicas
 //! on one fresh PostgreSQL database, the clients spread round-robin over them, paper frames;
@@ -121,7 +124,51 @@ fn run_phase(
     clients: usize,
     seconds: f64,
 ) -> Phase {
+    run_phase_beside(servers, session, frame, clients, 0, seconds)
+}
+
+/// A slow client: announces a whole frame, then sends its body at 16 KiB/s (a 2 MB frame
+/// would take two minutes), reconnecting whenever the server gives up on it.
+fn trickle(addr: SocketAddr, path: String, frame: Arc<Vec<u8>>, stop: Arc<AtomicBool>) {
+    while !stop.load(Ordering::Relaxed) {
+        let Ok(mut s) = TcpStream::connect(addr) else {
+            std::thread::sleep(Duration::from_millis(100));
+            continue;
+        };
+        let head = format!(
+            "POST {path} HTTP/1.1\r\nhost: caltag\r\ncontent-type: application/x-npy\r\ncontent-length: {}\r\n\r\n",
+            frame.len()
+        );
+        if s.write_all(head.as_bytes()).is_err() {
+            continue;
+        }
+        for chunk in frame.chunks(1024) {
+            if stop.load(Ordering::Relaxed) || s.write_all(chunk).is_err() {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(62));
+        }
+    }
+}
+
+/// As [`run_phase`], with `slow` more clients trickling bodies beside the measured ones.
+fn run_phase_beside(
+    servers: &[(SocketAddr, u32)],
+    session: &str,
+    frame: Arc<Vec<u8>>,
+    clients: usize,
+    slow: usize,
+    seconds: f64,
+) -> Phase {
     let stop = Arc::new(AtomicBool::new(false));
+    let slowpokes: Vec<_> = (0..slow)
+        .map(|c| {
+            let (stop, frame) = (stop.clone(), frame.clone());
+            let path = format!("/v1/sessions/{session}/radar?position={}", clients + c + 1);
+            let addr = servers[c % servers.len()].0;
+            std::thread::spawn(move || trickle(addr, path, frame, stop))
+        })
+        .collect();
     let frames = Arc::new(AtomicU64::new(0));
     let latencies = Arc::new(Mutex::new(Vec::new()));
     let statuses = Arc::new(Mutex::new(std::collections::BTreeMap::<u16, u64>::new()));
@@ -159,7 +206,7 @@ fn run_phase(
         peak_rss = peak_rss.max(total_rss());
     }
     stop.store(true, Ordering::Relaxed);
-    for w in workers {
+    for w in workers.into_iter().chain(slowpokes) {
         w.join().unwrap();
     }
     let elapsed = t0.elapsed().as_secs_f64();
@@ -237,6 +284,19 @@ fn main() {
     let session = create_session(addr, &paper);
     let p = run_phase(&[(addr, pid)], &session, frame.clone(), clients, seconds);
     report("paper_frames", 1, &p, frame.len(), clients);
+
+    // 64 clients alone, then beside 4 clients whose bodies trickle: the slow ones hold a
+    // connection and a body budget each, and must not slow the others (target: p99 ≤ 1.5×).
+    let alone = run_phase_beside(&[(addr, pid)], &session, frame.clone(), 64, 0, seconds);
+    report("64_clients", 1, &alone, frame.len(), 64);
+    let beside = run_phase_beside(&[(addr, pid)], &session, frame.clone(), 64, 4, seconds);
+    report("64_clients_beside_4_slow", 1, &beside, frame.len(), 64);
+    let p99 =
+        |p: &Phase| p.latencies_ms[((p.latencies_ms.len() as f64 - 1.0) * 0.99).round() as usize];
+    println!(
+        "{}",
+        serde_json::json!({"phase": "slow_clients_p99_ratio", "ratio": p99(&beside) / p99(&alone)})
+    );
 
     let mut big = RadarConfig::paper();
     big.chirps_per_frame = 4096;

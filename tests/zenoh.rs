@@ -46,6 +46,21 @@ async fn start_with(
     Running { client, server }
 }
 
+/// Creates session `id` of `station` with the paper's radar over Zenoh, and checks the answer.
+async fn create(z: &zenoh::Session, station: &str, id: &str) {
+    let created = query(
+        z,
+        &format!("caltag/{station}/{id}/create"),
+        Some(
+            serde_json::to_vec(&serde_json::json!({"radar": caltag::radar::RadarConfig::paper()}))
+                .unwrap(),
+        ),
+    )
+    .await
+    .unwrap();
+    assert_eq!(json(&created)["id"], id);
+}
+
 fn json(b: &[u8]) -> serde_json::Value {
     serde_json::from_slice(b).unwrap()
 }
@@ -54,17 +69,7 @@ fn json(b: &[u8]) -> serde_json::Value {
 async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
     let run = start("flow", 8).await;
     let z = &run.client;
-    let created = query(
-        z,
-        "caltag/eol-7/veh-1/create",
-        Some(
-            serde_json::to_vec(&serde_json::json!({"radar": caltag::radar::RadarConfig::paper()}))
-                .unwrap(),
-        ),
-    )
-    .await
-    .unwrap();
-    assert_eq!(json(&created)["id"], "veh-1");
+    create(z, "eol-7", "veh-1").await;
     let detections = z
         .declare_subscriber("caltag/eol-7/veh-1/detection/*")
         .await
@@ -193,10 +198,7 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
         .await
         .unwrap()
         .unwrap();
-    assert_eq!(
-        json(&s.payload().to_bytes())["error"]["code"],
-        "unknown_session"
-    );
+    assert_eq!(json(&s.payload().to_bytes())["error"]["code"], "not_found");
     let refused = query(z, "caltag/eol-7/veh-1/solve", Some(b"[1]".to_vec())).await;
     assert!(refused.unwrap_err().contains("invalid_body"));
     let (s, m) = tokio::task::spawn_blocking(move || {
@@ -207,7 +209,7 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
     assert_eq!(s, 200);
     let m = m.as_str().map(str::to_string).unwrap_or_default();
     assert!(
-        m.contains("caltag_zenoh_errors_total{code=\"unknown_session\"}"),
+        m.contains("caltag_zenoh_errors_total{code=\"not_found\"}"),
         "{m}"
     );
     run.client.close().await.unwrap();
@@ -219,16 +221,7 @@ async fn a_flood_drops_frames_never_correspondences() {
     let depth = 3;
     let run = start("flood", depth).await;
     let z = &run.client;
-    query(
-        z,
-        "caltag/eol-8/veh-2/create",
-        Some(
-            serde_json::to_vec(&serde_json::json!({"radar": caltag::radar::RadarConfig::paper()}))
-                .unwrap(),
-        ),
-    )
-    .await
-    .unwrap();
+    create(z, "eol-8", "veh-2").await;
     let scene = Scene::preset(SceneKind::Open, Target::tag(5.0, 0.5));
     let body = npy::write(&RadarSim::paper().simulate(&scene, 1).to_npy());
     // Positions 0 and 1 first, waited for: the correspondences that must survive the flood.
@@ -347,7 +340,7 @@ async fn station_defaults_and_a_ros_topic_need_no_create() {
     run.server.stop().await;
 }
 
-/// Samples for 1 200 sessions nobody created: each is answered `unknown_session` and leaves no
+/// Samples for 1 200 sessions nobody created: each is answered `not_found` and leaves no
 /// queue or worker behind, so the live-queue cap (1 024) is never reached and a real session
 /// fed afterwards is served.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -356,17 +349,7 @@ async fn keys_of_unknown_sessions_leave_no_queues_behind() {
     let z = &run.client;
     // Creating the real session first takes the station's lease, so the ghosts' samples are
     // processed, not held on standby.
-    let created = query(
-        z,
-        "caltag/eol-u/real/create",
-        Some(
-            serde_json::to_vec(&serde_json::json!({"radar": caltag::radar::RadarConfig::paper()}))
-                .unwrap(),
-        ),
-    )
-    .await
-    .unwrap();
-    assert_eq!(json(&created)["id"], "real");
+    create(z, "eol-u", "real").await;
     let errors = z.declare_subscriber("caltag/eol-u/*/error").await.unwrap();
     // Three waves of 400, each answered before the next: 1 200 ghosts in all, more than the cap
     // holds, but never more than 800 queues alive at once even if a wave's last queues are
@@ -385,7 +368,7 @@ async fn keys_of_unknown_sessions_leave_no_queues_behind() {
                 .unwrap_or_else(|_| panic!("wave {w}: {answered} of {wave} answered"))
                 .unwrap();
             let code = json(&s.payload().to_bytes())["error"]["code"].clone();
-            assert_eq!(code, "unknown_session", "{}", s.key_expr());
+            assert_eq!(code, "not_found", "{}", s.key_expr());
         }
     }
     let detections = z
@@ -408,4 +391,178 @@ async fn keys_of_unknown_sessions_leave_no_queues_behind() {
         .unwrap();
     run.client.close().await.unwrap();
     run.server.stop().await;
+}
+
+/// A bad input: its body, the HTTP media type and the Zenoh attachment's dtype that carry it,
+/// and the code both doors answer.
+struct Case {
+    what: &'static str,
+    session: &'static str,
+    sensor: &'static str,
+    body: Vec<u8>,
+    media: &'static str,
+    dtype: Option<&'static str>,
+    code: &'static str,
+}
+
+/// One list of bad inputs, each sent over HTTP and over Zenoh to the same session: both doors
+/// answer the same code (HTTP's status follows from it).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_same_bad_input_gets_the_same_code_through_either_door() {
+    let dir = std::env::temp_dir().join(format!("caltag-zenoh-codes-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let endpoint = format!("tcp/127.0.0.1:{}", common::free_port());
+    let config = caltag::config::ServiceConfig {
+        data_dir: dir,
+        dsp_threads: 1,
+        max_body_bytes: 1 << 20,
+        zenoh: caltag::config::ZenohConfig {
+            listen: vec![endpoint.clone()],
+            queue_depth: 8,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let server = common::InProcess::start(config).await;
+    let z = common::zenoh_peer(&[endpoint]).await;
+    create(&z, "eol-7", "veh-2").await;
+    let errors = z.declare_subscriber("caltag/eol-7/*/error").await.unwrap();
+    let nan_cloud = npy::write(&caltag::formats::npy::NpyArray {
+        shape: vec![2, 3],
+        data: caltag::formats::npy::NpyData::F64(vec![f64::NAN; 6]),
+    });
+    let wrong_shape = npy::write(&caltag::formats::npy::NpyArray {
+        shape: vec![4, 4],
+        data: caltag::formats::npy::NpyData::F32(vec![0.0; 16]),
+    });
+    let case = |what, session, sensor, body: Vec<u8>, media, dtype, code| Case {
+        what,
+        session,
+        sensor,
+        body,
+        media,
+        dtype,
+        code,
+    };
+    let npy_media = "application/x-npy";
+    let raw = "application/octet-stream";
+    let cases = [
+        case(
+            "a truncated .npy frame",
+            "veh-2",
+            "radar",
+            b"\x93NUMPY\x01\x00".to_vec(),
+            npy_media,
+            None,
+            "invalid_frame",
+        ),
+        case(
+            "a .npy frame of the wrong shape",
+            "veh-2",
+            "radar",
+            wrong_shape,
+            npy_media,
+            None,
+            "invalid_frame",
+        ),
+        case(
+            "a raw frame of the wrong length",
+            "veh-2",
+            "radar",
+            vec![0u8; 1000],
+            raw,
+            None,
+            "shape_mismatch",
+        ),
+        case(
+            "a raw frame of an unknown dtype",
+            "veh-2",
+            "radar",
+            vec![0u8; 1000],
+            raw,
+            Some("int8"),
+            "unsupported_dtype",
+        ),
+        case(
+            "a scan of bytes",
+            "veh-2",
+            "lidar",
+            vec![0u8, 1, 0, 0, 9],
+            "application/x-ros2-pointcloud2-cdr",
+            None,
+            "invalid_scan",
+        ),
+        case(
+            "a scan of NaNs only",
+            "veh-2",
+            "lidar",
+            nan_cloud,
+            npy_media,
+            None,
+            "invalid_scan",
+        ),
+        case(
+            "a frame over the body limit",
+            "veh-2",
+            "radar",
+            vec![0u8; (1 << 20) + 1],
+            raw,
+            None,
+            "payload_too_large",
+        ),
+        case(
+            "a session nobody created",
+            "nobody",
+            "radar",
+            vec![0u8; 16],
+            raw,
+            None,
+            "not_found",
+        ),
+    ];
+    let addr = server.http;
+    for Case {
+        what,
+        session,
+        sensor,
+        body,
+        media,
+        dtype,
+        code: want,
+    } in cases
+    {
+        let path = format!(
+            "/v1/sessions/{session}/{sensor}{}",
+            dtype.map(|d| format!("?dtype={d}")).unwrap_or_default()
+        );
+        let b = body.clone();
+        let media = media.to_string();
+        let (status, v) = tokio::task::spawn_blocking(move || {
+            common::http(addr, "POST", &path, &[("content-type", &media)], &b).unwrap()
+        })
+        .await
+        .unwrap();
+        let over_http = v["error"]["code"].as_str().unwrap_or_default().to_string();
+        let mut put = z.put(format!("caltag/eol-7/{session}/{sensor}"), body);
+        if let Some(d) = dtype {
+            put = put.attachment(serde_json::to_vec(&serde_json::json!({"dtype": d})).unwrap());
+        }
+        put.await.unwrap();
+        let s = tokio::time::timeout(Duration::from_secs(30), errors.recv_async())
+            .await
+            .unwrap_or_else(|_| panic!("{what}: no answer on …/error"))
+            .unwrap();
+        let over_zenoh = json(&s.payload().to_bytes())["error"]["code"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        assert_eq!(
+            (over_http.as_str(), over_zenoh.as_str()),
+            (want, want),
+            "{what}: HTTP {status} {v}"
+        );
+        assert!(status >= 400, "{what}: HTTP {status}");
+    }
+    z.close().await.unwrap();
+    server.stop().await;
 }

@@ -76,7 +76,7 @@ impl ScanLimits {
 }
 
 fn invalid(e: impl std::fmt::Display) -> SessionError {
-    SessionError::unprocessable("invalid_scan", e.to_string())
+    SessionError::unprocessable(crate::session::error::ErrorCode::InvalidScan, e.to_string())
 }
 
 /// Decodes one scan and describes it for the record. Bounded: at most `limits.max_points`

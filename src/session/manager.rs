@@ -11,6 +11,7 @@ use crate::radar::config::Sampling;
 use crate::radar::tag::TagWorkspace;
 use crate::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
 use crate::session::dwell::{Board, DwellCache, DwellRule, Merged};
+pub use crate::session::error::ErrorCode;
 use crate::session::model::{
     DetectionRecord, Fence, FrameMeta, NewDetection, NewSession, Override, Sensor, Session,
     SessionConfig, SolutionRecord, Tolerances, Verdict,
@@ -26,10 +27,10 @@ use tokio::sync::Semaphore;
 pub enum SessionError {
     #[error(transparent)]
     Store(#[from] StoreError),
-    /// Data or options that cannot be used; `code` is the API's error code.
+    /// Data or options that cannot be used.
     #[error("{message}")]
     Unprocessable {
-        code: &'static str,
+        code: ErrorCode,
         message: String,
         detail: Option<serde_json::Value>,
     },
@@ -44,7 +45,19 @@ pub enum SessionError {
 }
 
 impl SessionError {
-    pub fn unprocessable(code: &'static str, message: impl Into<String>) -> SessionError {
+    /// The code both doors answer with: the one mapping of session and store errors.
+    pub fn code(&self) -> ErrorCode {
+        match self {
+            SessionError::Store(e) => e.into(),
+            SessionError::Unprocessable { code, .. } => *code,
+            SessionError::NotFound(_) => ErrorCode::NotFound,
+            SessionError::Conflict(_) => ErrorCode::Conflict,
+            SessionError::Unavailable => ErrorCode::Unavailable,
+            SessionError::Internal(_) => ErrorCode::Internal,
+        }
+    }
+
+    pub fn unprocessable(code: ErrorCode, message: impl Into<String>) -> SessionError {
         SessionError::Unprocessable {
             code,
             message: message.into(),
@@ -206,7 +219,7 @@ impl Manager {
     pub async fn create(&self, req: CreateSession) -> Result<Session, SessionError> {
         if !valid_station(&req.station) {
             return Err(SessionError::unprocessable(
-                "invalid_body",
+                ErrorCode::InvalidBody,
                 "`station` must be 1–128 characters of A–Z, a–z, 0–9, `_` and `-`",
             ));
         }
@@ -216,7 +229,7 @@ impl Manager {
             .is_some_and(|v| v.chars().count() > 128)
         {
             return Err(SessionError::unprocessable(
-                "invalid_body",
+                ErrorCode::InvalidBody,
                 "`vehicle` must be at most 128 characters",
             ));
         }
@@ -224,11 +237,11 @@ impl Manager {
             && !valid_name(id)
         {
             return Err(SessionError::unprocessable(
-                "invalid_body",
+                ErrorCode::InvalidBody,
                 "`id` must be 1–64 characters of A–Z, a–z, 0–9, `_` and `-`",
             ));
         }
-        let invalid = |e: String| SessionError::unprocessable("invalid_config", e);
+        let invalid = |e: String| SessionError::unprocessable(ErrorCode::InvalidConfig, e);
         req.radar.validate().map_err(|e| invalid(e.to_string()))?;
         req.lidar.validate().map_err(invalid)?;
         req.pairing.validate().map_err(invalid)?;
@@ -277,7 +290,7 @@ impl Manager {
         let detector = self
             .run_dsp(move || TagDetector::new(&config))
             .await?
-            .map_err(|e| SessionError::unprocessable("invalid_config", e.to_string()))?;
+            .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidConfig, e.to_string()))?;
         let d = Arc::new(DetectorSlot {
             detector,
             spare: Mutex::new(Vec::new()),
@@ -301,12 +314,12 @@ impl Manager {
     ) -> Result<DetectionRecord, SessionError> {
         check_timestamp(meta)?;
         let cube = Cube::from_npy(array, &session.config.radar)
-            .map_err(|e| SessionError::unprocessable("invalid_frame", e.to_string()))?;
+            .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidFrame, e.to_string()))?;
         let det = self.tag_detector(session).await?;
         let outcome = self
             .run_dsp(move || det.detect(&cube))
             .await?
-            .map_err(|e| SessionError::unprocessable("invalid_frame", e.to_string()))?;
+            .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidFrame, e.to_string()))?;
         let xy = match &outcome {
             TagOutcome::Found(d) => Some([d.x_m, d.y_m]),
             TagOutcome::NotFound(_) => None,
@@ -488,7 +501,7 @@ impl Manager {
             overlaid(&session.config.tolerances, tolerances, "tolerances")?;
         tolerances
             .validate()
-            .map_err(|e| SessionError::unprocessable("invalid_body", e))?;
+            .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidBody, e))?;
         let corr = self.correspondences(session).await?;
         let (positions, pairs): (Vec<i64>, Vec<Pair>) = corr
             .iter()
@@ -502,7 +515,7 @@ impl Manager {
             .run_dsp(move || calib::solve(&pairs, &opts))
             .await?
             .map_err(|e| SessionError::Unprocessable {
-                code: "degenerate_pairs",
+                code: ErrorCode::DegeneratePairs,
                 message: e.to_string(),
                 detail: Some(
                     serde_json::json!({"usable_positions": usable, "positions": corr.len()}),
@@ -549,7 +562,7 @@ pub fn valid_name(s: &str) -> bool {
 fn check_timestamp(meta: &UploadMeta) -> Result<(), SessionError> {
     match meta.timestamp_s {
         Some(t) if !t.is_finite() => Err(SessionError::unprocessable(
-            "invalid_body",
+            ErrorCode::InvalidBody,
             "`timestamp` must be a finite number of seconds",
         )),
         _ => Ok(()),
@@ -572,13 +585,13 @@ fn overlaid<T: Serialize + serde::de::DeserializeOwned>(
         None | Some(serde_json::Value::Null) => {}
         Some(_) => {
             return Err(SessionError::unprocessable(
-                "invalid_body",
+                ErrorCode::InvalidBody,
                 format!("{what} must be a JSON object"),
             ));
         }
     }
     serde_json::from_value(v)
-        .map_err(|e| SessionError::unprocessable("invalid_body", format!("{what}: {e}")))
+        .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidBody, format!("{what}: {e}")))
 }
 
 /// A raw little-endian radar frame shaped by the session's config; `dtype` defaults to int16
@@ -605,14 +618,15 @@ pub fn raw_reader(session: &Session, dtype: Option<&str>) -> Result<NpyReader, S
     let dtype = dtype.unwrap_or(default);
     if !["int16", "float32", "float64", "complex64"].contains(&dtype) {
         return Err(SessionError::unprocessable(
-            "unsupported_dtype",
+            ErrorCode::UnsupportedDtype,
             format!("dtype `{dtype}` (int16, float32, float64, complex64)"),
         ));
     }
     NpyReader::raw(shape, dtype, Default::default()).map_err(raw_error)
 }
 
-fn raw_error(e: NpyError) -> SessionError {
+/// A raw frame's decoding error as both doors answer it.
+pub fn raw_error(e: NpyError) -> SessionError {
     match e {
         NpyError::LengthMismatch {
             shape,
@@ -620,9 +634,9 @@ fn raw_error(e: NpyError) -> SessionError {
             expected,
             actual,
         } => SessionError::unprocessable(
-            "shape_mismatch",
+            ErrorCode::ShapeMismatch,
             format!("{actual} bytes, but {shape:?} of {dtype} needs {expected}"),
         ),
-        other => SessionError::unprocessable("invalid_frame", other.to_string()),
+        other => SessionError::unprocessable(ErrorCode::InvalidFrame, other.to_string()),
     }
 }

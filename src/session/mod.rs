@@ -1,6 +1,7 @@
 //! Calibration sessions: what a station creates per vehicle, and what is recorded in it.
 
 pub mod dwell;
+pub mod error;
 pub mod export;
 pub mod ingest;
 pub mod lease;

@@ -1,5 +1,6 @@
 //! Every error the HTTP API answers, and the one place that maps them to status codes.
 
+use crate::session::error::ErrorCode;
 use crate::store::StoreError;
 use axum::Json;
 use axum::http::StatusCode;
@@ -8,60 +9,82 @@ use axum::response::{IntoResponse, Response};
 #[derive(Debug, Clone, PartialEq)]
 pub struct ApiError {
     pub status: StatusCode,
-    pub code: &'static str,
+    pub code: ErrorCode,
     pub message: String,
     /// Extra context, e.g. the recorded detection behind a `fiducial_not_found`.
     pub detail: Option<serde_json::Value>,
 }
 
+/// The one map from an error code to its HTTP status.
+pub fn status_of(code: ErrorCode) -> StatusCode {
+    use ErrorCode as C;
+    match code {
+        C::MalformedRequest | C::InvalidAttachment => StatusCode::BAD_REQUEST,
+        C::Unauthorized => StatusCode::UNAUTHORIZED,
+        C::Forbidden => StatusCode::FORBIDDEN,
+        C::NotFound | C::UnknownKey => StatusCode::NOT_FOUND,
+        C::MethodNotAllowed => StatusCode::METHOD_NOT_ALLOWED,
+        C::Conflict | C::LeaseLost => StatusCode::CONFLICT,
+        C::PayloadTooLarge => StatusCode::PAYLOAD_TOO_LARGE,
+        C::UnsupportedMediaType => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+        C::InvalidBody
+        | C::InvalidConfig
+        | C::InvalidFrame
+        | C::InvalidScan
+        | C::ShapeMismatch
+        | C::UnsupportedDtype
+        | C::FiducialNotFound
+        | C::DegeneratePairs => StatusCode::UNPROCESSABLE_ENTITY,
+        C::RequestTimeout => StatusCode::REQUEST_TIMEOUT,
+        C::Internal => StatusCode::INTERNAL_SERVER_ERROR,
+        C::Unavailable => StatusCode::SERVICE_UNAVAILABLE,
+    }
+}
+
 impl ApiError {
-    fn new(status: StatusCode, code: &'static str, message: impl Into<String>) -> ApiError {
+    pub fn new(code: ErrorCode, message: impl Into<String>) -> ApiError {
         ApiError {
-            status,
+            status: status_of(code),
             code,
             message: message.into(),
             detail: None,
         }
     }
     pub fn malformed(m: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::BAD_REQUEST, "malformed_request", m)
+        ApiError::new(ErrorCode::MalformedRequest, m)
     }
     pub fn unauthorized(m: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::UNAUTHORIZED, "unauthorized", m)
+        ApiError::new(ErrorCode::Unauthorized, m)
     }
     pub fn forbidden(m: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::FORBIDDEN, "forbidden", m)
+        ApiError::new(ErrorCode::Forbidden, m)
     }
     pub fn not_found(m: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::NOT_FOUND, "not_found", m)
+        ApiError::new(ErrorCode::NotFound, m)
     }
     pub fn method_not_allowed(m: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::METHOD_NOT_ALLOWED, "method_not_allowed", m)
+        ApiError::new(ErrorCode::MethodNotAllowed, m)
     }
     pub fn conflict(m: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::CONFLICT, "conflict", m)
+        ApiError::new(ErrorCode::Conflict, m)
     }
     pub fn unsupported_media(m: impl Into<String>) -> ApiError {
-        ApiError::new(
-            StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            "unsupported_media_type",
-            m,
-        )
+        ApiError::new(ErrorCode::UnsupportedMediaType, m)
     }
-    pub fn unprocessable(code: &'static str, m: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::UNPROCESSABLE_ENTITY, code, m)
+    pub fn unprocessable(code: ErrorCode, m: impl Into<String>) -> ApiError {
+        ApiError::new(code, m)
     }
     pub fn too_large(m: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::PAYLOAD_TOO_LARGE, "payload_too_large", m)
+        ApiError::new(ErrorCode::PayloadTooLarge, m)
     }
     pub fn timeout(m: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::REQUEST_TIMEOUT, "request_timeout", m)
+        ApiError::new(ErrorCode::RequestTimeout, m)
     }
     pub fn internal(m: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::INTERNAL_SERVER_ERROR, "internal", m)
+        ApiError::new(ErrorCode::Internal, m)
     }
     pub fn unavailable(m: impl Into<String>) -> ApiError {
-        ApiError::new(StatusCode::SERVICE_UNAVAILABLE, "unavailable", m)
+        ApiError::new(ErrorCode::Unavailable, m)
     }
 }
 
@@ -75,38 +98,33 @@ impl ApiError {
 impl From<crate::session::manager::SessionError> for ApiError {
     fn from(e: crate::session::manager::SessionError) -> ApiError {
         use crate::session::manager::SessionError as E;
+        let code = e.code();
         match e {
             E::Store(e) => e.into(),
             E::Unprocessable {
-                code,
-                message,
-                detail,
+                message, detail, ..
             } => ApiError {
                 detail,
-                ..ApiError::unprocessable(code, message)
+                ..ApiError::new(code, message)
             },
-            E::NotFound(m) => ApiError::not_found(m),
-            E::Conflict(m) => ApiError::conflict(m),
-            E::Unavailable => ApiError::unavailable("shutting down"),
-            E::Internal(m) => ApiError::internal(m),
+            E::Unavailable => ApiError::new(code, "shutting down"),
+            e => ApiError::new(code, e.to_string()),
         }
     }
 }
 
 impl From<StoreError> for ApiError {
     fn from(e: StoreError) -> ApiError {
+        let code = ErrorCode::from(&e);
         match e {
             StoreError::SessionNotFound(id) => {
-                ApiError::not_found(format!("session {id} not found"))
-            }
-            e @ StoreError::InvalidCursor(_) => ApiError::malformed(e.to_string()),
-            e @ (StoreError::SessionExists(_) | StoreError::LeaseLost(_)) => {
-                ApiError::conflict(e.to_string())
+                ApiError::new(code, format!("session {id} not found"))
             }
             StoreError::Backend(m) | StoreError::Corrupt(m) => {
                 crate::telemetry::store_error();
-                ApiError::unavailable(format!("storage: {m}"))
+                ApiError::new(code, format!("storage: {m}"))
             }
+            e => ApiError::new(code, e.to_string()),
         }
     }
 }
@@ -119,10 +137,11 @@ pub struct ErrorBody {
 
 #[derive(Debug, serde::Serialize, serde::Deserialize, utoipa::ToSchema)]
 pub struct ErrorInfo {
-    /// Stable, machine-readable: malformed_request, unauthorized, forbidden, not_found,
-    /// method_not_allowed, conflict, payload_too_large, unsupported_media_type, invalid_body,
-    /// invalid_config, invalid_frame, invalid_scan, shape_mismatch, unsupported_dtype,
-    /// fiducial_not_found, degenerate_pairs, request_timeout, internal, unavailable.
+    /// Stable, machine-readable, the same over Zenoh: malformed_request, unauthorized,
+    /// forbidden, not_found, method_not_allowed, conflict, lease_lost, payload_too_large,
+    /// unsupported_media_type, invalid_body, invalid_config, invalid_frame, invalid_scan,
+    /// shape_mismatch, unsupported_dtype, fiducial_not_found, degenerate_pairs,
+    /// request_timeout, internal, unavailable (Zenoh only: unknown_key, invalid_attachment).
     pub code: String,
     /// For a person: what is wrong and, where it helps, what to do.
     pub message: String,
@@ -134,7 +153,7 @@ impl IntoResponse for ApiError {
     fn into_response(self) -> Response {
         let body = ErrorBody {
             error: ErrorInfo {
-                code: self.code.to_string(),
+                code: self.code.as_str().to_string(),
                 message: self.message,
                 detail: self.detail,
             },

@@ -8,6 +8,7 @@ mod sessions;
 mod solve;
 mod uploads;
 
+use crate::session::error::ErrorCode;
 use crate::session::manager::Manager;
 use crate::session::model::Session;
 use axum::extract::rejection::JsonRejection;
@@ -393,7 +394,9 @@ pub(crate) fn json_body<T>(body: Result<Json<T>, JsonRejection>) -> Result<T, Ap
     body.map(|Json(v)| v).map_err(|r| match r.status() {
         StatusCode::UNSUPPORTED_MEDIA_TYPE => ApiError::unsupported_media(r.body_text()),
         StatusCode::PAYLOAD_TOO_LARGE => ApiError::too_large(r.body_text()),
-        StatusCode::UNPROCESSABLE_ENTITY => ApiError::unprocessable("invalid_body", r.body_text()),
+        StatusCode::UNPROCESSABLE_ENTITY => {
+            ApiError::unprocessable(ErrorCode::InvalidBody, r.body_text())
+        }
         _ => ApiError::malformed(r.body_text()),
     })
 }

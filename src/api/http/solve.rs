@@ -3,6 +3,7 @@
 use super::error::{ApiError, ErrorBody};
 use super::{AppState, Loaded, json_body};
 use crate::calib::SolveOptions;
+use crate::session::error::ErrorCode;
 pub use crate::session::manager::SolutionView;
 use crate::session::model::Tolerances;
 use axum::Json;
@@ -44,7 +45,7 @@ pub async fn solve(
         serde_json::Value::Null => Default::default(),
         _ => {
             return Err(ApiError::unprocessable(
-                "invalid_body",
+                ErrorCode::InvalidBody,
                 "solve options must be a JSON object",
             ));
         }

@@ -4,6 +4,7 @@ use super::error::{ApiError, ErrorBody};
 use super::{AppState, BodyPermit, Loaded};
 use crate::formats::npy::{self, NpyArray};
 use crate::radar::Cube;
+use crate::session::error::ErrorCode;
 use crate::session::ingest::{self, ScanFormat, ScanLimits};
 use crate::session::manager::{self, UploadMeta};
 use crate::session::model::{DetectionRecord, FrameMeta, Sensor, Session};
@@ -83,15 +84,27 @@ impl Upload {
         let raw = self.media_type == "application/octet-stream";
         let decode_error = |e: npy::NpyError| match e {
             npy::NpyError::LengthMismatch { .. } if raw => {
-                ApiError::unprocessable("shape_mismatch", e.to_string())
+                ApiError::unprocessable(ErrorCode::ShapeMismatch, e.to_string())
             }
-            e => ApiError::unprocessable("invalid_frame", e.to_string()),
+            e => ApiError::unprocessable(ErrorCode::InvalidFrame, e.to_string()),
         };
         let (mut reader, mut permit) = match self.media_type.as_str() {
             "application/x-npy" => (npy::NpyReader::new(Default::default()), None),
             "application/octet-stream" => {
                 let r = manager::raw_reader(&self.session, self.query.dtype.as_deref())?;
                 let need = r.header().map_or(0, |h| h.payload_bytes);
+                // A body of the wrong length is that, whatever the limit (as over Zenoh).
+                if let (Some(n), Some(h)) = (self.content_length, r.header())
+                    && n != need as u64
+                {
+                    return Err(manager::raw_error(npy::NpyError::LengthMismatch {
+                        shape: h.shape.clone(),
+                        dtype: h.dtype.to_string(),
+                        expected: need,
+                        actual: n as usize,
+                    })
+                    .into());
+                }
                 if need as u64 > limit {
                     return Err(self.too_large(s, need as u64));
                 }
@@ -119,7 +132,7 @@ impl Upload {
                 && let Some(h) = reader.header()
             {
                 Cube::check_shape(&h.shape, &self.session.config.radar)
-                    .map_err(|e| ApiError::unprocessable("invalid_frame", e.to_string()))?;
+                    .map_err(|e| ApiError::unprocessable(ErrorCode::InvalidFrame, e.to_string()))?;
                 if h.payload_bytes as u64 > limit {
                     return Err(self.too_large(s, h.payload_bytes as u64));
                 }
@@ -266,7 +279,7 @@ fn record_detection_response(record: DetectionRecord) -> Response {
             .to_string();
         let detail = serde_json::to_value(&record).unwrap_or_default();
         ApiError::unprocessable(
-            "fiducial_not_found",
+            ErrorCode::FiducialNotFound,
             format!("no fiducial in this frame: {reason}"),
         )
         .with_detail(detail)

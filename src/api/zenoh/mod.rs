@@ -27,6 +27,7 @@ mod wire;
 
 use crate::config::ZenohConfig;
 use crate::formats::npy;
+use crate::session::error::ErrorCode;
 use crate::session::export::{self, Format};
 use crate::session::ingest::{self, ScanFormat, ScanLimits};
 use crate::session::lease::Leases;
@@ -82,7 +83,7 @@ fn owned_by(station: &str, s: Session) -> Result<Session, ErrorBody> {
         Ok(s)
     } else {
         Err(ErrorBody::new(
-            "forbidden",
+            ErrorCode::Forbidden,
             format!("session {} belongs to station `{}`", s.id, s.station),
         ))
     }
@@ -315,7 +316,7 @@ impl Shared {
                     station,
                     session,
                     ErrorBody::new(
-                        "unknown_key",
+                        ErrorCode::UnknownKey,
                         format!("`{key}`: publish frames on …/radar or …/lidar, not …/{other}"),
                     ),
                 );
@@ -328,7 +329,7 @@ impl Shared {
                     station,
                     session,
                     ErrorBody::new(
-                        "payload_too_large",
+                        ErrorCode::PayloadTooLarge,
                         format!(
                             "a {} payload of {} bytes is over the {}-byte limit",
                             sensor.as_str(),
@@ -372,7 +373,7 @@ impl Shared {
                         station,
                         session,
                         ErrorBody::new(
-                            "unavailable",
+                            ErrorCode::Unavailable,
                             format!("{MAX_QUEUES} sessions are being fed at once; retry later"),
                         ),
                     );
@@ -548,7 +549,7 @@ impl Shared {
                     );
                 }
                 Err(Failure::Reply(e)) => {
-                    let unknown = e.error.code == "unknown_session";
+                    let unknown = e.error.code == ErrorCode::NotFound.as_str();
                     self.publish_error(&station, &session, e);
                     if unknown && self.retire(&station, &session, &queue, false) {
                         return;
@@ -566,7 +567,7 @@ impl Shared {
             Err(SessionError::Store(crate::store::StoreError::SessionNotFound(_))) => {
                 let Some(default) = self.defaults.get(station) else {
                     return Err(ErrorBody::new(
-                        "unknown_session",
+                        ErrorCode::NotFound,
                         format!(
                             "no session {id} and no default config for station `{station}`: \
                              create it (query …/create, or POST /v1/sessions)"
@@ -577,7 +578,7 @@ impl Shared {
                 req["station"] = serde_json::json!(station);
                 req["id"] = serde_json::json!(id);
                 let req: CreateSession = serde_json::from_value(req)
-                    .map_err(|e| ErrorBody::new("invalid_config", e.to_string()))?;
+                    .map_err(|e| ErrorBody::new(ErrorCode::InvalidConfig, e.to_string()))?;
                 match self.manager.create(req).await {
                     Ok(s) => Ok(s),
                     // Another replica or request created it first (perhaps for another
@@ -603,7 +604,7 @@ impl Shared {
             None => Attachment::default(),
             Some(a) => serde_json::from_slice::<Attachment>(&a.to_bytes()).map_err(|e| {
                 ErrorBody::new(
-                    "invalid_attachment",
+                    ErrorCode::InvalidAttachment,
                     format!("attachment is not the expected JSON: {e}"),
                 )
             })?,
@@ -627,8 +628,9 @@ impl Shared {
                     .run_dsp(move || -> Result<_, Failure> {
                         Ok(if bytes.starts_with(b"\x93NUMPY") {
                             (
-                                npy::read(&bytes)
-                                    .map_err(|e| ErrorBody::new("invalid_frame", e.to_string()))?,
+                                npy::read(&bytes).map_err(|e| {
+                                    ErrorBody::new(ErrorCode::InvalidFrame, e.to_string())
+                                })?,
                                 "application/x-npy",
                             )
                         } else {
@@ -739,18 +741,18 @@ impl Shared {
                 "create" => {
                     let mut req: serde_json::Value =
                         serde_json::from_slice(payload.as_deref().unwrap_or(b"{}")).map_err(
-                            |e| ErrorBody::new("malformed_request", format!("payload: {e}")),
+                            |e| ErrorBody::new(ErrorCode::MalformedRequest, format!("payload: {e}")),
                         )?;
                     if !req.is_object() {
                         return Err(ErrorBody::new(
-                            "invalid_body",
+                            ErrorCode::InvalidBody,
                             "the payload is a session config object",
                         ));
                     }
                     req["station"] = serde_json::json!(station);
                     req["id"] = serde_json::json!(id);
                     let req: CreateSession = serde_json::from_value(req)
-                        .map_err(|e| ErrorBody::new("invalid_body", e.to_string()))?;
+                        .map_err(|e| ErrorBody::new(ErrorCode::InvalidBody, e.to_string()))?;
                     let s = self.manager.create(req).await?;
                     Ok(serde_json::to_vec(&s).unwrap_or_default())
                 }
@@ -781,13 +783,13 @@ impl Shared {
                             Ok(serde_json::Value::Object(m)) => m,
                             Ok(_) => {
                                 return Err(ErrorBody::new(
-                                    "invalid_body",
+                                    ErrorCode::InvalidBody,
                                     "solve options must be a JSON object",
                                 ));
                             }
                             Err(e) => {
                                 return Err(ErrorBody::new(
-                                    "malformed_request",
+                                    ErrorCode::MalformedRequest,
                                     format!("payload: {e}"),
                                 ));
                             }
@@ -803,10 +805,10 @@ impl Shared {
                     let session = self.session_existing(&station, &id).await?;
                     let format =
                         Format::parse(query.parameters().get("format").unwrap_or("json"))
-                            .map_err(|m| ErrorBody::new("malformed_request", m))?;
+                            .map_err(|m| ErrorBody::new(ErrorCode::MalformedRequest, m))?;
                     let sol = self.manager.latest_solution(&session).await?.ok_or_else(|| {
                         ErrorBody::new(
-                            "not_found",
+                            ErrorCode::NotFound,
                             format!("session {id} has no solution yet: query …/solve first"),
                         )
                     })?;
@@ -817,7 +819,7 @@ impl Shared {
                     Ok(export::render(format, &pose).into_bytes())
                 }
                 other => Err(ErrorBody::new(
-                    "unknown_key",
+                    ErrorCode::UnknownKey,
                     format!("no query `…/{other}` (state, solve, extrinsics, create)"),
                 )),
             }

@@ -1,6 +1,6 @@
 //! JSON carried over Zenoh: the ingest attachment and the error answer.
 
-use crate::session::manager::SessionError;
+use crate::session::manager::{ErrorCode, SessionError};
 use serde::{Deserialize, Serialize};
 
 /// Optional metadata of an ingest sample, as its attachment (UTF-8 JSON).
@@ -29,10 +29,10 @@ pub struct ErrorInfo {
 }
 
 impl ErrorBody {
-    pub fn new(code: &str, message: impl Into<String>) -> ErrorBody {
+    pub fn new(code: ErrorCode, message: impl Into<String>) -> ErrorBody {
         ErrorBody {
             error: ErrorInfo {
-                code: code.to_string(),
+                code: code.as_str().to_string(),
                 message: message.into(),
             },
         }
@@ -41,19 +41,6 @@ impl ErrorBody {
 
 impl From<SessionError> for ErrorBody {
     fn from(e: SessionError) -> ErrorBody {
-        use crate::store::StoreError;
-        let code = match &e {
-            SessionError::Store(StoreError::SessionNotFound(_)) => "not_found",
-            SessionError::Store(StoreError::SessionExists(_)) => "conflict",
-            SessionError::Store(StoreError::InvalidCursor(_)) => "malformed_request",
-            SessionError::Store(StoreError::LeaseLost(_)) => "lease_lost",
-            SessionError::Store(_) => "unavailable",
-            SessionError::Unprocessable { code, .. } => code,
-            SessionError::NotFound(_) => "not_found",
-            SessionError::Conflict(_) => "conflict",
-            SessionError::Unavailable => "unavailable",
-            SessionError::Internal(_) => "internal",
-        };
-        ErrorBody::new(code, e.to_string())
+        ErrorBody::new(e.code(), e.to_string())
     }
 }
