@@ -150,7 +150,7 @@ struct StoredSolution<'a> {
 }
 
 pub struct Manager {
-    pub store: Arc<dyn Store>,
+    store: Arc<dyn Store>,
     /// Bounds concurrent detections and solves to the DSP threads.
     dsp: Semaphore,
     /// Detectors (FFT plans, windows) built once per session, with their workspaces.
@@ -183,6 +183,21 @@ impl DetectorSlot {
 }
 
 impl Manager {
+    /// The store, for what holds it beside the manager (the Zenoh door's station leases).
+    pub fn store(&self) -> Arc<dyn Store> {
+        self.store.clone()
+    }
+
+    /// A stored session as it is.
+    pub async fn session(&self, id: &str) -> Result<Session, SessionError> {
+        Ok(self.store.get_session(id).await?)
+    }
+
+    /// Whether the store answers (readiness).
+    pub async fn ping(&self) -> Result<(), SessionError> {
+        Ok(self.store.ping().await?)
+    }
+
     pub fn new(store: Arc<dyn Store>, dsp_threads: usize) -> Manager {
         Manager {
             store,
@@ -312,7 +327,7 @@ impl Manager {
         frame: FrameMeta,
         meta: &UploadMeta,
     ) -> Result<DetectionRecord, SessionError> {
-        check_timestamp(meta)?;
+        check_timestamp(meta.timestamp_s)?;
         let cube = Cube::from_npy(array, &session.config.radar)
             .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidFrame, e.to_string()))?;
         let det = self.tag_detector(session).await?;
@@ -337,7 +352,7 @@ impl Manager {
         frame: FrameMeta,
         meta: &UploadMeta,
     ) -> Result<DetectionRecord, SessionError> {
-        check_timestamp(meta)?;
+        check_timestamp(meta.timestamp_s)?;
         let cfg = session.config.lidar.clone();
         let rule = DwellRule {
             scans: session.config.pairing.lidar_merge_scans,
@@ -559,10 +574,12 @@ pub fn valid_name(s: &str) -> bool {
             .all(|b| b.is_ascii_alphanumeric() || b == b'_' || b == b'-')
 }
 
-fn check_timestamp(meta: &UploadMeta) -> Result<(), SessionError> {
-    match meta.timestamp_s {
+/// An upload's capture time, however it came (a query parameter, an attachment): HTTP checks it
+/// before reading the body, the manager again for every door.
+pub fn check_timestamp(timestamp_s: Option<f64>) -> Result<(), SessionError> {
+    match timestamp_s {
         Some(t) if !t.is_finite() => Err(SessionError::unprocessable(
-            ErrorCode::InvalidBody,
+            ErrorCode::MalformedRequest,
             "`timestamp` must be a finite number of seconds",
         )),
         _ => Ok(()),

@@ -128,9 +128,15 @@ pub fn http(
     }
     head.push_str("\r\n");
     s.write_all(head.as_bytes())?;
-    s.write_all(body)?;
+    // A server may answer before the body is all sent (a size it refuses) and close: read that
+    // answer, as curl does, rather than fail on the write.
+    let sent = s.write_all(body);
     let mut resp = Vec::new();
-    s.read_to_end(&mut resp)?;
+    let read = s.read_to_end(&mut resp);
+    if resp.is_empty() {
+        sent?;
+        read?;
+    }
     let split = resp
         .windows(4)
         .position(|w| w == b"\r\n\r\n")

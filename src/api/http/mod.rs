@@ -216,7 +216,7 @@ async fn authorize(
     if let Some(id) = id {
         // Only an unknown session goes on without the check (its handler answers 404); a store
         // that cannot answer now fails the request rather than skip the station check.
-        match s.manager.store.get_session(id).await {
+        match s.manager.session(id).await {
             Ok(session) if session.station != station => {
                 return ApiError::forbidden(format!("session {id} belongs to another station"))
                     .into_response();
@@ -224,7 +224,9 @@ async fn authorize(
             Ok(session) => {
                 req.extensions_mut().insert(session);
             }
-            Err(crate::store::StoreError::SessionNotFound(_)) => {}
+            Err(crate::session::manager::SessionError::Store(
+                crate::store::StoreError::SessionNotFound(_),
+            )) => {}
             Err(e) => return ApiError::from(e).into_response(),
         }
     }
@@ -251,7 +253,7 @@ impl axum::extract::FromRequestParts<AppState> for Loaded {
             .strip_prefix("/v1/sessions/")
             .and_then(|rest| rest.split('/').next())
             .ok_or_else(|| ApiError::internal("route without a session id"))?;
-        Ok(Loaded(s.manager.store.get_session(id).await?))
+        Ok(Loaded(s.manager.session(id).await?))
     }
 }
 
@@ -384,7 +386,7 @@ pub fn panic_response(err: Box<dyn std::any::Any + Send + 'static>) -> Response 
     ),
 )]
 pub async fn readyz(State(s): State<AppState>) -> Result<Json<Status>, ApiError> {
-    s.manager.store.ping().await?;
+    s.manager.ping().await?;
     Ok(Json(Status {
         status: "ready".into(),
     }))

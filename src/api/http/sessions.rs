@@ -107,7 +107,7 @@ pub async fn list_sessions(
     };
     let page = s
         .manager
-        .store
+        .store()
         .list_sessions(
             station.as_deref(),
             q.after.as_deref().filter(|c| !c.is_empty()),

@@ -287,15 +287,6 @@ fn record_detection_response(record: DetectionRecord) -> Response {
     }
 }
 
-fn check_timestamp(q: &UploadQuery) -> Result<(), ApiError> {
-    match q.timestamp {
-        Some(t) if !t.is_finite() => Err(ApiError::malformed(
-            "`timestamp` must be a finite number of seconds",
-        )),
-        _ => Ok(()),
-    }
-}
-
 #[utoipa::path(
     post,
     path = "/v1/sessions/{id}/radar",
@@ -321,7 +312,7 @@ fn check_timestamp(q: &UploadQuery) -> Result<(), ApiError> {
     security((), ("station_token" = [])),
 )]
 pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<Response, ApiError> {
-    check_timestamp(&up.query)?;
+    manager::check_timestamp(up.query.timestamp)?;
     let (array, bytes, _room) = up.radar_frame(&s).await?;
     let frame = FrameMeta {
         bytes,
@@ -363,7 +354,7 @@ pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<R
     security((), ("station_token" = [])),
 )]
 pub async fn upload_lidar(State(s): State<AppState>, mut up: Upload) -> Result<Response, ApiError> {
-    check_timestamp(&up.query)?;
+    manager::check_timestamp(up.query.timestamp)?;
     let Some(format) = ScanFormat::from_media_type(&up.media_type) else {
         return Err(ApiError::unsupported_media(format!(
             "LiDAR scans are {}, not `{}`",

@@ -212,7 +212,7 @@ impl ZenohApi {
             retired: Mutex::new(HashMap::new()),
             standby: Mutex::new(HashMap::new()),
             leases: Arc::new(Leases::new(
-                manager.store.clone(),
+                manager.store(),
                 Duration::from_secs_f64(c.lease_ttl_s),
             )),
             runtime: tokio::runtime::Handle::current(),
