@@ -736,95 +736,19 @@ impl Shared {
             return;
         }
         let payload = query.payload().map(|p| p.to_bytes().into_owned());
-        let answer: Result<Vec<u8>, ErrorBody> = async {
-            match kind.as_str() {
-                "create" => {
-                    let mut req: serde_json::Value =
-                        serde_json::from_slice(payload.as_deref().unwrap_or(b"{}")).map_err(
-                            |e| ErrorBody::new(ErrorCode::MalformedRequest, format!("payload: {e}")),
-                        )?;
-                    if !req.is_object() {
-                        return Err(ErrorBody::new(
-                            ErrorCode::InvalidBody,
-                            "the payload is a session config object",
-                        ));
-                    }
-                    req["station"] = serde_json::json!(station);
-                    req["id"] = serde_json::json!(id);
-                    let req: CreateSession = serde_json::from_value(req)
-                        .map_err(|e| ErrorBody::new(ErrorCode::InvalidBody, e.to_string()))?;
-                    let s = self.manager.create(req).await?;
-                    Ok(serde_json::to_vec(&s).unwrap_or_default())
-                }
-                "state" => {
-                    let session = self.session_existing(&station, &id).await?;
-                    let (dropped, processed, queued) = self.queue_state(&station, &id);
-                    let detections = self.manager.detections(&session, None).await?;
-                    let correspondences = self.manager.correspondences(&session).await?;
-                    let latest = self.manager.latest_solution(&session).await?;
-                    Ok(serde_json::to_vec(&serde_json::json!({
-                        "session": session,
-                        "detections": {
-                            "radar": detections.iter().filter(|d| d.sensor == Sensor::Radar).count(),
-                            "lidar": detections.iter().filter(|d| d.sensor == Sensor::Lidar).count(),
-                            "found": detections.iter().filter(|d| d.xy_m.is_some()).count(),
-                        },
-                        "queue": {"queued": queued, "dropped": dropped, "processed": processed},
-                        "correspondences": correspondences,
-                        "latest_solution": latest,
-                    }))
-                    .unwrap_or_default())
-                }
-                "solve" => {
-                    let session = self.session_existing(&station, &id).await?;
-                    let overlay = match payload.as_deref() {
-                        None | Some(b"") => serde_json::Map::new(),
-                        Some(b) => match serde_json::from_slice(b) {
-                            Ok(serde_json::Value::Object(m)) => m,
-                            Ok(_) => {
-                                return Err(ErrorBody::new(
-                                    ErrorCode::InvalidBody,
-                                    "solve options must be a JSON object",
-                                ));
-                            }
-                            Err(e) => {
-                                return Err(ErrorBody::new(
-                                    ErrorCode::MalformedRequest,
-                                    format!("payload: {e}"),
-                                ));
-                            }
-                        },
-                    };
-                    let sol = self.manager.solve(&session, overlay).await?;
-                    let json = serde_json::to_vec(&sol).unwrap_or_default();
-                    self.put(self.key(&station, &id, "extrinsics"), json.clone())
-                        .await;
-                    Ok(json)
-                }
-                "extrinsics" => {
-                    let session = self.session_existing(&station, &id).await?;
-                    let format =
-                        Format::parse(query.parameters().get("format").unwrap_or("json"))
-                            .map_err(|m| ErrorBody::new(ErrorCode::MalformedRequest, m))?;
-                    let sol = self.manager.latest_solution(&session).await?.ok_or_else(|| {
-                        ErrorBody::new(
-                            ErrorCode::NotFound,
-                            format!("session {id} has no solution yet: query …/solve first"),
-                        )
-                    })?;
-                    if format == Format::Json {
-                        return Ok(serde_json::to_vec(&sol).unwrap_or_default());
-                    }
-                    let pose = sol.pose(&id);
-                    Ok(export::render(format, &pose).into_bytes())
-                }
-                other => Err(ErrorBody::new(
-                    ErrorCode::UnknownKey,
-                    format!("no query `…/{other}` (state, solve, extrinsics, create)"),
-                )),
+        let answer = match kind.as_str() {
+            "create" => self.query_create(&station, &id, payload.as_deref()).await,
+            "state" => self.query_state(&station, &id).await,
+            "solve" => self.query_solve(&station, &id, payload.as_deref()).await,
+            "extrinsics" => {
+                self.query_extrinsics(&station, &id, query.parameters().get("format"))
+                    .await
             }
-        }
-        .await;
+            other => Err(ErrorBody::new(
+                ErrorCode::UnknownKey,
+                format!("no query `…/{other}` (state, solve, extrinsics, create)"),
+            )),
+        };
         let result = match answer {
             Ok(bytes) => query.reply(query.key_expr().clone(), bytes).await,
             Err(e) => {
@@ -837,6 +761,111 @@ impl Shared {
         if let Err(e) = result {
             tracing::warn!(key = %crate::telemetry::clip(&key), error = %e, "zenoh reply failed");
         }
+    }
+
+    /// `…/create`: the payload is the session config; station and id come from the key.
+    async fn query_create(
+        &self,
+        station: &str,
+        id: &str,
+        payload: Option<&[u8]>,
+    ) -> Result<Vec<u8>, ErrorBody> {
+        let mut req: serde_json::Value = serde_json::from_slice(payload.unwrap_or(b"{}"))
+            .map_err(|e| ErrorBody::new(ErrorCode::MalformedRequest, format!("payload: {e}")))?;
+        if !req.is_object() {
+            return Err(ErrorBody::new(
+                ErrorCode::InvalidBody,
+                "the payload is a session config object",
+            ));
+        }
+        req["station"] = serde_json::json!(station);
+        req["id"] = serde_json::json!(id);
+        let req: CreateSession = serde_json::from_value(req)
+            .map_err(|e| ErrorBody::new(ErrorCode::InvalidBody, e.to_string()))?;
+        let s = self.manager.create(req).await?;
+        Ok(serde_json::to_vec(&s).unwrap_or_default())
+    }
+
+    /// `…/state`: the session, its counts, queue, correspondences and latest solution.
+    async fn query_state(&self, station: &str, id: &str) -> Result<Vec<u8>, ErrorBody> {
+        let session = self.session_existing(station, id).await?;
+        let (dropped, processed, queued) = self.queue_state(station, id);
+        let detections = self.manager.detections(&session, None).await?;
+        let correspondences = self.manager.correspondences(&session).await?;
+        let latest = self.manager.latest_solution(&session).await?;
+        Ok(serde_json::to_vec(&serde_json::json!({
+            "session": session,
+            "detections": {
+                "radar": detections.iter().filter(|d| d.sensor == Sensor::Radar).count(),
+                "lidar": detections.iter().filter(|d| d.sensor == Sensor::Lidar).count(),
+                "found": detections.iter().filter(|d| d.xy_m.is_some()).count(),
+            },
+            "queue": {"queued": queued, "dropped": dropped, "processed": processed},
+            "correspondences": correspondences,
+            "latest_solution": latest,
+        }))
+        .unwrap_or_default())
+    }
+
+    /// `…/solve`: the payload overlays the session's solver options; the solution is also
+    /// published on `…/extrinsics`.
+    async fn query_solve(
+        &self,
+        station: &str,
+        id: &str,
+        payload: Option<&[u8]>,
+    ) -> Result<Vec<u8>, ErrorBody> {
+        let session = self.session_existing(station, id).await?;
+        let overlay = match payload {
+            None | Some(b"") => serde_json::Map::new(),
+            Some(b) => match serde_json::from_slice(b) {
+                Ok(serde_json::Value::Object(m)) => m,
+                Ok(_) => {
+                    return Err(ErrorBody::new(
+                        ErrorCode::InvalidBody,
+                        "solve options must be a JSON object",
+                    ));
+                }
+                Err(e) => {
+                    return Err(ErrorBody::new(
+                        ErrorCode::MalformedRequest,
+                        format!("payload: {e}"),
+                    ));
+                }
+            },
+        };
+        let sol = self.manager.solve(&session, overlay).await?;
+        let json = serde_json::to_vec(&sol).unwrap_or_default();
+        self.put(self.key(station, id, "extrinsics"), json.clone())
+            .await;
+        Ok(json)
+    }
+
+    /// `…/extrinsics?format=`: the latest solution in the asked format.
+    async fn query_extrinsics(
+        &self,
+        station: &str,
+        id: &str,
+        format: Option<&str>,
+    ) -> Result<Vec<u8>, ErrorBody> {
+        let session = self.session_existing(station, id).await?;
+        let format = Format::parse(format.unwrap_or("json"))
+            .map_err(|m| ErrorBody::new(ErrorCode::MalformedRequest, m))?;
+        let sol = self
+            .manager
+            .latest_solution(&session)
+            .await?
+            .ok_or_else(|| {
+                ErrorBody::new(
+                    ErrorCode::NotFound,
+                    format!("session {id} has no solution yet: query …/solve first"),
+                )
+            })?;
+        if format == Format::Json {
+            return Ok(serde_json::to_vec(&sol).unwrap_or_default());
+        }
+        let pose = sol.pose(id);
+        Ok(export::render(format, &pose).into_bytes())
     }
 
     async fn session_existing(&self, station: &str, id: &str) -> Result<Session, ErrorBody> {
