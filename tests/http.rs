@@ -167,11 +167,14 @@ async fn every_error_code_answers_with_the_error_body() {
     // A bad field, and settings that would hang the DSP pool on the first frame (F1), are
     // refused at creation naming the field.
     type Edit = fn(&mut caltag::radar::RadarConfig);
-    let bad_configs: [(&str, Edit); 2] = [
+    let bad_configs: [(&str, Edit); 3] = [
         ("bandwidth_hz", |c| c.bandwidth_hz = -1.0),
         ("max_oscillator_offset_ppm", |c| {
             c.processing.max_oscillator_offset_ppm = 1e15
         }),
+        // f_m·T_r = 260 exactly: the tag on the clutter line; it once passed with a warning
+        // and every radar upload then answered 500 (an empty search region).
+        ("tag.modulation_hz", |c| c.tag.modulation_hz = 500e3),
     ];
     for (field, edit) in bad_configs {
         let mut bad = caltag::radar::RadarConfig::paper();

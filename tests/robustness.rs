@@ -136,9 +136,14 @@ proptest! {
             ((x >> 33) as f32 / (1u64 << 31) as f32 - 0.5) * scale
         }).collect();
         let array = NpyArray { shape: vec![antennas, chirps, samples], data: NpyData::F32(data) };
-        let Ok(det) = TagDetector::new(&config) else {
-            prop_assert!(cfg_samples < 200, "a long chirp must validate");
-            return Ok(());
+        let det = match TagDetector::new(&config) {
+            Ok(det) => det,
+            Err(e) => {
+                // A long chirp validates, unless its chirp interval puts the tag's Doppler
+                // within a bin of the clutter line (few chirps, coarse bins).
+                prop_assert!(cfg_samples < 200 || e.field == "tag.modulation_hz", "{e}");
+                return Ok(());
+            }
         };
         match Cube::from_npy(array, &config) {
             Ok(cube) => {
@@ -150,6 +155,47 @@ proptest! {
             Err(_) => prop_assert!(antennas != cfg_antennas || chirps != cfg_chirps || samples != cfg_samples),
         }
     }
+}
+
+/// Tag frequencies around and on the clutter line (f_m·T_r an integer, or within a Doppler bin
+/// or two of one): each is refused at validation or detects on a frame of noise without a
+/// panic. 500 kHz with the paper's 520 µs (260 cycles) once validated with a warning and then
+/// panicked on an empty search region.
+#[test]
+fn no_tag_frequency_that_validates_panics_the_detector() {
+    let base = RadarConfig::paper();
+    let (tr, n) = (base.chirp_interval_s, base.chirps_per_frame as f64);
+    let shape = base.cube_shape().to_vec();
+    let mut x = 7u64;
+    let noise: Vec<f32> = (0..shape.iter().product::<usize>())
+        .map(|_| {
+            x = x
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((x >> 33) as f32 / (1u64 << 31) as f32 - 0.5) * 100.0
+        })
+        .collect();
+    let mut built = 0;
+    for k in [200.0, 260.0, 300.0] {
+        for off in [0.0, 0.5 / n, 1.0 / n, 2.0 / n, 0.04, 0.05, 0.1, 0.25] {
+            for sign in [1.0, -1.0] {
+                let mut c = base.clone();
+                c.tag.modulation_hz = (k + sign * off) / tr;
+                let Ok(det) = TagDetector::new(&c) else {
+                    assert!(off < 0.05, "{} Hz is usable", c.tag.modulation_hz);
+                    continue;
+                };
+                built += 1;
+                let array = NpyArray {
+                    shape: shape.clone(),
+                    data: NpyData::F32(noise.clone()),
+                };
+                let cube = Cube::from_npy(array, &c).unwrap();
+                let _ = det.detect(&cube, &mut det.workspace()).unwrap();
+            }
+        }
+    }
+    assert!(built >= 18, "{built} usable frequencies");
 }
 
 fn sample_cloud_message(n: usize, step: u32) -> caltag::formats::cdr::PointCloud2 {

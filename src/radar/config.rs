@@ -539,19 +539,30 @@ impl RadarConfig {
                 }
             }
         }
-        let mut warnings = Vec::new();
+        // The tag's Doppler is f_m·T_r's distance from an integer: within the clutter band
+        // excluded around zero Doppler (or one Doppler bin of it) the search region holds no
+        // cell where the tag can be, so such a config can never find it.
         let cycles = f_m * self.chirp_interval_s;
         let frac = wrap_half(cycles).abs();
-        let min_frac = self.tag.min_doppler_hz * self.chirp_interval_s;
-        if frac <= min_frac * 1.5 {
-            warnings.push(format!(
-                "tag.modulation_hz × chirp_interval_s = {cycles:.4} is (close to) an integer: \
-                 the tag's harmonics sit at {:.1} Hz Doppler, on or near the zero-Doppler clutter \
-                 line, and the tag cannot be separated from static clutter",
-                wrap_half(cycles) / self.chirp_interval_s
+        let min_frac = (1.5 * self.tag.min_doppler_hz * self.chirp_interval_s)
+            .max(1.0 / self.chirps_per_frame as f64);
+        if frac <= min_frac {
+            let n = cycles.round();
+            let good = |k: f64| (n + k * (2.0 * min_frac).min(0.25)) / self.chirp_interval_s;
+            return Err(err(
+                "tag.modulation_hz",
+                format!(
+                    "× chirp_interval_s = {cycles:.4} is within {min_frac:.4} of an integer: the \
+                     tag's harmonics sit at {:.1} Hz Doppler, on the zero-Doppler clutter line \
+                     where it cannot be told from static clutter; the nearest usable values are \
+                     about {:.0} Hz and {:.0} Hz",
+                    wrap_half(cycles) / self.chirp_interval_s,
+                    good(-1.0),
+                    good(1.0)
+                ),
             ));
         }
-        Ok(warnings)
+        Ok(Vec::new())
     }
 }
 
@@ -594,12 +605,30 @@ mod tests {
     }
 
     #[test]
-    fn integer_modulation_cycles_warn() {
+    fn integer_modulation_cycles_are_refused_with_the_nearest_usable_values() {
         let mut c = RadarConfig::paper();
         c.tag.modulation_hz = 500e3;
-        let w = c.validate().unwrap();
-        assert_eq!(w.len(), 1);
-        assert!(w[0].contains("integer"), "{}", w[0]);
+        let e = c.validate().unwrap_err().to_string();
+        assert!(
+            e.contains("tag.modulation_hz") && e.contains("260.0000"),
+            "{e}"
+        );
+        // The values it offers validate and a detector builds on them.
+        let nums: Vec<f64> = e
+            .split("about ")
+            .nth(1)
+            .unwrap()
+            .split(|ch: char| !ch.is_ascii_digit() && ch != '.')
+            .filter_map(|v| v.parse().ok())
+            .collect();
+        assert_eq!(nums.len(), 2, "{e}");
+        for f in nums {
+            c.tag.modulation_hz = f;
+            assert!(c.validate().is_ok(), "{f} Hz");
+            assert!(crate::radar::TagDetector::new(&c).is_ok(), "{f} Hz");
+        }
+        // The paper's 500.2 kHz (200 Hz Doppler) is fine.
+        assert!(RadarConfig::paper().validate().unwrap().is_empty());
     }
 
     #[test]

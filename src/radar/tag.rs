@@ -253,7 +253,15 @@ impl TagDetector {
             .collect();
         let nc = (nl..=nd).find(|&c| nd.is_multiple_of(c)).unwrap_or(nd);
         let q = nd / nc;
-        let coarse_doppler = (0..nc).filter(|&jc| doppler[jc * q]).collect();
+        let coarse_doppler: Vec<usize> = (0..nc).filter(|&jc| doppler[jc * q]).collect();
+        if coarse_doppler.is_empty() || upper.is_empty() {
+            return Err(super::config::ConfigError {
+                field: "tag.modulation_hz".into(),
+                message: "leaves no range–Doppler cell to search (the tag's Doppler falls in \
+                          the clutter band excluded around zero or on the side not searched)"
+                    .into(),
+            });
+        }
         let coarse_fft = FftPlanner::<f32>::new().plan_fft_forward(nc);
         let window64 = p.doppler_window.coefficients(nl);
         // Worst gain between two coarse bins, relative to the gain on a bin.
