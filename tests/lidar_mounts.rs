@@ -51,9 +51,7 @@ struct Cell {
 /// the rings crossing its full width (within 10% of the widest crossing: a ring leaving the
 /// tilted, turned board partway across its top or bottom edge is a shorter chord, an edge). No detector can see past it (the board's edges fall
 /// between rings), so it widens the bound.
-fn sampling_offset(scans: &[LidarScan], tilt: f64, size: f64) -> f64 {
-    let t = scans[0].target_xyz.unwrap();
-    let rings = crossings(scans);
+fn sampling_offset(rings: &[Crossing], centre_z: f64, tilt: f64, size: f64) -> f64 {
     let widest = rings.iter().map(|r| r.u_max - r.u_min).fold(0.0, f64::max);
     let full: Vec<&Crossing> = rings
         .iter()
@@ -64,9 +62,9 @@ fn sampling_offset(scans: &[LidarScan], tilt: f64, size: f64) -> f64 {
     } else {
         full
     };
-    let (sum, n) = use_rings
-        .iter()
-        .fold((0.0, 0.0), |(s, n), r| (s + r.z_sum - r.n * t[2], n + r.n));
+    let (sum, n) = use_rings.iter().fold((0.0, 0.0), |(s, n), r| {
+        (s + r.z_sum - r.n * centre_z, n + r.n)
+    });
     if n == 0.0 {
         0.0
     } else {
@@ -117,10 +115,8 @@ fn crossings(scans: &[LidarScan]) -> Vec<Crossing> {
 
 /// Whether some ring's crossing of the board covers at least 60% of its width: less, and the
 /// board is out of reach (beyond the beams, hidden behind the bonnet or a distractor).
-fn in_reach(scans: &[LidarScan], size: f64) -> bool {
-    crossings(scans)
-        .iter()
-        .any(|r| r.u_max - r.u_min >= 0.6 * size)
+fn in_reach(rings: &[Crossing], size: f64) -> bool {
+    rings.iter().any(|r| r.u_max - r.u_min >= 0.6 * size)
 }
 
 fn heads() -> [Head; 4] {
@@ -344,8 +340,9 @@ fn run_cell(cell: &Cell, index: u64, cfg: &LidarConfig) -> (Tally, Vec<String>, 
             ));
         }
         let truth = scans[0].target_xyz.unwrap();
-        let reach = in_reach(&scans, sim.board_size_m);
-        let bound = 0.02 + sampling_offset(&scans, tilt, sim.board_size_m);
+        let rings = crossings(&scans);
+        let reach = in_reach(&rings, sim.board_size_m);
+        let bound = 0.02 + sampling_offset(&rings, truth[2], tilt, sim.board_size_m);
         let cloud = PointCloud::merge(&scans.iter().map(|s| s.cloud.clone()).collect::<Vec<_>>());
         if let Ok(want) = std::env::var("CALTAG_MATRIX_EXPLAIN")
             && label.contains(&want)

@@ -24,23 +24,22 @@ async fn start(tag: &str, queue_depth: usize) -> Running {
 async fn start_with(
     tag: &str,
     queue_depth: usize,
-    tweak: impl FnOnce(&mut caltag::config::ZenohConfig),
+    tweak: impl FnOnce(&mut caltag::config::ServiceConfig),
 ) -> Running {
     let dir = std::env::temp_dir().join(format!("caltag-zenoh-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let endpoint = format!("tcp/127.0.0.1:{}", common::free_port());
-    let mut zenoh = caltag::config::ZenohConfig {
-        listen: vec![endpoint.clone()],
-        queue_depth,
-        ..Default::default()
-    };
-    tweak(&mut zenoh);
-    let config = caltag::config::ServiceConfig {
+    let mut config = caltag::config::ServiceConfig {
         data_dir: dir,
         dsp_threads: 1,
-        zenoh,
+        zenoh: caltag::config::ZenohConfig {
+            listen: vec![endpoint.clone()],
+            queue_depth,
+            ..Default::default()
+        },
         ..Default::default()
     };
+    tweak(&mut config);
     let server = common::InProcess::start(config).await;
     let client = common::zenoh_peer(&[endpoint]).await;
     Running { client, server }
@@ -299,10 +298,11 @@ async fn station_defaults_and_a_ros_topic_need_no_create() {
     let radar = toml::Value::try_from(caltag::radar::RadarConfig::paper()).unwrap();
     let mut defaults = toml::Table::new();
     defaults.insert("radar".into(), radar);
-    let run = start_with("ros", 8, |z| {
-        z.station_defaults
+    let run = start_with("ros", 8, |c| {
+        c.zenoh
+            .station_defaults
             .insert("depot-3".into(), toml::Value::Table(defaults));
-        z.ros_lidar.push(caltag::config::RosLidarTopic {
+        c.zenoh.ros_lidar.push(caltag::config::RosLidarTopic {
             key_expr: "rt/veh9/points".into(),
             station: "depot-3".into(),
             session: "veh-9".into(),
@@ -409,23 +409,9 @@ struct Case {
 /// answer the same code (HTTP's status follows from it).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_same_bad_input_gets_the_same_code_through_either_door() {
-    let dir = std::env::temp_dir().join(format!("caltag-zenoh-codes-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    let endpoint = format!("tcp/127.0.0.1:{}", common::free_port());
-    let config = caltag::config::ServiceConfig {
-        data_dir: dir,
-        dsp_threads: 1,
-        max_body_bytes: 1 << 20,
-        zenoh: caltag::config::ZenohConfig {
-            listen: vec![endpoint.clone()],
-            queue_depth: 8,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    let server = common::InProcess::start(config).await;
-    let z = common::zenoh_peer(&[endpoint]).await;
-    create(&z, "eol-7", "veh-2").await;
+    let run = start_with("codes", 8, |c| c.max_body_bytes = 1 << 20).await;
+    let z = &run.client;
+    create(z, "eol-7", "veh-2").await;
     let errors = z.declare_subscriber("caltag/eol-7/*/error").await.unwrap();
     let nan_cloud = npy::write(&caltag::formats::npy::NpyArray {
         shape: vec![2, 3],
@@ -520,7 +506,7 @@ async fn the_same_bad_input_gets_the_same_code_through_either_door() {
             "not_found",
         ),
     ];
-    let addr = server.http;
+    let addr = run.server.http;
     for Case {
         what,
         session,
@@ -563,6 +549,6 @@ async fn the_same_bad_input_gets_the_same_code_through_either_door() {
         );
         assert!(status >= 400, "{what}: HTTP {status}");
     }
-    z.close().await.unwrap();
-    server.stop().await;
+    run.client.close().await.unwrap();
+    run.server.stop().await;
 }

@@ -358,6 +358,14 @@ struct Segment {
     step: f64,
 }
 
+impl Segment {
+    /// Where the segment lies: its mean range at its middle azimuth.
+    fn centre_xy(&self) -> [f64; 2] {
+        let a = (self.az_min + self.az_max) / 2.0;
+        [self.r_mean * a.cos(), self.r_mean * a.sin()]
+    }
+}
+
 fn wrap(a: f64) -> f64 {
     (a + PI).rem_euclid(TAU) - PI
 }
@@ -771,8 +779,7 @@ fn run(
     }
     if let (Some(t), Some(q)) = (trace.as_mut(), near) {
         for s in &segs {
-            let a = (s.az_min + s.az_max) / 2.0;
-            let (x, y) = (s.r_mean * a.cos(), s.r_mean * a.sin());
+            let [x, y] = s.centre_xy();
             if (x - q[0]).hypot(y - q[1]) < 0.5 {
                 t.push(format!(
                     "near: ring {} step {:.5} ({:.2}, {:.2}, z {:.2}) span {:.3} cover {:.2} fill {:.2} n {} r {:.2}..{:.2} slope {:.2}{}",
@@ -829,11 +836,9 @@ fn run(
                 && let Some(t) = trace.as_mut()
             {
                 let s = &segs[i];
-                let a = (s.az_min + s.az_max) / 2.0;
+                let [x, y] = s.centre_xy();
                 t.push(format!(
-                    "seed at ({:.2}, {:.2}, z {:.2}) span {:.3} n {}: the scenery covers it",
-                    s.r_mean * a.cos(),
-                    s.r_mean * a.sin(),
+                    "seed at ({x:.2}, {y:.2}, z {:.2}) span {:.3} n {}: the scenery covers it",
                     s.z_mean,
                     s.span,
                     s.points.len()
@@ -1035,11 +1040,9 @@ fn run(
             }
         }
         if let Some(t) = trace.as_mut() {
-            let a = (s0.az_min + s0.az_max) / 2.0;
+            let [x, y] = s0.centre_xy();
             t.push(format!(
-                "seed at ({:.2}, {:.2}, z {:.2}) span {:.3} cover {:.2} n {}: run of {} rings, {:?}",
-                s0.r_mean * a.cos(),
-                s0.r_mean * a.sin(),
+                "seed at ({x:.2}, {y:.2}, z {:.2}) span {:.3} cover {:.2} n {}: run of {} rings, {:?}",
                 s0.z_mean,
                 s0.span,
                 s0.coverage,

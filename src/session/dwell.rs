@@ -260,7 +260,6 @@ impl DwellCache {
             let mut ended = None;
             if dwell.position != position || moved {
                 ended = dwell.end(0);
-                dwell.scans.clear();
                 dwell.position = position;
             }
             dwell.cells = Some(new_cells);
