@@ -1446,6 +1446,12 @@ components:
           part_of_larger:
             type: integer
             minimum: 0
+          off_mount:
+            type: integer
+            description: |-
+              Held at one end by an upright pole that stands beside it, not under its middle (a
+              hand on a held pole's top, with the arm reaching from it).
+            minimum: 0
           reason:
             type: string
             enum:

@@ -310,3 +310,133 @@ fn the_scenery_of_other_positions_rules_out_a_look_alike_that_stood_still() {
         other => panic!("the board is out of reach and the backpack stood still: {other:?}"),
     }
 }
+
+/// A person holds the board's pole at arm's length, the hand on its top 1.1 m up, the board at
+/// a bumper radar's height below it. A ring crossing the sloping arm near the hand shows a
+/// solid patch of about the board's width, with the pole under one end of it. Swept over the
+/// holder's bearing and the board's place, for a LiDAR at the board's height (the board falls
+/// between its two middle rings 10–12 m out) and a roof LiDAR (the bonnet hides the board near
+/// the car):
+/// every dwell gives the board's centre within 2 cm or a not-found, never the arm.
+#[test]
+fn a_held_poles_arm_is_never_taken_for_the_board() {
+    use caltag::sim::lidar::{Head, Surface};
+    use caltag::sim::scenes::Mount;
+    let cfg = LidarConfig::default();
+    let low = LidarSim {
+        head: Head::os1(32),
+        height_m: 0.5,
+        ..LidarSim::default()
+    };
+    let setups = [
+        (low.clone(), [0.1, -0.3], 0.49, [10.2, 10.9, 11.6]),
+        (low, [0.1, -0.3], 0.45, [10.2, 10.9, 11.6]),
+        (
+            LidarSim::roof(Head::os1(32), 2.2),
+            [2.0, -0.3],
+            0.45,
+            [2.4, 2.8, 3.2],
+        ),
+    ];
+    let (mut arm_crossed, mut found, mut crossed, mut seed) = (0, 0, 0, 0u64);
+    for (sim, radar, height, ranges) in &setups {
+        for r in ranges {
+            for az in [-35f64, -10.0, 20.0] {
+                for bearing in [-45f64, -25.0, -5.0, 15.0, 35.0] {
+                    let p = [r * az.to_radians().cos(), r * az.to_radians().sin()];
+                    let scene = Scene::preset(SceneKind::Open, Target::tag(p[0], p[1]))
+                        .with_target_height(*height)
+                        .with_mount(Mount::HandHeld {
+                            bearing_rad: bearing.to_radians(),
+                        })
+                        .facing(*radar);
+                    seed += 1;
+                    let scans: Vec<_> = (0..10)
+                        .map(|k| sim.simulate(&scene, seed * 100 + k))
+                        .collect();
+                    let truth = scans[0].target_xyz.unwrap();
+                    crossed += usize::from(scans[0].target_beams > 0);
+                    // Returns from the arm: the holder's, above the hand and off the pole.
+                    let hand_z = 1.1 - sim.height_m;
+                    if scans.iter().any(|s| {
+                        s.cloud.points.iter().zip(&s.surfaces).any(|(q, su)| {
+                            *su == Surface::Mount
+                                && q[2] > hand_z
+                                && q[2] < hand_z + 0.2
+                                && (q[0] - truth[0]).hypot(q[1] - truth[1]) > 0.06
+                        })
+                    }) {
+                        arm_crossed += 1;
+                    }
+                    let cloud = PointCloud::merge(
+                        &scans.iter().map(|s| s.cloud.clone()).collect::<Vec<_>>(),
+                    );
+                    if let LidarOutcome::Found(d) = detect(&cloud, &cfg) {
+                        let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
+                        assert!(
+                            e < 0.02,
+                            "board at {p:?}, LiDAR {} m up, holder at {bearing}°: found {e:.3} m off at z {:.2} ({} rings)",
+                            sim.height_m,
+                            d.z_m,
+                            d.rings
+                        );
+                        found += 1;
+                    }
+                }
+            }
+        }
+    }
+    eprintln!(
+        "{arm_crossed} of {seed} dwells crossed the arm; the board crossed in {crossed}, found in {found}"
+    );
+    assert!(
+        arm_crossed >= 100,
+        "only {arm_crossed} dwells crossed the arm"
+    );
+    assert_eq!(found, crossed, "a board a ring crossed was missed");
+}
+
+/// A board on a mast, leaning back 8° and turned 30° from a VLP-16 1.2 m up, 6 m away in a
+/// cluttered hall: one ring crosses it near its bottom edge, 85 returns over the dwell. Their
+/// range noise happens to bend the fitted profile 8.5 ± 1.9 m⁻¹ (a 4.4σ draw from flat, one
+/// board in some 10 000): with the curvature judged at 3σ the board was taken for a curved
+/// body. Every return of that ring is the board's (the simulator labels them).
+#[test]
+fn a_flat_board_whose_noise_bends_its_one_ring_is_still_the_board() {
+    use caltag::sim::lidar::Head;
+    use caltag::sim::scenes::{Floor, Mount};
+    let radar = [0.1, -0.3];
+    let p = [5.757159801385255, -1.815328237882424];
+    let (tilt, turn) = (0.1441499937730962, -0.5205711252243216);
+    let scene = Scene::station(
+        SceneKind::Cluttered,
+        Target::tag(p[0], p[1]),
+        0.7675866642589344,
+        &[[0.0, 0.0], radar],
+        2211,
+    )
+    .with_mount(Mount::MastOnBase)
+    .with_board_pose(tilt, turn)
+    .with_floor(Floor {
+        tilt_rad: 0.04027646606965416,
+        direction_rad: 5.378744444728212,
+    })
+    .facing(radar);
+    let sim = LidarSim {
+        head: Head::vlp16(),
+        height_m: 1.2,
+        ..LidarSim::default()
+    };
+    let (cloud, truth) = dwell(&sim, &scene, 2211);
+    match detect(&cloud, &LidarConfig::default()) {
+        LidarOutcome::Found(d) => {
+            let [k, sk] = d.curvature_per_m.unwrap();
+            assert!(k - 3.0 * sk > 2.0, "the noise bends it: {k} ± {sk}");
+            // 2 cm, and what one ring 8.5 cm below the centre sees of a board leaning 8°.
+            let bound = 0.02 + (truth[2] - d.z_m).abs() * tilt.tan();
+            let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
+            assert!(e < bound, "{e:.4} m off (bound {bound:.4}): {d:?}");
+        }
+        LidarOutcome::NotFound(n) => panic!("the board is in reach: {n}"),
+    }
+}

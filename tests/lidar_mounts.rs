@@ -124,7 +124,6 @@ fn heads() -> [Head; 4] {
 }
 
 #[test]
-#[ignore = "issue 14 open: 3 of 1152 placements fail (2026-12-17, README); run with --ignored"]
 fn mounts_heights_heads_scenes_and_poses() {
     let mut cells = Vec::new();
     for mount in [
@@ -354,7 +353,7 @@ fn run_cell(cell: &Cell, index: u64, cfg: &LidarConfig) -> (Tally, Vec<String>, 
                 Some([truth[0], truth[1]]),
             );
             println!(
-                "EXPLAIN {label}\n truth {truth:?}, {} rings on the board",
+                "EXPLAIN {label}\n truth {truth:?}, {} rings on the board\n scene seed {seed}, board at {p:?} {height:?} m up, tilt {tilt:?} turn {turn:?} rad, {mount:?}, {floor:?}",
                 scans[0].target_beams
             );
             for t in trace {

@@ -249,7 +249,7 @@ pub enum LidarNotFound {
     #[error("no point inside the height band and region of interest")]
     NothingInBand,
     #[error(
-        "{segments} surface segments, {board_wide} as wide as the board; none is the board ({scenery} standing where the scenery shows something, {too_tall} taller than it, {too_short} shorter, {flat} on a floor-like surface, {crowded} with something within the clearance, {curved} curved towards the sensor, {on_solid_base} on a solid body wider than it, {part_of_larger} part of a larger body)"
+        "{segments} surface segments, {board_wide} as wide as the board; none is the board ({scenery} standing where the scenery shows something, {too_tall} taller than it, {too_short} shorter, {flat} on a floor-like surface, {crowded} with something within the clearance, {curved} curved towards the sensor, {on_solid_base} on a solid body wider than it, {part_of_larger} part of a larger body, {off_mount} held at one end by a pole beside it)"
     )]
     NoCandidate {
         segments: usize,
@@ -266,6 +266,10 @@ pub enum LidarNotFound {
         curved: usize,
         on_solid_base: usize,
         part_of_larger: usize,
+        /// Held at one end by an upright pole that stands beside it, not under its middle (a
+        /// hand on a held pole's top, with the arm reaching from it).
+        #[serde(default)]
+        off_mount: usize,
     },
     #[error(
         "{candidates} board-like candidates, none where the height prior puts the fiducial (their centres at {heights_above_floor_m:?} m above the floor)"
@@ -668,6 +672,7 @@ enum Reject {
     Curved,
     OnSolidBase,
     PartOfLarger,
+    OffMount,
 }
 
 struct Candidate {
@@ -885,6 +890,7 @@ fn run(
         let mut run = vec![seed];
         let mut edges = Vec::new();
         let mut mount_points = 0;
+        let mut below: Vec<usize> = Vec::new();
         let mut reject = None;
         for dir in [1i64, -1] {
             let mut ring = s0.ring as i64;
@@ -955,7 +961,7 @@ fn run(
                         // Solid above where the board cannot reach: a taller body narrowing
                         // upwards (a cone, a bag's top), not a board.
                         reject = Some(Reject::TooTall);
-                    } else if t.span < s0.span {
+                    } else if t.span < s0.span && overlap(s0, t, margin) >= 0.8 {
                         // The board's top edge, which a ring leaves partway across (its height
                         // changes with range across the board): neither a candidate of its own
                         // nor part of this one's centroid. Above it nothing solid may follow
@@ -964,12 +970,22 @@ fn run(
                         if t.span >= 0.25 * size {
                             continue;
                         }
+                    } else if solid(t)
+                        && t.span + t.r_mean * t.step / scans >= lo
+                        && gap <= size
+                        && overlap(s0, t, margin) < 0.8
+                    {
+                        // Solid, half the board wide or more, just above and at its range but
+                        // beside it rather than over it: something reaches to it (an arm to the
+                        // hand on a held pole's top), where a board stands free.
+                        reject = Some(Reject::Crowded);
                     }
                 } else if dir < 0 {
                     mount_points += found
                         .iter()
                         .map(|(j, _)| segs[*j].points.len())
                         .sum::<usize>();
+                    below = found.iter().map(|(j, _)| *j).collect();
                 }
                 break;
             }
@@ -979,6 +995,12 @@ fn run(
         }
         for &r in run.iter().chain(&edges) {
             used[r] = true;
+        }
+        if reject.is_none() && held_beside(&segs, &by_ring, &run, &below, size) {
+            if let Some(t) = trace.as_mut() {
+                t.push("  held at one end by a pole beside it".into());
+            }
+            reject = Some(Reject::OffMount);
         }
         // Where the rings lie closer than a board is tall, a board is crossed by every ring
         // its height spans at its range: a crossing with fewer is something smaller (an arm, a
@@ -1147,9 +1169,11 @@ fn run(
             t.push(format!("  curvature {curvature:?}"));
         }
         // Curved when significantly more so than the limit, not merely than a flat face: two
-        // rings of range noise on a turned board fit a few per metre at 3σ from zero.
+        // rings of range noise on a turned board fit a few per metre at 3σ from zero, and one
+        // board crossing in 9 000 fits its noise 3σ beyond the limit (3.5σ: 1 in 70 000),
+        // while the bodies this is for bend far more (a 22 cm head 9 m⁻¹, a post 30).
         if let (Some(max), Some([k, sk])) = (c.max_curvature_per_m, curvature)
-            && k - 3.0 * sk > max
+            && k - 3.5 * sk > max
         {
             if let Some(t) = trace.as_mut() {
                 t.push(format!("  curved {k:.2} ± {sk:.2}"));
@@ -1210,6 +1234,7 @@ fn run(
             curved: count(Reject::Curved),
             on_solid_base: count(Reject::OnSolidBase),
             part_of_larger: count(Reject::PartOfLarger),
+            off_mount: count(Reject::OffMount),
         });
     }
     let all = candidates.len();
@@ -1235,6 +1260,56 @@ fn run(
         LidarVerdict::Good
     };
     Ok(best)
+}
+
+/// Whether a candidate is held at one end by an upright pole rather than standing on its
+/// mount. Every mount stands behind its board's middle (a mast, column, tube or held pole a few
+/// cm behind the board's centre): within half the board's size plus 5 cm of the crossings'
+/// centre, and no nearer the sensor than they are. A pole (thin crossings stacked within 4 cm
+/// over 0.15 m of height or more, just below the candidate) that rises beside it or in front of
+/// it, with no thin crossing below standing where a mount would, is a hand's grip on a held
+/// pole's top, with the arm reaching back from it to the holder.
+fn held_beside(
+    segs: &[Segment],
+    by_ring: &[Vec<usize>],
+    run: &[usize],
+    below: &[usize],
+    size: f64,
+) -> bool {
+    let thin = |s: &Segment| s.span <= 0.3 * size;
+    let (mut cx, mut cy, mut cr, mut n) = (0.0, 0.0, 0.0, 0.0);
+    for &r in run {
+        let [x, y] = segs[r].centre_xy();
+        let w = segs[r].points.len() as f64;
+        (cx, cy, cr, n) = (cx + x * w, cy + y * w, cr + segs[r].r_mean * w, n + w);
+    }
+    if n == 0.0 {
+        return false;
+    }
+    let (centre, range) = ([cx / n, cy / n], cr / n);
+    let apart = |s: &Segment, c: [f64; 2]| {
+        let [x, y] = s.centre_xy();
+        (x - c[0]).hypot(y - c[1])
+    };
+    let mount_like =
+        |s: &Segment| apart(s, centre) <= 0.5 * size + 0.05 && s.r_mean >= range - 0.03;
+    let thin_below: Vec<&Segment> = below
+        .iter()
+        .map(|&j| &segs[j])
+        .filter(|s| thin(s))
+        .collect();
+    if thin_below.iter().any(|s| mount_like(s)) {
+        return false;
+    }
+    thin_below.iter().any(|top| {
+        let at = top.centre_xy();
+        (0..top.ring).rev().any(|ring| {
+            by_ring[ring].iter().any(|&j| {
+                let s = &segs[j];
+                thin(s) && apart(s, at) <= 0.04 && top.z_mean - s.z_mean >= 0.15
+            })
+        })
+    })
 }
 
 /// Whether a candidate sits where the height priors put the fiducial. A board crossed by one
