@@ -252,47 +252,53 @@ enum HeadKind {
 #[derive(Subcommand)]
 enum SimulateSensor {
     /// Simulate one LiDAR scan of a preset scene or a station.
-    Lidar {
-        #[command(flatten)]
-        scene: SceneArgs,
-        #[arg(long, value_enum, default_value = "os1-64")]
-        head: HeadKind,
-        /// Height of the LiDAR above the floor (m); from 1.5 m it sits on a car's roof, whose
-        /// body it sees and which hides the floor near the car.
-        #[arg(long, default_value_t = 1.0)]
-        height: f64,
-        /// Where the target faces (the radar), X,Y.
-        #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
-        facing: Option<[f64; 2]>,
-        #[arg(long, value_enum, default_value = "pcd")]
-        format: ScanFormat,
-        #[arg(short = 'o', long)]
-        output: PathBuf,
-    },
+    Lidar(SimulateLidar),
     /// Simulate one radar frame of a preset scene.
-    Radar {
-        #[command(flatten)]
-        scene: SceneArgs,
-        /// Radar config (JSON) to simulate; the paper's radar when absent.
-        #[arg(long)]
-        config: Option<PathBuf>,
-        /// Per-sample SNR of the target's first harmonic (dB); default: 2 counts of noise.
-        #[arg(long, allow_hyphen_values = true)]
-        snr_db: Option<f64>,
-        #[arg(long, value_enum, default_value = "int16")]
-        dtype: Dtype,
-        /// Tag oscillator offset (ppm).
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-        oscillator_ppm: f64,
-        #[arg(short = 'o', long)]
-        output: PathBuf,
-        /// Also write the radar config the frame belongs to.
-        #[arg(long)]
-        config_out: Option<PathBuf>,
-        /// Also write the ground truth (JSON).
-        #[arg(long)]
-        truth_out: Option<PathBuf>,
-    },
+    Radar(SimulateRadar),
+}
+
+#[derive(clap::Args)]
+struct SimulateLidar {
+    #[command(flatten)]
+    scene: SceneArgs,
+    #[arg(long, value_enum, default_value = "os1-64")]
+    head: HeadKind,
+    /// Height of the LiDAR above the floor (m); from 1.5 m it sits on a car's roof, whose
+    /// body it sees and which hides the floor near the car.
+    #[arg(long, default_value_t = 1.0)]
+    height: f64,
+    /// Where the target faces (the radar), X,Y.
+    #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
+    facing: Option<[f64; 2]>,
+    #[arg(long, value_enum, default_value = "pcd")]
+    format: ScanFormat,
+    #[arg(short = 'o', long)]
+    output: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct SimulateRadar {
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Radar config (JSON) to simulate; the paper's radar when absent.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Per-sample SNR of the target's first harmonic (dB); default: 2 counts of noise.
+    #[arg(long, allow_hyphen_values = true)]
+    snr_db: Option<f64>,
+    #[arg(long, value_enum, default_value = "int16")]
+    dtype: Dtype,
+    /// Tag oscillator offset (ppm).
+    #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+    oscillator_ppm: f64,
+    #[arg(short = 'o', long)]
+    output: PathBuf,
+    /// Also write the radar config the frame belongs to.
+    #[arg(long)]
+    config_out: Option<PathBuf>,
+    /// Also write the ground truth (JSON).
+    #[arg(long)]
+    truth_out: Option<PathBuf>,
 }
 
 fn numbers(s: &str, n: usize) -> Result<Vec<f64>, String> {
@@ -829,59 +835,8 @@ fn run() -> Result<ExitCode> {
                 },
         } => detect_lidar(&scans, config.as_deref(), &elsewhere),
         Command::Simulate {
-            sensor:
-                SimulateSensor::Lidar {
-                    scene,
-                    head,
-                    height,
-                    facing,
-                    format,
-                    output,
-                },
-        } => {
-            if !(height.is_finite() && height > 0.0 && height < 10.0) {
-                bail!("--height must be between 0 and 10 m, got {height}");
-            }
-            let head = match head {
-                HeadKind::Vlp16 => Head::vlp16(),
-                HeadKind::Os1_32 => Head::os1(32),
-                HeadKind::Os1_64 => Head::os1(64),
-                HeadKind::Os1_128 => Head::os1(128),
-            };
-            let mut sim = if height >= 1.5 {
-                LidarSim::roof(head, height)
-            } else {
-                LidarSim {
-                    head,
-                    height_m: height,
-                    ..LidarSim::default()
-                }
-            };
-            if let Some(p) = scene.pose {
-                sim.pose = p;
-            }
-            let seed = scene.seed;
-            let scene = scene.build(facing.unwrap_or([0.0, 0.0]))?;
-            let scan = sim.simulate(&scene, seed);
-            let c = &scan.cloud;
-            let bytes = match format {
-                ScanFormat::Pcd => {
-                    pcd::write(&c.points, c.intensity.as_deref(), pcd::Encoding::Binary)
-                }
-                ScanFormat::PcdAscii => {
-                    pcd::write(&c.points, c.intensity.as_deref(), pcd::Encoding::Ascii)
-                }
-                ScanFormat::PcdCompressed => pcd::write(
-                    &c.points,
-                    c.intensity.as_deref(),
-                    pcd::Encoding::BinaryCompressed,
-                ),
-                ScanFormat::Npy => npy::write(&c.to_npy()),
-            };
-            std::fs::write(&output, bytes)
-                .with_context(|| format!("writing {}", output.display()))?;
-            Ok(ExitCode::SUCCESS)
-        }
+            sensor: SimulateSensor::Lidar(args),
+        } => simulate_lidar(args),
         Command::Demo {
             trials,
             seed,
@@ -901,54 +856,106 @@ fn run() -> Result<ExitCode> {
                 },
         } => detect_radar(&frame, config.as_deref(), window),
         Command::Simulate {
-            sensor:
-                SimulateSensor::Radar {
-                    scene,
-                    config,
-                    snr_db,
-                    dtype,
-                    oscillator_ppm,
-                    output,
-                    config_out,
-                    truth_out,
-                },
-        } => {
-            let mut sim = RadarSim::paper();
-            sim.config = load_config(config.as_deref())?;
-            if let Some(p) = scene.pose {
-                sim.pose = p;
-            }
-            let seed = scene.seed;
-            let scene = scene.build([sim.pose.x, sim.pose.y])?;
-            if let Some(db) = snr_db {
-                sim.noise = Noise::SnrDb(db);
-            }
-            sim.tag.oscillator_ppm = oscillator_ppm;
-            sim.output = match dtype {
-                Dtype::Int16 => OutputDtype::Int16,
-                Dtype::Float32 => OutputDtype::Float32,
-                Dtype::Float64 => OutputDtype::Float64,
-            };
-            let frame = sim.simulate(&scene, seed);
-            std::fs::write(&output, npy::write(&frame.to_npy()))
-                .with_context(|| format!("writing {}", output.display()))?;
-            if let Some(p) = config_out {
-                std::fs::write(&p, serde_json::to_string_pretty(&sim.config_out())?)
-                    .with_context(|| format!("writing {}", p.display()))?;
-            }
-            if let Some(p) = truth_out {
-                std::fs::write(&p, serde_json::to_string_pretty(&frame.truth)?)
-                    .with_context(|| format!("writing {}", p.display()))?;
-            }
-            if frame.truth.clipped > 0 {
-                eprintln!(
-                    "warning: {} samples clipped at the int16 range",
-                    frame.truth.clipped
-                );
-            }
-            Ok(ExitCode::SUCCESS)
-        }
+            sensor: SimulateSensor::Radar(args),
+        } => simulate_radar(args),
     }
+}
+
+/// `caltag simulate lidar`: one scan of the scene from the LiDAR at its height and head.
+fn simulate_lidar(args: SimulateLidar) -> Result<ExitCode> {
+    let SimulateLidar {
+        scene,
+        head,
+        height,
+        facing,
+        format,
+        output,
+    } = args;
+    if !(height.is_finite() && height > 0.0 && height < 10.0) {
+        bail!("--height must be between 0 and 10 m, got {height}");
+    }
+    let head = match head {
+        HeadKind::Vlp16 => Head::vlp16(),
+        HeadKind::Os1_32 => Head::os1(32),
+        HeadKind::Os1_64 => Head::os1(64),
+        HeadKind::Os1_128 => Head::os1(128),
+    };
+    let mut sim = if height >= 1.5 {
+        LidarSim::roof(head, height)
+    } else {
+        LidarSim {
+            head,
+            height_m: height,
+            ..LidarSim::default()
+        }
+    };
+    if let Some(p) = scene.pose {
+        sim.pose = p;
+    }
+    let seed = scene.seed;
+    let scene = scene.build(facing.unwrap_or([0.0, 0.0]))?;
+    let scan = sim.simulate(&scene, seed);
+    let c = &scan.cloud;
+    let bytes = match format {
+        ScanFormat::Pcd => pcd::write(&c.points, c.intensity.as_deref(), pcd::Encoding::Binary),
+        ScanFormat::PcdAscii => pcd::write(&c.points, c.intensity.as_deref(), pcd::Encoding::Ascii),
+        ScanFormat::PcdCompressed => pcd::write(
+            &c.points,
+            c.intensity.as_deref(),
+            pcd::Encoding::BinaryCompressed,
+        ),
+        ScanFormat::Npy => npy::write(&c.to_npy()),
+    };
+    std::fs::write(&output, bytes).with_context(|| format!("writing {}", output.display()))?;
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `caltag simulate radar`: one frame of the scene, with its config and ground truth if asked.
+fn simulate_radar(args: SimulateRadar) -> Result<ExitCode> {
+    let SimulateRadar {
+        scene,
+        config,
+        snr_db,
+        dtype,
+        oscillator_ppm,
+        output,
+        config_out,
+        truth_out,
+    } = args;
+    let mut sim = RadarSim::paper();
+    sim.config = load_config(config.as_deref())?;
+    if let Some(p) = scene.pose {
+        sim.pose = p;
+    }
+    let seed = scene.seed;
+    let scene = scene.build([sim.pose.x, sim.pose.y])?;
+    if let Some(db) = snr_db {
+        sim.noise = Noise::SnrDb(db);
+    }
+    sim.tag.oscillator_ppm = oscillator_ppm;
+    sim.output = match dtype {
+        Dtype::Int16 => OutputDtype::Int16,
+        Dtype::Float32 => OutputDtype::Float32,
+        Dtype::Float64 => OutputDtype::Float64,
+    };
+    let frame = sim.simulate(&scene, seed);
+    std::fs::write(&output, npy::write(&frame.to_npy()))
+        .with_context(|| format!("writing {}", output.display()))?;
+    if let Some(p) = config_out {
+        std::fs::write(&p, serde_json::to_string_pretty(&sim.config_out())?)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(p) = truth_out {
+        std::fs::write(&p, serde_json::to_string_pretty(&frame.truth)?)
+            .with_context(|| format!("writing {}", p.display()))?;
+    }
+    if frame.truth.clipped > 0 {
+        eprintln!(
+            "warning: {} samples clipped at the int16 range",
+            frame.truth.clipped
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }
 
 fn main() -> ExitCode {

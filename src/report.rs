@@ -229,179 +229,19 @@ pub fn run_and_write(
     out: &Path,
     tick: &(dyn Fn() + Sync),
 ) -> Result<String, ReportError> {
+    let run = match name {
+        "clutter" => clutter,
+        "rotation" => rotation,
+        "window" => window,
+        "resolution" => resolution,
+        other => return Err(ReportError::Unknown(other.to_string())),
+    };
     std::fs::create_dir_all(out).map_err(|source| ReportError::Io {
         path: out.display().to_string(),
         source,
     })?;
     let stem = out.join(name);
-    let (json, md, chart) = match name {
-        "clutter" => {
-            let r = experiment::clutter(settings, tick);
-            let md = markdown_table(
-                "Clutter: tag vs corner reflector (coarse calibration 1° off)",
-                "scene / fiducial",
-                &r.rows,
-            );
-            let xs = [0.0, 1.0, 2.0];
-            let pick =
-                |k: usize| -> Vec<Summary> { r.rows.iter().skip(k).step_by(3).cloned().collect() };
-            let failed = r.rows.iter().any(|s| s.failed_runs == s.runs);
-            let chart = Chart {
-                title: format!(
-                    "Test RMSE by clutter level{}",
-                    if failed {
-                        " (missing: no run found 9 valid pairs)"
-                    } else {
-                        ""
-                    }
-                ),
-                x_label: "scene".into(),
-                y_label: "test RMSE (cm)".into(),
-                categories: Some(vec!["open".into(), "indoor".into(), "cluttered".into()]),
-                log_x: false,
-                series: vec![
-                    series("tag", &xs, &pick(0), test_rmse),
-                    series(
-                        "corner reflector, 5° × 0.1 m window",
-                        &xs,
-                        &pick(1),
-                        test_rmse,
-                    ),
-                    series(
-                        "corner reflector, 60° × 2 m window",
-                        &xs,
-                        &pick(2),
-                        test_rmse,
-                    ),
-                    series("tag: extrinsic error at 10 m", &xs, &pick(0), error_at_10m),
-                ],
-            };
-            (serde_json::to_string_pretty(&r), md, chart)
-        }
-        "rotation" => {
-            let r = experiment::rotation(settings, tick);
-            let md = markdown_table(
-                "Rotation: tag, radar yawed relative to the LiDAR (indoor)",
-                "radar yaw",
-                &r.tag,
-            );
-            let chart = Chart {
-                title: "Tag calibration RMSE vs radar rotation".into(),
-                x_label: "radar yaw relative to LiDAR (°)".into(),
-                y_label: "RMSE (cm)".into(),
-                categories: None,
-                log_x: false,
-                series: vec![
-                    series("train", &r.yaw_deg, &r.tag, train_rmse),
-                    series("test", &r.yaw_deg, &r.tag, test_rmse),
-                ],
-            };
-            (serde_json::to_string_pretty(&r), md, chart)
-        }
-        "window" => {
-            let r = experiment::window(settings, tick);
-            let md: String = r
-                .series
-                .iter()
-                .map(|(label, rows)| {
-                    markdown_table(
-                        &format!("Window {label}: corner reflector vs coarse angle error (indoor)"),
-                        "angle error",
-                        rows,
-                    ) + "\n"
-                })
-                .collect();
-            let chart = Chart {
-                title: "Corner reflector vs coarse-calibration angle error (gaps: no valid run)"
-                    .into(),
-                x_label: "coarse calibration angle error (°)".into(),
-                y_label: "cm".into(),
-                categories: None,
-                log_x: false,
-                series: r
-                    .series
-                    .iter()
-                    .flat_map(|(label, rows)| {
-                        [
-                            series(
-                                &format!("{label}: test RMSE"),
-                                &r.angle_error_deg,
-                                rows,
-                                test_rmse,
-                            ),
-                            series(
-                                &format!("{label}: extrinsic error at 10 m"),
-                                &r.angle_error_deg,
-                                rows,
-                                error_at_10m,
-                            ),
-                        ]
-                    })
-                    .collect(),
-            };
-            (serde_json::to_string_pretty(&r), md, chart)
-        }
-        "resolution" => {
-            let r = experiment::resolution(settings, tick);
-            let md = markdown_table(
-                "Range grid (angle grid 0.001°), off-grid refinement on",
-                "range grid",
-                &r.range_refined,
-            ) + "\n"
-                + &markdown_table(
-                    "Range grid (angle grid 0.001°), on the grid only",
-                    "range grid",
-                    &r.range_on_grid,
-                )
-                + "\n"
-                + &markdown_table(
-                    "Angle grid (range grid 0.005 m), off-grid refinement on",
-                    "angle grid",
-                    &r.angle_refined,
-                )
-                + "\n"
-                + &markdown_table(
-                    "Angle grid (range grid 0.005 m), on the grid only",
-                    "angle grid",
-                    &r.angle_on_grid,
-                );
-            let chart = Chart {
-                title: "Tag test RMSE vs MUSIC grid step".into(),
-                x_label: "grid step (range: m, angle: degrees; log scale)".into(),
-                y_label: "test RMSE (cm)".into(),
-                categories: None,
-                log_x: true,
-                series: vec![
-                    series(
-                        "range grid, refined",
-                        &r.range_grid_m,
-                        &r.range_refined,
-                        test_rmse,
-                    ),
-                    series(
-                        "range grid, on grid",
-                        &r.range_grid_m,
-                        &r.range_on_grid,
-                        test_rmse,
-                    ),
-                    series(
-                        "angle grid, refined",
-                        &r.angle_grid_deg,
-                        &r.angle_refined,
-                        test_rmse,
-                    ),
-                    series(
-                        "angle grid, on grid",
-                        &r.angle_grid_deg,
-                        &r.angle_on_grid,
-                        test_rmse,
-                    ),
-                ],
-            };
-            (serde_json::to_string_pretty(&r), md, chart)
-        }
-        other => return Err(ReportError::Unknown(other.to_string())),
-    };
+    let (json, md, chart) = run(settings, tick);
     write(
         &stem.with_extension("json"),
         &json.expect("results serialise"),
@@ -409,4 +249,178 @@ pub fn run_and_write(
     write(&stem.with_extension("md"), &md)?;
     plot(&chart, &stem)?;
     Ok(md)
+}
+
+/// An experiment's results as JSON, its Markdown tables and its chart.
+type Report = (serde_json::Result<String>, String, Chart);
+
+/// The clutter experiment: tag against the corner reflector's two windows in three scenes.
+fn clutter(settings: &Settings, tick: &(dyn Fn() + Sync)) -> Report {
+    let r = experiment::clutter(settings, tick);
+    let md = markdown_table(
+        "Clutter: tag vs corner reflector (coarse calibration 1° off)",
+        "scene / fiducial",
+        &r.rows,
+    );
+    let xs = [0.0, 1.0, 2.0];
+    let pick = |k: usize| -> Vec<Summary> { r.rows.iter().skip(k).step_by(3).cloned().collect() };
+    let failed = r.rows.iter().any(|s| s.failed_runs == s.runs);
+    let chart = Chart {
+        title: format!(
+            "Test RMSE by clutter level{}",
+            if failed {
+                " (missing: no run found 9 valid pairs)"
+            } else {
+                ""
+            }
+        ),
+        x_label: "scene".into(),
+        y_label: "test RMSE (cm)".into(),
+        categories: Some(vec!["open".into(), "indoor".into(), "cluttered".into()]),
+        log_x: false,
+        series: vec![
+            series("tag", &xs, &pick(0), test_rmse),
+            series(
+                "corner reflector, 5° × 0.1 m window",
+                &xs,
+                &pick(1),
+                test_rmse,
+            ),
+            series(
+                "corner reflector, 60° × 2 m window",
+                &xs,
+                &pick(2),
+                test_rmse,
+            ),
+            series("tag: extrinsic error at 10 m", &xs, &pick(0), error_at_10m),
+        ],
+    };
+    (serde_json::to_string_pretty(&r), md, chart)
+}
+
+/// The rotation experiment: the tag's RMSE as the radar yaws against the LiDAR.
+fn rotation(settings: &Settings, tick: &(dyn Fn() + Sync)) -> Report {
+    let r = experiment::rotation(settings, tick);
+    let md = markdown_table(
+        "Rotation: tag, radar yawed relative to the LiDAR (indoor)",
+        "radar yaw",
+        &r.tag,
+    );
+    let chart = Chart {
+        title: "Tag calibration RMSE vs radar rotation".into(),
+        x_label: "radar yaw relative to LiDAR (°)".into(),
+        y_label: "RMSE (cm)".into(),
+        categories: None,
+        log_x: false,
+        series: vec![
+            series("train", &r.yaw_deg, &r.tag, train_rmse),
+            series("test", &r.yaw_deg, &r.tag, test_rmse),
+        ],
+    };
+    (serde_json::to_string_pretty(&r), md, chart)
+}
+
+/// The window experiment: the corner reflector against the coarse calibration's angle error.
+fn window(settings: &Settings, tick: &(dyn Fn() + Sync)) -> Report {
+    let r = experiment::window(settings, tick);
+    let md: String = r
+        .series
+        .iter()
+        .map(|(label, rows)| {
+            markdown_table(
+                &format!("Window {label}: corner reflector vs coarse angle error (indoor)"),
+                "angle error",
+                rows,
+            ) + "\n"
+        })
+        .collect();
+    let chart = Chart {
+        title: "Corner reflector vs coarse-calibration angle error (gaps: no valid run)".into(),
+        x_label: "coarse calibration angle error (°)".into(),
+        y_label: "cm".into(),
+        categories: None,
+        log_x: false,
+        series: r
+            .series
+            .iter()
+            .flat_map(|(label, rows)| {
+                [
+                    series(
+                        &format!("{label}: test RMSE"),
+                        &r.angle_error_deg,
+                        rows,
+                        test_rmse,
+                    ),
+                    series(
+                        &format!("{label}: extrinsic error at 10 m"),
+                        &r.angle_error_deg,
+                        rows,
+                        error_at_10m,
+                    ),
+                ]
+            })
+            .collect(),
+    };
+    (serde_json::to_string_pretty(&r), md, chart)
+}
+
+/// The resolution experiment: the tag's RMSE against the MUSIC grid steps.
+fn resolution(settings: &Settings, tick: &(dyn Fn() + Sync)) -> Report {
+    let r = experiment::resolution(settings, tick);
+    let md = markdown_table(
+        "Range grid (angle grid 0.001°), off-grid refinement on",
+        "range grid",
+        &r.range_refined,
+    ) + "\n"
+        + &markdown_table(
+            "Range grid (angle grid 0.001°), on the grid only",
+            "range grid",
+            &r.range_on_grid,
+        )
+        + "\n"
+        + &markdown_table(
+            "Angle grid (range grid 0.005 m), off-grid refinement on",
+            "angle grid",
+            &r.angle_refined,
+        )
+        + "\n"
+        + &markdown_table(
+            "Angle grid (range grid 0.005 m), on the grid only",
+            "angle grid",
+            &r.angle_on_grid,
+        );
+    let chart = Chart {
+        title: "Tag test RMSE vs MUSIC grid step".into(),
+        x_label: "grid step (range: m, angle: degrees; log scale)".into(),
+        y_label: "test RMSE (cm)".into(),
+        categories: None,
+        log_x: true,
+        series: vec![
+            series(
+                "range grid, refined",
+                &r.range_grid_m,
+                &r.range_refined,
+                test_rmse,
+            ),
+            series(
+                "range grid, on grid",
+                &r.range_grid_m,
+                &r.range_on_grid,
+                test_rmse,
+            ),
+            series(
+                "angle grid, refined",
+                &r.angle_grid_deg,
+                &r.angle_refined,
+                test_rmse,
+            ),
+            series(
+                "angle grid, on grid",
+                &r.angle_grid_deg,
+                &r.angle_on_grid,
+                test_rmse,
+            ),
+        ],
+    };
+    (serde_json::to_string_pretty(&r), md, chart)
 }

@@ -280,6 +280,18 @@ pub enum LidarNotFound {
     },
 }
 
+impl LidarNotFound {
+    /// The `reason` this is stored and sent under.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            LidarNotFound::NoFloor => "no_floor",
+            LidarNotFound::NothingInBand => "nothing_in_band",
+            LidarNotFound::NoCandidate { .. } => "no_candidate",
+            LidarNotFound::PriorExcludes { .. } => "prior_excludes",
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(tag = "status", rename_all = "snake_case")]
@@ -1394,6 +1406,33 @@ fn curvature(points: &[(&Pt, f64)]) -> Option<[f64; 2]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_reason_is_the_one_it_is_sent_under() {
+        for n in [
+            LidarNotFound::NoFloor,
+            LidarNotFound::NothingInBand,
+            LidarNotFound::NoCandidate {
+                segments: 1,
+                board_wide: 1,
+                scenery: 0,
+                too_tall: 0,
+                too_short: 0,
+                flat: 0,
+                crowded: 0,
+                curved: 0,
+                on_solid_base: 0,
+                part_of_larger: 0,
+                off_mount: 1,
+            },
+            LidarNotFound::PriorExcludes {
+                candidates: 1,
+                heights_above_floor_m: vec![0.5],
+            },
+        ] {
+            assert_eq!(serde_json::to_value(&n).unwrap()["reason"], n.reason());
+        }
+    }
 
     fn pt(x: f64, y: f64, z: f64) -> Pt {
         Pt {

@@ -354,16 +354,18 @@ impl RadarConfig {
 
     /// Checks every field; returns warnings for conditions that do not stop processing.
     pub fn validate(&self) -> Result<Vec<String>, ConfigError> {
-        let positive = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(err(
-                    name,
-                    format!("must be a positive finite number, got {v}"),
-                ))
-            }
-        };
+        self.validate_waveform()?;
+        self.validate_tag_band()?;
+        self.validate_processing()?;
+        self.validate_cost()?;
+        self.validate_calibration()?;
+        self.validate_off_clutter()?;
+        Ok(Vec::new())
+    }
+
+    /// The chirp and the array: positive, sized within the cube limit, sampled within the chirp
+    /// interval.
+    fn validate_waveform(&self) -> Result<(), ConfigError> {
         positive("carrier_hz", self.carrier_hz)?;
         positive("bandwidth_hz", self.bandwidth_hz)?;
         positive("sample_rate_hz", self.sample_rate_hz)?;
@@ -415,6 +417,12 @@ impl RadarConfig {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// The tag's search region: both harmonics below Nyquist (above 0 Hz when real sampled), the
+    /// Doppler floor below the Doppler limit.
+    fn validate_tag_band(&self) -> Result<(), ConfigError> {
         let nyquist = self.sample_rate_hz / 2.0;
         let f_m = self.tag.modulation_hz;
         if f_m >= nyquist {
@@ -447,6 +455,12 @@ impl RadarConfig {
                 format!("must be below the maximum Doppler {max_doppler:.1} Hz"),
             ));
         }
+        Ok(())
+    }
+
+    /// The processing settings within their ranges (FFT sizes, MUSIC grids, thresholds, oscillator
+    /// offset, subarray).
+    fn validate_processing(&self) -> Result<(), ConfigError> {
         let p = &self.processing;
         if p.range_fft_size < self.samples_per_chirp || p.range_fft_size > 1 << 20 {
             return Err(err(
@@ -500,6 +514,12 @@ impl RadarConfig {
                 "must be 3 to samples_per_chirp",
             ));
         }
+        Ok(())
+    }
+
+    /// One detection's estimated cost at most [`MAX_COST_RATIO`] times the default processing's,
+    /// naming the setting that adds most.
+    fn validate_cost(&self) -> Result<(), ConfigError> {
         let (cost, reference) = (self.cost(), self.reference_cost());
         let ratio = cost.total_s() / reference.total_s();
         if ratio.is_nan() || ratio > MAX_COST_RATIO {
@@ -519,6 +539,11 @@ impl RadarConfig {
                 ),
             ));
         }
+        Ok(())
+    }
+
+    /// Per-antenna gain and phase, one each, positive and finite.
+    fn validate_calibration(&self) -> Result<(), ConfigError> {
         if let Some(cal) = &self.rx_calibration {
             if cal.len() != self.rx_antennas {
                 return Err(err(
@@ -539,9 +564,15 @@ impl RadarConfig {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// The tag off the zero-Doppler clutter line.
+    fn validate_off_clutter(&self) -> Result<(), ConfigError> {
         // The tag's Doppler is f_m·T_r's distance from an integer: within the clutter band
         // excluded around zero Doppler (or one Doppler bin of it) the search region holds no
         // cell where the tag can be, so such a config can never find it.
+        let f_m = self.tag.modulation_hz;
         let cycles = f_m * self.chirp_interval_s;
         let frac = wrap_half(cycles).abs();
         let min_frac = (1.5 * self.tag.min_doppler_hz * self.chirp_interval_s)
@@ -562,7 +593,18 @@ impl RadarConfig {
                 ),
             ));
         }
-        Ok(Vec::new())
+        Ok(())
+    }
+}
+
+fn positive(name: &str, v: f64) -> Result<(), ConfigError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(err(
+            name,
+            format!("must be a positive finite number, got {v}"),
+        ))
     }
 }
 

@@ -149,41 +149,54 @@ impl CornerDetector {
     }
 
     fn run(&self, cube: &Cube, win: &CornerWindow) -> Result<CornerDetection, CornerNotFound> {
-        let c = &self.config;
-        let p = &c.processing;
-        let finite = [
-            win.range_m,
-            win.azimuth_rad,
-            win.range_width_m,
-            win.azimuth_width_rad,
-        ]
-        .iter()
-        .all(|v| v.is_finite());
-        if !finite || win.range_width_m <= 0.0 || win.azimuth_width_rad <= 0.0 {
-            return Err(CornerNotFound::BadWindow {
-                detail: "every field must be finite and the widths positive".into(),
-            });
-        }
-        let max_range = c.metres_per_hz() * c.sample_rate_hz / 2.0;
-        let r_lo = (win.range_m - win.range_width_m / 2.0).max(0.2);
-        let r_hi = (win.range_m + win.range_width_m / 2.0).min(max_range * 0.95);
-        let a_lo = (win.azimuth_rad - win.azimuth_width_rad / 2.0).max(-PI / 2.0 + 1e-3);
-        let a_hi = (win.azimuth_rad + win.azimuth_width_rad / 2.0).min(PI / 2.0 - 1e-3);
-        if r_hi <= r_lo || a_hi <= a_lo {
-            return Err(CornerNotFound::OutsideCoverage);
-        }
-        let groups = p.angle_snapshot_groups;
-        let zd_groups = self.zero_doppler(cube, groups);
+        let p = &self.config.processing;
+        let bounds = Bounds::of(&self.config, win)?;
+        let zd_groups = self.zero_doppler(cube, p.angle_snapshot_groups);
         let mut zd = zd_groups[0].clone();
         for g in &zd_groups[1..] {
             for (t, s) in zd.iter_mut().zip(g) {
                 t.iter_mut().zip(s).for_each(|(a, b)| *a += b);
             }
         }
+        let peak = self.beamformed_peak(&zd, &bounds)?;
+        let fit = self.range_music(&zd, &peak, &bounds)?;
+        let snapshots = self.tone_snapshots(&zd_groups, &fit)?;
+        let lo = (peak.azimuth_rad - 2.0 * p.music_angle_grid_rad).max(bounds.a_lo);
+        let hi = (peak.azimuth_rad + 2.0 * p.music_angle_grid_rad).min(bounds.a_hi);
+        let azimuth_rad = angle_music_within(
+            &snapshots,
+            self.config.antenna_spacing_wavelengths,
+            p.music_angle_grid_rad / 4.0,
+            p.off_grid_refinement,
+            lo,
+            hi,
+        )
+        .ok_or_else(|| music_failed("angle MUSIC"))?;
+        let range_m = fit.range_m;
+        Ok(CornerDetection {
+            range_m,
+            azimuth_rad,
+            x_m: range_m * azimuth_rad.cos(),
+            y_m: range_m * azimuth_rad.sin(),
+            power_db: 10.0 * peak.power.max(1e-300).log10(),
+            competing_peaks: peak.competing_peaks,
+        })
+    }
+
+    /// The strongest cell of the zero-Doppler map beamformed over the window's range–azimuth
+    /// grid, refused on the window's edge (the reflector lies outside), with the count of
+    /// local maxima within 6 dB of it.
+    fn beamformed_peak(
+        &self,
+        zd: &[Vec<Complex64>],
+        b: &Bounds,
+    ) -> Result<CoarsePeak, CornerNotFound> {
+        let c = &self.config;
+        let p = &c.processing;
         let d = c.antenna_spacing_wavelengths;
         let na = c.rx_antennas;
-        let nr = ((r_hi - r_lo) / p.music_range_grid_m).floor() as usize + 1;
-        let nth = ((a_hi - a_lo) / p.music_angle_grid_rad).floor() as usize + 1;
+        let nr = ((b.r_hi - b.r_lo) / p.music_range_grid_m).floor() as usize + 1;
+        let nth = ((b.a_hi - b.a_lo) / p.music_angle_grid_rad).floor() as usize + 1;
         if nr.saturating_mul(nth) > 4_000_000 {
             return Err(CornerNotFound::BadWindow {
                 detail: format!("{nr} × {nth} cells: widen the grid steps or narrow the window"),
@@ -191,7 +204,7 @@ impl CornerDetector {
         }
         let steer: Vec<Vec<Complex64>> = (0..nth)
             .map(|j| {
-                let th = a_lo + j as f64 * p.music_angle_grid_rad;
+                let th = b.a_lo + j as f64 * p.music_angle_grid_rad;
                 (0..na)
                     .map(|m| Complex64::from_polar(1.0, -2.0 * PI * d * m as f64 * th.sin()))
                     .collect()
@@ -199,8 +212,8 @@ impl CornerDetector {
             .collect();
         let mut map = vec![0f64; nr * nth];
         for i in 0..nr {
-            let r = r_lo + i as f64 * p.music_range_grid_m;
-            let z = self.dtft(&zd, c.beat_hz(r + c.range_bias_m));
+            let r = b.r_lo + i as f64 * p.music_range_grid_m;
+            let z = self.dtft(zd, c.beat_hz(r + c.range_bias_m));
             for (j, a) in steer.iter().enumerate() {
                 let s: Complex64 = z.iter().zip(a).map(|(x, w)| x * w).sum();
                 map[i * nth + j] = s.norm_sqr();
@@ -234,17 +247,34 @@ impl CornerDetector {
                         })
             })
             .count();
-        let coarse_r = r_lo + bi as f64 * p.music_range_grid_m;
-        let coarse_a = a_lo + bj as f64 * p.music_angle_grid_rad;
+        Ok(CoarsePeak {
+            power: best_p,
+            range_m: b.r_lo + bi as f64 * p.music_range_grid_m,
+            azimuth_rad: b.a_lo + bj as f64 * p.music_angle_grid_rad,
+            competing_peaks,
+        })
+    }
 
-        // Range: MUSIC on the zero-Doppler band around the peak, model order by MDL.
-        let fail = |s: &str| CornerNotFound::MusicFailed { detail: s.into() };
-        let f0 = c.beat_hz(coarse_r + c.range_bias_m);
+    /// Range: MUSIC on the zero-Doppler band around the peak, model order by MDL, on one
+    /// Hann-tapered beam towards the peak's azimuth (scatterers at the same range but another
+    /// angle stay out of the estimate); the every-antenna subspace is kept for the amplitude
+    /// fit, which needs all the tones there are.
+    fn range_music(
+        &self,
+        zd: &[Vec<Complex64>],
+        peak: &CoarsePeak,
+        b: &Bounds,
+    ) -> Result<RangeFit, CornerNotFound> {
+        let c = &self.config;
+        let p = &c.processing;
+        let d = c.antenna_spacing_wavelengths;
+        let na = c.rx_antennas;
+        let f0 = c.beat_hz(peak.range_m + c.range_bias_m);
         let resolution_hz = c.sample_rate_hz / c.samples_per_chirp as f64;
         let dec = &self.decimator;
         let centre = f0;
         let mut decimated = Vec::with_capacity(na);
-        for s in &zd {
+        for s in zd {
             let mut o = Vec::new();
             dec.run(s, centre, &mut o);
             decimated.push(o);
@@ -255,15 +285,12 @@ impl CornerDetector {
             .unwrap_or(((k as f64) * 0.4).round() as usize)
             .clamp(4, k.max(4));
         if l > k {
-            return Err(fail("decimated sequence shorter than the subarray"));
+            return Err(music_failed("decimated sequence shorter than the subarray"));
         }
-        // Two views of the band: every antenna as a snapshot (all the tones there are, for the
-        // amplitude fit below), and one Hann-tapered beam towards the peak's azimuth, which
-        // keeps scatterers at the same range but another angle out of the range estimate.
         let refs: Vec<&[Complex64]> = decimated.iter().map(|s| s.as_slice()).collect();
         let r = music::smoothed_covariance(&refs, l);
-        let (ns_all, order) = NoiseSubspace::with_mdl_order(r, na * (k - l + 1), 6)
-            .ok_or_else(|| fail("eigen-decomposition"))?;
+        let (all_antennas, order) = NoiseSubspace::with_mdl_order(r, na * (k - l + 1), 6)
+            .ok_or_else(|| music_failed("eigen-decomposition"))?;
         let taper = crate::radar::config::Window::Hann.coefficients(na);
         let beam: Vec<Complex64> = (0..k)
             .map(|n| {
@@ -271,7 +298,7 @@ impl CornerDetector {
                     .map(|m| {
                         let steer = Complex64::from_polar(
                             taper[m],
-                            -2.0 * PI * d * m as f64 * coarse_a.sin(),
+                            -2.0 * PI * d * m as f64 * peak.azimuth_rad.sin(),
                         );
                         decimated[m][n] * steer / self.calibration[m]
                     })
@@ -280,29 +307,46 @@ impl CornerDetector {
             .collect();
         let rb = music::smoothed_covariance(&[&beam], l);
         let (ns, _) = NoiseSubspace::with_mdl_order(rb, k - l + 1, 4)
-            .ok_or_else(|| fail("eigen-decomposition"))?;
+            .ok_or_else(|| music_failed("eigen-decomposition"))?;
         let grid_hz = p.music_range_grid_m / c.metres_per_hz();
         let span = resolution_hz / 2.0;
-        let (w, _) = ns
+        let step = dec.omega(centre + grid_hz, centre);
+        let (omega, _) = ns
             .peak(
                 dec.omega(f0 - span, centre),
                 dec.omega(f0 + span, centre),
-                dec.omega(centre + grid_hz, centre),
+                step,
                 p.off_grid_refinement,
             )
-            .ok_or_else(|| fail("range window"))?;
-        let f_hat = dec.frequency(w, centre);
-        let range_m = (f_hat * c.metres_per_hz() - c.range_bias_m).clamp(r_lo, r_hi);
+            .ok_or_else(|| music_failed("range window"))?;
+        let f_hat = dec.frequency(omega, centre);
+        Ok(RangeFit {
+            range_m: (f_hat * c.metres_per_hz() - c.range_bias_m).clamp(b.r_lo, b.r_hi),
+            centre_hz: centre,
+            omega,
+            step,
+            all_antennas,
+            order,
+        })
+    }
 
-        // Angle: every tone MUSIC finds in the band is fitted at once, so the reflector's
-        // amplitude on each antenna is separated from neighbours within a range cell (which a
-        // plain DTFT at its frequency would mix in); chirp groups give the snapshots.
-        // The whole decimated spectrum: tones in the filter's transition band are attenuated,
-        // not gone, and MUSIC's model order counts them.
-        let step = dec.omega(centre + grid_hz, centre);
+    /// Angle snapshots, one per chirp group: every tone MUSIC finds in the band is fitted at
+    /// once, so the reflector's amplitude on each antenna is separated from neighbours within
+    /// a range cell (which a plain DTFT at its frequency would mix in). The whole decimated
+    /// spectrum is searched: tones in the filter's transition band are attenuated, not gone,
+    /// and MUSIC's model order counts them.
+    fn tone_snapshots(
+        &self,
+        zd_groups: &[Vec<Vec<Complex64>>],
+        fit: &RangeFit,
+    ) -> Result<Vec<Vec<Complex64>>, CornerNotFound> {
+        let dec = &self.decimator;
+        let (w, step) = (fit.omega, fit.step);
         let n_grid = (2.0 * PI / step).floor() as usize;
         let at = |i: usize| -PI + i as f64 * step;
-        let spectrum: Vec<f64> = (0..n_grid).map(|i| ns_all.spectrum_db(at(i))).collect();
+        let spectrum: Vec<f64> = (0..n_grid)
+            .map(|i| fit.all_antennas.spectrum_db(at(i)))
+            .collect();
         let mut others: Vec<(f64, f64)> = (0..n_grid)
             .filter(|&i| {
                 let (prev, next) = ((i + n_grid - 1) % n_grid, (i + 1) % n_grid);
@@ -313,36 +357,83 @@ impl CornerDetector {
             .collect();
         others.sort_by(|a, b| b.0.total_cmp(&a.0));
         let mut omegas = vec![w];
-        omegas.extend(others.iter().take(order.saturating_sub(1)).map(|o| o.1));
+        omegas.extend(others.iter().take(fit.order.saturating_sub(1)).map(|o| o.1));
         let mut snapshots: Vec<Vec<Complex64>> = Vec::with_capacity(zd_groups.len());
         let mut buf = Vec::new();
-        for g in &zd_groups {
-            let mut snap = Vec::with_capacity(na);
+        for g in zd_groups {
+            let mut snap = Vec::with_capacity(g.len());
             for (m, seq) in g.iter().enumerate() {
-                dec.run(seq, centre, &mut buf);
-                let a = music::tone_amplitudes(&buf, &omegas).ok_or_else(|| fail("amplitudes"))?;
+                dec.run(seq, fit.centre_hz, &mut buf);
+                let a = music::tone_amplitudes(&buf, &omegas)
+                    .ok_or_else(|| music_failed("amplitudes"))?;
                 snap.push(a[0] / self.calibration[m]);
             }
             snapshots.push(snap);
         }
-        let lo = (coarse_a - 2.0 * p.music_angle_grid_rad).max(a_lo);
-        let hi = (coarse_a + 2.0 * p.music_angle_grid_rad).min(a_hi);
-        let azimuth_rad = angle_music_within(
-            &snapshots,
-            d,
-            p.music_angle_grid_rad / 4.0,
-            p.off_grid_refinement,
-            lo,
-            hi,
-        )
-        .ok_or_else(|| fail("angle MUSIC"))?;
-        Ok(CornerDetection {
-            range_m,
-            azimuth_rad,
-            x_m: range_m * azimuth_rad.cos(),
-            y_m: range_m * azimuth_rad.sin(),
-            power_db: 10.0 * best_p.max(1e-300).log10(),
-            competing_peaks,
-        })
+        Ok(snapshots)
     }
+}
+
+fn music_failed(detail: &str) -> CornerNotFound {
+    CornerNotFound::MusicFailed {
+        detail: detail.into(),
+    }
+}
+
+/// The window clipped to what the radar covers (0.2 m to 95 % of its unambiguous range,
+/// within ±90° less a milliradian).
+struct Bounds {
+    r_lo: f64,
+    r_hi: f64,
+    a_lo: f64,
+    a_hi: f64,
+}
+
+impl Bounds {
+    fn of(c: &RadarConfig, win: &CornerWindow) -> Result<Bounds, CornerNotFound> {
+        let finite = [
+            win.range_m,
+            win.azimuth_rad,
+            win.range_width_m,
+            win.azimuth_width_rad,
+        ]
+        .iter()
+        .all(|v| v.is_finite());
+        if !finite || win.range_width_m <= 0.0 || win.azimuth_width_rad <= 0.0 {
+            return Err(CornerNotFound::BadWindow {
+                detail: "every field must be finite and the widths positive".into(),
+            });
+        }
+        let max_range = c.metres_per_hz() * c.sample_rate_hz / 2.0;
+        let b = Bounds {
+            r_lo: (win.range_m - win.range_width_m / 2.0).max(0.2),
+            r_hi: (win.range_m + win.range_width_m / 2.0).min(max_range * 0.95),
+            a_lo: (win.azimuth_rad - win.azimuth_width_rad / 2.0).max(-PI / 2.0 + 1e-3),
+            a_hi: (win.azimuth_rad + win.azimuth_width_rad / 2.0).min(PI / 2.0 - 1e-3),
+        };
+        if b.r_hi <= b.r_lo || b.a_hi <= b.a_lo {
+            return Err(CornerNotFound::OutsideCoverage);
+        }
+        Ok(b)
+    }
+}
+
+/// The beamformed map's peak: its power and cell.
+struct CoarsePeak {
+    power: f64,
+    range_m: f64,
+    azimuth_rad: f64,
+    competing_peaks: usize,
+}
+
+/// The range MUSIC's answer and what the amplitude fit reuses of it.
+struct RangeFit {
+    range_m: f64,
+    /// The decimator's centre and the reflector's normalised frequency in its output.
+    centre_hz: f64,
+    omega: f64,
+    /// The range grid step in normalised frequency.
+    step: f64,
+    all_antennas: NoiseSubspace,
+    order: usize,
 }

@@ -99,6 +99,18 @@ pub enum NotFound {
     MusicFailed { detail: String },
 }
 
+impl NotFound {
+    /// The `reason` this is stored and sent under.
+    pub fn reason(&self) -> &'static str {
+        match self {
+            NotFound::NothingAboveThreshold { .. } => "nothing_above_threshold",
+            NotFound::PeakOnRegionEdge { .. } => "peak_on_region_edge",
+            NotFound::LowerHarmonicMissing { .. } => "lower_harmonic_missing",
+            NotFound::MusicFailed { .. } => "music_failed",
+        }
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(tag = "status", rename_all = "snake_case")]
@@ -484,27 +496,7 @@ impl TagDetector {
     ) -> Result<Detection, NotFound> {
         let c = &self.config;
         let p = &c.processing;
-        let nd = p.doppler_fft_size;
-        let nfft = self.range_fft.nfft();
-        let fs = c.sample_rate_hz;
-        let df = fs / nfft as f64;
-        let nc = self.coarse_fft.len();
-
-        let mut best_coarse = f32::MIN;
-        ws.median_buf.clear();
-        for ui in 0..self.region.upper.len() {
-            for &jc in &self.region.coarse_doppler {
-                let v = ws.coarse[ui * nc + jc];
-                ws.median_buf.push(v);
-                best_coarse = best_coarse.max(v);
-            }
-        }
-        let mid = ws.median_buf.len() / 2;
-        let median = *ws
-            .median_buf
-            .select_nth_unstable_by(mid, |a, b| a.total_cmp(b))
-            .1;
-        let power = |bi: usize, j: usize| self.fine_power(ws, bi, j);
+        let (median, best_coarse) = self.region_median(ws);
         let (bi, j, best_p) = self.fine_peak(ws, best_coarse);
         let snr_db = 10.0 * ((best_p as f64) / (median as f64).max(1e-30)).log10();
         if snr_db.is_nan() || snr_db < p.detection_threshold_db {
@@ -514,74 +506,9 @@ impl TagDetector {
             });
         }
         let upper_cell = self.cell(bi, j, best_p);
-
-        // A maximum on the region boundary whose outside neighbour is stronger lies outside.
-        let far_edge = *self.region.upper.last().expect("non-empty region");
-        if bi == far_edge && bi + 1 < self.region.bins.len() && power(bi + 1, j) > best_p {
-            return Err(NotFound::PeakOnRegionEdge {
-                edge: "far-range".into(),
-                beat_hz: upper_cell.beat_hz,
-                doppler_hz: upper_cell.doppler_hz,
-            });
-        }
-        let inward = if upper_cell.doppler_hz > 0.0 {
-            (j + nd - 1) % nd
-        } else {
-            (j + 1) % nd
-        };
-        if !self.region.doppler[inward] && power(bi, inward) > best_p {
-            return Err(NotFound::PeakOnRegionEdge {
-                edge: "minimum-Doppler".into(),
-                beat_hz: upper_cell.beat_hz,
-                doppler_hz: upper_cell.doppler_hz,
-            });
-        }
-
-        // Doppler refined by a parabola through the peak and its neighbours (log power).
-        let lp = |jj: usize| (power(bi, jj) as f64).max(1e-30).ln();
-        let (a, b0, cc) = (lp((j + nd - 1) % nd), lp(j), lp((j + 1) % nd));
-        let denom = a - 2.0 * b0 + cc;
-        let delta = if denom < 0.0 {
-            (0.5 * (a - cc) / denom).clamp(-0.5, 0.5)
-        } else {
-            0.0
-        };
-        let doppler_hz = upper_cell.doppler_hz + delta / (nd as f64 * c.chirp_interval_s);
-
-        // The lower harmonic: near 2 f_m − f_upper (real) or f_upper − 2 f_m (complex).
-        let f_m = c.tag.modulation_hz;
-        let drift = f_m * p.max_oscillator_offset_ppm * 1e-6;
-        let (expected_lower, lower_doppler_bin) = match c.sampling {
-            Sampling::Real => (2.0 * f_m - upper_cell.beat_hz, j),
-            Sampling::Complex => (upper_cell.beat_hz - 2.0 * f_m, (nd - j) % nd),
-        };
-        let tol_bins = 2 + (2.0 * drift / df).ceil() as i64;
-        let centre_bin = (expected_lower / df).round() as i64;
-        let mut lower: Option<(usize, usize, f32)> = None;
-        for kb in centre_bin - tol_bins..=centre_bin + tol_bins {
-            let k = kb.rem_euclid(nfft as i64) as usize;
-            let li = self.region.index_of[k];
-            if li == usize::MAX || li == bi {
-                continue;
-            }
-            for dj in [nd - 1, 0, 1] {
-                let jj = (lower_doppler_bin + dj) % nd;
-                let v = power(li, jj);
-                if lower.is_none_or(|(_, _, bv)| v > bv) {
-                    lower = Some((li, jj, v));
-                }
-            }
-        }
-        let lower = lower.filter(|&(li, jj, v)| {
-            let local_max = [li.wrapping_sub(1), li + 1]
-                .iter()
-                .filter(|&&n| n < self.region.bins.len())
-                .all(|&n| power(n, jj) <= v);
-            let strong =
-                10.0 * ((best_p / v.max(1e-30)) as f64).log10() <= p.lower_harmonic_max_drop_db;
-            let above = 10.0 * ((v / median.max(1e-30)) as f64).log10() >= p.detection_threshold_db;
-            local_max && strong && above
-        });
+        self.check_edges(ws, bi, j, best_p, &upper_cell)?;
+        let doppler_hz = self.refine_doppler(ws, bi, j, &upper_cell);
+        let (lower, expected_lower) = self.lower_harmonic(ws, bi, j, best_p, median, &upper_cell);
         let mut notes = Vec::new();
         if lower.is_none() {
             if p.require_lower_harmonic {
@@ -597,6 +524,7 @@ impl TagDetector {
         let lower_cell = lower.map(|(li, jj, v)| self.cell(li, jj, v));
 
         let refined = self.refine(cube, ws, doppler_hz, &upper_cell, lower_cell.as_ref())?;
+        let f_m = c.tag.modulation_hz;
         let range_m = (match (c.sampling, refined.lower_hz) {
             (Sampling::Real, Some(lo)) => (refined.upper_hz - lo) / 2.0,
             (Sampling::Complex, Some(lo)) => (refined.upper_hz + lo) / 2.0,
@@ -639,6 +567,129 @@ impl TagDetector {
         })
     }
 
+    /// The median power of the search region's coarse map (the SNR's reference) and its
+    /// strongest cell.
+    fn region_median(&self, ws: &mut TagWorkspace) -> (f32, f32) {
+        let nc = self.coarse_fft.len();
+        let mut best_coarse = f32::MIN;
+        ws.median_buf.clear();
+        for ui in 0..self.region.upper.len() {
+            for &jc in &self.region.coarse_doppler {
+                let v = ws.coarse[ui * nc + jc];
+                ws.median_buf.push(v);
+                best_coarse = best_coarse.max(v);
+            }
+        }
+        let mid = ws.median_buf.len() / 2;
+        let median = *ws
+            .median_buf
+            .select_nth_unstable_by(mid, |a, b| a.total_cmp(b))
+            .1;
+        (median, best_coarse)
+    }
+
+    /// A maximum on the region's boundary whose outside neighbour is stronger lies outside it.
+    fn check_edges(
+        &self,
+        ws: &TagWorkspace,
+        bi: usize,
+        j: usize,
+        best_p: f32,
+        upper_cell: &Cell,
+    ) -> Result<(), NotFound> {
+        let nd = self.config.processing.doppler_fft_size;
+        let power = |bi: usize, j: usize| self.fine_power(ws, bi, j);
+        let far_edge = *self.region.upper.last().expect("non-empty region");
+        if bi == far_edge && bi + 1 < self.region.bins.len() && power(bi + 1, j) > best_p {
+            return Err(NotFound::PeakOnRegionEdge {
+                edge: "far-range".into(),
+                beat_hz: upper_cell.beat_hz,
+                doppler_hz: upper_cell.doppler_hz,
+            });
+        }
+        let inward = if upper_cell.doppler_hz > 0.0 {
+            (j + nd - 1) % nd
+        } else {
+            (j + 1) % nd
+        };
+        if !self.region.doppler[inward] && power(bi, inward) > best_p {
+            return Err(NotFound::PeakOnRegionEdge {
+                edge: "minimum-Doppler".into(),
+                beat_hz: upper_cell.beat_hz,
+                doppler_hz: upper_cell.doppler_hz,
+            });
+        }
+        Ok(())
+    }
+
+    /// The peak's Doppler refined by a parabola through it and its neighbours (log power).
+    fn refine_doppler(&self, ws: &TagWorkspace, bi: usize, j: usize, upper_cell: &Cell) -> f64 {
+        let nd = self.config.processing.doppler_fft_size;
+        let lp = |jj: usize| (self.fine_power(ws, bi, jj) as f64).max(1e-30).ln();
+        let (a, b0, cc) = (lp((j + nd - 1) % nd), lp(j), lp((j + 1) % nd));
+        let denom = a - 2.0 * b0 + cc;
+        let delta = if denom < 0.0 {
+            (0.5 * (a - cc) / denom).clamp(-0.5, 0.5)
+        } else {
+            0.0
+        };
+        upper_cell.doppler_hz + delta / (nd as f64 * self.config.chirp_interval_s)
+    }
+
+    /// The lower harmonic's cell near 2 f_m − f_upper (real) or f_upper − 2 f_m (complex),
+    /// within the oscillator's drift: a local maximum above threshold and within the allowed
+    /// drop of the upper one, or `None`; with the frequency where it was expected.
+    fn lower_harmonic(
+        &self,
+        ws: &TagWorkspace,
+        bi: usize,
+        j: usize,
+        best_p: f32,
+        median: f32,
+        upper_cell: &Cell,
+    ) -> (Option<(usize, usize, f32)>, f64) {
+        let c = &self.config;
+        let p = &c.processing;
+        let nd = p.doppler_fft_size;
+        let nfft = self.range_fft.nfft();
+        let df = c.sample_rate_hz / nfft as f64;
+        let power = |bi: usize, j: usize| self.fine_power(ws, bi, j);
+        let f_m = c.tag.modulation_hz;
+        let drift = f_m * p.max_oscillator_offset_ppm * 1e-6;
+        let (expected_lower, lower_doppler_bin) = match c.sampling {
+            Sampling::Real => (2.0 * f_m - upper_cell.beat_hz, j),
+            Sampling::Complex => (upper_cell.beat_hz - 2.0 * f_m, (nd - j) % nd),
+        };
+        let tol_bins = 2 + (2.0 * drift / df).ceil() as i64;
+        let centre_bin = (expected_lower / df).round() as i64;
+        let mut lower: Option<(usize, usize, f32)> = None;
+        for kb in centre_bin - tol_bins..=centre_bin + tol_bins {
+            let k = kb.rem_euclid(nfft as i64) as usize;
+            let li = self.region.index_of[k];
+            if li == usize::MAX || li == bi {
+                continue;
+            }
+            for dj in [nd - 1, 0, 1] {
+                let jj = (lower_doppler_bin + dj) % nd;
+                let v = power(li, jj);
+                if lower.is_none_or(|(_, _, bv)| v > bv) {
+                    lower = Some((li, jj, v));
+                }
+            }
+        }
+        let lower = lower.filter(|&(li, jj, v)| {
+            let local_max = [li.wrapping_sub(1), li + 1]
+                .iter()
+                .filter(|&&n| n < self.region.bins.len())
+                .all(|&n| power(n, jj) <= v);
+            let strong =
+                10.0 * ((best_p / v.max(1e-30)) as f64).log10() <= p.lower_harmonic_max_drop_db;
+            let above = 10.0 * ((v / median.max(1e-30)) as f64).log10() >= p.detection_threshold_db;
+            local_max && strong && above
+        });
+        (lower, expected_lower)
+    }
+
     fn refine(
         &self,
         cube: &Cube,
@@ -647,16 +698,39 @@ impl TagDetector {
         upper: &Cell,
         lower: Option<&Cell>,
     ) -> Result<Refined, NotFound> {
+        let dec = self.decimate_harmonics(cube, ws, doppler_hz, upper, lower);
+        let (upper_hz, lower_hz) = self.range_music(ws, &dec, upper, lower)?;
+        let snapshots = self.angle_snapshots(ws, &dec, upper_hz, lower_hz)?;
+        let p = &self.config.processing;
+        let azimuth_rad = angle_music(
+            &snapshots,
+            self.config.antenna_spacing_wavelengths,
+            p.music_angle_grid_rad,
+            p.off_grid_refinement,
+        )
+        .ok_or_else(|| music_failed("angle MUSIC"))?;
+        Ok(Refined {
+            upper_hz,
+            lower_hz,
+            azimuth_rad,
+        })
+    }
+
+    /// Slow-time samples at the tag's Doppler, mixed down and decimated around each harmonic
+    /// into `ws.dec` (and `ws.dec_lower` for complex sampling's lower harmonic).
+    fn decimate_harmonics(
+        &self,
+        cube: &Cube,
+        ws: &mut TagWorkspace,
+        doppler_hz: f64,
+        upper: &Cell,
+        lower: Option<&Cell>,
+    ) -> Decimator {
         let c = &self.config;
-        let p = &c.processing;
         let fs = c.sample_rate_hz;
         let df = fs / self.range_fft.nfft() as f64;
         let f_m = c.tag.modulation_hz;
-        let groups = p.angle_snapshot_groups;
-        let fail = |d: &str| NotFound::MusicFailed {
-            detail: d.to_string(),
-        };
-
+        let groups = c.processing.angle_snapshot_groups;
         ws.slow.compute(
             cube,
             &self.slow_window,
@@ -675,9 +749,8 @@ impl TagDetector {
         };
         let n = c.samples_per_chirp;
         let max_taps = (n as f64 * MAX_FILTER_FRACTION).round() as usize;
-        let dec = &Decimator::design_within(fs, need, 80.0, n, max_taps);
-        decimate_all(dec, &dec.mixed(f_m, n), &ws.slow, &mut ws.dec);
-        let two_in_one_band = c.sampling == Sampling::Real && lower.is_some();
+        let dec = Decimator::design_within(fs, need, 80.0, n, max_taps);
+        decimate_all(&dec, &dec.mixed(f_m, n), &ws.slow, &mut ws.dec);
         if c.sampling == Sampling::Complex && lower.is_some() {
             ws.slow_lower.compute(
                 cube,
@@ -686,9 +759,29 @@ impl TagDetector {
                 c.chirp_interval_s,
                 groups,
             );
-            decimate_all(dec, &dec.mixed(-f_m, n), &ws.slow_lower, &mut ws.dec_lower);
+            decimate_all(&dec, &dec.mixed(-f_m, n), &ws.slow_lower, &mut ws.dec_lower);
         }
+        dec
+    }
 
+    /// Both harmonics sampled in one band: real sampling puts the lower one at −f_m's mirror.
+    fn two_in_one_band(&self, lower: bool) -> bool {
+        self.config.sampling == Sampling::Real && lower
+    }
+
+    /// 1D MUSIC along range: each harmonic's frequency within ±1.5 coarse bins of its cell
+    /// (split at their midpoint when both share a band).
+    fn range_music(
+        &self,
+        ws: &TagWorkspace,
+        dec: &Decimator,
+        upper: &Cell,
+        lower: Option<&Cell>,
+    ) -> Result<(f64, Option<f64>), NotFound> {
+        let c = &self.config;
+        let p = &c.processing;
+        let half = 1.5 * c.sample_rate_hz / self.range_fft.nfft() as f64;
+        let f_m = c.tag.modulation_hz;
         let grid_hz = p.music_range_grid_m / c.metres_per_hz();
         let step = dec.omega(f_m + grid_hz, f_m);
         let refine = p.off_grid_refinement;
@@ -701,66 +794,79 @@ impl TagDetector {
                     .unwrap_or(((k as f64) * SUBARRAY_FRACTION).round() as usize)
                     .clamp(dim + 2, k.max(dim + 2));
                 if l > k {
-                    return Err(fail("decimated sequence shorter than the MUSIC subarray"));
+                    return Err(music_failed(
+                        "decimated sequence shorter than the MUSIC subarray",
+                    ));
                 }
                 let refs: Vec<&[Complex64]> = summed.iter().map(|s| s.as_slice()).collect();
                 NoiseSubspace::new(music::smoothed_covariance(&refs, l), dim)
-                    .ok_or_else(|| fail("covariance eigen-decomposition"))
+                    .ok_or_else(|| music_failed("covariance eigen-decomposition"))
             };
-
-        // Search windows: ±1.5 coarse bins around each harmonic, split at their midpoint.
-        let (upper_hz, lower_hz) = if two_in_one_band {
+        let peak = |ns: &NoiseSubspace, from_hz: f64, to_hz: f64, centre: f64, what: &str| {
+            ns.peak(
+                dec.omega(from_hz, centre),
+                dec.omega(to_hz, centre),
+                step,
+                refine,
+            )
+            .map(|(w, _)| dec.frequency(w, centre))
+            .ok_or_else(|| music_failed(what))
+        };
+        if self.two_in_one_band(lower.is_some()) {
             let lo_cell = lower.expect("checked");
             let midpoint = (upper.beat_hz + lo_cell.beat_hz) / 2.0;
             let ns = subspace(&ws.dec, 2)?;
-            let (wu, _) = ns
-                .peak(
-                    dec.omega((upper.beat_hz - half).max(midpoint), f_m),
-                    dec.omega(upper.beat_hz + half, f_m),
-                    step,
-                    refine,
-                )
-                .ok_or_else(|| fail("upper window"))?;
-            let (wl, _) = ns
-                .peak(
-                    dec.omega(lo_cell.beat_hz - half, f_m),
-                    dec.omega((lo_cell.beat_hz + half).min(midpoint), f_m),
-                    step,
-                    refine,
-                )
-                .ok_or_else(|| fail("lower window"))?;
-            (dec.frequency(wu, f_m), Some(dec.frequency(wl, f_m)))
-        } else {
-            let ns = subspace(&ws.dec, 1)?;
-            let (wu, _) = ns
-                .peak(
-                    dec.omega(upper.beat_hz - half, f_m),
-                    dec.omega(upper.beat_hz + half, f_m),
-                    step,
-                    refine,
-                )
-                .ok_or_else(|| fail("upper window"))?;
-            let lower_hz = match lower {
-                Some(lo_cell) => {
-                    let ns = subspace(&ws.dec_lower, 1)?;
-                    let (wl, _) = ns
-                        .peak(
-                            dec.omega(lo_cell.beat_hz - half, -f_m),
-                            dec.omega(lo_cell.beat_hz + half, -f_m),
-                            step,
-                            refine,
-                        )
-                        .ok_or_else(|| fail("lower window"))?;
-                    Some(dec.frequency(wl, -f_m))
-                }
-                None => None,
-            };
-            (dec.frequency(wu, f_m), lower_hz)
+            let upper_hz = peak(
+                &ns,
+                (upper.beat_hz - half).max(midpoint),
+                upper.beat_hz + half,
+                f_m,
+                "upper window",
+            )?;
+            let lower_hz = peak(
+                &ns,
+                lo_cell.beat_hz - half,
+                (lo_cell.beat_hz + half).min(midpoint),
+                f_m,
+                "lower window",
+            )?;
+            return Ok((upper_hz, Some(lower_hz)));
+        }
+        let ns = subspace(&ws.dec, 1)?;
+        let upper_hz = peak(
+            &ns,
+            upper.beat_hz - half,
+            upper.beat_hz + half,
+            f_m,
+            "upper window",
+        )?;
+        let lower_hz = match lower {
+            Some(lo_cell) => Some(peak(
+                &subspace(&ws.dec_lower, 1)?,
+                lo_cell.beat_hz - half,
+                lo_cell.beat_hz + half,
+                -f_m,
+                "lower window",
+            )?),
+            None => None,
         };
+        Ok((upper_hz, lower_hz))
+    }
 
-        // Angle snapshots: each chirp group's amplitude of the upper harmonic and, where found,
-        // the lower one (conjugated for real sampling: it carries the conjugate steering).
-        let mut snapshots: Vec<Vec<Complex64>> = Vec::new();
+    /// Angle snapshots: each chirp group's amplitude of the upper harmonic and, where found,
+    /// the lower one (conjugated for real sampling: it carries the conjugate steering), each
+    /// antenna's calibration divided out.
+    fn angle_snapshots(
+        &self,
+        ws: &TagWorkspace,
+        dec: &Decimator,
+        upper_hz: f64,
+        lower_hz: Option<f64>,
+    ) -> Result<Vec<Vec<Complex64>>, NotFound> {
+        let c = &self.config;
+        let f_m = c.tag.modulation_hz;
+        let two_in_one_band = self.two_in_one_band(lower_hz.is_some());
+        let fail = || music_failed("amplitudes");
         let wu = dec.omega(upper_hz, f_m);
         let k = ws.dec[0][0].len();
         let fit_upper = if two_in_one_band {
@@ -769,29 +875,25 @@ impl TagDetector {
         } else {
             ToneFit::new(&[wu], k)
         }
-        .ok_or_else(|| fail("amplitudes"))?;
+        .ok_or_else(fail)?;
         let fit_lower = match lower_hz {
             Some(lhz) if !two_in_one_band => Some(
-                ToneFit::new(&[dec.omega(lhz, -f_m)], ws.dec_lower[0][0].len())
-                    .ok_or_else(|| fail("amplitudes"))?,
+                ToneFit::new(&[dec.omega(lhz, -f_m)], ws.dec_lower[0][0].len()).ok_or_else(fail)?,
             ),
             _ => None,
         };
-        for g in 0..groups {
+        let mut snapshots: Vec<Vec<Complex64>> = Vec::new();
+        for g in 0..c.processing.angle_snapshot_groups {
             let mut up = Vec::with_capacity(c.rx_antennas);
             let mut lo = Vec::with_capacity(c.rx_antennas);
             for m in 0..c.rx_antennas {
                 let cal = self.calibration[m];
-                let a = fit_upper
-                    .fit(&ws.dec[g][m])
-                    .ok_or_else(|| fail("amplitudes"))?;
+                let a = fit_upper.fit(&ws.dec[g][m]).ok_or_else(fail)?;
                 up.push(a[0] / cal);
                 if two_in_one_band {
                     lo.push(a[1].conj() / cal);
                 } else if let Some(fit) = &fit_lower {
-                    let b = fit
-                        .fit(&ws.dec_lower[g][m])
-                        .ok_or_else(|| fail("amplitudes"))?;
+                    let b = fit.fit(&ws.dec_lower[g][m]).ok_or_else(fail)?;
                     lo.push(b[0] / cal);
                 }
             }
@@ -800,18 +902,13 @@ impl TagDetector {
                 snapshots.push(lo);
             }
         }
-        let azimuth_rad = angle_music(
-            &snapshots,
-            c.antenna_spacing_wavelengths,
-            p.music_angle_grid_rad,
-            refine,
-        )
-        .ok_or_else(|| fail("angle MUSIC"))?;
-        Ok(Refined {
-            upper_hz,
-            lower_hz,
-            azimuth_rad,
-        })
+        Ok(snapshots)
+    }
+}
+
+fn music_failed(detail: &str) -> NotFound {
+    NotFound::MusicFailed {
+        detail: detail.to_string(),
     }
 }
 
@@ -880,4 +977,28 @@ pub fn angle_music_within(
     let ns = NoiseSubspace::new(r, 1)?;
     let (theta, _) = ns.peak_mapped(lo, hi, grid_rad, refine, |t| 2.0 * PI * spacing * t.sin())?;
     Some(theta)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_reason_is_the_one_it_is_sent_under() {
+        for n in [
+            NotFound::NothingAboveThreshold {
+                peak_db: 1.0,
+                threshold_db: 2.0,
+            },
+            NotFound::PeakOnRegionEdge {
+                edge: "near".into(),
+                beat_hz: 1.0,
+                doppler_hz: 2.0,
+            },
+            NotFound::LowerHarmonicMissing { expected_hz: 1.0 },
+            NotFound::MusicFailed { detail: "x".into() },
+        ] {
+            assert_eq!(serde_json::to_value(&n).unwrap()["reason"], n.reason());
+        }
+    }
 }

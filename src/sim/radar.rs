@@ -275,34 +275,28 @@ impl RadarSim {
     /// Simulates one frame of `scene`; `seed` fixes phases and noise.
     pub fn simulate(&self, scene: &Scene, seed: u64) -> SimFrame {
         let c = &self.config;
-        let (na, nl, nn) = (c.rx_antennas, c.chirps_per_frame, c.samples_per_chirp);
-        let fs = c.sample_rate_hz;
-        let tr = c.chirp_interval_s;
-        let d = c.antenna_spacing_wavelengths;
-        let real = c.sampling == Sampling::Real;
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
         let gains = self.rx_gains();
-
         // Static part: identical in every chirp (no motion), so synthesised once per receiver.
-        let mut stat = vec![Complex64::default(); na * nn];
-        let add_tone = |buf: &mut [Complex64], f: f64, coeff: &[Complex64]| {
-            let w = 2.0 * PI * f / fs;
-            for n in 0..nn {
-                let z = Complex64::from_polar(1.0, w * n as f64);
-                for (m, cm) in coeff.iter().enumerate() {
-                    buf[m * nn + n] += cm * z;
-                }
-            }
-        };
-        let steer =
-            |az: f64, m: usize| Complex64::from_polar(1.0, 2.0 * PI * d * m as f64 * az.sin());
-        let passive = self.passive_echoes(scene, &mut rng);
+        let mut stat = vec![Complex64::default(); c.rx_antennas * c.samples_per_chirp];
+        for e in &self.passive_echoes(scene, &mut rng) {
+            let fb = c.beat_hz(e.range_m);
+            let coeff: Vec<Complex64> = (0..c.rx_antennas)
+                .map(|m| {
+                    gains[m]
+                        * self.steer(e.azimuth_rad, m)
+                        * Complex64::from_polar(e.amplitude, e.phase)
+                        * self.h(fb)
+                })
+                .collect();
+            self.add_tone(&mut stat, fb, &coeff);
+        }
         let mut truth = RadarTruth {
             range_m: None,
             azimuth_rad: None,
             xy_m: None,
-            upper_amplitude: vec![0.0; na],
-            lower_amplitude: vec![0.0; na],
+            upper_amplitude: vec![0.0; c.rx_antennas],
+            lower_amplitude: vec![0.0; c.rx_antennas],
             noise_std: 0.0,
             quantisation_step: if self.output == OutputDtype::Int16 {
                 1.0
@@ -312,124 +306,177 @@ impl RadarSim {
             modulation_hz: None,
             clipped: 0,
         };
-        for e in &passive {
-            let fb = c.beat_hz(e.range_m);
-            let coeff: Vec<Complex64> = (0..na)
-                .map(|m| {
-                    gains[m]
-                        * steer(e.azimuth_rad, m)
-                        * Complex64::from_polar(e.amplitude, e.phase)
-                        * self.h(fb)
-                })
-                .collect();
-            add_tone(&mut stat, fb, &coeff);
-        }
-
-        // Dynamic part: the tag's harmonics, which rotate from chirp to chirp.
-        // (IF frequency, slow-time frequency k·f_m, per-receiver coefficient)
-        let mut dynamic: Vec<(f64, f64, Vec<Complex64>)> = Vec::new();
-        let mut target_amp = 0.0;
-        match scene.target {
+        let dynamic = match scene.target {
             Target::Tag { position, rcs_m2 } => {
-                if let Some(e) = self.echo(position, rcs_m2, &mut rng) {
-                    let f_m = c.tag.modulation_hz * (1.0 + self.tag.oscillator_ppm * 1e-6);
-                    let eps = self.tag.off_reflection;
-                    let psi: f64 = rng.random_range(0.0..1.0);
-                    let fb = c.beat_hz(e.range_m);
-                    let base = Complex64::from_polar(e.amplitude, e.phase);
-                    // Static: the square wave's mean, the OFF leakage and the mount.
-                    let dc = base * (eps + (1.0 - eps) * 0.5);
-                    let mount = self.echo(position, self.tag.mount_rcs_m2, &mut rng);
-                    let mut coeff: Vec<Complex64> = (0..na)
-                        .map(|m| gains[m] * steer(e.azimuth_rad, m) * dc * self.h(fb))
-                        .collect();
-                    if let Some(me) = mount {
-                        for (m, cm) in coeff.iter_mut().enumerate() {
-                            *cm += gains[m]
-                                * steer(me.azimuth_rad, m)
-                                * Complex64::from_polar(me.amplitude, me.phase)
-                                * self.h(fb);
-                        }
-                    }
-                    add_tone(&mut stat, fb, &coeff);
-                    let kmax = self.tag.max_harmonic as i64;
-                    for k in (-kmax..=kmax).filter(|k| k % 2 != 0) {
-                        let ck = Complex64::new(0.0, -1.0 / (PI * k as f64))
-                            * Complex64::from_polar(1.0 - eps, 2.0 * PI * k as f64 * psi);
-                        let f = fb + k as f64 * f_m;
-                        let amp = base * ck * self.h(f);
-                        let per_m: Vec<Complex64> = (0..na)
-                            .map(|m| gains[m] * steer(e.azimuth_rad, m) * amp)
-                            .collect();
-                        dynamic.push((f, k as f64 * f_m, per_m));
-                        if k == 1 || k == -1 {
-                            let dst = if k == 1 {
-                                &mut truth.upper_amplitude
-                            } else {
-                                &mut truth.lower_amplitude
-                            };
-                            for m in 0..na {
-                                dst[m] = amp.norm() * gains[m].norm();
-                            }
-                        }
-                    }
-                    target_amp = truth.upper_amplitude[0];
-                    truth.range_m = Some(e.range_m - self.range_bias_m);
-                    truth.azimuth_rad = Some(e.azimuth_rad);
-                    truth.modulation_hz = Some(f_m);
-                }
+                self.tag_tones(position, rcs_m2, &gains, &mut rng, &mut stat, &mut truth)
             }
             Target::CornerReflector { position, rcs_m2 } => {
-                if let Some(e) = self.echo(position, rcs_m2, &mut rng) {
-                    let fb = c.beat_hz(e.range_m);
-                    let amp = Complex64::from_polar(e.amplitude, e.phase) * self.h(fb);
-                    let coeff: Vec<Complex64> = (0..na)
-                        .map(|m| gains[m] * steer(e.azimuth_rad, m) * amp)
-                        .collect();
-                    add_tone(&mut stat, fb, &coeff);
-                    for m in 0..na {
-                        truth.upper_amplitude[m] = amp.norm() * gains[m].norm();
-                    }
-                    target_amp = truth.upper_amplitude[0];
-                    truth.range_m = Some(e.range_m - self.range_bias_m);
-                    truth.azimuth_rad = Some(e.azimuth_rad);
-                }
+                self.reflector_tone(position, rcs_m2, &gains, &mut rng, &mut stat, &mut truth);
+                Vec::new()
             }
-            Target::None => {}
-        }
+            Target::None => Vec::new(),
+        };
         if let (Some(r), Some(a)) = (truth.range_m, truth.azimuth_rad) {
             truth.xy_m = Some([r * a.cos(), r * a.sin()]);
         }
+        truth.noise_std = self.noise_std(truth.upper_amplitude[0]);
+        let clean = self.chirps(&stat, &dynamic);
+        let data = self.sampled(&clean, truth.noise_std, &mut rng, &mut truth);
+        SimFrame {
+            shape: [c.rx_antennas, c.chirps_per_frame, c.samples_per_chirp],
+            data,
+            truth,
+        }
+    }
 
-        let sigma = match self.noise {
+    /// Adds a tone at `f` Hz to every receiver's fast-time row of `buf`, with that receiver's
+    /// coefficient.
+    fn add_tone(&self, buf: &mut [Complex64], f: f64, coeff: &[Complex64]) {
+        let nn = self.config.samples_per_chirp;
+        let w = 2.0 * PI * f / self.config.sample_rate_hz;
+        for n in 0..nn {
+            let z = Complex64::from_polar(1.0, w * n as f64);
+            for (m, cm) in coeff.iter().enumerate() {
+                buf[m * nn + n] += cm * z;
+            }
+        }
+    }
+
+    /// Receiver `m`'s phase for a plane wave from azimuth `az`.
+    fn steer(&self, az: f64, m: usize) -> Complex64 {
+        let d = self.config.antenna_spacing_wavelengths;
+        Complex64::from_polar(1.0, 2.0 * PI * d * m as f64 * az.sin())
+    }
+
+    /// The tag's echo: its square wave's mean, the OFF leakage and the mount go into the static
+    /// part; each odd harmonic k·f_m (up to `max_harmonic`) is returned as a tone that rotates
+    /// from chirp to chirp: (IF frequency, slow-time frequency, per-receiver coefficient).
+    fn tag_tones(
+        &self,
+        position: [f64; 2],
+        rcs_m2: f64,
+        gains: &[Complex64],
+        rng: &mut rand_pcg::Pcg64,
+        stat: &mut [Complex64],
+        truth: &mut RadarTruth,
+    ) -> Vec<(f64, f64, Vec<Complex64>)> {
+        let c = &self.config;
+        let na = c.rx_antennas;
+        let mut dynamic = Vec::new();
+        let Some(e) = self.echo(position, rcs_m2, rng) else {
+            return dynamic;
+        };
+        let f_m = c.tag.modulation_hz * (1.0 + self.tag.oscillator_ppm * 1e-6);
+        let eps = self.tag.off_reflection;
+        let psi: f64 = rng.random_range(0.0..1.0);
+        let fb = c.beat_hz(e.range_m);
+        let base = Complex64::from_polar(e.amplitude, e.phase);
+        let dc = base * (eps + (1.0 - eps) * 0.5);
+        let mount = self.echo(position, self.tag.mount_rcs_m2, rng);
+        let mut coeff: Vec<Complex64> = (0..na)
+            .map(|m| gains[m] * self.steer(e.azimuth_rad, m) * dc * self.h(fb))
+            .collect();
+        if let Some(me) = mount {
+            for (m, cm) in coeff.iter_mut().enumerate() {
+                *cm += gains[m]
+                    * self.steer(me.azimuth_rad, m)
+                    * Complex64::from_polar(me.amplitude, me.phase)
+                    * self.h(fb);
+            }
+        }
+        self.add_tone(stat, fb, &coeff);
+        let kmax = self.tag.max_harmonic as i64;
+        for k in (-kmax..=kmax).filter(|k| k % 2 != 0) {
+            let ck = Complex64::new(0.0, -1.0 / (PI * k as f64))
+                * Complex64::from_polar(1.0 - eps, 2.0 * PI * k as f64 * psi);
+            let f = fb + k as f64 * f_m;
+            let amp = base * ck * self.h(f);
+            let per_m: Vec<Complex64> = (0..na)
+                .map(|m| gains[m] * self.steer(e.azimuth_rad, m) * amp)
+                .collect();
+            dynamic.push((f, k as f64 * f_m, per_m));
+            if k == 1 || k == -1 {
+                let dst = if k == 1 {
+                    &mut truth.upper_amplitude
+                } else {
+                    &mut truth.lower_amplitude
+                };
+                for m in 0..na {
+                    dst[m] = amp.norm() * gains[m].norm();
+                }
+            }
+        }
+        truth.range_m = Some(e.range_m - self.range_bias_m);
+        truth.azimuth_rad = Some(e.azimuth_rad);
+        truth.modulation_hz = Some(f_m);
+        dynamic
+    }
+
+    /// A corner reflector's echo: one static tone.
+    fn reflector_tone(
+        &self,
+        position: [f64; 2],
+        rcs_m2: f64,
+        gains: &[Complex64],
+        rng: &mut rand_pcg::Pcg64,
+        stat: &mut [Complex64],
+        truth: &mut RadarTruth,
+    ) {
+        let c = &self.config;
+        let Some(e) = self.echo(position, rcs_m2, rng) else {
+            return;
+        };
+        let fb = c.beat_hz(e.range_m);
+        let amp = Complex64::from_polar(e.amplitude, e.phase) * self.h(fb);
+        let coeff: Vec<Complex64> = (0..c.rx_antennas)
+            .map(|m| gains[m] * self.steer(e.azimuth_rad, m) * amp)
+            .collect();
+        self.add_tone(stat, fb, &coeff);
+        for m in 0..c.rx_antennas {
+            truth.upper_amplitude[m] = amp.norm() * gains[m].norm();
+        }
+        truth.range_m = Some(e.range_m - self.range_bias_m);
+        truth.azimuth_rad = Some(e.azimuth_rad);
+    }
+
+    /// The noise's standard deviation per sample: per-sample SNR counts the target's first
+    /// harmonic on the first receiver against the noise of the real (or complex) samples.
+    fn noise_std(&self, target_amp: f64) -> f64 {
+        match self.noise {
             Noise::None => 0.0,
             Noise::Std(s) => s,
             Noise::SnrDb(db) => {
                 let snr = 10f64.powf(db / 10.0);
-                if real {
+                if self.config.sampling == Sampling::Real {
                     target_amp / (2.0 * snr).sqrt()
                 } else {
                     target_amp / snr.sqrt()
                 }
             }
-        };
-        truth.noise_std = sigma;
+        }
+    }
 
-        let total = na * nl * nn;
-        let mut out = vec![Complex64::default(); total];
+    /// Every chirp of every receiver, noise-free: the static rows copied, each rotating tone
+    /// added at its chirp's slow-time phase (its real part only for real sampling).
+    fn chirps(&self, stat: &[Complex64], dynamic: &[(f64, f64, Vec<Complex64>)]) -> Vec<Complex64> {
+        let c = &self.config;
+        let (na, nl, nn) = (c.rx_antennas, c.chirps_per_frame, c.samples_per_chirp);
+        let real = c.sampling == Sampling::Real;
+        let mut out = vec![Complex64::default(); na * nl * nn];
         for m in 0..na {
             for l in 0..nl {
                 let off = (m * nl + l) * nn;
                 out[off..off + nn].copy_from_slice(&stat[m * nn..(m + 1) * nn]);
             }
         }
-        for (f, slow_hz, per_m) in &dynamic {
-            let w = 2.0 * PI * f / fs;
+        for (f, slow_hz, per_m) in dynamic {
+            let w = 2.0 * PI * f / c.sample_rate_hz;
             let row: Vec<Complex64> = (0..nn)
                 .map(|n| Complex64::from_polar(1.0, w * n as f64))
                 .collect();
             for l in 0..nl {
-                let slow = Complex64::from_polar(1.0, 2.0 * PI * slow_hz * l as f64 * tr);
+                let slow =
+                    Complex64::from_polar(1.0, 2.0 * PI * slow_hz * l as f64 * c.chirp_interval_s);
                 for (m, cm) in per_m.iter().enumerate() {
                     let a = cm * slow;
                     let off = (m * nl + l) * nn;
@@ -445,10 +492,20 @@ impl RadarSim {
                 }
             }
         }
-        let shape = [na, nl, nn];
-        let noise_scale = if real { sigma } else { sigma / 2f64.sqrt() };
-        let data = if real {
-            let mut v: Vec<f64> = out
+        out
+    }
+
+    /// The samples as the ADC delivers them: white Gaussian noise added, then rounded to int16
+    /// (clipped samples counted in `truth`) or kept as floats.
+    fn sampled(
+        &self,
+        clean: &[Complex64],
+        sigma: f64,
+        rng: &mut rand_pcg::Pcg64,
+        truth: &mut RadarTruth,
+    ) -> NpyData {
+        if self.config.sampling == Sampling::Real {
+            let mut v: Vec<f64> = clean
                 .iter()
                 .map(|z| {
                     let e: f64 = if sigma > 0.0 {
@@ -456,7 +513,7 @@ impl RadarSim {
                     } else {
                         0.0
                     };
-                    z.re + noise_scale * e
+                    z.re + sigma * e
                 })
                 .collect();
             match self.output {
@@ -479,7 +536,8 @@ impl RadarSim {
                 OutputDtype::Float64 => NpyData::F64(v),
             }
         } else {
-            let v: Vec<Complex64> = out
+            let noise_scale = sigma / 2f64.sqrt();
+            let v: Vec<Complex64> = clean
                 .iter()
                 .map(|z| {
                     if sigma > 0.0 {
@@ -499,8 +557,7 @@ impl RadarSim {
                         .collect(),
                 ),
             }
-        };
-        SimFrame { shape, data, truth }
+        }
     }
 }
 
