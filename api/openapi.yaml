@@ -536,7 +536,19 @@ paths:
           type: string
       - name: format
         in: query
-        description: json (default), yaml, urdf or tf.
+        description: json (default), yaml, urdf, tf, tf-params or autoware.
+        required: false
+        schema:
+          type: string
+      - name: parent
+        in: query
+        description: The parent (LiDAR) frame id; the session's `export.parent_frame` when absent.
+        required: false
+        schema:
+          type: string
+      - name: child
+        in: query
+        description: The child (radar) frame id; the session's `export.child_frame` when absent.
         required: false
         schema:
           type: string
@@ -546,7 +558,7 @@ paths:
           content:
             application/json:
               schema:
-                $ref: '#/components/schemas/SolutionView'
+                $ref: '#/components/schemas/Extrinsics'
             application/yaml:
               schema:
                 type: string
@@ -557,7 +569,7 @@ paths:
               schema:
                 type: string
         '400':
-          description: Unknown format
+          description: Unknown format, or a frame name tf2 would refuse
           content:
             application/json:
               schema:
@@ -824,7 +836,7 @@ paths:
         content:
           application/json:
             schema:
-              $ref: '#/components/schemas/SolveRequest'
+              $ref: '#/components/schemas/SolveOverrides'
         required: true
       responses:
         '200':
@@ -852,7 +864,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '422':
-          description: Invalid options (`invalid_body`) or too few / degenerate usable pairs (`degenerate_pairs`)
+          description: An override of the wrong type, unknown or out of its range, named in the message (`invalid_body`), or too few / degenerate usable pairs (`degenerate_pairs`)
           content:
             application/json:
               schema:
@@ -987,6 +999,8 @@ components:
           $ref: '#/components/schemas/PairingConfig'
         tolerances:
           $ref: '#/components/schemas/Tolerances'
+        export:
+          $ref: '#/components/schemas/ExportConfig'
       additionalProperties: false
     Detection:
       type: object
@@ -1052,7 +1066,9 @@ components:
       oneOf:
       - $ref: '#/components/schemas/TagOutcome'
       - $ref: '#/components/schemas/LidarOutcome'
-      description: 'The detector output kept with a detection: the radar''s or the LiDAR''s.'
+      description: |-
+        The detector output kept with a detection: the radar's or the LiDAR's. Sent as the
+        outcome itself; the store reads it back by the record's sensor ([`DetectionDetail::stored`]).
     DetectionRecord:
       type: object
       required:
@@ -1126,6 +1142,39 @@ components:
           type: string
           description: 'For a person: what is wrong and, where it helps, what to do.'
         detail: {}
+    ExportConfig:
+      type: object
+      description: The frames an export names, and the one coordinate the calibration cannot see.
+      properties:
+        parent_frame:
+          type: string
+          description: The LiDAR's frame id (tf, URDF link, Autoware parent).
+          default: lidar
+        child_frame:
+          type: string
+          description: The radar's frame id.
+          default: radar
+        child_z_m:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            The radar's height in the LiDAR frame (m), as mounted (typically negative: a bumper
+            radar below a roof LiDAR). The planar calibration does not estimate it; without it the
+            exports write 0 and say so.
+          default: null
+      additionalProperties: false
+    Extrinsics:
+      allOf:
+      - $ref: '#/components/schemas/SolutionView'
+      - type: object
+        required:
+        - transform
+        properties:
+          transform:
+            $ref: '#/components/schemas/Transform'
+      description: The latest solution with its transform in the forms a JSON client uses.
     FrameMeta:
       type: object
       description: 'What is kept of an uploaded frame or scan: its description, never its samples.'
@@ -1599,6 +1648,7 @@ components:
       description: Why no tag was reported.
     PairingConfig:
       type: object
+      description: How uploads become correspondences (see `session::pairing`).
       properties:
         still_tolerance_m:
           type: number
@@ -1915,6 +1965,9 @@ components:
           $ref: '#/components/schemas/PairingConfig'
         tolerances:
           $ref: '#/components/schemas/Tolerances'
+        export:
+          $ref: '#/components/schemas/ExportConfig'
+          description: Frame names and the mounting height the exports use.
     SessionPage:
       type: object
       required:
@@ -2111,20 +2164,57 @@ components:
           description: Farthest fiducial range, for the field-of-view guidance (m).
           default: 15.0
       additionalProperties: false
-    SolveRequest:
-      allOf:
-      - oneOf:
-        - $ref: '#/components/schemas/SolveOptions'
-        - type: 'null'
-      - type: object
-        properties:
-          tolerances:
-            oneOf:
-            - $ref: '#/components/schemas/Tolerances'
-            - type: 'null'
+    SolveOverrides:
+      type: object
       description: |-
-        The request: any of the solver options (overriding the session's for this solve) and
-        optionally `tolerances` (likewise).
+        What one solve changes of the session's solver options and tolerances: an absent field
+        keeps the session's value, `noise` replaces the session's noise model whole.
+      properties:
+        method:
+          oneOf:
+          - $ref: '#/components/schemas/Method'
+          - type: 'null'
+        inlier_threshold_m:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: RANSAC inlier threshold (m).
+        noise:
+          oneOf:
+          - $ref: '#/components/schemas/NoiseModel'
+          - type: 'null'
+        estimate_range_bias:
+          type:
+          - boolean
+          - 'null'
+        protocol_train:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
+        protocol_repeats:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
+        seed:
+          type:
+          - integer
+          - 'null'
+          format: u-int64
+          minimum: 0
+        max_range_m:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Farthest fiducial range (m).
+        tolerances:
+          oneOf:
+          - $ref: '#/components/schemas/ToleranceOverrides'
+          - type: 'null'
+      additionalProperties: false
     Status:
       type: object
       required:
@@ -2180,6 +2270,36 @@ components:
               type: string
               enum:
               - not_found
+    ToleranceOverrides:
+      type: object
+      description: What one solve changes of the session's tolerances.
+      properties:
+        max_rmse_m:
+          type:
+          - number
+          - 'null'
+          format: double
+        max_test_rmse_m:
+          type:
+          - number
+          - 'null'
+          format: double
+        max_sigma_xy_m:
+          type:
+          - number
+          - 'null'
+          format: double
+        max_sigma_yaw_rad:
+          type:
+          - number
+          - 'null'
+          format: double
+        min_inliers:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
+      additionalProperties: false
     Tolerances:
       type: object
       description: What a solution must meet for its verdict to be `pass`.
@@ -2209,6 +2329,61 @@ components:
           default: 6
           minimum: 0
       additionalProperties: false
+    Transform:
+      type: object
+      description: The transform in the forms a JSON client uses, beside the solution.
+      required:
+      - parent_frame
+      - child_frame
+      - translation_m
+      - quaternion_xyzw
+      - rpy_rad
+      - matrix
+      - estimated
+      - z_source
+      - verdict
+      properties:
+        parent_frame:
+          type: string
+        child_frame:
+          type: string
+        translation_m:
+          type: array
+          items:
+            type: number
+            format: double
+          description: '[x, y, z] (m) of the child''s origin in the parent frame.'
+        quaternion_xyzw:
+          type: array
+          items:
+            type: number
+            format: double
+          description: '[x, y, z, w], the rotation child → parent.'
+        rpy_rad:
+          type: array
+          items:
+            type: number
+            format: double
+          description: '[roll, pitch, yaw] (rad), fixed axes x, y, z (as URDF''s `rpy` and tf2''s Euler).'
+        matrix:
+          type: array
+          items:
+            type: array
+            items:
+              type: number
+              format: double
+          description: 'Row-major homogeneous transform: p_parent = M · [p_child, 1].'
+        estimated:
+          type: array
+          items:
+            type: string
+          description: The parameters the calibration estimated; the others are 0 or configured.
+        z_source:
+          type: string
+          description: '`configured` (export.child_z_m) or `assumed_zero`.'
+        verdict:
+          type: string
+          description: '`pass` or `fail`, as the solution''s verdict.'
     Verdict:
       type: object
       required:

@@ -17,7 +17,7 @@
 //! on one fresh PostgreSQL database, the clients spread round-robin over them, paper frames;
 //! frames/s, latencies and the replicas' summed peak RSS.
 
-#[path = "../tests/common/mod.rs"]
+#[path = "../tests/service/common.rs"]
 mod common;
 
 use caltag::formats::npy;

@@ -55,6 +55,11 @@ pub struct ZenohConfig {
     pub listen: Vec<String>,
     /// Endpoints (routers or peers) to connect to.
     pub connect: Vec<String>,
+    /// Zenoh's own JSON5 configuration (user/password authentication, TLS, access control,
+    /// anything else Zenoh reads), loaded first; `mode`, `listen`, `connect` and
+    /// `multicast_scouting` are set over it. With authentication configured there, endpoints
+    /// off loopback need no `--insecure`.
+    pub config_file: Option<PathBuf>,
     /// UDP multicast scouting: off by default, so nothing is discovered beyond `connect`.
     pub multicast_scouting: bool,
     /// First key-expression segment of every key the service uses.
@@ -88,6 +93,7 @@ impl Default for ZenohConfig {
             mode: "peer".into(),
             listen: vec!["tcp/127.0.0.1:7447".into()],
             connect: Vec::new(),
+            config_file: None,
             multicast_scouting: false,
             prefix: "caltag".into(),
             queue_depth: 8,
@@ -305,20 +311,27 @@ impl ServiceConfig {
                 z.lease_ttl_s
             )));
         }
-        if z.enabled
-            && !self.insecure
-            && let Some(open) = z
-                .listen
-                .iter()
-                .chain(&z.connect)
-                .find(|e| !loopback_endpoint(e))
-        {
-            return Err(ConfigError::Invalid(format!(
-                "refusing Zenoh endpoint `{open}`: it is not loopback, and Zenoh carries no station \
-                 tokens, so anyone reaching it reads and writes every station's sessions; keep \
-                 Zenoh on loopback (or a router there), or pass --insecure (CALTAG_INSECURE) on a \
-                 network only the vehicles reach"
-            )));
+        if z.enabled && !self.insecure {
+            let gate = match &z.config_file {
+                Some(path) => ZenohGate::of(&zenoh_file(path)?),
+                None => ZenohGate::default(),
+            };
+            let open = |endpoints: &[String], listening: bool| {
+                endpoints
+                    .iter()
+                    .find(|e| !loopback_endpoint(e) && !gate.guards(e, listening))
+                    .cloned()
+            };
+            if let Some(open) = open(&z.listen, true).or_else(|| open(&z.connect, false)) {
+                return Err(ConfigError::Invalid(format!(
+                    "refusing Zenoh endpoint `{open}`: it is not loopback and nothing authenticates \
+                     who reaches it, so anyone there reads and writes every station's sessions; keep \
+                     Zenoh on loopback (or a router there), configure Zenoh authentication in \
+                     `zenoh.config_file` (transport/auth/usrpwd with a dictionary_file to listen, \
+                     user and password to connect, or tls/ endpoints with enable_mtls), or pass \
+                     --insecure (CALTAG_INSECURE) on a network only the vehicles reach"
+                )));
+            }
         }
         if z.prefix.is_empty() || z.prefix.contains(['/', '*', '$', '?', '#']) {
             return Err(ConfigError::Invalid(format!(
@@ -343,6 +356,47 @@ impl ServiceConfig {
         } else {
             std::thread::available_parallelism().map_or(1, |n| n.get())
         }
+    }
+}
+
+/// Reads Zenoh's own config file, so a bad one fails at start naming the file.
+pub fn zenoh_file(path: &Path) -> Result<zenoh::Config, ConfigError> {
+    zenoh::Config::from_file(path)
+        .map_err(|e| ConfigError::Invalid(format!("zenoh.config_file {}: {e}", path.display())))
+}
+
+/// What Zenoh's own config makes a peer prove before it reaches this node's keys.
+#[derive(Debug, Default, Clone, Copy, PartialEq)]
+struct ZenohGate {
+    /// A user/password dictionary: every peer connecting to a listen endpoint authenticates.
+    dictionary: bool,
+    /// Our own user and password: a router we connect to can require them.
+    credentials: bool,
+    /// TLS with client certificates checked against the root CA, both ways.
+    mtls: bool,
+}
+
+impl ZenohGate {
+    fn of(z: &zenoh::Config) -> ZenohGate {
+        let set = |key: &str| z.get_json(key).is_ok_and(|v| v != "null" && v != "\"\"");
+        ZenohGate {
+            dictionary: set("transport/auth/usrpwd/dictionary_file"),
+            credentials: set("transport/auth/usrpwd/user") && set("transport/auth/usrpwd/password"),
+            mtls: z
+                .get_json("transport/link/tls/enable_mtls")
+                .is_ok_and(|v| v == "true")
+                && set("transport/link/tls/root_ca_certificate"),
+        }
+    }
+
+    fn guards(&self, endpoint: &str, listening: bool) -> bool {
+        let tls = endpoint.starts_with("tls/") || endpoint.starts_with("quic/");
+        (tls && self.mtls)
+            || if listening {
+                self.dictionary
+            } else {
+                self.credentials
+            }
     }
 }
 

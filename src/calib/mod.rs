@@ -61,6 +61,66 @@ impl Default for SolveOptions {
     }
 }
 
+/// Most protocol repeats: the paper's protocol uses 50 and the spread of the test RMSE
+/// settles long before this, while each repeat costs a Kabsch solve.
+pub const MAX_PROTOCOL_REPEATS: usize = 10_000;
+
+impl SolveOptions {
+    /// Each option within a physically meaningful range, named with that range when not, so
+    /// that no option makes a solve's cost unbounded.
+    pub fn validate(&self) -> Result<(), String> {
+        let within = |name: &str, v: f64, lo: f64, hi: f64, unit: &str| {
+            if v.is_finite() && v > lo && v <= hi {
+                Ok(())
+            } else {
+                Err(format!("{name} must be in ({lo}, {hi}] {unit}, not {v}"))
+            }
+        };
+        within(
+            "inlier_threshold_m",
+            self.inlier_threshold_m,
+            0.0,
+            10.0,
+            "m",
+        )?;
+        within("max_range_m", self.max_range_m, 0.0, 1000.0, "m")?;
+        within(
+            "noise.sigma_range_m",
+            self.noise.sigma_range_m,
+            0.0,
+            10.0,
+            "m",
+        )?;
+        within(
+            "noise.sigma_azimuth_rad",
+            self.noise.sigma_azimuth_rad,
+            0.0,
+            std::f64::consts::PI,
+            "rad",
+        )?;
+        within(
+            "noise.sigma_lidar_m",
+            self.noise.sigma_lidar_m,
+            0.0,
+            10.0,
+            "m",
+        )?;
+        if self.protocol_train > 1000 {
+            return Err(format!(
+                "protocol_train must be at most 1000 (below 3 skips the protocol), not {}",
+                self.protocol_train
+            ));
+        }
+        if !(1..=MAX_PROTOCOL_REPEATS).contains(&self.protocol_repeats) {
+            return Err(format!(
+                "protocol_repeats must be 1–{MAX_PROTOCOL_REPEATS}, not {}",
+                self.protocol_repeats
+            ));
+        }
+        Ok(())
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 pub struct Solution {

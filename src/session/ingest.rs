@@ -5,7 +5,7 @@
 use crate::formats::{cdr, npy, pcd};
 use crate::lidar::PointCloud;
 use crate::session::manager::SessionError;
-use crate::session::model::FrameMeta;
+use crate::store::model::FrameMeta;
 
 /// A LiDAR scan's encoding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

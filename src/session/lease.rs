@@ -7,7 +7,7 @@
 //! takeover happens within one `ttl` of the holder's last renewal. Writes made under a lease are
 //! fenced on it in the store, so a holder that lost its lease (paused, cut off) commits nothing.
 
-use crate::session::model::Fence;
+use crate::store::model::Fence;
 use crate::store::{Store, StoreError};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};

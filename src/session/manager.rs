@@ -12,11 +12,12 @@ use crate::radar::tag::TagWorkspace;
 use crate::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
 use crate::session::dwell::{Board, DwellCache, DwellRule, Merged};
 pub use crate::session::error::ErrorCode;
-use crate::session::model::{
-    DetectionRecord, Fence, FrameMeta, NewDetection, NewSession, Override, Sensor, Session,
-    SessionConfig, SolutionRecord, Tolerances, Verdict,
+use crate::session::pairing::{self, Correspondence};
+use crate::session::solve::SolveOverrides;
+use crate::store::model::{
+    DetectionDetail, DetectionRecord, ExportConfig, Fence, FrameMeta, NewDetection, NewSession,
+    Override, PairingConfig, Sensor, Session, SessionConfig, SolutionRecord, Tolerances, Verdict,
 };
-use crate::session::pairing::{self, Correspondence, PairingConfig};
 use crate::store::{Store, StoreError};
 use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
@@ -89,6 +90,8 @@ pub struct CreateSession {
     pub pairing: PairingConfig,
     #[serde(default)]
     pub tolerances: Tolerances,
+    #[serde(default)]
+    pub export: ExportConfig,
 }
 
 /// Where and when an upload was taken, and the client's retry key.
@@ -116,17 +119,46 @@ pub struct SolutionView {
 }
 
 impl SolutionView {
-    /// What the text exports (YAML, URDF, tf) carry.
-    pub fn pose(&self, session_id: &str) -> crate::session::export::Pose {
-        crate::session::export::Pose {
-            session: session_id.to_string(),
+    /// What the exports carry, in the session's frames unless `frames` names others
+    /// (parent, child).
+    pub fn pose(
+        &self,
+        session: &Session,
+        frames: (Option<&str>, Option<&str>),
+    ) -> Result<crate::session::export::Pose, SessionError> {
+        let e = &session.config.export;
+        let parent = frames.0.unwrap_or(&e.parent_frame);
+        let child = frames.1.unwrap_or(&e.child_frame);
+        for (name, f) in [("parent", parent), ("child", child)] {
+            crate::store::model::valid_frame(f).map_err(|m| {
+                SessionError::unprocessable(ErrorCode::MalformedRequest, format!("`{name}`: {m}"))
+            })?;
+        }
+        if parent == child {
+            return Err(SessionError::unprocessable(
+                ErrorCode::MalformedRequest,
+                "`parent` and `child` must differ",
+            ));
+        }
+        Ok(crate::session::export::Pose {
+            session: session.id.clone(),
             solution_id: self.solution_id,
+            parent: parent.to_string(),
+            child: child.to_string(),
             x_m: self.solution.x_m,
             y_m: self.solution.y_m,
+            z_m: e.child_z_m,
             yaw_rad: self.solution.yaw_rad,
             rmse_m: self.solution.rmse_m,
             pass: self.verdict.pass,
-        }
+            failed: self
+                .verdict
+                .checks
+                .iter()
+                .filter(|c| !c.pass)
+                .map(|c| c.name.clone())
+                .collect(),
+        })
     }
 
     pub fn from_record(r: &SolutionRecord) -> Result<SolutionView, SessionError> {
@@ -260,7 +292,11 @@ impl Manager {
         req.radar.validate().map_err(|e| invalid(e.to_string()))?;
         req.lidar.validate().map_err(invalid)?;
         req.pairing.validate().map_err(invalid)?;
+        req.solver
+            .validate()
+            .map_err(|e| invalid(format!("solver.{e}")))?;
         req.tolerances.validate().map_err(invalid)?;
+        req.export.validate().map_err(invalid)?;
         let new = NewSession {
             id: req.id,
             station: req.station,
@@ -271,6 +307,7 @@ impl Manager {
                 solver: req.solver,
                 pairing: req.pairing,
                 tolerances: req.tolerances,
+                export: req.export,
             },
         };
         Ok(self.store.create_session(new).await?)
@@ -339,8 +376,15 @@ impl Manager {
             TagOutcome::Found(d) => Some([d.x_m, d.y_m]),
             TagOutcome::NotFound(_) => None,
         };
-        self.record(session, Sensor::Radar, xy, &outcome, frame, meta)
-            .await
+        self.record(
+            session,
+            Sensor::Radar,
+            xy,
+            DetectionDetail::Radar(outcome),
+            frame,
+            meta,
+        )
+        .await
     }
 
     /// Detects the fiducial in a decoded scan merged with the earlier scans of its dwell (see
@@ -396,8 +440,15 @@ impl Manager {
             LidarOutcome::Found(d) => Some([d.x_m, d.y_m]),
             LidarOutcome::NotFound(_) => None,
         };
-        self.record(session, Sensor::Lidar, xy, &outcome, frame, meta)
-            .await
+        self.record(
+            session,
+            Sensor::Lidar,
+            xy,
+            DetectionDetail::Lidar(outcome),
+            frame,
+            meta,
+        )
+        .await
     }
 
     /// Stores a detection. A retry with a used idempotency key returns the first record; the
@@ -407,12 +458,10 @@ impl Manager {
         session: &Session,
         sensor: Sensor,
         xy_m: Option<[f64; 2]>,
-        outcome: &impl Serialize,
+        detail: DetectionDetail,
         frame: FrameMeta,
         meta: &UploadMeta,
     ) -> Result<DetectionRecord, SessionError> {
-        let detail =
-            serde_json::to_value(outcome).map_err(|e| SessionError::Internal(e.to_string()))?;
         let record = self
             .store
             .add_detection(NewDetection {
@@ -427,14 +476,7 @@ impl Manager {
                 fence: meta.fence.clone(),
             })
             .await?;
-        let outcome = match (
-            &record.xy_m,
-            record.detail.get("reason").and_then(|r| r.as_str()),
-        ) {
-            (Some(_), _) => "found",
-            (None, Some(reason)) => reason,
-            (None, None) => "not_found",
-        };
+        let outcome = record.detail.reason().unwrap_or("found");
         crate::telemetry::detection(sensor.as_str(), outcome);
         if let Some(key) = &meta.idempotency_key
             && (record.sensor != sensor
@@ -499,23 +541,14 @@ impl Manager {
         Ok(self.store.set_override(&session.id, k, state).await?)
     }
 
-    /// Solves with the session's options overlaid by `overlay` (any solver option, and
-    /// `tolerances`), judges, stores.
+    /// Solves with the session's options and tolerances changed by `overrides`, judges, stores.
     pub async fn solve(
         &self,
         session: &Session,
-        mut overlay: serde_json::Map<String, serde_json::Value>,
+        overrides: &SolveOverrides,
     ) -> Result<SolutionView, SessionError> {
-        let tolerances = overlay.remove("tolerances");
-        let opts: SolveOptions = overlaid(
-            &session.config.solver,
-            Some(serde_json::Value::Object(overlay)),
-            "solve options",
-        )?;
-        let tolerances: Tolerances =
-            overlaid(&session.config.tolerances, tolerances, "tolerances")?;
-        tolerances
-            .validate()
+        let (opts, tolerances) = overrides
+            .apply(&session.config.solver, &session.config.tolerances)
             .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidBody, e))?;
         let corr = self.correspondences(session).await?;
         let (positions, pairs): (Vec<i64>, Vec<Pair>) = corr
@@ -584,31 +617,6 @@ pub fn check_timestamp(timestamp_s: Option<f64>) -> Result<(), SessionError> {
         )),
         _ => Ok(()),
     }
-}
-
-/// Overlays a JSON object on stored defaults, so a request names only what it changes.
-fn overlaid<T: Serialize + serde::de::DeserializeOwned>(
-    base: &T,
-    over: Option<serde_json::Value>,
-    what: &str,
-) -> Result<T, SessionError> {
-    let mut v = serde_json::to_value(base).map_err(|e| SessionError::Internal(e.to_string()))?;
-    match over {
-        Some(serde_json::Value::Object(m)) => {
-            for (k, x) in m {
-                v[k] = x;
-            }
-        }
-        None | Some(serde_json::Value::Null) => {}
-        Some(_) => {
-            return Err(SessionError::unprocessable(
-                ErrorCode::InvalidBody,
-                format!("{what} must be a JSON object"),
-            ));
-        }
-    }
-    serde_json::from_value(v)
-        .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidBody, format!("{what}: {e}")))
 }
 
 /// A raw little-endian radar frame shaped by the session's config; `dtype` defaults to int16

@@ -6,5 +6,5 @@ pub mod export;
 pub mod ingest;
 pub mod lease;
 pub mod manager;
-pub mod model;
 pub mod pairing;
+pub mod solve;

@@ -14,63 +14,9 @@
 //! carry one, else the server's receive time. Automatic positions are numbered in time order
 //! after the largest explicit position, so their numbers stay put while uploads arrive in order.
 
-use crate::session::model::{DetectionRecord, Override, Sensor};
+use crate::store::model::{DetectionRecord, Override, PairingConfig, Sensor};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
-#[serde(default, deny_unknown_fields)]
-pub struct PairingConfig {
-    /// How far a detection may lie from its segment's median and still belong to it (m).
-    pub still_tolerance_m: f64,
-    /// How long both sensors must be still for a position to count (s).
-    pub dwell_s: f64,
-    /// Fewest found detections per sensor in a position.
-    pub min_frames: usize,
-    /// Consecutive detections away from a segment that end it (fewer are strays).
-    pub break_frames: usize,
-    /// Most LiDAR scans merged into one detection (this one included): each scan is detected
-    /// with the session's earlier scans of its dwell. 1 detects each scan alone; at most 20.
-    pub lidar_merge_scans: usize,
-    /// Scans without a `position` merge when taken within this long of each other (s).
-    pub lidar_merge_window_s: f64,
-}
-
-impl Default for PairingConfig {
-    fn default() -> Self {
-        PairingConfig {
-            still_tolerance_m: 0.05,
-            dwell_s: 1.0,
-            min_frames: 3,
-            break_frames: 2,
-            lidar_merge_scans: 10,
-            lidar_merge_window_s: 1.0,
-        }
-    }
-}
-
-impl PairingConfig {
-    pub fn validate(&self) -> Result<(), String> {
-        if !(self.still_tolerance_m.is_finite() && self.still_tolerance_m > 0.0) {
-            return Err("pairing.still_tolerance_m must be a positive number of metres".into());
-        }
-        if !(self.dwell_s.is_finite() && self.dwell_s >= 0.0) {
-            return Err("pairing.dwell_s must be a non-negative number of seconds".into());
-        }
-        if self.min_frames == 0 || self.break_frames == 0 {
-            return Err("pairing.min_frames and pairing.break_frames must be at least 1".into());
-        }
-        if !(1..=20).contains(&self.lidar_merge_scans) {
-            return Err("pairing.lidar_merge_scans must be 1 to 20".into());
-        }
-        if !(self.lidar_merge_window_s.is_finite()
-            && (0.0..=60.0).contains(&self.lidar_merge_window_s))
-        {
-            return Err("pairing.lidar_merge_window_s must be 0 to 60 seconds".into());
-        }
-        Ok(())
-    }
-}
 
 /// One sensor's aggregate at a position.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -142,12 +88,7 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// detected on its dwell so far, so a position's later detections see more of the board than
 /// its first, and they overlap (a median over all would count one scan many times).
 fn aggregate(records: &[&DetectionRecord]) -> Option<SideAggregate> {
-    let scans = |r: &DetectionRecord| {
-        r.detail
-            .get("scans")
-            .and_then(|s| s.as_u64())
-            .map_or(1, |s| s.max(1) as usize)
-    };
+    let scans = |r: &DetectionRecord| r.detail.scans();
     let found: Vec<&DetectionRecord> = records
         .iter()
         .copied()
@@ -379,7 +320,9 @@ fn automatic(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::session::model::FrameMeta;
+    use crate::lidar::LidarOutcome;
+    use crate::radar::TagOutcome;
+    use crate::store::model::{DetectionDetail, FrameMeta};
     use rand::{Rng, SeedableRng};
     use rand_distr::{Distribution, Normal};
 
@@ -392,9 +335,44 @@ mod tests {
             timestamp_s: Some(t),
             received_at_s: 1e9 + id as f64,
             xy_m: xy,
-            detail: serde_json::Value::Null,
+            detail: match (sensor, xy) {
+                (Sensor::Lidar, Some([x, y])) => lidar_found(x, y, 1),
+                (Sensor::Lidar, None) => DetectionDetail::Lidar(LidarOutcome::NotFound(
+                    crate::lidar::fiducial::LidarNotFound::NothingInBand,
+                )),
+                (Sensor::Radar, _) => DetectionDetail::Radar(TagOutcome::NotFound(
+                    crate::radar::tag::NotFound::MusicFailed {
+                        detail: "not a real frame".into(),
+                    },
+                )),
+            },
             frame: FrameMeta::default(),
         }
+    }
+
+    /// A LiDAR detection of the board at (x, y) made on `scans` merged scans.
+    fn lidar_found(x_m: f64, y_m: f64, scans: usize) -> DetectionDetail {
+        DetectionDetail::Lidar(LidarOutcome::Found(crate::lidar::LidarDetection {
+            x_m,
+            y_m,
+            z_m: 0.0,
+            z_determined: true,
+            height_above_floor_m: 1.0,
+            points: 40 * scans,
+            points_per_scan: 40.0,
+            scans,
+            rings: 3,
+            cluster_points: 60,
+            spread_m: [0.01, 0.05],
+            extent_m: 0.2,
+            curvature_per_m: None,
+            candidates: 1,
+            verdict: crate::lidar::fiducial::LidarVerdict::Good,
+            floor: crate::lidar::bev::Plane {
+                normal: [0.0, 0.0, 1.0],
+                d: 1.5,
+            },
+        }))
     }
 
     /// A walk over `places`: `still_s` at each, `move_s` carrying the tag to the next, radar at
@@ -562,7 +540,8 @@ mod tests {
             } else {
                 [5.0, 1.0 + 1e-3 * k as f64]
             });
-            r.detail = serde_json::json!({"status": "found", "scans": k + 1});
+            let [x, y] = r.xy_m.unwrap();
+            r.detail = lidar_found(x, y, k as usize + 1);
             d.push(r);
         }
         let mut r = det(9, Sensor::Radar, 0.0, Some([4.0, 0.0]));
@@ -576,7 +555,8 @@ mod tests {
         assert_eq!(c[0].radar.as_ref().unwrap().scans, 1);
         // Without merging every detection has one scan: the median over all of them.
         for r in d.iter_mut().filter(|r| r.sensor == Sensor::Lidar) {
-            r.detail = serde_json::json!({"status": "found", "scans": 1});
+            let [x, y] = r.xy_m.unwrap();
+            r.detail = lidar_found(x, y, 1);
         }
         let l = correspondences(&d, &[], &PairingConfig::default())[0]
             .lidar

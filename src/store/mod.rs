@@ -3,11 +3,12 @@
 //! A trait so that a fleet backend (PostgreSQL) can sit beside the embedded one; futures are
 //! boxed to keep it object-safe (`Arc<dyn Store>` in the server's state).
 
+pub mod model;
 pub mod postgres;
 mod sql;
 pub mod sqlite;
 
-use crate::session::model::{
+use crate::store::model::{
     DetectionRecord, NewDetection, NewSession, Override, Session, SolutionRecord,
 };
 use std::future::Future;

@@ -1,10 +1,9 @@
-//! The records a session keeps. These are storage-level types; the HTTP and Zenoh wire types
-//! live beside their APIs and convert from these.
+//! The records a session keeps, owned by the store that keeps them; the HTTP and Zenoh wire
+//! types live beside their APIs and convert from these.
 
 use crate::calib::SolveOptions;
 use crate::lidar::LidarConfig;
 use crate::radar::RadarConfig;
-use crate::session::pairing::PairingConfig;
 use serde::{Deserialize, Serialize};
 
 /// Everything fixed when a session is created.
@@ -19,6 +18,9 @@ pub struct SessionConfig {
     pub pairing: PairingConfig,
     #[serde(default)]
     pub tolerances: Tolerances,
+    /// Frame names and the mounting height the exports use.
+    #[serde(default)]
+    pub export: ExportConfig,
 }
 
 /// What a solution must meet for its verdict to be `pass`.
@@ -61,6 +63,122 @@ impl Tolerances {
             }
         }
         Ok(())
+    }
+}
+
+/// How uploads become correspondences (see `session::pairing`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct PairingConfig {
+    /// How far a detection may lie from its segment's median and still belong to it (m).
+    pub still_tolerance_m: f64,
+    /// How long both sensors must be still for a position to count (s).
+    pub dwell_s: f64,
+    /// Fewest found detections per sensor in a position.
+    pub min_frames: usize,
+    /// Consecutive detections away from a segment that end it (fewer are strays).
+    pub break_frames: usize,
+    /// Most LiDAR scans merged into one detection (this one included): each scan is detected
+    /// with the session's earlier scans of its dwell. 1 detects each scan alone; at most 20.
+    pub lidar_merge_scans: usize,
+    /// Scans without a `position` merge when taken within this long of each other (s).
+    pub lidar_merge_window_s: f64,
+}
+
+impl Default for PairingConfig {
+    fn default() -> Self {
+        PairingConfig {
+            still_tolerance_m: 0.05,
+            dwell_s: 1.0,
+            min_frames: 3,
+            break_frames: 2,
+            lidar_merge_scans: 10,
+            lidar_merge_window_s: 1.0,
+        }
+    }
+}
+
+impl PairingConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.still_tolerance_m.is_finite() && self.still_tolerance_m > 0.0) {
+            return Err("pairing.still_tolerance_m must be a positive number of metres".into());
+        }
+        if !(self.dwell_s.is_finite() && self.dwell_s >= 0.0) {
+            return Err("pairing.dwell_s must be a non-negative number of seconds".into());
+        }
+        if self.min_frames == 0 || self.break_frames == 0 {
+            return Err("pairing.min_frames and pairing.break_frames must be at least 1".into());
+        }
+        if !(1..=20).contains(&self.lidar_merge_scans) {
+            return Err("pairing.lidar_merge_scans must be 1 to 20".into());
+        }
+        if !(self.lidar_merge_window_s.is_finite()
+            && (0.0..=60.0).contains(&self.lidar_merge_window_s))
+        {
+            return Err("pairing.lidar_merge_window_s must be 0 to 60 seconds".into());
+        }
+        Ok(())
+    }
+}
+
+/// The frames an export names, and the one coordinate the calibration cannot see.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct ExportConfig {
+    /// The LiDAR's frame id (tf, URDF link, Autoware parent).
+    pub parent_frame: String,
+    /// The radar's frame id.
+    pub child_frame: String,
+    /// The radar's height in the LiDAR frame (m), as mounted (typically negative: a bumper
+    /// radar below a roof LiDAR). The planar calibration does not estimate it; without it the
+    /// exports write 0 and say so.
+    pub child_z_m: Option<f64>,
+}
+
+impl Default for ExportConfig {
+    fn default() -> Self {
+        ExportConfig {
+            parent_frame: "lidar".into(),
+            child_frame: "radar".into(),
+            child_z_m: None,
+        }
+    }
+}
+
+impl ExportConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        for (name, v) in [
+            ("export.parent_frame", &self.parent_frame),
+            ("export.child_frame", &self.child_frame),
+        ] {
+            valid_frame(v).map_err(|e| format!("{name}: {e}"))?;
+        }
+        if self.parent_frame == self.child_frame {
+            return Err("export.parent_frame and export.child_frame must differ".into());
+        }
+        if let Some(z) = self.child_z_m
+            && !(z.is_finite() && z.abs() <= 100.0)
+        {
+            return Err(format!("export.child_z_m must be within ±100 m, not {z}"));
+        }
+        Ok(())
+    }
+}
+
+/// A tf2 frame id as ROS 2 and URDF take it: 1–128 of `A–Z a–z 0–9 _ - . /`, not starting
+/// with `/` (tf2 refuses a leading slash).
+pub fn valid_frame(s: &str) -> Result<(), String> {
+    let ok = (1..=128).contains(&s.len())
+        && !s.starts_with('/')
+        && s.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"_-./".contains(&b));
+    if ok {
+        Ok(())
+    } else {
+        Err(format!(
+            "frame `{}` must be 1–128 of A–Z, a–z, 0–9, `_`, `-`, `.`, `/`, not starting with `/`",
+            s.escape_debug()
+        ))
     }
 }
 
@@ -124,8 +242,8 @@ pub struct NewDetection {
     pub timestamp_s: Option<f64>,
     /// Radar-frame (radar) or LiDAR-frame (lidar) position when found.
     pub xy_m: Option<[f64; 2]>,
-    /// The detector's full output (found or not found), as JSON.
-    pub detail: serde_json::Value,
+    /// The detector's full output (found or not found).
+    pub detail: DetectionDetail,
     pub frame: FrameMeta,
     /// A client's `Idempotency-Key`: a retry with the same key stores nothing new.
     pub idempotency_key: Option<String>,
@@ -152,8 +270,7 @@ pub struct DetectionRecord {
     pub received_at_s: f64,
     pub xy_m: Option<[f64; 2]>,
     /// The detector's output, found or not found.
-    #[schema(value_type = DetectionDetail)]
-    pub detail: serde_json::Value,
+    pub detail: DetectionDetail,
     pub frame: FrameMeta,
 }
 
@@ -232,10 +349,51 @@ impl Tolerances {
     }
 }
 
-/// The detector output kept with a detection: the radar's or the LiDAR's.
+/// The detector output kept with a detection: the radar's or the LiDAR's. Sent as the
+/// outcome itself; the store reads it back by the record's sensor ([`DetectionDetail::stored`]).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(untagged)]
 pub enum DetectionDetail {
     Radar(crate::radar::TagOutcome),
     Lidar(crate::lidar::LidarOutcome),
+}
+
+impl DetectionDetail {
+    /// A stored detail, read as the detector of `sensor` wrote it.
+    pub fn stored(sensor: Sensor, json: &str) -> Result<DetectionDetail, serde_json::Error> {
+        Ok(match sensor {
+            Sensor::Radar => DetectionDetail::Radar(serde_json::from_str(json)?),
+            Sensor::Lidar => DetectionDetail::Lidar(serde_json::from_str(json)?),
+        })
+    }
+
+    /// Why nothing was found (`nothing_above_threshold`, `no_candidate`, …); `None` when found.
+    pub fn reason(&self) -> Option<&'static str> {
+        use crate::lidar::LidarOutcome;
+        use crate::radar::TagOutcome;
+        match self {
+            DetectionDetail::Radar(TagOutcome::NotFound(n)) => Some(n.reason()),
+            DetectionDetail::Lidar(LidarOutcome::NotFound(n)) => Some(n.reason()),
+            _ => None,
+        }
+    }
+
+    /// Why nothing was found, in words; `None` when found.
+    pub fn explain(&self) -> Option<String> {
+        use crate::lidar::LidarOutcome;
+        use crate::radar::TagOutcome;
+        match self {
+            DetectionDetail::Radar(TagOutcome::NotFound(n)) => Some(n.to_string()),
+            DetectionDetail::Lidar(LidarOutcome::NotFound(n)) => Some(n.to_string()),
+            _ => None,
+        }
+    }
+
+    /// LiDAR scans the detection was made on (merged dwells have several); 1 for radar.
+    pub fn scans(&self) -> usize {
+        match self {
+            DetectionDetail::Lidar(crate::lidar::LidarOutcome::Found(d)) => d.scans.max(1),
+            _ => 1,
+        }
+    }
 }

@@ -34,9 +34,9 @@ pub(super) use select_detections;
 /// writers anyway).
 macro_rules! sql_store {
     ($store:ty, row = $row:ty, now = $now:literal, lease_lock = $lock:literal) => {
-        use $crate::session::model::{
-            DetectionRecord, FrameMeta, NewDetection, NewSession, Override, Sensor, Session,
-            SessionConfig, SolutionRecord,
+        use $crate::store::model::{
+            DetectionDetail, DetectionRecord, FrameMeta, NewDetection, NewSession, Override,
+            Sensor, Session, SessionConfig, SolutionRecord,
         };
         use $crate::store::sql::{backend, corrupt, select_detections};
         use $crate::store::{BoxFuture, Page, Store, StoreError, now_s};
@@ -59,15 +59,16 @@ macro_rules! sql_store {
             let detail: String = row.get("detail");
             let frame: String = row.get("frame");
             let (x, y): (Option<f64>, Option<f64>) = (row.get("x"), row.get("y"));
+            let sensor = Sensor::parse(&sensor).ok_or_else(|| corrupt("sensor", &sensor))?;
             Ok(DetectionRecord {
                 id: row.get("id"),
                 session_id: row.get("session_id"),
-                sensor: Sensor::parse(&sensor).ok_or_else(|| corrupt("sensor", &sensor))?,
+                sensor,
                 position: row.get("position"),
                 timestamp_s: row.get("timestamp"),
                 received_at_s: row.get("received_at"),
                 xy_m: x.zip(y).map(|(x, y)| [x, y]),
-                detail: serde_json::from_str(&detail)
+                detail: DetectionDetail::stored(sensor, &detail)
                     .map_err(|e| corrupt("detection detail", e))?,
                 frame: serde_json::from_str::<FrameMeta>(&frame)
                     .map_err(|e| corrupt("frame metadata", e))?,

@@ -69,7 +69,9 @@ with zenoh.open(conf) as s:
             break
         time.sleep(0.05)
     radar = json.loads((data / "radar.json").read_text())
-    query(s, f"{prefix}/create", json.dumps({"radar": radar}).encode())
+    # The frames and the radar's mounting height as a station would name them.
+    export = {"parent_frame": "roof_lidar", "child_frame": "bumper_radar", "child_z_m": -1.35}
+    query(s, f"{prefix}/create", json.dumps({"radar": radar, "export": export}).encode())
     answers = []
     s.declare_subscriber(f"{prefix}/detection/*", lambda sample: answers.append(sample))
     errors = []

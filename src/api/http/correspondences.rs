@@ -2,8 +2,8 @@
 
 use super::error::{ApiError, ErrorBody};
 use super::{AppState, Loaded, json_body};
-use crate::session::model::Override;
 use crate::session::pairing::Correspondence;
+use crate::store::model::Override;
 use axum::Json;
 use axum::extract::rejection::{JsonRejection, PathRejection};
 use axum::extract::{Path, State};

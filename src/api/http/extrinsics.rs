@@ -1,4 +1,5 @@
-//! The latest solution as JSON, YAML, a URDF joint, or a ROS 2 static transform.
+//! The latest solution as JSON (with the 4×4 transform and quaternion), YAML, a URDF robot,
+//! a ROS 2 static transform (command or parameters file) or Autoware's calibration YAML.
 
 use super::error::{ApiError, ErrorBody};
 use super::solve::SolutionView;
@@ -9,14 +10,29 @@ use axum::extract::rejection::QueryRejection;
 use axum::extract::{Query, State};
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
 pub struct FormatQuery {
-    /// json (default), yaml, urdf or tf.
+    /// json (default), yaml, urdf, tf, tf-params or autoware.
     format: Option<String>,
+    /// The parent (LiDAR) frame id; the session's `export.parent_frame` when absent.
+    parent: Option<String>,
+    /// The child (radar) frame id; the session's `export.child_frame` when absent.
+    child: Option<String>,
 }
+
+/// The latest solution with its transform in the forms a JSON client uses.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Extrinsics {
+    #[serde(flatten)]
+    pub solution: SolutionView,
+    pub transform: export::Transform,
+}
+
+/// `pass` or `fail` on every extrinsics answer, whatever its format.
+pub const VERDICT_HEADER: &str = "caltag-verdict";
 
 #[utoipa::path(
     get,
@@ -25,12 +41,12 @@ pub struct FormatQuery {
     params(("id" = String, Path, description = "Session id"), FormatQuery),
     responses(
         (status = 200, description = "The latest solution", content(
-            (SolutionView = "application/json"),
+            (Extrinsics = "application/json"),
             (String = "application/yaml"),
             (String = "application/xml"),
             (String = "text/plain"),
         )),
-        (status = 400, description = "Unknown format", body = ErrorBody),
+        (status = 400, description = "Unknown format, or a frame name tf2 would refuse", body = ErrorBody),
         (status = 404, description = "Unknown session, or no solution yet", body = ErrorBody),
     ),
     security((), ("station_token" = [])),
@@ -49,11 +65,21 @@ pub async fn get_extrinsics(
             "session {id} has no solution yet: POST …/solve first"
         ))
     })?;
+    let pose = sol.pose(&session, (q.parent.as_deref(), q.child.as_deref()))?;
+    let verdict = [(VERDICT_HEADER, pose.verdict())];
     if format == Format::Json {
-        return Ok(Json(sol).into_response());
+        let transform = pose.transform();
+        return Ok((
+            verdict,
+            Json(Extrinsics {
+                solution: sol,
+                transform,
+            }),
+        )
+            .into_response());
     }
-    let pose = sol.pose(id);
     Ok((
+        verdict,
         [(header::CONTENT_TYPE, format.media_type())],
         export::render(format, &pose),
     )

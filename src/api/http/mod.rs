@@ -10,7 +10,7 @@ mod uploads;
 
 use crate::session::error::ErrorCode;
 use crate::session::manager::Manager;
-use crate::session::model::Session;
+use crate::store::model::Session;
 use axum::extract::rejection::JsonRejection;
 use axum::extract::{DefaultBodyLimit, State};
 use axum::http::{StatusCode, header};

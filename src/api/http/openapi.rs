@@ -8,10 +8,10 @@ use super::correspondences::{self, PatchCorrespondence};
 use super::error::{ErrorBody, ErrorInfo};
 use super::extrinsics;
 use super::sessions::{self, CreateSession, SessionPage};
-use super::solve::{self, SolutionView, SolveRequest};
+use super::solve::{self, SolutionView};
 use super::uploads;
-use crate::session::model::{DetectionDetail, DetectionRecord, FrameMeta, Sensor, Session};
 use crate::session::pairing::{Correspondence, SideAggregate};
+use crate::store::model::{DetectionDetail, DetectionRecord, FrameMeta, Sensor, Session};
 use utoipa::openapi::security::{HttpAuthScheme, HttpBuilder, SecurityScheme};
 use utoipa::{Modify, OpenApi};
 
@@ -53,8 +53,12 @@ use utoipa::{Modify, OpenApi};
         Correspondence,
         SideAggregate,
         PatchCorrespondence,
-        SolveRequest,
+        crate::session::solve::SolveOverrides,
+        crate::session::solve::ToleranceOverrides,
         SolutionView,
+        extrinsics::Extrinsics,
+        crate::session::export::Transform,
+        crate::store::model::ExportConfig,
     )),
     modifiers(&StationToken),
     tags(

@@ -3,7 +3,7 @@
 use super::error::{ApiError, ErrorBody};
 use super::{AppState, Caller, Loaded, json_body};
 pub use crate::session::manager::CreateSession;
-use crate::session::model::Session;
+use crate::store::model::Session;
 use axum::Json;
 use axum::extract::rejection::{JsonRejection, QueryRejection};
 use axum::extract::{Query, State};

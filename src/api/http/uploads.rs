@@ -7,7 +7,7 @@ use crate::radar::Cube;
 use crate::session::error::ErrorCode;
 use crate::session::ingest::{self, ScanFormat, ScanLimits};
 use crate::session::manager::{self, UploadMeta};
-use crate::session::model::{DetectionRecord, FrameMeta, Sensor, Session};
+use crate::store::model::{DetectionRecord, FrameMeta, Sensor, Session};
 use axum::Json;
 use axum::body::{Body, Bytes};
 use axum::extract::{FromRequestParts, Query, State};
@@ -271,12 +271,7 @@ fn record_detection_response(record: DetectionRecord) -> Response {
     if found {
         (StatusCode::OK, Json(record)).into_response()
     } else {
-        let reason = record
-            .detail
-            .get("reason")
-            .and_then(|r| r.as_str())
-            .unwrap_or("not found")
-            .to_string();
+        let reason = record.detail.reason().unwrap_or("not found");
         let detail = serde_json::to_value(&record).unwrap_or_default();
         ApiError::unprocessable(
             ErrorCode::FiducialNotFound,

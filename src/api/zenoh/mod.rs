@@ -32,7 +32,8 @@ use crate::session::export::{self, Format};
 use crate::session::ingest::{self, ScanFormat, ScanLimits};
 use crate::session::lease::Leases;
 use crate::session::manager::{self, CreateSession, Manager, SessionError, UploadMeta};
-use crate::session::model::{FrameMeta, Sensor, Session};
+use crate::session::solve::SolveOverrides;
+use crate::store::model::{FrameMeta, Sensor, Session};
 use std::collections::{HashMap, VecDeque};
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -164,9 +165,15 @@ pub struct ZenohApi {
     tasks: Vec<tokio::task::JoinHandle<()>>,
 }
 
-/// Builds the Zenoh config: mode, endpoints, scouting; everything else Zenoh's defaults.
+/// Builds the Zenoh config: `config_file` (or Zenoh's defaults), then mode, endpoints and
+/// scouting over it.
 pub fn zenoh_config(c: &ZenohConfig) -> Result<zenoh::Config, ZenohError> {
-    let mut z = zenoh::Config::default();
+    let mut z = match &c.config_file {
+        Some(path) => {
+            crate::config::zenoh_file(path).map_err(|e| ZenohError::Config(e.to_string()))?
+        }
+        None => zenoh::Config::default(),
+    };
     let set = |z: &mut zenoh::Config, k: &str, v: String| {
         z.insert_json5(k, &v)
             .map_err(|e| ZenohError::Config(format!("{k} = {v}: {e}")))
@@ -183,24 +190,103 @@ pub fn zenoh_config(c: &ZenohConfig) -> Result<zenoh::Config, ZenohError> {
     Ok(z)
 }
 
+/// The Zenoh session, with reassembly bounded: Zenoh reassembles a fragmented message up to
+/// 1 GiB before a subscriber sees it; past the payload limit plus room for the attachment it
+/// is dropped there, unbuffered.
+async fn open(c: &ZenohConfig, max_payload_bytes: usize) -> Result<zenoh::Session, ZenohError> {
+    let mut config = zenoh_config(c)?;
+    let reassembly = max_payload_bytes.saturating_add(1 << 20);
+    config
+        .insert_json5(
+            "transport/link/rx/max_message_size",
+            &reassembly.to_string(),
+        )
+        .map_err(|e| ZenohError::Config(format!("transport/link/rx/max_message_size: {e}")))?;
+    zenoh::open(config).await.map_err(zerr)
+}
+
+/// Each station's default session config as JSON, checked now, so a bad default fails at
+/// start, not at a vehicle's first frame.
+fn station_defaults(c: &ZenohConfig) -> Result<HashMap<String, serde_json::Value>, ZenohError> {
+    let mut defaults = HashMap::new();
+    for (station, v) in &c.station_defaults {
+        let bad =
+            |e: serde_json::Error| ZenohError::Config(format!("station_defaults.{station}: {e}"));
+        let json = serde_json::to_value(v).map_err(bad)?;
+        let mut probe = json.clone();
+        probe["station"] = serde_json::json!(station);
+        serde_json::from_value::<CreateSession>(probe).map_err(bad)?;
+        defaults.insert(station.clone(), json);
+    }
+    Ok(defaults)
+}
+
+/// The ingest subscriptions: every `P/<station>/<session>/<sensor>`, and each mapped ROS topic.
+async fn subscribe(
+    shared: &Arc<Shared>,
+    c: &ZenohConfig,
+) -> Result<Vec<zenoh::pubsub::Subscriber<()>>, ZenohError> {
+    let mut subscribers = Vec::new();
+    let s = shared.clone();
+    subscribers.push(
+        shared
+            .zenoh
+            .declare_subscriber(format!("{}/*/*/*", c.prefix))
+            .callback(move |sample| s.on_sample(sample))
+            .await
+            .map_err(zerr)?,
+    );
+    for topic in &c.ros_lidar {
+        let (s, station, session) = (shared.clone(), topic.station.clone(), topic.session.clone());
+        subscribers.push(
+            shared
+                .zenoh
+                .declare_subscriber(topic.key_expr.clone())
+                .callback(move |sample| {
+                    s.enqueue(&station, &session, Item::of(Sensor::Lidar, &sample))
+                })
+                .await
+                .map_err(zerr)?,
+        );
+    }
+    Ok(subscribers)
+}
+
+/// The query loop (each query its own task) and the lease keeper (renewals, standby pruning).
+fn spawn_tasks(
+    shared: &Arc<Shared>,
+    queryable: zenoh::query::Queryable<zenoh::handlers::FifoChannelHandler<zenoh::query::Query>>,
+) -> Vec<tokio::task::JoinHandle<()>> {
+    let s = shared.clone();
+    let (leases, keeper) = (shared.leases.clone(), shared.clone());
+    let idle = leases.ttl() * 10;
+    vec![
+        tokio::spawn(async move {
+            while let Ok(query) = queryable.recv_async().await {
+                let s = s.clone();
+                tokio::spawn(async move { s.on_query(query).await });
+            }
+        }),
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(leases.renew_every());
+            tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+            loop {
+                tick.tick().await;
+                leases.renew(idle).await;
+                keeper.prune_standby();
+            }
+        }),
+    ]
+}
+
 impl ZenohApi {
     pub async fn start(
         c: &ZenohConfig,
         manager: Arc<Manager>,
         max_payload_bytes: usize,
     ) -> Result<ZenohApi, ZenohError> {
-        let zenoh = zenoh::open(zenoh_config(c)?).await.map_err(zerr)?;
-        let mut defaults = HashMap::new();
-        for (station, v) in &c.station_defaults {
-            let json = serde_json::to_value(v)
-                .map_err(|e| ZenohError::Config(format!("station_defaults.{station}: {e}")))?;
-            // Checked now, so a bad default fails at start, not at a vehicle's first frame.
-            let mut probe = json.clone();
-            probe["station"] = serde_json::json!(station);
-            serde_json::from_value::<CreateSession>(probe)
-                .map_err(|e| ZenohError::Config(format!("station_defaults.{station}: {e}")))?;
-            defaults.insert(station.clone(), json);
-        }
+        let defaults = station_defaults(c)?;
+        let zenoh = open(c, max_payload_bytes).await?;
         let shared = Arc::new(Shared {
             manager: manager.clone(),
             zenoh: zenoh.clone(),
@@ -217,52 +303,12 @@ impl ZenohApi {
             )),
             runtime: tokio::runtime::Handle::current(),
         });
-        let mut subscribers = Vec::new();
-        let s = shared.clone();
-        subscribers.push(
-            zenoh
-                .declare_subscriber(format!("{}/*/*/*", c.prefix))
-                .callback(move |sample| s.on_sample(sample))
-                .await
-                .map_err(zerr)?,
-        );
-        for topic in &c.ros_lidar {
-            let (s, station, session) =
-                (shared.clone(), topic.station.clone(), topic.session.clone());
-            subscribers.push(
-                zenoh
-                    .declare_subscriber(topic.key_expr.clone())
-                    .callback(move |sample| {
-                        s.enqueue(&station, &session, Item::of(Sensor::Lidar, &sample))
-                    })
-                    .await
-                    .map_err(zerr)?,
-            );
-        }
+        let subscribers = subscribe(&shared, c).await?;
         let queryable = zenoh
             .declare_queryable(format!("{}/*/*/*", c.prefix))
             .await
             .map_err(zerr)?;
-        let s = shared.clone();
-        let (leases, keeper) = (shared.leases.clone(), shared.clone());
-        let idle = leases.ttl() * 10;
-        let tasks = vec![
-            tokio::spawn(async move {
-                while let Ok(query) = queryable.recv_async().await {
-                    let s = s.clone();
-                    tokio::spawn(async move { s.on_query(query).await });
-                }
-            }),
-            tokio::spawn(async move {
-                let mut tick = tokio::time::interval(leases.renew_every());
-                tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
-                loop {
-                    tick.tick().await;
-                    leases.renew(idle).await;
-                    keeper.prune_standby();
-                }
-            }),
-        ];
+        let tasks = spawn_tasks(&shared, queryable);
         tracing::info!(mode = %c.mode, listen = ?c.listen, connect = ?c.connect, prefix = %c.prefix, owner = shared.leases.owner(), "zenoh open");
         Ok(ZenohApi {
             shared,
@@ -598,7 +644,7 @@ impl Shared {
         station: &str,
         id: &str,
         item: Item,
-    ) -> Result<(Session, crate::session::model::DetectionRecord), Failure> {
+    ) -> Result<(Session, crate::store::model::DetectionRecord), Failure> {
         let session = self.session(station, id).await?;
         let att = match &item.attachment {
             None => Attachment::default(),
@@ -741,7 +787,9 @@ impl Shared {
             "state" => self.query_state(&station, &id).await,
             "solve" => self.query_solve(&station, &id, payload.as_deref()).await,
             "extrinsics" => {
-                self.query_extrinsics(&station, &id, query.parameters().get("format"))
+                let p = query.parameters();
+                let frames = (p.get("parent"), p.get("child"));
+                self.query_extrinsics(&station, &id, p.get("format"), frames)
                     .await
             }
             other => Err(ErrorBody::new(
@@ -816,37 +864,29 @@ impl Shared {
         payload: Option<&[u8]>,
     ) -> Result<Vec<u8>, ErrorBody> {
         let session = self.session_existing(station, id).await?;
-        let overlay = match payload {
-            None | Some(b"") => serde_json::Map::new(),
-            Some(b) => match serde_json::from_slice(b) {
-                Ok(serde_json::Value::Object(m)) => m,
-                Ok(_) => {
-                    return Err(ErrorBody::new(
-                        ErrorCode::InvalidBody,
-                        "solve options must be a JSON object",
-                    ));
-                }
-                Err(e) => {
-                    return Err(ErrorBody::new(
-                        ErrorCode::MalformedRequest,
-                        format!("payload: {e}"),
-                    ));
-                }
-            },
+        let json = match payload {
+            None | Some(b"") => serde_json::Value::Null,
+            Some(b) => serde_json::from_slice(b).map_err(|e| {
+                ErrorBody::new(ErrorCode::MalformedRequest, format!("payload: {e}"))
+            })?,
         };
-        let sol = self.manager.solve(&session, overlay).await?;
+        let overrides = SolveOverrides::from_json(json)
+            .map_err(|e| ErrorBody::new(ErrorCode::InvalidBody, e))?;
+        let sol = self.manager.solve(&session, &overrides).await?;
         let json = serde_json::to_vec(&sol).unwrap_or_default();
         self.put(self.key(station, id, "extrinsics"), json.clone())
             .await;
         Ok(json)
     }
 
-    /// `…/extrinsics?format=`: the latest solution in the asked format.
+    /// `…/extrinsics?format=&parent=&child=`: the latest solution in the asked format and
+    /// frames (JSON: the solution with its `transform`, as over HTTP).
     async fn query_extrinsics(
         &self,
         station: &str,
         id: &str,
         format: Option<&str>,
+        frames: (Option<&str>, Option<&str>),
     ) -> Result<Vec<u8>, ErrorBody> {
         let session = self.session_existing(station, id).await?;
         let format = Format::parse(format.unwrap_or("json"))
@@ -861,10 +901,12 @@ impl Shared {
                     format!("session {id} has no solution yet: query …/solve first"),
                 )
             })?;
+        let pose = sol.pose(&session, frames)?;
         if format == Format::Json {
-            return Ok(serde_json::to_vec(&sol).unwrap_or_default());
+            let mut json = serde_json::to_value(&sol).unwrap_or_default();
+            json["transform"] = serde_json::to_value(pose.transform()).unwrap_or_default();
+            return Ok(serde_json::to_vec(&json).unwrap_or_default());
         }
-        let pose = sol.pose(id);
         Ok(export::render(format, &pose).into_bytes())
     }
 

@@ -5,11 +5,11 @@
 //! server they print a loud SKIPPED line, and under `CI` they fail instead.
 #![cfg(feature = "service")]
 
-mod common;
+use crate::common;
 
 use caltag::radar::RadarConfig;
-use caltag::session::model::{
-    Fence, FrameMeta, NewDetection, NewSession, Override, Sensor, SessionConfig,
+use caltag::store::model::{
+    DetectionDetail, Fence, FrameMeta, NewDetection, NewSession, Override, Sensor, SessionConfig,
 };
 use caltag::store::postgres::PostgresStore;
 use caltag::store::sqlite::SqliteStore;
@@ -96,8 +96,18 @@ fn new_session(station: &str) -> NewSession {
             solver: Default::default(),
             pairing: Default::default(),
             tolerances: Default::default(),
+            export: Default::default(),
         },
     }
+}
+
+fn not_found() -> DetectionDetail {
+    DetectionDetail::Radar(caltag::radar::TagOutcome::NotFound(
+        caltag::radar::tag::NotFound::NothingAboveThreshold {
+            peak_db: 3.16,
+            threshold_db: 12.0,
+        },
+    ))
 }
 
 fn detection(session: &str, key: Option<&str>, position: i64) -> NewDetection {
@@ -107,7 +117,7 @@ fn detection(session: &str, key: Option<&str>, position: i64) -> NewDetection {
         position: Some(position),
         timestamp_s: Some(12.5),
         xy_m: Some([3.0, -1.0]),
-        detail: serde_json::json!({"status": "found", "range_m": 3.16}),
+        detail: not_found(),
         frame: FrameMeta {
             bytes: 2_031_744,
             media_type: "application/x-npy".into(),
@@ -231,7 +241,7 @@ async fn idempotency_keys_store_once_and_overrides_toggle(b: Backend) {
     assert_eq!(all.len(), 4);
     assert_eq!(all[0].xy_m, Some([3.0, -1.0]));
     assert_eq!(all[0].frame.shape, vec![8, 128, 992]);
-    assert_eq!(all[0].detail["range_m"], 3.16);
+    assert_eq!(all[0].detail, not_found());
 
     store
         .set_override(&s.id, 2, Some(Override::Excluded))

@@ -3,7 +3,7 @@
 //! volumes, dependencies, every `CALTAG_*` variable a real config key).
 #![cfg(feature = "service")]
 
-mod common;
+use crate::common;
 
 use std::path::Path;
 use std::process::Command;

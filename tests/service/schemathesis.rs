@@ -3,7 +3,7 @@
 //! `.ci/run` installs schemathesis in a venv; elsewhere the test is skipped with a loud line.
 #![cfg(all(feature = "service", feature = "cli", unix))]
 
-mod common;
+use crate::common;
 
 use std::process::Command;
 

@@ -1,7 +1,7 @@
 //! The HTTP API driven with `oneshot` (axum's testing pattern), plus `server::run` on port 0.
 #![cfg(feature = "service")]
 
-mod common;
+use crate::common;
 
 use axum::body::Body;
 use axum::http::{Request, StatusCode};
@@ -188,6 +188,39 @@ async fn every_error_code_answers_with_the_error_body() {
         assert!(
             v["error"]["message"].as_str().unwrap().contains(field),
             "{v}"
+        );
+    }
+    // Solver options whose solve would run without end (10¹² protocol repeats) or mean
+    // nothing are refused at creation too.
+    for (solver, field) in [
+        (
+            serde_json::json!({"protocol_repeats": 1_000_000_000_000u64}),
+            "solver.protocol_repeats",
+        ),
+        (
+            serde_json::json!({"inlier_threshold_m": -0.1}),
+            "solver.inlier_threshold_m",
+        ),
+        (
+            serde_json::json!({"noise": {"sigma_range_m": 0.0}}),
+            "solver.noise.sigma_range_m",
+        ),
+    ] {
+        let body = serde_json::to_vec(&serde_json::json!({
+            "station": "x",
+            "radar": caltag::radar::RadarConfig::paper(),
+            "solver": solver,
+        }))
+        .unwrap();
+        let (s, v) = call(&app, "POST", "/v1/sessions", Some("application/json"), body).await;
+        assert_eq!(
+            (s, code(&v)),
+            (StatusCode::UNPROCESSABLE_ENTITY, "invalid_config"),
+            "{v}"
+        );
+        assert!(
+            v["error"]["message"].as_str().unwrap().contains(field),
+            "{field}: {v}"
         );
     }
     // Station names are Zenoh key segments and log words; vehicles are names, not payloads.
@@ -532,21 +565,90 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
     )
     .await;
     assert_eq!(latest["solution_id"], strict["solution_id"]);
-    for (fmt, needle) in [
-        ("yaml", "yaw:"),
-        ("urdf", "<joint"),
-        ("tf", "static_transform_publisher"),
+    // A bad override is refused naming its field, and solves nothing.
+    for (body, field) in [
+        (
+            r#"{"tolerances": {"max_rmse_m": "a"}}"#,
+            "tolerances.max_rmse_m",
+        ),
+        (
+            r#"{"tolerances": {"max_rmse_m": -1}}"#,
+            "tolerances.max_rmse_m",
+        ),
+        (r#"{"tolerances": {"max_rmse": 1}}"#, "max_rmse"),
+        (r#"{"inlier_threshold_m": 0}"#, "inlier_threshold_m"),
+        (r#"{"protocol_repeats": 1000000000000}"#, "protocol_repeats"),
+        (r#"{"protocol_repeats": 1e3}"#, "protocol_repeats"),
+        (
+            r#"{"noise": {"sigma_azimuth_rad": 7}}"#,
+            "noise.sigma_azimuth_rad",
+        ),
+        (r#"{"method": "magic"}"#, "method"),
+        (r#"{"metod": "kabsch"}"#, "metod"),
+        ("[1]", "JSON object"),
+        ("[]", "JSON object"),
+        ("3", "JSON object"),
     ] {
-        let (s, v) = call(
+        let v = expect_error(
             &app,
-            "GET",
-            &format!("/v1/sessions/{id}/extrinsics?format={fmt}"),
-            None,
-            vec![],
+            "POST",
+            &format!("/v1/sessions/{id}/solve"),
+            Some("application/json"),
+            body.as_bytes().to_vec(),
+            (StatusCode::UNPROCESSABLE_ENTITY, "invalid_body"),
         )
         .await;
-        assert_eq!(s, StatusCode::OK);
-        assert!(v.as_str().unwrap().contains(needle), "{fmt}: {v}");
+        let message = v["error"]["message"].as_str().unwrap();
+        assert!(message.contains(field), "{body}: {message}");
+    }
+    let (_, still) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/extrinsics"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(still["solution_id"], strict["solution_id"]);
+    // The latest solution failed its verdict: every format says so, in the header and in
+    // the text, naming the check.
+    for (fmt, needle) in [
+        ("json", "\"verdict\":\"fail\""),
+        ("yaml", "\nverdict: fail\n"),
+        ("urdf", "verdict FAIL (rmse_m)"),
+        ("tf", "verdict FAIL (rmse_m)"),
+        ("tf-params", "verdict FAIL (rmse_m)"),
+        ("autoware", "verdict FAIL (rmse_m)"),
+    ] {
+        let resp = app
+            .clone()
+            .oneshot(
+                Request::get(format!("/v1/sessions/{id}/extrinsics?format={fmt}"))
+                    .body(Body::empty())
+                    .unwrap(),
+            )
+            .await
+            .unwrap();
+        assert_eq!(resp.status(), StatusCode::OK, "{fmt}");
+        assert_eq!(resp.headers()["caltag-verdict"], "fail", "{fmt}");
+        let bytes = resp.into_body().collect().await.unwrap().to_bytes();
+        let text = String::from_utf8_lossy(&bytes);
+        assert!(text.contains(needle), "{fmt}: {text}");
+    }
+    for (query, code) in [
+        ("format=xml", "malformed_request"),
+        ("parent=/lidar", "malformed_request"),
+        ("parent=radar", "malformed_request"),
+    ] {
+        expect_error(
+            &app,
+            "GET",
+            &format!("/v1/sessions/{id}/extrinsics?{query}"),
+            None,
+            vec![],
+            (StatusCode::BAD_REQUEST, code),
+        )
+        .await;
     }
     // Excluding a position changes what the next solve uses.
     let (s, v) = call(
@@ -946,10 +1048,10 @@ struct LookupsFail(Arc<SqliteStore>, std::sync::atomic::AtomicUsize);
 impl caltag::store::Store for LookupsFail {
     fn create_session(
         &self,
-        new: caltag::session::model::NewSession,
+        new: caltag::store::model::NewSession,
     ) -> caltag::store::BoxFuture<
         '_,
-        Result<caltag::session::model::Session, caltag::store::StoreError>,
+        Result<caltag::store::model::Session, caltag::store::StoreError>,
     > {
         self.0.create_session(new)
     }
@@ -958,7 +1060,7 @@ impl caltag::store::Store for LookupsFail {
         id: &'a str,
     ) -> caltag::store::BoxFuture<
         'a,
-        Result<caltag::session::model::Session, caltag::store::StoreError>,
+        Result<caltag::store::model::Session, caltag::store::StoreError>,
     > {
         if self
             .1
@@ -977,7 +1079,7 @@ impl caltag::store::Store for LookupsFail {
         limit: usize,
     ) -> caltag::store::BoxFuture<
         'a,
-        Result<caltag::store::Page<caltag::session::model::Session>, caltag::store::StoreError>,
+        Result<caltag::store::Page<caltag::store::model::Session>, caltag::store::StoreError>,
     > {
         self.0.list_sessions(station, after, limit)
     }
@@ -989,10 +1091,10 @@ impl caltag::store::Store for LookupsFail {
     }
     fn add_detection(
         &self,
-        new: caltag::session::model::NewDetection,
+        new: caltag::store::model::NewDetection,
     ) -> caltag::store::BoxFuture<
         '_,
-        Result<caltag::session::model::DetectionRecord, caltag::store::StoreError>,
+        Result<caltag::store::model::DetectionRecord, caltag::store::StoreError>,
     > {
         self.0.add_detection(new)
     }
@@ -1001,7 +1103,7 @@ impl caltag::store::Store for LookupsFail {
         session_id: &'a str,
     ) -> caltag::store::BoxFuture<
         'a,
-        Result<Vec<caltag::session::model::DetectionRecord>, caltag::store::StoreError>,
+        Result<Vec<caltag::store::model::DetectionRecord>, caltag::store::StoreError>,
     > {
         self.0.list_detections(session_id)
     }
@@ -1009,7 +1111,7 @@ impl caltag::store::Store for LookupsFail {
         &'a self,
         session_id: &'a str,
         position: i64,
-        state: Option<caltag::session::model::Override>,
+        state: Option<caltag::store::model::Override>,
     ) -> caltag::store::BoxFuture<'a, Result<(), caltag::store::StoreError>> {
         self.0.set_override(session_id, position, state)
     }
@@ -1018,7 +1120,7 @@ impl caltag::store::Store for LookupsFail {
         session_id: &'a str,
     ) -> caltag::store::BoxFuture<
         'a,
-        Result<Vec<(i64, caltag::session::model::Override)>, caltag::store::StoreError>,
+        Result<Vec<(i64, caltag::store::model::Override)>, caltag::store::StoreError>,
     > {
         self.0.list_overrides(session_id)
     }
@@ -1028,7 +1130,7 @@ impl caltag::store::Store for LookupsFail {
         solution: serde_json::Value,
     ) -> caltag::store::BoxFuture<
         'a,
-        Result<caltag::session::model::SolutionRecord, caltag::store::StoreError>,
+        Result<caltag::store::model::SolutionRecord, caltag::store::StoreError>,
     > {
         self.0.add_solution(session_id, solution)
     }
@@ -1037,7 +1139,7 @@ impl caltag::store::Store for LookupsFail {
         session_id: &'a str,
     ) -> caltag::store::BoxFuture<
         'a,
-        Result<Option<caltag::session::model::SolutionRecord>, caltag::store::StoreError>,
+        Result<Option<caltag::store::model::SolutionRecord>, caltag::store::StoreError>,
     > {
         self.0.latest_solution(session_id)
     }

@@ -3,11 +3,9 @@
 //! there; retrying the unacknowledged uploads with their `Idempotency-Key` stores each once.
 #![cfg(all(feature = "service", feature = "cli", unix))]
 
-mod common;
-
+use crate::common::{Server, detection_id, http, start};
 use caltag::formats::npy;
 use caltag::sim::{RadarSim, Scene, SceneKind, Target};
-use common::{Server, detection_id, http, start};
 use std::collections::{BTreeMap, BTreeSet};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};

@@ -3,12 +3,12 @@
 //! bounded queue absorbs by dropping frames, never correspondences.
 #![cfg(feature = "service")]
 
-mod common;
+use crate::common;
 
+use crate::common::query;
 use caltag::formats::{cdr, npy};
 use caltag::sim::lidar::LidarSim;
 use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
-use common::query;
 use std::time::Duration;
 use zenoh::qos::CongestionControl;
 
@@ -551,4 +551,150 @@ async fn the_same_bad_input_gets_the_same_code_through_either_door() {
     }
     run.client.close().await.unwrap();
     run.server.stop().await;
+}
+
+/// `api/zenoh-access.json5`, the documented access-control config, as `zenoh.config_file`:
+/// with every peer made to log in, listening on every interface needs no `--insecure`; a peer
+/// without the right password never connects; each station's user reaches its own station's
+/// keys and nothing of another's.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn zenoh_users_reach_only_their_own_station() {
+    let dir = std::env::temp_dir().join(format!("caltag-zenoh-acl-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let users = dir.join("users.txt");
+    std::fs::write(&users, "eol-1:eol-1-secret-0001\neol-2:eol-2-secret-0002\n").unwrap();
+    let documented = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/api/zenoh-access.json5"
+    ))
+    .unwrap();
+    assert!(documented.contains("/etc/caltag/zenoh-users.txt"));
+    let file = dir.join("zenoh.json5");
+    std::fs::write(
+        &file,
+        documented.replace("/etc/caltag/zenoh-users.txt", users.to_str().unwrap()),
+    )
+    .unwrap();
+
+    let port = common::free_port();
+    let config = caltag::config::ServiceConfig {
+        data_dir: dir.join("data"),
+        dsp_threads: 1,
+        zenoh: caltag::config::ZenohConfig {
+            listen: vec![format!("tcp/0.0.0.0:{port}")],
+            config_file: Some(file),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    config
+        .validate()
+        .expect("a Zenoh door whose peers must log in may listen on every interface");
+    let mut open = config.clone();
+    open.zenoh.config_file = None;
+    let e = open.validate().unwrap_err().to_string();
+    assert!(e.contains("0.0.0.0") && e.contains("--insecure"), "{e}");
+    let server = common::InProcess::start(config).await;
+
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let login = |user: Option<(&str, &str)>| {
+        let mut c = caltag::api::zenoh::zenoh_config(&caltag::config::ZenohConfig {
+            listen: vec![],
+            connect: vec![endpoint.clone()],
+            ..Default::default()
+        })
+        .unwrap();
+        if let Some((user, password)) = user {
+            c.insert_json5("transport/auth/usrpwd/user", &format!("\"{user}\""))
+                .unwrap();
+            c.insert_json5("transport/auth/usrpwd/password", &format!("\"{password}\""))
+                .unwrap();
+        }
+        c
+    };
+    let eol1 = connect_within(login(Some(("eol-1", "eol-1-secret-0001"))), 100)
+        .await
+        .expect("eol-1 with its password connects");
+    for (who, c) in [
+        ("a peer without credentials", login(None)),
+        (
+            "eol-1 with a wrong password",
+            login(Some(("eol-1", "eol-1-secret-0002"))),
+        ),
+        (
+            "an unknown user",
+            login(Some(("eol-9", "eol-9-secret-0009"))),
+        ),
+    ] {
+        assert!(connect_within(c, 10).await.is_none(), "{who} connected");
+    }
+    let eol2 = connect_within(login(Some(("eol-2", "eol-2-secret-0002"))), 100)
+        .await
+        .expect("eol-2 with its password connects");
+
+    create(&eol1, "eol-1", "veh-1").await;
+    let config = serde_json::to_vec(&serde_json::json!({
+        "radar": caltag::radar::RadarConfig::paper()
+    }))
+    .unwrap();
+    let stolen = reach(&eol1, "caltag/eol-2/veh-9/create", Some(config.clone())).await;
+    assert!(
+        stolen.is_empty(),
+        "eol-1 created a session of eol-2: {stolen:?}"
+    );
+    let peek = reach(&eol2, "caltag/eol-1/veh-1/state", None).await;
+    assert!(peek.is_empty(), "eol-2 read eol-1's session: {peek:?}");
+    let own = reach(&eol2, "caltag/eol-2/veh-9/state", None).await;
+    assert_eq!(
+        own.iter()
+            .map(|a| a["error"]["code"].as_str().unwrap_or("ok"))
+            .collect::<Vec<_>>(),
+        ["not_found"],
+        "eol-2 reaches its own keys, and eol-1's attempt made no session there: {own:?}"
+    );
+    let mine = reach(&eol1, "caltag/eol-1/veh-1/state", None).await;
+    assert_eq!(mine.len(), 1, "{mine:?}");
+    assert_eq!(mine[0]["session"]["id"], "veh-1", "{mine:?}");
+
+    eol1.close().await.unwrap();
+    eol2.close().await.unwrap();
+    server.stop().await;
+}
+
+/// A Zenoh session that reached a peer within `tries` attempts 50 ms apart, or `None`.
+async fn connect_within(config: zenoh::Config, tries: usize) -> Option<zenoh::Session> {
+    for _ in 0..tries {
+        if let Ok(s) = zenoh::open(config.clone()).await {
+            if s.info().peers_zid().await.next().is_some() {
+                return Some(s);
+            }
+            s.close().await.unwrap();
+        }
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    None
+}
+
+/// Every answer to a query within 3 s (replies and error replies), as JSON; none when the
+/// query reached no queryable.
+async fn reach(
+    z: &zenoh::Session,
+    selector: &str,
+    payload: Option<Vec<u8>>,
+) -> Vec<serde_json::Value> {
+    let get = z.get(selector).timeout(Duration::from_secs(3));
+    let get = match payload {
+        Some(p) => get.payload(p),
+        None => get,
+    };
+    let replies = get.await.unwrap();
+    let mut answers = Vec::new();
+    while let Ok(r) = replies.recv_async().await {
+        answers.push(match r.into_result() {
+            Ok(s) => json(&s.payload().to_bytes()),
+            Err(e) => json(&e.payload().to_bytes()),
+        });
+    }
+    answers
 }

@@ -9,12 +9,12 @@
 //! (same key) an upload whose detection it has not seen within a few seconds.
 #![cfg(all(feature = "service", feature = "cli", unix))]
 
-mod common;
+use crate::common;
 
+use crate::common::{InProcess, PgDatabase, Server, detection_id, http};
 use caltag::formats::{cdr, npy, pcd};
 use caltag::sim::lidar::LidarSim;
 use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
-use common::{InProcess, PgDatabase, Server, detection_id, http};
 use std::collections::{BTreeMap, BTreeSet};
 use std::net::SocketAddr;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -693,8 +693,8 @@ async fn lone_replica(
 /// standby meanwhile: the sample the dead holder never processed is stored once.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_takeover_by_query_replays_the_standby_samples() {
-    use caltag::session::model::{NewSession, SessionConfig};
     use caltag::store::Store;
+    use caltag::store::model::{NewSession, SessionConfig};
     let Some((db, replica_b, z, store)) = lone_replica("fleet_query_takeover").await else {
         return;
     };
@@ -709,6 +709,7 @@ async fn a_takeover_by_query_replays_the_standby_samples() {
                 solver: Default::default(),
                 pairing: Default::default(),
                 tolerances: Default::default(),
+                export: Default::default(),
             },
         })
         .await

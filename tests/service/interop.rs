@@ -4,7 +4,7 @@
 //! (CALTAG_INTEROP_PYTHON); elsewhere the test is skipped with a loud line.
 #![cfg(feature = "service")]
 
-mod common;
+use crate::common;
 
 use caltag::formats::npy;
 use caltag::sim::lidar::LidarSim;
@@ -14,7 +14,7 @@ use std::process::Command;
 fn python_with_interop_packages() -> Option<String> {
     let python = std::env::var("CALTAG_INTEROP_PYTHON").unwrap_or_else(|_| "python3".into());
     let ok = Command::new(&python)
-        .args(["-c", "import zenoh, rosbags, numpy"])
+        .args(["-c", "import zenoh, rosbags, numpy, yaml, yourdfpy"])
         .output()
         .is_ok_and(|o| o.status.success());
     if ok {
@@ -22,10 +22,10 @@ fn python_with_interop_packages() -> Option<String> {
     }
     assert!(
         std::env::var_os("CI").is_none(),
-        "`{python}` lacks eclipse-zenoh, rosbags or numpy under CI (.ci/run installs them)"
+        "`{python}` lacks eclipse-zenoh, rosbags, numpy, PyYAML or yourdfpy under CI (.ci/run installs them)"
     );
     eprintln!(
-        "\n*** SKIPPED: {python} lacks eclipse-zenoh, rosbags or numpy (set CALTAG_INTEROP_PYTHON) ***\n"
+        "\n*** SKIPPED: {python} lacks eclipse-zenoh, rosbags, numpy, PyYAML or yourdfpy (set CALTAG_INTEROP_PYTHON) ***\n"
     );
     None
 }
@@ -106,6 +106,60 @@ async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
     );
     assert!(terr < 0.01 && yerr < 0.2, "{sol}");
     assert_eq!(sol["positions"].as_array().unwrap().len(), 9);
+
+    // The exports, read by yourdfpy, PyYAML and tf2's flags, map the stored radar positions
+    // onto the LiDAR ones with the solve's residuals: first in the frames the session was
+    // created with, then in frames the request names.
+    let addr = server.http;
+    let (status, urdf) = tokio::task::spawn_blocking(move || {
+        common::http(
+            addr,
+            "GET",
+            "/v1/sessions/veh-py/extrinsics?format=urdf",
+            &[],
+            &[],
+        )
+    })
+    .await
+    .unwrap()
+    .unwrap();
+    assert_eq!(status, 200);
+    let urdf = urdf.as_str().unwrap_or_default().to_string();
+    assert!(
+        urdf.contains("<link name=\"roof_lidar\"/>")
+            && urdf.contains("xyz=")
+            && urdf.contains(" -1.35\""),
+        "{urdf}"
+    );
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/interop/exports_check.py"
+    );
+    let base = format!("http://{}", server.http);
+    for (parent, child) in [
+        ("roof_lidar", "bumper_radar"),
+        ("base_lidar", "front_radar"),
+    ] {
+        let out = tokio::process::Command::new(&python)
+            .args([script, &base, "veh-py", parent, child, "-1.35"])
+            .output()
+            .await
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "exports check ({parent} → {child}) failed:\n{stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let report: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+        println!("exports ({parent} → {child}): {report}");
+        for (format, worst) in report["worst_mismatch_m"].as_object().unwrap() {
+            // Each format writes the solution's f64s in full, so the mapping reproduces the
+            // residuals to rounding.
+            assert!(worst.as_f64().unwrap() < 1e-9, "{format}: {report}");
+        }
+        assert_eq!(report["pairs"], 9);
+    }
     server.stop().await;
     let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,0 +1,114 @@
+//! What a solve request may change of a session's solver options and tolerances, read the same
+//! for both doors.
+
+use crate::calib::robust::NoiseModel;
+use crate::calib::{Method, SolveOptions};
+use crate::store::model::Tolerances;
+use serde::{Deserialize, Serialize};
+
+/// What one solve changes of the session's solver options and tolerances: an absent field
+/// keeps the session's value, `noise` replaces the session's noise model whole.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct SolveOverrides {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<Method>,
+    /// RANSAC inlier threshold (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub inlier_threshold_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub noise: Option<NoiseModel>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub estimate_range_bias: Option<bool>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub protocol_train: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub protocol_repeats: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub seed: Option<u64>,
+    /// Farthest fiducial range (m).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_range_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tolerances: Option<ToleranceOverrides>,
+}
+
+/// What one solve changes of the session's tolerances.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct ToleranceOverrides {
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_rmse_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_test_rmse_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_sigma_xy_m: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_sigma_yaw_rad: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub min_inliers: Option<usize>,
+}
+
+impl SolveOverrides {
+    /// Reads overrides from a request's JSON (`null` is none), naming the field that is wrong:
+    /// `tolerances.max_rmse_m: invalid type: string "a", expected f64`.
+    pub fn from_json(v: serde_json::Value) -> Result<SolveOverrides, String> {
+        match &v {
+            serde_json::Value::Null => return Ok(SolveOverrides::default()),
+            serde_json::Value::Object(_) => {}
+            // serde reads a struct from an array too (fields by position): refused here.
+            other => {
+                let kind = match other {
+                    serde_json::Value::Array(_) => "an array",
+                    serde_json::Value::String(_) => "a string",
+                    serde_json::Value::Number(_) => "a number",
+                    _ => "a boolean",
+                };
+                return Err(format!(
+                    "solve overrides must be a JSON object of option names, not {kind}"
+                ));
+            }
+        }
+        serde_path_to_error::deserialize(v).map_err(|e| {
+            let path = e.path().to_string();
+            if path == "." {
+                e.into_inner().to_string()
+            } else {
+                format!("{path}: {}", e.into_inner())
+            }
+        })
+    }
+
+    /// The session's options and tolerances with these applied, each checked against its range.
+    pub fn apply(
+        &self,
+        solver: &SolveOptions,
+        tolerances: &Tolerances,
+    ) -> Result<(SolveOptions, Tolerances), String> {
+        fn set<T: Copy>(field: &mut T, over: Option<T>) {
+            if let Some(v) = over {
+                *field = v;
+            }
+        }
+        let mut s = solver.clone();
+        set(&mut s.method, self.method);
+        set(&mut s.inlier_threshold_m, self.inlier_threshold_m);
+        set(&mut s.noise, self.noise);
+        set(&mut s.estimate_range_bias, self.estimate_range_bias);
+        set(&mut s.protocol_train, self.protocol_train);
+        set(&mut s.protocol_repeats, self.protocol_repeats);
+        set(&mut s.seed, self.seed);
+        set(&mut s.max_range_m, self.max_range_m);
+        let mut t = tolerances.clone();
+        if let Some(o) = &self.tolerances {
+            set(&mut t.max_rmse_m, o.max_rmse_m);
+            set(&mut t.max_test_rmse_m, o.max_test_rmse_m);
+            set(&mut t.max_sigma_xy_m, o.max_sigma_xy_m);
+            set(&mut t.max_sigma_yaw_rad, o.max_sigma_yaw_rad);
+            set(&mut t.min_inliers, o.min_inliers);
+        }
+        s.validate()?;
+        t.validate()?;
+        Ok((s, t))
+    }
+}
