@@ -495,13 +495,57 @@ pub fn lzf_decompress(input: &[u8], expected: usize) -> Result<Vec<u8>, PcdError
     Ok(out)
 }
 
-/// A valid LZF stream of literal runs only; enough for writing test fixtures and scans.
-pub fn lzf_literal(input: &[u8]) -> Vec<u8> {
-    let mut out = Vec::with_capacity(input.len() + input.len() / 32 + 1);
-    for chunk in input.chunks(32) {
-        out.push((chunk.len() - 1) as u8);
-        out.extend_from_slice(chunk);
+/// LZF compression (liblzf's format): each position's next three bytes are hashed, and a
+/// match with the last position of the same hash within 8 KiB becomes a back-reference of up
+/// to 264 bytes; the rest goes out as literal runs of at most 32.
+pub fn lzf_compress(input: &[u8]) -> Vec<u8> {
+    const HASH_BITS: u32 = 14;
+    const MAX_OFFSET: usize = 1 << 13;
+    const MAX_MATCH: usize = (1 << 8) + (1 << 3);
+    let hash = |i: usize| -> usize {
+        let v = u32::from(input[i]) << 16 | u32::from(input[i + 1]) << 8 | u32::from(input[i + 2]);
+        (v.wrapping_mul(2_654_435_761) >> (32 - HASH_BITS)) as usize
+    };
+    let literals = |out: &mut Vec<u8>, run: &[u8]| {
+        for chunk in run.chunks(32) {
+            out.push((chunk.len() - 1) as u8);
+            out.extend_from_slice(chunk);
+        }
+    };
+    let n = input.len();
+    let mut out = Vec::with_capacity(n + n / 32 + 1);
+    let mut last = vec![usize::MAX; 1 << HASH_BITS];
+    let (mut i, mut pending) = (0, 0);
+    while i + 2 < n {
+        let h = hash(i);
+        let r = last[h];
+        last[h] = i;
+        if r == usize::MAX || i - r > MAX_OFFSET || input[r..r + 3] != input[i..i + 3] {
+            i += 1;
+            continue;
+        }
+        let most = MAX_MATCH.min(n - i);
+        let mut len = 3;
+        while len < most && input[r + len] == input[i + len] {
+            len += 1;
+        }
+        literals(&mut out, &input[pending..i]);
+        let (offset, extra) = (i - r - 1, len - 2);
+        let high = (offset >> 8) as u8;
+        if extra < 7 {
+            out.push((extra as u8) << 5 | high);
+        } else {
+            out.push(7 << 5 | high);
+            out.push((extra - 7) as u8);
+        }
+        out.push(offset as u8);
+        for k in i + 1..(i + len).min(n.saturating_sub(2)) {
+            last[hash(k)] = k;
+        }
+        i += len;
+        pending = i;
     }
+    literals(&mut out, &input[pending..]);
     out
 }
 
@@ -554,7 +598,7 @@ pub fn write(xyz: &[[f64; 3]], intensity: Option<&[f64]>, encoding: Encoding) ->
                     raw.extend_from_slice(&value(p, f).to_le_bytes());
                 }
             }
-            let c = lzf_literal(&raw);
+            let c = lzf_compress(&raw);
             let mut out = h.into_bytes();
             out.extend_from_slice(&(c.len() as u32).to_le_bytes());
             out.extend_from_slice(&(raw.len() as u32).to_le_bytes());
@@ -602,6 +646,41 @@ mod tests {
         assert_eq!(c.xyz, cloud()[..2].to_vec());
         assert_eq!(c.intensity.unwrap(), vec![100.0, 101.0]);
         assert_eq!(c.viewpoint[..3], [1.0, 2.0, 3.0]);
+    }
+
+    #[test]
+    fn lzf_compression_round_trips_and_compresses() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let random: Vec<u8> = (0..20_000).map(|_| rng.random()).collect();
+        let runs: Vec<u8> = (0..20_000).map(|i| (i / 700) as u8).collect();
+        let periodic: Vec<u8> = (0..20_000).map(|i| (i % 37) as u8).collect();
+        // A scan as binary_compressed lays it out: each field's float32s in a row.
+        let scan: Vec<u8> = (0..3)
+            .flat_map(|f| {
+                (0..5000).flat_map(move |p| {
+                    let v = (p as f32 * 0.01).sin() * 10.0 + f as f32;
+                    ((v * 200.0).round() / 200.0).to_le_bytes()
+                })
+            })
+            .collect();
+        for (name, data) in [
+            ("empty", vec![]),
+            ("one byte", vec![9]),
+            ("two bytes", vec![9, 9]),
+            ("zeros", vec![0; 10_000]),
+            ("random", random.clone()),
+            ("runs", runs),
+            ("periodic", periodic.clone()),
+            ("scan", scan.clone()),
+        ] {
+            let c = lzf_compress(&data);
+            assert_eq!(lzf_decompress(&c, data.len()).unwrap(), data, "{name}");
+        }
+        // Incompressible data grows by a control byte per 32; repeats shrink.
+        assert!(lzf_compress(&random).len() <= random.len() + random.len() / 32 + 1);
+        assert!(lzf_compress(&vec![0; 10_000]).len() < 200);
+        assert!(lzf_compress(&periodic).len() < periodic.len() / 20);
     }
 
     #[test]
