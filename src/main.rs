@@ -9,11 +9,14 @@ use caltag::radar::corner::{CornerDetector, CornerOutcome, CornerWindow};
 use caltag::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
 use caltag::sim::lidar::{Head, LidarSim};
 use caltag::sim::{Noise, OutputDtype, Pose2, RadarSim, Scene, SceneKind, Target};
+use clap::builder::TypedValueParser;
 use clap::{Parser, Subcommand, ValueEnum};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-/// Exit status when the input was fine but no fiducial was found.
+/// Exit statuses: 0 done (a fiducial found), 1 bad input or a failure (one line on stderr
+/// naming it), 2 a usage error (an unknown flag, a missing or malformed argument: clap's
+/// message and usage), 3 the input was fine but no fiducial was found.
 const EXIT_NOT_FOUND: u8 = 3;
 
 #[derive(Parser)]
@@ -45,6 +48,8 @@ enum Command {
     },
     /// Solve the extrinsic from radar/LiDAR pairs (JSON).
     Solve {
+        /// Pairs (JSON): a list of {"radar": DETECTION, "lidar": DETECTION}, each as `detect`
+        /// prints it or just x_m/y_m (range_m/azimuth_rad on the radar side).
         pairs: PathBuf,
         /// Solver options (JSON: method, inlier_threshold_m, noise, estimate_range_bias, ...).
         #[arg(long)]
@@ -55,24 +60,31 @@ enum Command {
     },
     /// Reproduce the paper's experiments on the simulator.
     Experiment {
+        /// Which experiment (all runs every one).
         #[arg(value_enum)]
         which: ExperimentKind,
+        /// Folder for the results: NAME.json, NAME.md and the NAME.png / NAME.svg chart.
         #[arg(long)]
         out: PathBuf,
+        /// First seed of the simulated runs.
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Calibration runs per configuration.
         #[arg(long, default_value_t = 10)]
         trials: usize,
+        /// Where the sensors sit and what holds the fiducial.
         #[arg(long, value_enum, default_value_t = GeometryArg::Station)]
         geometry: GeometryArg,
     },
     /// Demo on simulated data: tag vs corner reflector in the open, indoor and cluttered scenes.
     Demo {
+        /// Calibrations per scene and fiducial.
         #[arg(long, default_value_t = 20)]
         trials: u64,
+        /// First seed of the simulated runs.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Where the sensors sit and what holds the fiducial.
         #[arg(long, value_enum, default_value_t = GeometryArg::Station)]
         geometry: GeometryArg,
     },
@@ -114,8 +126,10 @@ enum BenchWhat {
     Radar {
         /// A radar cube (.npy); its config with --config.
         frame: Option<PathBuf>,
+        /// Radar config (JSON) of --frame; the paper's radar when absent.
         #[arg(long)]
         config: Option<PathBuf>,
+        /// Rounds per stage (the medians are over these).
         #[arg(long, default_value_t = 200)]
         iterations: usize,
     },
@@ -125,6 +139,7 @@ enum BenchWhat {
 enum DetectSensor {
     /// Find the tag (or, with --window, a corner reflector) in a radar cube (.npy).
     Radar {
+        /// The radar cube (.npy: rx × chirps × samples, int16, float or complex).
         frame: PathBuf,
         /// Radar config (JSON); the paper's radar when absent.
         #[arg(long)]
@@ -135,6 +150,7 @@ enum DetectSensor {
     },
     /// Find the fiducial in a LiDAR scan (.pcd or N×3/N×4 .npy); several scans are merged.
     Lidar {
+        /// One or more scans of one dwell (.pcd ascii/binary/binary_compressed, or .npy).
         #[arg(required = true)]
         scans: Vec<PathBuf>,
         /// LiDAR config (JSON); defaults find the tag board.
@@ -189,8 +205,11 @@ enum ScanFormat {
 /// The scene, target and sensor pose shared by both simulators.
 #[derive(clap::Args)]
 struct SceneArgs {
-    #[arg(long, default_value = "cluttered")]
+    /// Preset scene: open (weak distant clutter), indoor (walls), cluttered (metal gates and
+    /// columns 10–20 dB above a corner reflector).
+    #[arg(long, default_value = "cluttered", value_parser = clap::builder::PossibleValuesParser::new(["open", "indoor", "cluttered"]).map(|s| s.parse::<SceneKind>().expect("listed")))]
     scene: SceneKind,
+    /// The fiducial placed in the scene.
     #[arg(long, value_enum, default_value = "tag")]
     target: TargetKind,
     /// Target position X,Y in the scene frame (m).
@@ -199,6 +218,7 @@ struct SceneArgs {
     /// Sensor pose X,Y,YAW_DEG in the scene frame.
     #[arg(long, value_parser = parse_pose, allow_hyphen_values = true)]
     pose: Option<Pose2>,
+    /// Seed of the simulator's noise and random phases.
     #[arg(long, default_value_t = 0)]
     seed: u64,
     /// A station as found: the scene's kerb or loading ramp (a hall's ceiling), a sign on a
@@ -207,6 +227,7 @@ struct SceneArgs {
     /// --scene-seed to simulate one scene.
     #[arg(long)]
     station: bool,
+    /// Seed of the --station distractors' placement.
     #[arg(long, default_value_t = 0)]
     scene_seed: u64,
     /// Height of the target's centre above the floor (m); 0.5 with --station, else 1.0.
@@ -261,6 +282,7 @@ enum SimulateSensor {
 struct SimulateLidar {
     #[command(flatten)]
     scene: SceneArgs,
+    /// The LiDAR head: beams and their elevations.
     #[arg(long, value_enum, default_value = "os1-64")]
     head: HeadKind,
     /// Height of the LiDAR above the floor (m); from 1.5 m it sits on a car's roof, whose
@@ -270,8 +292,10 @@ struct SimulateLidar {
     /// Where the target faces (the radar), X,Y.
     #[arg(long, value_parser = parse_xy, allow_hyphen_values = true)]
     facing: Option<[f64; 2]>,
+    /// File format of the scan.
     #[arg(long, value_enum, default_value = "pcd")]
     format: ScanFormat,
+    /// Where to write the scan.
     #[arg(short = 'o', long)]
     output: PathBuf,
 }
@@ -286,11 +310,13 @@ struct SimulateRadar {
     /// Per-sample SNR of the target's first harmonic (dB); default: 2 counts of noise.
     #[arg(long, allow_hyphen_values = true)]
     snr_db: Option<f64>,
+    /// Sample type of the written cube.
     #[arg(long, value_enum, default_value = "int16")]
     dtype: Dtype,
     /// Tag oscillator offset (ppm).
     #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
     oscillator_ppm: f64,
+    /// Where to write the cube (.npy).
     #[arg(short = 'o', long)]
     output: PathBuf,
     /// Also write the radar config the frame belongs to.
@@ -615,6 +641,8 @@ fn experiment(
 #[cfg(feature = "service")]
 #[derive(clap::Args)]
 struct ServeFlags {
+    /// HTTP address to listen on (default 127.0.0.1:8080); off loopback it needs station
+    /// tokens or --insecure.
     #[arg(long)]
     listen: Option<String>,
     /// Data directory (default ./caltag-data).
@@ -965,5 +993,37 @@ fn main() -> ExitCode {
             eprintln!("error: {}", format!("{e:#}").replace('\n', " "));
             ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    /// Every subcommand, positional and flag says what it is in `--help`.
+    #[test]
+    fn every_argument_has_help() {
+        fn walk(c: &clap::Command, path: &str, missing: &mut Vec<String>) {
+            let here = format!("{path} {}", c.get_name());
+            if c.get_about().is_none() && !path.is_empty() {
+                missing.push(format!("{here} (the subcommand)"));
+            }
+            for a in c.get_arguments() {
+                let id = a.get_id().as_str();
+                if id != "help" && id != "version" && a.get_help().is_none() {
+                    missing.push(format!("{here} {id}"));
+                }
+            }
+            for sub in c.get_subcommands() {
+                if sub.get_name() != "help" {
+                    walk(sub, &here, missing);
+                }
+            }
+        }
+        let mut missing = Vec::new();
+        walk(&Cli::command(), "", &mut missing);
+        assert!(missing.is_empty(), "no help for: {missing:#?}");
+        Cli::command().debug_assert();
     }
 }

@@ -478,3 +478,37 @@ fn detect_lidar_with_the_other_positions_as_scenery() {
     assert_eq!(missing.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&missing.stderr).contains("nope.pcd"));
 }
+
+/// The documented exit codes: 2 for usage errors (clap's message, the usage or a pointer to
+/// `--help`), 1 for bad input;
+/// and `--help` lists the values a flag takes.
+#[test]
+fn usage_errors_exit_2_and_help_lists_values() {
+    for args in [
+        &["detect", "radar"][..],
+        &["simulate", "radar", "--scene", "forest", "-o", "x.npy"],
+        &["demo", "--trials", "many"],
+        &["no-such-command"],
+        &["solve", "--bogus", "p.json"],
+    ] {
+        let out = caltag(args);
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert!(
+            err.starts_with("error:") && (err.contains("Usage:") || err.contains("--help")),
+            "{args:?}: {err}"
+        );
+    }
+    let out = caltag(&["detect", "radar", "/nonexistent/frame.npy"]);
+    assert_eq!(out.status.code(), Some(1));
+    let help =
+        String::from_utf8_lossy(&caltag(&["simulate", "radar", "--help"]).stdout).into_owned();
+    for needle in [
+        "[possible values: open, indoor, cluttered]",
+        "[possible values: tag, corner, none]",
+        "[possible values: int16, float32, float64]",
+        "Where to write the cube",
+    ] {
+        assert!(help.contains(needle), "{needle}: {help}");
+    }
+}
