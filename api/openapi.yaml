@@ -534,10 +534,56 @@ paths:
         required: true
         schema:
           type: string
+      - name: parent
+        in: query
+        description: The parent (LiDAR) frame id; the session's `export.parent_frame` when absent.
+        required: false
+        schema:
+          type: string
+      - name: child
+        in: query
+        description: The child (radar) frame id; the session's `export.child_frame` when absent.
+        required: false
+        schema:
+          type: string
       - name: format
         in: query
-        description: json (default), yaml, urdf, tf, tf-params or autoware.
+        description: Only `json` here; the other forms have a path each (`…/extrinsics/urdf`, …).
         required: false
+        schema:
+          type: string
+      responses:
+        '200':
+          description: 'The latest solution and its transform; header `caltag-verdict: pass|fail`'
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Extrinsics'
+        '400':
+          description: A frame name tf2 would refuse, or a `format` other than json (each text form has its own path)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session, or no solution yet
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/extrinsics/autoware:
+    get:
+      tags:
+      - solve
+      operationId: get_autoware
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
         schema:
           type: string
       - name: parent
@@ -552,24 +598,229 @@ paths:
         required: false
         schema:
           type: string
+      - name: format
+        in: query
+        description: Only `json` here; the other forms have a path each (`…/extrinsics/urdf`, …).
+        required: false
+        schema:
+          type: string
       responses:
         '200':
-          description: The latest solution
+          description: 'Autoware''s sensor_kit_calibration.yaml: parent → child → x, y, z, roll, pitch, yaw'
           content:
-            application/json:
-              schema:
-                $ref: '#/components/schemas/Extrinsics'
             application/yaml:
               schema:
                 type: string
-            application/xml:
+        '400':
+          description: A frame name tf2 would refuse
+          content:
+            application/json:
               schema:
-                type: string
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session, or no solution yet
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/extrinsics/tf:
+    get:
+      tags:
+      - solve
+      operationId: get_tf
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      - name: parent
+        in: query
+        description: The parent (LiDAR) frame id; the session's `export.parent_frame` when absent.
+        required: false
+        schema:
+          type: string
+      - name: child
+        in: query
+        description: The child (radar) frame id; the session's `export.child_frame` when absent.
+        required: false
+        schema:
+          type: string
+      - name: format
+        in: query
+        description: Only `json` here; the other forms have a path each (`…/extrinsics/urdf`, …).
+        required: false
+        schema:
+          type: string
+      responses:
+        '200':
+          description: '`ros2 run tf2_ros static_transform_publisher --x … --qw … --frame-id … --child-frame-id …`'
+          content:
             text/plain:
               schema:
                 type: string
         '400':
-          description: Unknown format, or a frame name tf2 would refuse
+          description: A frame name tf2 would refuse
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session, or no solution yet
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/extrinsics/tf-params:
+    get:
+      tags:
+      - solve
+      operationId: get_tf_params
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      - name: parent
+        in: query
+        description: The parent (LiDAR) frame id; the session's `export.parent_frame` when absent.
+        required: false
+        schema:
+          type: string
+      - name: child
+        in: query
+        description: The child (radar) frame id; the session's `export.child_frame` when absent.
+        required: false
+        schema:
+          type: string
+      - name: format
+        in: query
+        description: Only `json` here; the other forms have a path each (`…/extrinsics/urdf`, …).
+        required: false
+        schema:
+          type: string
+      responses:
+        '200':
+          description: A ROS 2 parameters file for static_transform_publisher (translation.*, rotation.*)
+          content:
+            application/yaml:
+              schema:
+                type: string
+        '400':
+          description: A frame name tf2 would refuse
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session, or no solution yet
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/extrinsics/urdf:
+    get:
+      tags:
+      - solve
+      operationId: get_urdf
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      - name: parent
+        in: query
+        description: The parent (LiDAR) frame id; the session's `export.parent_frame` when absent.
+        required: false
+        schema:
+          type: string
+      - name: child
+        in: query
+        description: The child (radar) frame id; the session's `export.child_frame` when absent.
+        required: false
+        schema:
+          type: string
+      - name: format
+        in: query
+        description: Only `json` here; the other forms have a path each (`…/extrinsics/urdf`, …).
+        required: false
+        schema:
+          type: string
+      responses:
+        '200':
+          description: 'A URDF robot: the parent and child links and the fixed joint between them'
+          content:
+            application/xml:
+              schema:
+                type: string
+        '400':
+          description: A frame name tf2 would refuse
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session, or no solution yet
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/extrinsics/yaml:
+    get:
+      tags:
+      - solve
+      operationId: get_yaml
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      - name: parent
+        in: query
+        description: The parent (LiDAR) frame id; the session's `export.parent_frame` when absent.
+        required: false
+        schema:
+          type: string
+      - name: child
+        in: query
+        description: The child (radar) frame id; the session's `export.child_frame` when absent.
+        required: false
+        schema:
+          type: string
+      - name: format
+        in: query
+        description: Only `json` here; the other forms have a path each (`…/extrinsics/urdf`, …).
+        required: false
+        schema:
+          type: string
+      responses:
+        '200':
+          description: 'The latest solution as YAML: verdict, frames, translation, rotation (rpy and quaternion)'
+          content:
+            application/yaml:
+              schema:
+                type: string
+        '400':
+          description: A frame name tf2 would refuse
           content:
             application/json:
               schema:
@@ -623,21 +874,22 @@ paths:
         description: A client retry with the same key stores nothing new and answers with the first record
         required: false
         schema:
-          type:
-          - string
-          - 'null'
+          type: string
       requestBody:
         description: 'One LiDAR scan: N×3 or N×4 .npy, PCD (ascii, binary, binary_compressed), or a ROS 2 sensor_msgs/msg/PointCloud2 in CDR (as rmw_zenoh publishes it); at most max_body_bytes / 12 points, and a compressed PCD expands to at most max_body_bytes'
         content:
           application/x-npy:
             schema:
-              $ref: '#/components/schemas/Binary'
+              type: string
+              contentMediaType: application/x-npy
           application/x-pcd:
             schema:
-              $ref: '#/components/schemas/Binary'
+              type: string
+              contentMediaType: application/x-pcd
           application/x-ros2-pointcloud2-cdr:
             schema:
-              $ref: '#/components/schemas/Binary'
+              type: string
+              contentMediaType: application/x-ros2-pointcloud2-cdr
         required: true
       responses:
         '200':
@@ -742,18 +994,18 @@ paths:
         description: A client retry with the same key stores nothing new and answers with the first record
         required: false
         schema:
-          type:
-          - string
-          - 'null'
+          type: string
       requestBody:
         description: One radar frame, rx × chirps × samples
         content:
           application/octet-stream:
             schema:
-              $ref: '#/components/schemas/Binary'
+              type: string
+              contentMediaType: application/octet-stream
           application/x-npy:
             schema:
-              $ref: '#/components/schemas/Binary'
+              type: string
+              contentMediaType: application/x-npy
         required: true
       responses:
         '200':
@@ -874,10 +1126,6 @@ paths:
       - station_token: []
 components:
   schemas:
-    Binary:
-      type: string
-      format: binary
-      description: A request body of raw bytes, for the document only.
     Cell:
       type: object
       description: One cell of the range–Doppler map.
@@ -1818,7 +2066,7 @@ components:
       - notes
       properties:
         verdict:
-          $ref: '#/components/schemas/Verdict'
+          $ref: '#/components/schemas/TagVerdict'
         notes:
           type: array
           items:
@@ -2270,6 +2518,12 @@ components:
               type: string
               enum:
               - not_found
+    TagVerdict:
+      type: string
+      description: Named `TagVerdict` in the OpenAPI document, apart from a solve's verdict object.
+      enum:
+      - good
+      - degraded
     ToleranceOverrides:
       type: object
       description: What one solve changes of the session's tolerances.

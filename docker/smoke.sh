@@ -121,7 +121,7 @@ cleanup_now
 start -p "127.0.0.1:$port:8080"
 after=$(api GET "/v1/sessions/$sid/detections" | jq length)
 [ "$after" = 8 ] || fail "after a restart on the same volume: $after detections, expected 8"
-api GET "/v1/sessions/$sid/extrinsics?format=urdf" | grep -q '<joint' || fail "no URDF extrinsics after restart"
+api GET "/v1/sessions/$sid/extrinsics/urdf" | grep -q '<joint' || fail "no URDF extrinsics after restart"
 echo "smoke: embedded: clean stop, restart kept all 8 detections and the solution"
 
 # Zenoh from outside the container: the image listens on every interface (CALTAG_ZENOH_LISTEN).

@@ -42,6 +42,11 @@ fn the_document_is_openapi_3_1_and_lists_every_route() {
         ),
         ("/v1/sessions/{id}/solve", &["post"]),
         ("/v1/sessions/{id}/extrinsics", &["get"]),
+        ("/v1/sessions/{id}/extrinsics/yaml", &["get"]),
+        ("/v1/sessions/{id}/extrinsics/urdf", &["get"]),
+        ("/v1/sessions/{id}/extrinsics/tf", &["get"]),
+        ("/v1/sessions/{id}/extrinsics/tf-params", &["get"]),
+        ("/v1/sessions/{id}/extrinsics/autoware", &["get"]),
     ] {
         let item = paths
             .get(route)
@@ -64,7 +69,7 @@ fn the_document_is_openapi_3_1_and_lists_every_route() {
     }
     assert_eq!(
         paths.len(),
-        12,
+        17,
         "a route in the document is not in this list"
     );
     let schemas = doc["components"]["schemas"].as_object().unwrap();

@@ -34,8 +34,9 @@ pub struct Cell {
     pub power_db: f64,
 }
 
+/// Named `TagVerdict` in the OpenAPI document, apart from a solve's verdict object.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema), schema(as = TagVerdict))]
 #[serde(rename_all = "snake_case")]
 pub enum Verdict {
     /// Both harmonics found with SNR to spare.

@@ -41,6 +41,18 @@ impl Format {
         }
     }
 
+    /// The name `?format=` and the export paths use.
+    pub fn name(self) -> &'static str {
+        match self {
+            Format::Json => "json",
+            Format::Yaml => "yaml",
+            Format::Urdf => "urdf",
+            Format::Tf => "tf",
+            Format::TfParams => "tf-params",
+            Format::Autoware => "autoware",
+        }
+    }
+
     pub fn media_type(self) -> &'static str {
         match self {
             Format::Json => "application/json",

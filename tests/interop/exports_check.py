@@ -64,7 +64,7 @@ frames = f"parent={parent}&child={child}"
 transforms = {}
 verdicts = {}
 
-text, headers = get(f"extrinsics?format=urdf&{frames}")
+text, headers = get(f"extrinsics/urdf?{frames}")
 verdicts["urdf"] = headers.get("caltag-verdict")
 robot = yourdfpy.URDF.load(io.StringIO(text), load_meshes=False, build_scene_graph=True)
 assert [j for j in robot.joint_names] == [f"{parent}_to_{child}"], robot.joint_names
@@ -72,7 +72,7 @@ assert set(robot.link_map) == {parent, child}, list(robot.link_map)
 assert robot.joint_map[f"{parent}_to_{child}"].type == "fixed"
 transforms["urdf"] = robot.get_transform(frame_to=child, frame_from=parent)
 
-text, headers = get(f"extrinsics?format=tf&{frames}")
+text, headers = get(f"extrinsics/tf?{frames}")
 verdicts["tf"] = headers.get("caltag-verdict")
 line = [l for l in text.splitlines() if l.startswith("ros2 run")][0]
 words = shlex.split(line)
@@ -85,7 +85,7 @@ transforms["tf"] = homogeneous(
     [float(flags[k]) for k in ["--x", "--y", "--z"]],
 )
 
-text, headers = get(f"extrinsics?format=tf-params&{frames}")
+text, headers = get(f"extrinsics/tf-params?{frames}")
 verdicts["tf-params"] = headers.get("caltag-verdict")
 p = yaml.safe_load(text)["/**"]["ros__parameters"]
 assert (p["frame_id"], p["child_frame_id"]) == (parent, child)
@@ -93,12 +93,12 @@ transforms["tf-params"] = homogeneous(
     quat_matrix(*(p["rotation"][k] for k in "xyzw")), [p["translation"][k] for k in "xyz"]
 )
 
-text, headers = get(f"extrinsics?format=autoware&{frames}")
+text, headers = get(f"extrinsics/autoware?{frames}")
 verdicts["autoware"] = headers.get("caltag-verdict")
 a = yaml.safe_load(text)[parent][child]
 transforms["autoware"] = homogeneous(rpy_matrix(a["roll"], a["pitch"], a["yaw"]), [a["x"], a["y"], a["z"]])
 
-text, headers = get(f"extrinsics?format=json&{frames}")
+text, headers = get(f"extrinsics?{frames}")
 verdicts["json"] = headers.get("caltag-verdict")
 sol = json.loads(text)
 t = sol["transform"]
@@ -108,7 +108,7 @@ transforms["json"] = np.array(t["matrix"])
 q = homogeneous(quat_matrix(*t["quaternion_xyzw"]), t["translation_m"])
 assert np.allclose(q, transforms["json"], atol=1e-12), (q, t["matrix"])
 
-text, headers = get(f"extrinsics?format=yaml&{frames}")
+text, headers = get(f"extrinsics/yaml?{frames}")
 verdicts["yaml"] = headers.get("caltag-verdict")
 y = yaml.safe_load(text)
 assert y["verdict"] == ("pass" if sol["verdict"]["pass"] else "fail"), y["verdict"]

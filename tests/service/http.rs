@@ -623,9 +623,13 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
         let resp = app
             .clone()
             .oneshot(
-                Request::get(format!("/v1/sessions/{id}/extrinsics?format={fmt}"))
-                    .body(Body::empty())
-                    .unwrap(),
+                Request::get(if fmt == "json" {
+                    format!("/v1/sessions/{id}/extrinsics")
+                } else {
+                    format!("/v1/sessions/{id}/extrinsics/{fmt}")
+                })
+                .body(Body::empty())
+                .unwrap(),
             )
             .await
             .unwrap();
@@ -637,6 +641,7 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
     }
     for (query, code) in [
         ("format=xml", "malformed_request"),
+        ("format=urdf", "malformed_request"),
         ("parent=/lidar", "malformed_request"),
         ("parent=radar", "malformed_request"),
     ] {
@@ -711,7 +716,7 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
     let (s, ext) = call(
         &app,
         "GET",
-        &format!("/v1/sessions/{id}/extrinsics?format=yaml"),
+        &format!("/v1/sessions/{id}/extrinsics/yaml"),
         None,
         vec![],
     )

@@ -11,10 +11,12 @@ use caltag::sim::lidar::LidarSim;
 use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
 use std::process::Command;
 
-fn python_with_interop_packages() -> Option<String> {
+/// The interop venv's Python when it imports `modules` (comma-separated); elsewhere `None` with
+/// a loud line, and under CI a failure.
+fn python_with(modules: &str) -> Option<String> {
     let python = std::env::var("CALTAG_INTEROP_PYTHON").unwrap_or_else(|_| "python3".into());
     let ok = Command::new(&python)
-        .args(["-c", "import zenoh, rosbags, numpy, yaml, yourdfpy"])
+        .args(["-c", &format!("import {modules}")])
         .output()
         .is_ok_and(|o| o.status.success());
     if ok {
@@ -22,12 +24,99 @@ fn python_with_interop_packages() -> Option<String> {
     }
     assert!(
         std::env::var_os("CI").is_none(),
-        "`{python}` lacks eclipse-zenoh, rosbags, numpy, PyYAML or yourdfpy under CI (.ci/run installs them)"
+        "`{python}` cannot import {modules} under CI (.ci/run installs .ci/requirements.txt)"
     );
-    eprintln!(
-        "\n*** SKIPPED: {python} lacks eclipse-zenoh, rosbags, numpy, PyYAML or yourdfpy (set CALTAG_INTEROP_PYTHON) ***\n"
-    );
+    eprintln!("\n*** SKIPPED: {python} cannot import {modules} (set CALTAG_INTEROP_PYTHON) ***\n");
     None
+}
+
+fn python_with_interop_packages() -> Option<String> {
+    python_with("zenoh, rosbags, numpy, yaml, yourdfpy")
+}
+
+/// Our three PCD encodings read by pypcd4 (python-neo-lzf's LZF, liblzf in C), and pypcd4's
+/// three read by us, each against the cloud as numpy saw it.
+#[test]
+fn pcd_files_cross_with_pypcd4() {
+    let Some(python) = python_with("numpy, pypcd4") else {
+        return;
+    };
+    use caltag::formats::pcd;
+    let dir = std::env::temp_dir().join(format!("caltag-pcd-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = Scene::preset(SceneKind::Cluttered, Target::tag(6.0, 1.0));
+    let scan = LidarSim::default().simulate(&scene, 5);
+    let c = &scan.cloud;
+    let intensity: Vec<f64> = c
+        .intensity
+        .clone()
+        .unwrap_or_else(|| (0..c.points.len()).map(|i| (i % 256) as f64).collect());
+    let rows: Vec<f32> = c
+        .points
+        .iter()
+        .zip(&intensity)
+        .flat_map(|(p, i)| [p[0] as f32, p[1] as f32, p[2] as f32, *i as f32])
+        .collect();
+    std::fs::write(
+        dir.join("cloud.npy"),
+        npy::write(&npy::NpyArray {
+            shape: vec![c.points.len(), 4],
+            data: npy::NpyData::F32(rows),
+        }),
+    )
+    .unwrap();
+    let mut sizes = Vec::new();
+    for (name, enc) in [
+        ("ascii", pcd::Encoding::Ascii),
+        ("binary", pcd::Encoding::Binary),
+        ("binary_compressed", pcd::Encoding::BinaryCompressed),
+    ] {
+        let bytes = pcd::write(&c.points, Some(&intensity), enc);
+        sizes.push((name, bytes.len()));
+        std::fs::write(dir.join(format!("ours_{name}.pcd")), bytes).unwrap();
+    }
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/interop/pcd_check.py");
+    for mode in ["read", "write"] {
+        let out = Command::new(&python)
+            .args([script, mode])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "pcd_check.py {mode}: {}\n{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        println!(
+            "pypcd4 {mode}: {}",
+            String::from_utf8_lossy(&out.stdout).trim()
+        );
+    }
+    println!("our sizes for {} points: {sizes:?}", c.points.len());
+    let size = |n: &str| sizes.iter().find(|(k, _)| *k == n).unwrap().1;
+    assert!(
+        size("binary_compressed") < size("binary"),
+        "LZF must compress: {sizes:?}"
+    );
+
+    let theirs = npy::read(&std::fs::read(dir.join("theirs.npy")).unwrap()).unwrap();
+    let npy::NpyData::F32(want) = theirs.data else {
+        panic!("numpy wrote {:?}", theirs.shape)
+    };
+    for name in ["ascii", "binary", "binary_compressed"] {
+        let cloud = pcd::read(&std::fs::read(dir.join(format!("theirs_{name}.pcd"))).unwrap())
+            .unwrap_or_else(|e| panic!("pypcd4's {name}: {e}"));
+        assert_eq!(cloud.xyz.len() * 4, want.len(), "{name}");
+        let got_i = cloud.intensity.expect("pypcd4 wrote intensity");
+        for (k, (p, i)) in cloud.xyz.iter().zip(&got_i).enumerate() {
+            let row = &want[4 * k..4 * k + 4];
+            let got = [p[0] as f32, p[1] as f32, p[2] as f32, *i as f32];
+            assert_eq!(got, row, "{name}: point {k}");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -112,13 +201,7 @@ async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
     // created with, then in frames the request names.
     let addr = server.http;
     let (status, urdf) = tokio::task::spawn_blocking(move || {
-        common::http(
-            addr,
-            "GET",
-            "/v1/sessions/veh-py/extrinsics?format=urdf",
-            &[],
-            &[],
-        )
+        common::http(addr, "GET", "/v1/sessions/veh-py/extrinsics/urdf", &[], &[])
     })
     .await
     .unwrap()
@@ -160,6 +243,97 @@ async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
         }
         assert_eq!(report["pairs"], 9);
     }
+    server.stop().await;
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Live answers, found and not-found detections, every route and the error codes a client
+/// meets, validated against `api/openapi.yaml` by openapi-core, which we did not write.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn every_answer_validates_against_the_document_with_openapi_core() {
+    let Some(python) = python_with("openapi_core, yaml") else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("caltag-openapi-live-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let data = dir.join("frames");
+    std::fs::create_dir_all(&data).unwrap();
+    let radar_pose = Pose2::new(-0.05, 0.09, (-2f64).to_radians());
+    let mut rsim = RadarSim::paper();
+    rsim.pose = radar_pose;
+    let lsim = LidarSim::default();
+    let pcd_of = |scene: &Scene, seed: u64| {
+        let c = lsim.simulate(scene, seed).cloud;
+        caltag::formats::pcd::write(
+            &c.points,
+            c.intensity.as_deref(),
+            caltag::formats::pcd::Encoding::Binary,
+        )
+    };
+    for (k, p) in common::places(radar_pose).into_iter().take(4).enumerate() {
+        let scene = Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]))
+            .facing([radar_pose.x, radar_pose.y]);
+        let frame = rsim.simulate(&scene, k as u64);
+        std::fs::write(
+            data.join(format!("radar_{k}.npy")),
+            npy::write(&frame.to_npy()),
+        )
+        .unwrap();
+        std::fs::write(
+            data.join(format!("lidar_{k}.pcd")),
+            pcd_of(&scene, k as u64),
+        )
+        .unwrap();
+    }
+    let empty = Scene::preset(SceneKind::Open, Target::None);
+    std::fs::write(
+        data.join("radar_none.npy"),
+        npy::write(&rsim.simulate(&empty, 99).to_npy()),
+    )
+    .unwrap();
+    std::fs::write(data.join("lidar_none.pcd"), pcd_of(&empty, 99)).unwrap();
+    std::fs::write(
+        data.join("radar.json"),
+        serde_json::to_vec(&caltag::radar::RadarConfig::paper()).unwrap(),
+    )
+    .unwrap();
+
+    let config = caltag::config::ServiceConfig {
+        data_dir: dir.join("db"),
+        zenoh: caltag::config::ZenohConfig {
+            enabled: false,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let server = common::InProcess::start(config).await;
+    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/interop/openapi_live.py");
+    let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml");
+    let out = tokio::process::Command::new(&python)
+        .args([script, &format!("http://{}", server.http), spec])
+        .arg(&data)
+        .output()
+        .await
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let report: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap_or_else(|_| {
+        panic!(
+            "openapi_live.py printed no report:\n{stdout}\n{}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    });
+    let failures = report["failures"].as_array().unwrap();
+    assert!(
+        out.status.success() && failures.is_empty(),
+        "answers outside the document:\n{}",
+        failures
+            .iter()
+            .map(|f| f.as_str().unwrap_or_default())
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    println!("openapi-core validated {} answers", report["validated"]);
+    assert!(report["validated"].as_u64().unwrap() >= 40, "{report}");
     server.stop().await;
     let _ = std::fs::remove_dir_all(&dir);
 }

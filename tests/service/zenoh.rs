@@ -529,7 +529,11 @@ async fn the_same_bad_input_gets_the_same_code_through_either_door() {
         .await
         .unwrap();
         let over_http = v["error"]["code"].as_str().unwrap_or_default().to_string();
-        let mut put = z.put(format!("caltag/eol-7/{session}/{sensor}"), body);
+        // Blocking, so a loaded machine delays the sample instead of dropping it (Zenoh's
+        // default for puts drops when the link's queue is full).
+        let mut put = z
+            .put(format!("caltag/eol-7/{session}/{sensor}"), body)
+            .congestion_control(CongestionControl::Block);
         if let Some(d) = dtype {
             put = put.attachment(serde_json::to_vec(&serde_json::json!({"dtype": d})).unwrap());
         }

@@ -291,6 +291,23 @@ pub fn app(state: AppState) -> Router {
             "/v1/sessions/{id}/extrinsics",
             get(extrinsics::get_extrinsics),
         )
+        .route(
+            "/v1/sessions/{id}/extrinsics/yaml",
+            get(extrinsics::get_yaml),
+        )
+        .route(
+            "/v1/sessions/{id}/extrinsics/urdf",
+            get(extrinsics::get_urdf),
+        )
+        .route("/v1/sessions/{id}/extrinsics/tf", get(extrinsics::get_tf))
+        .route(
+            "/v1/sessions/{id}/extrinsics/tf-params",
+            get(extrinsics::get_tf_params),
+        )
+        .route(
+            "/v1/sessions/{id}/extrinsics/autoware",
+            get(extrinsics::get_autoware),
+        )
         .merge(
             utoipa_swagger_ui::SwaggerUi::new("/docs")
                 .url("/openapi.json", openapi::ApiDoc::openapi_doc()),

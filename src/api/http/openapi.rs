@@ -38,6 +38,11 @@ use utoipa::{Modify, OpenApi};
         correspondences::drop_correspondence,
         solve::solve,
         extrinsics::get_extrinsics,
+        extrinsics::get_yaml,
+        extrinsics::get_urdf,
+        extrinsics::get_tf,
+        extrinsics::get_tf_params,
+        extrinsics::get_autoware,
     ),
     components(schemas(
         Status,
@@ -60,7 +65,7 @@ use utoipa::{Modify, OpenApi};
         crate::session::export::Transform,
         crate::store::model::ExportConfig,
     )),
-    modifiers(&StationToken),
+    modifiers(&StationToken, &Oas31Shapes),
     tags(
         (name = "sessions", description = "A calibration session per vehicle"),
         (name = "uploads", description = "Radar frames and LiDAR scans"),
@@ -87,6 +92,60 @@ impl Modify for StationToken {
                     .build(),
             ),
         );
+    }
+}
+
+/// Shapes the generator writes in OAS 3.0 form or that no header can take: an optional header
+/// is a plain string (not `[string, null]`: a header is absent, never null), and a binary
+/// request body is a string with its `contentMediaType` (3.1) instead of `format: binary`.
+struct Oas31Shapes;
+
+impl Modify for Oas31Shapes {
+    fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::path::ParameterIn;
+        use utoipa::openapi::{ObjectBuilder, RefOr, Type};
+        let binary = serde_json::json!({"type": "string", "format": "binary"});
+        for item in doc.paths.paths.values_mut() {
+            let ops = [
+                &mut item.get,
+                &mut item.put,
+                &mut item.post,
+                &mut item.delete,
+                &mut item.options,
+                &mut item.head,
+                &mut item.patch,
+                &mut item.trace,
+            ];
+            for op in ops.into_iter().flatten() {
+                for p in op.parameters.iter_mut().flatten() {
+                    if let RefOr::T(p) = p
+                        && p.parameter_in == ParameterIn::Header
+                    {
+                        p.schema = Some(ObjectBuilder::new().schema_type(Type::String).into());
+                    }
+                }
+                if let Some(RefOr::T(body)) = &mut op.request_body {
+                    for (media, content) in body.content.iter_mut() {
+                        if let RefOr::T(content) = content
+                            && content.schema.as_ref().is_some_and(|s| match s {
+                                RefOr::Ref(r) => r.ref_location == "#/components/schemas/Binary",
+                                s => serde_json::to_value(s).ok() == Some(binary.clone()),
+                            })
+                        {
+                            content.schema = Some(
+                                ObjectBuilder::new()
+                                    .schema_type(Type::String)
+                                    .content_media_type(media.clone())
+                                    .into(),
+                            );
+                        }
+                    }
+                }
+            }
+        }
+        if let Some(c) = doc.components.as_mut() {
+            c.schemas.remove("Binary");
+        }
     }
 }
 
