@@ -878,6 +878,10 @@ paths:
       requestBody:
         description: 'One LiDAR scan: N×3 or N×4 .npy, PCD (ascii, binary, binary_compressed), or a ROS 2 sensor_msgs/msg/PointCloud2 in CDR (as rmw_zenoh publishes it); at most max_body_bytes / 12 points, and a compressed PCD expands to at most max_body_bytes'
         content:
+          application/octet-stream:
+            schema:
+              type: string
+              contentMediaType: application/octet-stream
           application/x-npy:
             schema:
               type: string
@@ -1681,6 +1685,93 @@ components:
           $ref: '#/components/schemas/LidarVerdict'
         floor:
           $ref: '#/components/schemas/Plane'
+    LidarFound:
+      type: object
+      required:
+      - x_m
+      - y_m
+      - z_m
+      - z_determined
+      - height_above_floor_m
+      - points
+      - points_per_scan
+      - scans
+      - rings
+      - cluster_points
+      - spread_m
+      - extent_m
+      - candidates
+      - verdict
+      - floor
+      - status
+      properties:
+        x_m:
+          type: number
+          format: double
+        y_m:
+          type: number
+          format: double
+        z_m:
+          type: number
+          format: double
+          description: |-
+            Mean height of the board's points in the LiDAR frame; the board's centre only when
+            `z_determined` (two rings or more crossed it).
+        z_determined:
+          type: boolean
+        height_above_floor_m:
+          type: number
+          format: double
+          description: Height of the board's points above the fitted floor (m).
+        points:
+          type: integer
+          description: Points on the board, in the whole (merged) cloud and per scan.
+          minimum: 0
+        points_per_scan:
+          type: number
+          format: double
+        scans:
+          type: integer
+          minimum: 0
+        rings:
+          type: integer
+          description: Rings (beams) that crossed the board.
+          minimum: 0
+        cluster_points:
+          type: integer
+          description: Points of the board and of its mount seen directly below it.
+          minimum: 0
+        spread_m:
+          type: array
+          items:
+            type: number
+            format: double
+          description: Standard deviation of the board's points in x and y (m).
+        extent_m:
+          type: number
+          format: double
+          description: Widest ring crossing across the line of sight (m).
+        curvature_per_m:
+          type:
+          - array
+          - 'null'
+          items:
+            type: number
+            format: double
+          description: |-
+            Curvature towards the sensor across the line of sight (1/m) and its standard error;
+            `null` with too few points to fit it.
+        candidates:
+          type: integer
+          minimum: 0
+        verdict:
+          $ref: '#/components/schemas/LidarVerdict'
+        floor:
+          $ref: '#/components/schemas/Plane'
+        status:
+          type: string
+          enum:
+          - found
     LidarNotFound:
       oneOf:
       - type: object
@@ -1771,28 +1862,125 @@ components:
             type: string
             enum:
             - prior_excludes
+    LidarNotFoundNoCandidate:
+      type: object
+      required:
+      - segments
+      - board_wide
+      - too_tall
+      - flat
+      - crowded
+      - curved
+      - on_solid_base
+      - part_of_larger
+      - reason
+      - status
+      properties:
+        segments:
+          type: integer
+          minimum: 0
+        board_wide:
+          type: integer
+          minimum: 0
+        scenery:
+          type: integer
+          description: Board-wide segments where the scans with the board elsewhere show something.
+          minimum: 0
+        too_tall:
+          type: integer
+          minimum: 0
+        too_short:
+          type: integer
+          description: Crossed by fewer rings than the board's height holds at that range.
+          minimum: 0
+        flat:
+          type: integer
+          minimum: 0
+        crowded:
+          type: integer
+          minimum: 0
+        curved:
+          type: integer
+          minimum: 0
+        on_solid_base:
+          type: integer
+          minimum: 0
+        part_of_larger:
+          type: integer
+          minimum: 0
+        off_mount:
+          type: integer
+          description: |-
+            Held at one end by an upright pole that stands beside it, not under its middle (a
+            hand on a held pole's top, with the arm reaching from it).
+          minimum: 0
+        reason:
+          type: string
+          enum:
+          - no_candidate
+        status:
+          type: string
+          enum:
+          - not_found
+    LidarNotFoundNoFloor:
+      type: object
+      required:
+      - reason
+      - status
+      properties:
+        reason:
+          type: string
+          enum:
+          - no_floor
+        status:
+          type: string
+          enum:
+          - not_found
+    LidarNotFoundNothingInBand:
+      type: object
+      required:
+      - reason
+      - status
+      properties:
+        reason:
+          type: string
+          enum:
+          - nothing_in_band
+        status:
+          type: string
+          enum:
+          - not_found
+    LidarNotFoundPriorExcludes:
+      type: object
+      required:
+      - candidates
+      - heights_above_floor_m
+      - reason
+      - status
+      properties:
+        candidates:
+          type: integer
+          minimum: 0
+        heights_above_floor_m:
+          type: array
+          items:
+            type: number
+            format: double
+        reason:
+          type: string
+          enum:
+          - prior_excludes
+        status:
+          type: string
+          enum:
+          - not_found
     LidarOutcome:
       oneOf:
-      - allOf:
-        - $ref: '#/components/schemas/LidarDetection'
-        - type: object
-          required:
-          - status
-          properties:
-            status:
-              type: string
-              enum:
-              - found
-      - allOf:
-        - $ref: '#/components/schemas/LidarNotFound'
-        - type: object
-          required:
-          - status
-          properties:
-            status:
-              type: string
-              enum:
-              - not_found
+      - $ref: '#/components/schemas/LidarFound'
+      - $ref: '#/components/schemas/LidarNotFoundNoFloor'
+      - $ref: '#/components/schemas/LidarNotFoundNothingInBand'
+      - $ref: '#/components/schemas/LidarNotFoundNoCandidate'
+      - $ref: '#/components/schemas/LidarNotFoundPriorExcludes'
     LidarVerdict:
       type: string
       enum:
@@ -2496,28 +2684,160 @@ components:
           format: double
           description: 'β: the search region excludes |Doppler| below this (Hz), keeping static clutter out.'
       additionalProperties: false
+    TagFound:
+      type: object
+      description: A tag found in a frame, in the radar frame (x along boresight, y left).
+      required:
+      - range_m
+      - azimuth_rad
+      - x_m
+      - y_m
+      - doppler_hz
+      - modulation_hz
+      - upper_hz
+      - snr_db
+      - peak_to_clutter_db
+      - upper_cell
+      - quality
+      - status
+      properties:
+        range_m:
+          type: number
+          format: double
+        azimuth_rad:
+          type: number
+          format: double
+        x_m:
+          type: number
+          format: double
+        y_m:
+          type: number
+          format: double
+        doppler_hz:
+          type: number
+          format: double
+        modulation_hz:
+          type: number
+          format: double
+          description: The tag's modulation frequency as measured (midpoint of the two harmonics).
+        upper_hz:
+          type: number
+          format: double
+          description: Refined frequencies of the upper and lower harmonic (Hz).
+        lower_hz:
+          type:
+          - number
+          - 'null'
+          format: double
+        snr_db:
+          type: number
+          format: double
+          description: Peak cell over the median of the search region (dB).
+        peak_to_clutter_db:
+          type: number
+          format: double
+          description: Peak cell over the strongest zero-Doppler (static clutter) cell of the frame (dB).
+        upper_cell:
+          $ref: '#/components/schemas/Cell'
+        lower_cell:
+          oneOf:
+          - $ref: '#/components/schemas/Cell'
+          - type: 'null'
+        quality:
+          $ref: '#/components/schemas/Quality'
+        status:
+          type: string
+          enum:
+          - found
+    TagNotFoundLowerHarmonicMissing:
+      type: object
+      required:
+      - expected_hz
+      - reason
+      - status
+      properties:
+        expected_hz:
+          type: number
+          format: double
+        reason:
+          type: string
+          enum:
+          - lower_harmonic_missing
+        status:
+          type: string
+          enum:
+          - not_found
+    TagNotFoundMusicFailed:
+      type: object
+      required:
+      - detail
+      - reason
+      - status
+      properties:
+        detail:
+          type: string
+        reason:
+          type: string
+          enum:
+          - music_failed
+        status:
+          type: string
+          enum:
+          - not_found
+    TagNotFoundNothingAboveThreshold:
+      type: object
+      required:
+      - peak_db
+      - threshold_db
+      - reason
+      - status
+      properties:
+        peak_db:
+          type: number
+          format: double
+        threshold_db:
+          type: number
+          format: double
+        reason:
+          type: string
+          enum:
+          - nothing_above_threshold
+        status:
+          type: string
+          enum:
+          - not_found
+    TagNotFoundPeakOnRegionEdge:
+      type: object
+      required:
+      - edge
+      - beat_hz
+      - doppler_hz
+      - reason
+      - status
+      properties:
+        edge:
+          type: string
+        beat_hz:
+          type: number
+          format: double
+        doppler_hz:
+          type: number
+          format: double
+        reason:
+          type: string
+          enum:
+          - peak_on_region_edge
+        status:
+          type: string
+          enum:
+          - not_found
     TagOutcome:
       oneOf:
-      - allOf:
-        - $ref: '#/components/schemas/Detection'
-        - type: object
-          required:
-          - status
-          properties:
-            status:
-              type: string
-              enum:
-              - found
-      - allOf:
-        - $ref: '#/components/schemas/NotFound'
-        - type: object
-          required:
-          - status
-          properties:
-            status:
-              type: string
-              enum:
-              - not_found
+      - $ref: '#/components/schemas/TagFound'
+      - $ref: '#/components/schemas/TagNotFoundNothingAboveThreshold'
+      - $ref: '#/components/schemas/TagNotFoundPeakOnRegionEdge'
+      - $ref: '#/components/schemas/TagNotFoundLowerHarmonicMissing'
+      - $ref: '#/components/schemas/TagNotFoundMusicFailed'
     TagVerdict:
       type: string
       description: Named `TagVerdict` in the OpenAPI document, apart from a solve's verdict object.

@@ -337,3 +337,90 @@ async fn every_answer_validates_against_the_document_with_openapi_core() {
     server.stop().await;
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// A client generated from `api/openapi.yaml` by openapi-python-client (not our code) runs a
+/// whole calibration: session, radar frames and dwells of three LiDAR scans at nine places,
+/// detections, solve, URDF.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_generated_python_client_calibrates_end_to_end() {
+    let Some(python) = python_with("openapi_python_client, numpy, httpx, attrs") else {
+        return;
+    };
+    let dir = std::env::temp_dir().join(format!("caltag-genclient-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let data = dir.join("frames");
+    std::fs::create_dir_all(&data).unwrap();
+    let radar_pose = Pose2::new(0.04, -0.07, 1.5f64.to_radians());
+    let mut rsim = RadarSim::paper();
+    rsim.pose = radar_pose;
+    let lsim = LidarSim::default();
+    for (k, p) in common::places(radar_pose).into_iter().enumerate() {
+        let scene = Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]))
+            .facing([radar_pose.x, radar_pose.y]);
+        let frame = rsim.simulate(&scene, 40 + k as u64);
+        std::fs::write(
+            data.join(format!("radar_{k}.npy")),
+            npy::write(&frame.to_npy()),
+        )
+        .unwrap();
+        for f in 0..3 {
+            let c = lsim.simulate(&scene, 400 + 10 * k as u64 + f).cloud;
+            std::fs::write(
+                data.join(format!("lidar_{k}_{f}.pcd")),
+                caltag::formats::pcd::write(
+                    &c.points,
+                    c.intensity.as_deref(),
+                    caltag::formats::pcd::Encoding::BinaryCompressed,
+                ),
+            )
+            .unwrap();
+        }
+    }
+    std::fs::write(
+        data.join("radar.json"),
+        serde_json::to_vec(&caltag::radar::RadarConfig::paper()).unwrap(),
+    )
+    .unwrap();
+    let token = "gen-client-token-0123456789";
+    let config = caltag::config::ServiceConfig {
+        data_dir: dir.join("db"),
+        tokens: [("eol-gen".to_string(), token.to_string())].into(),
+        zenoh: caltag::config::ZenohConfig {
+            enabled: false,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    let server = common::InProcess::start(config).await;
+    let script = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/interop/generated_client.py"
+    );
+    let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml");
+    let out = tokio::process::Command::new(&python)
+        .args([script, &format!("http://{}", server.http), token, spec])
+        .arg(dir.join("generated"))
+        .arg(&data)
+        .output()
+        .await
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "generated client failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let sol: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let (terr, yerr) = common::pose_error(&sol, radar_pose);
+    println!(
+        "generated Python client: {:.2} mm, {:.4}°, {}",
+        terr * 1e3,
+        yerr,
+        sol
+    );
+    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    assert_eq!(sol["positions"].as_array().unwrap().len(), 9, "{sol}");
+    assert_eq!(sol["detections"], 36, "{sol}");
+    server.stop().await;
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -65,7 +65,7 @@ use utoipa::{Modify, OpenApi};
         crate::session::export::Transform,
         crate::store::model::ExportConfig,
     )),
-    modifiers(&StationToken, &Oas31Shapes),
+    modifiers(&StationToken, &Oas31Shapes, &FlatOutcomes),
     tags(
         (name = "sessions", description = "A calibration session per vehicle"),
         (name = "uploads", description = "Radar frames and LiDAR scans"),
@@ -155,6 +155,93 @@ impl ApiDoc {
         doc.info.version = env!("CARGO_PKG_VERSION").to_string();
         doc
     }
+}
+
+/// utoipa writes an internally tagged enum as a `oneOf` of `allOf`s (the variant's schema and
+/// an object with the tag), which client generators drop (openapi-python-client 0.29 drops
+/// the detection outcomes, and every operation returning a detection with them). Each outcome
+/// becomes a `oneOf` of plain objects instead: the variant's properties with `status` inline,
+/// a not-found variant once per `reason`, each named (`TagFound`, `TagNotFoundMusicFailed`, …).
+struct FlatOutcomes;
+
+impl Modify for FlatOutcomes {
+    fn modify(&self, doc: &mut utoipa::openapi::OpenApi) {
+        use utoipa::openapi::{Ref, RefOr, Schema};
+        let Some(components) = doc.components.as_mut() else {
+            return;
+        };
+        let schemas = &mut components.schemas;
+        for (outcome, prefix) in [("TagOutcome", "Tag"), ("LidarOutcome", "Lidar")] {
+            let Some(RefOr::T(Schema::OneOf(one))) = schemas.get(outcome).cloned() else {
+                continue;
+            };
+            let mut items = Vec::new();
+            for member in one.items {
+                let RefOr::T(Schema::AllOf(all)) = &member else {
+                    items.push(member);
+                    continue;
+                };
+                let (Some(RefOr::Ref(target)), Some(RefOr::T(Schema::Object(tag)))) =
+                    (all.items.first(), all.items.get(1))
+                else {
+                    items.push(member);
+                    continue;
+                };
+                let (Some(status), Some(status_name)) = (
+                    tag.properties.get("status").cloned(),
+                    tag.properties.get("status").and_then(first_enum),
+                ) else {
+                    items.push(member);
+                    continue;
+                };
+                let name = target.ref_location.rsplit('/').next().unwrap_or_default();
+                let variants = match schemas.get(name) {
+                    Some(RefOr::T(Schema::OneOf(v))) => v.items.clone(),
+                    Some(other) => vec![other.clone()],
+                    None => Vec::new(),
+                };
+                for v in variants {
+                    let RefOr::T(Schema::Object(mut obj)) = v else {
+                        continue;
+                    };
+                    obj.properties.insert("status".into(), status.clone());
+                    obj.required.push("status".into());
+                    let variant = match obj.properties.get("reason").and_then(first_enum) {
+                        Some(reason) => format!("{prefix}NotFound{}", camel(&reason)),
+                        None => format!("{prefix}{}", camel(&status_name)),
+                    };
+                    items.push(RefOr::Ref(Ref::from_schema_name(variant.clone())));
+                    schemas.insert(variant, RefOr::T(Schema::Object(obj)));
+                }
+            }
+            let mut flat = utoipa::openapi::schema::OneOf::new();
+            flat.items = items;
+            flat.description = one.description;
+            schemas.insert(outcome.into(), RefOr::T(Schema::OneOf(flat)));
+        }
+    }
+}
+
+/// The one value a single-value `enum` property allows (a serde tag).
+fn first_enum(p: &utoipa::openapi::RefOr<utoipa::openapi::Schema>) -> Option<String> {
+    match p {
+        utoipa::openapi::RefOr::T(utoipa::openapi::Schema::Object(o)) => {
+            o.enum_values.as_ref()?.first()?.as_str().map(String::from)
+        }
+        _ => None,
+    }
+}
+
+fn camel(snake: &str) -> String {
+    snake
+        .split('_')
+        .map(|w| {
+            let mut c = w.chars();
+            c.next()
+                .map(|f| f.to_ascii_uppercase().to_string() + c.as_str())
+                .unwrap_or_default()
+        })
+        .collect()
 }
 
 /// The document as YAML, as `api/openapi.yaml` holds it.

@@ -97,13 +97,19 @@ impl Upload {
                 if let (Some(n), Some(h)) = (self.content_length, r.header())
                     && n != need as u64
                 {
-                    return Err(manager::raw_error(npy::NpyError::LengthMismatch {
+                    let e = npy::NpyError::LengthMismatch {
                         shape: h.shape.clone(),
                         dtype: h.dtype.to_string(),
                         expected: need,
                         actual: n as usize,
-                    })
-                    .into());
+                    };
+                    return Err(ApiError::unprocessable(
+                        ErrorCode::ShapeMismatch,
+                        format!(
+                            "{e} (application/octet-stream is raw samples; a .npy file is \
+                             application/x-npy)"
+                        ),
+                    ));
                 }
                 if need as u64 > limit {
                     return Err(self.too_large(s, need as u64));
@@ -332,6 +338,7 @@ pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<R
     request_body(description = "One LiDAR scan: N×3 or N×4 .npy, PCD (ascii, binary, binary_compressed), or a ROS 2 sensor_msgs/msg/PointCloud2 in CDR (as rmw_zenoh publishes it); at most max_body_bytes / 12 points, and a compressed PCD expands to at most max_body_bytes", content(
         (Binary = "application/x-npy"),
         (Binary = "application/x-pcd"),
+        (Binary = "application/octet-stream"),
         (Binary = "application/x-ros2-pointcloud2-cdr"),
     )),
     responses(
@@ -350,14 +357,17 @@ pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<R
 )]
 pub async fn upload_lidar(State(s): State<AppState>, mut up: Upload) -> Result<Response, ApiError> {
     manager::check_timestamp(up.query.timestamp)?;
-    let Some(format) = ScanFormat::from_media_type(&up.media_type) else {
+    let sniffed = up.media_type == "application/octet-stream";
+    let named = ScanFormat::from_media_type(&up.media_type);
+    if named.is_none() && !sniffed {
         return Err(ApiError::unsupported_media(format!(
-            "LiDAR scans are {}, not `{}`",
+            "LiDAR scans are {} or application/octet-stream (recognised by their first bytes), not `{}`",
             ScanFormat::MEDIA_TYPES.join(", "),
             up.media_type
         )));
-    };
+    }
     let (body, _room) = up.bytes(&s).await?;
+    let format = named.unwrap_or_else(|| ScanFormat::sniff(&body));
     let limits = ScanLimits::for_body_limit(s.max_body_bytes);
     // What a compressed PCD will expand to counts in the body budget too, before it is made.
     let _expanded = match crate::formats::pcd::declared_expansion(&body) {
