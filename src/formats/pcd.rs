@@ -71,166 +71,9 @@ pub fn read(bytes: &[u8]) -> Result<PcdCloud, PcdError> {
 }
 
 pub fn read_with_limits(bytes: &[u8], limits: ReadLimits) -> Result<PcdCloud, PcdError> {
-    let mut pos = 0;
-    let mut fields: Vec<Field> = Vec::new();
-    let (mut sizes, mut types, mut counts) = (None, None, None);
-    let (mut width, mut height, mut points) = (None, None, None);
-    let mut viewpoint = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0];
-    let encoding;
-    loop {
-        if pos >= bytes.len() {
-            return Err(PcdError::Header("ended before the DATA line".into()));
-        }
-        if pos > 1 << 16 {
-            return Err(PcdError::Header("longer than 64 KiB".into()));
-        }
-        let end = bytes[pos..]
-            .iter()
-            .position(|&b| b == b'\n')
-            .map_or(bytes.len(), |e| pos + e);
-        let line = std::str::from_utf8(&bytes[pos..end])
-            .map_err(|_| PcdError::Header("not text".into()))?
-            .trim();
-        pos = (end + 1).min(bytes.len());
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
-        let mut parts = line.split_whitespace();
-        let key = parts.next().unwrap_or("").to_ascii_uppercase();
-        let vals: Vec<&str> = parts.collect();
-        let ints = |what: &str| -> Result<Vec<usize>, PcdError> {
-            vals.iter()
-                .map(|v| {
-                    v.parse::<usize>()
-                        .map_err(|_| PcdError::Header(format!("{what} value '{v}' is not a count")))
-                })
-                .collect()
-        };
-        match key.as_str() {
-            "VERSION" => {}
-            "FIELDS" | "COLUMNS" => {
-                fields = vals
-                    .iter()
-                    .map(|n| Field {
-                        name: n.to_string(),
-                        size: 0,
-                        kind: b'F',
-                        count: 1,
-                    })
-                    .collect()
-            }
-            "SIZE" => sizes = Some(ints("SIZE")?),
-            "TYPE" => {
-                types = Some(
-                    vals.iter()
-                        .map(|v| {
-                            v.as_bytes()
-                                .first()
-                                .copied()
-                                .unwrap_or(b'?')
-                                .to_ascii_uppercase()
-                        })
-                        .collect::<Vec<u8>>(),
-                )
-            }
-            "COUNT" => counts = Some(ints("COUNT")?),
-            "WIDTH" => {
-                width = Some(
-                    ints("WIDTH")?
-                        .first()
-                        .copied()
-                        .ok_or_else(|| PcdError::Header("WIDTH needs a value".into()))?,
-                )
-            }
-            "HEIGHT" => {
-                height = Some(
-                    ints("HEIGHT")?
-                        .first()
-                        .copied()
-                        .ok_or_else(|| PcdError::Header("HEIGHT needs a value".into()))?,
-                )
-            }
-            "POINTS" => {
-                points = Some(
-                    ints("POINTS")?
-                        .first()
-                        .copied()
-                        .ok_or_else(|| PcdError::Header("POINTS needs a value".into()))?,
-                )
-            }
-            "VIEWPOINT" => {
-                if vals.len() != 7 {
-                    return Err(PcdError::Header("VIEWPOINT needs 7 numbers".into()));
-                }
-                for (v, s) in viewpoint.iter_mut().zip(&vals) {
-                    *v = s.parse().map_err(|_| {
-                        PcdError::Header(format!("VIEWPOINT value '{s}' is not a number"))
-                    })?;
-                }
-            }
-            "DATA" => {
-                encoding = match vals.first().map(|s| s.to_ascii_lowercase()).as_deref() {
-                    Some("ascii") => Encoding::Ascii,
-                    Some("binary") => Encoding::Binary,
-                    Some("binary_compressed") => Encoding::BinaryCompressed,
-                    other => {
-                        return Err(PcdError::Header(format!("unknown DATA encoding {other:?}")));
-                    }
-                };
-                break;
-            }
-            other => return Err(PcdError::Header(format!("unknown line '{other}'"))),
-        }
-    }
-    if fields.is_empty() {
-        return Err(PcdError::Header("no FIELDS line".into()));
-    }
-    let sizes = sizes.ok_or_else(|| PcdError::Header("no SIZE line".into()))?;
-    let types = types.ok_or_else(|| PcdError::Header("no TYPE line".into()))?;
-    let counts = counts.unwrap_or_else(|| vec![1; fields.len()]);
-    if sizes.len() != fields.len() || types.len() != fields.len() || counts.len() != fields.len() {
-        return Err(PcdError::Header(format!(
-            "{} FIELDS but {} SIZE, {} TYPE, {} COUNT entries",
-            fields.len(),
-            sizes.len(),
-            types.len(),
-            counts.len()
-        )));
-    }
-    for (i, f) in fields.iter_mut().enumerate() {
-        f.size = sizes[i];
-        f.kind = types[i];
-        f.count = counts[i];
-        let ok = match f.kind {
-            b'F' => matches!(f.size, 4 | 8),
-            b'I' | b'U' => matches!(f.size, 1 | 2 | 4 | 8),
-            _ => false,
-        };
-        if !ok || f.count == 0 || f.count > 4096 {
-            return Err(PcdError::Header(format!(
-                "field '{}' has unsupported TYPE {} SIZE {} COUNT {}",
-                f.name, f.kind as char, f.size, f.count
-            )));
-        }
-    }
-    let n = match (points, width, height) {
-        (Some(p), _, _) => p,
-        (None, Some(w), Some(h)) => w
-            .checked_mul(h)
-            .ok_or_else(|| PcdError::Header("WIDTH × HEIGHT overflows".into()))?,
-        _ => {
-            return Err(PcdError::Header(
-                "neither POINTS nor WIDTH and HEIGHT".into(),
-            ));
-        }
-    };
-    if let (Some(w), Some(h)) = (width, height)
-        && w.checked_mul(h) != Some(n)
-    {
-        return Err(PcdError::Header(format!(
-            "WIDTH × HEIGHT = {w} × {h} disagrees with POINTS {n}"
-        )));
-    }
+    let (h, pos) = Header::parse(bytes)?;
+    let fields = h.fields()?;
+    let n = h.point_count()?;
     if n > limits.max_points {
         return Err(PcdError::TooLarge {
             points: n as u64,
@@ -242,86 +85,12 @@ pub fn read_with_limits(bytes: &[u8], limits: ReadLimits) -> Result<PcdCloud, Pc
     let iy = find("y").ok_or_else(|| PcdError::MissingField("y".into()))?;
     let iz = find("z").ok_or_else(|| PcdError::MissingField("z".into()))?;
     let ii = find("intensity");
+    let wanted: Vec<usize> = [ix, iy, iz].into_iter().chain(ii).collect();
     let data = &bytes[pos..];
-    let columns: Vec<Vec<f64>> = match encoding {
+    let columns: Vec<Vec<f64>> = match h.encoding {
         Encoding::Ascii => read_ascii(data, &fields, n, &[ix, iy, iz], ii)?,
-        Encoding::Binary => {
-            let step: usize = fields.iter().map(|f| f.size * f.count).sum();
-            let need = step
-                .checked_mul(n)
-                .ok_or_else(|| PcdError::Truncated("size overflows".into()))?;
-            if data.len() < need {
-                return Err(PcdError::Truncated(format!(
-                    "{} bytes for {n} points of {step} bytes",
-                    data.len()
-                )));
-            }
-            let offsets = field_offsets(&fields);
-            let pick = |fi: usize| -> Vec<f64> {
-                (0..n)
-                    .map(|p| decode(&data[p * step + offsets[fi]..], &fields[fi]))
-                    .collect()
-            };
-            let mut cols = vec![pick(ix), pick(iy), pick(iz)];
-            if let Some(i) = ii {
-                cols.push(pick(i));
-            }
-            cols
-        }
-        Encoding::BinaryCompressed => {
-            if data.len() < 8 {
-                return Err(PcdError::Truncated(
-                    "missing the compressed/uncompressed sizes".into(),
-                ));
-            }
-            let csize = u32::from_le_bytes(data[0..4].try_into().expect("4 bytes")) as usize;
-            let usize_ = u32::from_le_bytes(data[4..8].try_into().expect("4 bytes")) as usize;
-            let step: usize = fields.iter().map(|f| f.size * f.count).sum();
-            let need = step
-                .checked_mul(n)
-                .ok_or_else(|| PcdError::Truncated("size overflows".into()))?;
-            if usize_ != need {
-                return Err(PcdError::Compressed(format!(
-                    "uncompressed size {usize_} but {n} points need {need}"
-                )));
-            }
-            if usize_ > limits.max_decompressed_bytes {
-                return Err(PcdError::Compressed(format!(
-                    "the block expands to {usize_} bytes, more than the {} allowed",
-                    limits.max_decompressed_bytes
-                )));
-            }
-            if usize_ > csize.saturating_mul(LZF_MAX_RATIO).saturating_add(32) {
-                return Err(PcdError::Compressed(format!(
-                    "{csize} compressed bytes cannot expand to the {usize_} declared"
-                )));
-            }
-            if data.len() < 8 + csize {
-                return Err(PcdError::Truncated(format!(
-                    "compressed block of {csize} bytes, {} present",
-                    data.len() - 8
-                )));
-            }
-            let raw = lzf_decompress(&data[8..8 + csize], usize_)?;
-            // Column-major: every field's values for all points, one field after another.
-            let mut starts = Vec::with_capacity(fields.len());
-            let mut off = 0;
-            for f in &fields {
-                starts.push(off);
-                off += f.size * f.count * n;
-            }
-            let pick = |fi: usize| -> Vec<f64> {
-                let f = &fields[fi];
-                (0..n)
-                    .map(|p| decode(&raw[starts[fi] + p * f.size * f.count..], f))
-                    .collect()
-            };
-            let mut cols = vec![pick(ix), pick(iy), pick(iz)];
-            if let Some(i) = ii {
-                cols.push(pick(i));
-            }
-            cols
-        }
+        Encoding::Binary => read_binary(data, &fields, n, &wanted)?,
+        Encoding::BinaryCompressed => read_compressed(data, &fields, n, &wanted, limits)?,
     };
     let xyz = (0..n)
         .map(|p| [columns[0][p], columns[1][p], columns[2][p]])
@@ -329,8 +98,300 @@ pub fn read_with_limits(bytes: &[u8], limits: ReadLimits) -> Result<PcdCloud, Pc
     Ok(PcdCloud {
         xyz,
         intensity: columns.get(3).cloned(),
-        viewpoint,
+        viewpoint: h.viewpoint,
     })
+}
+
+/// The header lines as written, before they are checked against each other.
+struct Header {
+    names: Vec<String>,
+    sizes: Option<Vec<usize>>,
+    types: Option<Vec<u8>>,
+    counts: Option<Vec<usize>>,
+    width: Option<usize>,
+    height: Option<usize>,
+    points: Option<usize>,
+    viewpoint: [f64; 7],
+    encoding: Encoding,
+}
+
+impl Header {
+    /// Reads the header up to its DATA line (at most 64 KiB); returns it and where the data
+    /// starts.
+    fn parse(bytes: &[u8]) -> Result<(Header, usize), PcdError> {
+        let mut pos = 0;
+        let mut h = Header {
+            names: Vec::new(),
+            sizes: None,
+            types: None,
+            counts: None,
+            width: None,
+            height: None,
+            points: None,
+            viewpoint: [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0],
+            encoding: Encoding::Ascii,
+        };
+        loop {
+            if pos >= bytes.len() {
+                return Err(PcdError::Header("ended before the DATA line".into()));
+            }
+            if pos > 1 << 16 {
+                return Err(PcdError::Header("longer than 64 KiB".into()));
+            }
+            let end = bytes[pos..]
+                .iter()
+                .position(|&b| b == b'\n')
+                .map_or(bytes.len(), |e| pos + e);
+            let line = std::str::from_utf8(&bytes[pos..end])
+                .map_err(|_| PcdError::Header("not text".into()))?
+                .trim();
+            pos = (end + 1).min(bytes.len());
+            if line.is_empty() || line.starts_with('#') {
+                continue;
+            }
+            let mut parts = line.split_whitespace();
+            let key = parts.next().unwrap_or("").to_ascii_uppercase();
+            let vals: Vec<&str> = parts.collect();
+            let ints = |what: &str| -> Result<Vec<usize>, PcdError> {
+                vals.iter()
+                    .map(|v| {
+                        v.parse::<usize>().map_err(|_| {
+                            PcdError::Header(format!("{what} value '{v}' is not a count"))
+                        })
+                    })
+                    .collect()
+            };
+            match key.as_str() {
+                "VERSION" => {}
+                "FIELDS" | "COLUMNS" => h.names = vals.iter().map(|n| n.to_string()).collect(),
+                "SIZE" => h.sizes = Some(ints("SIZE")?),
+                "TYPE" => {
+                    h.types = Some(
+                        vals.iter()
+                            .map(|v| {
+                                v.as_bytes()
+                                    .first()
+                                    .copied()
+                                    .unwrap_or(b'?')
+                                    .to_ascii_uppercase()
+                            })
+                            .collect::<Vec<u8>>(),
+                    )
+                }
+                "COUNT" => h.counts = Some(ints("COUNT")?),
+                "WIDTH" => {
+                    h.width = Some(
+                        ints("WIDTH")?
+                            .first()
+                            .copied()
+                            .ok_or_else(|| PcdError::Header("WIDTH needs a value".into()))?,
+                    )
+                }
+                "HEIGHT" => {
+                    h.height = Some(
+                        ints("HEIGHT")?
+                            .first()
+                            .copied()
+                            .ok_or_else(|| PcdError::Header("HEIGHT needs a value".into()))?,
+                    )
+                }
+                "POINTS" => {
+                    h.points = Some(
+                        ints("POINTS")?
+                            .first()
+                            .copied()
+                            .ok_or_else(|| PcdError::Header("POINTS needs a value".into()))?,
+                    )
+                }
+                "VIEWPOINT" => {
+                    if vals.len() != 7 {
+                        return Err(PcdError::Header("VIEWPOINT needs 7 numbers".into()));
+                    }
+                    for (v, s) in h.viewpoint.iter_mut().zip(&vals) {
+                        *v = s.parse().map_err(|_| {
+                            PcdError::Header(format!("VIEWPOINT value '{s}' is not a number"))
+                        })?;
+                    }
+                }
+                "DATA" => {
+                    h.encoding = match vals.first().map(|s| s.to_ascii_lowercase()).as_deref() {
+                        Some("ascii") => Encoding::Ascii,
+                        Some("binary") => Encoding::Binary,
+                        Some("binary_compressed") => Encoding::BinaryCompressed,
+                        other => {
+                            return Err(PcdError::Header(format!(
+                                "unknown DATA encoding {other:?}"
+                            )));
+                        }
+                    };
+                    return Ok((h, pos));
+                }
+                other => return Err(PcdError::Header(format!("unknown line '{other}'"))),
+            }
+        }
+    }
+
+    /// The fields with their sizes, types and counts, each a kind this reader decodes.
+    fn fields(&self) -> Result<Vec<Field>, PcdError> {
+        if self.names.is_empty() {
+            return Err(PcdError::Header("no FIELDS line".into()));
+        }
+        let sizes = self
+            .sizes
+            .clone()
+            .ok_or_else(|| PcdError::Header("no SIZE line".into()))?;
+        let types = self
+            .types
+            .clone()
+            .ok_or_else(|| PcdError::Header("no TYPE line".into()))?;
+        let counts = self
+            .counts
+            .clone()
+            .unwrap_or_else(|| vec![1; self.names.len()]);
+        if sizes.len() != self.names.len()
+            || types.len() != self.names.len()
+            || counts.len() != self.names.len()
+        {
+            return Err(PcdError::Header(format!(
+                "{} FIELDS but {} SIZE, {} TYPE, {} COUNT entries",
+                self.names.len(),
+                sizes.len(),
+                types.len(),
+                counts.len()
+            )));
+        }
+        let mut fields = Vec::with_capacity(self.names.len());
+        for (i, name) in self.names.iter().enumerate() {
+            let f = Field {
+                name: name.clone(),
+                size: sizes[i],
+                kind: types[i],
+                count: counts[i],
+            };
+            let ok = match f.kind {
+                b'F' => matches!(f.size, 4 | 8),
+                b'I' | b'U' => matches!(f.size, 1 | 2 | 4 | 8),
+                _ => false,
+            };
+            if !ok || f.count == 0 || f.count > 4096 {
+                return Err(PcdError::Header(format!(
+                    "field '{}' has unsupported TYPE {} SIZE {} COUNT {}",
+                    f.name, f.kind as char, f.size, f.count
+                )));
+            }
+            fields.push(f);
+        }
+        Ok(fields)
+    }
+
+    /// POINTS, or WIDTH × HEIGHT, which must agree when both are given.
+    fn point_count(&self) -> Result<usize, PcdError> {
+        let n = match (self.points, self.width, self.height) {
+            (Some(p), _, _) => p,
+            (None, Some(w), Some(h)) => w
+                .checked_mul(h)
+                .ok_or_else(|| PcdError::Header("WIDTH × HEIGHT overflows".into()))?,
+            _ => {
+                return Err(PcdError::Header(
+                    "neither POINTS nor WIDTH and HEIGHT".into(),
+                ));
+            }
+        };
+        if let (Some(w), Some(h)) = (self.width, self.height)
+            && w.checked_mul(h) != Some(n)
+        {
+            return Err(PcdError::Header(format!(
+                "WIDTH × HEIGHT = {w} × {h} disagrees with POINTS {n}"
+            )));
+        }
+        Ok(n)
+    }
+}
+
+/// `DATA binary`: point after point, each field's values in turn.
+fn read_binary(
+    data: &[u8],
+    fields: &[Field],
+    n: usize,
+    wanted: &[usize],
+) -> Result<Vec<Vec<f64>>, PcdError> {
+    let step: usize = fields.iter().map(|f| f.size * f.count).sum();
+    let need = step
+        .checked_mul(n)
+        .ok_or_else(|| PcdError::Truncated("size overflows".into()))?;
+    if data.len() < need {
+        return Err(PcdError::Truncated(format!(
+            "{} bytes for {n} points of {step} bytes",
+            data.len()
+        )));
+    }
+    let offsets = field_offsets(fields);
+    let pick = |fi: usize| -> Vec<f64> {
+        (0..n)
+            .map(|p| decode(&data[p * step + offsets[fi]..], &fields[fi]))
+            .collect()
+    };
+    Ok(wanted.iter().map(|&i| pick(i)).collect())
+}
+
+/// `DATA binary_compressed`: the two sizes, then one LZF block of every field's values for all
+/// points, field after field; the declared expansion is checked against the points, the limit
+/// and what LZF can yield before anything is decompressed.
+fn read_compressed(
+    data: &[u8],
+    fields: &[Field],
+    n: usize,
+    wanted: &[usize],
+    limits: ReadLimits,
+) -> Result<Vec<Vec<f64>>, PcdError> {
+    if data.len() < 8 {
+        return Err(PcdError::Truncated(
+            "missing the compressed/uncompressed sizes".into(),
+        ));
+    }
+    let csize = u32::from_le_bytes(data[0..4].try_into().expect("4 bytes")) as usize;
+    let usize_ = u32::from_le_bytes(data[4..8].try_into().expect("4 bytes")) as usize;
+    let step: usize = fields.iter().map(|f| f.size * f.count).sum();
+    let need = step
+        .checked_mul(n)
+        .ok_or_else(|| PcdError::Truncated("size overflows".into()))?;
+    if usize_ != need {
+        return Err(PcdError::Compressed(format!(
+            "uncompressed size {usize_} but {n} points need {need}"
+        )));
+    }
+    if usize_ > limits.max_decompressed_bytes {
+        return Err(PcdError::Compressed(format!(
+            "the block expands to {usize_} bytes, more than the {} allowed",
+            limits.max_decompressed_bytes
+        )));
+    }
+    if usize_ > csize.saturating_mul(LZF_MAX_RATIO).saturating_add(32) {
+        return Err(PcdError::Compressed(format!(
+            "{csize} compressed bytes cannot expand to the {usize_} declared"
+        )));
+    }
+    if data.len() < 8 + csize {
+        return Err(PcdError::Truncated(format!(
+            "compressed block of {csize} bytes, {} present",
+            data.len() - 8
+        )));
+    }
+    let raw = lzf_decompress(&data[8..8 + csize], usize_)?;
+    // Column-major: every field's values for all points, one field after another.
+    let mut starts = Vec::with_capacity(fields.len());
+    let mut off = 0;
+    for f in fields {
+        starts.push(off);
+        off += f.size * f.count * n;
+    }
+    let pick = |fi: usize| -> Vec<f64> {
+        let f = &fields[fi];
+        (0..n)
+            .map(|p| decode(&raw[starts[fi] + p * f.size * f.count..], f))
+            .collect()
+    };
+    Ok(wanted.iter().map(|&i| pick(i)).collect())
 }
 
 fn field_offsets(fields: &[Field]) -> Vec<usize> {
