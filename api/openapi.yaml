@@ -1426,7 +1426,9 @@ components:
         properties:
           transform:
             $ref: '#/components/schemas/Transform'
-      description: The latest solution with its transform in the forms a JSON client uses.
+      description: |-
+        The JSON answer of both doors: the latest solution with its transform in the forms a
+        JSON client uses.
     FrameMeta:
       type: object
       description: 'What is kept of an uploaded frame or scan: its description, never its samples.'

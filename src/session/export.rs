@@ -27,18 +27,23 @@ pub enum Format {
 }
 
 impl Format {
-    pub const NAMES: &'static str = "json, yaml, urdf, tf, tf-params, autoware";
+    pub const ALL: [Format; 6] = [
+        Format::Json,
+        Format::Yaml,
+        Format::Urdf,
+        Format::Tf,
+        Format::TfParams,
+        Format::Autoware,
+    ];
 
     pub fn parse(s: &str) -> Result<Format, String> {
-        match s {
-            "json" => Ok(Format::Json),
-            "yaml" => Ok(Format::Yaml),
-            "urdf" => Ok(Format::Urdf),
-            "tf" => Ok(Format::Tf),
-            "tf-params" => Ok(Format::TfParams),
-            "autoware" => Ok(Format::Autoware),
-            other => Err(format!("unknown format `{other}` ({})", Format::NAMES)),
-        }
+        Format::ALL
+            .into_iter()
+            .find(|f| f.name() == s)
+            .ok_or_else(|| {
+                let names: Vec<&str> = Format::ALL.iter().map(|f| f.name()).collect();
+                format!("unknown format `{s}` ({})", names.join(", "))
+            })
     }
 
     /// The name `?format=` and the export paths use.
@@ -61,6 +66,15 @@ impl Format {
             Format::Tf => "text/plain; charset=utf-8",
         }
     }
+}
+
+/// The JSON answer of both doors: the latest solution with its transform in the forms a
+/// JSON client uses.
+#[derive(Debug, Serialize, utoipa::ToSchema)]
+pub struct Extrinsics {
+    #[serde(flatten)]
+    pub solution: crate::session::manager::SolutionView,
+    pub transform: Transform,
 }
 
 /// What every export carries.

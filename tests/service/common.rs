@@ -291,15 +291,25 @@ pub async fn zenoh_peer(endpoints: &[String]) -> zenoh::Session {
         ..Default::default()
     })
     .unwrap();
-    for _ in 0..100 {
-        let c = zenoh::open(config.clone()).await.unwrap();
-        if c.info().peers_zid().await.next().is_some() {
-            return c;
+    connect_within(config, 100)
+        .await
+        .unwrap_or_else(|| panic!("no Zenoh endpoint of {endpoints:?} came up"))
+}
+
+/// A Zenoh session that reached a peer within `tries` attempts 50 ms apart, or `None` (also
+/// when every attempt to open failed).
+#[cfg(feature = "service")]
+pub async fn connect_within(config: zenoh::Config, tries: usize) -> Option<zenoh::Session> {
+    for _ in 0..tries {
+        if let Ok(s) = zenoh::open(config.clone()).await {
+            if s.info().peers_zid().await.next().is_some() {
+                return Some(s);
+            }
+            s.close().await.unwrap();
         }
-        c.close().await.unwrap();
         tokio::time::sleep(Duration::from_millis(50)).await;
     }
-    panic!("no Zenoh endpoint of {endpoints:?} came up");
+    None
 }
 
 /// A port free on loopback now (for a listener the code under test binds itself).

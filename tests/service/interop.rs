@@ -30,14 +30,38 @@ fn python_with(modules: &str) -> Option<String> {
     None
 }
 
+/// Runs `tests/interop/{script}` under `python` with `args`, fails the test with its output
+/// unless it exits 0, and returns the JSON line it printed.
+async fn run_script<S: AsRef<std::ffi::OsStr>>(
+    python: &str,
+    script: &str,
+    args: &[S],
+) -> serde_json::Value {
+    let path = format!("{}/tests/interop/{script}", env!("CARGO_MANIFEST_DIR"));
+    let out = tokio::process::Command::new(python)
+        .arg(&path)
+        .args(args)
+        .output()
+        .await
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{script} failed:\n{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_str(stdout.trim())
+        .unwrap_or_else(|e| panic!("{script} printed no JSON line ({e}):\n{stdout}"))
+}
+
 fn python_with_interop_packages() -> Option<String> {
     python_with("zenoh, rosbags, numpy, yaml, yourdfpy")
 }
 
 /// Our three PCD encodings read by pypcd4 (python-neo-lzf's LZF, liblzf in C), and pypcd4's
 /// three read by us, each against the cloud as numpy saw it.
-#[test]
-fn pcd_files_cross_with_pypcd4() {
+#[tokio::test]
+async fn pcd_files_cross_with_pypcd4() {
     let Some(python) = python_with("numpy, pypcd4") else {
         return;
     };
@@ -76,23 +100,9 @@ fn pcd_files_cross_with_pypcd4() {
         sizes.push((name, bytes.len()));
         std::fs::write(dir.join(format!("ours_{name}.pcd")), bytes).unwrap();
     }
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/interop/pcd_check.py");
     for mode in ["read", "write"] {
-        let out = Command::new(&python)
-            .args([script, mode])
-            .arg(&dir)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "pcd_check.py {mode}: {}\n{}",
-            String::from_utf8_lossy(&out.stdout),
-            String::from_utf8_lossy(&out.stderr)
-        );
-        println!(
-            "pypcd4 {mode}: {}",
-            String::from_utf8_lossy(&out.stdout).trim()
-        );
+        let report = run_script(&python, "pcd_check.py", &[mode.as_ref(), dir.as_os_str()]).await;
+        println!("pypcd4 {mode}: {report}");
     }
     println!("our sizes for {} points: {sizes:?}", c.points.len());
     let size = |n: &str| sizes.iter().find(|(k, _)| *k == n).unwrap().1;
@@ -173,20 +183,17 @@ async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
         ..Default::default()
     };
     let server = common::InProcess::start(config).await;
-    let script = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/interop/zenoh_client.py");
-    let out = tokio::process::Command::new(&python)
-        .args([script, &endpoint, "eol-py", "veh-py"])
-        .arg(&data)
-        .output()
-        .await
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "python client failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let sol: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let sol = run_script(
+        &python,
+        "zenoh_client.py",
+        &[
+            endpoint.as_ref(),
+            "eol-py".as_ref(),
+            "veh-py".as_ref(),
+            data.as_os_str(),
+        ],
+    )
+    .await;
     let (terr, yerr) = common::pose_error(&sol, radar_pose);
     println!(
         "python client over Zenoh: {:.2} mm, {:.4}°",
@@ -214,27 +221,17 @@ async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
             && urdf.contains(" -1.35\""),
         "{urdf}"
     );
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/interop/exports_check.py"
-    );
     let base = format!("http://{}", server.http);
     for (parent, child) in [
         ("roof_lidar", "bumper_radar"),
         ("base_lidar", "front_radar"),
     ] {
-        let out = tokio::process::Command::new(&python)
-            .args([script, &base, "veh-py", parent, child, "-1.35"])
-            .output()
-            .await
-            .unwrap();
-        let stdout = String::from_utf8_lossy(&out.stdout);
-        assert!(
-            out.status.success(),
-            "exports check ({parent} → {child}) failed:\n{stdout}\n{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let report: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+        let report = run_script(
+            &python,
+            "exports_check.py",
+            &[base.as_str(), "veh-py", parent, child, "-1.35"],
+        )
+        .await;
         println!("exports ({parent} → {child}): {report}");
         for (format, worst) in report["worst_mismatch_m"].as_object().unwrap() {
             // Each format writes the solution's f64s in full, so the mapping reproduces the
@@ -392,25 +389,21 @@ async fn a_generated_python_client_calibrates_end_to_end() {
         ..Default::default()
     };
     let server = common::InProcess::start(config).await;
-    let script = concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/interop/generated_client.py"
-    );
     let spec = concat!(env!("CARGO_MANIFEST_DIR"), "/api/openapi.yaml");
-    let out = tokio::process::Command::new(&python)
-        .args([script, &format!("http://{}", server.http), token, spec])
-        .arg(dir.join("generated"))
-        .arg(&data)
-        .output()
-        .await
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "generated client failed:\n{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let sol: serde_json::Value = serde_json::from_str(stdout.trim()).unwrap();
+    let base = format!("http://{}", server.http);
+    let generated = dir.join("generated");
+    let sol = run_script(
+        &python,
+        "generated_client.py",
+        &[
+            base.as_ref(),
+            token.as_ref(),
+            spec.as_ref(),
+            generated.as_os_str(),
+            data.as_os_str(),
+        ],
+    )
+    .await;
     let (terr, yerr) = common::pose_error(&sol, radar_pose);
     println!(
         "generated Python client: {:.2} mm, {:.4}°, {}",

@@ -5,7 +5,7 @@
 
 use crate::common;
 
-use crate::common::query;
+use crate::common::{connect_within, query};
 use caltag::formats::{cdr, npy};
 use caltag::sim::lidar::LidarSim;
 use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
@@ -664,20 +664,6 @@ async fn zenoh_users_reach_only_their_own_station() {
     eol1.close().await.unwrap();
     eol2.close().await.unwrap();
     server.stop().await;
-}
-
-/// A Zenoh session that reached a peer within `tries` attempts 50 ms apart, or `None`.
-async fn connect_within(config: zenoh::Config, tries: usize) -> Option<zenoh::Session> {
-    for _ in 0..tries {
-        if let Ok(s) = zenoh::open(config.clone()).await {
-            if s.info().peers_zid().await.next().is_some() {
-                return Some(s);
-            }
-            s.close().await.unwrap();
-        }
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-    None
 }
 
 /// Every answer to a query within 3 s (replies and error replies), as JSON; none when the

@@ -4,13 +4,13 @@
 use super::error::{ApiError, ErrorBody};
 use super::solve::SolutionView;
 use super::{AppState, Loaded};
-use crate::session::export::{self, Format};
+use crate::session::export::{self, Extrinsics, Format};
 use axum::Json;
 use axum::extract::rejection::QueryRejection;
 use axum::extract::{Query, State};
 use axum::http::header;
 use axum::response::{IntoResponse, Response};
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 #[derive(Debug, Deserialize, utoipa::IntoParams)]
 #[into_params(parameter_in = Query)]
@@ -21,14 +21,6 @@ pub struct FramesQuery {
     child: Option<String>,
     /// Only `json` here; the other forms have a path each (`…/extrinsics/urdf`, …).
     format: Option<String>,
-}
-
-/// The latest solution with its transform in the forms a JSON client uses.
-#[derive(Debug, Serialize, utoipa::ToSchema)]
-pub struct Extrinsics {
-    #[serde(flatten)]
-    pub solution: SolutionView,
-    pub transform: export::Transform,
 }
 
 /// `pass` or `fail` on every extrinsics answer, whatever its format.

@@ -61,7 +61,7 @@ use utoipa::{Modify, OpenApi};
         crate::session::solve::SolveOverrides,
         crate::session::solve::ToleranceOverrides,
         SolutionView,
-        extrinsics::Extrinsics,
+        crate::session::export::Extrinsics,
         crate::session::export::Transform,
         crate::store::model::ExportConfig,
     )),

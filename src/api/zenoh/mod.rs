@@ -903,9 +903,12 @@ impl Shared {
             })?;
         let pose = sol.pose(&session, frames)?;
         if format == Format::Json {
-            let mut json = serde_json::to_value(&sol).unwrap_or_default();
-            json["transform"] = serde_json::to_value(pose.transform()).unwrap_or_default();
-            return Ok(serde_json::to_vec(&json).unwrap_or_default());
+            let transform = pose.transform();
+            let answer = export::Extrinsics {
+                solution: sol,
+                transform,
+            };
+            return Ok(serde_json::to_vec(&answer).unwrap_or_default());
         }
         Ok(export::render(format, &pose).into_bytes())
     }
