@@ -692,6 +692,29 @@ struct Candidate {
     score: f64,
 }
 
+/// What one candidate's walk up and down the rings found.
+struct Walk {
+    /// The crossings of the board, seed first.
+    run: Vec<usize>,
+    /// Crossings of its top edge: rings that leave it partway across.
+    edges: Vec<usize>,
+    /// Segments within its footprint in the ring below it, and their returns.
+    below: Vec<usize>,
+    mount_points: usize,
+    reject: Option<Reject>,
+}
+
+/// The trace lines of [`detect_explained`], or nothing when nobody asked.
+struct Trace<'a>(&'a mut Option<Vec<String>>);
+
+impl Trace<'_> {
+    fn note(&mut self, line: impl FnOnce() -> String) {
+        if let Some(t) = self.0.as_mut() {
+            t.push(line());
+        }
+    }
+}
+
 fn run(
     cloud: &PointCloud,
     c: &LidarConfig,
@@ -699,18 +722,65 @@ fn run(
     trace: &mut Option<Vec<String>>,
     near: Option<[f64; 2]>,
 ) -> Result<LidarDetection, LidarNotFound> {
-    let floor = match c.ground {
+    let mut trace = Trace(trace);
+    let floor = floor_of(cloud, c)?;
+    let pts = band(cloud, c, &floor);
+    if pts.is_empty() {
+        return Err(LidarNotFound::NothingInBand);
+    }
+    let search = Search::new(cloud, c, pts, scenery, &mut trace);
+    if let Some(q) = near {
+        search.note_near(q, &mut trace);
+    }
+    let (seeds, board_wide) = search.seeds(&mut trace);
+    let mut used = vec![false; search.segs.len()];
+    let mut rejects: Vec<Reject> = Vec::new();
+    let mut candidates: Vec<Candidate> = Vec::new();
+    for &seed in &seeds {
+        if used[seed] {
+            continue;
+        }
+        match search.examine(seed, &mut used, &floor, &mut trace) {
+            Ok(k) => candidates.push(k),
+            Err(r) => rejects.push(r),
+        }
+    }
+    if candidates.is_empty() {
+        let count = |r: Reject| rejects.iter().filter(|x| **x == r).count();
+        return Err(LidarNotFound::NoCandidate {
+            segments: search.segs.len(),
+            board_wide,
+            scenery: board_wide - seeds.len(),
+            too_tall: count(Reject::TooTall),
+            too_short: count(Reject::TooShort),
+            flat: count(Reject::Flat),
+            crowded: count(Reject::Crowded),
+            curved: count(Reject::Curved),
+            on_solid_base: count(Reject::OnSolidBase),
+            part_of_larger: count(Reject::PartOfLarger),
+            off_mount: count(Reject::OffMount),
+        });
+    }
+    choose(candidates, c)
+}
+
+fn floor_of(cloud: &PointCloud, c: &LidarConfig) -> Result<Plane, LidarNotFound> {
+    match c.ground {
         GroundRemoval::Auto {
             threshold_m,
             max_tilt_rad,
         } => fit_floor(&cloud.points, threshold_m, max_tilt_rad, c.seed)
-            .ok_or(LidarNotFound::NoFloor)?,
-        GroundRemoval::FixedHeight { floor_z_m } => Plane {
+            .ok_or(LidarNotFound::NoFloor),
+        GroundRemoval::FixedHeight { floor_z_m } => Ok(Plane {
             normal: [0.0, 0.0, 1.0],
             d: -floor_z_m,
-        },
-    };
-    let pts: Vec<Pt> = cloud
+        }),
+    }
+}
+
+/// The points within the height band above the floor, the minimum range and the region.
+fn band(cloud: &PointCloud, c: &LidarConfig, floor: &Plane) -> Vec<Pt> {
+    cloud
         .points
         .iter()
         .filter_map(|p| {
@@ -738,517 +808,14 @@ fn run(
                 az,
             })
         })
-        .collect();
-    if pts.is_empty() {
-        return Err(LidarNotFound::NothingInBand);
-    }
-    let mut segs: Vec<Segment> = Vec::new();
-    let mut live: Vec<bool> = Vec::new();
-    let ring_members = rings(&pts);
-    let ring_el: Vec<f64> = ring_members
-        .iter()
-        .map(|m| {
-            m.iter()
-                .map(|&i| pts[i as usize].p[2].atan2(pts[i as usize].range))
-                .sum::<f64>()
-                / m.len() as f64
-        })
-        .collect();
-    let mut ring_members = ring_members;
-    let mut all_gaps: Vec<f64> = ring_members
-        .iter_mut()
-        .flat_map(|m| column_gaps(&pts, m, cloud.scans))
-        .collect();
-    let head_step = median(&mut all_gaps).unwrap_or(1e-3);
-    for (k, mut m) in ring_members.into_iter().enumerate() {
-        segments_of_ring(&pts, k, cloud.scans, head_step, &mut m, &mut segs);
-    }
-    let nrings = segs.iter().map(|s| s.ring + 1).max().unwrap_or(0);
-    let mut by_ring: Vec<Vec<usize>> = vec![Vec::new(); nrings];
-    for (i, s) in segs.iter().enumerate() {
-        by_ring[s.ring].push(i);
-    }
-    // Segments the scenery covers (half their returns or more) stood there with the board
-    // elsewhere; they are dropped from the rings, so neither seed nor neighbour.
-    if let Some(sc) = scenery.filter(|s| !s.is_empty()) {
-        let still: Vec<bool> = segs
-            .iter()
-            .map(|s| {
-                let covered = s
-                    .points
-                    .iter()
-                    .filter(|&&i| sc.covers(&pts[i as usize].p))
-                    .count();
-                2 * covered >= s.points.len()
-            })
-            .collect();
-        for ring in &mut by_ring {
-            ring.retain(|&j| !still[j]);
-        }
-        if let Some(t) = trace.as_mut() {
-            t.push(format!(
-                "scenery covers {} of {} segments",
-                still.iter().filter(|&&x| x).count(),
-                still.len()
-            ));
-        }
-        live = still.iter().map(|x| !x).collect();
-    }
-    if let (Some(t), Some(q)) = (trace.as_mut(), near) {
-        for s in &segs {
-            let [x, y] = s.centre_xy();
-            if (x - q[0]).hypot(y - q[1]) < 0.5 {
-                t.push(format!(
-                    "near: ring {} step {:.5} ({:.2}, {:.2}, z {:.2}) span {:.3} cover {:.2} fill {:.2} n {} r {:.2}..{:.2} slope {:.2}{}",
-                    s.ring,
-                    s.step,
-                    x,
-                    y,
-                    s.z_mean,
-                    s.span,
-                    s.coverage,
-                    s.fill,
-                    s.points.len(),
-                    s.r_min,
-                    s.r_max,
-                    s.depth_slope,
-                    if s.occluded { " occluded" } else { "" }
-                ));
-            }
-        }
-    }
-    let size = c.fiducial_size_m;
-    let (lo, hi) = (c.min_extent_ratio * size, c.max_extent_ratio * size);
-    // Solid: most column steps across it hold a sample, and it spans at least one step (two
-    // columns; one return is all a scan has of anything narrower).
-    let solid = |s: &Segment| {
-        s.coverage >= 0.6
-            && s.fill >= MIN_FILL
-            && s.points.len() >= 2
-            && s.span >= 0.9 * s.r_mean * s.step
-    };
-    // A board faces the sensor within about ±55° (turned farther it shows less than 57%
-    // of its width); a wall seen at a grazing angle does not.
-    // Samples a step apart fall short of a surface's edges by up to a step: the width is the
-    // span plus the dwell's mean sample spacing.
-    let scans = cloud.scans.max(1) as f64;
-    // Beyond where the board spans two columns of one scan its width cannot be measured, and
-    // any blob of two samples would pass for it.
-    let board_wide = |s: &Segment| {
-        size >= 2.0 * s.r_mean * s.step
-            && solid(s)
-            && !s.occluded
-            && s.depth_slope <= MAX_DEPTH_SLOPE
-            && s.span + s.r_mean * s.step / scans >= lo
-            && s.span <= hi
-    };
-    // Every ring crossing one board is as wide as the others, whatever its tilt or turn, to
-    // within what a sample spacing trims from either edge.
-    let width_tol = |s: &Segment| 0.15 * size + 2.0 * s.r_mean * s.step / scans;
-    let mut seeds: Vec<usize> = (0..segs.len()).filter(|&i| board_wide(&segs[i])).collect();
-    let board_wide_segments = seeds.len();
-    if !live.is_empty() {
-        seeds.retain(|&i| {
-            if !live[i]
-                && let Some(t) = trace.as_mut()
-            {
-                let s = &segs[i];
-                let [x, y] = s.centre_xy();
-                t.push(format!(
-                    "seed at ({x:.2}, {y:.2}, z {:.2}) span {:.3} n {}: the scenery covers it",
-                    s.z_mean,
-                    s.span,
-                    s.points.len()
-                ));
-            }
-            live[i]
-        });
-    }
-    seeds.sort_unstable_by(|a, b| segs[*b].points.len().cmp(&segs[*a].points.len()));
-    let mut used = vec![false; segs.len()];
-    let mut rejects: Vec<Reject> = Vec::new();
-    let mut candidates: Vec<Candidate> = Vec::new();
-    let max_span_z = size + 0.02;
-    for &seed in &seeds {
-        if used[seed] {
-            continue;
-        }
-        let s0 = &segs[seed];
-        let margin = 0.05 / s0.r_mean;
-        // Segments of a neighbouring ring in front of, behind or beside the stack, within
-        // reach of the board's footprint.
-        // `nearer`: how much nearer than the stack a segment may come and still count (below
-        // a board seen from above, a box's front face comes nearer than its top).
-        let in_footprint = |ring: usize, run: &[usize], nearer: f64| -> Vec<(usize, bool)> {
-            by_ring[ring]
-                .iter()
-                .filter_map(|&j| {
-                    let t = &segs[j];
-                    let mut level = false;
-                    let hit = run.iter().any(|&r| {
-                        let a = &segs[r];
-                        overlap(a, t, margin) > 0.0
-                            && local_ranges(&pts, a, t, margin).is_some_and(|(lo, hi)| {
-                                let within = lo < a.r_max + RANGE_MARGIN_M
-                                    && hi > a.r_min - RANGE_MARGIN_M - nearer;
-                                level |= within && hi > a.r_min - RANGE_MARGIN_M;
-                                within
-                            })
-                    });
-                    hit.then_some((j, level))
-                })
-                .collect()
-        };
-        let mut run = vec![seed];
-        let mut edges = Vec::new();
-        let mut mount_points = 0;
-        let mut below: Vec<usize> = Vec::new();
-        let mut reject = None;
-        for dir in [1i64, -1] {
-            let mut ring = s0.ring as i64;
-            loop {
-                ring += dir;
-                if ring < 0 || ring >= nrings as i64 {
-                    break;
-                }
-                let found = in_footprint(ring as usize, &run, if dir < 0 { 0.4 } else { 0.0 });
-                let Some(&(next, level)) = found.iter().max_by_key(|(j, _)| segs[*j].points.len())
-                else {
-                    if let Some(tr) = trace.as_mut() {
-                        tr.push(format!(
-                            "  walk {dir}: ring {ring} has nothing in the footprint"
-                        ));
-                    }
-                    break;
-                };
-                let t = &segs[next];
-                // The same body going on: as wide as this crossing (every crossing of one board
-                // is), as densely sampled and as compact in range.
-                // A board's rings are all about as densely sampled (a solid face, fill near 1);
-                // a tripod's splayed legs under it, merged into one run, are not.
-                let same_body = level
-                    && solid(t)
-                    && t.fill.min(s0.fill) >= 0.75 * t.fill.max(s0.fill).min(1.0)
-                    && overlap(&segs[run[0]], t, margin) >= 0.8
-                    && (t.span - s0.span).abs() <= width_tol(s0)
-                    && local_ranges(&pts, s0, t, margin)
-                        .is_some_and(|(lo, hi)| hi - lo <= 0.1 + (s0.r_max - s0.r_min));
-                let (zmin, zmax) = run
-                    .iter()
-                    .map(|&r| segs[r].z_mean)
-                    .fold((t.z_mean, t.z_mean), |a, z| (a.0.min(z), a.1.max(z)));
-                if same_body {
-                    // Two crossings of one board lie at most its height apart.
-                    if zmax - zmin > max_span_z {
-                        reject = Some(Reject::TooTall);
-                        break;
-                    }
-                    run.push(next);
-                    continue;
-                }
-                // Wider and solid at the board's range above or below: the board is part of a
-                // larger body (a box, a cone's flank, a torso under a head); nearer below and as
-                // wide as a board: a body in front of it.
-                let wider = solid(t)
-                    && ((level && t.span > s0.span + width_tol(s0))
-                        || t.span > hi
-                        || (!level && t.span >= lo));
-                if wider {
-                    reject = Some(if dir > 0 {
-                        Reject::PartOfLarger
-                    } else {
-                        Reject::OnSolidBase
-                    });
-                } else if dir > 0 && level {
-                    // Where the rings lie farther apart than the board is tall, what the next
-                    // ring finds above is no continuation of this crossing (a holder's arm, a
-                    // hand), and tells nothing of its shape.
-                    let gap = t.z_mean
-                        - run
-                            .iter()
-                            .map(|&r| segs[r].z_mean)
-                            .fold(f64::NEG_INFINITY, f64::max);
-                    if solid(t) && t.span >= 0.25 * size && zmax - zmin > max_span_z && gap <= size
-                    {
-                        // Solid above where the board cannot reach: a taller body narrowing
-                        // upwards (a cone, a bag's top), not a board.
-                        reject = Some(Reject::TooTall);
-                    } else if t.span < s0.span && overlap(s0, t, margin) >= 0.8 {
-                        // The board's top edge, which a ring leaves partway across (its height
-                        // changes with range across the board): neither a candidate of its own
-                        // nor part of this one's centroid. Above it nothing solid may follow
-                        // but through a thin neck (a held pole, then the hand).
-                        edges.push(next);
-                        if t.span >= 0.25 * size {
-                            continue;
-                        }
-                    } else if solid(t)
-                        && t.span + t.r_mean * t.step / scans >= lo
-                        && gap <= size
-                        && overlap(s0, t, margin) < 0.8
-                    {
-                        // Solid, half the board wide or more, just above and at its range but
-                        // beside it rather than over it: something reaches to it (an arm to the
-                        // hand on a held pole's top), where a board stands free.
-                        reject = Some(Reject::Crowded);
-                    }
-                } else if dir < 0 {
-                    mount_points += found
-                        .iter()
-                        .map(|(j, _)| segs[*j].points.len())
-                        .sum::<usize>();
-                    below = found.iter().map(|(j, _)| *j).collect();
-                }
-                break;
-            }
-            if reject.is_some() {
-                break;
-            }
-        }
-        for &r in run.iter().chain(&edges) {
-            used[r] = true;
-        }
-        if reject.is_none() && held_beside(&segs, &by_ring, &run, &below, size) {
-            if let Some(t) = trace.as_mut() {
-                t.push("  held at one end by a pole beside it".into());
-            }
-            reject = Some(Reject::OffMount);
-        }
-        // Where the rings lie closer than a board is tall, a board is crossed by every ring
-        // its height spans at its range: a crossing with fewer is something smaller (an arm, a
-        // bag's strap, a rail) whatever holds it. The board may reach up or down from the
-        // crossings seen, and the head's field of view may end inside it: count the fewest
-        // rings any placement of its (tilted, trimmed) height would hold.
-        if reject.is_none() {
-            let h = 0.7 * size;
-            let (zmin, zmax) = run
-                .iter()
-                .map(|&r| segs[r].z_mean)
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |a, z| {
-                    (a.0.min(z), a.1.max(z))
-                });
-            let crossed = |heights: &[f64]| {
-                (0..=40)
-                    .map(|i| {
-                        let b = zmax - h + (zmin - zmax + h) * i as f64 / 40.0;
-                        heights.iter().filter(|&&z| z >= b && z <= b + h).count()
-                    })
-                    .min()
-                    .unwrap_or(0)
-            };
-            let heights: Vec<f64> = ring_el.iter().map(|e| s0.r_mean * e.tan()).collect();
-            let mut expected = crossed(&heights);
-            if run.len() + edges.len() < expected {
-                // Rings that something nearer hides across the board's azimuths (a car's
-                // bonnet below a roof LiDAR's view of a low board) cannot cross it.
-                let nearer: Vec<f64> = cloud
-                    .points
-                    .iter()
-                    .filter_map(|p| {
-                        let r = p[0].hypot(p[1]);
-                        let a = s0.az_min + wrap(p[1].atan2(p[0]) - s0.az_min);
-                        (r < s0.r_min - RANGE_MARGIN_M && a >= s0.az_min && a <= s0.az_max)
-                            .then(|| p[2].atan2(r))
-                    })
-                    .collect();
-                let open: Vec<f64> = ring_el
-                    .iter()
-                    .filter(|e| {
-                        !nearer
-                            .iter()
-                            .any(|n| (n - *e).abs() < RING_MAX_SPAN_RAD / 2.0)
-                    })
-                    .map(|e| s0.r_mean * e.tan())
-                    .collect();
-                expected = crossed(&open);
-            }
-            if run.len() + edges.len() < expected {
-                if let Some(t) = trace.as_mut() {
-                    t.push(format!(
-                        "  short: {} rings and {} edges where a board gets {expected}",
-                        run.len(),
-                        edges.len()
-                    ));
-                }
-                reject = Some(Reject::TooShort);
-            }
-        }
-        if let Some(t) = trace.as_mut() {
-            let [x, y] = s0.centre_xy();
-            t.push(format!(
-                "seed at ({x:.2}, {y:.2}, z {:.2}) span {:.3} cover {:.2} n {}: run of {} rings, {:?}",
-                s0.z_mean,
-                s0.span,
-                s0.coverage,
-                s0.points.len(),
-                run.len(),
-                reject
-            ));
-        }
-        if let Some(r) = reject {
-            rejects.push(r);
-            continue;
-        }
-        // A ring crossing a floor-like surface (a pavement, a ramp, a roof, a box's top) has the
-        // same surface in the neighbouring rings where their elevation puts it (nearer or
-        // farther by r²·Δel/|z|) at about the same height, where a board has them one ring
-        // spacing (r·Δel) higher or lower. Seen at less than 3° such a surface is no target.
-        // ... unless that surface is upright, crossed by the ring beyond it at its own range
-        // (a person or a wall behind the board, whose height there matches by chance).
-        let vertical = |t: &Segment, from: &Segment| {
-            let beyond = if t.ring > from.ring {
-                t.ring + 1
-            } else {
-                t.ring.wrapping_sub(1)
-            };
-            beyond < nrings
-                && by_ring[beyond].iter().any(|&j| {
-                    local(&pts, t, &segs[j], 0.05 / t.r_mean).is_some_and(|(lo, hi, _, _)| {
-                        lo < t.r_max + RANGE_MARGIN_M && hi > t.r_min - RANGE_MARGIN_M
-                    })
-                })
-        };
-        let flat = run.iter().any(|&r| {
-            let a = &segs[r];
-            a.z_mean.abs() >= 0.05 * a.r_mean
-                && [a.ring.wrapping_sub(1), a.ring + 1]
-                    .into_iter()
-                    .filter(|&k| k < nrings)
-                    .flat_map(|k| by_ring[k].iter())
-                    .any(|&j| {
-                        let t = &segs[j];
-                        let Some((_, _, tr_mean, tz_mean)) = local(&pts, a, t, margin) else {
-                            return false;
-                        };
-                        let dr = (tr_mean - a.r_mean).abs();
-                        let del = (tz_mean.atan2(tr_mean) - a.z_mean.atan2(a.r_mean)).abs();
-                        let expected = a.r_mean * a.r_mean * del / a.z_mean.abs();
-                        // The same surface farther on is about as wide; a sliver of the mount
-                        // seen over a tilted board's top edge is not.
-                        let hit = t.span >= 0.5 * a.span
-                            && (dr - expected).abs() <= 0.25 * expected + 0.05
-                            && (tz_mean - a.z_mean).abs()
-                                <= 0.3 * a.r_mean * del + 0.05 * dr + 0.001
-                            && !vertical(t, a);
-                        if hit && let Some(tr) = trace.as_mut() {
-                            tr.push(format!(
-                                "  flat against ring {} r {:.2} z {:.3} span {:.3} (seed ring {} r {:.2} z {:.3})",
-                                t.ring, tr_mean, tz_mean, t.span, a.ring, a.r_mean, a.z_mean
-                            ));
-                        }
-                        hit
-                    })
-        });
-        if flat {
-            if let Some(t) = trace.as_mut() {
-                t.push("  flat".into());
-            }
-            rejects.push(Reject::Flat);
-            continue;
-        }
-        let crowded = run.iter().any(|&r| {
-            let a = &segs[r];
-            by_ring[a.ring].iter().any(|&j| {
-                j != r
-                    && !run.contains(&j)
-                    && segs[j].points.len() >= 2.max(a.points.len() / 10)
-                    && gap(a, &segs[j]) < c.clearance_m
-                    && local_ranges(&pts, a, &segs[j], c.clearance_m / a.r_mean).is_some_and(
-                        |(lo, hi)| lo < a.r_max + c.clearance_m && hi > a.r_min - c.clearance_m,
-                    )
-            })
-        });
-        if crowded {
-            if let Some(t) = trace.as_mut() {
-                t.push("  crowded".into());
-            }
-            rejects.push(Reject::Crowded);
-            continue;
-        }
-        let board: Vec<&Pt> = run
-            .iter()
-            .flat_map(|&r| segs[r].points.iter().map(|&i| &pts[i as usize]))
-            .collect();
-        let ringed: Vec<(&Pt, f64)> = run
-            .iter()
-            .flat_map(|&r| {
-                let (z, pts) = (segs[r].z_mean, &pts);
-                segs[r].points.iter().map(move |&i| (&pts[i as usize], z))
-            })
-            .collect();
-        let curvature = curvature(&ringed);
-        if let Some(t) = trace.as_mut() {
-            t.push(format!("  curvature {curvature:?}"));
-        }
-        // Curved when significantly more so than the limit, not merely than a flat face: two
-        // rings of range noise on a turned board fit a few per metre at 3σ from zero, and one
-        // board crossing in 9 000 fits its noise 3σ beyond the limit (3.5σ: 1 in 70 000),
-        // while the bodies this is for bend far more (a 22 cm head 9 m⁻¹, a post 30).
-        if let (Some(max), Some([k, sk])) = (c.max_curvature_per_m, curvature)
-            && k - 3.5 * sk > max
-        {
-            if let Some(t) = trace.as_mut() {
-                t.push(format!("  curved {k:.2} ± {sk:.2}"));
-            }
-            rejects.push(Reject::Curved);
-            continue;
-        }
-        let n = board.len() as f64;
-        let mean = |f: &dyn Fn(&Pt) -> f64| board.iter().map(|q| f(q)).sum::<f64>() / n;
-        let (mx, my, mz, mh) = (
-            mean(&|q| q.p[0]),
-            mean(&|q| q.p[1]),
-            mean(&|q| q.p[2]),
-            mean(&|q| q.h),
-        );
-        let sx = mean(&|q| (q.p[0] - mx).powi(2)).sqrt();
-        let sy = mean(&|q| (q.p[1] - my).powi(2)).sqrt();
-        let r = mx.hypot(my).max(1e-9);
-        let extent = run.iter().map(|&k| segs[k].span).fold(0.0, f64::max);
-        let mean_span = run.iter().map(|&k| segs[k].span).sum::<f64>() / run.len() as f64;
-        let scans = cloud.scans.max(1);
-        candidates.push(Candidate {
-            // Two rings or more are more evidence than one; then the width nearest the board's
-            // and the flattest.
-            score: if run.len() >= 2 { 0.0 } else { 1.0 }
-                + (mean_span - size).abs() / size
-                + curvature.map_or(0.0, |[k, _]| k.max(0.0) * size),
-            det: LidarDetection {
-                x_m: mx + c.depth_offset_m * mx / r,
-                y_m: my + c.depth_offset_m * my / r,
-                z_m: mz,
-                z_determined: run.len() >= 2,
-                height_above_floor_m: mh,
-                points: board.len(),
-                points_per_scan: n / scans as f64,
-                scans,
-                rings: run.len(),
-                cluster_points: board.len() + mount_points,
-                spread_m: [sx, sy],
-                extent_m: extent,
-                curvature_per_m: curvature,
-                candidates: 0,
-                verdict: LidarVerdict::Good,
-                floor,
-            },
-        });
-    }
-    if candidates.is_empty() {
-        let count = |r: Reject| rejects.iter().filter(|x| **x == r).count();
-        return Err(LidarNotFound::NoCandidate {
-            segments: segs.len(),
-            board_wide: board_wide_segments,
-            scenery: board_wide_segments - seeds.len(),
-            too_tall: count(Reject::TooTall),
-            too_short: count(Reject::TooShort),
-            flat: count(Reject::Flat),
-            crowded: count(Reject::Crowded),
-            curved: count(Reject::Curved),
-            on_solid_base: count(Reject::OnSolidBase),
-            part_of_larger: count(Reject::PartOfLarger),
-            off_mount: count(Reject::OffMount),
-        });
-    }
+        .collect()
+}
+
+/// The best-scored candidate that fits the height priors; ambiguous when others remain.
+fn choose(
+    mut candidates: Vec<Candidate>,
+    c: &LidarConfig,
+) -> Result<LidarDetection, LidarNotFound> {
     let all = candidates.len();
     let mut heights: Vec<f64> = candidates
         .iter()
@@ -1272,6 +839,612 @@ fn run(
         LidarVerdict::Good
     };
     Ok(best)
+}
+
+/// One scan's in-band points cut into ring segments, with what every step of the search
+/// shares.
+struct Search<'a> {
+    cloud: &'a PointCloud,
+    c: &'a LidarConfig,
+    pts: Vec<Pt>,
+    segs: Vec<Segment>,
+    /// Segment indices per ring, less those the scenery covers.
+    by_ring: Vec<Vec<usize>>,
+    nrings: usize,
+    /// Every ring's mean elevation (rad).
+    ring_el: Vec<f64>,
+    /// Per segment, whether the scenery leaves it (empty without scenery).
+    live: Vec<bool>,
+    size: f64,
+    /// The board-wide width interval (m).
+    lo: f64,
+    hi: f64,
+    /// The dwell's scans, at least 1.
+    scans: f64,
+}
+
+impl<'a> Search<'a> {
+    fn new(
+        cloud: &'a PointCloud,
+        c: &'a LidarConfig,
+        pts: Vec<Pt>,
+        scenery: Option<&Scenery>,
+        trace: &mut Trace,
+    ) -> Self {
+        let mut ring_members = rings(&pts);
+        let ring_el: Vec<f64> = ring_members
+            .iter()
+            .map(|m| {
+                m.iter()
+                    .map(|&i| pts[i as usize].p[2].atan2(pts[i as usize].range))
+                    .sum::<f64>()
+                    / m.len() as f64
+            })
+            .collect();
+        let mut all_gaps: Vec<f64> = ring_members
+            .iter_mut()
+            .flat_map(|m| column_gaps(&pts, m, cloud.scans))
+            .collect();
+        let head_step = median(&mut all_gaps).unwrap_or(1e-3);
+        let mut segs: Vec<Segment> = Vec::new();
+        for (k, mut m) in ring_members.into_iter().enumerate() {
+            segments_of_ring(&pts, k, cloud.scans, head_step, &mut m, &mut segs);
+        }
+        let nrings = segs.iter().map(|s| s.ring + 1).max().unwrap_or(0);
+        let mut by_ring: Vec<Vec<usize>> = vec![Vec::new(); nrings];
+        for (i, s) in segs.iter().enumerate() {
+            by_ring[s.ring].push(i);
+        }
+        // Segments the scenery covers (half their returns or more) stood there with the board
+        // elsewhere; they are dropped from the rings, so neither seed nor neighbour.
+        let mut live = Vec::new();
+        if let Some(sc) = scenery.filter(|s| !s.is_empty()) {
+            let still: Vec<bool> = segs
+                .iter()
+                .map(|s| {
+                    let covered = s
+                        .points
+                        .iter()
+                        .filter(|&&i| sc.covers(&pts[i as usize].p))
+                        .count();
+                    2 * covered >= s.points.len()
+                })
+                .collect();
+            for ring in &mut by_ring {
+                ring.retain(|&j| !still[j]);
+            }
+            trace.note(|| {
+                format!(
+                    "scenery covers {} of {} segments",
+                    still.iter().filter(|&&x| x).count(),
+                    still.len()
+                )
+            });
+            live = still.iter().map(|x| !x).collect();
+        }
+        let size = c.fiducial_size_m;
+        Search {
+            cloud,
+            c,
+            pts,
+            segs,
+            by_ring,
+            nrings,
+            ring_el,
+            live,
+            size,
+            lo: c.min_extent_ratio * size,
+            hi: c.max_extent_ratio * size,
+            scans: cloud.scans.max(1) as f64,
+        }
+    }
+
+    fn note_near(&self, q: [f64; 2], trace: &mut Trace) {
+        for s in &self.segs {
+            let [x, y] = s.centre_xy();
+            if (x - q[0]).hypot(y - q[1]) < 0.5 {
+                trace.note(|| format!(
+                    "near: ring {} step {:.5} ({:.2}, {:.2}, z {:.2}) span {:.3} cover {:.2} fill {:.2} n {} r {:.2}..{:.2} slope {:.2}{}",
+                    s.ring,
+                    s.step,
+                    x,
+                    y,
+                    s.z_mean,
+                    s.span,
+                    s.coverage,
+                    s.fill,
+                    s.points.len(),
+                    s.r_min,
+                    s.r_max,
+                    s.depth_slope,
+                    if s.occluded { " occluded" } else { "" }
+                ));
+            }
+        }
+    }
+
+    /// Solid: most column steps across it hold a sample, and it spans at least one step (two
+    /// columns; one return is all a scan has of anything narrower).
+    fn solid(s: &Segment) -> bool {
+        s.coverage >= 0.6
+            && s.fill >= MIN_FILL
+            && s.points.len() >= 2
+            && s.span >= 0.9 * s.r_mean * s.step
+    }
+
+    /// A board faces the sensor within about ±55° (turned farther it shows less than 57% of
+    /// its width); a wall seen at a grazing angle does not. Samples a step apart fall short of
+    /// a surface's edges by up to a step: the width is the span plus the dwell's mean sample
+    /// spacing. Beyond where the board spans two columns of one scan its width cannot be
+    /// measured, and any blob of two samples would pass for it.
+    fn board_wide(&self, s: &Segment) -> bool {
+        self.size >= 2.0 * s.r_mean * s.step
+            && Self::solid(s)
+            && !s.occluded
+            && s.depth_slope <= MAX_DEPTH_SLOPE
+            && s.span + s.r_mean * s.step / self.scans >= self.lo
+            && s.span <= self.hi
+    }
+
+    /// Every ring crossing one board is as wide as the others, whatever its tilt or turn, to
+    /// within what a sample spacing trims from either edge.
+    fn width_tol(&self, s: &Segment) -> f64 {
+        0.15 * self.size + 2.0 * s.r_mean * s.step / self.scans
+    }
+
+    /// The board-wide segments the scenery leaves, most returns first, and how many were
+    /// board-wide before the scenery.
+    fn seeds(&self, trace: &mut Trace) -> (Vec<usize>, usize) {
+        let mut seeds: Vec<usize> = (0..self.segs.len())
+            .filter(|&i| self.board_wide(&self.segs[i]))
+            .collect();
+        let board_wide = seeds.len();
+        if !self.live.is_empty() {
+            seeds.retain(|&i| {
+                if !self.live[i] {
+                    let s = &self.segs[i];
+                    let [x, y] = s.centre_xy();
+                    trace.note(|| {
+                        format!(
+                            "seed at ({x:.2}, {y:.2}, z {:.2}) span {:.3} n {}: the scenery covers it",
+                            s.z_mean,
+                            s.span,
+                            s.points.len()
+                        )
+                    });
+                }
+                self.live[i]
+            });
+        }
+        seeds.sort_unstable_by(|a, b| self.segs[*b].points.len().cmp(&self.segs[*a].points.len()));
+        (seeds, board_wide)
+    }
+
+    /// The candidate grown from `seed`, or why it is none. Its crossings are marked used
+    /// whatever the outcome.
+    fn examine(
+        &self,
+        seed: usize,
+        used: &mut [bool],
+        floor: &Plane,
+        trace: &mut Trace,
+    ) -> Result<Candidate, Reject> {
+        let s0 = &self.segs[seed];
+        let mut w = self.walk(seed, trace);
+        for &r in w.run.iter().chain(&w.edges) {
+            used[r] = true;
+        }
+        if w.reject.is_none() && held_beside(&self.segs, &self.by_ring, &w.run, &w.below, self.size)
+        {
+            trace.note(|| "  held at one end by a pole beside it".into());
+            w.reject = Some(Reject::OffMount);
+        }
+        if w.reject.is_none() && self.too_short(s0, &w, trace) {
+            w.reject = Some(Reject::TooShort);
+        }
+        trace.note(|| {
+            let [x, y] = s0.centre_xy();
+            format!(
+                "seed at ({x:.2}, {y:.2}, z {:.2}) span {:.3} cover {:.2} n {}: run of {} rings, {:?}",
+                s0.z_mean,
+                s0.span,
+                s0.coverage,
+                s0.points.len(),
+                w.run.len(),
+                w.reject
+            )
+        });
+        if let Some(r) = w.reject {
+            return Err(r);
+        }
+        if self.flat(&w.run, s0, trace) {
+            trace.note(|| "  flat".into());
+            return Err(Reject::Flat);
+        }
+        if self.crowded(&w.run) {
+            trace.note(|| "  crowded".into());
+            return Err(Reject::Crowded);
+        }
+        self.candidate(&w, *floor, trace)
+    }
+
+    /// Segments of a neighbouring ring in front of, behind or beside the stack, within reach
+    /// of the board's footprint, each with whether it lies at the stack's range (level).
+    /// `nearer`: how much nearer than the stack a segment may come and still count (below a
+    /// board seen from above, a box's front face comes nearer than its top).
+    fn in_footprint(
+        &self,
+        ring: usize,
+        run: &[usize],
+        nearer: f64,
+        margin: f64,
+    ) -> Vec<(usize, bool)> {
+        self.by_ring[ring]
+            .iter()
+            .filter_map(|&j| {
+                let t = &self.segs[j];
+                let mut level = false;
+                let hit = run.iter().any(|&r| {
+                    let a = &self.segs[r];
+                    overlap(a, t, margin) > 0.0
+                        && local_ranges(&self.pts, a, t, margin).is_some_and(|(lo, hi)| {
+                            let within = lo < a.r_max + RANGE_MARGIN_M
+                                && hi > a.r_min - RANGE_MARGIN_M - nearer;
+                            level |= within && hi > a.r_min - RANGE_MARGIN_M;
+                            within
+                        })
+                });
+                hit.then_some((j, level))
+            })
+            .collect()
+    }
+
+    /// The stack of crossings grown from `seed` up, then down, through the neighbouring
+    /// rings, ending at the first ring whose crossing is no part of the same body; what that
+    /// crossing is decides whether the stack is a board.
+    fn walk(&self, seed: usize, trace: &mut Trace) -> Walk {
+        let s0 = &self.segs[seed];
+        let margin = 0.05 / s0.r_mean;
+        let mut w = Walk {
+            run: vec![seed],
+            edges: Vec::new(),
+            below: Vec::new(),
+            mount_points: 0,
+            reject: None,
+        };
+        for dir in [1i64, -1] {
+            let mut ring = s0.ring as i64;
+            loop {
+                ring += dir;
+                if ring < 0 || ring >= self.nrings as i64 {
+                    break;
+                }
+                let nearer = if dir < 0 { 0.4 } else { 0.0 };
+                let found = self.in_footprint(ring as usize, &w.run, nearer, margin);
+                let Some(&(next, level)) =
+                    found.iter().max_by_key(|(j, _)| self.segs[*j].points.len())
+                else {
+                    trace
+                        .note(|| format!("  walk {dir}: ring {ring} has nothing in the footprint"));
+                    break;
+                };
+                if !self.beyond(s0, &mut w, dir, next, level, &found, margin) {
+                    break;
+                }
+            }
+            if w.reject.is_some() {
+                break;
+            }
+        }
+        w
+    }
+
+    /// Takes the crossing `next` of the following ring in direction `dir` into the walk;
+    /// true when the walk goes on past it.
+    #[allow(clippy::too_many_arguments)]
+    fn beyond(
+        &self,
+        s0: &Segment,
+        w: &mut Walk,
+        dir: i64,
+        next: usize,
+        level: bool,
+        found: &[(usize, bool)],
+        margin: f64,
+    ) -> bool {
+        let (size, lo, hi) = (self.size, self.lo, self.hi);
+        let max_span_z = size + 0.02;
+        let t = &self.segs[next];
+        // The same body going on: as wide as this crossing (every crossing of one board is),
+        // as densely sampled and as compact in range. A board's rings are all about as densely
+        // sampled (a solid face, fill near 1); a tripod's splayed legs under it, merged into
+        // one run, are not.
+        let same_body = level
+            && Self::solid(t)
+            && t.fill.min(s0.fill) >= 0.75 * t.fill.max(s0.fill).min(1.0)
+            && overlap(&self.segs[w.run[0]], t, margin) >= 0.8
+            && (t.span - s0.span).abs() <= self.width_tol(s0)
+            && local_ranges(&self.pts, s0, t, margin)
+                .is_some_and(|(lo, hi)| hi - lo <= 0.1 + (s0.r_max - s0.r_min));
+        let (zmin, zmax) = w
+            .run
+            .iter()
+            .map(|&r| self.segs[r].z_mean)
+            .fold((t.z_mean, t.z_mean), |a, z| (a.0.min(z), a.1.max(z)));
+        if same_body {
+            // Two crossings of one board lie at most its height apart.
+            if zmax - zmin > max_span_z {
+                w.reject = Some(Reject::TooTall);
+                return false;
+            }
+            w.run.push(next);
+            return true;
+        }
+        // Wider and solid at the board's range above or below: the board is part of a larger
+        // body (a box, a cone's flank, a torso under a head); nearer below and as wide as a
+        // board: a body in front of it.
+        let wider = Self::solid(t)
+            && ((level && t.span > s0.span + self.width_tol(s0))
+                || t.span > hi
+                || (!level && t.span >= lo));
+        if wider {
+            w.reject = Some(if dir > 0 {
+                Reject::PartOfLarger
+            } else {
+                Reject::OnSolidBase
+            });
+        } else if dir > 0 && level {
+            // Where the rings lie farther apart than the board is tall, what the next ring
+            // finds above is no continuation of this crossing (a holder's arm, a hand), and
+            // tells nothing of its shape.
+            let gap = t.z_mean
+                - w.run
+                    .iter()
+                    .map(|&r| self.segs[r].z_mean)
+                    .fold(f64::NEG_INFINITY, f64::max);
+            if Self::solid(t) && t.span >= 0.25 * size && zmax - zmin > max_span_z && gap <= size {
+                // Solid above where the board cannot reach: a taller body narrowing upwards (a
+                // cone, a bag's top), not a board.
+                w.reject = Some(Reject::TooTall);
+            } else if t.span < s0.span && overlap(s0, t, margin) >= 0.8 {
+                // The board's top edge, which a ring leaves partway across (its height changes
+                // with range across the board): neither a candidate of its own nor part of this
+                // one's centroid. Above it nothing solid may follow but through a thin neck (a
+                // held pole, then the hand).
+                w.edges.push(next);
+                if t.span >= 0.25 * size {
+                    return true;
+                }
+            } else if Self::solid(t)
+                && t.span + t.r_mean * t.step / self.scans >= lo
+                && gap <= size
+                && overlap(s0, t, margin) < 0.8
+            {
+                // Solid, half the board wide or more, just above and at its range but beside it
+                // rather than over it: something reaches to it (an arm to the hand on a held
+                // pole's top), where a board stands free.
+                w.reject = Some(Reject::Crowded);
+            }
+        } else if dir < 0 {
+            w.mount_points += found
+                .iter()
+                .map(|(j, _)| self.segs[*j].points.len())
+                .sum::<usize>();
+            w.below = found.iter().map(|(j, _)| *j).collect();
+        }
+        false
+    }
+
+    /// Where the rings lie closer than a board is tall, a board is crossed by every ring its
+    /// height spans at its range: a crossing with fewer is something smaller (an arm, a bag's
+    /// strap, a rail) whatever holds it. The board may reach up or down from the crossings
+    /// seen, and the head's field of view may end inside it: count the fewest rings any
+    /// placement of its (tilted, trimmed) height would hold.
+    fn too_short(&self, s0: &Segment, w: &Walk, trace: &mut Trace) -> bool {
+        let h = 0.7 * self.size;
+        let (zmin, zmax) = w
+            .run
+            .iter()
+            .map(|&r| self.segs[r].z_mean)
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |a, z| {
+                (a.0.min(z), a.1.max(z))
+            });
+        let crossed = |heights: &[f64]| {
+            (0..=40)
+                .map(|i| {
+                    let b = zmax - h + (zmin - zmax + h) * i as f64 / 40.0;
+                    heights.iter().filter(|&&z| z >= b && z <= b + h).count()
+                })
+                .min()
+                .unwrap_or(0)
+        };
+        let heights: Vec<f64> = self.ring_el.iter().map(|e| s0.r_mean * e.tan()).collect();
+        let seen = w.run.len() + w.edges.len();
+        let mut expected = crossed(&heights);
+        if seen < expected {
+            // Rings that something nearer hides across the board's azimuths (a car's bonnet
+            // below a roof LiDAR's view of a low board) cannot cross it.
+            let nearer: Vec<f64> = self
+                .cloud
+                .points
+                .iter()
+                .filter_map(|p| {
+                    let r = p[0].hypot(p[1]);
+                    let a = s0.az_min + wrap(p[1].atan2(p[0]) - s0.az_min);
+                    (r < s0.r_min - RANGE_MARGIN_M && a >= s0.az_min && a <= s0.az_max)
+                        .then(|| p[2].atan2(r))
+                })
+                .collect();
+            let open: Vec<f64> = self
+                .ring_el
+                .iter()
+                .filter(|e| {
+                    !nearer
+                        .iter()
+                        .any(|n| (n - *e).abs() < RING_MAX_SPAN_RAD / 2.0)
+                })
+                .map(|e| s0.r_mean * e.tan())
+                .collect();
+            expected = crossed(&open);
+        }
+        if seen < expected {
+            trace.note(|| {
+                format!(
+                    "  short: {} rings and {} edges where a board gets {expected}",
+                    w.run.len(),
+                    w.edges.len()
+                )
+            });
+            return true;
+        }
+        false
+    }
+
+    /// A ring crossing a floor-like surface (a pavement, a ramp, a roof, a box's top) has the
+    /// same surface in the neighbouring rings where their elevation puts it (nearer or farther
+    /// by r²·Δel/|z|) at about the same height, where a board has them one ring spacing (r·Δel)
+    /// higher or lower. Seen at less than 3° such a surface is no target.
+    fn flat(&self, run: &[usize], s0: &Segment, trace: &mut Trace) -> bool {
+        let margin = 0.05 / s0.r_mean;
+        run.iter().any(|&r| {
+            let a = &self.segs[r];
+            a.z_mean.abs() >= 0.05 * a.r_mean
+                && [a.ring.wrapping_sub(1), a.ring + 1]
+                    .into_iter()
+                    .filter(|&k| k < self.nrings)
+                    .flat_map(|k| self.by_ring[k].iter())
+                    .any(|&j| {
+                        let t = &self.segs[j];
+                        let Some((_, _, tr_mean, tz_mean)) = local(&self.pts, a, t, margin) else {
+                            return false;
+                        };
+                        let dr = (tr_mean - a.r_mean).abs();
+                        let del = (tz_mean.atan2(tr_mean) - a.z_mean.atan2(a.r_mean)).abs();
+                        let expected = a.r_mean * a.r_mean * del / a.z_mean.abs();
+                        // The same surface farther on is about as wide; a sliver of the mount
+                        // seen over a tilted board's top edge is not.
+                        let hit = t.span >= 0.5 * a.span
+                            && (dr - expected).abs() <= 0.25 * expected + 0.05
+                            && (tz_mean - a.z_mean).abs()
+                                <= 0.3 * a.r_mean * del + 0.05 * dr + 0.001
+                            && !self.upright(t, a);
+                        if hit {
+                            trace.note(|| format!(
+                                "  flat against ring {} r {:.2} z {:.3} span {:.3} (seed ring {} r {:.2} z {:.3})",
+                                t.ring, tr_mean, tz_mean, t.span, a.ring, a.r_mean, a.z_mean
+                            ));
+                        }
+                        hit
+                    })
+        })
+    }
+
+    /// Whether `t`, a neighbour of `from` matching a floor-like surface, is upright instead:
+    /// crossed by the ring beyond it at its own range (a person or a wall behind the board,
+    /// whose height there matches by chance).
+    fn upright(&self, t: &Segment, from: &Segment) -> bool {
+        let beyond = if t.ring > from.ring {
+            t.ring + 1
+        } else {
+            t.ring.wrapping_sub(1)
+        };
+        beyond < self.nrings
+            && self.by_ring[beyond].iter().any(|&j| {
+                local(&self.pts, t, &self.segs[j], 0.05 / t.r_mean).is_some_and(|(lo, hi, _, _)| {
+                    lo < t.r_max + RANGE_MARGIN_M && hi > t.r_min - RANGE_MARGIN_M
+                })
+            })
+    }
+
+    /// Something else of some size stands within the clearance beside one of the crossings,
+    /// at its range.
+    fn crowded(&self, run: &[usize]) -> bool {
+        let clearance = self.c.clearance_m;
+        run.iter().any(|&r| {
+            let a = &self.segs[r];
+            self.by_ring[a.ring].iter().any(|&j| {
+                j != r
+                    && !run.contains(&j)
+                    && self.segs[j].points.len() >= 2.max(a.points.len() / 10)
+                    && gap(a, &self.segs[j]) < clearance
+                    && local_ranges(&self.pts, a, &self.segs[j], clearance / a.r_mean).is_some_and(
+                        |(lo, hi)| lo < a.r_max + clearance && hi > a.r_min - clearance,
+                    )
+            })
+        })
+    }
+
+    /// The detection of a stack that passed every shape check, unless it bulges towards the
+    /// sensor.
+    fn candidate(&self, w: &Walk, floor: Plane, trace: &mut Trace) -> Result<Candidate, Reject> {
+        let (c, run) = (self.c, &w.run);
+        let board: Vec<&Pt> = run
+            .iter()
+            .flat_map(|&r| self.segs[r].points.iter().map(|&i| &self.pts[i as usize]))
+            .collect();
+        let ringed: Vec<(&Pt, f64)> = run
+            .iter()
+            .flat_map(|&r| {
+                let (z, pts) = (self.segs[r].z_mean, &self.pts);
+                self.segs[r]
+                    .points
+                    .iter()
+                    .map(move |&i| (&pts[i as usize], z))
+            })
+            .collect();
+        let curvature = curvature(&ringed);
+        trace.note(|| format!("  curvature {curvature:?}"));
+        // Curved when significantly more so than the limit, not merely than a flat face: two
+        // rings of range noise on a turned board fit a few per metre at 3σ from zero, and one
+        // board crossing in 9 000 fits its noise 3σ beyond the limit (3.5σ: 1 in 70 000),
+        // while the bodies this is for bend far more (a 22 cm head 9 m⁻¹, a post 30).
+        if let (Some(max), Some([k, sk])) = (c.max_curvature_per_m, curvature)
+            && k - 3.5 * sk > max
+        {
+            trace.note(|| format!("  curved {k:.2} ± {sk:.2}"));
+            return Err(Reject::Curved);
+        }
+        let n = board.len() as f64;
+        let mean = |f: &dyn Fn(&Pt) -> f64| board.iter().map(|q| f(q)).sum::<f64>() / n;
+        let (mx, my, mz, mh) = (
+            mean(&|q| q.p[0]),
+            mean(&|q| q.p[1]),
+            mean(&|q| q.p[2]),
+            mean(&|q| q.h),
+        );
+        let sx = mean(&|q| (q.p[0] - mx).powi(2)).sqrt();
+        let sy = mean(&|q| (q.p[1] - my).powi(2)).sqrt();
+        let r = mx.hypot(my).max(1e-9);
+        let extent = run.iter().map(|&k| self.segs[k].span).fold(0.0, f64::max);
+        let mean_span = run.iter().map(|&k| self.segs[k].span).sum::<f64>() / run.len() as f64;
+        let scans = self.cloud.scans.max(1);
+        let size = self.size;
+        Ok(Candidate {
+            // Two rings or more are more evidence than one; then the width nearest the board's
+            // and the flattest.
+            score: if run.len() >= 2 { 0.0 } else { 1.0 }
+                + (mean_span - size).abs() / size
+                + curvature.map_or(0.0, |[k, _]| k.max(0.0) * size),
+            det: LidarDetection {
+                x_m: mx + c.depth_offset_m * mx / r,
+                y_m: my + c.depth_offset_m * my / r,
+                z_m: mz,
+                z_determined: run.len() >= 2,
+                height_above_floor_m: mh,
+                points: board.len(),
+                points_per_scan: n / scans as f64,
+                scans,
+                rings: run.len(),
+                cluster_points: board.len() + w.mount_points,
+                spread_m: [sx, sy],
+                extent_m: extent,
+                curvature_per_m: curvature,
+                candidates: 0,
+                verdict: LidarVerdict::Good,
+                floor,
+            },
+        })
+    }
 }
 
 /// Whether a candidate is held at one end by an upright pole rather than standing on its
