@@ -2278,9 +2278,11 @@ components:
         carrier_hz:
           type: number
           format: double
+          description: RF frequency at the chirp's first sample (the sweep's start; TI's `startFreq`) (Hz).
         bandwidth_hz:
           type: number
           format: double
+          description: Sweep over the sampled part of the chirp (Hz).
         sample_rate_hz:
           type: number
           format: double
@@ -2300,7 +2302,7 @@ components:
         antenna_spacing_wavelengths:
           type: number
           format: double
-          description: Element spacing d in carrier wavelengths.
+          description: Element spacing d in wavelengths at `carrier_hz`.
         sampling:
           $ref: '#/components/schemas/Sampling'
         tag:

@@ -165,7 +165,8 @@ def detect(cube, cfg):
     Ja = np.eye(M)[::-1]
     Ra = 0.5 * (Ra + Ja @ Ra.conj() @ Ja)
     Ea = music_noise(Ra, 1)
-    d = cfg["antenna_spacing_wavelengths"]
+    # The spacing in wavelengths of the sweep's centre frequency, where the chirp's mean phase is.
+    d = cfg["antenna_spacing_wavelengths"] * (1 + cfg["bandwidth_hz"] / (2 * cfg["carrier_hz"]))
     thetas = np.arange(-np.pi / 2, np.pi / 2, p.get("music_angle_grid_rad", math.radians(0.25)))
     pa = pseudo(Ea, 2 * np.pi * d * np.sin(thetas))
     i = int(np.argmax(pa))

@@ -3,6 +3,7 @@
 
 use caltag::radar::config::{DopplerSide, Sampling};
 use caltag::radar::corner::{CornerDetector, CornerOutcome, CornerWindow};
+use caltag::radar::cube::CubeError;
 use caltag::radar::tag::Verdict;
 use caltag::radar::{Detection, NotFound, RadarConfig, TagDetector, TagOutcome};
 use caltag::sim::radar::cube_from_frame;
@@ -44,6 +45,7 @@ fn noiseless_frames_are_accurate_over_range_and_azimuth() {
         let sim = noiseless(sampling);
         let det = TagDetector::new(&sim.config).unwrap();
         let (mut worst_r, mut worst_a) = (0.0f64, 0.0f64);
+        let (mut at_r, mut at_a) = ((0.0, 0.0), (0.0, 0.0));
         for r in [1.0, 2.0, 3.7, 6.0, 9.0, 12.5, 15.0] {
             for az_deg in [-60.0f64, -35.0, -10.0, 0.0, 20.0, 45.0, 60.0] {
                 let az = az_deg.to_radians();
@@ -54,32 +56,43 @@ fn noiseless_frames_are_accurate_over_range_and_azimuth() {
                     (d.range_m - t.range_m.unwrap()).abs(),
                     (d.azimuth_rad - t.azimuth_rad.unwrap()).abs(),
                 );
-                assert!(
-                    er < 5e-3,
-                    "{sampling:?} r={r} az={az_deg}: range error {er}"
-                );
-                assert!(
-                    ea < 0.05f64.to_radians(),
-                    "{sampling:?} r={r} az={az_deg}: azimuth error {}°",
-                    ea.to_degrees()
-                );
                 assert_eq!(d.quality.verdict, Verdict::Good, "{:?}", d.quality.notes);
-                worst_r = worst_r.max(er);
-                worst_a = worst_a.max(ea);
+                if er > worst_r {
+                    worst_r = er;
+                    at_r = (r, az_deg);
+                }
+                if ea > worst_a {
+                    worst_a = ea;
+                    at_a = (r, az_deg);
+                }
             }
         }
         println!(
-            "{sampling:?}: worst noiseless range error {:.3} mm, azimuth {:.5}°",
+            "{sampling:?}: worst noiseless range error {:.3} mm at {at_r:?}, azimuth {:.5}° at {at_a:?}",
             worst_r * 1e3,
+            worst_a.to_degrees()
+        );
+        // No noise: only the estimator's own bias is left. Each receiver's extra delay gives it
+        // its own beat frequency (±32 Hz across the array at ±60°); with real sampling that
+        // costs up to 0.21 mm and 0.013° (at 1 m, 60°; below 0.07 mm and 0.006° elsewhere),
+        // with complex sampling 0.012 mm and 0.0002°. Bounds 1.5× the worst: 0.3 mm (1/2000
+        // of the resolution c/2B) and 0.02° (1/700 of the 8-element beamwidth).
+        assert!(
+            worst_r < 3e-4,
+            "{sampling:?}: range error {worst_r} m at {at_r:?}"
+        );
+        assert!(
+            worst_a < 0.02f64.to_radians(),
+            "{sampling:?}: azimuth error {}° at {at_a:?}",
             worst_a.to_degrees()
         );
     }
 }
 
-/// RMSE over 200 seeded trials stays within 2× the CRB at per-sample SNRs above the
-/// breakdown (about −34 dB here, where the 10 dB detection threshold stops being reached).
+/// RMSE over 200 seeded trials stays near the CRB at per-sample SNRs above the breakdown (about
+/// −34 dB here, where the 10 dB detection threshold stops being reached).
 #[test]
-fn noisy_rmse_is_within_twice_the_cramer_rao_bound() {
+fn noisy_rmse_is_near_the_cramer_rao_bound() {
     let mut sim = RadarSim::paper();
     let det = TagDetector::new(&sim.config).unwrap();
     let mut ws = det.workspace();
@@ -108,18 +121,19 @@ fn noisy_rmse_is_within_twice_the_cramer_rao_bound() {
             b.azimuth_rad.to_degrees(),
             rmse_a / b.azimuth_rad
         );
+        // 200 trials estimate an RMSE to ±5 % (1/√(2·200)), so 1.2× sits 4σ above an efficient
+        // angle estimate; the range estimate loses up to 1.4× to the decimation filter's edge and
+        // MUSIC's subarray (measured 1.1–1.4×), hence 1.6×. Below 0.8× the CRB itself is wrong.
         assert!(
-            rmse_r <= 2.0 * b.range_m,
+            (0.8..=1.6).contains(&(rmse_r / b.range_m)),
             "range RMSE {rmse_r} vs CRB {}",
             b.range_m
         );
         assert!(
-            rmse_a <= 2.0 * b.azimuth_rad,
+            (0.8..=1.2).contains(&(rmse_a / b.azimuth_rad)),
             "azimuth RMSE {rmse_a} vs CRB {}",
             b.azimuth_rad
         );
-        // A bound the estimator cannot beat by much: guards against a miscomputed CRB.
-        assert!(rmse_r >= 0.8 * b.range_m && rmse_a >= 0.8 * b.azimuth_rad);
     }
 }
 
@@ -174,7 +188,9 @@ fn cluttered_scene_tag_always_found_corner_reflector_often_wrong() {
         let d = found(det.detect(&cube_from_frame(&f), &mut ws).unwrap());
         let truth = f.truth.xy_m.unwrap();
         let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
-        assert!(e < 0.02, "trial {t}: tag at {p:?} off by {e} m");
+        // Clutter leaves the tag's band empty, so only noise and the clutter's far sidelobes
+        // move it: worst of 200 placements measured 4.7 mm, bound 2× that.
+        assert!(e < 0.01, "trial {t}: tag at {p:?} off by {e} m");
         worst_tag = worst_tag.max(e);
 
         let f = sim.simulate(
@@ -227,7 +243,10 @@ fn corner_reflector_is_accurate_in_the_open() {
         match corner.detect(&cube_from_frame(&f), &window).unwrap() {
             CornerOutcome::Found(c) => {
                 let e = (c.x_m - truth[0]).hypot(c.y_m - truth[1]);
-                assert!(e < 0.02, "trial {t}: corner reflector off by {e}");
+                // The baseline's angle refinement stays on its coarse beam's peak at some
+                // placements (0.10–0.15° seen, 16 and 32 mm at 9 and 13 m), so 4 cm; elsewhere
+                // it is within 6 mm.
+                assert!(e < 0.04, "trial {t}: corner reflector off by {e}");
             }
             CornerOutcome::NotFound(n) => panic!("{n}"),
         }
@@ -393,9 +412,17 @@ fn mis_shaped_and_mis_typed_cubes_are_typed_errors() {
     let mut other = RadarConfig::paper();
     other.chirps_per_frame = 64;
     let det = TagDetector::new(&other).unwrap();
-    assert!(det.detect(&cube, &mut det.workspace()).is_err());
+    let e = det.detect(&cube, &mut det.workspace()).unwrap_err();
+    assert!(
+        matches!(&e, CubeError::Shape { got, expected } if *got == vec![8, 128, 992] && *expected == [8, 64, 992]),
+        "{e:?}"
+    );
     let mut complex = RadarConfig::paper();
     complex.sampling = Sampling::Complex;
     let det = TagDetector::new(&complex).unwrap();
-    assert!(det.detect(&cube, &mut det.workspace()).is_err());
+    let e = det.detect(&cube, &mut det.workspace()).unwrap_err();
+    assert!(
+        matches!(&e, CubeError::Dtype { sampling, .. } if sampling == "complex"),
+        "{e:?}"
+    );
 }

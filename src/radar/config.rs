@@ -142,7 +142,9 @@ impl Default for Processing {
 #[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(deny_unknown_fields)]
 pub struct RadarConfig {
+    /// RF frequency at the chirp's first sample (the sweep's start; TI's `startFreq`) (Hz).
     pub carrier_hz: f64,
+    /// Sweep over the sampled part of the chirp (Hz).
     pub bandwidth_hz: f64,
     pub sample_rate_hz: f64,
     pub samples_per_chirp: usize,
@@ -150,7 +152,7 @@ pub struct RadarConfig {
     /// Start-to-start time of consecutive chirps T_r (s).
     pub chirp_interval_s: f64,
     pub rx_antennas: usize,
-    /// Element spacing d in carrier wavelengths.
+    /// Element spacing d in wavelengths at `carrier_hz`.
     pub antenna_spacing_wavelengths: f64,
     pub sampling: Sampling,
     pub tag: TagConfig,
@@ -307,6 +309,16 @@ impl RadarConfig {
 
     pub fn wavelength_m(&self) -> f64 {
         C / self.carrier_hz
+    }
+
+    /// The element spacing in wavelengths of the sampled sweep's centre frequency,
+    /// `carrier_hz + bandwidth_hz / 2`: the IF phase across the array follows the instantaneous
+    /// RF frequency, f_c + S·t at fast time t, so over a chirp the steering vector is the one
+    /// at the sweep's middle. Using the carrier (the sweep's start) instead biases every
+    /// azimuth by tan θ · B / 2f_c: 0.07° at 17° for the paper's 24 GHz / 250 MHz radar, ten
+    /// times that for a 77 GHz radar sweeping 4 GHz.
+    pub fn steering_spacing_wavelengths(&self) -> f64 {
+        self.antenna_spacing_wavelengths * (1.0 + self.bandwidth_hz / (2.0 * self.carrier_hz))
     }
 
     /// Doppler of the tag's first harmonic: f_m · T_r wrapped to (−½, ½] cycles per chirp.

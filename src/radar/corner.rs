@@ -165,7 +165,7 @@ impl CornerDetector {
         let hi = (peak.azimuth_rad + 2.0 * p.music_angle_grid_rad).min(bounds.a_hi);
         let azimuth_rad = angle_music_within(
             &snapshots,
-            self.config.antenna_spacing_wavelengths,
+            self.config.steering_spacing_wavelengths(),
             p.music_angle_grid_rad / 4.0,
             p.off_grid_refinement,
             lo,
@@ -193,7 +193,7 @@ impl CornerDetector {
     ) -> Result<CoarsePeak, CornerNotFound> {
         let c = &self.config;
         let p = &c.processing;
-        let d = c.antenna_spacing_wavelengths;
+        let d = c.steering_spacing_wavelengths();
         let na = c.rx_antennas;
         let nr = ((b.r_hi - b.r_lo) / p.music_range_grid_m).floor() as usize + 1;
         let nth = ((b.a_hi - b.a_lo) / p.music_angle_grid_rad).floor() as usize + 1;
@@ -267,7 +267,7 @@ impl CornerDetector {
     ) -> Result<RangeFit, CornerNotFound> {
         let c = &self.config;
         let p = &c.processing;
-        let d = c.antenna_spacing_wavelengths;
+        let d = c.steering_spacing_wavelengths();
         let na = c.rx_antennas;
         let f0 = c.beat_hz(peak.range_m + c.range_bias_m);
         let resolution_hz = c.sample_rate_hz / c.samples_per_chirp as f64;

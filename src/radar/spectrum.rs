@@ -589,6 +589,12 @@ impl Decimator {
     }
 
     /// ω (radians per output sample) of a tone at `freq_hz` after mixing by `centre_hz`.
+    /// Where `outputs` decimated samples are centred, in input samples from the first: output
+    /// k weighs inputs kF … kF + taps − 1.
+    pub fn output_centre(&self, outputs: usize) -> f64 {
+        (outputs.saturating_sub(1) * self.factor + self.taps.len().saturating_sub(1)) as f64 / 2.0
+    }
+
     pub fn omega(&self, freq_hz: f64, centre_hz: f64) -> f64 {
         2.0 * PI * (freq_hz - centre_hz) * self.factor as f64 / self.rate_hz
     }

@@ -702,10 +702,16 @@ impl TagDetector {
         let dec = self.decimate_harmonics(cube, ws, doppler_hz, upper, lower);
         let (upper_hz, lower_hz) = self.range_music(ws, &dec, upper, lower)?;
         let snapshots = self.angle_snapshots(ws, &dec, upper_hz, lower_hz)?;
-        let p = &self.config.processing;
+        let c = &self.config;
+        let p = &c.processing;
+        // The amplitudes are the tone's phase at the middle of the decimated samples, where the
+        // sweep has reached f_c + S·t̄ (see RadarConfig::steering_spacing_wavelengths).
+        let t_mid = dec.output_centre(ws.dec[0][0].len()) / c.sample_rate_hz;
+        let spacing =
+            c.antenna_spacing_wavelengths * (1.0 + c.slope_hz_per_s() * t_mid / c.carrier_hz);
         let azimuth_rad = angle_music(
             &snapshots,
-            self.config.antenna_spacing_wavelengths,
+            spacing,
             p.music_angle_grid_rad,
             p.off_grid_refinement,
         )

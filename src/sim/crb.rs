@@ -58,7 +58,7 @@ pub fn tag_bounds(config: &RadarConfig, truth: &RadarTruth) -> Option<Bounds> {
             .sum::<f64>()
     };
     let u_var = 1.0 / (slope_info(&truth.upper_amplitude) + slope_info(&truth.lower_amplitude));
-    let du_dtheta = 2.0 * PI * config.antenna_spacing_wavelengths * az.cos();
+    let du_dtheta = 2.0 * PI * config.steering_spacing_wavelengths() * az.cos();
     Some(Bounds {
         range_m: range_var.sqrt(),
         azimuth_rad: u_var.sqrt() / du_dtheta,

@@ -103,6 +103,10 @@ pub struct RadarSim {
     pub wall_spacing_m: f64,
 }
 
+/// A tone that rotates from chirp to chirp: IF frequency, slow-time frequency, and per
+/// receiver its coefficient and beat-frequency offset.
+type Tone = (f64, f64, Vec<Complex64>, Vec<f64>);
+
 impl RadarSim {
     /// The paper's radar at the scene origin, int16 output, a gentle 2nd-order anti-alias filter
     /// at Nyquist (so folded third harmonics survive at about −17 dB), thermal noise of 2 counts.
@@ -289,7 +293,7 @@ impl RadarSim {
                         * self.h(fb)
                 })
                 .collect();
-            self.add_tone(&mut stat, fb, &coeff);
+            self.add_tone(&mut stat, fb, &coeff, &self.beat_offsets(e.azimuth_rad));
         }
         let mut truth = RadarTruth {
             range_m: None,
@@ -331,26 +335,44 @@ impl RadarSim {
 
     /// Adds a tone at `f` Hz to every receiver's fast-time row of `buf`, with that receiver's
     /// coefficient.
-    fn add_tone(&self, buf: &mut [Complex64], f: f64, coeff: &[Complex64]) {
+    fn add_tone(&self, buf: &mut [Complex64], f: f64, coeff: &[Complex64], offsets: &[f64]) {
         let nn = self.config.samples_per_chirp;
-        let w = 2.0 * PI * f / self.config.sample_rate_hz;
-        for n in 0..nn {
-            let z = Complex64::from_polar(1.0, w * n as f64);
-            for (m, cm) in coeff.iter().enumerate() {
-                buf[m * nn + n] += cm * z;
+        for (m, (cm, df)) in coeff.iter().zip(offsets).enumerate() {
+            let w = 2.0 * PI * (f + df) / self.config.sample_rate_hz;
+            for n in 0..nn {
+                buf[m * nn + n] += cm * Complex64::from_polar(1.0, w * n as f64);
             }
         }
     }
 
-    /// Receiver `m`'s phase for a plane wave from azimuth `az`.
+    /// Receiver `m`'s place along the array in element spacings from the array's centre, the
+    /// radar frame's origin (ranges are to it, half the round trip).
+    fn element(&self, m: usize) -> f64 {
+        m as f64 - (self.config.rx_antennas as f64 - 1.0) / 2.0
+    }
+
+    /// Receiver `m`'s phase for a plane wave from azimuth `az` at the chirp's first sample,
+    /// where the RF frequency is the carrier.
     fn steer(&self, az: f64, m: usize) -> Complex64 {
         let d = self.config.antenna_spacing_wavelengths;
-        Complex64::from_polar(1.0, 2.0 * PI * d * m as f64 * az.sin())
+        Complex64::from_polar(1.0, 2.0 * PI * d * self.element(m) * az.sin())
+    }
+
+    /// Every receiver's beat-frequency offset for a plane wave from `az` (Hz): its extra delay
+    /// Δτ_m = x_m·sin θ / c (x_m its place from the array's centre) times the chirp slope, so
+    /// that its phase follows the instantaneous RF frequency f_c + S·t across the chirp, not
+    /// the carrier's alone.
+    fn beat_offsets(&self, az: f64) -> Vec<f64> {
+        let c = &self.config;
+        let per_m = c.slope_hz_per_s() * c.antenna_spacing_wavelengths * az.sin() / c.carrier_hz;
+        (0..c.rx_antennas)
+            .map(|m| per_m * self.element(m))
+            .collect()
     }
 
     /// The tag's echo: its square wave's mean, the OFF leakage and the mount go into the static
     /// part; each odd harmonic k·f_m (up to `max_harmonic`) is returned as a tone that rotates
-    /// from chirp to chirp: (IF frequency, slow-time frequency, per-receiver coefficient).
+    /// from chirp to chirp.
     fn tag_tones(
         &self,
         position: [f64; 2],
@@ -359,7 +381,7 @@ impl RadarSim {
         rng: &mut rand_pcg::Pcg64,
         stat: &mut [Complex64],
         truth: &mut RadarTruth,
-    ) -> Vec<(f64, f64, Vec<Complex64>)> {
+    ) -> Vec<Tone> {
         let c = &self.config;
         let na = c.rx_antennas;
         let mut dynamic = Vec::new();
@@ -373,18 +395,22 @@ impl RadarSim {
         let base = Complex64::from_polar(e.amplitude, e.phase);
         let dc = base * (eps + (1.0 - eps) * 0.5);
         let mount = self.echo(position, self.tag.mount_rcs_m2, rng);
-        let mut coeff: Vec<Complex64> = (0..na)
+        let coeff: Vec<Complex64> = (0..na)
             .map(|m| gains[m] * self.steer(e.azimuth_rad, m) * dc * self.h(fb))
             .collect();
+        let offsets = self.beat_offsets(e.azimuth_rad);
+        self.add_tone(stat, fb, &coeff, &offsets);
         if let Some(me) = mount {
-            for (m, cm) in coeff.iter_mut().enumerate() {
-                *cm += gains[m]
-                    * self.steer(me.azimuth_rad, m)
-                    * Complex64::from_polar(me.amplitude, me.phase)
-                    * self.h(fb);
-            }
+            let coeff: Vec<Complex64> = (0..na)
+                .map(|m| {
+                    gains[m]
+                        * self.steer(me.azimuth_rad, m)
+                        * Complex64::from_polar(me.amplitude, me.phase)
+                        * self.h(fb)
+                })
+                .collect();
+            self.add_tone(stat, fb, &coeff, &self.beat_offsets(me.azimuth_rad));
         }
-        self.add_tone(stat, fb, &coeff);
         let kmax = self.tag.max_harmonic as i64;
         for k in (-kmax..=kmax).filter(|k| k % 2 != 0) {
             let ck = Complex64::new(0.0, -1.0 / (PI * k as f64))
@@ -394,7 +420,7 @@ impl RadarSim {
             let per_m: Vec<Complex64> = (0..na)
                 .map(|m| gains[m] * self.steer(e.azimuth_rad, m) * amp)
                 .collect();
-            dynamic.push((f, k as f64 * f_m, per_m));
+            dynamic.push((f, k as f64 * f_m, per_m, offsets.clone()));
             if k == 1 || k == -1 {
                 let dst = if k == 1 {
                     &mut truth.upper_amplitude
@@ -431,7 +457,7 @@ impl RadarSim {
         let coeff: Vec<Complex64> = (0..c.rx_antennas)
             .map(|m| gains[m] * self.steer(e.azimuth_rad, m) * amp)
             .collect();
-        self.add_tone(stat, fb, &coeff);
+        self.add_tone(stat, fb, &coeff, &self.beat_offsets(e.azimuth_rad));
         for m in 0..c.rx_antennas {
             truth.upper_amplitude[m] = amp.norm() * gains[m].norm();
         }
@@ -458,7 +484,7 @@ impl RadarSim {
 
     /// Every chirp of every receiver, noise-free: the static rows copied, each rotating tone
     /// added at its chirp's slow-time phase (its real part only for real sampling).
-    fn chirps(&self, stat: &[Complex64], dynamic: &[(f64, f64, Vec<Complex64>)]) -> Vec<Complex64> {
+    fn chirps(&self, stat: &[Complex64], dynamic: &[Tone]) -> Vec<Complex64> {
         let c = &self.config;
         let (na, nl, nn) = (c.rx_antennas, c.chirps_per_frame, c.samples_per_chirp);
         let real = c.sampling == Sampling::Real;
@@ -469,23 +495,29 @@ impl RadarSim {
                 out[off..off + nn].copy_from_slice(&stat[m * nn..(m + 1) * nn]);
             }
         }
-        for (f, slow_hz, per_m) in dynamic {
-            let w = 2.0 * PI * f / c.sample_rate_hz;
-            let row: Vec<Complex64> = (0..nn)
-                .map(|n| Complex64::from_polar(1.0, w * n as f64))
+        for (f, slow_hz, per_m, offsets) in dynamic {
+            let rows: Vec<Vec<Complex64>> = offsets
+                .iter()
+                .map(|df| {
+                    let w = 2.0 * PI * (f + df) / c.sample_rate_hz;
+                    (0..nn)
+                        .map(|n| Complex64::from_polar(1.0, w * n as f64))
+                        .collect()
+                })
                 .collect();
             for l in 0..nl {
                 let slow =
                     Complex64::from_polar(1.0, 2.0 * PI * slow_hz * l as f64 * c.chirp_interval_s);
                 for (m, cm) in per_m.iter().enumerate() {
+                    let row = &rows[m];
                     let a = cm * slow;
                     let off = (m * nl + l) * nn;
                     if real {
-                        for (o, z) in out[off..off + nn].iter_mut().zip(&row) {
+                        for (o, z) in out[off..off + nn].iter_mut().zip(row) {
                             o.re += a.re * z.re - a.im * z.im;
                         }
                     } else {
-                        for (o, z) in out[off..off + nn].iter_mut().zip(&row) {
+                        for (o, z) in out[off..off + nn].iter_mut().zip(row) {
                             *o += a * z;
                         }
                     }
