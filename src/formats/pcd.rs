@@ -469,7 +469,14 @@ fn read_ascii(
                 line: ln + 1,
                 detail: format!("'{s}' is not a number"),
             })?;
-            cols[c].push(v);
+            // The value the declared type holds, as PCL reads it: a writer printing more digits
+            // than a float32 has (pypcd4 prints ten) means the float32 nearest them.
+            let f = &fields[fi];
+            cols[c].push(if f.kind == b'F' && f.size == 4 {
+                f64::from(v as f32)
+            } else {
+                v
+            });
         }
         count += 1;
     }
