@@ -151,11 +151,12 @@ pub fn rmse(ext: &Extrinsic, pairs: &[Pair]) -> f64 {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use rand::{Rng, SeedableRng};
 
-    fn pairs_for(ext: &Extrinsic, radar: &[[f64; 2]]) -> Vec<Pair> {
+    /// Exact pairs: each radar point and its image under `ext`.
+    pub(crate) fn pairs_for(ext: &Extrinsic, radar: &[[f64; 2]]) -> Vec<Pair> {
         radar
             .iter()
             .map(|&q| Pair {

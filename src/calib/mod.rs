@@ -216,3 +216,168 @@ pub fn solve(pairs: &[Pair], opt: &SolveOptions) -> Result<Solution, CalibError>
         geometry,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pairs(radar: &[[f64; 2]], ext: &Extrinsic) -> Vec<Pair> {
+        kabsch::tests::pairs_for(ext, radar)
+    }
+
+    const EXT: Extrinsic = Extrinsic {
+        x_m: 1.5,
+        y_m: -0.3,
+        yaw_rad: 0.2,
+    };
+
+    #[test]
+    fn too_few_and_non_finite_pairs_are_named() {
+        let p = pairs(&[[3.0, 0.0], [5.0, 1.0]], &EXT);
+        assert!(matches!(
+            solve(&p, &SolveOptions::default()),
+            Err(CalibError::TooFewPairs { got: 2 })
+        ));
+        let mut p = pairs(&[[3.0, 0.0], [5.0, 1.0], [4.0, -2.0]], &EXT);
+        p[2].lidar[1] = f64::NAN;
+        assert!(matches!(
+            solve(&p, &SolveOptions::default()),
+            Err(CalibError::NonFinite { index: 2 })
+        ));
+    }
+
+    #[test]
+    fn collinear_positions_are_degenerate() {
+        let line: Vec<[f64; 2]> = (0..6).map(|k| [2.0 + k as f64, 0.5 * k as f64]).collect();
+        for method in [Method::Kabsch, Method::Robust, Method::Weighted] {
+            let opt = SolveOptions {
+                method,
+                ..SolveOptions::default()
+            };
+            match solve(&pairs(&line, &EXT), &opt) {
+                Err(CalibError::Degenerate { detail }) => {
+                    assert!(detail.contains("collinear"), "{detail}")
+                }
+                other => panic!("{method:?}: {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn pairs_no_rigid_motion_explains_have_no_consensus() {
+        // LiDAR points scattered with no relation to the radar's: no two-pair hypothesis
+        // gathers a third pair within 5 cm.
+        let radar = [[3.0, 0.0], [5.0, 2.0], [7.0, -1.5], [4.0, -3.0], [9.0, 3.0]];
+        let lidar = [
+            [0.0, 9.0],
+            [-4.0, 1.0],
+            [2.0, 2.0],
+            [8.0, -6.0],
+            [-1.0, -7.0],
+        ];
+        let p: Vec<Pair> = radar
+            .iter()
+            .zip(lidar)
+            .map(|(&radar, lidar)| Pair { radar, lidar })
+            .collect();
+        let opt = SolveOptions {
+            inlier_threshold_m: 0.05,
+            ..SolveOptions::default()
+        };
+        assert!(
+            matches!(
+                solve(&p, &opt),
+                Err(CalibError::NoConsensus { needed: 3, threshold_m }) if threshold_m == 0.05
+            ),
+            "{:?}",
+            solve(&p, &opt)
+        );
+        // The paper's plain Kabsch has no consensus to find: it fits, badly, and says so.
+        let sol = solve(
+            &p,
+            &SolveOptions {
+                method: Method::Kabsch,
+                ..opt
+            },
+        )
+        .unwrap();
+        assert!(sol.rmse_m > 1.0, "{}", sol.rmse_m);
+    }
+
+    #[test]
+    fn bad_weights_and_noise_models_are_refused() {
+        let p = pairs(&[[3.0, 0.0], [5.0, 2.0], [7.0, -1.5], [4.0, -3.0]], &EXT);
+        for w in [
+            vec![1.0, -1.0, 1.0, 1.0],
+            vec![1.0, f64::NAN, 1.0, 1.0],
+            vec![0.0; 4],
+            vec![1.0; 3],
+        ] {
+            assert!(
+                matches!(kabsch::kabsch_weighted(&p, &w), Err(CalibError::BadWeights)),
+                "{w:?}"
+            );
+        }
+        for noise in [
+            robust::NoiseModel {
+                sigma_range_m: 0.0,
+                ..Default::default()
+            },
+            robust::NoiseModel {
+                sigma_azimuth_rad: f64::INFINITY,
+                ..Default::default()
+            },
+            robust::NoiseModel {
+                sigma_lidar_m: -0.01,
+                ..Default::default()
+            },
+        ] {
+            assert!(
+                matches!(
+                    robust::refine_weighted(&p, &EXT, &noise, false),
+                    Err(CalibError::BadWeights)
+                ),
+                "{noise:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_refinement_that_cannot_constrain_every_parameter_is_degenerate() {
+        // Three pairs at one place: translation and yaw cannot both be fitted.
+        let p = pairs(&[[4.0, 1.0], [4.0, 1.0], [4.0, 1.0]], &EXT);
+        match robust::refine_weighted(&p, &EXT, &robust::NoiseModel::default(), true) {
+            Err(CalibError::Degenerate { detail }) => {
+                assert!(detail.contains("singular"), "{detail}")
+            }
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn exact_pairs_solve_exactly_with_every_method() {
+        let radar = [
+            [3.0, 0.0],
+            [5.0, 2.0],
+            [7.0, -1.5],
+            [4.0, -3.0],
+            [9.0, 3.0],
+            [11.0, -4.0],
+        ];
+        for method in [Method::Kabsch, Method::Robust, Method::Weighted] {
+            let opt = SolveOptions {
+                method,
+                ..SolveOptions::default()
+            };
+            let s = solve(&pairs(&radar, &EXT), &opt).unwrap();
+            assert!(
+                (s.x_m - EXT.x_m).abs() < 1e-9
+                    && (s.y_m - EXT.y_m).abs() < 1e-9
+                    && wrap_pi(s.yaw_rad - EXT.yaw_rad).abs() < 1e-12,
+                "{method:?}: {s:?}"
+            );
+            assert_eq!(s.inliers, (0..radar.len()).collect::<Vec<_>>());
+            assert!(s.rmse_m < 1e-9 && s.residuals_m.iter().all(|r| *r < 1e-9));
+        }
+    }
+}

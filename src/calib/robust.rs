@@ -249,11 +249,21 @@ pub fn refine_weighted(
     }
     let j = jac(&x);
     let jtj = j.transpose() * &j;
-    let cov = jtj.try_inverse().ok_or_else(|| CalibError::Degenerate {
+    let singular = || CalibError::Degenerate {
         detail:
             "the refinement's normal matrix is singular: positions do not constrain every parameter"
                 .into(),
-    })?;
+    };
+    // Rank by the eigenvalues, not by whether an inverse comes out: a numerically singular
+    // matrix still inverts, into a covariance of noise (negative variances).
+    let eig = jtj.clone().symmetric_eigenvalues();
+    let (lo, hi) = eig.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), &e| {
+        (lo.min(e), hi.max(e.abs()))
+    });
+    if lo.is_nan() || lo <= 1e-12 * hi {
+        return Err(singular());
+    }
+    let cov = jtj.try_inverse().ok_or_else(singular)?;
     let dof = (2 * pairs.len()).saturating_sub(np).max(1);
     Ok(Refined {
         extrinsic: Extrinsic {
