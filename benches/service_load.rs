@@ -315,9 +315,7 @@ fn main() {
         .filter_map(|c| c.trim().parse::<usize>().ok())
     {
         let rt = tokio::runtime::Runtime::new().unwrap();
-        let Some(db) = rt.block_on(common::PgDatabase::create("load")) else {
-            return;
-        };
+        let db = rt.block_on(common::PgDatabase::create("load"));
         let servers: Vec<common::Server> = (0..n)
             .map(|i| {
                 let data = dir.join(format!("replica{i}"));

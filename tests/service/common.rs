@@ -56,7 +56,8 @@ pub fn spawn_server(args: &[&str], env: &[(&str, &str)], log: &Path) -> Server {
 
 /// A PostgreSQL database of a test's own on `CALTAG_TEST_POSTGRES_URL` (default
 /// `postgres://postgres@127.0.0.1:5432/postgres`), dropped by [`PgDatabase::drop_it`]. Without
-/// a server: a loud SKIPPED line and `None`, except under CI, where it fails.
+/// a server the test fails, naming the URL: it never passes without the database (README's
+/// test command, `bash .ci/test`, starts the machine's server when it is down).
 #[cfg(feature = "service")]
 pub struct PgDatabase {
     pub admin: String,
@@ -66,21 +67,18 @@ pub struct PgDatabase {
 
 #[cfg(feature = "service")]
 impl PgDatabase {
-    pub async fn create(tag: &str) -> Option<PgDatabase> {
+    pub async fn create(tag: &str) -> PgDatabase {
         use sqlx::Connection;
         let admin = std::env::var("CALTAG_TEST_POSTGRES_URL")
             .unwrap_or_else(|_| "postgres://postgres@127.0.0.1:5432/postgres".into());
-        let mut conn = match sqlx::PgConnection::connect(&admin).await {
-            Ok(c) => c,
-            Err(e) => {
-                assert!(
-                    std::env::var_os("CI").is_none(),
-                    "PostgreSQL at {admin} is required under CI: {e}"
-                );
-                eprintln!("\n*** SKIPPED PostgreSQL test `{tag}`: {admin}: {e} ***\n");
-                return None;
-            }
-        };
+        let mut conn = sqlx::PgConnection::connect(&admin)
+            .await
+            .unwrap_or_else(|e| {
+                panic!(
+                    "test `{tag}` needs PostgreSQL at {admin} (set CALTAG_TEST_POSTGRES_URL; \
+                     `bash .ci/test` starts the machine's server): {e}"
+                )
+            });
         let name = format!("caltag_{tag}_{}", std::process::id());
         for sql in [
             format!("DROP DATABASE IF EXISTS {name} WITH (FORCE)"),
@@ -93,7 +91,7 @@ impl PgDatabase {
         }
         let base = admin.rsplit_once('/').map_or(admin.as_str(), |(b, _)| b);
         let url = format!("{base}/{name}");
-        Some(PgDatabase { admin, name, url })
+        PgDatabase { admin, name, url }
     }
 
     pub async fn drop_it(self) {
@@ -152,9 +150,9 @@ pub fn http(
     Ok((status, json))
 }
 
-/// A tool the test needs from outside Rust: `$VAR`, else `name` on PATH. Missing, the test is
-/// skipped with a loud line, except under CI (`CI` set), where it fails: CI must run it.
-pub fn external_tool(var: &str, name: &str) -> Option<std::path::PathBuf> {
+/// A tool the test needs from outside Rust: `$VAR`, else `name` on PATH. Missing, the test
+/// fails saying so: it never passes without running (`bash .ci/test` installs every tool).
+pub fn external_tool(var: &str, name: &str) -> std::path::PathBuf {
     let found = std::env::var_os(var)
         .map(std::path::PathBuf::from)
         .or_else(|| {
@@ -164,14 +162,12 @@ pub fn external_tool(var: &str, name: &str) -> Option<std::path::PathBuf> {
                     .find(|p| p.is_file())
             })
         });
-    if found.is_none() {
-        assert!(
-            std::env::var_os("CI").is_none(),
-            "{name} is required under CI: set {var} or put it on PATH (.ci/run installs it)"
-        );
-        eprintln!("\n*** SKIPPED: {name} not found (set {var} or put it on PATH) ***\n");
-    }
-    found
+    found.unwrap_or_else(|| {
+        panic!(
+            "{name} not found: set {var} or put it on PATH (`bash .ci/test`, README's test \
+             command, installs it from .ci/requirements.txt)"
+        )
+    })
 }
 
 /// Nine places on a 3 × 3 pattern in the radar's view (2.5–7 m, ±30°), nudged clear of the
@@ -349,10 +345,29 @@ impl InProcess {
     }
 
     /// Graceful shutdown; panics if the server had already stopped or `run` failed.
+    /// Tells the server to stop and returns its task, for a test that watches what happens
+    /// meanwhile.
+    pub fn begin_stop(self) -> tokio::task::JoinHandle<Result<(), caltag::server::ServerError>> {
+        self.stop
+            .send(())
+            .expect("the server stopped before it was told to");
+        self.server
+    }
+
     pub async fn stop(self) {
         self.stop
             .send(())
             .expect("the server stopped before it was told to");
         self.server.await.unwrap().unwrap();
+    }
+}
+
+/// Polls `ready` until it holds; past 30 s the test fails, naming `what`. The deadline only
+/// ever fails a test: nothing proceeds on time alone.
+pub async fn wait_until(what: &str, mut ready: impl FnMut() -> bool) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !ready() {
+        assert!(Instant::now() < deadline, "timed out waiting until {what}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
     }
 }

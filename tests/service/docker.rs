@@ -10,9 +10,7 @@ use std::process::Command;
 
 #[test]
 fn dockerfile_passes_hadolint() {
-    let Some(hadolint) = common::external_tool("CALTAG_HADOLINT", "hadolint") else {
-        return;
-    };
+    let hadolint = common::external_tool("CALTAG_HADOLINT", "hadolint");
     let out = Command::new(hadolint)
         .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("docker/Dockerfile"))
         .output()
@@ -41,9 +39,7 @@ fn dockerfile_passes_hadolint() {
 
 #[test]
 fn compose_file_has_the_fleet_structure() {
-    let Some(python) = common::external_tool("CALTAG_INTEROP_PYTHON", "python3") else {
-        return;
-    };
+    let python = common::external_tool("CALTAG_INTEROP_PYTHON", "python3");
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let keys = caltag::config::ENV_KEYS.iter().map(|(k, _)| *k);
     let out = Command::new(python)

@@ -284,9 +284,7 @@ fn pid_of_owner(owner: &str) -> Option<u32> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 4)]
 async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
-    let Some(db) = PgDatabase::create("fleet").await else {
-        return;
-    };
+    let db = PgDatabase::create("fleet").await;
     let dir = std::env::temp_dir().join(format!("caltag-fleet-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
@@ -421,18 +419,22 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
         traffic.answers += t.answers;
     }
     let times = ack_times.lock().unwrap().clone();
+    // Every station the killed replica held is acknowledged again after the kill: another
+    // replica took its lease over. (How soon is printed, not asserted: it is a wall-clock time.)
+    assert!(!orphaned.is_empty(), "the killed replica held no station");
     let takeover = orphaned
         .iter()
-        .filter_map(|st| {
-            let i: usize = st.trim_start_matches("zen-").parse().ok()?;
+        .map(|st| {
+            let i: usize = st.trim_start_matches("zen-").parse().unwrap();
             times
                 .iter()
                 .filter(|(j, t)| *j == i && *t > killed_at)
                 .map(|(_, t)| *t - killed_at)
                 .min()
+                .unwrap_or_else(|| panic!("station {st} never acknowledged after the kill"))
         })
         .max()
-        .unwrap_or_default();
+        .unwrap();
     eprintln!(
         "fleet: {total} uploads, {acked_at_kill} acknowledged when replica {victim} (holding {orphaned:?}) was killed; \
          first acknowledgement of its stations {:.2} s after the kill (lease ttl {LEASE_TTL_S} s)",
@@ -445,12 +447,6 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
     assert!(
         traffic.answers <= traffic.published + 8 * orphaned.len(),
         "more detections than samples: {traffic:?}"
-    );
-    // A takeover within the lease ttl, the retry spacing and a republish wait, with slack for
-    // a loaded machine.
-    assert!(
-        takeover < Duration::from_secs_f64(LEASE_TTL_S * 5.0) + ACK_WAIT * 2,
-        "takeover took {takeover:?}"
     );
 
     for (i, (pose, uploads)) in runs.iter().enumerate() {
@@ -582,9 +578,7 @@ async fn replica(db: &str, endpoint: &str) -> InProcess {
 /// risk a duplicate (the vehicle republishes when it hears nothing).
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over() {
-    let Some(db) = PgDatabase::create("fleet_handover").await else {
-        return;
-    };
+    let db = PgDatabase::create("fleet_handover").await;
     let (ep_a, ep_b) = (
         format!("tcp/127.0.0.1:{}", common::free_port()),
         format!("tcp/127.0.0.1:{}", common::free_port()),
@@ -668,16 +662,16 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
 
 /// One in-process replica on a fresh database, a Zenoh peer connected to it (after a pause for
 /// its subscriber and queryable, which come up after its listener), and the test's own handle
-/// on the store. None when there is no PostgreSQL (PgDatabase says so loudly).
+/// on the store.
 async fn lone_replica(
     tag: &str,
-) -> Option<(
+) -> (
     PgDatabase,
     InProcess,
     zenoh::Session,
     caltag::store::postgres::PostgresStore,
-)> {
-    let db = PgDatabase::create(tag).await?;
+) {
+    let db = PgDatabase::create(tag).await;
     let ep = format!("tcp/127.0.0.1:{}", common::free_port());
     let replica = replica(&db.url, &ep).await;
     let z = common::zenoh_peer(std::slice::from_ref(&ep)).await;
@@ -685,7 +679,7 @@ async fn lone_replica(
     let store = caltag::store::postgres::PostgresStore::connect(&db.url, 2)
         .await
         .unwrap();
-    Some((db, replica, z, store))
+    (db, replica, z, store)
 }
 
 /// A replica that takes a station over by answering a query — the holder died with its lease
@@ -695,9 +689,7 @@ async fn lone_replica(
 async fn a_takeover_by_query_replays_the_standby_samples() {
     use caltag::store::Store;
     use caltag::store::model::{NewSession, SessionConfig};
-    let Some((db, replica_b, z, store)) = lone_replica("fleet_query_takeover").await else {
-        return;
-    };
+    let (db, replica_b, z, store) = lone_replica("fleet_query_takeover").await;
     store
         .create_session(NewSession {
             id: Some("veh".into()),
@@ -757,9 +749,7 @@ async fn a_takeover_by_query_replays_the_standby_samples() {
 async fn queries_for_a_station_held_elsewhere_cost_no_store_round_trip_each() {
     use caltag::store::Store;
     use sqlx::Connection;
-    let Some((db, replica_b, z, store)) = lone_replica("fleet_query_spacing").await else {
-        return;
-    };
+    let (db, replica_b, z, store) = lone_replica("fleet_query_spacing").await;
     // Another replica's lease, live for the whole test.
     assert!(store.acquire_lease("qs", "other", 120.0).await.unwrap());
     let mut c = sqlx::PgConnection::connect(&db.url).await.unwrap();

@@ -11,23 +11,19 @@ use caltag::sim::lidar::LidarSim;
 use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
 use std::process::Command;
 
-/// The interop venv's Python when it imports `modules` (comma-separated); elsewhere `None` with
-/// a loud line, and under CI a failure.
-fn python_with(modules: &str) -> Option<String> {
+/// The interop venv's Python, which must import `modules` (comma-separated).
+fn python_with(modules: &str) -> String {
     let python = std::env::var("CALTAG_INTEROP_PYTHON").unwrap_or_else(|_| "python3".into());
     let ok = Command::new(&python)
         .args(["-c", &format!("import {modules}")])
         .output()
         .is_ok_and(|o| o.status.success());
-    if ok {
-        return Some(python);
-    }
     assert!(
-        std::env::var_os("CI").is_none(),
-        "`{python}` cannot import {modules} under CI (.ci/run installs .ci/requirements.txt)"
+        ok,
+        "`{python}` cannot import {modules}: set CALTAG_INTEROP_PYTHON to a Python with \
+         .ci/requirements.txt installed (`bash .ci/test` makes one)"
     );
-    eprintln!("\n*** SKIPPED: {python} cannot import {modules} (set CALTAG_INTEROP_PYTHON) ***\n");
-    None
+    python
 }
 
 /// Runs `tests/interop/{script}` under `python` with `args`, fails the test with its output
@@ -54,7 +50,7 @@ async fn run_script<S: AsRef<std::ffi::OsStr>>(
         .unwrap_or_else(|e| panic!("{script} printed no JSON line ({e}):\n{stdout}"))
 }
 
-fn python_with_interop_packages() -> Option<String> {
+fn python_with_interop_packages() -> String {
     python_with("zenoh, rosbags, numpy, yaml, yourdfpy")
 }
 
@@ -62,9 +58,7 @@ fn python_with_interop_packages() -> Option<String> {
 /// three read by us, each against the cloud as numpy saw it.
 #[tokio::test]
 async fn pcd_files_cross_with_pypcd4() {
-    let Some(python) = python_with("numpy, pypcd4") else {
-        return;
-    };
+    let python = python_with("numpy, pypcd4");
     use caltag::formats::pcd;
     let dir = std::env::temp_dir().join(format!("caltag-pcd-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -131,9 +125,7 @@ async fn pcd_files_cross_with_pypcd4() {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
-    let Some(python) = python_with_interop_packages() else {
-        return;
-    };
+    let python = python_with_interop_packages();
     let dir = std::env::temp_dir().join(format!("caltag-interop-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let data = dir.join("frames");
@@ -248,9 +240,7 @@ async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
 /// meets, validated against `api/openapi.yaml` by openapi-core, which we did not write.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn every_answer_validates_against_the_document_with_openapi_core() {
-    let Some(python) = python_with("openapi_core, yaml") else {
-        return;
-    };
+    let python = python_with("openapi_core, yaml");
     let dir = std::env::temp_dir().join(format!("caltag-openapi-live-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let data = dir.join("frames");
@@ -340,9 +330,7 @@ async fn every_answer_validates_against_the_document_with_openapi_core() {
 /// detections, solve, URDF.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_generated_python_client_calibrates_end_to_end() {
-    let Some(python) = python_with("openapi_python_client, numpy, httpx, attrs") else {
-        return;
-    };
+    let python = python_with("openapi_python_client, numpy, httpx, attrs");
     let dir = std::env::temp_dir().join(format!("caltag-genclient-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let data = dir.join("frames");

@@ -9,9 +9,7 @@ use std::process::Command;
 
 #[test]
 fn schemathesis_finds_no_answer_outside_the_document() {
-    let Some(tool) = common::external_tool("CALTAG_SCHEMATHESIS", "schemathesis") else {
-        return;
-    };
+    let tool = common::external_tool("CALTAG_SCHEMATHESIS", "schemathesis");
     let dir = std::env::temp_dir().join(format!("caltag-schemathesis-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();

@@ -1,8 +1,8 @@
 //! Both stores (SQLite, PostgreSQL) pass the same tests: every record round-trips, listings
 //! page, idempotency keys deduplicate (also under concurrent writers), deletes cascade, and
-//! acknowledged writes survive reopening, station leases exclude, expire and fence writes. PostgreSQL tests create a database of their own on
-//! `CALTAG_TEST_POSTGRES_URL` (default `postgres://postgres@127.0.0.1:5432/postgres`); without a
-//! server they print a loud SKIPPED line, and under `CI` they fail instead.
+//! acknowledged writes survive reopening, station leases exclude, expire and fence writes.
+//! PostgreSQL tests create a database of their own on `CALTAG_TEST_POSTGRES_URL` (default
+//! `postgres://postgres@127.0.0.1:5432/postgres`); without a server they fail.
 #![cfg(feature = "service")]
 
 use crate::common;
@@ -29,17 +29,17 @@ enum Fixture {
 }
 
 impl Fixture {
-    async fn new(b: Backend, tag: &str) -> Option<Fixture> {
+    async fn new(b: Backend, tag: &str) -> Fixture {
         match b {
             Backend::Sqlite => {
                 let d =
                     std::env::temp_dir().join(format!("caltag-store-{tag}-{}", std::process::id()));
                 let _ = std::fs::remove_dir_all(&d);
-                Some(Fixture::Sqlite(d))
+                Fixture::Sqlite(d)
             }
-            Backend::Postgres => common::PgDatabase::create(&format!("store_{tag}"))
-                .await
-                .map(Fixture::Postgres),
+            Backend::Postgres => {
+                Fixture::Postgres(common::PgDatabase::create(&format!("store_{tag}")).await)
+            }
         }
     }
 
@@ -140,9 +140,7 @@ fn fenced(session: &str, key: Option<&str>, position: i64, owner: &str) -> NewDe
 }
 
 async fn sessions_round_trip_page_and_cascade(b: Backend) {
-    let Some(f) = Fixture::new(b, "sessions").await else {
-        return;
-    };
+    let f = Fixture::new(b, "sessions").await;
     let store = f.open().await;
     let mut ids = Vec::new();
     for i in 0..5 {
@@ -211,9 +209,7 @@ async fn sessions_round_trip_page_and_cascade(b: Backend) {
 }
 
 async fn idempotency_keys_store_once_and_overrides_toggle(b: Backend) {
-    let Some(f) = Fixture::new(b, "detections").await else {
-        return;
-    };
+    let f = Fixture::new(b, "detections").await;
     let store = f.open().await;
     let s = store.create_session(new_session("A")).await.unwrap();
     let a = store
@@ -289,9 +285,7 @@ async fn idempotency_keys_store_once_and_overrides_toggle(b: Backend) {
 }
 
 async fn acknowledged_writes_survive_reopening_without_a_clean_close(b: Backend) {
-    let Some(f) = Fixture::new(b, "reopen").await else {
-        return;
-    };
+    let f = Fixture::new(b, "reopen").await;
     let id = {
         let store = f.open().await;
         let s = store.create_session(new_session("A")).await.unwrap();
@@ -313,9 +307,7 @@ async fn acknowledged_writes_survive_reopening_without_a_clean_close(b: Backend)
 /// Two store instances on one location (two replicas' pools), four writers each, every key sent
 /// by writers of both: each key is stored once and every writer gets that one record back.
 async fn concurrent_writers_never_lose_or_double_count(b: Backend) {
-    let Some(f) = Fixture::new(b, "concurrent").await else {
-        return;
-    };
+    let f = Fixture::new(b, "concurrent").await;
     let (a, b2) = (f.open().await, f.open().await);
     let s = a.create_session(new_session("A")).await.unwrap();
     let mut tasks = Vec::new();
@@ -354,9 +346,7 @@ async fn concurrent_writers_never_lose_or_double_count(b: Backend) {
 }
 
 async fn station_leases_exclude_take_over_on_expiry_and_fence_writes(b: Backend) {
-    let Some(f) = Fixture::new(b, "leases").await else {
-        return;
-    };
+    let f = Fixture::new(b, "leases").await;
     // Two replicas' pools on one database.
     let (r1, r2) = (f.open().await, f.open().await);
     let s = r1.create_session(new_session("A")).await.unwrap();
@@ -442,9 +432,7 @@ async fn station_leases_exclude_take_over_on_expiry_and_fence_writes(b: Backend)
 }
 
 async fn racing_replicas_take_an_expired_lease_once(b: Backend) {
-    let Some(f) = Fixture::new(b, "leaserace").await else {
-        return;
-    };
+    let f = Fixture::new(b, "leaserace").await;
     let (r1, r2) = (f.open().await, f.open().await);
     for round in 0..20 {
         let station = format!("S{round}");
