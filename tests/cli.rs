@@ -81,7 +81,13 @@ fn bad_input_fails_with_one_line() {
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("bandwidth_hz"));
     let out = caltag(&["simulate", "radar", "--at", "nan,1", "-o", "x.npy"]);
-    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    // A usage error (2), naming the flag and what it takes.
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--at") && err.contains("finite numbers"),
+        "{err}"
+    );
 }
 
 #[test]

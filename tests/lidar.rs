@@ -196,9 +196,22 @@ proptest! {
         scale in prop_oneof![Just(1e-3), Just(1.0), Just(1e6)],
     ) {
         let cloud = PointCloud::new(pts.iter().map(|p| [p.0 * scale, p.1 * scale, p.2]).collect(), None).unwrap();
-        let _ = detect(&cloud, &LidarConfig::default());
+        if let LidarOutcome::Found(d) = detect(&cloud, &LidarConfig::default()) {
+            prop_assert!(d.x_m.is_finite() && d.y_m.is_finite() && d.z_m.is_finite(), "{d:?}");
+        }
         let pairs: Vec<caltag::calib::Pair> = pairs.iter().map(|p| caltag::calib::Pair { radar: [p.0, p.1], lidar: [p.2, p.3] }).collect();
-        let _ = caltag::calib::solve(&pairs, &caltag::calib::SolveOptions::default());
+        // Either a typed error or a solution that is a rigid motion fitting the pairs as it says.
+        if let Ok(sol) = caltag::calib::solve(&pairs, &caltag::calib::SolveOptions::default()) {
+            prop_assert!(pairs.len() >= 2, "solved {} pairs", pairs.len());
+            prop_assert!(sol.x_m.is_finite() && sol.y_m.is_finite() && sol.yaw_rad.is_finite(), "{sol:?}");
+            prop_assert_eq!(sol.residuals_m.len(), pairs.len());
+            let (c, s) = (sol.yaw_rad.cos(), sol.yaw_rad.sin());
+            for (k, p) in pairs.iter().enumerate().filter(|_| sol.range_bias_m.is_none()) {
+                let q = [c * p.radar[0] - s * p.radar[1] + sol.x_m, s * p.radar[0] + c * p.radar[1] + sol.y_m];
+                let r = (q[0] - p.lidar[0]).hypot(q[1] - p.lidar[1]);
+                prop_assert!((r - sol.residuals_m[k]).abs() <= 1e-6 * (1.0 + r), "pair {}: {} vs {}", k, r, sol.residuals_m[k]);
+            }
+        }
     }
 }
 

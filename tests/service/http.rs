@@ -1329,34 +1329,227 @@ async fn uploads_without_positions_are_paired_by_stillness() {
     assert!(terr < 0.01 && yerr < 0.2, "{sol}");
 }
 
-#[tokio::test]
-async fn a_panicking_handler_answers_500_in_the_error_shape() {
-    let app = axum::Router::new()
-        .route(
-            "/boom",
-            axum::routing::get(|| async {
+/// A store that fails every call one way: by panicking (a bug in a dependency) or with a
+/// backend error (the database gone).
+struct BrokenStore {
+    panics: bool,
+}
+
+macro_rules! broken {
+    ($self:ident) => {
+        Box::pin(async move {
+            if $self.panics {
                 let v: Vec<u8> = Vec::new();
                 let i = v.len() + 3;
-                format!("{}", v[i])
-            }),
-        )
-        .layer(tower_http::catch_panic::CatchPanicLayer::custom(
-            caltag::api::http::panic_response,
-        ));
-    let (s, v) = call(&app, "GET", "/boom", None, vec![]).await;
-    assert_eq!(
-        (s, code(&v)),
-        (StatusCode::INTERNAL_SERVER_ERROR, "internal")
-    );
-    // The service keeps answering.
-    let (s, _) = call(&app, "GET", "/boom", None, vec![]).await;
-    assert_eq!(s, StatusCode::INTERNAL_SERVER_ERROR);
+                panic!("store bug: index {i} of {}", v.len());
+            }
+            Err(caltag::store::StoreError::Backend(
+                "connection refused".into(),
+            ))
+        })
+    };
+}
+
+impl caltag::store::Store for BrokenStore {
+    fn create_session(
+        &self,
+        _: caltag::store::model::NewSession,
+    ) -> caltag::store::BoxFuture<
+        '_,
+        Result<caltag::store::model::Session, caltag::store::StoreError>,
+    > {
+        broken!(self)
+    }
+    fn get_session<'a>(
+        &'a self,
+        _: &'a str,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<caltag::store::model::Session, caltag::store::StoreError>,
+    > {
+        broken!(self)
+    }
+    fn list_sessions<'a>(
+        &'a self,
+        _: Option<&'a str>,
+        _: Option<&'a str>,
+        _: usize,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<caltag::store::Page<caltag::store::model::Session>, caltag::store::StoreError>,
+    > {
+        broken!(self)
+    }
+    fn delete_session<'a>(
+        &'a self,
+        _: &'a str,
+    ) -> caltag::store::BoxFuture<'a, Result<(), caltag::store::StoreError>> {
+        broken!(self)
+    }
+    fn add_detection(
+        &self,
+        _: caltag::store::model::NewDetection,
+    ) -> caltag::store::BoxFuture<
+        '_,
+        Result<caltag::store::model::DetectionRecord, caltag::store::StoreError>,
+    > {
+        broken!(self)
+    }
+    fn list_detections<'a>(
+        &'a self,
+        _: &'a str,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<Vec<caltag::store::model::DetectionRecord>, caltag::store::StoreError>,
+    > {
+        broken!(self)
+    }
+    fn set_override<'a>(
+        &'a self,
+        _: &'a str,
+        _: i64,
+        _: Option<caltag::store::model::Override>,
+    ) -> caltag::store::BoxFuture<'a, Result<(), caltag::store::StoreError>> {
+        broken!(self)
+    }
+    fn list_overrides<'a>(
+        &'a self,
+        _: &'a str,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<Vec<(i64, caltag::store::model::Override)>, caltag::store::StoreError>,
+    > {
+        broken!(self)
+    }
+    fn add_solution<'a>(
+        &'a self,
+        _: &'a str,
+        _: serde_json::Value,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<caltag::store::model::SolutionRecord, caltag::store::StoreError>,
+    > {
+        broken!(self)
+    }
+    fn latest_solution<'a>(
+        &'a self,
+        _: &'a str,
+    ) -> caltag::store::BoxFuture<
+        'a,
+        Result<Option<caltag::store::model::SolutionRecord>, caltag::store::StoreError>,
+    > {
+        broken!(self)
+    }
+    fn acquire_lease<'a>(
+        &'a self,
+        _: &'a str,
+        _: &'a str,
+        _: f64,
+    ) -> caltag::store::BoxFuture<'a, Result<bool, caltag::store::StoreError>> {
+        broken!(self)
+    }
+    fn release_lease<'a>(
+        &'a self,
+        _: &'a str,
+        _: &'a str,
+    ) -> caltag::store::BoxFuture<'a, Result<(), caltag::store::StoreError>> {
+        broken!(self)
+    }
+    fn ping(&self) -> caltag::store::BoxFuture<'_, Result<(), caltag::store::StoreError>> {
+        broken!(self)
+    }
+    fn close(&self) -> caltag::store::BoxFuture<'_, ()> {
+        Box::pin(async {})
+    }
+}
+
+fn broken_app(panics: bool) -> axum::Router {
+    let store: Arc<dyn caltag::store::Store> = Arc::new(BrokenStore { panics });
+    app(AppState::new(Arc::new(Manager::new(store, 1)), 1 << 20))
+}
+
+/// A panic under a real route of `app()` (here in the store) answers 500 in the error shape,
+/// and the service goes on answering.
+#[tokio::test]
+async fn a_panicking_handler_answers_500_in_the_error_shape() {
+    let app = broken_app(true);
+    for _ in 0..2 {
+        let (s, v) = call(&app, "GET", "/v1/sessions/abc", None, vec![]).await;
+        assert_eq!(
+            (s, code(&v)),
+            (StatusCode::INTERNAL_SERVER_ERROR, "internal"),
+            "{v}"
+        );
+    }
+    let (s, v) = call(&app, "GET", "/healthz", None, vec![]).await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+}
+
+/// Storage down: every route that needs it answers 503 `unavailable` with `Retry-After`,
+/// `/readyz` says not ready, `/healthz` (the process) stays 200, and the store errors are
+/// counted.
+#[tokio::test]
+async fn storage_down_is_503_unavailable_and_not_ready() {
+    let app = broken_app(false);
+    // Process-wide counters, installed by the first scrape: compare before and after.
+    let before = store_errors(&app).await;
+    for (method, uri, ct, body) in [
+        ("GET", "/v1/sessions/abc", None, vec![]),
+        ("GET", "/v1/sessions", None, vec![]),
+        (
+            "POST",
+            "/v1/sessions",
+            Some("application/json"),
+            session_body(),
+        ),
+        ("GET", "/readyz", None, vec![]),
+    ] {
+        let mut req = Request::builder().method(method).uri(uri);
+        if let Some(ct) = ct {
+            req = req.header("content-type", ct);
+        }
+        let resp = app
+            .clone()
+            .oneshot(req.body(Body::from(body)).unwrap())
+            .await
+            .unwrap();
+        assert_eq!(
+            resp.status(),
+            StatusCode::SERVICE_UNAVAILABLE,
+            "{method} {uri}"
+        );
+        assert!(
+            resp.headers().contains_key("retry-after"),
+            "{method} {uri}: no Retry-After"
+        );
+        let v: serde_json::Value =
+            serde_json::from_slice(&resp.into_body().collect().await.unwrap().to_bytes()).unwrap();
+        assert_eq!(code(&v), "unavailable", "{method} {uri}: {v}");
+    }
+    let (s, _) = call(&app, "GET", "/healthz", None, vec![]).await;
+    assert_eq!(s, StatusCode::OK);
+    let after = store_errors(&app).await;
+    assert!(after - before >= 4.0, "store errors {before} → {after}");
+}
+
+async fn store_errors(app: &axum::Router) -> f64 {
+    let req = Request::builder()
+        .uri("/metrics")
+        .body(Body::empty())
+        .unwrap();
+    let resp = app.clone().oneshot(req).await.unwrap();
+    let text = resp.into_body().collect().await.unwrap().to_bytes();
+    String::from_utf8_lossy(&text)
+        .lines()
+        .filter(|l| l.starts_with("caltag_store_errors_total"))
+        .filter_map(|l| l.rsplit(' ').next()?.parse::<f64>().ok())
+        .sum()
 }
 
 /// A radar frame arrives in pieces (a chunked body, no length): decoded as it comes, it gives
 /// the detection a whole body does; a `.npy` whose header cannot fit the session is refused
-/// from the header alone; and uploads over a budget of one body at a time all succeed, one
-/// after another, instead of holding every body at once.
+/// from the header alone; and through a budget of one body, a second upload waits while the
+/// first holds it, instead of both being held at once.
 #[tokio::test]
 async fn radar_frames_stream_into_the_cube_within_the_body_budget() {
     let dir = std::env::temp_dir().join(format!("caltag-http-stream-{}", std::process::id()));
@@ -1366,7 +1559,7 @@ async fn radar_frames_stream_into_the_cube_within_the_body_budget() {
     // Room for one frame only.
     let state = AppState::new(Arc::new(Manager::new(store, 2)), frame_len + 1024)
         .with_body_budget(frame_len + 1024);
-    let app = app(state);
+    let app = app(state.clone());
     let id = create(&app).await;
     let sim = RadarSim::paper();
     let f = sim.simulate(&Scene::preset(SceneKind::Open, Target::tag(5.0, 1.0)), 4);
@@ -1421,23 +1614,73 @@ async fn radar_frames_stream_into_the_cube_within_the_body_budget() {
         "{v}"
     );
 
-    // Six at once through a budget of one: each waits its turn, none fails.
-    let uploads = (0..6).map(|i| {
+    // Through a budget of one frame: while one upload holds it (its body stalled halfway),
+    // the next waits for room, and goes through once the first is done.
+    let (tx, rx) = tokio::sync::mpsc::channel::<Result<Vec<u8>, std::io::Error>>(2);
+    tx.send(Ok(bytes[..bytes.len() / 2].to_vec()))
+        .await
+        .unwrap();
+    let first = {
+        let req = Request::builder()
+            .method("POST")
+            .uri(format!("/v1/sessions/{id}/radar?position=3"))
+            .header("content-type", "application/x-npy")
+            .body(Body::from_stream(Channel(rx)))
+            .unwrap();
+        tokio::spawn(app.clone().oneshot(req))
+    };
+    common::wait_until("the first upload holds the budget", || {
+        state.body_budget_now().0 < frame_len
+    })
+    .await;
+    let second = {
         let (app, bytes, id) = (app.clone(), bytes.clone(), id.clone());
         tokio::spawn(async move {
             call(
                 &app,
                 "POST",
-                &format!("/v1/sessions/{id}/radar?position={}", 3 + i),
+                &format!("/v1/sessions/{id}/radar?position=4"),
                 Some("application/x-npy"),
                 bytes,
             )
             .await
             .0
         })
-    });
-    for u in uploads {
-        assert_eq!(u.await.unwrap(), StatusCode::OK);
+    };
+    common::wait_until("the second upload waits for room", || {
+        state.body_budget_now().1 == 1
+    })
+    .await;
+    assert!(
+        !second.is_finished(),
+        "the second upload went through beside the first"
+    );
+    tx.send(Ok(bytes[bytes.len() / 2..].to_vec()))
+        .await
+        .unwrap();
+    drop(tx);
+    assert_eq!(first.await.unwrap().unwrap().status(), StatusCode::OK);
+    assert_eq!(second.await.unwrap(), StatusCode::OK);
+    assert_eq!(
+        state.body_budget_now(),
+        (budget_kib(frame_len + 1024) * 1024, 0)
+    );
+}
+
+fn budget_kib(bytes: usize) -> usize {
+    bytes.div_ceil(1024)
+}
+
+/// A request body fed by the test, chunk by chunk.
+struct Channel(tokio::sync::mpsc::Receiver<Result<Vec<u8>, std::io::Error>>);
+
+impl futures_core::Stream for Channel {
+    type Item = Result<Vec<u8>, std::io::Error>;
+    fn poll_next(
+        mut self: std::pin::Pin<&mut Self>,
+        cx: &mut std::task::Context<'_>,
+    ) -> std::task::Poll<Option<Self::Item>> {
+        self.0.poll_recv(cx)
     }
 }
 
@@ -1455,4 +1698,98 @@ fn futures_stream(
         }
     }
     Iter(items.into_iter())
+}
+
+/// A graceful shutdown with an upload in flight: the listener closes at once (new connections
+/// are refused), the upload already inside its handler finishes and is answered 200 and
+/// stored, and only then does `run` return.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn graceful_shutdown_finishes_the_request_in_flight() {
+    use tokio::io::{AsyncReadExt, AsyncWriteExt};
+    let dir = std::env::temp_dir().join(format!("caltag-http-drain-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let server = common::InProcess::start(caltag::config::ServiceConfig {
+        data_dir: dir.clone(),
+        zenoh: caltag::config::ZenohConfig {
+            enabled: false,
+            ..Default::default()
+        },
+        ..Default::default()
+    })
+    .await;
+    let addr = server.http;
+    let (s, v) = tokio::task::spawn_blocking(move || {
+        common::http(
+            addr,
+            "POST",
+            "/v1/sessions",
+            &[("content-type", "application/json")],
+            &session_body(),
+        )
+    })
+    .await
+    .unwrap()
+    .unwrap();
+    assert_eq!(s, 201, "{v}");
+    let id = v["id"].as_str().unwrap().to_string();
+    let frame = npy::write(
+        &RadarSim::paper()
+            .simulate(&Scene::preset(SceneKind::Open, Target::tag(5.0, 0.5)), 1)
+            .to_npy(),
+    );
+    let mut conn = tokio::net::TcpStream::connect(addr).await.unwrap();
+    // `Expect: 100-continue`: the server says Continue once the handler reads the body, the
+    // sign that the request is in flight.
+    let head = format!(
+        "POST /v1/sessions/{id}/radar?position=1 HTTP/1.1\r\nhost: {addr}\r\n\
+         content-type: application/x-npy\r\ncontent-length: {}\r\nexpect: 100-continue\r\n\r\n",
+        frame.len()
+    );
+    conn.write_all(head.as_bytes()).await.unwrap();
+    let mut buf = vec![0u8; 64];
+    let n = tokio::time::timeout(Duration::from_secs(30), conn.read(&mut buf))
+        .await
+        .expect("no 100 Continue")
+        .unwrap();
+    assert!(
+        String::from_utf8_lossy(&buf[..n]).starts_with("HTTP/1.1 100"),
+        "{}",
+        String::from_utf8_lossy(&buf[..n])
+    );
+    conn.write_all(&frame[..frame.len() / 2]).await.unwrap();
+    let stopped = server.begin_stop();
+    // The listener goes first: a new connection is refused.
+    let mut refused = false;
+    let deadline = std::time::Instant::now() + Duration::from_secs(30);
+    while !refused {
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the listener stayed open"
+        );
+        refused = tokio::net::TcpStream::connect(addr).await.is_err();
+        if !refused {
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+    }
+    assert!(
+        !stopped.is_finished(),
+        "run returned with a request in flight"
+    );
+    conn.write_all(&frame[frame.len() / 2..]).await.unwrap();
+    let mut answer = Vec::new();
+    tokio::time::timeout(Duration::from_secs(30), conn.read_to_end(&mut answer))
+        .await
+        .expect("the upload in flight was not answered")
+        .unwrap();
+    let text = String::from_utf8_lossy(&answer);
+    assert!(text.starts_with("HTTP/1.1 200"), "{text}");
+    tokio::time::timeout(Duration::from_secs(30), stopped)
+        .await
+        .expect("run did not return after the last request")
+        .unwrap()
+        .unwrap();
+    // Acknowledged, so stored: a fresh server on the same data has the detection.
+    let store = SqliteStore::open(&dir).await.unwrap();
+    use caltag::store::Store;
+    assert_eq!(store.list_detections(&id).await.unwrap().len(), 1);
 }

@@ -29,6 +29,8 @@ pub const BUDGET_WAIT: std::time::Duration = std::time::Duration::from_secs(30);
 struct BodyBudget {
     permits: Arc<tokio::sync::Semaphore>,
     kib: usize,
+    /// Requests waiting for room now (this state's own count; the gauge is process-wide).
+    waiting: Arc<std::sync::atomic::AtomicUsize>,
 }
 
 impl BodyBudget {
@@ -38,7 +40,24 @@ impl BodyBudget {
         BodyBudget {
             permits: Arc::new(tokio::sync::Semaphore::new(kib)),
             kib,
+            waiting: Arc::default(),
         }
+    }
+}
+
+/// Counts one waiter for as long as it lives.
+struct Waiting<'a>(&'a std::sync::atomic::AtomicUsize);
+
+impl<'a> Waiting<'a> {
+    fn enter(n: &'a std::sync::atomic::AtomicUsize) -> Waiting<'a> {
+        n.fetch_add(1, std::sync::atomic::Ordering::SeqCst);
+        Waiting(n)
+    }
+}
+
+impl Drop for Waiting<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, std::sync::atomic::Ordering::SeqCst);
     }
 }
 
@@ -77,11 +96,23 @@ impl AppState {
         self
     }
 
+    /// Room left in the body budget (bytes) and how many requests are waiting for room now (or
+    /// taking it).
+    pub fn body_budget_now(&self) -> (usize, usize) {
+        (
+            self.body_budget.permits.available_permits() * 1024,
+            self.body_budget
+                .waiting
+                .load(std::sync::atomic::Ordering::SeqCst),
+        )
+    }
+
     /// Waits until `bytes` more of request body fit in memory, at most [`BUDGET_WAIT`] (then 503
     /// with `Retry-After`).
     pub(crate) async fn reserve_body(&self, bytes: usize) -> Result<BodyPermit, ApiError> {
         let kib = self.budget_kib(bytes)?;
         let _waiting = crate::telemetry::Gauge::body_waiting();
+        let _counted = Waiting::enter(&self.body_budget.waiting);
         let acquire = self.body_budget.permits.clone().acquire_many_owned(kib);
         match tokio::time::timeout(BUDGET_WAIT, acquire).await {
             Ok(Ok(p)) => Ok(BodyPermit(p)),
