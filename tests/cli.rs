@@ -326,7 +326,8 @@ fn a_roof_lidar_and_bumper_radar_station_calibrates_through_the_cli() {
         "roof LiDAR / bumper radar station through the CLI: {:.2} mm, {yerr:.4}°",
         terr * 1e3
     );
-    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    // The station bound of tests/service (common::assert_pose): 8 mm and 0.1°.
+    assert!(terr < 0.008 && yerr < 0.1, "{sol}");
 }
 
 fn tempdir() -> std::path::PathBuf {

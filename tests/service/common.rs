@@ -254,6 +254,18 @@ pub fn pose_error(sol: &serde_json::Value, truth: caltag::sim::Pose2) -> (f64, f
     (t, d.sin().atan2(d.cos()).abs().to_degrees())
 }
 
+/// The bound on a station's solved pose: 8 mm and 0.1°. A position's LiDAR centroid is known
+/// to about half a column spacing (≈ 5 mm at 7 m for a 2048-column head) and its radar fix to
+/// about a millimetre, so nine positions 2.5–7 m away leave the fit a few mm and a few
+/// hundredths of a degree (measured up to 6.1 mm and 0.072° across the doors and the fleet).
+pub fn assert_pose(terr_m: f64, yaw_err_deg: f64, sol: &serde_json::Value) {
+    assert!(
+        terr_m < 0.008 && yaw_err_deg < 0.1,
+        "pose off by {:.2} mm, {yaw_err_deg:.4}°: {sol}",
+        terr_m * 1e3
+    );
+}
+
 /// One query's first reply: its payload, or the error reply's text (or "no reply: …" when no
 /// replica answered within 60 s).
 #[cfg(feature = "service")]

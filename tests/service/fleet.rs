@@ -519,7 +519,7 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
             terr * 1e3,
             yerr
         );
-        assert!(terr < 0.01 && yerr < 0.2, "station {i}: {sol}");
+        common::assert_pose(terr, yerr, &sol);
     }
 
     // Every Zenoh station is held by one survivor (the solves just used them all); the gauges

@@ -535,7 +535,7 @@ async fn calibration_over_http_recovers_the_true_extrinsic() {
         terr * 1e3,
         yerr
     );
-    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    common::assert_pose(terr, yerr, &sol);
     // 9 well-spread positions meet the default tolerances (1 cm, 0.2°, 3 cm RMSE, 6 inliers).
     assert_eq!(sol["verdict"]["pass"], true, "{}", sol["verdict"]);
     // Tightening one tolerance at solve time fails the verdict and names the check.
@@ -779,7 +779,7 @@ async fn a_roof_lidar_and_bumper_radar_station_calibrates_on_default_lidar_setti
         "roof LiDAR / bumper radar station over HTTP: {:.2} mm, {yerr:.4}°",
         terr * 1e3
     );
-    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    common::assert_pose(terr, yerr, &sol);
 }
 
 #[tokio::test]
@@ -1326,7 +1326,7 @@ async fn uploads_without_positions_are_paired_by_stillness() {
         terr * 1e3,
         yerr
     );
-    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    common::assert_pose(terr, yerr, &sol);
 }
 
 /// A store that fails every call one way: by panicking (a bug in a dependency) or with a

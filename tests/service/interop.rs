@@ -192,7 +192,7 @@ async fn python_zenoh_and_rosbags_calibrate_through_the_service() {
         terr * 1e3,
         yerr
     );
-    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    common::assert_pose(terr, yerr, &sol);
     assert_eq!(sol["positions"].as_array().unwrap().len(), 9);
 
     // The exports, read by yourdfpy, PyYAML and tf2's flags, map the stored radar positions
@@ -399,7 +399,7 @@ async fn a_generated_python_client_calibrates_end_to_end() {
         yerr,
         sol
     );
-    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    common::assert_pose(terr, yerr, &sol);
     assert_eq!(sol["positions"].as_array().unwrap().len(), 9, "{sol}");
     assert_eq!(sol["detections"], 36, "{sol}");
     server.stop().await;

@@ -142,7 +142,7 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
         terr * 1e3,
         yerr
     );
-    assert!(terr < 0.01 && yerr < 0.2, "{sol}");
+    common::assert_pose(terr, yerr, &sol);
     let urdf = query(z, "caltag/eol-7/veh-1/extrinsics?format=urdf", None)
         .await
         .unwrap();
