@@ -146,6 +146,11 @@ async fn the_router_serves_exactly_the_documented_operations() {
                     StatusCode::METHOD_NOT_ALLOWED,
                     "undocumented {m} {template} answered {status} {text}"
                 );
+                let v: serde_json::Value = serde_json::from_slice(&body).unwrap();
+                assert_eq!(
+                    v["error"]["code"], "method_not_allowed",
+                    "{m} {template}: {v}"
+                );
             }
         }
         let (status, body) = call("GET", format!("{path}/undocumented/x")).await;

@@ -537,8 +537,13 @@ impl Manager {
         k: i64,
         state: Option<Override>,
     ) -> Result<(), SessionError> {
-        self.correspondence(session, k).await?;
-        Ok(self.store.set_override(&session.id, k, state).await?)
+        let c = self.correspondence(session, k).await?;
+        let key = c.override_key();
+        if key != k {
+            // A key stored under the number alone would follow the number, not the stop.
+            self.store.set_override(&session.id, k, None).await?;
+        }
+        Ok(self.store.set_override(&session.id, key, state).await?)
     }
 
     /// Solves with the session's options and tolerances changed by `overrides`, judges, stores.

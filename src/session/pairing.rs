@@ -60,9 +60,23 @@ pub struct Correspondence {
     /// The time span the aggregates cover (s; automatic positions only).
     pub t_start_s: Option<f64>,
     pub t_end_s: Option<f64>,
+    /// An automatic position's identity, its first detection's id: positions are renumbered
+    /// when an earlier stop or an explicit position appears, and an exclusion must stay with
+    /// the stop it was made for, not with its number.
+    #[serde(skip)]
+    pub stop_id: Option<i64>,
 }
 
+/// Where automatic positions' overrides are kept, far below any position a client sends.
+const STOP_KEYS: i64 = -(1 << 62);
+
 impl Correspondence {
+    /// The key its override is stored under: an explicit position's number, an automatic
+    /// one's stop.
+    pub fn override_key(&self) -> i64 {
+        self.stop_id.map_or(self.position, |id| STOP_KEYS - id)
+    }
+
     /// Both sides found and not excluded: usable by a solve.
     pub fn usable(&self) -> Option<([f64; 2], [f64; 2])> {
         match (&self.radar, &self.lidar) {
@@ -223,13 +237,22 @@ pub fn correspondences(
             excluded: false,
             t_start_s: None,
             t_end_s: None,
+            stop_id: None,
         })
         .collect();
     let next = out.last().map_or(0, |c| c.position + 1);
     out.extend(automatic(&unplaced, cfg, next));
-    out.retain(|c| overrides.get(&c.position) != Some(&Override::Dropped));
+    // An automatic stop's override by its stop; one stored under its number before stops had
+    // keys still applies to the number.
+    let state = |c: &Correspondence| {
+        overrides
+            .get(&c.override_key())
+            .or_else(|| overrides.get(&c.position))
+            .copied()
+    };
+    out.retain(|c| state(c) != Some(Override::Dropped));
     for c in &mut out {
-        c.excluded = overrides.get(&c.position) == Some(&Override::Excluded);
+        c.excluded = state(c) == Some(Override::Excluded);
     }
     out
 }
@@ -305,6 +328,7 @@ fn automatic(
                     excluded: false,
                     t_start_s: Some(t0),
                     t_end_s: Some(t1),
+                    stop_id: rw.iter().chain(&lw).map(|d| d.id).min(),
                 });
             }
         }
@@ -513,6 +537,40 @@ mod tests {
                 (7, PairingSource::Explicit, false),
                 (8, PairingSource::Automatic, true)
             ]
+        );
+    }
+
+    /// An exclusion made for an automatic stop stays with that stop when an explicit position
+    /// appears and the automatic ones are renumbered after it.
+    #[test]
+    fn an_exclusion_follows_its_stop_when_positions_are_renumbered() {
+        let places = grid();
+        let mut d = walk(&places[..3], 3.0, 2.0, 5);
+        let before = correspondences(&d, &[], &PairingConfig::default());
+        assert_eq!(before.len(), 3, "{before:?}");
+        let second = &before[1];
+        let overrides = [(second.override_key(), Override::Excluded)];
+        for (i, sensor) in [Sensor::Radar, Sensor::Lidar].into_iter().enumerate() {
+            let mut e = det(20_000 + i as i64, sensor, 0.0, Some([4.0, 1.0]));
+            e.position = Some(5);
+            d.push(e);
+        }
+        let after = correspondences(&d, &overrides, &PairingConfig::default());
+        let auto: Vec<&Correspondence> = after
+            .iter()
+            .filter(|c| c.source == PairingSource::Automatic)
+            .collect();
+        assert_eq!(auto.len(), 3);
+        assert_ne!(auto[1].position, second.position, "not renumbered: no test");
+        assert_eq!(auto[1].t_start_s, second.t_start_s);
+        let excluded: Vec<bool> = auto.iter().map(|c| c.excluded).collect();
+        assert_eq!(excluded, [false, true, false], "{after:?}");
+        // The number it had now names another stop, which the exclusion does not follow.
+        assert!(
+            after
+                .iter()
+                .filter(|c| c.position == second.position)
+                .all(|c| !c.excluded)
         );
     }
 
