@@ -171,17 +171,14 @@ pub fn solve(pairs: &[Pair], opt: &SolveOptions) -> Result<Solution, CalibError>
     } else {
         (start, None)
     };
-    let protocol = (inlier_pairs.len() > opt.protocol_train && opt.protocol_train >= 3)
-        .then(|| {
-            evaluate::protocol(
-                &inlier_pairs,
-                opt.protocol_train,
-                opt.protocol_repeats,
-                opt.seed,
-            )
-            .ok()
-        })
-        .flatten();
+    // None when there are too few inliers for the train size, or the size is below 3.
+    let protocol = evaluate::protocol(
+        &inlier_pairs,
+        opt.protocol_train,
+        opt.protocol_repeats,
+        opt.seed,
+    )
+    .ok();
     let leave_one_out_m = (inlier_pairs.len() >= 4)
         .then(|| evaluate::leave_one_out(&inlier_pairs).ok())
         .flatten();
@@ -352,6 +349,222 @@ mod tests {
             }
             other => panic!("{other:?}"),
         }
+    }
+
+    #[test]
+    fn wrap_pi_maps_every_angle_into_the_half_open_interval() {
+        use std::f64::consts::PI;
+        for (a, want) in [
+            (0.0, 0.0),
+            (0.5, 0.5),
+            (-0.5, -0.5),
+            (PI, PI),
+            (-PI, PI),
+            (3.0 * PI, PI),
+            (2.0 * PI + 0.25, 0.25),
+            (-2.0 * PI - 0.25, -0.25),
+            (7.0, 7.0 - 2.0 * PI),
+            (-7.0, -7.0 + 2.0 * PI),
+        ] {
+            let w = wrap_pi(a);
+            assert!((w - want).abs() < 1e-12, "wrap_pi({a}) = {w}, not {want}");
+            assert!(w > -PI && w <= PI, "{a} → {w}");
+        }
+    }
+
+    #[test]
+    fn solve_options_are_held_to_their_ranges() {
+        assert_eq!(SolveOptions::default().validate(), Ok(()));
+        let bad: Vec<(&str, SolveOptions)> = vec![
+            (
+                "inlier_threshold_m",
+                SolveOptions {
+                    inlier_threshold_m: 0.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "inlier_threshold_m",
+                SolveOptions {
+                    inlier_threshold_m: 10.5,
+                    ..Default::default()
+                },
+            ),
+            (
+                "inlier_threshold_m",
+                SolveOptions {
+                    inlier_threshold_m: f64::NAN,
+                    ..Default::default()
+                },
+            ),
+            (
+                "max_range_m",
+                SolveOptions {
+                    max_range_m: -1.0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "max_range_m",
+                SolveOptions {
+                    max_range_m: 1e4,
+                    ..Default::default()
+                },
+            ),
+            (
+                "noise.sigma_range_m",
+                SolveOptions {
+                    noise: robust::NoiseModel {
+                        sigma_range_m: 0.0,
+                        ..Default::default()
+                    },
+                    ..Default::default()
+                },
+            ),
+            (
+                "noise.sigma_azimuth_rad",
+                SolveOptions {
+                    noise: robust::NoiseModel {
+                        sigma_azimuth_rad: 4.0,
+                        ..Default::default()
+                    },
+                    ..Default::default()
+                },
+            ),
+            (
+                "noise.sigma_lidar_m",
+                SolveOptions {
+                    noise: robust::NoiseModel {
+                        sigma_lidar_m: f64::INFINITY,
+                        ..Default::default()
+                    },
+                    ..Default::default()
+                },
+            ),
+            (
+                "protocol_train",
+                SolveOptions {
+                    protocol_train: 1001,
+                    ..Default::default()
+                },
+            ),
+            (
+                "protocol_repeats",
+                SolveOptions {
+                    protocol_repeats: 0,
+                    ..Default::default()
+                },
+            ),
+            (
+                "protocol_repeats",
+                SolveOptions {
+                    protocol_repeats: MAX_PROTOCOL_REPEATS + 1,
+                    ..Default::default()
+                },
+            ),
+        ];
+        for (field, opt) in bad {
+            let e = opt.validate().expect_err(field);
+            assert!(e.starts_with(field), "{field}: {e}");
+        }
+        // The ends of each range that are in it.
+        for opt in [
+            SolveOptions {
+                inlier_threshold_m: 10.0,
+                ..Default::default()
+            },
+            SolveOptions {
+                max_range_m: 1000.0,
+                ..Default::default()
+            },
+            SolveOptions {
+                protocol_train: 1000,
+                ..Default::default()
+            },
+            SolveOptions {
+                protocol_repeats: 1,
+                ..Default::default()
+            },
+            SolveOptions {
+                protocol_repeats: MAX_PROTOCOL_REPEATS,
+                ..Default::default()
+            },
+        ] {
+            assert_eq!(opt.validate(), Ok(()), "{opt:?}");
+        }
+    }
+
+    /// The protocol runs when there are more inliers than its train size and that size is 3 or
+    /// more; leave-one-out from 4 inliers.
+    #[test]
+    fn protocol_and_leave_one_out_run_when_there_are_enough_pairs() {
+        let radar = [[3.0, 0.0], [5.0, 2.0], [7.0, -1.5], [4.0, -3.0], [9.0, 3.0]];
+        let p = pairs(&radar, &EXT);
+        let with = |train: usize| {
+            solve(
+                &p,
+                &SolveOptions {
+                    protocol_train: train,
+                    ..SolveOptions::default()
+                },
+            )
+            .unwrap()
+        };
+        assert_eq!(with(3).protocol.map(|pr| pr.train_size), Some(3));
+        assert_eq!(with(4).protocol.map(|pr| pr.train_size), Some(4));
+        assert!(with(5).protocol.is_none(), "train = all pairs");
+        assert!(with(2).protocol.is_none(), "train below 3");
+        assert_eq!(with(3).leave_one_out_m.map(|v| v.len()), Some(5));
+        let four = solve(&p[..4], &SolveOptions::default()).unwrap();
+        assert_eq!(four.leave_one_out_m.map(|v| v.len()), Some(4));
+        let three = solve(&p[..3], &SolveOptions::default()).unwrap();
+        assert!(three.leave_one_out_m.is_none());
+    }
+
+    /// A radar that reads every range 5 cm long: the weighted method estimates the bias and
+    /// reports residuals of the corrected pairs; the others report no bias.
+    #[test]
+    fn the_weighted_method_estimates_a_range_bias_and_corrects_the_residuals() {
+        let radar = [
+            [3.0, 0.0],
+            [5.0, 2.0],
+            [7.0, -1.5],
+            [4.0, -3.0],
+            [9.0, 3.0],
+            [11.0, -4.0],
+        ];
+        let bias = 0.05;
+        let radar: [[f64; 2]; 6] = radar;
+        let p: Vec<Pair> = radar
+            .iter()
+            .map(|&q| {
+                let r = q[0].hypot(q[1]);
+                let s = (r + bias) / r;
+                Pair {
+                    radar: [q[0] * s, q[1] * s],
+                    lidar: EXT.apply(q),
+                }
+            })
+            .collect();
+        let opt = |method| SolveOptions {
+            method,
+            estimate_range_bias: true,
+            ..SolveOptions::default()
+        };
+        let w = solve(&p, &opt(Method::Weighted)).unwrap();
+        let b = w.range_bias_m.expect("bias estimated");
+        assert!((b - bias).abs() < 1e-6, "bias {b}");
+        assert!(
+            (w.x_m - EXT.x_m).abs() < 1e-6 && wrap_pi(w.yaw_rad - EXT.yaw_rad).abs() < 1e-7,
+            "{w:?}"
+        );
+        assert!(
+            w.rmse_m < 1e-6 && w.residuals_m.iter().all(|r| *r < 1e-6),
+            "{w:?}"
+        );
+        let k = solve(&p, &opt(Method::Robust)).unwrap();
+        assert_eq!(k.range_bias_m, None);
+        assert!(k.rmse_m > 1e-3, "uncorrected pairs fit exactly: {k:?}");
     }
 
     #[test]
