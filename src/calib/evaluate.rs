@@ -236,6 +236,43 @@ pub fn geometry(pairs: &[Pair], max_range_m: f64) -> Geometry {
 mod tests {
     use super::*;
 
+    /// Every subset exactly once: C(n, k) fits, for pairs in general position (none
+    /// degenerate); sizes outside 3 ≤ k < n ≤ 20 refused.
+    #[test]
+    fn the_exhaustive_protocol_visits_every_subset_once() {
+        let pairs: Vec<Pair> = (0..7)
+            .map(|i| {
+                let a = i as f64 * 0.9;
+                let q = [4.0 + 3.0 * a.cos(), 2.0 * a.sin() + 0.1 * i as f64];
+                Pair {
+                    radar: q,
+                    lidar: [q[0] + 0.5 + 0.01 * (i % 3) as f64, q[1] - 0.2],
+                }
+            })
+            .collect();
+        let choose = |n: usize, k: usize| (0..k).fold(1usize, |c, i| c * (n - i) / (i + 1));
+        for (n, k) in [(4, 3), (6, 3), (7, 4), (7, 6), (5, 3)] {
+            let p = protocol_exhaustive(&pairs[..n], k).unwrap();
+            assert_eq!(p.repeats, choose(n, k), "n {n} k {k}");
+            assert_eq!(p.train_size, k);
+        }
+        for (n, k) in [(7, 2), (7, 7), (4, 4), (4, 5)] {
+            assert!(
+                matches!(
+                    protocol_exhaustive(&pairs[..n], k),
+                    Err(CalibError::Degenerate { .. })
+                ),
+                "n {n} k {k}"
+            );
+        }
+        let many: Vec<Pair> = (0..21).map(|i| pairs[i % 7]).collect();
+        assert_eq!(protocol_exhaustive(&many[..20], 19).unwrap().repeats, 20);
+        assert!(matches!(
+            protocol_exhaustive(&many, 3),
+            Err(CalibError::Degenerate { .. })
+        ));
+    }
+
     /// Hand-worked: radar points (0,0), (1,0), (2,0), (3,0); LiDAR = radar + (1, 0), except the
     /// last, which is off by a further h along x. Every fit keeps yaw 0 and translates by the
     /// subset's mean offset, so with 3 of 4 for training:
