@@ -318,7 +318,13 @@ impl RadarConfig {
     /// azimuth by tan θ · B / 2f_c: 0.07° at 17° for the paper's 24 GHz / 250 MHz radar, ten
     /// times that for a 77 GHz radar sweeping 4 GHz.
     pub fn steering_spacing_wavelengths(&self) -> f64 {
-        self.antenna_spacing_wavelengths * (1.0 + self.bandwidth_hz / (2.0 * self.carrier_hz))
+        self.spacing_at_wavelengths(self.chirp_duration_s() / 2.0)
+    }
+
+    /// The element spacing in wavelengths of the RF frequency at fast time `t_s` into the
+    /// chirp, f_c + S·t.
+    pub fn spacing_at_wavelengths(&self, t_s: f64) -> f64 {
+        self.antenna_spacing_wavelengths * (1.0 + self.slope_hz_per_s() * t_s / self.carrier_hz)
     }
 
     /// Doppler of the tag's first harmonic: f_m · T_r wrapped to (−½, ½] cycles per chirp.

@@ -707,8 +707,7 @@ impl TagDetector {
         // The amplitudes are the tone's phase at the middle of the decimated samples, where the
         // sweep has reached f_c + S·t̄ (see RadarConfig::steering_spacing_wavelengths).
         let t_mid = dec.output_centre(ws.dec[0][0].len()) / c.sample_rate_hz;
-        let spacing =
-            c.antenna_spacing_wavelengths * (1.0 + c.slope_hz_per_s() * t_mid / c.carrier_hz);
+        let spacing = c.spacing_at_wavelengths(t_mid);
         let azimuth_rad = angle_music(
             &snapshots,
             spacing,
