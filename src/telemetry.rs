@@ -76,6 +76,10 @@ fn describe() {
         "Station leases this replica took: a station's first traffic, or a lease another replica let expire or released"
     );
     metrics::describe_counter!(
+        "caltag_zenoh_leases_lost_total",
+        "Samples this replica processed for a station whose lease another replica had taken meanwhile (the write fenced off, the station given up)"
+    );
+    metrics::describe_counter!(
         "caltag_store_errors_total",
         "Store operations that failed (backend unreachable or a corrupt record)"
     );
@@ -144,6 +148,10 @@ pub fn zenoh_queues(n: usize) {
 
 pub fn zenoh_stations_held(n: usize) {
     metrics::gauge!("caltag_zenoh_stations_held").set(n as f64);
+}
+
+pub fn zenoh_lease_lost() {
+    metrics::counter!("caltag_zenoh_leases_lost_total").increment(1);
 }
 
 pub fn zenoh_lease_taken() {

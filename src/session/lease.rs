@@ -124,6 +124,18 @@ impl Leases {
         got
     }
 
+    /// The store fenced a write off: another replica holds `station` now, whatever this one's
+    /// clock says (it was paused or cut off past its ttl). Given up at once, so this replica
+    /// neither answers the station's queries nor processes its samples from here on.
+    pub fn lost(&self, station: &str) {
+        let mut entries = self.entries();
+        let e = entries.entry(station.to_string()).or_default();
+        e.valid_until = None;
+        e.refused = Some(Instant::now());
+        drop(entries);
+        crate::telemetry::zenoh_stations_held(self.held_stations().len());
+    }
+
     /// Whether an attempt within the last `d` found `station` held by another replica: the
     /// samples seen since may have been processed there.
     pub fn refused_within(&self, station: &str, d: Duration) -> bool {

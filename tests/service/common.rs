@@ -299,9 +299,48 @@ pub async fn zenoh_peer(endpoints: &[String]) -> zenoh::Session {
         ..Default::default()
     })
     .unwrap();
-    connect_within(config, 100)
+    let z = connect_within(config, 100)
         .await
-        .unwrap_or_else(|| panic!("no Zenoh endpoint of {endpoints:?} came up"))
+        .unwrap_or_else(|| panic!("no Zenoh endpoint of {endpoints:?} came up"));
+    zenoh_replicas(&z, 1).await;
+    z
+}
+
+/// Waits until `z` sees `n` replicas' liveliness tokens (`caltag/_replicas/*`): each replica
+/// declares its token after its subscribers and queryable, so from then on its subscriptions
+/// are routed to `z`.
+#[cfg(feature = "service")]
+pub async fn zenoh_replicas(z: &zenoh::Session, n: usize) {
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let replies = z
+            .liveliness()
+            .get("caltag/_replicas/*")
+            .timeout(Duration::from_secs(5))
+            .await
+            .unwrap();
+        let mut seen = 0;
+        while let Ok(r) = replies.recv_async().await {
+            seen += usize::from(r.result().is_ok());
+        }
+        if seen >= n {
+            return;
+        }
+        assert!(
+            Instant::now() < deadline,
+            "timed out waiting for {n} Zenoh replicas (seen {seen})"
+        );
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+}
+
+/// A Unix-socket Zenoh endpoint of its own for a test, so no port is chosen, released and
+/// bound again by someone else in between; a stale socket of an earlier run is removed.
+pub fn zenoh_socket(tag: &str) -> String {
+    let path = std::env::temp_dir().join(format!("caltag-{tag}-{}.sock", std::process::id()));
+    let _ = std::fs::remove_file(&path);
+    let _ = std::fs::remove_file(path.with_extension("sock.lock"));
+    format!("unixsock-stream/{}", path.display())
 }
 
 /// A Zenoh session that reached a peer within `tries` attempts 50 ms apart, or `None` (also
@@ -320,7 +359,9 @@ pub async fn connect_within(config: zenoh::Config, tries: usize) -> Option<zenoh
     None
 }
 
-/// A port free on loopback now (for a listener the code under test binds itself).
+/// A port free on loopback now, for the tests whose subject is a TCP listener that Zenoh binds
+/// itself (Zenoh 1.10 reports no loopback locator for a port-0 listener); every other listener
+/// is handed over bound, or is a [`zenoh_socket`].
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()

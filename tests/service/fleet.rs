@@ -166,7 +166,7 @@ async fn zenoh_station(
     uploads: Vec<Upload>,
     acks: Arc<Acks>,
     ack_times: Arc<Mutex<Vec<(usize, Instant)>>>,
-) -> (String, Traffic) {
+) -> (String, Traffic, Detections) {
     let (station, session) = (format!("zen-{index}"), format!("veh-{index}"));
     let base = format!("caltag/{station}/{session}");
     let config =
@@ -245,13 +245,11 @@ async fn zenoh_station(
             String::from_utf8_lossy(&e.payload().to_bytes())
         );
     }
-    // Late answers to republished uploads.
-    tokio::time::sleep(Duration::from_secs(1)).await;
-    while let Ok(Some(_)) = detections.try_recv() {
-        traffic.answers += 1;
-    }
-    (session, traffic)
+    (session, traffic, detections)
 }
+
+type Detections =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
 
 /// A vehicle's samples published (republications included) and detections heard back.
 #[derive(Default, Debug, Clone, Copy)]
@@ -290,7 +288,7 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
     std::fs::create_dir_all(&dir).unwrap();
 
     // The depot router: a Zenoh session in router mode, the same routing code as zenohd.
-    let router_ep = format!("tcp/127.0.0.1:{}", common::free_port());
+    let router_ep = common::zenoh_socket("fleet-router");
     let zc = |mode: &str, listen: Vec<String>, connect: Vec<String>| {
         caltag::api::zenoh::zenoh_config(&caltag::config::ZenohConfig {
             mode: mode.into(),
@@ -412,11 +410,13 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
         sessions.push(t.await.unwrap());
     }
     let mut traffic = Traffic::default();
+    let mut subscribers = Vec::new();
     for t in zenoh_tasks {
-        let (session, t) = t.await.unwrap();
+        let (session, t, detections) = t.await.unwrap();
         sessions.push(session);
         traffic.published += t.published;
         traffic.answers += t.answers;
+        subscribers.push(detections);
     }
     let times = ack_times.lock().unwrap().clone();
     // Every station the killed replica held is acknowledged again after the kill: another
@@ -439,14 +439,6 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
         "fleet: {total} uploads, {acked_at_kill} acknowledged when replica {victim} (holding {orphaned:?}) was killed; \
          first acknowledgement of its stations {:.2} s after the kill (lease ttl {LEASE_TTL_S} s)",
         takeover.as_secs_f64()
-    );
-    // One replica processes each sample: a detection per publication, plus at most the standby
-    // replays of the killed replica's stations (a queue depth each) answered a second time.
-    // Were every replica processing every sample, there would be three per publication.
-    eprintln!("vehicles: {traffic:?}");
-    assert!(
-        traffic.answers <= traffic.published + 8 * orphaned.len(),
-        "more detections than samples: {traffic:?}"
     );
 
     for (i, (pose, uploads)) in runs.iter().enumerate() {
@@ -522,28 +514,52 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
         common::assert_pose(terr, yerr, &sol);
     }
 
-    // Every Zenoh station is held by one survivor (the solves just used them all); the gauges
-    // are refreshed on each renewal, a third of the ttl.
-    tokio::time::sleep(Duration::from_secs_f64(LEASE_TTL_S)).await;
-    let mut held = 0.0;
-    for (i, s) in servers.iter().enumerate() {
-        let Some(s) = s else { continue };
-        let addr = s.1;
-        let (status, m) =
-            tokio::task::spawn_blocking(move || http(addr, "GET", "/metrics", &[], &[]))
-                .await
-                .unwrap()
-                .unwrap();
-        assert_eq!(status, 200);
-        let text = m.as_str().unwrap_or_default().to_string();
-        let n: f64 = text
-            .lines()
-            .find_map(|l| l.strip_prefix("caltag_zenoh_stations_held "))
-            .and_then(|v| v.trim().parse().ok())
-            .unwrap_or_else(|| panic!("replica {i}: no caltag_zenoh_stations_held in\n{text}"));
-        held += n;
+    // One replica processes each sample: a detection per publication, plus at most the standby
+    // replays of the killed replica's stations (a queue depth each) answered a second time.
+    // Were every replica processing every sample, there would be three per publication. Late
+    // answers to republished uploads are counted now, after the solves.
+    for detections in &subscribers {
+        while let Ok(Some(_)) = detections.try_recv() {
+            traffic.answers += 1;
+        }
     }
-    assert_eq!(held, 4.0, "the survivors should hold the 4 Zenoh stations");
+    eprintln!("vehicles: {traffic:?}");
+    assert!(
+        traffic.answers <= traffic.published + 8 * orphaned.len(),
+        "more detections than samples: {traffic:?}"
+    );
+
+    // Every Zenoh station is held by one survivor (the solves just used them all); the gauges
+    // are refreshed on each renewal, a third of the ttl, so they reach 4 within one.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    loop {
+        let mut held = 0.0;
+        for (i, s) in servers.iter().enumerate() {
+            let Some(s) = s else { continue };
+            let addr = s.1;
+            let (status, m) =
+                tokio::task::spawn_blocking(move || http(addr, "GET", "/metrics", &[], &[]))
+                    .await
+                    .unwrap()
+                    .unwrap();
+            assert_eq!(status, 200);
+            let text = m.as_str().unwrap_or_default().to_string();
+            let n: f64 = text
+                .lines()
+                .find_map(|l| l.strip_prefix("caltag_zenoh_stations_held "))
+                .and_then(|v| v.trim().parse().ok())
+                .unwrap_or_else(|| panic!("replica {i}: no caltag_zenoh_stations_held in\n{text}"));
+            held += n;
+        }
+        if held == 4.0 {
+            break;
+        }
+        assert!(
+            held < 4.0 && Instant::now() < deadline,
+            "the survivors hold {held} Zenoh stations, not 4"
+        );
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
 
     for z in vehicles {
         z.close().await.unwrap();
@@ -557,14 +573,14 @@ async fn three_replicas_one_killed_every_station_calibrates_exactly_once() {
 /// The in-process replicas' lease ttl (s): short, so takeovers fit in a test.
 const IN_PROCESS_TTL_S: f64 = 1.0;
 
-async fn replica(db: &str, endpoint: &str) -> InProcess {
+async fn replica(db: &str, endpoint: &str, ttl_s: f64) -> InProcess {
     InProcess::start(caltag::config::ServiceConfig {
         data_dir: std::env::temp_dir().join(format!("caltag-fleet-ip-{}", std::process::id())),
         database_url: Some(db.to_string()),
         dsp_threads: 1,
         zenoh: caltag::config::ZenohConfig {
             listen: vec![endpoint.to_string()],
-            lease_ttl_s: IN_PROCESS_TTL_S,
+            lease_ttl_s: ttl_s,
             ..Default::default()
         },
         ..Default::default()
@@ -580,10 +596,10 @@ async fn replica(db: &str, endpoint: &str) -> InProcess {
 async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over() {
     let db = PgDatabase::create("fleet_handover").await;
     let (ep_a, ep_b) = (
-        format!("tcp/127.0.0.1:{}", common::free_port()),
-        format!("tcp/127.0.0.1:{}", common::free_port()),
+        common::zenoh_socket("handover-a"),
+        common::zenoh_socket("handover-b"),
     );
-    let replica_a = replica(&db.url, &ep_a).await;
+    let replica_a = replica(&db.url, &ep_a, IN_PROCESS_TTL_S).await;
     let z = common::zenoh_peer(&[ep_a.clone(), ep_b.clone()]).await;
     // A alone when the session is created: A holds the station.
     let config =
@@ -591,14 +607,9 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
             .unwrap();
     let created = common::query(&z, "caltag/ho/veh/create", Some(config)).await;
     assert!(created.is_ok(), "{created:?}");
-    let replica_b = replica(&db.url, &ep_b).await;
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while z.info().peers_zid().await.count() < 2 {
-        assert!(Instant::now() < deadline, "replica B never connected");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+    let replica_b = replica(&db.url, &ep_b, IN_PROCESS_TTL_S).await;
     // B's subscriber must be up before the count starts.
-    tokio::time::sleep(Duration::from_millis(500)).await;
+    common::zenoh_replicas(&z, 2).await;
 
     let detections = z
         .declare_subscriber("caltag/ho/veh/detection/*")
@@ -635,10 +646,11 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
     for k in 4..8 {
         publish_until_answered(k).await;
     }
-    tokio::time::sleep(Duration::from_secs(1)).await;
-    while let Ok(Some(_)) = detections.try_recv() {
-        answers += 1;
-    }
+    // A stopped, B alone processes the station's samples in order and publishes their answers
+    // in order on one link: a late second answer to any of the eight arrives before the answer
+    // to a sample published after them.
+    publish_until_answered(8).await;
+    answers -= 1;
 
     let store = caltag::store::postgres::PostgresStore::connect(&db.url, 2)
         .await
@@ -652,7 +664,7 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
         .map(|d| d.position.unwrap())
         .collect();
     eprintln!("handover: stored positions {positions:?}, {answers} answers");
-    assert_eq!(positions, (0..8).collect::<Vec<_>>(), "lost or doubled");
+    assert_eq!(positions, (0..9).collect::<Vec<_>>(), "lost or doubled");
     assert_eq!(answers, 8, "a sample was processed by two replicas");
     store.close().await;
     z.close().await.unwrap();
@@ -660,11 +672,12 @@ async fn unidentified_samples_are_processed_once_and_a_clean_shutdown_hands_over
     db.drop_it().await;
 }
 
-/// One in-process replica on a fresh database, a Zenoh peer connected to it (after a pause for
-/// its subscriber and queryable, which come up after its listener), and the test's own handle
-/// on the store.
+/// One in-process replica on a fresh database, a Zenoh peer connected to it (once the replica's
+/// liveliness token says its subscriber and queryable are up), and the test's own handle on the
+/// store.
 async fn lone_replica(
     tag: &str,
+    ttl_s: f64,
 ) -> (
     PgDatabase,
     InProcess,
@@ -672,10 +685,9 @@ async fn lone_replica(
     caltag::store::postgres::PostgresStore,
 ) {
     let db = PgDatabase::create(tag).await;
-    let ep = format!("tcp/127.0.0.1:{}", common::free_port());
-    let replica = replica(&db.url, &ep).await;
+    let ep = common::zenoh_socket(tag);
+    let replica = replica(&db.url, &ep, ttl_s).await;
     let z = common::zenoh_peer(std::slice::from_ref(&ep)).await;
-    tokio::time::sleep(Duration::from_millis(500)).await;
     let store = caltag::store::postgres::PostgresStore::connect(&db.url, 2)
         .await
         .unwrap();
@@ -689,7 +701,7 @@ async fn lone_replica(
 async fn a_takeover_by_query_replays_the_standby_samples() {
     use caltag::store::Store;
     use caltag::store::model::{NewSession, SessionConfig};
-    let (db, replica_b, z, store) = lone_replica("fleet_query_takeover").await;
+    let (db, replica_b, z, store) = lone_replica("fleet_query_takeover", IN_PROCESS_TTL_S).await;
     store
         .create_session(NewSession {
             id: Some("veh".into()),
@@ -706,8 +718,14 @@ async fn a_takeover_by_query_replays_the_standby_samples() {
         })
         .await
         .unwrap();
-    // The dead holder: a lease nobody renews, expiring 1 s from now.
-    assert!(store.acquire_lease("qt", "dead-holder", 1.0).await.unwrap());
+    // The dead holder: a lease nobody renews, live when the sample arrives.
+    assert!(
+        store
+            .acquire_lease("qt", "dead-holder", 120.0)
+            .await
+            .unwrap()
+    );
+    let mut c = count_lease_attempts(&db.url).await;
     let scene = Scene::preset(SceneKind::Open, Target::tag(5.0, 0.5));
     let body = npy::write(&RadarSim::paper().simulate(&scene, 3).to_npy());
     let att =
@@ -717,24 +735,150 @@ async fn a_takeover_by_query_replays_the_standby_samples() {
         .congestion_control(CongestionControl::Block)
         .await
         .unwrap();
-    // Past the dead lease's expiry, within the replica's standby horizon (3 × its 1 s ttl).
-    tokio::time::sleep(Duration::from_millis(1500)).await;
-    let state = common::query(&z, "caltag/qt/veh/state", None).await;
-    assert!(state.is_ok(), "the state query was not answered: {state:?}");
-    let deadline = Instant::now() + Duration::from_secs(20);
+    // The sample went to standby and its own takeover attempt was refused; then the dead
+    // holder's lease runs out (renewed with no time left), within the standby horizon.
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while lease_attempts(&mut c).await < 1 {
+        assert!(
+            Instant::now() < deadline,
+            "the sample caused no lease attempt"
+        );
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    assert!(store.acquire_lease("qt", "dead-holder", 0.0).await.unwrap());
+    // A vehicle re-asks a query nobody answered; the replica answers once it holds the lease
+    // (after the attempt spacing, ttl / 4).
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while let Err(e) = common::query(&z, "caltag/qt/veh/state", None).await {
+        assert!(
+            Instant::now() < deadline,
+            "the state query was never answered: {e}"
+        );
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let deadline = Instant::now() + Duration::from_secs(30);
     let stored = loop {
         let d = store.list_detections("veh").await.unwrap();
-        if !d.is_empty() || Instant::now() > deadline {
+        if !d.is_empty() {
             break d;
         }
-        tokio::time::sleep(Duration::from_millis(100)).await;
+        assert!(
+            Instant::now() < deadline,
+            "the standby sample was not replayed"
+        );
+        tokio::time::sleep(Duration::from_millis(5)).await;
     };
+    use sqlx::Connection;
+    c.close().await.unwrap();
     let positions: Vec<Option<i64>> = stored.iter().map(|d| d.position).collect();
     assert_eq!(
         positions,
         vec![Some(0)],
         "the standby sample was not replayed once"
     );
+    store.close().await;
+    z.close().await.unwrap();
+    replica_b.stop().await;
+    db.drop_it().await;
+}
+
+/// A holder that lost its lease while alive (paused or cut off past its ttl while another
+/// replica took the station; here the lease row is handed to another owner under it) has its
+/// next write fenced off in the store: nothing stored, nothing published to the vehicle as an
+/// error, and from then on it no longer answers for the station.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_holder_that_lost_its_lease_while_alive_stores_and_answers_nothing() {
+    use caltag::store::Store;
+    use sqlx::Connection;
+    // A ttl long enough that no renewal (every ttl / 3) finds the loss before the fenced write.
+    let (db, replica_b, z, store) = lone_replica("fleet_lease_lost", 60.0).await;
+    let config =
+        serde_json::to_vec(&serde_json::json!({"radar": caltag::radar::RadarConfig::paper()}))
+            .unwrap();
+    let created = common::query(&z, "caltag/ll/veh/create", Some(config)).await;
+    assert!(created.is_ok(), "{created:?}");
+    let detections = z
+        .declare_subscriber("caltag/ll/veh/detection/*")
+        .await
+        .unwrap();
+    let errors = z.declare_subscriber("caltag/ll/veh/error").await.unwrap();
+    let scene = Scene::preset(SceneKind::Open, Target::tag(5.0, 0.5));
+    let body = npy::write(&RadarSim::paper().simulate(&scene, 3).to_npy());
+    let put = async |position: i64| {
+        let att = serde_json::to_vec(&serde_json::json!({
+            "position": position, "idempotency_key": format!("ll-{position}"),
+        }))
+        .unwrap();
+        z.put("caltag/ll/veh/radar", body.clone())
+            .attachment(att)
+            .congestion_control(CongestionControl::Block)
+            .await
+            .unwrap();
+    };
+    put(0).await;
+    let first = tokio::time::timeout(Duration::from_secs(60), detections.recv_async())
+        .await
+        .expect("position 0 answered")
+        .unwrap();
+    let first: serde_json::Value = serde_json::from_slice(&first.payload().to_bytes()).unwrap();
+    assert_eq!(first["position"], 0);
+
+    let mut c = sqlx::PgConnection::connect(&db.url).await.unwrap();
+    let taken = sqlx::query(
+        "UPDATE station_leases SET owner = 'other-replica',
+             expires_at = extract(epoch FROM clock_timestamp()) + 120
+         WHERE station = 'll'",
+    )
+    .execute(&mut c)
+    .await
+    .unwrap();
+    assert_eq!(taken.rows_affected(), 1, "the replica held no lease row");
+    put(1).await;
+    let addr = replica_b.http;
+    let lost = || async move {
+        let (_, m) = tokio::task::spawn_blocking(move || {
+            common::http(addr, "GET", "/metrics", &[], &[]).unwrap()
+        })
+        .await
+        .unwrap();
+        let text = m.as_str().unwrap_or_default().to_string();
+        text.lines()
+            .find_map(|l| l.strip_prefix("caltag_zenoh_leases_lost_total "))
+            .and_then(|v| v.trim().parse::<f64>().ok())
+            .unwrap_or(0.0)
+    };
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while lost().await < 1.0 {
+        assert!(
+            Instant::now() < deadline,
+            "position 1 was never processed and fenced off"
+        );
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    let state = common::query(&z, "caltag/ll/veh/state", None).await;
+    if let Ok(answer) = state {
+        panic!(
+            "a replica that lost the station answered for it: {}",
+            String::from_utf8_lossy(&answer[..answer.len().min(200)])
+        );
+    }
+    let positions: Vec<Option<i64>> = store
+        .list_detections("veh")
+        .await
+        .unwrap()
+        .iter()
+        .map(|d| d.position)
+        .collect();
+    assert_eq!(positions, vec![Some(0)], "a fenced-off write was stored");
+    assert!(
+        matches!(errors.try_recv(), Ok(None)),
+        "the fenced write reached the vehicle as an error"
+    );
+    assert!(
+        matches!(detections.try_recv(), Ok(None)),
+        "the fenced write was answered as a detection"
+    );
+    c.close().await.unwrap();
     store.close().await;
     z.close().await.unwrap();
     replica_b.stop().await;
@@ -749,20 +893,10 @@ async fn a_takeover_by_query_replays_the_standby_samples() {
 async fn queries_for_a_station_held_elsewhere_cost_no_store_round_trip_each() {
     use caltag::store::Store;
     use sqlx::Connection;
-    let (db, replica_b, z, store) = lone_replica("fleet_query_spacing").await;
+    let (db, replica_b, z, store) = lone_replica("fleet_query_spacing", IN_PROCESS_TTL_S).await;
     // Another replica's lease, live for the whole test.
     assert!(store.acquire_lease("qs", "other", 120.0).await.unwrap());
-    let mut c = sqlx::PgConnection::connect(&db.url).await.unwrap();
-    sqlx::raw_sql(
-        "CREATE TABLE lease_attempts (at timestamptz NOT NULL DEFAULT clock_timestamp());
-         CREATE FUNCTION count_lease_attempt() RETURNS trigger LANGUAGE plpgsql AS $$
-           BEGIN INSERT INTO lease_attempts DEFAULT VALUES; RETURN NEW; END $$;
-         CREATE TRIGGER count_lease_attempt BEFORE INSERT ON station_leases
-           FOR EACH ROW EXECUTE FUNCTION count_lease_attempt();",
-    )
-    .execute(&mut c)
-    .await
-    .unwrap();
+    let mut c = count_lease_attempts(&db.url).await;
 
     let queries = 60;
     let start = Instant::now();
@@ -778,10 +912,7 @@ async fn queries_for_a_station_held_elsewhere_cost_no_store_round_trip_each() {
         );
     }
     let elapsed = start.elapsed().as_secs_f64();
-    let attempts: i64 = sqlx::query_scalar("SELECT count(*) FROM lease_attempts")
-        .fetch_one(&mut c)
-        .await
-        .unwrap();
+    let attempts = lease_attempts(&mut c).await;
     // Leases::retry_spacing.
     let bound = 1 + (elapsed / (IN_PROCESS_TTL_S / 4.0)).ceil() as i64;
     eprintln!("{queries} queries in {elapsed:.2} s: {attempts} lease attempts (bound {bound})");
@@ -799,4 +930,29 @@ async fn queries_for_a_station_held_elsewhere_cost_no_store_round_trip_each() {
     z.close().await.unwrap();
     replica_b.stop().await;
     db.drop_it().await;
+}
+
+/// A connection to `url` on which every lease attempt from now on (BEFORE INSERT fires for
+/// every `INSERT … ON CONFLICT`, taken or not) is counted, for [`lease_attempts`].
+async fn count_lease_attempts(url: &str) -> sqlx::PgConnection {
+    use sqlx::Connection;
+    let mut c = sqlx::PgConnection::connect(url).await.unwrap();
+    sqlx::raw_sql(
+        "CREATE TABLE lease_attempts (at timestamptz NOT NULL DEFAULT clock_timestamp());
+         CREATE FUNCTION count_lease_attempt() RETURNS trigger LANGUAGE plpgsql AS $$
+           BEGIN INSERT INTO lease_attempts DEFAULT VALUES; RETURN NEW; END $$;
+         CREATE TRIGGER count_lease_attempt BEFORE INSERT ON station_leases
+           FOR EACH ROW EXECUTE FUNCTION count_lease_attempt();",
+    )
+    .execute(&mut c)
+    .await
+    .unwrap();
+    c
+}
+
+async fn lease_attempts(c: &mut sqlx::PgConnection) -> i64 {
+    sqlx::query_scalar("SELECT count(*) FROM lease_attempts")
+        .fetch_one(c)
+        .await
+        .unwrap()
 }

@@ -350,7 +350,9 @@ async fn station_leases_exclude_take_over_on_expiry_and_fence_writes(b: Backend)
     // Two replicas' pools on one database.
     let (r1, r2) = (f.open().await, f.open().await);
     let s = r1.create_session(new_session("A")).await.unwrap();
-    let ttl = 0.6;
+    // Long enough that no lease here expires by itself however slow the machine: expiry is
+    // made by a renewal that leaves no time (ttl 0), as if the renewals had stopped a ttl ago.
+    let ttl = 60.0;
     assert!(r1.acquire_lease("A", "one", ttl).await.unwrap());
     assert!(
         !r2.acquire_lease("A", "two", ttl).await.unwrap(),
@@ -382,7 +384,10 @@ async fn station_leases_exclude_take_over_on_expiry_and_fence_writes(b: Backend)
     r1.add_detection(fenced(&s.id, Some("k1"), 3, "one"))
         .await
         .unwrap();
-    tokio::time::sleep(std::time::Duration::from_secs_f64(ttl + 0.3)).await;
+    assert!(
+        r1.acquire_lease("A", "one", 0.0).await.unwrap(),
+        "the holder renews, with no time left"
+    );
     let late = r1.add_detection(fenced(&s.id, None, 4, "one")).await;
     assert!(
         matches!(late, Err(StoreError::LeaseLost(_))),

@@ -28,7 +28,7 @@ async fn start_with(
 ) -> Running {
     let dir = std::env::temp_dir().join(format!("caltag-zenoh-{tag}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let endpoint = format!("tcp/127.0.0.1:{}", common::free_port());
+    let endpoint = common::zenoh_socket(tag);
     let mut config = caltag::config::ServiceConfig {
         data_dir: dir,
         dsp_threads: 1,
@@ -215,10 +215,17 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
     run.server.stop().await;
 }
 
+/// A flood the worker cannot keep up with, made certain rather than left to the machine's
+/// speed: the store (PostgreSQL) has its detections table locked by the test while the frames
+/// arrive, so the worker stalls on its first frame's write and the queue keeps only the newest
+/// `depth`; every other frame is dropped, counted, and no correspondence is lost.
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_flood_drops_frames_never_correspondences() {
+    use sqlx::Connection;
     let depth = 3;
-    let run = start("flood", depth).await;
+    let db = common::PgDatabase::create("zenoh_flood").await;
+    let url = db.url.clone();
+    let run = start_with("flood", depth, |c| c.database_url = Some(url)).await;
     let z = &run.client;
     create(z, "eol-8", "veh-2").await;
     let scene = Scene::preset(SceneKind::Open, Target::tag(5.0, 0.5));
@@ -228,42 +235,67 @@ async fn a_flood_drops_frames_never_correspondences() {
         .declare_subscriber("caltag/eol-8/veh-2/detection/*")
         .await
         .unwrap();
-    for k in 0..2 {
-        let att = serde_json::to_vec(&serde_json::json!({"position": k})).unwrap();
+    let put = async |position: i64| {
+        let att = serde_json::to_vec(&serde_json::json!({"position": position})).unwrap();
         z.put("caltag/eol-8/veh-2/radar", body.clone())
             .attachment(att)
             .congestion_control(CongestionControl::Block)
             .await
             .unwrap();
+    };
+    for k in 0..2 {
+        put(k).await;
         tokio::time::timeout(Duration::from_secs(60), detections.recv_async())
             .await
             .unwrap()
             .unwrap();
     }
-    let sent = 80;
+    // Plain reads (the state query) pass an EXCLUSIVE lock; the worker's insert waits on it.
+    let mut lock = sqlx::PgConnection::connect(&db.url).await.unwrap();
+    sqlx::raw_sql("BEGIN; LOCK TABLE detections IN EXCLUSIVE MODE")
+        .execute(&mut lock)
+        .await
+        .unwrap();
+    let sent: u64 = 80;
+    let state = async || json(&query(z, "caltag/eol-8/veh-2/state", None).await.unwrap());
     let mut max_queued = 0;
     for i in 0..sent {
-        let att = serde_json::to_vec(&serde_json::json!({"position": 2 + i % 3})).unwrap();
-        z.put("caltag/eol-8/veh-2/radar", body.clone())
-            .attachment(att)
-            .congestion_control(CongestionControl::Block)
-            .await
-            .unwrap();
+        put(2 + i as i64 % 3).await;
         if i % 10 == 0 {
-            let st = json(&query(z, "caltag/eol-8/veh-2/state", None).await.unwrap());
-            max_queued = max_queued.max(st["queue"]["queued"].as_u64().unwrap());
+            max_queued = max_queued.max(state().await["queue"]["queued"].as_u64().unwrap());
         }
     }
-    // Drain: every frame is either processed or dropped.
-    let mut st = serde_json::Value::Null;
-    for _ in 0..600 {
-        st = json(&query(z, "caltag/eol-8/veh-2/state", None).await.unwrap());
-        let q = &st["queue"];
-        if q["processed"].as_u64().unwrap() + q["dropped"].as_u64().unwrap() == sent + 2 {
+    // Every frame counted before the lock goes: dropped, queued, or the one stalled in flight.
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    loop {
+        let q = state().await["queue"].clone();
+        let (queued, dropped) = (
+            q["queued"].as_u64().unwrap(),
+            q["dropped"].as_u64().unwrap(),
+        );
+        max_queued = max_queued.max(queued);
+        if queued + dropped >= sent - 1 {
             break;
         }
-        tokio::time::sleep(Duration::from_millis(50)).await;
+        assert!(
+            std::time::Instant::now() < deadline,
+            "the flood never reached the queue: {q}"
+        );
+        tokio::time::sleep(Duration::from_millis(5)).await;
     }
+    sqlx::raw_sql("COMMIT").execute(&mut lock).await.unwrap();
+    lock.close().await.unwrap();
+    // Drain: every frame is either processed or dropped.
+    let deadline = std::time::Instant::now() + Duration::from_secs(120);
+    let st = loop {
+        let st = state().await;
+        let q = &st["queue"];
+        if q["processed"].as_u64().unwrap() + q["dropped"].as_u64().unwrap() == sent + 2 {
+            break st;
+        }
+        assert!(std::time::Instant::now() < deadline, "never drained: {st}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    };
     let q = &st["queue"];
     let (processed, dropped) = (
         q["processed"].as_u64().unwrap(),
@@ -273,8 +305,12 @@ async fn a_flood_drops_frames_never_correspondences() {
         "flood: {sent} frames, {processed} processed, {dropped} dropped, queue peak {max_queued} (depth {depth})"
     );
     assert_eq!(processed + dropped, sent + 2, "{st}");
-    assert!(dropped > 0, "the flood should outrun one DSP thread: {st}");
-    assert!(max_queued <= depth as u64);
+    // The two before the flood, at most one stalled in flight, then the newest `depth` kept.
+    assert!(
+        (2 + depth as u64..=3 + depth as u64).contains(&processed),
+        "a full queue should keep only its newest {depth}: {st}"
+    );
+    assert_eq!(max_queued, depth as u64, "{st}");
     assert_eq!(
         st["detections"]["radar"].as_u64().unwrap(),
         processed,
@@ -289,6 +325,7 @@ async fn a_flood_drops_frames_never_correspondences() {
     assert!(positions.starts_with(&[0, 1]), "{positions:?}");
     run.client.close().await.unwrap();
     run.server.stop().await;
+    db.drop_it().await;
 }
 
 /// A vehicle that just publishes: its station's default config creates the session, and a

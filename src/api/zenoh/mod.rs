@@ -8,7 +8,10 @@
 //! - published: `P/S/N/detection/radar|lidar`, `P/S/N/correspondence`, `P/S/N/extrinsics`,
 //!   `P/S/N/error` (JSON);
 //! - queryables: `P/S/N/state`, `P/S/N/solve` (payload: solve options), `P/S/N/extrinsics`
-//!   (`?format=`), `P/S/N/create` (payload: the session config).
+//!   (`?format=`), `P/S/N/create` (payload: the session config);
+//! - liveliness: each replica holds the token `P/_replicas/<zenoh id>` once its subscribers
+//!   and queryable are declared, so a vehicle (or a probe) sees which replicas can take its
+//!   samples before it sends any: `liveliness().get("P/_replicas/*")`.
 //!
 //! Flow control: one bounded queue per session between the subscriber callback and a worker
 //! task; the callback only pushes (never waits on DSP); a full queue drops its oldest frame and
@@ -162,6 +165,9 @@ struct Shared {
 pub struct ZenohApi {
     shared: Arc<Shared>,
     _subscribers: Vec<zenoh::pubsub::Subscriber<()>>,
+    /// Declared last: a peer that sees it has already seen the subscribers and queryable, which
+    /// went out before it on the same links.
+    _alive: zenoh::liveliness::LivelinessToken,
     tasks: Vec<tokio::task::JoinHandle<()>>,
 }
 
@@ -309,10 +315,16 @@ impl ZenohApi {
             .await
             .map_err(zerr)?;
         let tasks = spawn_tasks(&shared, queryable);
+        let alive = zenoh
+            .liveliness()
+            .declare_token(format!("{}/_replicas/{}", c.prefix, zenoh.zid()))
+            .await
+            .map_err(zerr)?;
         tracing::info!(mode = %c.mode, listen = ?c.listen, connect = ?c.connect, prefix = %c.prefix, owner = shared.leases.owner(), "zenoh open");
         Ok(ZenohApi {
             shared,
             _subscribers: subscribers,
+            _alive: alive,
             tasks,
         })
     }
@@ -321,6 +333,7 @@ impl ZenohApi {
         for t in &self.tasks {
             t.abort();
         }
+        drop(self._alive);
         drop(self._subscribers);
         self.shared.leases.release_all().await;
         if let Err(e) = self.shared.zenoh.close().await {
@@ -588,7 +601,9 @@ impl Shared {
                 }
                 // The successor holds this sample on standby and processes it.
                 Err(Failure::LeaseLost) => {
-                    tracing::info!(
+                    self.leases.lost(&station);
+                    crate::telemetry::zenoh_lease_lost();
+                    tracing::warn!(
                         station = %crate::telemetry::clip(&station),
                         session = %crate::telemetry::clip(&session),
                         "sample left to the station's new holder"
