@@ -1130,6 +1130,190 @@ paths:
       - station_token: []
 components:
   schemas:
+    ArrayCalibration:
+      type: object
+      description: What array self-calibration found and chose.
+      required:
+      - chosen
+      - rx_calibration
+      - rx_calibration_sigma
+      - nonlinear
+      - rms_yaw_error_nonlinear_rad
+      - expected_linear_bias_rad
+      - azimuth_min_rad
+      - azimuth_max_rad
+      - azimuths_rad
+      - warnings
+      properties:
+        chosen:
+          $ref: '#/components/schemas/ArrayModel'
+          description: The fit whose calibration re-derived the azimuths of the solution.
+        rx_calibration:
+          type: array
+          items:
+            $ref: '#/components/schemas/RxCalibration'
+          description: |-
+            The calibration to put in the radar config's `rx_calibration` (the factory calibration,
+            when given, times the chosen fit's correction), and its standard deviations.
+        rx_calibration_sigma:
+          type: array
+          items:
+            $ref: '#/components/schemas/RxCalibration'
+        full:
+          oneOf:
+          - $ref: '#/components/schemas/ArrayFit'
+          - type: 'null'
+        nonlinear:
+          $ref: '#/components/schemas/ArrayFit'
+        rms_yaw_error_full_rad:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: Root of each fit's estimated mean square yaw error (rad).
+        rms_yaw_error_nonlinear_rad:
+          type: number
+          format: double
+        expected_linear_bias_rad:
+          type: number
+          format: double
+          description: |-
+            Standard deviation of the yaw bias a linear phase would leave in the non-linear fit,
+            from the receivers' non-linear phase scatter (rad).
+        azimuth_min_rad:
+          type: number
+          format: double
+          description: Azimuths (LiDAR through the chosen extrinsic) the positions span (rad).
+        azimuth_max_rad:
+          type: number
+          format: double
+        azimuths_rad:
+          type: array
+          items:
+            type: number
+            format: double
+          description: Azimuth of every position re-derived with the chosen calibration (rad).
+        warnings:
+          type: array
+          items:
+            type: string
+    ArrayFit:
+      type: object
+      description: One of the two fits.
+      required:
+      - x_m
+      - y_m
+      - yaw_rad
+      - sigma_x_m
+      - sigma_y_m
+      - sigma_yaw_rad
+      - covariance
+      - receivers
+      - receivers_sigma
+      - chi2_per_dof
+      properties:
+        x_m:
+          type: number
+          format: double
+        y_m:
+          type: number
+          format: double
+        yaw_rad:
+          type: number
+          format: double
+        sigma_x_m:
+          type: number
+          format: double
+          description: Standard deviations of x, y and yaw (m, m, rad).
+        sigma_y_m:
+          type: number
+          format: double
+        sigma_yaw_rad:
+          type: number
+          format: double
+        covariance:
+          type: array
+          items:
+            type: array
+            items:
+              type: number
+              format: double
+          description: Covariance of (x, y, yaw), row-major.
+        receivers:
+          type: array
+          items:
+            $ref: '#/components/schemas/RxCalibration'
+          description: |-
+            Each receiver's estimated remaining error (receiver 0 the reference, 1∠0), and their
+            standard deviations (gain as a factor, phase in rad).
+        receivers_sigma:
+          type: array
+          items:
+            $ref: '#/components/schemas/RxCalibration'
+        chi2_per_dof:
+          type: number
+          format: double
+          description: Σ whitened residual² over the degrees of freedom, after the noise rescaling.
+        jackknife_sigma_yaw_rad:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: The yaw's standard deviation by the jackknife over positions (each left out once).
+    ArrayModel:
+      type: string
+      enum:
+      - full
+      - nonlinear
+    ArrayPrior:
+      type: object
+      description: A Gaussian prior on the correction to a factory calibration (used when one is given).
+      properties:
+        phase_rad:
+          type: number
+          format: double
+          description: Standard deviation of each receiver's phase correction (rad).
+          default: 0.08726646259971647
+        gain_db:
+          type: number
+          format: double
+          description: Standard deviation of each receiver's gain correction (dB).
+          default: 1.0
+      additionalProperties: false
+    ArrayResponse:
+      type: object
+      description: The array response of one detection (or a position's frames, averaged).
+      required:
+      - re
+      - im
+      - sigma
+      - spacing_wavelengths
+      properties:
+        re:
+          type: array
+          items:
+            type: number
+            format: double
+          description: |-
+            Real and imaginary parts, per receiver, of its complex amplitude over receiver 0's
+            (receiver 0 reads 1 + 0j), the configured `rx_calibration` divided out.
+        im:
+          type: array
+          items:
+            type: number
+            format: double
+        sigma:
+          type: number
+          format: double
+          description: |-
+            Standard deviation of each real component of every receiver's amplitude, receiver 0's
+            included: its noise there shows as a common complex scale of the whole response.
+        spacing_wavelengths:
+          type: number
+          format: double
+          description: |-
+            Element spacing in wavelengths at the RF frequency the amplitudes were measured at (the
+            fitted samples' middle): the steering vector the phases follow.
     Cell:
       type: object
       description: One cell of the range–Doppler map.
@@ -1314,6 +1498,13 @@ components:
           - type: 'null'
         quality:
           $ref: '#/components/schemas/Quality'
+        array_response:
+          oneOf:
+          - $ref: '#/components/schemas/ArrayResponse'
+            description: |-
+              What each receiver saw of the tag relative to receiver 0, for array self-calibration
+              (boxed: a not-found outcome need not carry its room).
+          - type: 'null'
     DetectionDetail:
       oneOf:
       - $ref: '#/components/schemas/TagOutcome'
@@ -2460,6 +2651,13 @@ components:
           type: integer
           description: Scans merged in each of those detections (LiDAR dwells; 1 for radar frames).
           minimum: 0
+        array_response:
+          oneOf:
+          - $ref: '#/components/schemas/ArrayResponse'
+            description: |-
+              Radar: the inverse-variance mean of those detections' array responses, for array
+              self-calibration.
+          - type: 'null'
     Solution:
       type: object
       required:
@@ -2535,6 +2733,11 @@ components:
             format: double
         geometry:
           $ref: '#/components/schemas/Geometry'
+        array:
+          oneOf:
+          - $ref: '#/components/schemas/ArrayCalibration'
+            description: 'The array self-calibration, when asked for: both fits, the one chosen and why.'
+          - type: 'null'
     SolutionView:
       allOf:
       - $ref: '#/components/schemas/Solution'
@@ -2603,6 +2806,18 @@ components:
           format: double
           description: Farthest fiducial range, for the field-of-view guidance (m).
           default: 15.0
+        calibrate_array:
+          type: boolean
+          description: |-
+            Estimate the radar's receiver gains and phases with the extrinsic, from the positions'
+            array responses (see [`array`]); the azimuths are re-derived with the result.
+          default: false
+        array_prior:
+          $ref: '#/components/schemas/ArrayPrior'
+          description: The prior on the correction to the radar's factory calibration, when it has one.
+          default:
+            gain_db: 1.0
+            phase_rad: 0.08726646259971647
       additionalProperties: false
     SolveOverrides:
       type: object
@@ -2650,6 +2865,11 @@ components:
           - 'null'
           format: double
           description: Farthest fiducial range (m).
+        calibrate_array:
+          type:
+          - boolean
+          - 'null'
+          description: Estimate the radar's receiver gains and phases with the extrinsic.
         tolerances:
           oneOf:
           - $ref: '#/components/schemas/ToleranceOverrides'
@@ -2749,6 +2969,13 @@ components:
           - type: 'null'
         quality:
           $ref: '#/components/schemas/Quality'
+        array_response:
+          oneOf:
+          - $ref: '#/components/schemas/ArrayResponse'
+            description: |-
+              What each receiver saw of the tag relative to receiver 0, for array self-calibration
+              (boxed: a not-found outcome need not carry its room).
+          - type: 'null'
         status:
           type: string
           enum:

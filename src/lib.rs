@@ -7,7 +7,8 @@
 //! - [`formats`]: `.npy` and PCD reading and writing.
 //! - [`lidar`]: point clouds → the fiducial (floor removal, rings, surface segments, the board).
 //! - [`calib`]: radar/LiDAR pairs → the extrinsic (Kabsch, RANSAC, weighted refinement) and the
-//!   paper's evaluation protocol.
+//!   paper's evaluation protocol; with the radar's array responses, the receivers' gains and
+//!   phases too (`calib::array`).
 //! - [`experiment`]: the paper's experiments on the simulator.
 //!
 //! Feature `service`, each layer using only those above it in this list:
@@ -55,9 +56,9 @@ mod layers {
 
     /// Lower first; a module may use modules of a lower layer, never of a higher one.
     const LAYERS: [&[&str]; 9] = [
-        &["formats", "calib", "telemetry"],
+        &["formats", "telemetry"],
         &["radar", "lidar"],
-        &["sim"],
+        &["calib", "sim"],
         &["experiment"],
         &["store"],
         &["session"],

@@ -1,10 +1,12 @@
 //! The `caltag` command line.
 
 use anyhow::{Context, Result, bail};
+use caltag::calib::array::ArrayPair;
 use caltag::calib::{Method, Pair, SolveOptions};
 use caltag::experiment::{Geometry, Settings};
 use caltag::formats::{npy, pcd};
 use caltag::lidar::{LidarConfig, LidarOutcome, PointCloud};
+use caltag::radar::array::ArrayResponse;
 use caltag::radar::corner::{CornerDetector, CornerOutcome, CornerWindow};
 use caltag::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
 use caltag::sim::lidar::{Head, LidarSim};
@@ -57,6 +59,14 @@ enum Command {
         /// Overrides the options' method.
         #[arg(long, value_enum)]
         method: Option<SolveMethod>,
+        /// Estimate the radar's receiver gains and phases too, from the radar detections'
+        /// `array_response` (as `detect` prints them); prints `array.rx_calibration` to paste.
+        #[arg(long)]
+        calibrate_array: bool,
+        /// The radar config the detections were made with: its `rx_calibration` (the factory
+        /// calibration) is the prior, and the printed calibration includes it.
+        #[arg(long)]
+        radar_config: Option<PathBuf>,
     },
     /// Reproduce the paper's experiments on the simulator.
     Experiment {
@@ -547,7 +557,13 @@ fn point_of(v: &serde_json::Value, what: &str) -> Result<[f64; 2]> {
     }
 }
 
-fn solve(pairs: &Path, options: Option<&Path>, method: Option<SolveMethod>) -> Result<ExitCode> {
+fn solve(
+    pairs: &Path,
+    options: Option<&Path>,
+    method: Option<SolveMethod>,
+    calibrate_array: bool,
+    radar_config: Option<&Path>,
+) -> Result<ExitCode> {
     let text =
         std::fs::read_to_string(pairs).with_context(|| format!("reading {}", pairs.display()))?;
     let json: serde_json::Value =
@@ -556,6 +572,7 @@ fn solve(pairs: &Path, options: Option<&Path>, method: Option<SolveMethod>) -> R
         .as_array()
         .with_context(|| format!("{}: expected a JSON array of pairs", pairs.display()))?;
     let mut parsed = Vec::with_capacity(list.len());
+    let mut responses = Vec::new();
     for (i, p) in list.iter().enumerate() {
         let radar = p
             .get("radar")
@@ -567,6 +584,19 @@ fn solve(pairs: &Path, options: Option<&Path>, method: Option<SolveMethod>) -> R
             radar: point_of(radar, &format!("pair {i} radar"))?,
             lidar: point_of(lidar, &format!("pair {i} lidar"))?,
         });
+        if calibrate_array {
+            let v = radar.get("array_response").with_context(|| {
+                format!(
+                    "pair {i} radar: no \"array_response\" (detect prints one for every tag found; \
+                     --calibrate-array needs it)"
+                )
+            })?;
+            let r: ArrayResponse = serde_json::from_value(v.clone())
+                .with_context(|| format!("pair {i} radar: array_response"))?;
+            r.check()
+                .map_err(|e| anyhow::anyhow!("pair {i} radar: {e}"))?;
+            responses.push(r);
+        }
     }
     let mut opt = match options {
         Some(p) => serde_json::from_str::<SolveOptions>(
@@ -582,7 +612,34 @@ fn solve(pairs: &Path, options: Option<&Path>, method: Option<SolveMethod>) -> R
             SolveMethod::Weighted => Method::Weighted,
         };
     }
-    let solution = caltag::calib::solve(&parsed, &opt)?;
+    opt.calibrate_array |= calibrate_array;
+    opt.validate()
+        .map_err(|e| anyhow::anyhow!("solver options: {e}"))?;
+    let solution = if opt.calibrate_array {
+        if responses.is_empty() {
+            bail!(
+                "the options ask for calibrate_array: pass --calibrate-array, so that the pairs' array responses are read"
+            );
+        }
+        let factory = match radar_config {
+            Some(p) => load_config(Some(p))?.rx_calibration,
+            None => None,
+        };
+        let pairs: Vec<ArrayPair> = parsed
+            .into_iter()
+            .zip(responses)
+            .map(|(pair, response)| ArrayPair { pair, response })
+            .collect();
+        let s = caltag::calib::solve_with_array(&pairs, factory.as_deref(), &opt)?;
+        if let Some(a) = &s.array {
+            for w in &a.warnings {
+                eprintln!("warning: {w}");
+            }
+        }
+        s
+    } else {
+        caltag::calib::solve(&parsed, &opt)?
+    };
     println!("{}", serde_json::to_string_pretty(&solution)?);
     Ok(ExitCode::SUCCESS)
 }
@@ -846,7 +903,15 @@ fn run() -> Result<ExitCode> {
             pairs,
             options,
             method,
-        } => solve(&pairs, options.as_deref(), method),
+            calibrate_array,
+            radar_config,
+        } => solve(
+            &pairs,
+            options.as_deref(),
+            method,
+            calibrate_array,
+            radar_config.as_deref(),
+        ),
         Command::Experiment {
             which,
             out,

@@ -519,3 +519,143 @@ fn usage_errors_exit_2_and_help_lists_values() {
         assert!(help.contains(needle), "{needle}: {help}");
     }
 }
+
+/// `caltag solve --calibrate-array --radar-config` on a radar whose factory calibration drifted
+/// (2° rms of phase, 0.2 dB of gain since it was measured; detections made with the drifted
+/// calibration divided out): 18 places over ±55° with the simulated OS1-64's board centroids.
+/// The printed `rx_calibration` is closer to the hardware than the factory's (its phases within
+/// 0.5° rms and half the drift's, after the common phase, which no angle sees; measured 0.12°
+/// against 2.0°), and the yaw within 0.08°.
+#[test]
+fn solve_calibrates_the_array_on_top_of_a_drifted_factory_calibration() {
+    use caltag::lidar::{LidarConfig, LidarOutcome, PointCloud};
+    use caltag::radar::config::RxCalibration;
+    use caltag::radar::{TagDetector, TagOutcome};
+    use caltag::sim::lidar::LidarSim;
+    use caltag::sim::radar::cube_from_frame;
+    use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
+    let dir = tempdir();
+    let pose = Pose2::new(0.12, -0.05, 2f64.to_radians());
+    let mut sim = RadarSim::paper();
+    sim.pose = pose;
+    sim.rx_phase_std_rad = 3f64.to_radians();
+    sim.rx_gain_std_db = 0.3;
+    sim.hardware_seed = 7;
+    let hardware = sim.rx_gains();
+    let drift_phase: [f64; 8] = [0.0, 2.1, -1.4, 3.0, -2.2, 0.6, -2.9, 1.7];
+    let drift_db: [f64; 8] = [0.0, 0.2, -0.1, 0.3, -0.2, 0.1, -0.3, 0.2];
+    let mut factory = sim.config.clone();
+    factory.rx_calibration = Some(
+        hardware
+            .iter()
+            .enumerate()
+            .map(|(m, z)| RxCalibration {
+                gain: z.norm() * 10f64.powf(drift_db[m] / 20.0),
+                phase_rad: z.arg() + drift_phase[m].to_radians(),
+            })
+            .collect(),
+    );
+    let det = TagDetector::new(&factory).unwrap();
+    let lsim = LidarSim::default();
+    let mut pairs = Vec::new();
+    let n = 18;
+    for k in 0..n {
+        let az = (-55.0 + 110.0 * k as f64 / (n - 1) as f64).to_radians();
+        let r = 3.0 + 7.0 * ((k * 7) % n) as f64 / (n - 1) as f64;
+        let p = pose.to_scene([r * az.cos(), r * az.sin()]);
+        let scene =
+            Scene::preset(SceneKind::Open, Target::tag(p[0], p[1])).facing([pose.x, pose.y]);
+        let frame = sim.simulate(&scene, 7000 + k as u64);
+        let radar = det
+            .detect(&cube_from_frame(&frame), &mut det.workspace())
+            .unwrap();
+        assert!(matches!(radar, TagOutcome::Found(_)), "{radar:?}");
+        let scans: Vec<PointCloud> = (0..5)
+            .map(|j| lsim.simulate(&scene, 70 * k as u64 + j).cloud)
+            .collect();
+        let lidar = caltag::lidar::detect(&PointCloud::merge(&scans), &LidarConfig::default());
+        if matches!(lidar, LidarOutcome::Found(_)) {
+            pairs.push(serde_json::json!({"radar": radar, "lidar": lidar}));
+        }
+    }
+    let pairs_file = dir.join("pairs.json");
+    std::fs::write(&pairs_file, serde_json::to_string(&pairs).unwrap()).unwrap();
+    let radar_file = dir.join("radar.json");
+    std::fs::write(&radar_file, serde_json::to_string(&factory).unwrap()).unwrap();
+    let opts = dir.join("solve.json");
+    std::fs::write(
+        &opts,
+        r#"{"method": "kabsch", "noise": {"sigma_range_m": 0.0002, "sigma_azimuth_rad": 0.004, "sigma_lidar_m": 0.00225}}"#,
+    )
+    .unwrap();
+    let (p, r, o) = (
+        pairs_file.to_str().unwrap(),
+        radar_file.to_str().unwrap(),
+        opts.to_str().unwrap(),
+    );
+    let out = caltag(&[
+        "solve",
+        p,
+        "--calibrate-array",
+        "--radar-config",
+        r,
+        "--options",
+        o,
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let yaw_err = (s["yaw_rad"].as_f64().unwrap() - pose.yaw)
+        .abs()
+        .to_degrees();
+    assert!(yaw_err < 0.08, "yaw off by {yaw_err:.4}°: {}", s["array"]);
+    let printed: Vec<RxCalibration> =
+        serde_json::from_value(s["array"]["rx_calibration"].clone()).unwrap();
+    let rel = |v: &[f64]| -> Vec<f64> {
+        let mean = v.iter().sum::<f64>() / v.len() as f64;
+        v.iter().map(|x| x - mean).collect()
+    };
+    let wrap = |a: f64| a.sin().atan2(a.cos());
+    let truth: Vec<f64> = hardware
+        .iter()
+        .map(|z| wrap((z / hardware[0]).arg()))
+        .collect();
+    let err = |c: &[RxCalibration]| {
+        let d: Vec<f64> = c
+            .iter()
+            .zip(&truth)
+            .map(|(c, t)| {
+                wrap(c.phase_rad - factory.rx_calibration.as_ref().unwrap()[0].phase_rad - t)
+            })
+            .collect();
+        let d = rel(&d);
+        (d.iter().map(|x| x * x).sum::<f64>() / d.len() as f64)
+            .sqrt()
+            .to_degrees()
+    };
+    let (before, after) = (err(factory.rx_calibration.as_ref().unwrap()), err(&printed));
+    println!(
+        "receiver phases off the hardware by {before:.3}° rms (drifted factory) and {after:.3}° (printed)"
+    );
+    // The issue's bound for the non-linear phases; the linear part adds σ_b ≈ 0.1°/element.
+    assert!(
+        after < 0.5 && after < before / 2.0,
+        "{after:.3}° vs {before:.3}°"
+    );
+    // Without --calibrate-array the responses are not read; with it, a pair without one is named.
+    std::fs::write(
+        &pairs_file,
+        r#"[{"radar": {"x_m": 1, "y_m": 0}, "lidar": {"x_m": 1, "y_m": 2}}]"#,
+    )
+    .unwrap();
+    let out = caltag(&["solve", p, "--calibrate-array"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(
+        String::from_utf8_lossy(&out.stderr).contains("pair 0 radar: no \"array_response\""),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

@@ -1,6 +1,7 @@
 //! Extrinsic calibration from radar/LiDAR fiducial pairs: Kabsch, RANSAC, the weighted polar
 //! refinement, the paper's evaluation protocol, and one `solve` that runs them as asked.
 
+pub mod array;
 pub mod evaluate;
 pub mod kabsch;
 pub mod robust;
@@ -44,6 +45,11 @@ pub struct SolveOptions {
     pub seed: u64,
     /// Farthest fiducial range, for the field-of-view guidance (m).
     pub max_range_m: f64,
+    /// Estimate the radar's receiver gains and phases with the extrinsic, from the positions'
+    /// array responses (see [`array`]); the azimuths are re-derived with the result.
+    pub calibrate_array: bool,
+    /// The prior on the correction to the radar's factory calibration, when it has one.
+    pub array_prior: array::ArrayPrior,
 }
 
 impl Default for SolveOptions {
@@ -57,6 +63,8 @@ impl Default for SolveOptions {
             protocol_repeats: 50,
             seed: 0,
             max_range_m: 15.0,
+            calibrate_array: false,
+            array_prior: array::ArrayPrior::default(),
         }
     }
 }
@@ -105,6 +113,27 @@ impl SolveOptions {
             10.0,
             "m",
         )?;
+        within(
+            "array_prior.phase_rad",
+            self.array_prior.phase_rad,
+            0.0,
+            std::f64::consts::PI,
+            "rad",
+        )?;
+        within(
+            "array_prior.gain_db",
+            self.array_prior.gain_db,
+            0.0,
+            20.0,
+            "dB",
+        )?;
+        if self.calibrate_array && self.estimate_range_bias {
+            return Err(
+                "calibrate_array and estimate_range_bias cannot be combined: the array \
+                 self-calibration takes the ranges as measured"
+                    .into(),
+            );
+        }
         if self.protocol_train > 1000 {
             return Err(format!(
                 "protocol_train must be at most 1000 (below 3 skips the protocol), not {}",
@@ -141,6 +170,9 @@ pub struct Solution {
     pub protocol: Option<evaluate::Protocol>,
     pub leave_one_out_m: Option<Vec<f64>>,
     pub geometry: evaluate::Geometry,
+    /// The array self-calibration, when asked for: both fits, the one chosen and why.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub array: Option<array::ArrayCalibration>,
 }
 
 /// Solves for the extrinsic with the chosen method and reports everything a station needs to
@@ -211,7 +243,61 @@ pub fn solve(pairs: &[Pair], opt: &SolveOptions) -> Result<Solution, CalibError>
         protocol,
         leave_one_out_m,
         geometry,
+        array: None,
     })
+}
+
+/// [`solve`] with array self-calibration: the ordinary solve picks the inliers and the start;
+/// the joint fit over the inliers estimates the receivers (a correction to `factory`, the
+/// calibration the responses already had divided out, when given); every azimuth is
+/// re-derived with the chosen fit's calibration and the solve reruns on the re-derived pairs
+/// for its protocol and residuals, its extrinsic and covariance the chosen fit's.
+pub fn solve_with_array(
+    pairs: &[array::ArrayPair],
+    factory: Option<&[crate::radar::config::RxCalibration]>,
+    opt: &SolveOptions,
+) -> Result<Solution, CalibError> {
+    let plain: Vec<Pair> = pairs.iter().map(|p| p.pair).collect();
+    let first = solve(&plain, opt)?;
+    let inliers: Vec<array::ArrayPair> = first.inliers.iter().map(|&i| pairs[i].clone()).collect();
+    let start = Extrinsic {
+        x_m: first.x_m,
+        y_m: first.y_m,
+        yaw_rad: first.yaw_rad,
+    };
+    let noise = array::GeometryNoise {
+        sigma_lidar_m: opt.noise.sigma_lidar_m,
+        sigma_range_m: opt.noise.sigma_range_m,
+    };
+    let mut cal = array::self_calibrate(&inliers, &start, noise, factory, &opt.array_prior)?;
+    let correction = cal.correction();
+    let mut azimuths = Vec::with_capacity(pairs.len());
+    for (i, p) in pairs.iter().enumerate() {
+        azimuths.push(
+            p.response
+                .azimuth(&correction)
+                .ok_or(CalibError::NonFinite { index: i })?,
+        );
+    }
+    let corrected = array::rederived(pairs, &azimuths);
+    cal.azimuths_rad = azimuths;
+    let mut sol = solve(&corrected, opt)?;
+    let fit = cal.chosen_fit();
+    let ext = Extrinsic {
+        x_m: fit.x_m,
+        y_m: fit.y_m,
+        yaw_rad: fit.yaw_rad,
+    };
+    let inlier_pairs: Vec<Pair> = sol.inliers.iter().map(|&i| corrected[i]).collect();
+    sol.x_m = ext.x_m;
+    sol.y_m = ext.y_m;
+    sol.yaw_rad = ext.yaw_rad;
+    sol.matrix = ext.matrix();
+    sol.rmse_m = rmse(&ext, &inlier_pairs);
+    sol.residuals_m = kabsch::residuals(&ext, &corrected);
+    sol.covariance = fit.covariance.clone();
+    sol.array = Some(cal);
+    Ok(sol)
 }
 
 #[cfg(test)]

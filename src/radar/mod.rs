@@ -1,6 +1,7 @@
 //! Radar processing: configuration, frame cubes, spectra, MUSIC, the tag detector and the
 //! corner-reflector baseline.
 
+pub mod array;
 pub mod config;
 pub mod corner;
 pub mod cube;

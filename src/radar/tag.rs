@@ -7,6 +7,7 @@
 //! on the left. `doppler_hz` is the slow-time frequency of that same component: a static tag
 //! shows wrap(f_m · T_r) / T_r, +200 Hz for the paper's 500.2 kHz and 520 µs.
 
+use super::array::ArrayResponse;
 use super::config::{DopplerSide, RadarConfig, Sampling};
 use super::cube::{Cube, CubeError};
 use super::kernels;
@@ -73,6 +74,10 @@ pub struct Detection {
     pub upper_cell: Cell,
     pub lower_cell: Option<Cell>,
     pub quality: Quality,
+    /// What each receiver saw of the tag relative to receiver 0, for array self-calibration
+    /// (boxed: a not-found outcome need not carry its room).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub array_response: Option<Box<ArrayResponse>>,
 }
 
 /// Why no tag was reported.
@@ -565,6 +570,7 @@ impl TagDetector {
                 },
                 notes,
             },
+            array_response: refined.array_response,
         })
     }
 
@@ -719,6 +725,7 @@ impl TagDetector {
             upper_hz,
             lower_hz,
             azimuth_rad,
+            array_response: ArrayResponse::from_snapshots(&snapshots, spacing).map(Box::new),
         })
     }
 
@@ -922,6 +929,7 @@ struct Refined {
     upper_hz: f64,
     lower_hz: Option<f64>,
     azimuth_rad: f64,
+    array_response: Option<Box<ArrayResponse>>,
 }
 
 fn decimate_all(

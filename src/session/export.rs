@@ -93,6 +93,18 @@ pub struct Pose {
     pub pass: bool,
     /// The verdict's checks that failed, by name.
     pub failed: Vec<String>,
+    /// The radar receivers' calibration the solve estimated (array self-calibration), in the
+    /// radar config's `rx_calibration` form, with its standard deviations and the fit chosen.
+    pub rx_calibration: Option<RxCalibrationExport>,
+}
+
+/// What array self-calibration exports beside the extrinsic.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RxCalibrationExport {
+    pub receivers: Vec<crate::radar::config::RxCalibration>,
+    pub sigma: Vec<crate::radar::config::RxCalibration>,
+    /// `full` or `nonlinear`.
+    pub model: &'static str,
 }
 
 /// The transform in the forms a JSON client uses, beside the solution.
@@ -226,7 +238,27 @@ fn yaml(p: &Pose) -> String {
         z = p.z(),
         yaw = p.yaw_rad,
         rmse = p.rmse_m,
-    )
+    ) + &rx_yaml(p)
+}
+
+/// The estimated receiver calibration as YAML, ready for a radar config's `rx_calibration`.
+fn rx_yaml(p: &Pose) -> String {
+    let Some(rx) = &p.rx_calibration else {
+        return String::new();
+    };
+    let mut out = format!(
+        "# array self-calibration ({} fit): paste as the radar config's rx_calibration\n\
+         rx_calibration:\n",
+        rx.model
+    );
+    for r in &rx.receivers {
+        out += &format!("  - {{gain: {}, phase_rad: {}}}\n", r.gain, r.phase_rad);
+    }
+    out += "rx_calibration_sigma:\n";
+    for r in &rx.sigma {
+        out += &format!("  - {{gain: {}, phase_rad: {}}}\n", r.gain, r.phase_rad);
+    }
+    out
 }
 
 fn urdf(p: &Pose) -> String {
@@ -321,6 +353,7 @@ mod tests {
             rmse_m: 0.002,
             pass: false,
             failed: vec!["rmse_m".into()],
+            rx_calibration: None,
         }
     }
 

@@ -158,6 +158,16 @@ impl SolutionView {
                 .filter(|c| !c.pass)
                 .map(|c| c.name.clone())
                 .collect(),
+            rx_calibration: self.solution.array.as_ref().map(|a| {
+                crate::session::export::RxCalibrationExport {
+                    receivers: a.rx_calibration.clone(),
+                    sigma: a.rx_calibration_sigma.clone(),
+                    model: match a.chosen {
+                        calib::array::ArrayModel::Full => "full",
+                        calib::array::ArrayModel::Nonlinear => "nonlinear",
+                    },
+                }
+            }),
         })
     }
 
@@ -556,16 +566,47 @@ impl Manager {
             .apply(&session.config.solver, &session.config.tolerances)
             .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidBody, e))?;
         let corr = self.correspondences(session).await?;
-        let (positions, pairs): (Vec<i64>, Vec<Pair>) = corr
+        let usable: Vec<&Correspondence> = corr.iter().filter(|c| c.usable().is_some()).collect();
+        let positions: Vec<i64> = usable.iter().map(|c| c.position).collect();
+        let pairs: Vec<Pair> = usable
             .iter()
-            .filter_map(|c| {
-                c.usable()
-                    .map(|(radar, lidar)| (c.position, Pair { radar, lidar }))
-            })
-            .unzip();
+            .filter_map(|c| c.usable())
+            .map(|(radar, lidar)| Pair { radar, lidar })
+            .collect();
+        let array_pairs = if opts.calibrate_array {
+            let mut out = Vec::with_capacity(pairs.len());
+            for (c, pair) in usable.iter().zip(&pairs) {
+                let response = c
+                    .radar
+                    .as_ref()
+                    .and_then(|r| r.array_response.clone())
+                    .ok_or_else(|| {
+                        SessionError::unprocessable(
+                            ErrorCode::DegeneratePairs,
+                            format!(
+                                "position {}: its radar detections carry no array response \
+                                 (stored before array self-calibration existed); upload its \
+                                 frames again or solve without calibrate_array",
+                                c.position
+                            ),
+                        )
+                    })?;
+                out.push(calib::array::ArrayPair {
+                    pair: *pair,
+                    response,
+                });
+            }
+            Some(out)
+        } else {
+            None
+        };
+        let factory = session.config.radar.rx_calibration.clone();
         let usable = positions.len();
         let solution = self
-            .run_dsp(move || calib::solve(&pairs, &opts))
+            .run_dsp(move || match array_pairs {
+                Some(ap) => calib::solve_with_array(&ap, factory.as_deref(), &opts),
+                None => calib::solve(&pairs, &opts),
+            })
             .await?
             .map_err(|e| SessionError::Unprocessable {
                 code: ErrorCode::DegeneratePairs,

@@ -14,7 +14,9 @@
 //! carry one, else the server's receive time. Automatic positions are numbered in time order
 //! after the largest explicit position, so their numbers stay put while uploads arrive in order.
 
-use crate::store::model::{DetectionRecord, Override, PairingConfig, Sensor};
+use crate::radar::TagOutcome;
+use crate::radar::array::ArrayResponse;
+use crate::store::model::{DetectionDetail, DetectionRecord, Override, PairingConfig, Sensor};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -34,6 +36,10 @@ pub struct SideAggregate {
     /// Scans merged in each of those detections (LiDAR dwells; 1 for radar frames).
     #[serde(default = "one")]
     pub scans: usize,
+    /// Radar: the inverse-variance mean of those detections' array responses, for array
+    /// self-calibration.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub array_response: Option<ArrayResponse>,
 }
 
 fn one() -> usize {
@@ -114,6 +120,14 @@ fn aggregate(records: &[&DetectionRecord]) -> Option<SideAggregate> {
         .filter(|r| scans(r) == most)
         .filter_map(|r| r.xy_m)
         .collect();
+    let responses: Vec<&ArrayResponse> = found
+        .iter()
+        .filter(|r| scans(r) == most)
+        .filter_map(|r| match &r.detail {
+            DetectionDetail::Radar(TagOutcome::Found(d)) => d.array_response.as_deref(),
+            _ => None,
+        })
+        .collect();
     let n = pts.len() as f64;
     let std = |k: usize| {
         let m = pts.iter().map(|p| p[k]).sum::<f64>() / n;
@@ -126,6 +140,7 @@ fn aggregate(records: &[&DetectionRecord]) -> Option<SideAggregate> {
         frames: records.len(),
         spread_m: [std(0), std(1)],
         scans: most,
+        array_response: ArrayResponse::mean(&responses),
     })
 }
 

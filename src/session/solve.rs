@@ -29,6 +29,9 @@ pub struct SolveOverrides {
     /// Farthest fiducial range (m).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_range_m: Option<f64>,
+    /// Estimate the radar's receiver gains and phases with the extrinsic.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub calibrate_array: Option<bool>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub tolerances: Option<ToleranceOverrides>,
 }
@@ -99,6 +102,7 @@ impl SolveOverrides {
         set(&mut s.protocol_repeats, self.protocol_repeats);
         set(&mut s.seed, self.seed);
         set(&mut s.max_range_m, self.max_range_m);
+        set(&mut s.calibrate_array, self.calibrate_array);
         let mut t = tolerances.clone();
         if let Some(o) = &self.tolerances {
             set(&mut t.max_rmse_m, o.max_rmse_m);

@@ -325,7 +325,7 @@ impl Tolerances {
             limit,
             pass: value.is_some_and(|v| v <= limit),
         };
-        let checks = vec![
+        let mut checks = vec![
             at_most("rmse_m", Some(s.rmse_m), self.max_rmse_m),
             at_most(
                 "test_rmse_m",
@@ -342,6 +342,16 @@ impl Tolerances {
                 pass: s.inliers.len() >= self.min_inliers,
             },
         ];
+        // With array self-calibration, the yaw's error also holds the bias of a linear array
+        // phase the chosen fit could not separate: its estimated root mean square, under the
+        // same limit as σ_yaw.
+        if let Some(a) = &s.array {
+            let rms = match a.chosen {
+                crate::calib::array::ArrayModel::Full => a.rms_yaw_error_full_rad,
+                crate::calib::array::ArrayModel::Nonlinear => Some(a.rms_yaw_error_nonlinear_rad),
+            };
+            checks.push(at_most("array_yaw_error_rad", rms, self.max_sigma_yaw_rad));
+        }
         Verdict {
             pass: checks.iter().all(|c| c.pass),
             checks,

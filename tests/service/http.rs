@@ -476,6 +476,128 @@ async fn every_error_code_answers_with_the_error_body() {
     assert_eq!(s, StatusCode::NOT_FOUND);
 }
 
+/// An uncalibrated radar (receivers off by 3° / 0.3 dB rms, hardware seed 5, no factory
+/// calibration) over HTTP: 18 places over ±55° at 3–10 m, 2 frames and 5 scans each. The plain
+/// solve's yaw carries the array's linear phase (0.33° here); `calibrate_array: true`
+/// brings it within 0.08° (3σ, σ ≈ 0.035°) and the translation within 5 mm, the correspondences
+/// carry each position's array response, the verdict judges the array term, and the YAML export
+/// carries the `rx_calibration` to paste.
+#[tokio::test]
+async fn an_uncalibrated_radar_is_self_calibrated_over_http() {
+    let app = test_app("array", 80 << 20).await;
+    let id = create(&app).await;
+    let pose = Pose2::new(0.12, -0.05, 2f64.to_radians());
+    let mut rsim = RadarSim::paper();
+    rsim.pose = pose;
+    rsim.rx_phase_std_rad = 3f64.to_radians();
+    rsim.rx_gain_std_db = 0.3;
+    rsim.hardware_seed = 5;
+    let lsim = LidarSim::default();
+    let n = 18;
+    for k in 0..n {
+        let az = (-55.0 + 110.0 * k as f64 / (n - 1) as f64).to_radians();
+        let r = 3.0 + 7.0 * ((k * 7) % n) as f64 / (n - 1) as f64;
+        let p = pose.to_scene([r * az.cos(), r * az.sin()]);
+        let scene =
+            Scene::preset(SceneKind::Open, Target::tag(p[0], p[1])).facing([pose.x, pose.y]);
+        for v in upload_frames(&app, &id, k, &rsim, &scene).await {
+            assert_eq!(v["detail"]["status"], "found");
+            assert_eq!(
+                v["detail"]["array_response"]["re"].as_array().map(Vec::len),
+                Some(8),
+                "{v}"
+            );
+        }
+        for f in 0..5 {
+            let scan = lsim.simulate(&scene, 1000 * k as u64 + f);
+            upload_scan(
+                &app,
+                &id,
+                k,
+                &scan.cloud.points,
+                caltag::formats::pcd::Encoding::Binary,
+            )
+            .await;
+        }
+    }
+    let (s, c) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/correspondences"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    for corr in c.as_array().unwrap() {
+        assert!(
+            corr["radar"]["array_response"]["sigma"].as_f64().is_some(),
+            "{corr}"
+        );
+    }
+    // The simulated OS1-64's centroid noise at 5 m and the radar's range precision.
+    let noise = r#""noise": {"sigma_range_m": 0.0002, "sigma_azimuth_rad": 0.004, "sigma_lidar_m": 0.00225}"#;
+    let solve = async |extra: &str| {
+        let body = format!(r#"{{"method": "kabsch", {noise}{extra}}}"#);
+        let (s, sol) = call(
+            &app,
+            "POST",
+            &format!("/v1/sessions/{id}/solve"),
+            Some("application/json"),
+            body.into_bytes(),
+        )
+        .await;
+        assert_eq!(s, StatusCode::OK, "{sol}");
+        sol
+    };
+    let plain = solve("").await;
+    let (_, plain_yaw) = common::pose_error(&plain, pose);
+    let sol = solve(r#", "calibrate_array": true"#).await;
+    let (terr, yaw) = common::pose_error(&sol, pose);
+    println!(
+        "uncalibrated radar over HTTP: plain yaw error {plain_yaw:.4}°; self-calibrated {:.2} mm, {yaw:.4}° ({})",
+        terr * 1e3,
+        sol["array"]["chosen"]
+    );
+    assert!(
+        plain_yaw > 0.2,
+        "the plain solve should carry the array's bias: {plain_yaw:.4}°"
+    );
+    assert_eq!(sol["array"]["chosen"], "full", "{}", sol["array"]);
+    assert!(
+        yaw < 0.08 && terr < 0.005,
+        "{terr} m, {yaw}°: {}",
+        sol["array"]
+    );
+    assert_eq!(
+        sol["array"]["rx_calibration"].as_array().map(Vec::len),
+        Some(8)
+    );
+    let check = sol["verdict"]["checks"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|c| c["name"] == "array_yaw_error_rad")
+        .cloned()
+        .unwrap_or_else(|| panic!("no array check in {}", sol["verdict"]));
+    assert_eq!(check["pass"], true, "{check}");
+    let (s, yaml) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/extrinsics/yaml"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    let yaml = yaml.as_str().unwrap_or_default().to_string();
+    assert!(
+        yaml.contains("rx_calibration:\n  - {gain: 1, phase_rad: 0}"),
+        "{yaml}"
+    );
+    assert_eq!(yaml.matches("  - {gain:").count(), 16, "{yaml}");
+}
+
 /// A whole calibration over HTTP in the cluttered scene: 9 positions, several frames and scans
 /// each, solved, against the scene's true extrinsic.
 #[tokio::test]

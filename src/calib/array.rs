@@ -1,0 +1,916 @@
+//! Array self-calibration: the extrinsic and the receivers' gain and phase errors, estimated
+//! jointly from the positions' array responses and LiDAR centroids.
+//!
+//! # Model
+//! Position i: LiDAR centroid p_i = P_i + noise (P_i its true place, a nuisance parameter),
+//! radar range r_i = |q_i| + noise and array response h_{i,m} = β_i c_m e^{j2πd·m·sin θ_i} +
+//! noise, where q_i = R(ψ)ᵀ(P_i − t) is P_i in the radar frame, θ_i its azimuth, β_i a complex
+//! scale (eliminated: it enters linearly), and c_m = e^{ℓ_m + jφ_m} receiver m's remaining error
+//! (c_0 = 1, the reference). Weighted least squares over all of them is maximum likelihood for
+//! Gaussian noise; the noise of the geometric terms (LiDAR, range) and of the responses are
+//! each rescaled by variance-component estimation, so the covariance reflects the data, not
+//! the configured noise model.
+//!
+//! # Identifiability
+//! A phase error linear across the array, φ_m = b·m, moves sin θ by b/2πd at every azimuth;
+//! a yaw moves θ itself. They differ only through 1/cos θ, so the linear part is separable
+//! only over wide angles, with a precision set by the LiDAR centroids. The rest of the phases
+//! shows in every response's shape. Two fits are therefore made: *full* (every phase free)
+//! and *non-linear* (the phases' least-squares slope across the array held at 0, the yaw
+//! absorbing the rest). The full fit is chosen when its yaw's mean square error, its variance
+//! σ_F², is below the non-linear fit's, σ_N² + τ²: τ is the yaw bias a linear phase of the
+//! size the measured non-linear phase scatter implies would leave (receiver errors taken as
+//! independent from receiver to receiver, so the linear part of M of them has a slope of
+//! variance s²/Σ(m − m̄)²). The fits' difference is not used: over narrow angles it is mostly
+//! the full fit's own noise.
+
+use super::kabsch::{CalibError, Extrinsic, Pair};
+use crate::radar::array::ArrayResponse;
+use crate::radar::config::RxCalibration;
+use nalgebra::{DMatrix, DVector};
+use rustfft::num_complex::Complex64;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+/// One position: the radar and LiDAR points of the ordinary solve, and the radar's array
+/// response there.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ArrayPair {
+    pub pair: Pair,
+    pub response: ArrayResponse,
+}
+
+/// A Gaussian prior on the correction to a factory calibration (used when one is given).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
+#[serde(default, deny_unknown_fields)]
+pub struct ArrayPrior {
+    /// Standard deviation of each receiver's phase correction (rad).
+    pub phase_rad: f64,
+    /// Standard deviation of each receiver's gain correction (dB).
+    pub gain_db: f64,
+}
+
+impl Default for ArrayPrior {
+    /// A factory calibration that drifted: a few degrees of phase, a fraction of a dB.
+    fn default() -> Self {
+        ArrayPrior {
+            phase_rad: 5f64.to_radians(),
+            gain_db: 1.0,
+        }
+    }
+}
+
+/// One of the two fits.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
+pub struct ArrayFit {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub yaw_rad: f64,
+    /// Standard deviations of x, y and yaw (m, m, rad).
+    pub sigma_x_m: f64,
+    pub sigma_y_m: f64,
+    pub sigma_yaw_rad: f64,
+    /// Covariance of (x, y, yaw), row-major.
+    pub covariance: Vec<Vec<f64>>,
+    /// Each receiver's estimated remaining error (receiver 0 the reference, 1∠0), and their
+    /// standard deviations (gain as a factor, phase in rad).
+    pub receivers: Vec<RxCalibration>,
+    pub receivers_sigma: Vec<RxCalibration>,
+    /// Σ whitened residual² over the degrees of freedom, after the noise rescaling.
+    pub chi2_per_dof: f64,
+    /// The yaw's standard deviation by the jackknife over positions (each left out once).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub jackknife_sigma_yaw_rad: Option<f64>,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
+#[serde(rename_all = "snake_case")]
+pub enum ArrayModel {
+    /// Every receiver phase estimated: the yaw is free of the array's linear phase.
+    Full,
+    /// The phases' linear part held at 0: the array's linear phase stays in the yaw.
+    Nonlinear,
+}
+
+/// What array self-calibration found and chose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
+pub struct ArrayCalibration {
+    /// The fit whose calibration re-derived the azimuths of the solution.
+    pub chosen: ArrayModel,
+    /// The calibration to put in the radar config's `rx_calibration` (the factory calibration,
+    /// when given, times the chosen fit's correction), and its standard deviations.
+    pub rx_calibration: Vec<RxCalibration>,
+    pub rx_calibration_sigma: Vec<RxCalibration>,
+    pub full: Option<ArrayFit>,
+    pub nonlinear: ArrayFit,
+    /// Root of each fit's estimated mean square yaw error (rad).
+    pub rms_yaw_error_full_rad: Option<f64>,
+    pub rms_yaw_error_nonlinear_rad: f64,
+    /// Standard deviation of the yaw bias a linear phase would leave in the non-linear fit,
+    /// from the receivers' non-linear phase scatter (rad).
+    pub expected_linear_bias_rad: f64,
+    /// Azimuths (LiDAR through the chosen extrinsic) the positions span (rad).
+    pub azimuth_min_rad: f64,
+    pub azimuth_max_rad: f64,
+    /// Azimuth of every position re-derived with the chosen calibration (rad).
+    pub azimuths_rad: Vec<f64>,
+    pub warnings: Vec<String>,
+}
+
+/// Noise of the geometric terms before rescaling.
+#[derive(Debug, Clone, Copy)]
+pub struct GeometryNoise {
+    pub sigma_lidar_m: f64,
+    pub sigma_range_m: f64,
+}
+
+/// Fewest positions: 2 per position in the full fit's non-geometric unknowns would otherwise
+/// leave the receivers' phases undetermined by the geometry.
+pub const MIN_POSITIONS: usize = 4;
+/// Most positions one solve fits jointly: the normal matrix grows as their square.
+pub const MAX_POSITIONS: usize = 400;
+/// Most receivers.
+pub const MAX_RECEIVERS: usize = 64;
+
+/// Estimates both fits, chooses by mean square yaw error, and re-derives every position's
+/// azimuth with the chosen calibration. `start` is the ordinary solve's extrinsic on the same
+/// pairs; `factory` the calibration the responses already had divided out.
+pub fn self_calibrate(
+    pairs: &[ArrayPair],
+    start: &Extrinsic,
+    noise: GeometryNoise,
+    factory: Option<&[RxCalibration]>,
+    prior: &ArrayPrior,
+) -> Result<ArrayCalibration, CalibError> {
+    let obs = observations(pairs)?;
+    let m = obs[0].h.len();
+    if let Some(f) = factory
+        && f.len() != m
+    {
+        return Err(CalibError::Degenerate {
+            detail: format!(
+                "the factory calibration has {} receivers, the responses {m}",
+                f.len()
+            ),
+        });
+    }
+    let prior = factory.map(|_| {
+        (
+            prior.gain_db * std::f64::consts::LN_10 / 20.0,
+            prior.phase_rad,
+        )
+    });
+    let mut problem = Problem {
+        obs: obs.clone(),
+        m,
+        basis: DMatrix::identity(m - 1, m - 1),
+        lidar_sigma: noise.sigma_lidar_m,
+        lidar_prior: noise.sigma_lidar_m,
+        range_sigma: noise.sigma_range_m,
+        response_factor: 1.0,
+        prior,
+    };
+    let init = problem.initial(start);
+    // The non-linear fit first: identifiable whatever the geometry, it rescales the noise
+    // when the full fit cannot (too narrow to separate the yaw).
+    let nonlinear_basis = nonlinear_basis(m);
+    problem.basis = nonlinear_basis.clone();
+    let mut p_n = problem.reduce(&init, &DMatrix::identity(m - 1, m - 1));
+    let (fit_n, cov_n) = problem
+        .fit_with_variance_components(&mut p_n)
+        .ok_or_else(|| CalibError::Degenerate {
+            detail: "array self-calibration: the responses do not determine the receivers (too few positions or receivers)".into(),
+        })?;
+    let mut full_problem = Problem {
+        basis: DMatrix::identity(m - 1, m - 1),
+        ..problem.clone()
+    };
+    let mut p_f = full_problem.expand(&p_n, &nonlinear_basis);
+    let full = full_problem.fit_with_variance_components(&mut p_f);
+    // Both fits under the same noise: the full fit's, when it has one.
+    let (fit_n, cov_n, p_n) = match &full {
+        Some(_) => {
+            problem.lidar_sigma = full_problem.lidar_sigma;
+            problem.range_sigma = full_problem.range_sigma;
+            problem.response_factor = full_problem.response_factor;
+            let mut p = p_n.clone();
+            match problem.fit(&mut p) {
+                Some((f, c)) => (f, c, p),
+                None => (fit_n, cov_n, p_n),
+            }
+        }
+        None => (fit_n, cov_n, p_n),
+    };
+    let report_n = problem.report(&p_n, &fit_n, &cov_n);
+
+    // The yaw bias a linear phase b would leave in the non-linear fit: ∂ψ_N/∂b by refitting
+    // on responses given that phase, times b's expected size.
+    let k = {
+        let b = 1e-3;
+        let mut tilted = problem.clone();
+        for o in &mut tilted.obs {
+            for (mm, v) in o.h.iter_mut().enumerate() {
+                *v *= Complex64::from_polar(1.0, b * mm as f64);
+            }
+        }
+        let mut p = p_n.clone();
+        tilted
+            .fit(&mut p)
+            .map(|_| (p[2] - p_n[2]) / b)
+            .unwrap_or(0.0)
+    };
+    let phases_n: Vec<f64> = std::iter::once(0.0)
+        .chain(report_n.receivers[1..].iter().map(|r| r.phase_rad))
+        .collect();
+    let phase_var_n: Vec<f64> = std::iter::once(0.0)
+        .chain(
+            report_n.receivers_sigma[1..]
+                .iter()
+                .map(|r| r.phase_rad.powi(2)),
+        )
+        .collect();
+    let sigma_b = linear_phase_sigma(&phases_n, &phase_var_n);
+    let tau = (k * sigma_b).abs();
+
+    let sigma_n = report_n.sigma_yaw_rad;
+    let mut report_f = full.as_ref().map(|(f, c)| full_problem.report(&p_f, f, c));
+    if let Some(f) = report_f.as_mut() {
+        f.jackknife_sigma_yaw_rad = full_problem.jackknife_yaw_sigma(&p_f);
+    }
+    let rms_n;
+    let mut rms_f = None;
+    let mut warnings = Vec::new();
+    let span = problem.azimuth_span(&p_n);
+    let chosen = match &report_f {
+        Some(f) => {
+            rms_n = (tau * tau + sigma_n * sigma_n).sqrt();
+            rms_f = Some(f.sigma_yaw_rad);
+            if f.sigma_yaw_rad < rms_n {
+                ArrayModel::Full
+            } else {
+                if tau > sigma_n.max(1e-5) {
+                    warnings.push(format!(
+                        "the positions cannot separate the array's linear phase from the yaw: the \
+                         yaw may be off by about {:.3}° (self-calibrated it would be ±{:.3}°); \
+                         place the tag at wider azimuths (the positions span {:.0}° to {:.0}°; \
+                         ±45° and beyond separate them) or at more positions",
+                        tau.to_degrees(),
+                        f.sigma_yaw_rad.to_degrees(),
+                        span.0.to_degrees(),
+                        span.1.to_degrees(),
+                    ));
+                }
+                ArrayModel::Nonlinear
+            }
+        }
+        None => {
+            rms_n = (tau * tau + sigma_n * sigma_n).sqrt();
+            warnings.push(format!(
+                "the positions' azimuths ({:.0}° to {:.0}°) do not determine the array's linear \
+                 phase: only its non-linear part was estimated; the yaw may be off by about {:.3}°",
+                span.0.to_degrees(),
+                span.1.to_degrees(),
+                tau.to_degrees()
+            ));
+            ArrayModel::Nonlinear
+        }
+    };
+    let (chosen_report, chosen_problem, chosen_p) = match (chosen, &report_f) {
+        (ArrayModel::Full, Some(f)) => (f.clone(), &full_problem, &p_f),
+        _ => (report_n.clone(), &problem, &p_n),
+    };
+    let correction: Vec<Complex64> = chosen_report
+        .receivers
+        .iter()
+        .map(|r| Complex64::from_polar(r.gain, r.phase_rad))
+        .collect();
+    let mut azimuths = Vec::with_capacity(obs.len());
+    for (i, pr) in pairs.iter().enumerate() {
+        let a = pr
+            .response
+            .azimuth(&correction)
+            .ok_or(CalibError::NonFinite { index: i })?;
+        azimuths.push(a);
+    }
+    let factory_gains: Vec<Complex64> = match factory {
+        Some(f) => crate::radar::array::gains_of(f),
+        None => vec![Complex64::new(1.0, 0.0); m],
+    };
+    let rx_calibration = factory_gains
+        .iter()
+        .zip(&correction)
+        .map(|(f, c)| {
+            let z = f * c;
+            RxCalibration {
+                gain: z.norm(),
+                phase_rad: z.arg(),
+            }
+        })
+        .collect();
+    let rx_calibration_sigma = chosen_report
+        .receivers_sigma
+        .iter()
+        .zip(&factory_gains)
+        .map(|(s, f)| RxCalibration {
+            gain: s.gain * f.norm(),
+            phase_rad: s.phase_rad,
+        })
+        .collect();
+    let (azimuth_min_rad, azimuth_max_rad) = chosen_problem.azimuth_span(chosen_p);
+    Ok(ArrayCalibration {
+        chosen,
+        rx_calibration,
+        rx_calibration_sigma,
+        full: report_f,
+        nonlinear: report_n,
+        rms_yaw_error_full_rad: rms_f,
+        rms_yaw_error_nonlinear_rad: rms_n,
+        expected_linear_bias_rad: tau,
+        azimuth_min_rad,
+        azimuth_max_rad,
+        azimuths_rad: azimuths,
+        warnings,
+    })
+}
+
+impl ArrayCalibration {
+    /// The chosen fit.
+    pub fn chosen_fit(&self) -> &ArrayFit {
+        match (self.chosen, &self.full) {
+            (ArrayModel::Full, Some(f)) => f,
+            _ => &self.nonlinear,
+        }
+    }
+
+    /// The chosen fit's correction per receiver as complex gains (on top of the factory
+    /// calibration the responses had divided out).
+    pub fn correction(&self) -> Vec<Complex64> {
+        self.chosen_fit()
+            .receivers
+            .iter()
+            .map(|r| Complex64::from_polar(r.gain, r.phase_rad))
+            .collect()
+    }
+}
+
+/// The pairs with their radar azimuths re-derived: range kept, azimuth from `azimuths`.
+pub fn rederived(pairs: &[ArrayPair], azimuths: &[f64]) -> Vec<Pair> {
+    pairs
+        .iter()
+        .zip(azimuths)
+        .map(|(p, &a)| {
+            let r = p.pair.radar[0].hypot(p.pair.radar[1]);
+            Pair {
+                radar: [r * a.cos(), r * a.sin()],
+                lidar: p.pair.lidar,
+            }
+        })
+        .collect()
+}
+
+/// Standard deviation of the least-squares slope of i.i.d. phases whose scatter about their
+/// own line is that of `phases` (less their estimation variance): var(b) = s² / Σ(m − m̄)².
+fn linear_phase_sigma(phases: &[f64], variances: &[f64]) -> f64 {
+    let n = phases.len() as f64;
+    if phases.len() < 3 {
+        return 0.0;
+    }
+    let mean_m = (n - 1.0) / 2.0;
+    let sxx: f64 = (0..phases.len()).map(|m| (m as f64 - mean_m).powi(2)).sum();
+    let mean_p = phases.iter().sum::<f64>() / n;
+    let slope = phases
+        .iter()
+        .enumerate()
+        .map(|(m, p)| (m as f64 - mean_m) * (p - mean_p))
+        .sum::<f64>()
+        / sxx;
+    let ss: f64 = phases
+        .iter()
+        .enumerate()
+        .map(|(m, p)| (p - mean_p - slope * (m as f64 - mean_m)).powi(2))
+        .sum();
+    let noise: f64 = variances.iter().sum::<f64>() * (n - 2.0) / n;
+    let s2 = ((ss - noise) / (n - 2.0)).max(0.0);
+    (s2 / sxx).sqrt()
+}
+
+/// An orthonormal basis (columns) of the phases φ_1..φ_{M−1} (φ_0 = 0) whose least-squares
+/// slope across the array is 0: Σ_m (m − m̄) φ_m = 0.
+fn nonlinear_basis(m: usize) -> DMatrix<f64> {
+    let mean = (m as f64 - 1.0) / 2.0;
+    let w = DVector::from_iterator(m - 1, (1..m).map(|k| k as f64 - mean));
+    let w = w.normalize();
+    // Gram–Schmidt of the unit vectors against w and each other.
+    let mut cols: Vec<DVector<f64>> = Vec::new();
+    for k in 0..m - 1 {
+        let mut v = DVector::from_fn(m - 1, |i, _| if i == k { 1.0 } else { 0.0 });
+        v -= &w * w.dot(&v);
+        for c in &cols {
+            v -= c * c.dot(&v);
+        }
+        let n = v.norm();
+        if n > 1e-8 && cols.len() < m - 2 {
+            cols.push(v / n);
+        }
+    }
+    DMatrix::from_columns(&cols)
+}
+
+/// How a LiDAR centroid's noise grows with range, relative to its value at 5 m: a board's
+/// centroid averages its points, whose count falls as 1/r², so its error grows as r, above a
+/// floor (a fifth of the 5 m value) from the board's edges and the beams' spacing.
+fn lidar_scale(range_m: f64) -> f64 {
+    0.2f64.hypot(range_m / 5.0)
+}
+
+#[derive(Debug, Clone)]
+struct Obs {
+    lidar: [f64; 2],
+    range: f64,
+    h: Vec<Complex64>,
+    sigma: f64,
+    spacing: f64,
+}
+
+fn observations(pairs: &[ArrayPair]) -> Result<Vec<Obs>, CalibError> {
+    if pairs.len() < MIN_POSITIONS {
+        return Err(CalibError::TooFewPairs { got: pairs.len() });
+    }
+    if pairs.len() > MAX_POSITIONS {
+        return Err(CalibError::Degenerate {
+            detail: format!(
+                "array self-calibration takes at most {MAX_POSITIONS} positions, not {}",
+                pairs.len()
+            ),
+        });
+    }
+    let m = pairs[0].response.re.len();
+    let mut out = Vec::with_capacity(pairs.len());
+    for (i, p) in pairs.iter().enumerate() {
+        let r = &p.response;
+        if r.check().is_err()
+            || !p
+                .pair
+                .radar
+                .iter()
+                .chain(&p.pair.lidar)
+                .all(|v| v.is_finite())
+        {
+            return Err(CalibError::NonFinite { index: i });
+        }
+        if r.re.len() != m || !(2..=MAX_RECEIVERS).contains(&m) {
+            return Err(CalibError::Degenerate {
+                detail: format!(
+                    "position {i}'s array response has {} receivers, position 0's {m}",
+                    r.re.len()
+                ),
+            });
+        }
+        out.push(Obs {
+            lidar: p.pair.lidar,
+            range: p.pair.radar[0].hypot(p.pair.radar[1]),
+            h: r.values(),
+            sigma: r.sigma,
+            spacing: r.spacing_wavelengths,
+        });
+    }
+    Ok(out)
+}
+
+/// Parameters: x, y, yaw; ℓ_1..ℓ_{M−1} (log gains); u (phases φ = B u); P_i (2 per position).
+#[derive(Debug, Clone)]
+struct Problem {
+    obs: Vec<Obs>,
+    m: usize,
+    basis: DMatrix<f64>,
+    /// LiDAR centroid noise at 5 m (see [`lidar_scale`]), and the configured value it started
+    /// from (its prior).
+    lidar_sigma: f64,
+    lidar_prior: f64,
+    range_sigma: f64,
+    response_factor: f64,
+    /// (σ_ℓ, σ_φ) of the correction to a factory calibration.
+    prior: Option<(f64, f64)>,
+}
+
+/// Rows of each kind, for the variance components.
+#[derive(Clone, Copy, PartialEq)]
+enum Group {
+    Lidar,
+    Range,
+    Response,
+    Prior,
+}
+
+impl Problem {
+    fn q(&self) -> usize {
+        self.basis.ncols()
+    }
+
+    fn gains(&self, p: &[f64]) -> Vec<Complex64> {
+        let m = self.m;
+        let u = DVector::from_column_slice(&p[3 + m - 1..3 + m - 1 + self.q()]);
+        let phi = &self.basis * u;
+        std::iter::once(Complex64::new(1.0, 0.0))
+            .chain((1..m).map(|k| Complex64::from_polar(p[3 + k - 1].exp(), phi[k - 1])))
+            .collect()
+    }
+
+    fn position(&self, p: &[f64], i: usize) -> [f64; 2] {
+        let o = 3 + (self.m - 1) + self.q() + 2 * i;
+        [p[o], p[o + 1]]
+    }
+
+    fn radar_frame(&self, p: &[f64], i: usize) -> [f64; 2] {
+        Extrinsic {
+            x_m: p[0],
+            y_m: p[1],
+            yaw_rad: p[2],
+        }
+        .apply_inverse(self.position(p, i))
+    }
+
+    fn azimuth_span(&self, p: &[f64]) -> (f64, f64) {
+        (0..self.obs.len())
+            .map(|i| {
+                let q = self.radar_frame(p, i);
+                q[1].atan2(q[0])
+            })
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), a| {
+                (lo.min(a), hi.max(a))
+            })
+    }
+
+    /// Start: the given extrinsic, P at the LiDAR centroids, each receiver's error as the
+    /// inverse-variance mean of h / a(θ) over the positions (its phase unwrapped along the
+    /// array), with the full basis.
+    fn initial(&self, start: &Extrinsic) -> Vec<f64> {
+        let m = self.m;
+        let mut p = vec![0.0; 3 + 2 * (m - 1) + 2 * self.obs.len()];
+        p[0] = start.x_m;
+        p[1] = start.y_m;
+        p[2] = start.yaw_rad;
+        let mut sums = vec![Complex64::default(); m];
+        for o in &self.obs {
+            let q = start.apply_inverse(o.lidar);
+            let s = q[1].atan2(q[0]).sin();
+            let w = 1.0 / (o.sigma * o.sigma);
+            let scale = o.h[0];
+            for (k, sum) in sums.iter_mut().enumerate() {
+                let a = Complex64::from_polar(1.0, 2.0 * PI * o.spacing * k as f64 * s);
+                *sum += o.h[k] / (a * scale) * w;
+            }
+        }
+        let mut prev = 0.0;
+        for k in 1..m {
+            let c = sums[k] / sums[0];
+            let mut ph = c.arg();
+            ph -= 2.0 * PI * ((ph - prev) / (2.0 * PI)).round();
+            prev = ph;
+            p[3 + k - 1] = c.norm().max(1e-6).ln();
+            p[3 + (m - 1) + k - 1] = ph;
+        }
+        for (i, o) in self.obs.iter().enumerate() {
+            let at = 3 + 2 * (m - 1) + 2 * i;
+            p[at] = o.lidar[0];
+            p[at + 1] = o.lidar[1];
+        }
+        p
+    }
+
+    /// Full-basis parameters (phases φ) into this problem's basis: u = Bᵀ (φ − its linear
+    /// part) for the non-linear basis (orthonormal columns).
+    fn reduce(&self, full: &[f64], from: &DMatrix<f64>) -> Vec<f64> {
+        let m = self.m;
+        let phi = from * DVector::from_column_slice(&full[3 + m - 1..3 + m - 1 + from.ncols()]);
+        let u = self.basis.transpose() * phi;
+        let mut p = full[..3 + m - 1].to_vec();
+        p.extend(u.iter());
+        p.extend_from_slice(&full[3 + m - 1 + from.ncols()..]);
+        p
+    }
+
+    /// Parameters of a problem in basis `from` into this one (the full basis here).
+    fn expand(&self, other: &[f64], from: &DMatrix<f64>) -> Vec<f64> {
+        self.reduce(other, from)
+    }
+
+    fn residuals(&self, p: &[f64], out: &mut Vec<f64>, groups: Option<&mut Vec<Group>>) {
+        out.clear();
+        let mut g = groups;
+        let mut push = |v: f64, kind: Group, out: &mut Vec<f64>| {
+            out.push(v);
+            if let Some(g) = g.as_deref_mut() {
+                g.push(kind);
+            }
+        };
+        let c = self.gains(p);
+        let rf = self.response_factor.sqrt();
+        for (i, o) in self.obs.iter().enumerate() {
+            let pos = self.position(p, i);
+            let ls = self.lidar_sigma * lidar_scale(o.range);
+            push((pos[0] - o.lidar[0]) / ls, Group::Lidar, out);
+            push((pos[1] - o.lidar[1]) / ls, Group::Lidar, out);
+            let q = self.radar_frame(p, i);
+            push(
+                (q[0].hypot(q[1]) - o.range) / self.range_sigma,
+                Group::Range,
+                out,
+            );
+            let s = q[1].atan2(q[0]).sin();
+            let model: Vec<Complex64> = (0..self.m)
+                .map(|k| c[k] * Complex64::from_polar(1.0, 2.0 * PI * o.spacing * k as f64 * s))
+                .collect();
+            // β eliminated: the least-squares complex scale of the model onto the response.
+            let num: Complex64 = model.iter().zip(&o.h).map(|(a, h)| a.conj() * h).sum();
+            let den: f64 = model.iter().map(|a| a.norm_sqr()).sum();
+            let beta = num / den;
+            let sigma = o.sigma * rf;
+            for (a, h) in model.iter().zip(&o.h) {
+                let e = beta * a - h;
+                push(e.re / sigma, Group::Response, out);
+                push(e.im / sigma, Group::Response, out);
+            }
+        }
+        if let Some((sl, sp)) = self.prior {
+            let m = self.m;
+            for k in 0..m - 1 {
+                push(p[3 + k] / sl, Group::Prior, out);
+            }
+            let u = DVector::from_column_slice(&p[3 + m - 1..3 + m - 1 + self.q()]);
+            for v in (&self.basis * u).iter() {
+                push(v / sp, Group::Prior, out);
+            }
+        }
+    }
+
+    /// Central-difference Jacobian of the whitened residuals.
+    fn jacobian(&self, p: &[f64], n: usize) -> DMatrix<f64> {
+        let mut j = DMatrix::zeros(n, p.len());
+        let (mut plus, mut minus) = (Vec::new(), Vec::new());
+        let mut q = p.to_vec();
+        for k in 0..p.len() {
+            let h = 1e-6 * p[k].abs().max(1.0);
+            q[k] = p[k] + h;
+            self.residuals(&q, &mut plus, None);
+            q[k] = p[k] - h;
+            self.residuals(&q, &mut minus, None);
+            q[k] = p[k];
+            for r in 0..n {
+                j[(r, k)] = (plus[r] - minus[r]) / (2.0 * h);
+            }
+        }
+        j
+    }
+
+    /// Levenberg–Marquardt from `p`; the covariance (JᵀJ)⁻¹ at the optimum, or `None` when
+    /// the normal matrix is singular (the parameters are not determined).
+    fn fit(&self, p: &mut [f64]) -> Option<(Fitted, DMatrix<f64>)> {
+        let mut r = Vec::new();
+        self.residuals(p, &mut r, None);
+        let mut cost: f64 = r.iter().map(|v| v * v).sum();
+        let mut lambda = 1e-3;
+        let mut trial = Vec::new();
+        for _ in 0..100 {
+            let j = self.jacobian(p, r.len());
+            let a = j.transpose() * &j;
+            let g = j.transpose() * DVector::from_column_slice(&r);
+            let mut improved = false;
+            while lambda < 1e12 {
+                let mut damped = a.clone();
+                for d in 0..damped.nrows() {
+                    damped[(d, d)] += lambda * a[(d, d)].max(1e-12);
+                }
+                let Some(ch) = damped.cholesky() else {
+                    lambda *= 10.0;
+                    continue;
+                };
+                let step = ch.solve(&(-&g));
+                let cand: Vec<f64> = p.iter().zip(step.iter()).map(|(x, d)| x + d).collect();
+                self.residuals(&cand, &mut trial, None);
+                let c: f64 = trial.iter().map(|v| v * v).sum();
+                if c.is_finite() && c <= cost {
+                    let done = cost - c <= 1e-12 * cost.max(1e-300)
+                        || step.norm()
+                            <= 1e-12 * (1.0 + p.iter().map(|v| v * v).sum::<f64>().sqrt());
+                    p.copy_from_slice(&cand);
+                    std::mem::swap(&mut r, &mut trial);
+                    cost = c;
+                    lambda = (lambda / 3.0).max(1e-12);
+                    improved = !done;
+                    break;
+                }
+                lambda *= 4.0;
+            }
+            if !improved {
+                break;
+            }
+        }
+        let j = self.jacobian(p, r.len());
+        let normal = j.transpose() * &j;
+        let cov = invert_spd(&normal)?;
+        let dof = (r.len() as f64 - p.len() as f64).max(1.0);
+        Some((
+            Fitted {
+                chi2_per_dof: cost / dof,
+                jacobian: j,
+            },
+            cov,
+        ))
+    }
+
+    /// Fits, rescales the geometric and response noise by their variance components
+    /// (Förstner: σ² ← σ² · vᵀv / redundancy, per group), and refits, a few rounds.
+    fn fit_with_variance_components(&mut self, p: &mut [f64]) -> Option<(Fitted, DMatrix<f64>)> {
+        let mut out = None;
+        for _ in 0..12 {
+            let (fitted, cov) = self.fit(p)?;
+            let mut groups = Vec::new();
+            let mut r = Vec::new();
+            self.residuals(p, &mut r, Some(&mut groups));
+            let jc = &fitted.jacobian * &cov;
+            let mut sums = [0.0f64; 3];
+            let mut redundancy = [0.0f64; 3];
+            for (row, g) in groups.iter().enumerate() {
+                let idx = match g {
+                    Group::Lidar => 0,
+                    Group::Range => 1,
+                    Group::Response => 2,
+                    Group::Prior => continue,
+                };
+                let h = jc.row(row).dot(&fitted.jacobian.row(row));
+                sums[idx] += r[row] * r[row];
+                redundancy[idx] += 1.0 - h;
+            }
+            let mut moved = 0.0f64;
+            let factor =
+                |k: usize| (redundancy[k] >= 2.0).then(|| (sums[k] / redundancy[k]).max(1e-6));
+            if redundancy[0] >= 2.0 {
+                // Scaled-inverse-χ² posterior: the configured noise counts as one observation
+                // per position, so a few positions' residuals (whose pattern the yaw and the
+                // array's linear phase partly absorb) cannot shrink it at will.
+                let nu0 = self.obs.len() as f64;
+                let data = sums[0] * self.lidar_sigma.powi(2);
+                let var = (nu0 * self.lidar_prior.powi(2) + data) / (nu0 + redundancy[0]);
+                let f = var / self.lidar_sigma.powi(2);
+                self.lidar_sigma = var.sqrt();
+                moved = moved.max((f - 1.0).abs());
+            }
+            if let Some(f) = factor(1) {
+                self.range_sigma *= f.sqrt();
+                moved = moved.max((f - 1.0).abs());
+            }
+            if let Some(f) = factor(2) {
+                self.response_factor *= f;
+                moved = moved.max((f - 1.0).abs());
+            }
+            out = Some((fitted, cov));
+            if moved < 0.01 {
+                break;
+            }
+        }
+        let (_, _) = out.as_ref()?;
+        self.fit(p)
+    }
+
+    fn report(&self, p: &[f64], fitted: &Fitted, cov: &DMatrix<f64>) -> ArrayFit {
+        let m = self.m;
+        let c = self.gains(p);
+        let q = self.q();
+        let b = &self.basis;
+        let cu = cov.view((3 + m - 1, 3 + m - 1), (q, q));
+        let cphi = b * cu * b.transpose();
+        let receivers: Vec<RxCalibration> = c
+            .iter()
+            .map(|z| RxCalibration {
+                gain: z.norm(),
+                phase_rad: z.arg(),
+            })
+            .collect();
+        let receivers_sigma = (0..m)
+            .map(|k| {
+                if k == 0 {
+                    RxCalibration {
+                        gain: 0.0,
+                        phase_rad: 0.0,
+                    }
+                } else {
+                    RxCalibration {
+                        gain: c[k].norm() * cov[(3 + k - 1, 3 + k - 1)].max(0.0).sqrt(),
+                        phase_rad: cphi[(k - 1, k - 1)].max(0.0).sqrt(),
+                    }
+                }
+            })
+            .collect();
+        ArrayFit {
+            x_m: p[0],
+            y_m: p[1],
+            yaw_rad: p[2],
+            sigma_x_m: cov[(0, 0)].max(0.0).sqrt(),
+            sigma_y_m: cov[(1, 1)].max(0.0).sqrt(),
+            sigma_yaw_rad: cov[(2, 2)].max(0.0).sqrt(),
+            covariance: (0..3)
+                .map(|r| (0..3).map(|c| cov[(r, c)]).collect())
+                .collect(),
+            receivers,
+            receivers_sigma,
+            chi2_per_dof: fitted.chi2_per_dof,
+            jackknife_sigma_yaw_rad: None,
+        }
+    }
+
+    /// Without position `i`: its observation and its two parameters removed.
+    fn without(&self, p: &[f64], i: usize) -> (Problem, Vec<f64>) {
+        let mut q = self.clone();
+        q.obs.remove(i);
+        let at = 3 + (self.m - 1) + self.q() + 2 * i;
+        let mut pp = p.to_vec();
+        pp.drain(at..at + 2);
+        (q, pp)
+    }
+
+    /// √((n−1)/n Σ (ψ_(i) − ψ̄)²) over the fits leaving each position out, from `p`.
+    fn jackknife_yaw_sigma(&self, p: &[f64]) -> Option<f64> {
+        let n = self.obs.len();
+        let mut yaws = Vec::with_capacity(n);
+        for i in 0..n {
+            let (q, mut pp) = self.without(p, i);
+            q.fit(&mut pp)?;
+            yaws.push(pp[2]);
+        }
+        let mean = yaws.iter().sum::<f64>() / n as f64;
+        let ss: f64 = yaws.iter().map(|y| (y - mean).powi(2)).sum();
+        Some((ss * (n as f64 - 1.0) / n as f64).sqrt())
+    }
+}
+
+struct Fitted {
+    chi2_per_dof: f64,
+    jacobian: DMatrix<f64>,
+}
+
+/// The inverse of a symmetric positive-definite matrix, or `None` when it is (numerically)
+/// singular: its smallest pivot under 1e-12 of the largest diagonal entry.
+fn invert_spd(a: &DMatrix<f64>) -> Option<DMatrix<f64>> {
+    let scale: DVector<f64> = a
+        .diagonal()
+        .map(|d| if d > 0.0 { d.sqrt().recip() } else { 0.0 });
+    if scale.iter().any(|s| *s == 0.0 || !s.is_finite()) {
+        return None;
+    }
+    let d = DMatrix::from_diagonal(&scale);
+    let scaled = &d * a * &d;
+    let eig = nalgebra::SymmetricEigen::new(scaled.clone());
+    let min = eig.eigenvalues.min();
+    if min.is_nan() || min <= 1e-12 {
+        return None;
+    }
+    let inv = scaled.cholesky()?.inverse();
+    Some(&d * inv * &d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_nonlinear_basis_has_no_slope_and_is_orthonormal() {
+        for m in [3, 4, 8, 12] {
+            let b = nonlinear_basis(m);
+            assert_eq!(b.ncols(), m - 2);
+            let btb = b.transpose() * &b;
+            assert!((btb - DMatrix::identity(m - 2, m - 2)).norm() < 1e-12);
+            let mean = (m as f64 - 1.0) / 2.0;
+            for col in b.column_iter() {
+                let slope: f64 = col
+                    .iter()
+                    .enumerate()
+                    .map(|(i, v)| (i as f64 + 1.0 - mean) * v)
+                    .sum();
+                assert!(slope.abs() < 1e-12, "m = {m}: {slope}");
+            }
+        }
+    }
+
+    /// For i.i.d. phases the slope's standard deviation is s/√Σ(m − m̄)²; a pure line has
+    /// no non-linear scatter and implies no linear part.
+    #[test]
+    fn linear_phase_sigma_follows_the_scatter() {
+        let line: Vec<f64> = (0..8).map(|m| 0.01 * m as f64).collect();
+        assert!(linear_phase_sigma(&line, &[0.0; 8]) < 1e-12);
+        // Residuals ±s alternating about a line: ss = 8 s² (orthogonal to the line here up
+        // to a small slope term), so s² ≈ 8 s² / 6.
+        let s = 0.05;
+        let zig: Vec<f64> = (0..8).map(|m| if m % 2 == 0 { s } else { -s }).collect();
+        let got = linear_phase_sigma(&zig, &[0.0; 8]);
+        let sxx = 42.0;
+        assert!(
+            (got - (8.0 * s * s / 6.0 / sxx).sqrt()).abs() < 0.1 * got,
+            "{got}"
+        );
+    }
+}
