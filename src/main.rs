@@ -187,6 +187,8 @@ enum ExperimentKind {
     Rotation,
     Window,
     Resolution,
+    /// An uncalibrated radar with and without array self-calibration.
+    Array,
     All,
 }
 
@@ -665,7 +667,8 @@ fn experiment(
         ExperimentKind::Rotation => vec!["rotation"],
         ExperimentKind::Window => vec!["window"],
         ExperimentKind::Resolution => vec!["resolution"],
-        ExperimentKind::All => vec!["clutter", "rotation", "window", "resolution"],
+        ExperimentKind::Array => vec!["array"],
+        ExperimentKind::All => vec!["clutter", "rotation", "window", "resolution", "array"],
     };
     let total: usize = names
         .iter()

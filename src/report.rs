@@ -234,6 +234,7 @@ pub fn run_and_write(
         "rotation" => rotation,
         "window" => window,
         "resolution" => resolution,
+        "array" => array,
         other => return Err(ReportError::Unknown(other.to_string())),
     };
     std::fs::create_dir_all(out).map_err(|source| ReportError::Io {
@@ -365,6 +366,43 @@ fn window(settings: &Settings, tick: &(dyn Fn() + Sync)) -> Report {
 }
 
 /// The resolution experiment: the tag's RMSE against the MUSIC grid steps.
+/// The array experiment: an uncalibrated radar with and without self-calibration.
+fn array(settings: &Settings, tick: &(dyn Fn() + Sync)) -> Report {
+    let r = experiment::array(settings, tick);
+    let md = markdown_table(
+        "Uncalibrated array (receivers 3° / 0.3 dB rms), with and without self-calibration",
+        "receivers, places / solve",
+        &r.rows,
+    ) + &format!(
+        "\nThe full fit was chosen in {}/{} wide and {}/{} narrow runs.\n",
+        r.full_chosen_wide, settings.trials, r.full_chosen_narrow, settings.trials
+    );
+    let xs: Vec<f64> = (0..r.rows.len()).map(|k| k as f64).collect();
+    let chart = Chart {
+        title: "Yaw error: uncalibrated array, with and without self-calibration".into(),
+        x_label: "receivers, places / solve".into(),
+        y_label: "yaw error (centidegrees)".into(),
+        categories: Some(
+            [
+                "ideal/plain",
+                "ideal/self-cal",
+                "3°/plain",
+                "3°/self-cal",
+                "narrow/plain",
+                "narrow/self-cal",
+            ]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        ),
+        log_x: false,
+        series: vec![series("yaw error", &xs, &r.rows, |s| {
+            (s.yaw_error_deg.mean, s.yaw_error_deg.std)
+        })],
+    };
+    (serde_json::to_string_pretty(&r), md, chart)
+}
+
 fn resolution(settings: &Settings, tick: &(dyn Fn() + Sync)) -> Report {
     let r = experiment::resolution(settings, tick);
     let md = markdown_table(

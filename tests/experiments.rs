@@ -2,7 +2,7 @@
 //! luck, decides: the tag is flat across clutter where the corner reflector fails, and the
 //! corner reflector's coarse-calibration window loses it beyond its half-width.
 
-use caltag::experiment::{Settings, Summary, clutter, window};
+use caltag::experiment::{Settings, Summary, array, clutter, window};
 
 const TRIALS: usize = 6;
 
@@ -113,4 +113,50 @@ fn coarse_angle_error_defeats_the_corner_reflector_window_beyond_its_half_width(
             assert!(correct(s, *e), "{label} at {e}°: {s:?}");
         }
     }
+}
+
+/// The array experiment over 6 hardware seeds (receivers 3° / 0.3 dB rms): over wide angles the
+/// self-calibration removes most of the yaw error the array's linear phase causes (its σ,
+/// ≈ 0.035°, is a fifth of the plain error's ≈ 0.18° mean, so the mean falls below half); over
+/// narrow angles it keeps the non-linear fit every time and leaves the yaw as it was (within
+/// 0.02°: the non-linear fit moves it by σ_N ≈ 0.015° at most); ideal receivers are left as
+/// they are.
+#[test]
+fn self_calibration_removes_the_arrays_bias_over_wide_angles_only() {
+    let settings = Settings {
+        trials: TRIALS,
+        seed: 3,
+        ..Settings::default()
+    };
+    let r = array(&settings, &|| {});
+    print(&r.rows);
+    let yaw = |k: usize| {
+        assert_eq!(r.rows[k].failed_runs, 0, "{}", r.rows[k].label);
+        r.rows[k].yaw_error_deg.mean
+    };
+    assert!(
+        yaw(2) > 0.1,
+        "the plain solve should carry the bias: {:.3}°",
+        yaw(2)
+    );
+    assert!(
+        yaw(3) < yaw(2) / 2.0,
+        "wide: {:.3}° → {:.3}°",
+        yaw(2),
+        yaw(3)
+    );
+    assert!(
+        r.full_chosen_wide >= TRIALS - 1,
+        "full chosen {}/{TRIALS}",
+        r.full_chosen_wide
+    );
+    assert_eq!(r.full_chosen_narrow, 0);
+    let narrow = (r.rows[5].yaw_error_deg.mean - r.rows[4].yaw_error_deg.mean).abs();
+    assert!(narrow < 0.02, "narrow moved the yaw by {narrow:.3}°");
+    assert!(
+        (yaw(1) - yaw(0)).abs() < 0.01,
+        "ideal: {:.3}° vs {:.3}°",
+        yaw(0),
+        yaw(1)
+    );
 }

@@ -601,12 +601,199 @@ pub fn resolution(settings: &Settings, progress: &(dyn Fn() + Sync)) -> Resoluti
     }
 }
 
+/// Receiver errors of the array experiment's uncalibrated radar (rms phase, rms gain).
+pub const ARRAY_ERRORS: (f64, f64) = (3.0, 0.3);
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ArrayResult {
+    pub settings: Settings,
+    pub rows: Vec<Summary>,
+    /// Trials of each geometry in which the self-calibration chose the full fit.
+    pub full_chosen_wide: usize,
+    pub full_chosen_narrow: usize,
+}
+
+/// One geometry's runs of an array trial: plain, self-calibrated, whether the full fit was
+/// chosen.
+type ArrayRun = (Option<RunResult>, Option<RunResult>, bool);
+
+/// Places of the array experiment: `n` azimuths evenly over ±`span_deg` of the radar's
+/// boresight, ranges 3–10 m interleaved, each nudged outwards until clear and in view.
+fn fan(empty: &Scene, radar: &Pose2, n: usize, span_deg: f64) -> Vec<[f64; 2]> {
+    (0..n)
+        .map(|k| {
+            let az = (-span_deg + 2.0 * span_deg * k as f64 / (n - 1) as f64).to_radians();
+            let mut r = 3.0 + 7.0 * ((k * 7) % n) as f64 / (n - 1) as f64;
+            let mut p = radar.to_scene([r * az.cos(), r * az.sin()]);
+            while !(empty.is_clear(p, 0.6)
+                && empty.has_clear_view([0.0, 0.0], p, 0.2)
+                && empty.has_clear_view([radar.x, radar.y], p, 0.2))
+                && r < 14.0
+            {
+                r += 0.25;
+                p = radar.to_scene([r * az.cos(), r * az.sin()]);
+            }
+            p
+        })
+        .collect()
+}
+
+/// One trial of the array experiment: the radar's receivers drawn from hardware `seed`, the
+/// tag at the fan's places in the open scene; returns, per geometry (wide, narrow), the plain
+/// and the self-calibrated runs and whether the full fit was chosen.
+fn array_trial(settings: &Settings, seed: u64, errors: (f64, f64)) -> [ArrayRun; 2] {
+    use crate::calib::array::{ArrayModel, ArrayPair};
+    let pose = settings.geometry.radar_pose(0.0);
+    let truth = Extrinsic {
+        x_m: pose.x,
+        y_m: pose.y,
+        yaw_rad: pose.yaw,
+    };
+    let mut rsim = RadarSim::paper();
+    rsim.pose = pose;
+    rsim.rx_phase_std_rad = errors.0.to_radians();
+    rsim.rx_gain_std_db = errors.1;
+    rsim.hardware_seed = seed;
+    let det = TagDetector::new(&rsim.config).expect("paper config is valid");
+    let lsim = settings.geometry.lidar();
+    let empty = settings
+        .geometry
+        .scene(SceneKind::Open, Target::None, &pose, seed);
+    let mut opt = crate::calib::SolveOptions {
+        method: crate::calib::Method::Robust,
+        ..Default::default()
+    };
+    opt.noise.sigma_range_m = 0.0002;
+    opt.noise.sigma_lidar_m = 0.00225;
+    let run = |n: usize, span: f64, salt: u64| {
+        let mut pairs = Vec::new();
+        for (k, p) in fan(&empty, &pose, n, span).into_iter().enumerate() {
+            let s = seed.wrapping_mul(1000).wrapping_add(salt + k as u64);
+            let scene = settings
+                .geometry
+                .scene(SceneKind::Open, Target::tag(p[0], p[1]), &pose, s);
+            let frame = rsim.simulate(&scene, s);
+            let Ok(TagOutcome::Found(d)) =
+                det.detect(&cube_from_frame(&frame), &mut det.workspace())
+            else {
+                continue;
+            };
+            let scans: Vec<PointCloud> = (0..settings.dwell_scans)
+                .map(|j| lsim.simulate(&scene, s * 37 + j as u64).cloud)
+                .collect();
+            let LidarOutcome::Found(l) =
+                lidar_detect(&PointCloud::merge(&scans), &LidarConfig::default())
+            else {
+                continue;
+            };
+            // An ambiguous board is no valid position: the operator places the tag again.
+            if l.verdict != LidarVerdict::Good {
+                continue;
+            }
+            if let Some(response) = d.array_response {
+                pairs.push(ArrayPair {
+                    pair: Pair {
+                        radar: [d.x_m, d.y_m],
+                        lidar: [l.x_m, l.y_m],
+                    },
+                    response: *response,
+                });
+            }
+        }
+        let plain: Vec<Pair> = pairs.iter().map(|p| p.pair).collect();
+        // The paper's protocol over the solve's inliers (6 to train; fewer when the narrow
+        // fan lost places, always leaving 2 to test).
+        let judge = |sol: &crate::calib::Solution, pairs: &[Pair]| {
+            let inliers: Vec<Pair> = sol.inliers.iter().map(|&i| pairs[i]).collect();
+            let train = 6.min(inliers.len().saturating_sub(2));
+            let p = protocol(&inliers, train, 50, seed).ok()?;
+            Some(RunResult {
+                pairs: inliers.len(),
+                train_rmse_m: p.train_rmse.mean,
+                test_rmse_m: p.test_rmse.mean,
+                translation_error_m: (sol.x_m - truth.x_m).hypot(sol.y_m - truth.y_m),
+                yaw_error_rad: wrap_pi(sol.yaw_rad - truth.yaw_rad).abs(),
+            })
+        };
+        let before = crate::calib::solve(&plain, &opt)
+            .ok()
+            .and_then(|s| judge(&s, &plain));
+        let with = crate::calib::SolveOptions {
+            calibrate_array: true,
+            ..opt.clone()
+        };
+        let after = crate::calib::solve_with_array(&pairs, None, &with).ok();
+        let full = after
+            .as_ref()
+            .and_then(|s| s.array.as_ref())
+            .is_some_and(|a| a.chosen == ArrayModel::Full);
+        let after = after.and_then(|s| {
+            let a = s.array.as_ref()?;
+            let rederived = crate::calib::array::rederived(&pairs, &a.azimuths_rad);
+            judge(&s, &rederived)
+        });
+        (before, after, full)
+    };
+    [run(18, 55.0, 0), run(9, 20.0, 500)]
+}
+
+/// An uncalibrated radar (receivers off by [`ARRAY_ERRORS`]), with and without array
+/// self-calibration, over wide (18 places, ±55°) and narrow (9 places, ±20°) geometry, beside
+/// the same radar with ideal receivers.
+pub fn array(settings: &Settings, progress: &(dyn Fn() + Sync)) -> ArrayResult {
+    let ideal = par_trials(settings, progress, |t| {
+        array_trial(settings, seed_for(settings, 5, 0, t), (0.0, 0.0))
+    });
+    let bad = par_trials(settings, progress, |t| {
+        array_trial(settings, seed_for(settings, 5, 1, t), ARRAY_ERRORS)
+    });
+    let col = |v: &[[ArrayRun; 2]], g: usize, after: bool| {
+        v.iter()
+            .map(|r| if after { r[g].1 } else { r[g].0 })
+            .collect::<Vec<_>>()
+    };
+    let (ph, db) = ARRAY_ERRORS;
+    let rows = vec![
+        summarise(
+            "ideal receivers, 18 places ±55° / plain".into(),
+            &col(&ideal, 0, false),
+        ),
+        summarise(
+            "ideal receivers, 18 places ±55° / self-calibrated".into(),
+            &col(&ideal, 0, true),
+        ),
+        summarise(
+            format!("{ph}° / {db} dB rms, 18 places ±55° / plain"),
+            &col(&bad, 0, false),
+        ),
+        summarise(
+            format!("{ph}° / {db} dB rms, 18 places ±55° / self-calibrated"),
+            &col(&bad, 0, true),
+        ),
+        summarise(
+            format!("{ph}° / {db} dB rms, 9 places ±20° / plain"),
+            &col(&bad, 1, false),
+        ),
+        summarise(
+            format!("{ph}° / {db} dB rms, 9 places ±20° / self-calibrated"),
+            &col(&bad, 1, true),
+        ),
+    ];
+    ArrayResult {
+        settings: settings.clone(),
+        rows,
+        full_chosen_wide: bad.iter().filter(|r| r[0].2).count(),
+        full_chosen_narrow: bad.iter().filter(|r| r[1].2).count(),
+    }
+}
+
 /// Progress ticks each experiment makes, for a progress bar.
 pub fn ticks(name: &str, settings: &Settings) -> usize {
     match name {
         "clutter" => 6 * settings.trials,
         "rotation" => 4 * settings.trials,
         "window" | "resolution" => settings.trials,
+        "array" => 2 * settings.trials,
         _ => 0,
     }
 }
