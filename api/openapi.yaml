@@ -1437,6 +1437,17 @@ components:
           $ref: '#/components/schemas/Tolerances'
         export:
           $ref: '#/components/schemas/ExportConfig'
+        rx_calibration_from:
+          type:
+          - string
+          - 'null'
+          description: |-
+            Another session of the same station whose latest solution self-calibrated the radar's
+            array: its `array.rx_calibration` becomes this session's `radar.rx_calibration`, so a
+            radar calibrated once keeps its calibration in later sessions.
+          maxLength: 64
+          minLength: 1
+          pattern: ^[A-Za-z0-9_-]+$
       additionalProperties: false
     Detection:
       type: object

@@ -92,6 +92,12 @@ pub struct CreateSession {
     pub tolerances: Tolerances,
     #[serde(default)]
     pub export: ExportConfig,
+    /// Another session of the same station whose latest solution self-calibrated the radar's
+    /// array: its `array.rx_calibration` becomes this session's `radar.rx_calibration`, so a
+    /// radar calibrated once keeps its calibration in later sessions.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(min_length = 1, max_length = 64, pattern = "^[A-Za-z0-9_-]+$")]
+    pub rx_calibration_from: Option<String>,
 }
 
 /// Where and when an upload was taken, and the client's retry key.
@@ -299,6 +305,10 @@ impl Manager {
             ));
         }
         let invalid = |e: String| SessionError::unprocessable(ErrorCode::InvalidConfig, e);
+        let mut req = req;
+        if let Some(from) = req.rx_calibration_from.take() {
+            req.radar.rx_calibration = Some(self.array_calibration_of(&from, &req.station).await?);
+        }
         req.radar.validate().map_err(|e| invalid(e.to_string()))?;
         req.lidar.validate().map_err(invalid)?;
         req.pairing.validate().map_err(invalid)?;
@@ -321,6 +331,44 @@ impl Manager {
             },
         };
         Ok(self.store.create_session(new).await?)
+    }
+
+    /// The receiver calibration session `from`'s latest solution estimated, for a new session
+    /// of `station`; another station's session is answered as missing.
+    async fn array_calibration_of(
+        &self,
+        from: &str,
+        station: &str,
+    ) -> Result<Vec<crate::radar::config::RxCalibration>, SessionError> {
+        let bad = |m: String| {
+            SessionError::unprocessable(ErrorCode::InvalidBody, format!("rx_calibration_from: {m}"))
+        };
+        let missing = || bad(format!("no session `{from}` of station `{station}`"));
+        if !valid_name(from) {
+            return Err(missing());
+        }
+        let source = match self.store.get_session(from).await {
+            Ok(s) => s,
+            Err(StoreError::SessionNotFound(_)) => return Err(missing()),
+            Err(e) => return Err(e.into()),
+        };
+        if source.station != station {
+            return Err(missing());
+        }
+        let solution = self
+            .store
+            .latest_solution(from)
+            .await?
+            .ok_or_else(|| bad(format!("session `{from}` has no solution")))?;
+        let cal = solution.solution["array"]["rx_calibration"].clone();
+        if cal.is_null() {
+            return Err(bad(format!(
+                "session `{from}`'s latest solution has no array self-calibration (solve with calibrate_array)"
+            )));
+        }
+        serde_json::from_value(cal).map_err(|e| {
+            SessionError::Internal(format!("session `{from}`'s stored calibration: {e}"))
+        })
     }
 
     pub async fn get(&self, id: &str) -> Result<Session, SessionError> {

@@ -596,6 +596,85 @@ async fn an_uncalibrated_radar_is_self_calibrated_over_http() {
         "{yaml}"
     );
     assert_eq!(yaml.matches("  - {gain:").count(), 16, "{yaml}");
+
+    // A later session of the station takes the radar's calibration over; a frame at 50° is
+    // then measured within the estimate's own error (3σ_yaw / cos 50° + 0.01°), where the
+    // first session's is off by the array's bias.
+    let later = |station: &str, from: &str| {
+        serde_json::to_vec(&serde_json::json!({
+            "station": station, "radar": caltag::radar::RadarConfig::paper(), "rx_calibration_from": from,
+        }))
+        .unwrap()
+    };
+    let (s, v) = call(
+        &app,
+        "POST",
+        "/v1/sessions",
+        Some("application/json"),
+        later("eol-1", &id),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    assert_eq!(
+        v["config"]["radar"]["rx_calibration"],
+        sol["array"]["rx_calibration"]
+    );
+    let id2 = v["id"].as_str().unwrap().to_string();
+    let az = 50f64.to_radians();
+    let p = pose.to_scene([6.0 * az.cos(), 6.0 * az.sin()]);
+    let scene = Scene::preset(SceneKind::Open, Target::tag(p[0], p[1])).facing([pose.x, pose.y]);
+    let frame = rsim.simulate(&scene, 4242);
+    let truth = frame.truth.azimuth_rad.unwrap();
+    let body = npy::write(&frame.to_npy());
+    let mut errs = Vec::new();
+    for sid in [&id, &id2] {
+        let (s, v) = call(
+            &app,
+            "POST",
+            &format!("/v1/sessions/{sid}/radar?position=99"),
+            Some("application/x-npy"),
+            body.clone(),
+        )
+        .await;
+        assert_eq!(s, StatusCode::OK, "{v}");
+        errs.push(
+            (v["detail"]["azimuth_rad"].as_f64().unwrap() - truth)
+                .abs()
+                .to_degrees(),
+        );
+    }
+    let sigma = sol["array"]["full"]["sigma_yaw_rad"]
+        .as_f64()
+        .unwrap()
+        .to_degrees();
+    println!(
+        "a frame at 50°: azimuth off by {:.4}° uncalibrated, {:.4}° calibrated from the first session",
+        errs[0], errs[1]
+    );
+    assert!(
+        errs[1] < 3.0 * sigma / 50f64.to_radians().cos() + 0.01 && errs[1] < errs[0] / 2.0,
+        "{errs:?}, σ {sigma:.4}°"
+    );
+    // Only a session of the same station, with a self-calibrated solution, can lend one.
+    for (station, from, want) in [
+        ("eol-1", "nope", "no session `nope`"),
+        ("eol-1", id2.as_str(), "has no solution"),
+        ("eol-2", id.as_str(), "no session"),
+    ] {
+        let v = expect_error(
+            &app,
+            "POST",
+            "/v1/sessions",
+            Some("application/json"),
+            later(station, from),
+            (StatusCode::UNPROCESSABLE_ENTITY, "invalid_body"),
+        )
+        .await;
+        assert!(
+            v["error"]["message"].as_str().unwrap().contains(want),
+            "{v}"
+        );
+    }
 }
 
 /// A whole calibration over HTTP in the cluttered scene: 9 positions, several frames and scans
