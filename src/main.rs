@@ -68,6 +68,29 @@ enum Command {
         #[arg(long)]
         radar_config: Option<PathBuf>,
     },
+    /// Calibrate from a ROS 2 recording (a rosbag2 folder of .mcap or .db3 files, or one .mcap):
+    /// radar cubes as std_msgs/msg/Int16MultiArray (or Float32MultiArray) with layout.dim
+    /// labelled antennas, chirps, samples; LiDAR scans as sensor_msgs/msg/PointCloud2.
+    /// Positions by stillness, as the service pairs uploads without a position.
+    #[cfg(feature = "service")]
+    Calibrate {
+        recording: PathBuf,
+        /// The radar's config (JSON), as for a session.
+        #[arg(long)]
+        radar_config: PathBuf,
+        /// The LiDAR fiducial settings (JSON); the defaults otherwise.
+        #[arg(long)]
+        lidar_config: Option<PathBuf>,
+        /// The radar topic; found by type when there is one.
+        #[arg(long)]
+        radar_topic: Option<String>,
+        /// The LiDAR topic; found by type when there is one.
+        #[arg(long)]
+        lidar_topic: Option<String>,
+        /// Solve options (JSON, as an HTTP solve's body: method, noise, calibrate_array, ...).
+        #[arg(long)]
+        options: Option<PathBuf>,
+    },
     /// Reproduce the paper's experiments on the simulator.
     Experiment {
         /// Which experiment (all runs every one).
@@ -369,6 +392,17 @@ fn parse_window(s: &str) -> Result<CornerWindow, String> {
     })
 }
 
+/// The LiDAR fiducial settings from a JSON file, or the defaults.
+fn load_lidar_config(path: Option<&Path>) -> Result<LidarConfig> {
+    let Some(p) = path else {
+        return Ok(LidarConfig::default());
+    };
+    let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+    LidarConfig::from_json(&text)
+        .map_err(anyhow::Error::msg)
+        .with_context(|| format!("in {}", p.display()))
+}
+
 fn load_config(path: Option<&Path>) -> Result<RadarConfig> {
     let Some(path) = path else {
         return Ok(RadarConfig::paper());
@@ -504,16 +538,7 @@ fn detect_lidar(
     config: Option<&Path>,
     elsewhere: &[String],
 ) -> Result<ExitCode> {
-    let config = match config {
-        Some(p) => {
-            let text =
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            LidarConfig::from_json(&text)
-                .map_err(anyhow::Error::msg)
-                .with_context(|| format!("in {}", p.display()))?
-        }
-        None => LidarConfig::default(),
-    };
+    let config = load_lidar_config(config)?;
     let mut scenery = caltag::lidar::Scenery::new();
     for dwell in elsewhere {
         let paths: Vec<&str> = dwell.split(',').filter(|p| !p.is_empty()).collect();
@@ -789,6 +814,63 @@ fn serve(config: Option<&Path>, f: ServeFlags) -> Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+#[cfg(feature = "service")]
+fn calibrate(
+    recording: &Path,
+    radar_config: &Path,
+    lidar_config: Option<&Path>,
+    radar_topic: Option<String>,
+    lidar_topic: Option<String>,
+    options: Option<&Path>,
+) -> Result<ExitCode> {
+    use caltag::session::recording::{Calibrate, calibrate};
+    let radar = load_config(Some(radar_config))?;
+    let lidar = load_lidar_config(lidar_config)?;
+    let solve = match options {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let v: serde_json::Value =
+                serde_json::from_str(&text).with_context(|| format!("in {}", p.display()))?;
+            caltag::session::solve::SolveOverrides::from_json(v)
+                .map_err(anyhow::Error::msg)
+                .with_context(|| format!("in {}", p.display()))?
+        }
+        None => Default::default(),
+    };
+    let c = Calibrate {
+        radar,
+        lidar,
+        radar_topic,
+        lidar_topic,
+        solve,
+        max_message_bytes: caltag::config::ServiceConfig::default().max_body_bytes,
+    };
+    let scratch = std::env::temp_dir().join(format!("caltag-calibrate-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&scratch);
+    std::fs::create_dir_all(&scratch).with_context(|| format!("creating {}", scratch.display()))?;
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "calibrate [{bar:40}] {pos}/{len} messages, {elapsed_precise} (eta {eta})",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    let report = runtime.block_on(calibrate(recording, &c, &scratch, &|done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    }));
+    bar.finish_and_clear();
+    let _ = std::fs::remove_dir_all(&scratch);
+    let report = report?;
+    println!("{}", serde_json::to_string_pretty(&report)?);
+    Ok(ExitCode::SUCCESS)
+}
+
 /// SIGINT or SIGTERM.
 #[cfg(feature = "service")]
 async fn shutdown_signal() {
@@ -902,6 +984,22 @@ fn run() -> Result<ExitCode> {
         } => bench_radar(frame.as_deref(), config.as_deref(), iterations),
         #[cfg(feature = "service")]
         Command::Serve { config, flags } => serve(config.as_deref(), flags),
+        #[cfg(feature = "service")]
+        Command::Calibrate {
+            recording,
+            radar_config,
+            lidar_config,
+            radar_topic,
+            lidar_topic,
+            options,
+        } => calibrate(
+            &recording,
+            &radar_config,
+            lidar_config.as_deref(),
+            radar_topic,
+            lidar_topic,
+            options.as_deref(),
+        ),
         Command::Solve {
             pairs,
             options,

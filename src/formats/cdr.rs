@@ -137,6 +137,245 @@ pub enum CdrError {
     TooManyPoints(u64),
     #[error("PointCloud2 point_step is 0")]
     ZeroPointStep,
+    #[error("MultiArray has {0} dimensions; at most 8 are accepted")]
+    TooManyDims(u32),
+    #[error("MultiArray holds {0} values; at most {MAX_ARRAY_VALUES} are accepted")]
+    TooManyValues(u64),
+    #[error("MultiArray layout: {0}")]
+    Layout(String),
+}
+
+/// Largest radar cube a MultiArray may carry, as the detector accepts (antennas × chirps ×
+/// samples, [`crate::radar::config::MAX_CUBE_SAMPLES`]), complex samples counted as two.
+pub const MAX_ARRAY_VALUES: u64 = 2 << 26;
+
+/// A decoded `std_msgs/msg/Int16MultiArray` or `Float32MultiArray`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MultiArray {
+    /// (label, size, stride) of each dimension, outermost first.
+    pub dims: Vec<(String, u32, u32)>,
+    pub data_offset: u32,
+    pub data: ArrayValues,
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ArrayValues {
+    I16(Vec<i16>),
+    F32(Vec<f32>),
+}
+
+/// Which MultiArray a payload is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ArrayKind {
+    Int16,
+    Float32,
+}
+
+impl ArrayKind {
+    /// The kind a ROS 2 type name names (`std_msgs/msg/Int16MultiArray`, …).
+    pub fn of_type(name: &str) -> Option<ArrayKind> {
+        match name {
+            "std_msgs/msg/Int16MultiArray" | "std_msgs/Int16MultiArray" => Some(ArrayKind::Int16),
+            "std_msgs/msg/Float32MultiArray" | "std_msgs/Float32MultiArray" => {
+                Some(ArrayKind::Float32)
+            }
+            _ => None,
+        }
+    }
+}
+
+/// Decodes a MultiArray message (CDR, either byte order), its size checked before the data is
+/// copied.
+pub fn decode_multiarray(b: &[u8], kind: ArrayKind) -> Result<MultiArray, CdrError> {
+    let mut r = Reader::after_header(b)?;
+    let big = r.big;
+    let n_dims = r.u32("layout.dim length")?;
+    if n_dims > 8 {
+        return Err(CdrError::TooManyDims(n_dims));
+    }
+    let mut dims = Vec::with_capacity(n_dims as usize);
+    for _ in 0..n_dims {
+        let label = r.string("dim label")?;
+        let size = r.u32("dim size")?;
+        let stride = r.u32("dim stride")?;
+        dims.push((label, size, stride));
+    }
+    let data_offset = r.u32("layout.data_offset")?;
+    let n = r.u32("data length")? as u64;
+    if n > MAX_ARRAY_VALUES {
+        return Err(CdrError::TooManyValues(n));
+    }
+    let n = n as usize;
+    let data = match kind {
+        ArrayKind::Int16 => {
+            r.align(2, "data")?;
+            let raw = r.take(n * 2, "data")?;
+            ArrayValues::I16(
+                raw.chunks_exact(2)
+                    .map(|c| {
+                        let a = [c[0], c[1]];
+                        if big {
+                            i16::from_be_bytes(a)
+                        } else {
+                            i16::from_le_bytes(a)
+                        }
+                    })
+                    .collect(),
+            )
+        }
+        ArrayKind::Float32 => {
+            r.align(4, "data")?;
+            let raw = r.take(n * 4, "data")?;
+            ArrayValues::F32(
+                raw.chunks_exact(4)
+                    .map(|c| {
+                        let a = [c[0], c[1], c[2], c[3]];
+                        if big {
+                            f32::from_be_bytes(a)
+                        } else {
+                            f32::from_le_bytes(a)
+                        }
+                    })
+                    .collect(),
+            )
+        }
+    };
+    Ok(MultiArray {
+        dims,
+        data_offset,
+        data,
+    })
+}
+
+/// Encodes an `Int16MultiArray` (little-endian CDR), packed row-major over `dims`
+/// ((label, size) outermost first): what a radar driver publishing this convention sends.
+pub fn encode_int16_multiarray(dims: &[(&str, u32)], data: &[i16]) -> Vec<u8> {
+    let mut b = vec![0x00, 0x01, 0x00, 0x00];
+    let align = |b: &mut Vec<u8>, n: usize| {
+        while !(b.len() - 4).is_multiple_of(n) {
+            b.push(0);
+        }
+    };
+    let u32le = |b: &mut Vec<u8>, v: u32| {
+        align(b, 4);
+        b.extend_from_slice(&v.to_le_bytes());
+    };
+    u32le(&mut b, dims.len() as u32);
+    let mut stride: u32 = dims.iter().map(|d| d.1).product();
+    for (label, size) in dims {
+        u32le(&mut b, label.len() as u32 + 1);
+        b.extend_from_slice(label.as_bytes());
+        b.push(0);
+        u32le(&mut b, *size);
+        u32le(&mut b, stride);
+        stride /= (*size).max(1);
+    }
+    u32le(&mut b, 0);
+    u32le(&mut b, data.len() as u32);
+    align(&mut b, 2);
+    for v in data {
+        b.extend_from_slice(&v.to_le_bytes());
+    }
+    b
+}
+
+impl MultiArray {
+    /// The radar cube this array holds, as (antennas, chirps, samples) whatever the order of
+    /// its dimensions, which must be labelled `antennas`, `chirps` and `samples` (real
+    /// samples), or those and a last `iq` of size 2 (complex: I then Q), with the packed row-
+    /// major strides ROS's layout convention gives and no data offset.
+    pub fn to_cube_array(&self) -> Result<crate::formats::npy::NpyArray, CdrError> {
+        use crate::formats::npy::{NpyArray, NpyData};
+        let bad = |m: String| CdrError::Layout(m);
+        if self.data_offset != 0 {
+            return Err(bad(format!(
+                "data_offset {} (0 expected)",
+                self.data_offset
+            )));
+        }
+        let labels: Vec<&str> = self.dims.iter().map(|d| d.0.as_str()).collect();
+        let complex = labels.last() == Some(&"iq");
+        let axes = if complex {
+            &self.dims[..self.dims.len() - 1]
+        } else {
+            &self.dims[..]
+        };
+        if complex && self.dims.last().map(|d| d.1) != Some(2) {
+            return Err(bad("dimension `iq` must have size 2".into()));
+        }
+        let want = ["antennas", "chirps", "samples"];
+        let mut order = [usize::MAX; 3];
+        for (i, d) in axes.iter().enumerate() {
+            match want.iter().position(|w| *w == d.0) {
+                Some(k) if order[k] == usize::MAX => order[k] = i,
+                _ => {
+                    return Err(bad(format!(
+                        "dimensions labelled {labels:?}; `antennas`, `chirps`, `samples` (and a last `iq` for complex) expected"
+                    )));
+                }
+            }
+        }
+        if axes.len() != 3 || order.contains(&usize::MAX) {
+            return Err(bad(format!(
+                "dimensions labelled {labels:?}; `antennas`, `chirps`, `samples` (and a last `iq` for complex) expected"
+            )));
+        }
+        // Packed row-major: each stride the product of its own and the inner sizes.
+        let mut expect = 1u64;
+        for d in self.dims.iter().rev() {
+            expect *= d.1 as u64;
+            if d.2 as u64 != expect {
+                return Err(bad(format!(
+                    "dimension `{}` has stride {}, packed row-major needs {expect}",
+                    d.0, d.2
+                )));
+            }
+        }
+        let len = match &self.data {
+            ArrayValues::I16(v) => v.len(),
+            ArrayValues::F32(v) => v.len(),
+        } as u64;
+        if len != expect {
+            return Err(bad(format!("{len} values for a layout of {expect}")));
+        }
+        let sizes: Vec<usize> = axes.iter().map(|d| d.1 as usize).collect();
+        let shape = [sizes[order[0]], sizes[order[1]], sizes[order[2]]];
+        // ROS's `stride` of a dimension spans it and everything inside it, so one step along
+        // dimension k moves by the next dimension's stride (1 past the last).
+        let steps: Vec<usize> = (0..3)
+            .map(|k| self.dims.get(k + 1).map_or(1, |d| d.2 as usize))
+            .collect();
+        let index = |a: usize, c: usize, s: usize| {
+            let mut pos = [0usize; 3];
+            pos[order[0]] = a;
+            pos[order[1]] = c;
+            pos[order[2]] = s;
+            pos[0] * steps[0] + pos[1] * steps[1] + pos[2] * steps[2]
+        };
+        // Every (antenna, chirp, sample) in the detector's order, as a value index.
+        let order_out = (0..shape[0]).flat_map(|a| {
+            (0..shape[1]).flat_map(move |c| (0..shape[2]).map(move |s| index(a, c, s)))
+        });
+        let data = match (&self.data, complex) {
+            (ArrayValues::I16(v), false) => NpyData::I16(order_out.map(|i| v[i]).collect()),
+            (ArrayValues::F32(v), false) => NpyData::F32(order_out.map(|i| v[i]).collect()),
+            (values, true) => {
+                let get = |i: usize| match values {
+                    ArrayValues::I16(v) => v[i] as f32,
+                    ArrayValues::F32(v) => v[i],
+                };
+                NpyData::C64(
+                    order_out
+                        .map(|i| rustfft::num_complex::Complex32::new(get(i), get(i + 1)))
+                        .collect(),
+                )
+            }
+        };
+        Ok(NpyArray {
+            shape: shape.to_vec(),
+            data,
+        })
+    }
 }
 
 /// More than any LiDAR's scan (an OS1-128 at 2048 columns has 262 144 points).
@@ -149,6 +388,24 @@ struct Reader<'a> {
 }
 
 impl<'a> Reader<'a> {
+    /// A reader past the 4-byte encapsulation header, in the byte order it names.
+    fn after_header(b: &'a [u8]) -> Result<Reader<'a>, CdrError> {
+        if b.len() < 4 {
+            return Err(CdrError::Truncated {
+                what: "encapsulation header",
+                at: 0,
+                need: 4,
+                have: b.len(),
+            });
+        }
+        let big = match u16::from_be_bytes([b[0], b[1]]) {
+            0x0000 => true,
+            0x0001 => false,
+            other => return Err(CdrError::Encapsulation(other)),
+        };
+        Ok(Reader { b, pos: 4, big })
+    }
+
     fn align(&mut self, n: usize, what: &'static str) -> Result<(), CdrError> {
         // Offsets count from the end of the 4-byte encapsulation header.
         let rel = self.pos - 4;
@@ -195,20 +452,7 @@ impl<'a> Reader<'a> {
 }
 
 pub fn decode_pointcloud2(b: &[u8]) -> Result<PointCloud2, CdrError> {
-    if b.len() < 4 {
-        return Err(CdrError::Truncated {
-            what: "encapsulation header",
-            at: 0,
-            need: 4,
-            have: b.len(),
-        });
-    }
-    let big = match u16::from_be_bytes([b[0], b[1]]) {
-        0x0000 => true,
-        0x0001 => false,
-        other => return Err(CdrError::Encapsulation(other)),
-    };
-    let mut r = Reader { b, pos: 4, big };
+    let mut r = Reader::after_header(b)?;
     let stamp_sec = r.u32("header.stamp.sec")? as i32;
     let stamp_nanosec = r.u32("header.stamp.nanosec")?;
     let frame_id = r.string("header.frame_id")?;
@@ -453,6 +697,55 @@ pub fn cloud_message(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_multiarray_cube_reads_in_any_dimension_order() {
+        // (samples, antennas, chirps) = (3, 2, 2); value = 100·antenna + 10·chirp + sample.
+        let dims = [("samples", 3u32), ("antennas", 2), ("chirps", 2)];
+        let mut data = Vec::new();
+        for s in 0..3i16 {
+            for a in 0..2i16 {
+                for c in 0..2i16 {
+                    data.push(100 * a + 10 * c + s);
+                }
+            }
+        }
+        let b = encode_int16_multiarray(&dims, &data);
+        let m = decode_multiarray(&b, ArrayKind::Int16).unwrap();
+        assert_eq!(m.dims[0], ("samples".to_string(), 3, 12));
+        let cube = m.to_cube_array().unwrap();
+        assert_eq!(cube.shape, vec![2, 2, 3]);
+        let crate::formats::npy::NpyData::I16(v) = cube.data else {
+            panic!("int16 expected")
+        };
+        for a in 0..2 {
+            for c in 0..2 {
+                for s in 0..3 {
+                    assert_eq!(v[(a * 2 + c) * 3 + s], (100 * a + 10 * c + s) as i16);
+                }
+            }
+        }
+        for cut in [0, 3, 7, b.len() - 1] {
+            assert!(
+                decode_multiarray(&b[..cut], ArrayKind::Int16).is_err(),
+                "{cut}"
+            );
+        }
+        let wrong = encode_int16_multiarray(&[("x", 2), ("chirps", 2), ("samples", 3)], &data);
+        let e = decode_multiarray(&wrong, ArrayKind::Int16)
+            .unwrap()
+            .to_cube_array()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("antennas"), "{e}");
+        let short = encode_int16_multiarray(&dims, &data[..11]);
+        let e = decode_multiarray(&short, ArrayKind::Int16)
+            .unwrap()
+            .to_cube_array()
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("11 values"), "{e}");
+    }
 
     #[test]
     fn round_trips_in_both_endiannesses_with_padding() {

@@ -7,4 +7,5 @@ pub mod ingest;
 pub mod lease;
 pub mod manager;
 pub mod pairing;
+pub mod recording;
 pub mod solve;

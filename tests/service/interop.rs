@@ -12,7 +12,7 @@ use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
 use std::process::Command;
 
 /// The interop venv's Python, which must import `modules` (comma-separated).
-fn python_with(modules: &str) -> String {
+pub(crate) fn python_with(modules: &str) -> String {
     let python = std::env::var("CALTAG_INTEROP_PYTHON").unwrap_or_else(|_| "python3".into());
     let ok = Command::new(&python)
         .args(["-c", &format!("import {modules}")])

@@ -11,6 +11,7 @@
 //! - `crash`: the binary killed mid-upload; what was acknowledged survives.
 //! - `fleet`: several instances on one PostgreSQL, leases and takeover.
 //! - `interop`: a calibration from the Python Zenoh client.
+//! - `recording`: `caltag calibrate` on rosbag2 recordings (rosbags and the mcap crate).
 //! - `schemathesis`: the OpenAPI document against the running server.
 //! - `docker`: the Dockerfile linted, the compose file checked.
 #![cfg(feature = "service")]
@@ -21,6 +22,7 @@ mod docker;
 mod fleet;
 mod http;
 mod interop;
+mod recording;
 mod schemathesis;
 mod store;
 mod zenoh;

@@ -1,0 +1,464 @@
+//! Offline calibration from a ROS 2 recording (rosbag2): MCAP files, the default storage since
+//! ROS 2 Iron, read through the `mcap` crate's streaming reader (zstd and lz4 chunks), or
+//! sqlite3 `.db3` files through the store's SQLite driver, row by row. Memory holds a record or
+//! a chunk at a time, whatever the recording's size.
+//!
+//! Messages: LiDAR scans as `sensor_msgs/msg/PointCloud2`, timed by their header stamp; radar
+//! cubes as `std_msgs/msg/Int16MultiArray` or `Float32MultiArray` with `layout.dim` labelled
+//! `antennas`, `chirps`, `samples` (a last `iq` of size 2 for complex sampling), timed by their
+//! log time. Each goes through the same session machinery as an upload (detection, LiDAR
+//! dwells, pairing by stillness, the solve), on a store of its own in a temporary folder.
+
+use crate::formats::cdr::{self, ArrayKind};
+use crate::session::ingest::{self, ScanFormat, ScanLimits};
+use crate::session::manager::{CreateSession, Manager, SessionError, SolutionView, UploadMeta};
+use crate::session::pairing::Correspondence;
+use crate::session::solve::SolveOverrides;
+use crate::store::model::FrameMeta;
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+pub const POINTCLOUD2: &str = "sensor_msgs/msg/PointCloud2";
+
+/// One message of a recording.
+#[derive(Debug, Clone)]
+pub struct BagMessage {
+    pub topic: String,
+    pub type_name: String,
+    pub log_time_ns: u64,
+    pub data: Vec<u8>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    #[error("{path}: {message}")]
+    Open { path: String, message: String },
+    #[error("{file}: {message}")]
+    Read { file: String, message: String },
+    #[error("{0}")]
+    Topics(String),
+    #[error("topic {topic}, message {index} (log time {log_time_s:.6} s): {message}")]
+    Message {
+        topic: String,
+        index: usize,
+        log_time_s: f64,
+        message: String,
+    },
+    #[error("{0}")]
+    Session(#[from] SessionError),
+}
+
+/// The storage files of a recording, in order.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Files {
+    Mcap(Vec<PathBuf>),
+    Sqlite(Vec<PathBuf>),
+}
+
+/// A rosbag2 folder (its `.mcap` or `.db3` files, in name order, as rosbag2 splits them) or one
+/// `.mcap` / `.db3` file.
+pub fn files(path: &Path) -> Result<Files, RecordingError> {
+    let open = |message: String| RecordingError::Open {
+        path: path.display().to_string(),
+        message,
+    };
+    let meta = std::fs::metadata(path).map_err(|e| open(e.to_string()))?;
+    let ext = |p: &Path| {
+        p.extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_lowercase)
+    };
+    if meta.is_file() {
+        return match ext(path).as_deref() {
+            Some("mcap") => Ok(Files::Mcap(vec![path.to_path_buf()])),
+            Some("db3") => Ok(Files::Sqlite(vec![path.to_path_buf()])),
+            _ => Err(open(
+                "not a recording: a rosbag2 folder, an .mcap or a .db3 file expected".into(),
+            )),
+        };
+    }
+    let mut mcap = Vec::new();
+    let mut db3 = Vec::new();
+    for entry in std::fs::read_dir(path).map_err(|e| open(e.to_string()))? {
+        let p = entry.map_err(|e| open(e.to_string()))?.path();
+        match ext(&p).as_deref() {
+            Some("mcap") => mcap.push(p),
+            Some("db3") => db3.push(p),
+            _ => {}
+        }
+    }
+    mcap.sort();
+    db3.sort();
+    match (mcap.is_empty(), db3.is_empty()) {
+        (false, true) => Ok(Files::Mcap(mcap)),
+        (true, false) => Ok(Files::Sqlite(db3)),
+        (true, true) => Err(open(
+            "no .mcap or .db3 file: not a rosbag2 recording".into(),
+        )),
+        (false, false) => Err(open(
+            "both .mcap and .db3 files: one storage per recording".into(),
+        )),
+    }
+}
+
+/// The recording's messages in storage order, through a channel two deep: the reader runs on
+/// a blocking thread (MCAP) or a task (SQLite) and waits while the consumer works.
+pub fn stream(files: Files) -> tokio::sync::mpsc::Receiver<Result<BagMessage, RecordingError>> {
+    let (tx, rx) = tokio::sync::mpsc::channel(2);
+    match files {
+        Files::Mcap(paths) => {
+            tokio::task::spawn_blocking(move || {
+                for p in paths {
+                    if let Err(e) = read_mcap(&p, &tx) {
+                        let _ = tx.blocking_send(Err(e));
+                        return;
+                    }
+                }
+            });
+        }
+        Files::Sqlite(paths) => {
+            tokio::spawn(async move {
+                for p in paths {
+                    if let Err(e) = read_sqlite(&p, &tx).await {
+                        let _ = tx.send(Err(e)).await;
+                        return;
+                    }
+                }
+            });
+        }
+    }
+    rx
+}
+
+type Sender = tokio::sync::mpsc::Sender<Result<BagMessage, RecordingError>>;
+
+fn read_mcap(path: &Path, tx: &Sender) -> Result<(), RecordingError> {
+    let read = |message: String| RecordingError::Read {
+        file: path.display().to_string(),
+        message,
+    };
+    let file = std::fs::File::open(path).map_err(|e| read(e.to_string()))?;
+    for m in mcap::io::MessageReader::new(std::io::BufReader::new(file)) {
+        let m = m.map_err(|e| read(format!("{e} (truncated or not MCAP?)")))?;
+        let type_name = m
+            .channel
+            .schema
+            .as_ref()
+            .map(|s| s.name.clone())
+            .unwrap_or_default();
+        let msg = BagMessage {
+            topic: m.channel.topic.clone(),
+            type_name,
+            log_time_ns: m.log_time,
+            data: m.data.into_owned(),
+        };
+        if tx.blocking_send(Ok(msg)).is_err() {
+            return Ok(());
+        }
+    }
+    Ok(())
+}
+
+async fn read_sqlite(path: &Path, tx: &Sender) -> Result<(), RecordingError> {
+    use sqlx::Row;
+    let read = |message: String| RecordingError::Read {
+        file: path.display().to_string(),
+        message,
+    };
+    let options = sqlx::sqlite::SqliteConnectOptions::new()
+        .filename(path)
+        .read_only(true);
+    let mut conn = sqlx::ConnectOptions::connect(&options)
+        .await
+        .map_err(|e| read(e.to_string()))?;
+    let mut rows = sqlx::query(
+        "SELECT topics.name, topics.type, messages.timestamp, messages.data
+         FROM messages JOIN topics ON topics.id = messages.topic_id
+         ORDER BY messages.timestamp, messages.id",
+    )
+    .fetch(&mut conn);
+    while let Some(row) = std::future::poll_fn(|cx| rows.as_mut().poll_next(cx)).await {
+        let row =
+            row.map_err(|e| read(format!("{e} (truncated or not a rosbag2 sqlite3 file?)")))?;
+        let t: i64 = row.get(2);
+        let msg = BagMessage {
+            topic: row.get(0),
+            type_name: row.get(1),
+            log_time_ns: t.max(0) as u64,
+            data: row.get(3),
+        };
+        if tx.send(Ok(msg)).await.is_err() {
+            break;
+        }
+    }
+    Ok(())
+}
+
+/// What to calibrate with, besides the recording.
+#[derive(Debug, Clone)]
+pub struct Calibrate {
+    pub radar: crate::radar::RadarConfig,
+    pub lidar: crate::lidar::LidarConfig,
+    pub radar_topic: Option<String>,
+    pub lidar_topic: Option<String>,
+    pub solve: SolveOverrides,
+    /// Largest scan, in bytes (as the service's body limit bounds an upload's).
+    pub max_message_bytes: usize,
+}
+
+/// The topics used, and how many messages each had.
+#[derive(Debug, Clone, Serialize)]
+pub struct TopicUse {
+    pub topic: String,
+    pub type_name: String,
+    pub messages: usize,
+}
+
+/// What `caltag calibrate` prints.
+#[derive(Debug, Clone, Serialize)]
+pub struct CalibrateReport {
+    pub radar_topic: TopicUse,
+    pub lidar_topic: TopicUse,
+    /// Every topic of the recording, with its type and message count.
+    pub topics: Vec<TopicUse>,
+    /// The positions found by stillness, with the frames and scans each used.
+    pub positions: Vec<Correspondence>,
+    pub solution: SolutionView,
+}
+
+/// Topic → (type, messages), in a first pass over the recording.
+pub async fn topics(files: &Files) -> Result<BTreeMap<String, (String, usize)>, RecordingError> {
+    let mut rx = stream(files.clone());
+    let mut out: BTreeMap<String, (String, usize)> = BTreeMap::new();
+    while let Some(m) = rx.recv().await {
+        let m = m?;
+        out.entry(m.topic).or_insert_with(|| (m.type_name, 0)).1 += 1;
+    }
+    Ok(out)
+}
+
+/// The topic of `what` among `topics`: the one given (it must exist and have a type `ok`
+/// accepts), else the only one of such a type.
+fn choose(
+    topics: &BTreeMap<String, (String, usize)>,
+    given: Option<&str>,
+    what: &str,
+    ok: impl Fn(&str) -> bool,
+    types: &str,
+) -> Result<TopicUse, RecordingError> {
+    let listing = || {
+        topics
+            .iter()
+            .map(|(t, (ty, n))| format!("{t} ({ty}, {n})"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    if let Some(t) = given {
+        return match topics.get(t) {
+            Some((ty, n)) if ok(ty) => Ok(TopicUse {
+                topic: t.into(),
+                type_name: ty.clone(),
+                messages: *n,
+            }),
+            Some((ty, _)) => Err(RecordingError::Topics(format!(
+                "{what} topic {t} is {ty}, not {types}"
+            ))),
+            None => Err(RecordingError::Topics(format!(
+                "no {what} topic {t} in the recording; its topics: {}",
+                listing()
+            ))),
+        };
+    }
+    let found: Vec<(&String, &(String, usize))> =
+        topics.iter().filter(|(_, (ty, _))| ok(ty)).collect();
+    match found.as_slice() {
+        [(t, (ty, n))] => Ok(TopicUse {
+            topic: (*t).clone(),
+            type_name: ty.clone(),
+            messages: *n,
+        }),
+        [] => Err(RecordingError::Topics(format!(
+            "no {what} topic ({types}) in the recording; its topics: {}",
+            listing()
+        ))),
+        _ => Err(RecordingError::Topics(format!(
+            "several {what} topics ({types}): {}; name one with --{what}-topic",
+            found
+                .iter()
+                .map(|(t, _)| t.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ))),
+    }
+}
+
+/// Calibrates from the recording at `path`: topics found (or checked), every radar and LiDAR
+/// message detected into a session of a store in `scratch`, positions paired by stillness,
+/// solved. `progress` is called with the messages handled so far and the total.
+pub async fn calibrate(
+    path: &Path,
+    c: &Calibrate,
+    scratch: &Path,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<CalibrateReport, RecordingError> {
+    let files = files(path)?;
+    let all = topics(&files).await?;
+    let radar = choose(
+        &all,
+        c.radar_topic.as_deref(),
+        "radar",
+        |t| ArrayKind::of_type(t).is_some(),
+        "std_msgs/msg/Int16MultiArray or Float32MultiArray",
+    )?;
+    let lidar = choose(
+        &all,
+        c.lidar_topic.as_deref(),
+        "lidar",
+        |t| t == POINTCLOUD2 || t == "sensor_msgs/PointCloud2",
+        POINTCLOUD2,
+    )?;
+    let store = crate::store::sqlite::SqliteStore::open(scratch)
+        .await
+        .map_err(SessionError::from)?;
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let manager = Manager::new(Arc::new(store), threads);
+    let session = manager
+        .create(CreateSession {
+            id: None,
+            station: "recording".into(),
+            vehicle: None,
+            radar: c.radar.clone(),
+            lidar: c.lidar.clone(),
+            solver: Default::default(),
+            pairing: Default::default(),
+            tolerances: Default::default(),
+            export: Default::default(),
+            rx_calibration_from: None,
+        })
+        .await?;
+    let total = radar.messages + lidar.messages;
+    let kind = ArrayKind::of_type(&radar.type_name).expect("checked by choose");
+    let limits = ScanLimits::for_body_limit(c.max_message_bytes);
+    let mut rx = stream(files);
+    let (mut done, mut index) = (0usize, BTreeMap::<String, usize>::new());
+    while let Some(m) = rx.recv().await {
+        let m = m?;
+        let is_radar = m.topic == radar.topic;
+        if !is_radar && m.topic != lidar.topic {
+            continue;
+        }
+        let i = {
+            let e = index.entry(m.topic.clone()).or_default();
+            *e += 1;
+            *e - 1
+        };
+        let log_time_s = m.log_time_ns as f64 * 1e-9;
+        let fail = |message: String| RecordingError::Message {
+            topic: m.topic.clone(),
+            index: i,
+            log_time_s,
+            message,
+        };
+        let bytes = m.data.len() as u64;
+        if is_radar {
+            let array = cdr::decode_multiarray(&m.data, kind)
+                .and_then(|a| a.to_cube_array())
+                .map_err(|e| fail(e.to_string()))?;
+            let want = c.radar.cube_shape();
+            if array.shape != want {
+                return Err(fail(format!(
+                    "a cube of {:?} (antennas, chirps, samples), but the radar config has {want:?}",
+                    array.shape
+                )));
+            }
+            let frame = FrameMeta {
+                bytes,
+                media_type: radar.type_name.clone(),
+                dtype: Some(array.data.dtype_name().to_string()),
+                shape: array.shape.clone(),
+            };
+            let meta = UploadMeta {
+                timestamp_s: Some(log_time_s),
+                ..Default::default()
+            };
+            manager
+                .record_radar(&session, array, frame, &meta)
+                .await
+                .map_err(|e| fail(e.to_string()))?;
+        } else {
+            let stamp = cdr::decode_pointcloud2(&m.data)
+                .map(|p| p.stamp_sec as f64 + p.stamp_nanosec as f64 * 1e-9)
+                .map_err(|e| fail(e.to_string()))?;
+            let data = m.data;
+            let (cloud, frame) = manager
+                .run_dsp(move || ingest::decode_scan(&data, ScanFormat::PointCloud2Cdr, limits))
+                .await?
+                .map_err(|e| fail(e.to_string()))?;
+            let meta = UploadMeta {
+                timestamp_s: Some(stamp),
+                ..Default::default()
+            };
+            manager
+                .record_lidar(&session, cloud, frame, &meta)
+                .await
+                .map_err(|e| fail(e.to_string()))?;
+        }
+        done += 1;
+        progress(done, total);
+    }
+    let positions = manager.correspondences(&session).await?;
+    let solution = manager.solve(&session, &c.solve).await?;
+    let topics = all
+        .into_iter()
+        .map(|(topic, (type_name, messages))| TopicUse {
+            topic,
+            type_name,
+            messages,
+        })
+        .collect();
+    manager.close();
+    Ok(CalibrateReport {
+        radar_topic: radar,
+        lidar_topic: lidar,
+        topics,
+        positions,
+        solution,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recordings_are_folders_of_one_storage_or_single_files() {
+        let dir = std::env::temp_dir().join(format!("caltag-rec-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        assert!(
+            files(&dir)
+                .unwrap_err()
+                .to_string()
+                .contains("no .mcap or .db3")
+        );
+        std::fs::write(dir.join("b_1.mcap"), b"").unwrap();
+        std::fs::write(dir.join("b_0.mcap"), b"").unwrap();
+        std::fs::write(dir.join("metadata.yaml"), b"").unwrap();
+        assert_eq!(
+            files(&dir).unwrap(),
+            Files::Mcap(vec![dir.join("b_0.mcap"), dir.join("b_1.mcap")])
+        );
+        std::fs::write(dir.join("b_0.db3"), b"").unwrap();
+        assert!(files(&dir).unwrap_err().to_string().contains("one storage"));
+        assert!(
+            files(&dir.join("metadata.yaml"))
+                .unwrap_err()
+                .to_string()
+                .contains("not a recording")
+        );
+        assert!(files(&dir.join("missing")).is_err());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+}

@@ -1,0 +1,259 @@
+//! `caltag calibrate` on ROS 2 recordings: bags written by the Python `rosbags` package in both
+//! storages (MCAP and sqlite3), one written from Rust with the `mcap` crate (zstd chunks), and
+//! the errors a user's bag can cause (truncated, unknown topic, wrong type, a cube that does not
+//! match the radar config).
+
+use crate::common;
+use caltag::formats::{cdr, npy};
+use caltag::lidar::PointCloud;
+use caltag::sim::lidar::LidarSim;
+use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const RADAR_TOPIC: &str = "/radar/adc_cube";
+const LIDAR_TOPIC: &str = "/lidar/points";
+
+struct Recorded {
+    pose: Pose2,
+    dir: PathBuf,
+    /// (kind, t_ns, file) in recording order.
+    messages: Vec<(&'static str, u64, PathBuf)>,
+}
+
+/// A station run as a vehicle records it: the tag held still at 9 places in the cluttered
+/// hall for 1.5 s each (radar frames every 0.5 s, LiDAR scans every 0.25 s), carried for 3 s
+/// between places. A place whose first scan alone shows too little of the board still pairs:
+/// the dwell's later scans find it, and the overlap with the radar's frames stays over the
+/// 1 s `pairing.dwell_s`.
+fn station_run(tag: &str) -> Recorded {
+    let dir = std::env::temp_dir().join(format!("caltag-bag-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let pose = Pose2::new(0.1, -0.06, 3f64.to_radians());
+    let mut rsim = RadarSim::paper();
+    rsim.pose = pose;
+    let lsim = LidarSim::default();
+    let mut messages = Vec::new();
+    let t0: u64 = 1_765_000_000_000_000_000;
+    for (k, p) in common::places(pose).into_iter().enumerate() {
+        let scene =
+            Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1])).facing([pose.x, pose.y]);
+        let start = t0 + k as u64 * 4_500_000_000;
+        let mut events: Vec<(&'static str, u64, PathBuf)> = Vec::new();
+        for f in 0..4u64 {
+            let file = dir.join(format!("r{k}_{f}.npy"));
+            let frame = rsim.simulate(&scene, 100 * k as u64 + f);
+            std::fs::write(&file, npy::write(&frame.to_npy())).unwrap();
+            events.push(("radar", start + f * 500_000_000, file));
+        }
+        for j in 0..7u64 {
+            let file = dir.join(format!("l{k}_{j}.npy"));
+            let scan = lsim.simulate(&scene, 1000 * k as u64 + j);
+            let cloud = PointCloud::new(scan.cloud.points.clone(), None).unwrap();
+            std::fs::write(&file, npy::write(&cloud.to_npy())).unwrap();
+            events.push(("lidar", start + j * 250_000_000, file));
+        }
+        events.sort_by_key(|e| e.1);
+        messages.extend(events);
+    }
+    Recorded {
+        pose,
+        dir,
+        messages,
+    }
+}
+
+fn write_manifest(r: &Recorded) -> PathBuf {
+    let m = serde_json::json!({
+        "radar_topic": RADAR_TOPIC,
+        "lidar_topic": LIDAR_TOPIC,
+        "messages": r.messages.iter().map(|(kind, t, file)| serde_json::json!({
+            "kind": kind, "t_ns": t, "file": file.file_name().unwrap().to_str().unwrap(),
+        })).collect::<Vec<_>>(),
+    });
+    let path = r.dir.join("manifest.json");
+    std::fs::write(&path, serde_json::to_vec(&m).unwrap()).unwrap();
+    path
+}
+
+/// The same run written from Rust: the `mcap` crate's writer, zstd-compressed chunks, our CDR
+/// encoders (the messages rosbags would serialise).
+fn write_mcap_from_rust(r: &Recorded, out: &Path) {
+    let file = std::io::BufWriter::new(std::fs::File::create(out).unwrap());
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .profile("ros2")
+        .create(file)
+        .unwrap();
+    let empty = Default::default();
+    let rs = w
+        .add_schema("std_msgs/msg/Int16MultiArray", "ros2msg", b"")
+        .unwrap();
+    let ls = w
+        .add_schema("sensor_msgs/msg/PointCloud2", "ros2msg", b"")
+        .unwrap();
+    let rc = w.add_channel(rs, RADAR_TOPIC, "cdr", &empty).unwrap();
+    let lc = w.add_channel(ls, LIDAR_TOPIC, "cdr", &empty).unwrap();
+    for (seq, (kind, t, file)) in r.messages.iter().enumerate() {
+        let a = npy::read(&std::fs::read(file).unwrap()).unwrap();
+        let (channel, data) = if *kind == "radar" {
+            let npy::NpyData::I16(v) = &a.data else {
+                panic!("int16 frames")
+            };
+            let dims = [
+                ("antennas", a.shape[0] as u32),
+                ("chirps", a.shape[1] as u32),
+                ("samples", a.shape[2] as u32),
+            ];
+            (rc, cdr::encode_int16_multiarray(&dims, v))
+        } else {
+            let cloud = PointCloud::from_npy(a).unwrap();
+            let mut msg = cdr::cloud_message(&cloud.points, None, 16, false);
+            msg.stamp_sec = (t / 1_000_000_000) as i32;
+            msg.stamp_nanosec = (t % 1_000_000_000) as u32;
+            (lc, cdr::encode_pointcloud2(&msg, false))
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: seq as u32,
+            log_time: *t,
+            publish_time: *t,
+        };
+        w.write_to_known_channel(&header, &data).unwrap();
+    }
+    w.finish().unwrap();
+}
+
+fn caltag(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_caltag"))
+        .args(args)
+        .output()
+        .expect("run caltag")
+}
+
+fn calibrate(recording: &Path, dir: &Path, extra: &[&str]) -> std::process::Output {
+    let radar = dir.join("radar.json");
+    if !radar.exists() {
+        std::fs::write(
+            &radar,
+            serde_json::to_vec(&caltag::radar::RadarConfig::paper()).unwrap(),
+        )
+        .unwrap();
+    }
+    let mut args = vec![
+        "calibrate",
+        recording.to_str().unwrap(),
+        "--radar-config",
+        radar.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    caltag(&args)
+}
+
+fn check_solved(out: &std::process::Output, pose: Pose2, what: &str) {
+    assert!(
+        out.status.success(),
+        "{what}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let positions = v["positions"].as_array().unwrap();
+    let both = positions
+        .iter()
+        .filter(|p| p["radar"].is_object() && p["lidar"].is_object())
+        .count();
+    assert_eq!(both, 9, "{what}: positions {}", v["positions"]);
+    // Each position keeps the frames inside its radar–LiDAR overlap: all 4, or 3 where the
+    // dwell's first scan alone did not show the board (pairing.min_frames is 3).
+    for p in positions {
+        let frames = p["radar"]["frames"].as_u64().unwrap_or(0);
+        assert!((3..=4).contains(&frames), "{what}: {p}");
+    }
+    assert_eq!(v["radar_topic"]["topic"], RADAR_TOPIC);
+    assert_eq!(v["lidar_topic"]["messages"], 63);
+    let (terr, yerr) = common::pose_error(&v["solution"], pose);
+    println!(
+        "{what}: 9 positions, extrinsic off by {:.2} mm, {yerr:.4}°",
+        terr * 1e3
+    );
+    common::assert_pose(terr, yerr, &v["solution"]);
+}
+
+/// Bags from rosbags in both storages and one from the `mcap` crate calibrate the station; the
+/// errors name the file, the topic and the message.
+#[test]
+fn recordings_from_rosbags_and_from_rust_calibrate_and_their_faults_are_named() {
+    let python = crate::interop::python_with("rosbags, numpy");
+    let r = station_run("rec");
+    let manifest = write_manifest(&r);
+    for storage in ["mcap", "sqlite3"] {
+        let out_dir = r.dir.join(format!("bag_{storage}"));
+        let o = Command::new(&python)
+            .args([
+                Path::new(env!("CARGO_MANIFEST_DIR"))
+                    .join("tests/interop/write_bag.py")
+                    .to_str()
+                    .unwrap(),
+                manifest.to_str().unwrap(),
+                out_dir.to_str().unwrap(),
+                storage,
+            ])
+            .output()
+            .unwrap();
+        assert!(
+            o.status.success(),
+            "write_bag.py {storage}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        check_solved(
+            &calibrate(&out_dir, &r.dir, &[]),
+            r.pose,
+            &format!("rosbags {storage}"),
+        );
+    }
+    let rust = r.dir.join("rust.mcap");
+    write_mcap_from_rust(&r, &rust);
+    check_solved(
+        &calibrate(&rust, &r.dir, &[]),
+        r.pose,
+        "mcap crate, zstd chunks",
+    );
+
+    let err = |out: std::process::Output| {
+        assert!(!out.status.success());
+        let e = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(e.trim().lines().count(), 1, "one line: {e}");
+        e
+    };
+    // Truncated: the reader reports the file.
+    let bytes = std::fs::read(&rust).unwrap();
+    let cut = r.dir.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let e = err(calibrate(&cut, &r.dir, &[]));
+    assert!(e.contains("cut.mcap"), "{e}");
+    // A topic not in the bag, and one of the wrong type.
+    let e = err(calibrate(&rust, &r.dir, &["--radar-topic", "/radar/none"]));
+    assert!(e.contains("/radar/none") && e.contains(LIDAR_TOPIC), "{e}");
+    let e = err(calibrate(&rust, &r.dir, &["--lidar-topic", RADAR_TOPIC]));
+    assert!(
+        e.contains("Int16MultiArray") && e.contains("PointCloud2"),
+        "{e}"
+    );
+    // A cube that does not match the radar config: the topic and message are named.
+    let mut other = caltag::radar::RadarConfig::paper();
+    other.chirps_per_frame = 64;
+    let other_dir = r.dir.join("other");
+    std::fs::create_dir_all(&other_dir).unwrap();
+    std::fs::write(
+        other_dir.join("radar.json"),
+        serde_json::to_vec(&other).unwrap(),
+    )
+    .unwrap();
+    let e = err(calibrate(&rust, &other_dir, &[]));
+    assert!(
+        e.contains(RADAR_TOPIC) && e.contains("message 0") && e.contains("[8, 64, 992]"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&r.dir);
+}
