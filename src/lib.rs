@@ -18,7 +18,8 @@
 //!   correspondences, solves, exports, station leases — and its error vocabulary.
 //! - `config`: the service's settings (file, environment, flags) and their bounds.
 //! - `api`: the two doors, `api::http` (axum) and `api::zenoh`, which never use each other.
-//! - `server`: `run(config, listener, shutdown)`, both doors over one manager.
+//! - `server`: `run(config, listener, shutdown)`, both doors over one manager; `replay`, a
+//!   client that sends a recording into a live session over either door.
 //!
 //! The core is synchronous and does no I/O; the service lives behind the `service` feature.
 //! `layers` (a unit test) checks the order on the source.
@@ -36,6 +37,8 @@ pub mod experiment;
 pub mod formats;
 pub mod lidar;
 pub mod radar;
+#[cfg(all(feature = "service", feature = "cli"))]
+pub mod replay;
 #[cfg(feature = "cli")]
 pub mod report;
 #[cfg(feature = "service")]
@@ -64,7 +67,7 @@ mod layers {
         &["session"],
         &["config"],
         &["api"],
-        &["server", "report"],
+        &["server", "report", "replay"],
     ];
 
     fn layer(module: &str) -> Option<usize> {

@@ -91,6 +91,35 @@ enum Command {
         #[arg(long)]
         options: Option<PathBuf>,
     },
+    /// Send a recording's radar cubes and LiDAR scans into a live session, losing nothing:
+    /// over HTTP (each upload acknowledged, retried with its Idempotency-Key) or Zenoh (blocking
+    /// congestion control, each detection awaited).
+    #[cfg(feature = "service")]
+    Replay {
+        recording: PathBuf,
+        /// The service's base URL, e.g. http://127.0.0.1:8080 (with --session).
+        #[arg(long, conflicts_with = "zenoh", requires = "session")]
+        http: Option<String>,
+        /// The session id (HTTP).
+        #[arg(long)]
+        session: Option<String>,
+        /// A station's bearer token (HTTP).
+        #[arg(long)]
+        token: Option<String>,
+        /// A Zenoh endpoint to connect to, e.g. tcp/127.0.0.1:7447 (with --key).
+        #[arg(long, requires = "key")]
+        zenoh: Option<String>,
+        /// The session's key, caltag/<station>/<session> (Zenoh).
+        #[arg(long)]
+        key: Option<String>,
+        /// 1 for the recording's pace, N for N times faster, max for as fast as acknowledged.
+        #[arg(long, default_value = "1")]
+        rate: String,
+        #[arg(long)]
+        radar_topic: Option<String>,
+        #[arg(long)]
+        lidar_topic: Option<String>,
+    },
     /// Reproduce the paper's experiments on the simulator.
     Experiment {
         /// Which experiment (all runs every one).
@@ -871,6 +900,90 @@ fn calibrate(
     Ok(ExitCode::SUCCESS)
 }
 
+#[cfg(feature = "service")]
+struct ReplayTo {
+    http: Option<String>,
+    session: Option<String>,
+    token: Option<String>,
+    zenoh: Option<String>,
+    key: Option<String>,
+}
+
+#[cfg(feature = "service")]
+fn replay(
+    recording: &Path,
+    to: ReplayTo,
+    rate: &str,
+    radar_topic: Option<&str>,
+    lidar_topic: Option<&str>,
+) -> Result<ExitCode> {
+    use caltag::replay::{Pace, Target, replay};
+    let pace = match rate {
+        "max" => Pace(None),
+        r => match r.parse::<f64>() {
+            Ok(v) if v.is_finite() && v > 0.0 => Pace(Some(v)),
+            _ => bail!("--rate must be a positive number or max, not {r}"),
+        },
+    };
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "replay [{bar:40}] {pos}/{len} messages acknowledged, {elapsed_precise}",
+        )
+        .expect("valid template")
+        .progress_chars("=> "),
+    );
+    let report = runtime.block_on(async {
+        let target = match (to.http, to.zenoh) {
+            (Some(base), None) => Target::Http {
+                base,
+                session: to.session.context("--http needs --session")?,
+                token: to.token,
+            },
+            (None, Some(endpoint)) => {
+                let config = caltag::api::zenoh::zenoh_config(&caltag::config::ZenohConfig {
+                    mode: "client".into(),
+                    listen: vec![],
+                    connect: vec![endpoint.clone()],
+                    ..Default::default()
+                })?;
+                let session = zenoh::open(config)
+                    .await
+                    .map_err(|e| anyhow::anyhow!("zenoh {endpoint}: {e}"))?;
+                Target::Zenoh {
+                    session,
+                    key: to.key.context("--zenoh needs --key")?,
+                }
+            }
+            _ => bail!(
+                "pass --http URL --session ID, or --zenoh ENDPOINT --key caltag/STATION/SESSION"
+            ),
+        };
+        let r = replay(
+            recording,
+            &target,
+            radar_topic,
+            lidar_topic,
+            pace,
+            &|done, total| {
+                bar.set_length(total as u64);
+                bar.set_position(done as u64);
+            },
+        )
+        .await?;
+        if let Target::Zenoh { session, .. } = target {
+            let _ = session.close().await;
+        }
+        Ok::<_, anyhow::Error>(r)
+    });
+    bar.finish_and_clear();
+    println!("{}", serde_json::to_string_pretty(&report?)?);
+    Ok(ExitCode::SUCCESS)
+}
+
 /// SIGINT or SIGTERM.
 #[cfg(feature = "service")]
 async fn shutdown_signal() {
@@ -999,6 +1112,30 @@ fn run() -> Result<ExitCode> {
             radar_topic,
             lidar_topic,
             options.as_deref(),
+        ),
+        #[cfg(feature = "service")]
+        Command::Replay {
+            recording,
+            http,
+            session,
+            token,
+            zenoh,
+            key,
+            rate,
+            radar_topic,
+            lidar_topic,
+        } => replay(
+            &recording,
+            ReplayTo {
+                http,
+                session,
+                token,
+                zenoh,
+                key,
+            },
+            &rate,
+            radar_topic.as_deref(),
+            lidar_topic.as_deref(),
         ),
         Command::Solve {
             pairs,

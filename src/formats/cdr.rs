@@ -146,7 +146,7 @@ pub enum CdrError {
 }
 
 /// Largest radar cube a MultiArray may carry, as the detector accepts (antennas × chirps ×
-/// samples, [`crate::radar::config::MAX_CUBE_SAMPLES`]), complex samples counted as two.
+/// samples, the radar config's `MAX_CUBE_SAMPLES`), complex samples counted as two.
 pub const MAX_ARRAY_VALUES: u64 = 2 << 26;
 
 /// A decoded `std_msgs/msg/Int16MultiArray` or `Float32MultiArray`.

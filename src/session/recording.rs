@@ -241,7 +241,7 @@ pub async fn topics(files: &Files) -> Result<BTreeMap<String, (String, usize)>, 
 
 /// The topic of `what` among `topics`: the one given (it must exist and have a type `ok`
 /// accepts), else the only one of such a type.
-fn choose(
+pub(crate) fn choose(
     topics: &BTreeMap<String, (String, usize)>,
     given: Option<&str>,
     what: &str,
@@ -294,6 +294,74 @@ fn choose(
     }
 }
 
+/// The radar and LiDAR topics of a recording, and each message's index on its topic.
+pub(crate) struct Picked {
+    pub radar: TopicUse,
+    pub lidar: TopicUse,
+    pub kind: ArrayKind,
+    seen: BTreeMap<String, usize>,
+}
+
+impl Picked {
+    pub(crate) fn new(
+        all: &BTreeMap<String, (String, usize)>,
+        radar_topic: Option<&str>,
+        lidar_topic: Option<&str>,
+    ) -> Result<Picked, RecordingError> {
+        let radar = choose(
+            all,
+            radar_topic,
+            "radar",
+            |t| ArrayKind::of_type(t).is_some(),
+            "std_msgs/msg/Int16MultiArray or Float32MultiArray",
+        )?;
+        let lidar = choose(
+            all,
+            lidar_topic,
+            "lidar",
+            |t| t == POINTCLOUD2 || t == "sensor_msgs/PointCloud2",
+            POINTCLOUD2,
+        )?;
+        let kind = ArrayKind::of_type(&radar.type_name).expect("checked by choose");
+        Ok(Picked {
+            radar,
+            lidar,
+            kind,
+            seen: BTreeMap::new(),
+        })
+    }
+
+    /// `Some((is_radar, index on its topic))` for a message of the two topics.
+    pub(crate) fn classify(&mut self, m: &BagMessage) -> Option<(bool, usize)> {
+        let is_radar = m.topic == self.radar.topic;
+        if !is_radar && m.topic != self.lidar.topic {
+            return None;
+        }
+        let e = self.seen.entry(m.topic.clone()).or_default();
+        *e += 1;
+        Some((is_radar, *e - 1))
+    }
+
+    pub(crate) fn total(&self) -> usize {
+        self.radar.messages + self.lidar.messages
+    }
+}
+
+/// An error about message `index` of `topic`, logged at `log_time_ns`.
+pub(crate) fn message_error(
+    topic: &str,
+    log_time_ns: u64,
+    index: usize,
+    message: String,
+) -> RecordingError {
+    RecordingError::Message {
+        topic: topic.to_string(),
+        index,
+        log_time_s: log_time_ns as f64 * 1e-9,
+        message,
+    }
+}
+
 /// Calibrates from the recording at `path`: topics found (or checked), every radar and LiDAR
 /// message detected into a session of a store in `scratch`, positions paired by stillness,
 /// solved. `progress` is called with the messages handled so far and the total.
@@ -305,20 +373,7 @@ pub async fn calibrate(
 ) -> Result<CalibrateReport, RecordingError> {
     let files = files(path)?;
     let all = topics(&files).await?;
-    let radar = choose(
-        &all,
-        c.radar_topic.as_deref(),
-        "radar",
-        |t| ArrayKind::of_type(t).is_some(),
-        "std_msgs/msg/Int16MultiArray or Float32MultiArray",
-    )?;
-    let lidar = choose(
-        &all,
-        c.lidar_topic.as_deref(),
-        "lidar",
-        |t| t == POINTCLOUD2 || t == "sensor_msgs/PointCloud2",
-        POINTCLOUD2,
-    )?;
+    let mut picked = Picked::new(&all, c.radar_topic.as_deref(), c.lidar_topic.as_deref())?;
     let store = crate::store::sqlite::SqliteStore::open(scratch)
         .await
         .map_err(SessionError::from)?;
@@ -338,32 +393,20 @@ pub async fn calibrate(
             rx_calibration_from: None,
         })
         .await?;
-    let total = radar.messages + lidar.messages;
-    let kind = ArrayKind::of_type(&radar.type_name).expect("checked by choose");
+    let total = picked.total();
     let limits = ScanLimits::for_body_limit(c.max_message_bytes);
     let mut rx = stream(files);
-    let (mut done, mut index) = (0usize, BTreeMap::<String, usize>::new());
+    let mut done = 0usize;
     while let Some(m) = rx.recv().await {
         let m = m?;
-        let is_radar = m.topic == radar.topic;
-        if !is_radar && m.topic != lidar.topic {
+        let Some((is_radar, i)) = picked.classify(&m) else {
             continue;
-        }
-        let i = {
-            let e = index.entry(m.topic.clone()).or_default();
-            *e += 1;
-            *e - 1
         };
         let log_time_s = m.log_time_ns as f64 * 1e-9;
-        let fail = |message: String| RecordingError::Message {
-            topic: m.topic.clone(),
-            index: i,
-            log_time_s,
-            message,
-        };
+        let fail = |message: String| message_error(&m.topic, m.log_time_ns, i, message);
         let bytes = m.data.len() as u64;
         if is_radar {
-            let array = cdr::decode_multiarray(&m.data, kind)
+            let array = cdr::decode_multiarray(&m.data, picked.kind)
                 .and_then(|a| a.to_cube_array())
                 .map_err(|e| fail(e.to_string()))?;
             let want = c.radar.cube_shape();
@@ -375,7 +418,7 @@ pub async fn calibrate(
             }
             let frame = FrameMeta {
                 bytes,
-                media_type: radar.type_name.clone(),
+                media_type: picked.radar.type_name.clone(),
                 dtype: Some(array.data.dtype_name().to_string()),
                 shape: array.shape.clone(),
             };
@@ -420,8 +463,8 @@ pub async fn calibrate(
         .collect();
     manager.close();
     Ok(CalibrateReport {
-        radar_topic: radar,
-        lidar_topic: lidar,
+        radar_topic: picked.radar,
+        lidar_topic: picked.lidar,
         topics,
         positions,
         solution,

@@ -184,28 +184,9 @@ fn check_solved(out: &std::process::Output, pose: Pose2, what: &str) {
 /// errors name the file, the topic and the message.
 #[test]
 fn recordings_from_rosbags_and_from_rust_calibrate_and_their_faults_are_named() {
-    let python = crate::interop::python_with("rosbags, numpy");
     let r = station_run("rec");
-    let manifest = write_manifest(&r);
     for storage in ["mcap", "sqlite3"] {
-        let out_dir = r.dir.join(format!("bag_{storage}"));
-        let o = Command::new(&python)
-            .args([
-                Path::new(env!("CARGO_MANIFEST_DIR"))
-                    .join("tests/interop/write_bag.py")
-                    .to_str()
-                    .unwrap(),
-                manifest.to_str().unwrap(),
-                out_dir.to_str().unwrap(),
-                storage,
-            ])
-            .output()
-            .unwrap();
-        assert!(
-            o.status.success(),
-            "write_bag.py {storage}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
+        let out_dir = rosbags_bag(&r, storage);
         check_solved(
             &calibrate(&out_dir, &r.dir, &[]),
             r.pose,
@@ -255,5 +236,147 @@ fn recordings_from_rosbags_and_from_rust_calibrate_and_their_faults_are_named() 
         e.contains(RADAR_TOPIC) && e.contains("message 0") && e.contains("[8, 64, 992]"),
         "{e}"
     );
+    let _ = std::fs::remove_dir_all(&r.dir);
+}
+
+/// The run written by rosbags (`tests/interop/write_bag.py`) in `storage` (mcap or sqlite3).
+fn rosbags_bag(r: &Recorded, storage: &str) -> PathBuf {
+    let python = crate::interop::python_with("rosbags, numpy");
+    let manifest = write_manifest(r);
+    let out_dir = r.dir.join(format!("bag_{storage}"));
+    let o = Command::new(&python)
+        .args([
+            Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("tests/interop/write_bag.py")
+                .to_str()
+                .unwrap(),
+            manifest.to_str().unwrap(),
+            out_dir.to_str().unwrap(),
+            storage,
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        o.status.success(),
+        "write_bag.py {storage}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    out_dir
+}
+
+/// `caltag replay` into a live `caltag serve`, as fast as acknowledged, over HTTP and over
+/// Zenoh: every message of the bag is stored once (99 detections, no timestamp twice; the
+/// issue's Zenoh replay at full speed lost 14 of 24 scans to the drop-oldest queue), and the
+/// session solves as the offline calibration does.
+#[test]
+fn a_replay_over_http_and_over_zenoh_loses_nothing() {
+    let r = station_run("replay");
+    let bag = rosbags_bag(&r, "mcap");
+    let socket = common::zenoh_socket("replay");
+    let data = r.dir.join("data");
+    let server = common::spawn_server(
+        &[
+            "serve",
+            "--listen",
+            "127.0.0.1:0",
+            "--data",
+            data.to_str().unwrap(),
+            "--zenoh-listen",
+            &socket,
+        ],
+        &[("CALTAG_DSP_THREADS", "2")],
+        &r.dir.join("serve.log"),
+    );
+    let addr = server.1;
+    let create = |id: &str| {
+        let body = serde_json::to_vec(&serde_json::json!({
+            "id": id, "station": "eol-9", "radar": caltag::radar::RadarConfig::paper(),
+        }))
+        .unwrap();
+        let (s, v) = common::http(
+            addr,
+            "POST",
+            "/v1/sessions",
+            &[("content-type", "application/json")],
+            &body,
+        )
+        .unwrap();
+        assert_eq!(s, 201, "{v}");
+    };
+    for (id, door) in [("via-http", "http"), ("via-zenoh", "zenoh")] {
+        create(id);
+        let url = format!("http://{addr}");
+        let key = format!("caltag/eol-9/{id}");
+        let args: Vec<&str> = if door == "http" {
+            vec![
+                "replay",
+                bag.to_str().unwrap(),
+                "--http",
+                &url,
+                "--session",
+                id,
+                "--rate",
+                "max",
+            ]
+        } else {
+            vec![
+                "replay",
+                bag.to_str().unwrap(),
+                "--zenoh",
+                &socket,
+                "--key",
+                &key,
+                "--rate",
+                "max",
+            ]
+        };
+        let out = caltag(&args);
+        assert!(
+            out.status.success(),
+            "{door}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert_eq!(report["acknowledged"], 99, "{door}: {report}");
+        let (s, d) = common::http(
+            addr,
+            "GET",
+            &format!("/v1/sessions/{id}/detections"),
+            &[],
+            &[],
+        )
+        .unwrap();
+        assert_eq!(s, 200);
+        let stamps: std::collections::BTreeSet<(String, u64)> = d
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| {
+                (
+                    x["sensor"].as_str().unwrap_or_default().to_string(),
+                    x["timestamp_s"].as_f64().unwrap().to_bits(),
+                )
+            })
+            .collect();
+        assert_eq!(d.as_array().unwrap().len(), 99, "{door}: stored");
+        assert_eq!(stamps.len(), 99, "{door}: a message stored twice");
+        let (s, sol) = common::http(
+            addr,
+            "POST",
+            &format!("/v1/sessions/{id}/solve"),
+            &[("content-type", "application/json")],
+            b"{}",
+        )
+        .unwrap();
+        assert_eq!(s, 200, "{sol}");
+        let (terr, yerr) = common::pose_error(&sol, r.pose);
+        println!(
+            "replay over {door}: 99 of 99 stored, retries {}, extrinsic off by {:.2} mm, {yerr:.4}°",
+            report["retries"],
+            terr * 1e3
+        );
+        common::assert_pose(terr, yerr, &sol);
+    }
+    drop(server);
     let _ = std::fs::remove_dir_all(&r.dir);
 }
