@@ -74,6 +74,7 @@ enum Command {
     /// Positions by stillness, as the service pairs uploads without a position.
     #[cfg(feature = "service")]
     Calibrate {
+        /// A rosbag2 folder, or one .mcap or .db3 file.
         recording: PathBuf,
         /// The radar's config (JSON), as for a session.
         #[arg(long)]
@@ -96,6 +97,7 @@ enum Command {
     /// congestion control, each detection awaited).
     #[cfg(feature = "service")]
     Replay {
+        /// A rosbag2 folder, or one .mcap or .db3 file.
         recording: PathBuf,
         /// The service's base URL, e.g. http://127.0.0.1:8080 (with --session).
         #[arg(long, conflicts_with = "zenoh", requires = "session")]
@@ -115,8 +117,10 @@ enum Command {
         /// 1 for the recording's pace, N for N times faster, max for as fast as acknowledged.
         #[arg(long, default_value = "1")]
         rate: String,
+        /// The radar topic; found by type when there is one.
         #[arg(long)]
         radar_topic: Option<String>,
+        /// The LiDAR topic; found by type when there is one.
         #[arg(long)]
         lidar_topic: Option<String>,
     },
