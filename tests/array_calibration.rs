@@ -53,9 +53,10 @@ fn capture(
     let lsim = LidarSim::default();
     let lcfg = LidarConfig::default();
     let mut pairs = Vec::new();
-    for k in 0..n {
-        let az = (-span_deg + 2.0 * span_deg * k as f64 / (n - 1) as f64).to_radians();
-        let r = 3.0 + 7.0 * ((k * 7) % n) as f64 / (n - 1) as f64;
+    for (k, (az, r)) in caltag::sim::scenes::fan(n, span_deg)
+        .into_iter()
+        .enumerate()
+    {
         let p = POSE.to_scene([r * az.cos(), r * az.sin()]);
         let scene =
             Scene::preset(SceneKind::Open, Target::tag(p[0], p[1])).facing([POSE.x, POSE.y]);

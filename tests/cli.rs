@@ -558,10 +558,7 @@ fn solve_calibrates_the_array_on_top_of_a_drifted_factory_calibration() {
     let det = TagDetector::new(&factory).unwrap();
     let lsim = LidarSim::default();
     let mut pairs = Vec::new();
-    let n = 18;
-    for k in 0..n {
-        let az = (-55.0 + 110.0 * k as f64 / (n - 1) as f64).to_radians();
-        let r = 3.0 + 7.0 * ((k * 7) % n) as f64 / (n - 1) as f64;
+    for (k, (az, r)) in caltag::sim::scenes::fan(18, 55.0).into_iter().enumerate() {
         let p = pose.to_scene([r * az.cos(), r * az.sin()]);
         let scene =
             Scene::preset(SceneKind::Open, Target::tag(p[0], p[1])).facing([pose.x, pose.y]);

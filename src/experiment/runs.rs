@@ -620,10 +620,9 @@ type ArrayRun = (Option<RunResult>, Option<RunResult>, bool);
 /// Places of the array experiment: `n` azimuths evenly over ±`span_deg` of the radar's
 /// boresight, ranges 3–10 m interleaved, each nudged outwards until clear and in view.
 fn fan(empty: &Scene, radar: &Pose2, n: usize, span_deg: f64) -> Vec<[f64; 2]> {
-    (0..n)
-        .map(|k| {
-            let az = (-span_deg + 2.0 * span_deg * k as f64 / (n - 1) as f64).to_radians();
-            let mut r = 3.0 + 7.0 * ((k * 7) % n) as f64 / (n - 1) as f64;
+    crate::sim::scenes::fan(n, span_deg)
+        .into_iter()
+        .map(|(az, mut r)| {
             let mut p = radar.to_scene([r * az.cos(), r * az.sin()]);
             while !(empty.is_clear(p, 0.6)
                 && empty.has_clear_view([0.0, 0.0], p, 0.2)

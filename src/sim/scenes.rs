@@ -551,6 +551,21 @@ impl Scene {
 }
 
 /// Distance between segments ab and cd in the plane (0 when they cross).
+/// `n` (≥ 2) places spread evenly over ±`span_deg` of a radar's boresight at 3–10 m, the ranges
+/// interleaved (place k at the (7k mod n)-th range) so that azimuth and range do not go
+/// together: (azimuth rad, range m) in the radar's frame. The geometry array self-calibration
+/// needs (wide azimuths) and its narrow counterpart.
+pub fn fan(n: usize, span_deg: f64) -> Vec<(f64, f64)> {
+    let last = (n.max(2) - 1) as f64;
+    (0..n)
+        .map(|k| {
+            let az = (-span_deg + 2.0 * span_deg * k as f64 / last).to_radians();
+            let r = 3.0 + 7.0 * ((k * 7) % n) as f64 / last;
+            (az, r)
+        })
+        .collect()
+}
+
 pub fn segments_distance(a: [f64; 2], b: [f64; 2], c: [f64; 2], d: [f64; 2]) -> f64 {
     let orient = |p: [f64; 2], q: [f64; 2], r: [f64; 2]| {
         (q[0] - p[0]) * (r[1] - p[1]) - (q[1] - p[1]) * (r[0] - p[0])
