@@ -1382,6 +1382,9 @@ components:
           oneOf:
           - $ref: '#/components/schemas/SideAggregate'
           - type: 'null'
+        lost:
+          $ref: '#/components/schemas/LostCounts'
+          description: Samples of each sensor lost at this position (arrived, dropped before detection).
         excluded:
           type: boolean
           description: Left out of solves (kept for the record).
@@ -1520,6 +1523,7 @@ components:
       oneOf:
       - $ref: '#/components/schemas/TagOutcome'
       - $ref: '#/components/schemas/LidarOutcome'
+      - $ref: '#/components/schemas/Lost'
       description: |-
         The detector output kept with a detection: the radar's or the LiDAR's. Sent as the
         outcome itself; the store reads it back by the record's sensor ([`DetectionDetail::stored`]).
@@ -2190,6 +2194,44 @@ components:
       enum:
       - good
       - ambiguous
+    Lost:
+      oneOf:
+      - type: object
+        required:
+        - reason
+        - status
+        properties:
+          reason:
+            $ref: '#/components/schemas/LostReason'
+          idempotency_key:
+            type:
+            - string
+            - 'null'
+            description: 'The sample''s idempotency key: the same sample detected later makes up for it.'
+          status:
+            type: string
+            enum:
+            - lost
+      description: |-
+        A sample that arrived but was never detected on: kept so that a session can say which
+        positions lost data, rather than solve silently on fewer.
+    LostCounts:
+      type: object
+      description: Lost samples per sensor.
+      required:
+      - radar
+      - lidar
+      properties:
+        radar:
+          type: integer
+          minimum: 0
+        lidar:
+          type: integer
+          minimum: 0
+    LostReason:
+      type: string
+      enum:
+      - queue_full
     MeanStd:
       type: object
       required:
@@ -3115,6 +3157,11 @@ components:
           - integer
           - 'null'
           minimum: 0
+        max_positions_lost:
+          type:
+          - integer
+          - 'null'
+          minimum: 0
       additionalProperties: false
     Tolerances:
       type: object
@@ -3143,6 +3190,13 @@ components:
           type: integer
           description: Fewest inlier correspondences.
           default: 6
+          minimum: 0
+        max_positions_lost:
+          type: integer
+          description: |-
+            Most positions allowed to have lost a sensor's data in transit (`positions_lost`): 0
+            unless the station has accepted a loss it cannot make good.
+          default: 0
           minimum: 0
       additionalProperties: false
     Transform:

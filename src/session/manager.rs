@@ -12,11 +12,12 @@ use crate::radar::tag::TagWorkspace;
 use crate::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
 use crate::session::dwell::{Board, DwellCache, DwellRule, Merged};
 pub use crate::session::error::ErrorCode;
-use crate::session::pairing::{self, Correspondence};
+use crate::session::pairing::{self, Correspondence, Losses};
 use crate::session::solve::SolveOverrides;
 use crate::store::model::{
-    DetectionDetail, DetectionRecord, ExportConfig, Fence, FrameMeta, NewDetection, NewSession,
-    Override, PairingConfig, Sensor, Session, SessionConfig, SolutionRecord, Tolerances, Verdict,
+    Check, DetectionDetail, DetectionRecord, ExportConfig, Fence, FrameMeta, Lost, NewDetection,
+    NewSession, Override, PairingConfig, Sensor, Session, SessionConfig, SolutionRecord,
+    Tolerances, Verdict,
 };
 use crate::store::{Store, StoreError};
 use serde::{Deserialize, Serialize};
@@ -108,6 +109,8 @@ pub struct UploadMeta {
     pub idempotency_key: Option<String>,
     /// The station lease the write needs (Zenoh ingest, where replicas split the stations).
     pub fence: Option<Fence>,
+    /// When it reached the service, if it waited in a queue before this call (else now).
+    pub received_at_s: Option<f64>,
 }
 
 /// A stored solution as the APIs answer it.
@@ -460,7 +463,10 @@ impl Manager {
             scans: session.config.pairing.lidar_merge_scans,
             window_s: session.config.pairing.lidar_merge_window_s,
         };
-        let t_s = meta.timestamp_s.unwrap_or_else(crate::store::now_s);
+        let t_s = meta
+            .timestamp_s
+            .or(meta.received_at_s)
+            .unwrap_or_else(crate::store::now_s);
         let (dwell, id) = (self.dwell.clone(), session.id.clone());
         let (position, key) = (meta.position, meta.idempotency_key.clone());
         let outcome = self
@@ -522,17 +528,14 @@ impl Manager {
     ) -> Result<DetectionRecord, SessionError> {
         let record = self
             .store
-            .add_detection(NewDetection {
-                session_id: session.id.clone(),
+            .add_detection(new_detection(
+                session,
                 sensor,
-                position: meta.position,
-                timestamp_s: meta.timestamp_s,
+                meta,
                 xy_m,
                 detail,
-                frame: frame.clone(),
-                idempotency_key: meta.idempotency_key.clone(),
-                fence: meta.fence.clone(),
-            })
+                frame.clone(),
+            ))
             .await?;
         let outcome = record.detail.reason().unwrap_or("found");
         crate::telemetry::detection(sensor.as_str(), outcome);
@@ -548,6 +551,27 @@ impl Manager {
             )));
         }
         Ok(record)
+    }
+
+    /// Records a sample that arrived but was dropped before detection, so that pairing can
+    /// tell which position lost it. Stored under `lost:` + its key: the same sample lost
+    /// twice is one loss, and the sample itself can still be stored under its key.
+    pub async fn record_lost(
+        &self,
+        session: &Session,
+        sensor: Sensor,
+        meta: &UploadMeta,
+    ) -> Result<DetectionRecord, SessionError> {
+        check_timestamp(meta.timestamp_s)?;
+        let key = meta.idempotency_key.clone();
+        let detail = DetectionDetail::Lost(Lost::queue_full(key.clone()));
+        Ok(self
+            .store
+            .add_detection(NewDetection {
+                idempotency_key: key.map(|k| format!("lost:{k}")),
+                ..new_detection(session, sensor, meta, None, detail, FrameMeta::default())
+            })
+            .await?)
     }
 
     pub async fn detections(
@@ -567,9 +591,17 @@ impl Manager {
         &self,
         session: &Session,
     ) -> Result<Vec<Correspondence>, SessionError> {
+        Ok(self.pairing(session).await?.0)
+    }
+
+    /// Correspondences and the samples lost on the way to them.
+    pub async fn pairing(
+        &self,
+        session: &Session,
+    ) -> Result<(Vec<Correspondence>, Losses), SessionError> {
         let detections = self.store.list_detections(&session.id).await?;
         let overrides = self.store.list_overrides(&session.id).await?;
-        Ok(pairing::correspondences(
+        Ok(pairing::pair(
             &detections,
             &overrides,
             &session.config.pairing,
@@ -613,7 +645,7 @@ impl Manager {
         let (opts, tolerances) = overrides
             .apply(&session.config.solver, &session.config.tolerances)
             .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidBody, e))?;
-        let corr = self.correspondences(session).await?;
+        let (corr, losses) = self.pairing(session).await?;
         let usable: Vec<&Correspondence> = corr.iter().filter(|c| c.usable().is_some()).collect();
         let positions: Vec<i64> = usable.iter().map(|c| c.position).collect();
         let pairs: Vec<Pair> = usable
@@ -663,7 +695,15 @@ impl Manager {
                     serde_json::json!({"usable_positions": usable, "positions": corr.len()}),
                 ),
             })?;
-        let verdict = tolerances.judge(&solution);
+        // Positions whose data was lost in transit fail the verdict: solving on the others alone
+        // would pass a calibration the station never completed.
+        let lost = losses.positions_lost();
+        let verdict = tolerances.judge(&solution).with(Check {
+            name: "positions_lost".into(),
+            value: Some(lost as f64),
+            limit: tolerances.max_positions_lost as f64,
+            pass: lost <= tolerances.max_positions_lost,
+        });
         let value = serde_json::to_value(StoredSolution {
             solution: &solution,
             positions: &positions,
@@ -684,6 +724,28 @@ impl Manager {
             .await?
             .map(|r| SolutionView::from_record(&r))
             .transpose()
+    }
+}
+
+fn new_detection(
+    session: &Session,
+    sensor: Sensor,
+    meta: &UploadMeta,
+    xy_m: Option<[f64; 2]>,
+    detail: DetectionDetail,
+    frame: FrameMeta,
+) -> NewDetection {
+    NewDetection {
+        session_id: session.id.clone(),
+        sensor,
+        position: meta.position,
+        timestamp_s: meta.timestamp_s,
+        xy_m,
+        detail,
+        frame,
+        idempotency_key: meta.idempotency_key.clone(),
+        received_at_s: meta.received_at_s,
+        fence: meta.fence.clone(),
     }
 }
 

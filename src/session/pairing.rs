@@ -61,6 +61,9 @@ pub struct Correspondence {
     pub source: PairingSource,
     pub radar: Option<SideAggregate>,
     pub lidar: Option<SideAggregate>,
+    /// Samples of each sensor lost at this position (arrived, dropped before detection).
+    #[serde(default)]
+    pub lost: LostCounts,
     /// Left out of solves (kept for the record).
     pub excluded: bool,
     /// The time span the aggregates cover (s; automatic positions only).
@@ -81,6 +84,12 @@ impl Correspondence {
     /// one's stop.
     pub fn override_key(&self) -> i64 {
         self.stop_id.map_or(self.position, |id| STOP_KEYS - id)
+    }
+
+    /// A side with no data where that sensor's samples were lost: the loss cost the position.
+    pub fn lost_a_side(&self) -> bool {
+        (self.radar.is_none() && self.lost.of(Sensor::Radar) > 0)
+            || (self.lidar.is_none() && self.lost.of(Sensor::Lidar) > 0)
     }
 
     /// Both sides found and not excluded: usable by a solve.
@@ -226,17 +235,99 @@ pub fn correspondences(
     overrides: &[(i64, Override)],
     cfg: &PairingConfig,
 ) -> Vec<Correspondence> {
+    pair(detections, overrides, cfg).0
+}
+
+/// Samples that arrived but were never detected on (a full Zenoh queue), and where they fell.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct Losses {
+    /// Lost samples per sensor, less those that arrived again under the same key.
+    pub radar: usize,
+    pub lidar: usize,
+    /// Lost samples that a later arrival under the same idempotency key made up for.
+    pub recovered: usize,
+    /// Positions that have no data from a sensor whose samples were lost there: a solve
+    /// would run without them.
+    pub positions: Vec<i64>,
+    /// Lost samples in no position: frames taken while the tag was carried, or a whole stop.
+    pub outside_positions: LostCounts,
+    /// Times where both sensors lost a still stop's worth of samples (`min_frames` over
+    /// `dwell_s`) outside every position: a stop may have vanished entirely.
+    pub possible_stops: Vec<[f64; 2]>,
+}
+
+impl Losses {
+    /// Positions a solve cannot use because of lost samples, counting possibly vanished stops.
+    pub fn positions_lost(&self) -> usize {
+        self.positions.len() + self.possible_stops.len()
+    }
+}
+
+/// Lost samples per sensor.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct LostCounts {
+    pub radar: usize,
+    pub lidar: usize,
+}
+
+impl LostCounts {
+    fn add(&mut self, sensor: Sensor) {
+        match sensor {
+            Sensor::Radar => self.radar += 1,
+            Sensor::Lidar => self.lidar += 1,
+        }
+    }
+
+    fn of(&self, sensor: Sensor) -> usize {
+        match sensor {
+            Sensor::Radar => self.radar,
+            Sensor::Lidar => self.lidar,
+        }
+    }
+}
+
+/// [`correspondences`] and what the session lost.
+pub fn pair(
+    detections: &[DetectionRecord],
+    overrides: &[(i64, Override)],
+    cfg: &PairingConfig,
+) -> (Vec<Correspondence>, Losses) {
     let overrides: BTreeMap<i64, Override> = overrides.iter().copied().collect();
-    type Sides<'a> = (Vec<&'a DetectionRecord>, Vec<&'a DetectionRecord>);
+    let arrived: std::collections::HashSet<&str> = detections
+        .iter()
+        .filter(|d| !d.lost())
+        .filter_map(|d| d.idempotency_key.as_deref())
+        .collect();
+    let mut losses = Losses::default();
+    let recovered = |d: &DetectionRecord| match &d.detail {
+        DetectionDetail::Lost(l) => l.idempotency_key().is_some_and(|k| arrived.contains(k)),
+        _ => false,
+    };
+    type Sides<'a> = (
+        Vec<&'a DetectionRecord>,
+        Vec<&'a DetectionRecord>,
+        LostCounts,
+    );
     let mut by_pos: BTreeMap<i64, Sides> = BTreeMap::new();
     let mut unplaced: Vec<&DetectionRecord> = Vec::new();
     for d in detections {
+        if d.lost() && recovered(d) {
+            losses.recovered += 1;
+            continue;
+        }
+        if d.lost() {
+            match d.sensor {
+                Sensor::Radar => losses.radar += 1,
+                Sensor::Lidar => losses.lidar += 1,
+            }
+        }
         match d.position {
             Some(p) => {
                 let e = by_pos.entry(p).or_default();
-                match d.sensor {
-                    Sensor::Radar => e.0.push(d),
-                    Sensor::Lidar => e.1.push(d),
+                match (d.lost(), d.sensor) {
+                    (true, sensor) => e.2.add(sensor),
+                    (false, Sensor::Radar) => e.0.push(d),
+                    (false, Sensor::Lidar) => e.1.push(d),
                 }
             }
             None => unplaced.push(d),
@@ -244,11 +335,12 @@ pub fn correspondences(
     }
     let mut out: Vec<Correspondence> = by_pos
         .into_iter()
-        .map(|(p, (r, l))| Correspondence {
+        .map(|(p, (r, l, lost))| Correspondence {
             position: p,
             source: PairingSource::Explicit,
             radar: aggregate(&r),
             lidar: aggregate(&l),
+            lost,
             excluded: false,
             t_start_s: None,
             t_end_s: None,
@@ -256,7 +348,7 @@ pub fn correspondences(
         })
         .collect();
     let next = out.last().map_or(0, |c| c.position + 1);
-    out.extend(automatic(&unplaced, cfg, next));
+    out.extend(automatic(&unplaced, cfg, next, &mut losses));
     // An automatic stop's override by its stop; one stored under its number before stops had
     // keys still applies to the number.
     let state = |c: &Correspondence| {
@@ -269,13 +361,19 @@ pub fn correspondences(
     for c in &mut out {
         c.excluded = state(c) == Some(Override::Excluded);
     }
-    out
+    losses.positions = out
+        .iter()
+        .filter(|c| !c.excluded && c.lost_a_side())
+        .map(|c| c.position)
+        .collect();
+    (out, losses)
 }
 
 fn automatic(
     unplaced: &[&DetectionRecord],
     cfg: &PairingConfig,
     first_position: i64,
+    losses: &mut Losses,
 ) -> Vec<Correspondence> {
     let client_clock = !unplaced.is_empty() && unplaced.iter().all(|d| d.timestamp_s.is_some());
     let stream = |sensor: Sensor| {
@@ -288,7 +386,12 @@ fn automatic(
         v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.id.cmp(&b.1.id)));
         v
     };
-    let (radar, lidar) = (stream(Sensor::Radar), stream(Sensor::Lidar));
+    // Every sample in arrival order per sensor, lost ones included (for runs of losses).
+    let (all_radar, all_lidar) = (stream(Sensor::Radar), stream(Sensor::Lidar));
+    fn kept<'d>(s: &[(f64, &'d DetectionRecord)]) -> Vec<(f64, &'d DetectionRecord)> {
+        s.iter().filter(|(_, d)| !d.lost()).copied().collect()
+    }
+    let (radar, lidar) = (kept(&all_radar), kept(&all_lidar));
     let stable_segments = |s: &[(f64, &DetectionRecord)]| {
         let pts: Vec<(f64, [f64; 2])> = s
             .iter()
@@ -300,7 +403,9 @@ fn automatic(
             .collect::<Vec<_>>()
     };
     let (rs, ls) = (stable_segments(&radar), stable_segments(&lidar));
-    let mut out = Vec::new();
+    let (mut r_used, mut l_used) = (vec![false; rs.len()], vec![false; ls.len()]);
+    // (correspondence, the span its stop covers in either sensor)
+    let mut found: Vec<(Correspondence, [f64; 2])> = Vec::new();
     let (mut i, mut j) = (0, 0);
     while i < rs.len() && j < ls.len() {
         let (r, l) = (&rs[i], &ls[j]);
@@ -335,16 +440,22 @@ fn automatic(
             if ra.as_ref().is_some_and(|a| a.found >= cfg.min_frames)
                 && la.as_ref().is_some_and(|a| a.found >= cfg.min_frames)
             {
-                out.push(Correspondence {
-                    position: first_position + out.len() as i64,
-                    source: PairingSource::Automatic,
-                    radar: ra,
-                    lidar: la,
-                    excluded: false,
-                    t_start_s: Some(t0),
-                    t_end_s: Some(t1),
-                    stop_id: rw.iter().chain(&lw).map(|d| d.id).min(),
-                });
+                (r_used[i], l_used[j]) = (true, true);
+                let span = [r.t_start_s.min(l.t_start_s), r.t_end_s.max(l.t_end_s)];
+                found.push((
+                    Correspondence {
+                        position: 0,
+                        source: PairingSource::Automatic,
+                        radar: ra,
+                        lidar: la,
+                        lost: LostCounts::default(),
+                        excluded: false,
+                        t_start_s: Some(t0),
+                        t_end_s: Some(t1),
+                        stop_id: rw.iter().chain(&lw).map(|d| d.id).min(),
+                    },
+                    span,
+                ));
             }
         }
         if r.t_end_s <= l.t_end_s {
@@ -353,7 +464,118 @@ fn automatic(
             j += 1;
         }
     }
-    out
+    // A still stop that one sensor saw while the other's samples there were lost: the
+    // position exists, without the lost side.
+    let lost_in = |s: &[(f64, &DetectionRecord)], [t0, t1]: [f64; 2]| {
+        s.iter()
+            .filter(|(t, d)| d.lost() && *t >= t0 - 1e-6 && *t <= t1 + 1e-6)
+            .count()
+    };
+    for (segs, used, seen, other) in [
+        (&rs, &r_used, Sensor::Radar, &all_lidar),
+        (&ls, &l_used, Sensor::Lidar, &all_radar),
+    ] {
+        for (seg, _) in segs.iter().zip(used.iter()).filter(|(_, u)| !**u) {
+            let span = [seg.t_start_s, seg.t_end_s];
+            if lost_in(other, span) == 0 {
+                continue;
+            }
+            let own = if seen == Sensor::Radar {
+                &radar
+            } else {
+                &lidar
+            };
+            let members: Vec<&DetectionRecord> = own
+                .iter()
+                .filter(|(t, d)| {
+                    *t >= span[0] - 1e-6
+                        && *t <= span[1] + 1e-6
+                        && d.xy_m.is_some_and(|xy| {
+                            (xy[0] - seg.centre_m[0]).hypot(xy[1] - seg.centre_m[1])
+                                <= cfg.still_tolerance_m
+                        })
+                })
+                .map(|(_, d)| *d)
+                .collect();
+            // The other side's surviving samples there did not make a still stop: no side.
+            let mine = aggregate(&members);
+            let (radar_side, lidar_side) = if seen == Sensor::Radar {
+                (mine, None)
+            } else {
+                (None, mine)
+            };
+            found.push((
+                Correspondence {
+                    position: 0,
+                    source: PairingSource::Automatic,
+                    radar: radar_side,
+                    lidar: lidar_side,
+                    lost: LostCounts::default(),
+                    excluded: false,
+                    t_start_s: Some(span[0]),
+                    t_end_s: Some(span[1]),
+                    stop_id: members.iter().map(|d| d.id).min(),
+                },
+                span,
+            ));
+        }
+    }
+    found.sort_by(|a, b| a.1[0].total_cmp(&b.1[0]));
+    let mut attributed = std::collections::HashSet::new();
+    for (c, span) in &mut found {
+        for (sensor, s) in [(Sensor::Radar, &all_radar), (Sensor::Lidar, &all_lidar)] {
+            for (t, d) in s.iter() {
+                if d.lost() && *t >= span[0] - 1e-6 && *t <= span[1] + 1e-6 {
+                    c.lost.add(sensor);
+                    attributed.insert(d.id);
+                }
+            }
+        }
+    }
+    // Runs of consecutive lost samples outside every position, long enough to be a stop.
+    let runs = |s: &[(f64, &DetectionRecord)]| {
+        let mut out: Vec<[f64; 2]> = Vec::new();
+        let mut run: Vec<f64> = Vec::new();
+        let mut close = |run: &mut Vec<f64>| {
+            if run.len() >= cfg.min_frames && run[run.len() - 1] - run[0] >= cfg.dwell_s {
+                out.push([run[0], run[run.len() - 1]]);
+            }
+            run.clear();
+        };
+        for (t, d) in s {
+            if d.lost() && !attributed.contains(&d.id) {
+                run.push(*t);
+            } else {
+                close(&mut run);
+            }
+        }
+        close(&mut run);
+        out
+    };
+    for (sensor, s) in [(Sensor::Radar, &all_radar), (Sensor::Lidar, &all_lidar)] {
+        for (_, d) in s.iter() {
+            if d.lost() && !attributed.contains(&d.id) {
+                losses.outside_positions.add(sensor);
+            }
+        }
+    }
+    let (lr, ll) = (runs(&all_radar), runs(&all_lidar));
+    for a in &lr {
+        for b in &ll {
+            let (t0, t1) = (a[0].max(b[0]), a[1].min(b[1]));
+            if t1 - t0 >= cfg.dwell_s {
+                losses.possible_stops.push([t0, t1]);
+            }
+        }
+    }
+    found
+        .into_iter()
+        .enumerate()
+        .map(|(k, (mut c, _))| {
+            c.position = first_position + k as i64;
+            c
+        })
+        .collect()
 }
 
 #[cfg(test)]
@@ -386,6 +608,7 @@ mod tests {
                 )),
             },
             frame: FrameMeta::default(),
+            idempotency_key: None,
         }
     }
 
@@ -497,6 +720,146 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// `d` turned into a sample lost before detection under `key`.
+    fn lose(mut d: DetectionRecord, key: Option<&str>) -> DetectionRecord {
+        d.xy_m = None;
+        d.detail =
+            DetectionDetail::Lost(crate::store::model::Lost::queue_full(key.map(String::from)));
+        d.idempotency_key = key.map(|k| format!("lost:{k}"));
+        d
+    }
+
+    #[test]
+    fn a_stop_whose_scans_were_all_lost_is_a_position_without_its_lidar() {
+        let places = grid();
+        let walked = walk(&places, 3.0, 2.0, 11);
+        // Every LiDAR scan of the third stop (10–13 s) lost in the queue, each with its key.
+        let lost_here = |d: &DetectionRecord| {
+            d.sensor == Sensor::Lidar && (10.0..=13.01).contains(&d.timestamp_s.unwrap())
+        };
+        let d: Vec<DetectionRecord> = walked
+            .iter()
+            .cloned()
+            .map(|d| {
+                if lost_here(&d) {
+                    let key = format!("scan-{}", d.id);
+                    lose(d, Some(&key))
+                } else {
+                    d
+                }
+            })
+            .collect();
+        let n_lost = d.iter().filter(|d| d.lost()).count();
+        assert!(n_lost >= 30, "{n_lost}");
+        let (c, losses) = pair(&d, &[], &PairingConfig::default());
+        assert_eq!(c.len(), 9, "{c:#?}");
+        assert!(c[2].radar.is_some() && c[2].lidar.is_none(), "{:?}", c[2]);
+        assert_eq!(
+            c[2].lost,
+            LostCounts {
+                radar: 0,
+                lidar: n_lost
+            }
+        );
+        assert!(c[2].lost_a_side() && c[2].usable().is_none());
+        assert!(
+            c.iter()
+                .enumerate()
+                .all(|(k, c)| k == 2 || c.usable().is_some())
+        );
+        assert_eq!(losses.positions, vec![2]);
+        assert_eq!(
+            (losses.lidar, losses.radar, losses.recovered),
+            (n_lost, 0, 0)
+        );
+        assert_eq!(losses.outside_positions, LostCounts::default());
+        assert_eq!(losses.positions_lost(), 1);
+        let stop = c[2].override_key();
+        // The same scans arriving later under their keys make the loss good.
+        let mut again = d.clone();
+        again.extend(
+            walked
+                .iter()
+                .filter(|d| lost_here(d))
+                .cloned()
+                .map(|mut d| {
+                    d.idempotency_key = Some(format!("scan-{}", d.id));
+                    d.id += 100_000;
+                    d
+                }),
+        );
+        let (c, losses) = pair(&again, &[], &PairingConfig::default());
+        assert!(c.iter().all(|c| c.usable().is_some()), "{c:#?}");
+        assert_eq!((losses.lidar, losses.recovered), (0, n_lost));
+        assert_eq!(losses.positions_lost(), 0);
+        // An exclusion is the operator's choice: an excluded position costs nothing.
+        let (_, losses) = pair(&d, &[(stop, Override::Excluded)], &PairingConfig::default());
+        assert!(losses.positions.is_empty(), "{losses:?}");
+    }
+
+    #[test]
+    fn a_stop_lost_on_both_sensors_is_a_possible_stop() {
+        let places = grid();
+        let d: Vec<DetectionRecord> = walk(&places, 3.0, 2.0, 12)
+            .into_iter()
+            .map(|d| {
+                if (20.0..=23.01).contains(&d.timestamp_s.unwrap()) {
+                    lose(d, None)
+                } else {
+                    d
+                }
+            })
+            .collect();
+        let (c, losses) = pair(&d, &[], &PairingConfig::default());
+        assert_eq!(c.len(), 8, "the fifth stop vanished: {c:#?}");
+        assert!(losses.positions.is_empty());
+        assert_eq!(losses.possible_stops.len(), 1, "{losses:?}");
+        let [t0, t1] = losses.possible_stops[0];
+        assert!(t0 >= 19.9 && t1 <= 23.1 && t1 - t0 >= 2.5, "{t0}..{t1}");
+        assert_eq!(losses.positions_lost(), 1);
+        assert!(losses.outside_positions.radar >= 55 && losses.outside_positions.lidar >= 28);
+    }
+
+    #[test]
+    fn a_few_frames_lost_in_transit_or_at_a_stop_cost_no_position() {
+        let places = grid();
+        // Every tenth sample lost, wherever it fell.
+        let d: Vec<DetectionRecord> = walk(&places, 3.0, 2.0, 13)
+            .into_iter()
+            .map(|d| if d.id % 10 == 0 { lose(d, None) } else { d })
+            .collect();
+        let (c, losses) = pair(&d, &[], &PairingConfig::default());
+        assert_eq!(c.len(), 9);
+        assert!(c.iter().all(|c| c.usable().is_some()));
+        assert_eq!(losses.positions_lost(), 0, "{losses:?}");
+        let at_stops: usize = c.iter().map(|c| c.lost.radar + c.lost.lidar).sum();
+        assert!(
+            at_stops > 0 && losses.outside_positions.radar + losses.outside_positions.lidar > 0
+        );
+        assert_eq!(
+            at_stops + losses.outside_positions.radar + losses.outside_positions.lidar,
+            losses.radar + losses.lidar,
+            "each loss counted once: {losses:?}"
+        );
+    }
+
+    #[test]
+    fn an_explicit_position_that_lost_a_sensor_says_so() {
+        let mut d = Vec::new();
+        for i in 0..3 {
+            let mut r = det(i, Sensor::Radar, i as f64, Some([4.0, 1.0]));
+            r.position = Some(0);
+            let mut l = lose(det(10 + i, Sensor::Lidar, i as f64, None), None);
+            l.position = Some(0);
+            d.extend([r, l]);
+        }
+        let (c, losses) = pair(&d, &[], &PairingConfig::default());
+        assert_eq!(c.len(), 1);
+        assert_eq!(c[0].lost, LostCounts { radar: 0, lidar: 3 });
+        assert!(c[0].lidar.is_none() && c[0].radar.as_ref().unwrap().frames == 3);
+        assert_eq!(losses.positions, vec![0]);
     }
 
     #[test]

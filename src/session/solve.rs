@@ -50,6 +50,8 @@ pub struct ToleranceOverrides {
     pub max_sigma_yaw_rad: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub min_inliers: Option<usize>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_positions_lost: Option<usize>,
 }
 
 impl SolveOverrides {
@@ -110,6 +112,7 @@ impl SolveOverrides {
             set(&mut t.max_sigma_xy_m, o.max_sigma_xy_m);
             set(&mut t.max_sigma_yaw_rad, o.max_sigma_yaw_rad);
             set(&mut t.min_inliers, o.min_inliers);
+            set(&mut t.max_positions_lost, o.max_positions_lost);
         }
         s.validate()?;
         t.validate()?;

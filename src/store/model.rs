@@ -36,6 +36,9 @@ pub struct Tolerances {
     pub max_sigma_yaw_rad: f64,
     /// Fewest inlier correspondences.
     pub min_inliers: usize,
+    /// Most positions allowed to have lost a sensor's data in transit (`positions_lost`): 0
+    /// unless the station has accepted a loss it cannot make good.
+    pub max_positions_lost: usize,
 }
 
 impl Default for Tolerances {
@@ -46,6 +49,7 @@ impl Default for Tolerances {
             max_sigma_xy_m: 0.01,
             max_sigma_yaw_rad: 0.2f64.to_radians(),
             min_inliers: 6,
+            max_positions_lost: 0,
         }
     }
 }
@@ -247,6 +251,10 @@ pub struct NewDetection {
     pub frame: FrameMeta,
     /// A client's `Idempotency-Key`: a retry with the same key stores nothing new.
     pub idempotency_key: Option<String>,
+    /// When the upload reached the service (s since the epoch); `None`: now. A queued sample's
+    /// arrival, not the time its detection was stored.
+    #[serde(default)]
+    pub received_at_s: Option<f64>,
     /// Stored only while this lease is held: a replica that lost a station's key space (paused,
     /// cut off) cannot commit what its successor now owns.
     #[serde(skip)]
@@ -272,6 +280,16 @@ pub struct DetectionRecord {
     /// The detector's output, found or not found.
     pub detail: DetectionDetail,
     pub frame: FrameMeta,
+    /// The upload's idempotency key, to tell a lost sample that arrived again later.
+    #[serde(skip)]
+    pub idempotency_key: Option<String>,
+}
+
+impl DetectionRecord {
+    /// A frame or scan that reached the service and was never detected on.
+    pub fn lost(&self) -> bool {
+        matches!(self.detail, DetectionDetail::Lost(_))
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -306,6 +324,15 @@ pub struct Verdict {
     /// Every check passed.
     pub pass: bool,
     pub checks: Vec<Check>,
+}
+
+impl Verdict {
+    /// The verdict with one more check.
+    pub fn with(mut self, check: Check) -> Verdict {
+        self.pass &= check.pass;
+        self.checks.push(check);
+        self
+    }
 }
 
 impl Tolerances {
@@ -366,11 +393,51 @@ impl Tolerances {
 pub enum DetectionDetail {
     Radar(crate::radar::TagOutcome),
     Lidar(crate::lidar::LidarOutcome),
+    Lost(Lost),
+}
+
+/// A sample that arrived but was never detected on: kept so that a session can say which
+/// positions lost data, rather than solve silently on fewer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(tag = "status", rename_all = "snake_case")]
+pub enum Lost {
+    Lost {
+        reason: LostReason,
+        /// The sample's idempotency key: the same sample detected later makes up for it.
+        #[serde(default, skip_serializing_if = "Option::is_none")]
+        idempotency_key: Option<String>,
+    },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LostReason {
+    /// The session's Zenoh queue was full (`zenoh.queue_depth`) and dropped its oldest sample.
+    QueueFull,
+}
+
+impl Lost {
+    pub fn queue_full(idempotency_key: Option<String>) -> Lost {
+        Lost::Lost {
+            reason: LostReason::QueueFull,
+            idempotency_key,
+        }
+    }
+
+    pub fn idempotency_key(&self) -> Option<&str> {
+        let Lost::Lost {
+            idempotency_key, ..
+        } = self;
+        idempotency_key.as_deref()
+    }
 }
 
 impl DetectionDetail {
     /// A stored detail, read as the detector of `sensor` wrote it.
     pub fn stored(sensor: Sensor, json: &str) -> Result<DetectionDetail, serde_json::Error> {
+        if let Ok(lost) = serde_json::from_str::<Lost>(json) {
+            return Ok(DetectionDetail::Lost(lost));
+        }
         Ok(match sensor {
             Sensor::Radar => DetectionDetail::Radar(serde_json::from_str(json)?),
             Sensor::Lidar => DetectionDetail::Lidar(serde_json::from_str(json)?),
@@ -384,6 +451,7 @@ impl DetectionDetail {
         match self {
             DetectionDetail::Radar(TagOutcome::NotFound(n)) => Some(n.reason()),
             DetectionDetail::Lidar(LidarOutcome::NotFound(n)) => Some(n.reason()),
+            DetectionDetail::Lost(_) => Some("lost"),
             _ => None,
         }
     }
@@ -395,6 +463,9 @@ impl DetectionDetail {
         match self {
             DetectionDetail::Radar(TagOutcome::NotFound(n)) => Some(n.to_string()),
             DetectionDetail::Lidar(LidarOutcome::NotFound(n)) => Some(n.to_string()),
+            DetectionDetail::Lost(_) => {
+                Some("the session's queue was full and dropped this sample before detection".into())
+            }
             _ => None,
         }
     }

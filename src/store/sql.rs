@@ -19,7 +19,7 @@ pub(super) fn corrupt(what: &str, e: impl std::fmt::Display) -> StoreError {
 macro_rules! select_detections {
     ($tail:literal) => {
         concat!(
-            "SELECT id, session_id, sensor, position, timestamp, received_at, x, y, detail, frame FROM detections ",
+            "SELECT id, session_id, sensor, position, timestamp, received_at, x, y, detail, frame, idempotency_key FROM detections ",
             $tail
         )
     };
@@ -72,6 +72,7 @@ macro_rules! sql_store {
                     .map_err(|e| corrupt("detection detail", e))?,
                 frame: serde_json::from_str::<FrameMeta>(&frame)
                     .map_err(|e| corrupt("frame metadata", e))?,
+                idempotency_key: row.get("idempotency_key"),
             })
         }
 
@@ -230,7 +231,7 @@ macro_rules! sql_store {
                     .bind(new.sensor.as_str())
                     .bind(new.position)
                     .bind(new.timestamp_s)
-                    .bind(now_s())
+                    .bind(new.received_at_s.unwrap_or_else(now_s))
                     .bind(new.xy_m.is_some())
                     .bind(x)
                     .bind(y)

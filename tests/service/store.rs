@@ -125,6 +125,7 @@ fn detection(session: &str, key: Option<&str>, position: i64) -> NewDetection {
             shape: vec![8, 128, 992],
         },
         idempotency_key: key.map(String::from),
+        received_at_s: None,
         fence: None,
     }
 }

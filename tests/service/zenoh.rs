@@ -316,6 +316,20 @@ async fn a_flood_drops_frames_never_correspondences() {
         processed,
         "{st}"
     );
+    // Each dropped frame is on record at its position, which lost radar data.
+    assert_eq!(
+        st["lost"]["radar"].as_u64(),
+        Some(dropped),
+        "{}",
+        st["lost"]
+    );
+    let lost_at: u64 = st["correspondences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c["lost"]["radar"].as_u64().unwrap())
+        .sum();
+    assert_eq!(lost_at, dropped, "{st}");
     let positions: Vec<i64> = st["correspondences"]
         .as_array()
         .unwrap()
@@ -323,6 +337,232 @@ async fn a_flood_drops_frames_never_correspondences() {
         .map(|c| c["position"].as_i64().unwrap())
         .collect();
     assert!(positions.starts_with(&[0, 1]), "{positions:?}");
+    run.client.close().await.unwrap();
+    run.server.stop().await;
+    db.drop_it().await;
+}
+
+/// A station run streamed at full speed where the queue drops four positions' LiDAR scans (made
+/// certain as in the flood: the detections table locked while a position's samples arrive):
+/// the state and correspondences name those positions, the verdict fails `positions_lost`
+/// rather than passing on the five left; the vehicle's retry of the lost scans under their
+/// idempotency keys makes the loss good and the verdict passes.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn lost_samples_name_their_positions_and_fail_the_verdict() {
+    use sqlx::Connection;
+    let depth = 4;
+    let db = common::PgDatabase::create("zenoh_lost").await;
+    let url = db.url.clone();
+    let run = start_with("lost", depth, |c| c.database_url = Some(url)).await;
+    let z = &run.client;
+    create(z, "eol-9", "veh-3").await;
+    let detections = z
+        .declare_subscriber("caltag/eol-9/veh-3/detection/*")
+        .await
+        .unwrap();
+    let state = async || json(&query(z, "caltag/eol-9/veh-3/state", None).await.unwrap());
+    let radar_pose = Pose2::new(2.0, -0.3, 3f64.to_radians());
+    let mut rsim = RadarSim::paper();
+    rsim.pose = radar_pose;
+    let lsim = common::station_lidar();
+    // Automatic pairing on the vehicle's clock: 5 radar frames and 6 scans over 1.5 s per stop,
+    // 10 s apart; every sample keyed, as a vehicle that retries keys them.
+    let sample = |sensor: &str, k: usize, i: usize| -> (Vec<u8>, Vec<u8>) {
+        let scene = common::station_scene(radar_pose, common::station_places(radar_pose)[k]);
+        let (t, payload) = if sensor == "radar" {
+            let f = rsim.simulate(&scene, 10 * k as u64 + i as u64);
+            (10.0 * k as f64 + 0.375 * i as f64, npy::write(&f.to_npy()))
+        } else {
+            let scan = lsim.simulate(&scene, 100_000 + 100 * k as u64 + i as u64);
+            let msg = cdr::cloud_message(&scan.cloud.points, None, 16, false);
+            (
+                10.0 * k as f64 + 0.3 * i as f64,
+                cdr::encode_pointcloud2(&msg, false),
+            )
+        };
+        let att =
+            serde_json::json!({"timestamp": t, "idempotency_key": format!("{sensor}-{k}-{i}")});
+        (payload, serde_json::to_vec(&att).unwrap())
+    };
+    let put = async |sensor: &str, (payload, att): (Vec<u8>, Vec<u8>)| {
+        z.put(format!("caltag/eol-9/veh-3/{sensor}"), payload)
+            .attachment(att)
+            .congestion_control(CongestionControl::Block)
+            .await
+            .unwrap();
+    };
+    let answered = async |n: usize| {
+        for _ in 0..n {
+            tokio::time::timeout(Duration::from_secs(60), detections.recv_async())
+                .await
+                .expect("a detection is published for every upload")
+                .unwrap();
+        }
+    };
+    let lossy = [2usize, 4, 6, 7];
+    let mut lock = sqlx::PgConnection::connect(&db.url).await.unwrap();
+    let (mut processed, mut dropped) = (0, 0);
+    for k in 0..9 {
+        if !lossy.contains(&k) {
+            // Each sample's detection awaited before the next: nothing is dropped.
+            for i in 0..5 {
+                put("radar", sample("radar", k, i)).await;
+                answered(1).await;
+            }
+            for i in 0..6 {
+                put("lidar", sample("lidar", k, i)).await;
+                answered(1).await;
+            }
+            processed += 11;
+            continue;
+        }
+        // The worker stalls on the stop's first radar frame; the six scans then the other four
+        // frames arrive, and the queue (depth 4) keeps the frames: every scan is dropped.
+        sqlx::raw_sql("BEGIN; LOCK TABLE detections IN EXCLUSIVE MODE")
+            .execute(&mut lock)
+            .await
+            .unwrap();
+        put("radar", sample("radar", k, 0)).await;
+        let deadline = std::time::Instant::now() + Duration::from_secs(60);
+        loop {
+            let (waiting,): (i64,) = sqlx::query_as(
+                "SELECT count(*) FROM pg_locks WHERE relation = 'detections'::regclass AND NOT granted",
+            )
+            .fetch_one(&mut lock)
+            .await
+            .unwrap();
+            if waiting > 0 {
+                break;
+            }
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the worker never wrote"
+            );
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        for i in 0..6 {
+            put("lidar", sample("lidar", k, i)).await;
+        }
+        for i in 1..5 {
+            put("radar", sample("radar", k, i)).await;
+        }
+        dropped += 6;
+        let deadline = std::time::Instant::now() + Duration::from_secs(60);
+        while state().await["queue"]["dropped"].as_u64().unwrap() < dropped {
+            assert!(
+                std::time::Instant::now() < deadline,
+                "the scans never arrived"
+            );
+            tokio::time::sleep(Duration::from_millis(5)).await;
+        }
+        sqlx::raw_sql("COMMIT").execute(&mut lock).await.unwrap();
+        answered(5).await;
+        processed += 5;
+    }
+    lock.close().await.unwrap();
+    // A worker counts a sample processed after publishing its detection.
+    let deadline = std::time::Instant::now() + Duration::from_secs(60);
+    let st = loop {
+        let st = state().await;
+        if st["queue"]["processed"] == processed {
+            break st;
+        }
+        assert!(std::time::Instant::now() < deadline, "{st}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    };
+    assert_eq!(st["queue"]["dropped"], dropped, "{st}");
+    let lost = &st["lost"];
+    assert_eq!(
+        (lost["radar"].as_u64(), lost["lidar"].as_u64()),
+        (Some(0), Some(24)),
+        "every dropped scan is recorded as lost: {lost}"
+    );
+    assert_eq!(lost["positions"], serde_json::json!([2, 4, 6, 7]), "{lost}");
+    assert_eq!(
+        lost["outside_positions"],
+        serde_json::json!({"radar": 0, "lidar": 0})
+    );
+    assert_eq!(lost["possible_stops"], serde_json::json!([]));
+    let corr = st["correspondences"].as_array().unwrap();
+    assert_eq!(corr.len(), 9, "{st}");
+    for c in corr {
+        let k = c["position"].as_u64().unwrap() as usize;
+        if lossy.contains(&k) {
+            assert!(c["lidar"].is_null() && c["radar"].is_object(), "{c}");
+            assert_eq!(
+                c["lost"],
+                serde_json::json!({"radar": 0, "lidar": 6}),
+                "{c}"
+            );
+        } else {
+            assert!(c["lidar"].is_object() && c["radar"].is_object(), "{c}");
+            assert_eq!(
+                c["lost"],
+                serde_json::json!({"radar": 0, "lidar": 0}),
+                "{c}"
+            );
+        }
+    }
+    let solve = async || {
+        json(
+            &query(
+                z,
+                "caltag/eol-9/veh-3/solve",
+                Some(br#"{"method": "kabsch"}"#.to_vec()),
+            )
+            .await
+            .unwrap(),
+        )
+    };
+    let check = |sol: &serde_json::Value, name: &str| {
+        sol["verdict"]["checks"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["name"] == name)
+            .unwrap_or_else(|| panic!("no check {name}: {sol}"))
+            .clone()
+    };
+    let sol = solve().await;
+    assert_eq!(
+        sol["positions"],
+        serde_json::json!([0, 1, 3, 5, 8]),
+        "{sol}"
+    );
+    assert_eq!(sol["verdict"]["pass"], false, "{sol}");
+    let c = check(&sol, "positions_lost");
+    assert_eq!(
+        (c["value"].as_f64(), c["pass"].as_bool()),
+        (Some(4.0), Some(false)),
+        "{c}"
+    );
+
+    // The vehicle republishes what was lost, under the same keys: nothing is lost any more.
+    for &k in &lossy {
+        for i in 0..6 {
+            put("lidar", sample("lidar", k, i)).await;
+            answered(1).await;
+        }
+    }
+    let st = state().await;
+    let lost = &st["lost"];
+    assert_eq!(
+        (lost["lidar"].as_u64(), lost["recovered"].as_u64()),
+        (Some(0), Some(24)),
+        "{lost}"
+    );
+    assert_eq!(lost["positions"], serde_json::json!([]), "{lost}");
+    let sol = solve().await;
+    assert_eq!(
+        sol["positions"],
+        serde_json::json!([0, 1, 2, 3, 4, 5, 6, 7, 8]),
+        "{sol}"
+    );
+    assert_eq!(check(&sol, "positions_lost")["pass"], true, "{sol}");
+    assert_eq!(sol["verdict"]["pass"], true, "{sol}");
+    let (terr, yerr) = common::pose_error(&sol, radar_pose);
+    println!("after the retry: {:.2} mm, {yerr:.4}°", terr * 1e3);
+    common::assert_pose(terr, yerr, &sol);
     run.client.close().await.unwrap();
     run.server.stop().await;
     db.drop_it().await;

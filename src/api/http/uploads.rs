@@ -34,7 +34,7 @@ impl Upload {
             position: self.query.position,
             timestamp_s: self.query.timestamp,
             idempotency_key: self.key.clone(),
-            fence: None,
+            ..UploadMeta::default()
         }
     }
 

@@ -101,6 +101,8 @@ struct Item {
     /// The sample's Zenoh timestamp (time and stamping source): unique per sample.
     timestamp: Option<String>,
     arrived: Instant,
+    /// The same moment by the wall clock, as stored (the server's receive time).
+    arrived_s: f64,
 }
 
 impl Item {
@@ -111,6 +113,34 @@ impl Item {
             attachment: sample.attachment().cloned(),
             timestamp: sample.timestamp().map(|t| t.to_string()),
             arrived: Instant::now(),
+            arrived_s: crate::store::now_s(),
+        }
+    }
+
+    fn attachment(&self) -> Result<Attachment, ErrorBody> {
+        match &self.attachment {
+            None => Ok(Attachment::default()),
+            Some(a) => serde_json::from_slice::<Attachment>(&a.to_bytes()).map_err(|e| {
+                ErrorBody::new(
+                    ErrorCode::InvalidAttachment,
+                    format!("attachment is not the expected JSON: {e}"),
+                )
+            }),
+        }
+    }
+
+    /// Where and when the sample was taken, its retry key (the publisher's, else its Zenoh
+    /// timestamp) and arrival; the fence is the caller's.
+    fn meta(&self, att: &Attachment) -> UploadMeta {
+        UploadMeta {
+            position: att.position,
+            timestamp_s: att.timestamp,
+            idempotency_key: att
+                .idempotency_key
+                .clone()
+                .or_else(|| self.timestamp.as_ref().map(|t| format!("zenoh:{t}"))),
+            fence: None,
+            received_at_s: Some(self.arrived_s),
         }
     }
 
@@ -127,6 +157,10 @@ impl Item {
 /// Samples of one station that another replica holds, kept for a takeover.
 type Standby = VecDeque<(String, Item)>;
 
+/// Lost samples kept for recording at most, per session, while its worker is busy; beyond,
+/// losses are only counted.
+const MAX_LOST_PENDING: usize = 4096;
+
 /// A session's queue and worker end after this long without a sample.
 const QUEUE_IDLE: Duration = Duration::from_secs(30);
 
@@ -140,6 +174,8 @@ struct Queue {
     wake: Notify,
     dropped: AtomicU64,
     processed: AtomicU64,
+    /// Dropped samples not yet recorded as lost (the worker records them between samples).
+    lost: Mutex<Vec<(Sensor, UploadMeta)>>,
     /// The correspondences last published, to publish only changes.
     last_correspondences: Mutex<String>,
 }
@@ -454,9 +490,18 @@ impl Shared {
             if let Ok(mut items) = queue.items.lock() {
                 items.push_back(item);
                 while items.len() > self.depth {
-                    items.pop_front();
+                    let Some(gone) = items.pop_front() else {
+                        break;
+                    };
                     queue.dropped.fetch_add(1, Ordering::Relaxed);
                     crate::telemetry::zenoh_dropped();
+                    // A sample with a bad attachment would have been refused, not lost.
+                    if let Ok(att) = gone.attachment()
+                        && let Ok(mut lost) = queue.lost.lock()
+                        && lost.len() < MAX_LOST_PENDING
+                    {
+                        lost.push((gone.sensor, gone.meta(&att)));
+                    }
                 }
             }
             (queue, fresh)
@@ -477,7 +522,10 @@ impl Shared {
         };
         let k = (station.to_string(), session.to_string());
         let ours = queues.get(&k).is_some_and(|q| Arc::ptr_eq(q, queue));
-        if !ours || queue.items.lock().map_or(true, |i| !i.is_empty()) {
+        if !ours
+            || queue.items.lock().map_or(true, |i| !i.is_empty())
+            || queue.lost.lock().map_or(true, |l| !l.is_empty())
+        {
             return false;
         }
         queues.remove(&k);
@@ -573,6 +621,7 @@ impl Shared {
 
     async fn work(self: Arc<Self>, station: String, session: String, queue: Arc<Queue>) {
         loop {
+            self.record_lost(&station, &session, &queue).await;
             let next = queue.items.lock().ok().and_then(|mut i| i.pop_front());
             let Some(item) = next else {
                 if tokio::time::timeout(QUEUE_IDLE, queue.wake.notified())
@@ -621,6 +670,34 @@ impl Shared {
         }
     }
 
+    /// Stores the samples the queue dropped since the last call, so that the session can tell
+    /// which positions lost data. A session that cannot be had (unknown, refused) lost nothing.
+    async fn record_lost(&self, station: &str, session: &str, queue: &Queue) {
+        let lost = match queue.lost.lock() {
+            Ok(mut l) if !l.is_empty() => std::mem::take(&mut *l),
+            _ => return,
+        };
+        let Ok(s) = self.session(station, session).await else {
+            return;
+        };
+        for (sensor, mut meta) in lost {
+            meta.fence = Some(self.leases.fence(station));
+            match self.manager.record_lost(&s, sensor, &meta).await {
+                Ok(_) => {}
+                // The successor holds the sample on standby.
+                Err(SessionError::Store(crate::store::StoreError::LeaseLost(_))) => return,
+                Err(e) => {
+                    tracing::warn!(
+                        station = %crate::telemetry::clip(station),
+                        session = %crate::telemetry::clip(session),
+                        error = %e,
+                        "recording a lost sample"
+                    );
+                }
+            }
+        }
+    }
+
     /// The session a key names, created from the station's defaults when it does not exist.
     async fn session(&self, station: &str, id: &str) -> Result<Session, ErrorBody> {
         match self.manager.get(id).await {
@@ -661,23 +738,10 @@ impl Shared {
         item: Item,
     ) -> Result<(Session, crate::store::model::DetectionRecord), Failure> {
         let session = self.session(station, id).await?;
-        let att = match &item.attachment {
-            None => Attachment::default(),
-            Some(a) => serde_json::from_slice::<Attachment>(&a.to_bytes()).map_err(|e| {
-                ErrorBody::new(
-                    ErrorCode::InvalidAttachment,
-                    format!("attachment is not the expected JSON: {e}"),
-                )
-            })?,
-        };
+        let att = item.attachment()?;
         let meta = UploadMeta {
-            position: att.position,
-            timestamp_s: att.timestamp,
-            idempotency_key: att
-                .idempotency_key
-                .clone()
-                .or_else(|| item.timestamp.as_ref().map(|t| format!("zenoh:{t}"))),
             fence: Some(self.leases.fence(station)),
+            ..item.meta(&att)
         };
         let bytes = item.payload.to_bytes().into_owned();
         let len = bytes.len() as u64;
@@ -854,17 +918,18 @@ impl Shared {
         let session = self.session_existing(station, id).await?;
         let (dropped, processed, queued) = self.queue_state(station, id);
         let detections = self.manager.detections(&session, None).await?;
-        let correspondences = self.manager.correspondences(&session).await?;
+        let (correspondences, lost) = self.manager.pairing(&session).await?;
         let latest = self.manager.latest_solution(&session).await?;
         Ok(serde_json::to_vec(&serde_json::json!({
             "session": session,
             "detections": {
-                "radar": detections.iter().filter(|d| d.sensor == Sensor::Radar).count(),
-                "lidar": detections.iter().filter(|d| d.sensor == Sensor::Lidar).count(),
+                "radar": detections.iter().filter(|d| d.sensor == Sensor::Radar && !d.lost()).count(),
+                "lidar": detections.iter().filter(|d| d.sensor == Sensor::Lidar && !d.lost()).count(),
                 "found": detections.iter().filter(|d| d.xy_m.is_some()).count(),
             },
             "queue": {"queued": queued, "dropped": dropped, "processed": processed},
             "correspondences": correspondences,
+            "lost": lost,
             "latest_solution": latest,
         }))
         .unwrap_or_default())
