@@ -3,6 +3,7 @@
 //! binaries were most of a cold `cargo test`).
 //!
 //! # Layout
+//! - `bag`: a station run recorded to MCAP (for `recording` and the recording bench).
 //! - `common`: starting the real binary or an in-process server, HTTP on a raw socket, the
 //!   station scenes, PostgreSQL databases, Zenoh peers.
 //! - `http`: the REST door through `app()` with `oneshot`, and `run` on port 0.
@@ -16,6 +17,7 @@
 //! - `docker`: the Dockerfile linted, the compose file checked.
 #![cfg(feature = "service")]
 
+mod bag;
 mod common;
 mod crash;
 mod docker;

@@ -3,66 +3,13 @@
 //! the errors a user's bag can cause (truncated, unknown topic, wrong type, a cube that does not
 //! match the radar config).
 
+use crate::bag::{
+    LIDAR_TOPIC, RADAR_TOPIC, Recorded, station_run, station_run_with, write_mcap_from_rust,
+};
 use crate::common;
-use caltag::formats::{cdr, npy};
-use caltag::lidar::PointCloud;
-use caltag::sim::lidar::LidarSim;
-use caltag::sim::{Pose2, RadarSim, Scene, SceneKind, Target};
+use caltag::sim::Pose2;
 use std::path::{Path, PathBuf};
 use std::process::Command;
-
-const RADAR_TOPIC: &str = "/radar/adc_cube";
-const LIDAR_TOPIC: &str = "/lidar/points";
-
-struct Recorded {
-    pose: Pose2,
-    dir: PathBuf,
-    /// (kind, t_ns, file) in recording order.
-    messages: Vec<(&'static str, u64, PathBuf)>,
-}
-
-/// A station run as a vehicle records it: the tag held still at 9 places in the cluttered
-/// hall for 1.5 s each (radar frames every 0.5 s, LiDAR scans every 0.25 s), carried for 3 s
-/// between places. A place whose first scan alone shows too little of the board still pairs:
-/// the dwell's later scans find it, and the overlap with the radar's frames stays over the
-/// 1 s `pairing.dwell_s`.
-fn station_run(tag: &str) -> Recorded {
-    let dir = std::env::temp_dir().join(format!("caltag-bag-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let pose = Pose2::new(0.1, -0.06, 3f64.to_radians());
-    let mut rsim = RadarSim::paper();
-    rsim.pose = pose;
-    let lsim = LidarSim::default();
-    let mut messages = Vec::new();
-    let t0: u64 = 1_765_000_000_000_000_000;
-    for (k, p) in common::places(pose).into_iter().enumerate() {
-        let scene =
-            Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1])).facing([pose.x, pose.y]);
-        let start = t0 + k as u64 * 4_500_000_000;
-        let mut events: Vec<(&'static str, u64, PathBuf)> = Vec::new();
-        for f in 0..4u64 {
-            let file = dir.join(format!("r{k}_{f}.npy"));
-            let frame = rsim.simulate(&scene, 100 * k as u64 + f);
-            std::fs::write(&file, npy::write(&frame.to_npy())).unwrap();
-            events.push(("radar", start + f * 500_000_000, file));
-        }
-        for j in 0..7u64 {
-            let file = dir.join(format!("l{k}_{j}.npy"));
-            let scan = lsim.simulate(&scene, 1000 * k as u64 + j);
-            let cloud = PointCloud::new(scan.cloud.points.clone(), None).unwrap();
-            std::fs::write(&file, npy::write(&cloud.to_npy())).unwrap();
-            events.push(("lidar", start + j * 250_000_000, file));
-        }
-        events.sort_by_key(|e| e.1);
-        messages.extend(events);
-    }
-    Recorded {
-        pose,
-        dir,
-        messages,
-    }
-}
 
 fn write_manifest(r: &Recorded) -> PathBuf {
     let m = serde_json::json!({
@@ -75,54 +22,6 @@ fn write_manifest(r: &Recorded) -> PathBuf {
     let path = r.dir.join("manifest.json");
     std::fs::write(&path, serde_json::to_vec(&m).unwrap()).unwrap();
     path
-}
-
-/// The same run written from Rust: the `mcap` crate's writer, zstd-compressed chunks, our CDR
-/// encoders (the messages rosbags would serialise).
-fn write_mcap_from_rust(r: &Recorded, out: &Path) {
-    let file = std::io::BufWriter::new(std::fs::File::create(out).unwrap());
-    let mut w = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .profile("ros2")
-        .create(file)
-        .unwrap();
-    let empty = Default::default();
-    let rs = w
-        .add_schema("std_msgs/msg/Int16MultiArray", "ros2msg", b"")
-        .unwrap();
-    let ls = w
-        .add_schema("sensor_msgs/msg/PointCloud2", "ros2msg", b"")
-        .unwrap();
-    let rc = w.add_channel(rs, RADAR_TOPIC, "cdr", &empty).unwrap();
-    let lc = w.add_channel(ls, LIDAR_TOPIC, "cdr", &empty).unwrap();
-    for (seq, (kind, t, file)) in r.messages.iter().enumerate() {
-        let a = npy::read(&std::fs::read(file).unwrap()).unwrap();
-        let (channel, data) = if *kind == "radar" {
-            let npy::NpyData::I16(v) = &a.data else {
-                panic!("int16 frames")
-            };
-            let dims = [
-                ("antennas", a.shape[0] as u32),
-                ("chirps", a.shape[1] as u32),
-                ("samples", a.shape[2] as u32),
-            ];
-            (rc, cdr::encode_int16_multiarray(&dims, v))
-        } else {
-            let cloud = PointCloud::from_npy(a).unwrap();
-            let mut msg = cdr::cloud_message(&cloud.points, None, 16, false);
-            msg.stamp_sec = (t / 1_000_000_000) as i32;
-            msg.stamp_nanosec = (t % 1_000_000_000) as u32;
-            (lc, cdr::encode_pointcloud2(&msg, false))
-        };
-        let header = mcap::records::MessageHeader {
-            channel_id: channel,
-            sequence: seq as u32,
-            log_time: *t,
-            publish_time: *t,
-        };
-        w.write_to_known_channel(&header, &data).unwrap();
-    }
-    w.finish().unwrap();
 }
 
 fn caltag(args: &[&str]) -> std::process::Output {
@@ -184,7 +83,7 @@ fn check_solved(out: &std::process::Output, pose: Pose2, what: &str) {
 /// errors name the file, the topic and the message.
 #[test]
 fn recordings_from_rosbags_and_from_rust_calibrate_and_their_faults_are_named() {
-    let r = station_run("rec");
+    let r = station_run("rec", 7);
     for storage in ["mcap", "sqlite3"] {
         let out_dir = rosbags_bag(&r, storage);
         check_solved(
@@ -194,7 +93,7 @@ fn recordings_from_rosbags_and_from_rust_calibrate_and_their_faults_are_named() 
         );
     }
     let rust = r.dir.join("rust.mcap");
-    write_mcap_from_rust(&r, &rust);
+    write_mcap_from_rust(&r, &rust, Some(mcap::Compression::Zstd));
     check_solved(
         &calibrate(&rust, &r.dir, &[]),
         r.pose,
@@ -239,6 +138,47 @@ fn recordings_from_rosbags_and_from_rust_calibrate_and_their_faults_are_named() 
     let _ = std::fs::remove_dir_all(&r.dir);
 }
 
+/// A radar sampling I/Q, recorded as `Float32MultiArray` cubes with a last `iq` dimension (by
+/// rosbags): the cubes are read as complex and the station calibrates as from int16 ones.
+#[test]
+fn a_recording_of_complex_float32_cubes_calibrates() {
+    let mut rsim = caltag::sim::RadarSim::paper();
+    rsim.config.sampling = caltag::radar::config::Sampling::Complex;
+    let radar = rsim.config.clone();
+    let r = station_run_with("iq", 7, rsim);
+    std::fs::write(
+        r.dir.join("radar.json"),
+        serde_json::to_vec(&radar).unwrap(),
+    )
+    .unwrap();
+    let bag = rosbags_bag(&r, "mcap");
+    let out = calibrate(&bag, &r.dir, &[]);
+    check_solved(
+        &out,
+        r.pose,
+        "rosbags MCAP of complex Float32MultiArray cubes",
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(
+        v["radar_topic"]["type_name"],
+        "std_msgs/msg/Float32MultiArray"
+    );
+    // The same bag against a real-sampling config is refused, naming the shape.
+    std::fs::write(
+        r.dir.join("radar.json"),
+        serde_json::to_vec(&caltag::radar::RadarConfig::paper()).unwrap(),
+    )
+    .unwrap();
+    let out = calibrate(&bag, &r.dir, &[]);
+    assert!(!out.status.success());
+    let e = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        e.contains(RADAR_TOPIC) && e.contains("message 0") && e.contains("complex64"),
+        "{e}"
+    );
+    std::fs::remove_dir_all(&r.dir).unwrap();
+}
+
 /// The run written by rosbags (`tests/interop/write_bag.py`) in `storage` (mcap or sqlite3).
 fn rosbags_bag(r: &Recorded, storage: &str) -> PathBuf {
     let python = crate::interop::python_with("rosbags, numpy");
@@ -270,7 +210,7 @@ fn rosbags_bag(r: &Recorded, storage: &str) -> PathBuf {
 /// session solves as the offline calibration does.
 #[test]
 fn a_replay_over_http_and_over_zenoh_loses_nothing() {
-    let r = station_run("replay");
+    let r = station_run("replay", 7);
     let bag = rosbags_bag(&r, "mcap");
     let socket = common::zenoh_socket("replay");
     let data = r.dir.join("data");
