@@ -167,12 +167,7 @@ async fn read_sqlite(path: &Path, tx: &Sender) -> Result<(), RecordingError> {
         file: path.display().to_string(),
         message,
     };
-    let options = sqlx::sqlite::SqliteConnectOptions::new()
-        .filename(path)
-        .read_only(true);
-    let mut conn = sqlx::ConnectOptions::connect(&options)
-        .await
-        .map_err(|e| read(e.to_string()))?;
+    let mut conn = sqlite_open(path).await.map_err(|e| read(e.to_string()))?;
     let mut rows = sqlx::query(
         "SELECT topics.name, topics.type, messages.timestamp, messages.data
          FROM messages JOIN topics ON topics.id = messages.topic_id
@@ -228,8 +223,36 @@ pub struct CalibrateReport {
     pub solution: SolutionView,
 }
 
-/// Topic → (type, messages), in a first pass over the recording.
+/// Topic → (type, messages). From what the storage keeps: MCAP's summary section (its
+/// channels and statistics, read from the file's end), sqlite3's topics table counted in SQL;
+/// only a recording without them (an MCAP written without a summary, or cut short) is read
+/// through once, which also finds a damaged file before any work is done.
 pub async fn topics(files: &Files) -> Result<BTreeMap<String, (String, usize)>, RecordingError> {
+    let summarised = match files {
+        Files::Mcap(paths) => {
+            let paths = paths.clone();
+            tokio::task::spawn_blocking(move || {
+                let mut out = BTreeMap::new();
+                for p in &paths {
+                    mcap_summary_topics(p, &mut out)?;
+                }
+                Some(out)
+            })
+            .await
+            .ok()
+            .flatten()
+        }
+        Files::Sqlite(paths) => {
+            let mut out = BTreeMap::new();
+            for p in paths {
+                sqlite_topics(p, &mut out).await?;
+            }
+            Some(out)
+        }
+    };
+    if let Some(out) = summarised {
+        return Ok(out);
+    }
     let mut rx = stream(files.clone());
     let mut out: BTreeMap<String, (String, usize)> = BTreeMap::new();
     while let Some(m) = rx.recv().await {
@@ -237,6 +260,82 @@ pub async fn topics(files: &Files) -> Result<BTreeMap<String, (String, usize)>, 
         out.entry(m.topic).or_insert_with(|| (m.type_name, 0)).1 += 1;
     }
     Ok(out)
+}
+
+/// Largest summary-section record read; a real summary's records are a few KB.
+const MAX_SUMMARY_RECORD_BYTES: usize = 16 << 20;
+
+/// Adds one MCAP file's topics from its summary section; `None` when it has none, or no
+/// message statistics, or cannot be read.
+fn mcap_summary_topics(path: &Path, out: &mut BTreeMap<String, (String, usize)>) -> Option<()> {
+    use mcap::sans_io::summary_reader::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    use std::io::{Read, Seek};
+    let mut file = std::fs::File::open(path).ok()?;
+    let size = file.metadata().ok()?.len();
+    let mut reader = SummaryReader::new_with_options(
+        SummaryReaderOptions::default()
+            .with_file_size(size)
+            .with_record_length_limit(MAX_SUMMARY_RECORD_BYTES),
+    );
+    while let Some(event) = reader.next_event() {
+        match event.ok()? {
+            SummaryReadEvent::ReadRequest(need) => {
+                let n = file.read(reader.insert(need)).ok()?;
+                reader.notify_read(n);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                reader.notify_seeked(file.seek(to).ok()?);
+            }
+        }
+    }
+    let summary = reader.finish()?;
+    let stats = summary.stats?;
+    for (id, channel) in &summary.channels {
+        let type_name = channel
+            .schema
+            .as_ref()
+            .map(|s| s.name.clone())
+            .unwrap_or_default();
+        let n = stats.channel_message_counts.get(id).copied().unwrap_or(0) as usize;
+        let e = out
+            .entry(channel.topic.clone())
+            .or_insert_with(|| (type_name, 0));
+        e.1 += n;
+    }
+    Some(())
+}
+
+/// Adds one rosbag2 sqlite3 file's topics and message counts.
+async fn sqlite_topics(
+    path: &Path,
+    out: &mut BTreeMap<String, (String, usize)>,
+) -> Result<(), RecordingError> {
+    use sqlx::Row;
+    let read = |message: String| RecordingError::Read {
+        file: path.display().to_string(),
+        message,
+    };
+    let mut conn = sqlite_open(path).await.map_err(|e| read(e.to_string()))?;
+    let rows = sqlx::query(
+        "SELECT topics.name, topics.type, COUNT(messages.id)
+         FROM topics LEFT JOIN messages ON messages.topic_id = topics.id
+         GROUP BY topics.id ORDER BY topics.name",
+    )
+    .fetch_all(&mut conn)
+    .await
+    .map_err(|e| read(format!("{e} (truncated or not a rosbag2 sqlite3 file?)")))?;
+    for row in rows {
+        let (topic, type_name, n): (String, String, i64) = (row.get(0), row.get(1), row.get(2));
+        out.entry(topic).or_insert_with(|| (type_name, 0)).1 += n.max(0) as usize;
+    }
+    Ok(())
+}
+
+async fn sqlite_open(path: &Path) -> Result<sqlx::SqliteConnection, sqlx::Error> {
+    let options = sqlx::sqlite::SqliteConnectOptions::new()
+        .filename(path)
+        .read_only(true);
+    sqlx::ConnectOptions::connect(&options).await
 }
 
 /// The topic of `what` among `topics`: the one given (it must exist and have a type `ok`
@@ -474,6 +573,68 @@ pub async fn calibrate(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// An MCAP of `counts[k]` messages on topic `/t{k}`, with or without message statistics.
+    fn small_mcap(path: &Path, counts: &[usize], statistics: bool) {
+        let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+        let mut w = mcap::WriteOptions::new()
+            .emit_statistics(statistics)
+            .create(file)
+            .unwrap();
+        let schema = w
+            .add_schema("std_msgs/msg/Int16MultiArray", "ros2msg", b"")
+            .unwrap();
+        let mut seq = 0;
+        for (k, &n) in counts.iter().enumerate() {
+            let c = w
+                .add_channel(schema, &format!("/t{k}"), "cdr", &Default::default())
+                .unwrap();
+            for _ in 0..n {
+                let header = mcap::records::MessageHeader {
+                    channel_id: c,
+                    sequence: seq,
+                    log_time: seq as u64,
+                    publish_time: seq as u64,
+                };
+                w.write_to_known_channel(&header, &[0, 1, 0, 0]).unwrap();
+                seq += 1;
+            }
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn topics_come_from_the_mcap_summary_or_else_from_a_pass() {
+        let dir = std::env::temp_dir().join(format!("caltag-summary-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let (with, without) = (dir.join("a.mcap"), dir.join("b.mcap"));
+        small_mcap(&with, &[3, 5], true);
+        small_mcap(&without, &[3, 5], false);
+        let want: BTreeMap<String, (String, usize)> = [("/t0", 3), ("/t1", 5)]
+            .into_iter()
+            .map(|(t, n)| (t.to_string(), ("std_msgs/msg/Int16MultiArray".into(), n)))
+            .collect();
+        let mut got = BTreeMap::new();
+        assert_eq!(mcap_summary_topics(&with, &mut got), Some(()));
+        assert_eq!(got, want);
+        assert_eq!(mcap_summary_topics(&without, &mut BTreeMap::new()), None);
+        let rt = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        for p in [&with, &without] {
+            let t = rt.block_on(topics(&Files::Mcap(vec![p.clone()]))).unwrap();
+            assert_eq!(t, want, "{}", p.display());
+        }
+        // Cut short: no summary, and the pass names the damage.
+        let bytes = std::fs::read(&with).unwrap();
+        std::fs::write(&with, &bytes[..bytes.len() / 2]).unwrap();
+        assert_eq!(mcap_summary_topics(&with, &mut BTreeMap::new()), None);
+        let e = rt.block_on(topics(&Files::Mcap(vec![with.clone()])));
+        assert!(e.unwrap_err().to_string().contains("truncated"));
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn recordings_are_folders_of_one_storage_or_single_files() {
