@@ -57,8 +57,10 @@ pub enum Files {
     Sqlite(Vec<PathBuf>),
 }
 
-/// A rosbag2 folder (its `.mcap` or `.db3` files, in name order, as rosbag2 splits them) or one
-/// `.mcap` / `.db3` file.
+/// A rosbag2 folder or one `.mcap` / `.db3` file. A folder's `metadata.yaml` names its storage
+/// and its files in order (paths relative to the folder, or, as ROS 2 Foxy wrote them, under
+/// the folder's name); without one, the `.mcap` or `.db3` files are taken in rosbag2's split
+/// order (`name_0`, `name_1`, … `name_10`, by the number before the extension).
 pub fn files(path: &Path) -> Result<Files, RecordingError> {
     let open = |message: String| RecordingError::Open {
         path: path.display().to_string(),
@@ -79,6 +81,10 @@ pub fn files(path: &Path) -> Result<Files, RecordingError> {
             )),
         };
     }
+    let metadata = path.join("metadata.yaml");
+    if metadata.is_file() {
+        return from_metadata(path, &metadata);
+    }
     let mut mcap = Vec::new();
     let mut db3 = Vec::new();
     for entry in std::fs::read_dir(path).map_err(|e| open(e.to_string()))? {
@@ -89,8 +95,8 @@ pub fn files(path: &Path) -> Result<Files, RecordingError> {
             _ => {}
         }
     }
-    mcap.sort();
-    db3.sort();
+    mcap.sort_by_key(|p| split_order(p));
+    db3.sort_by_key(|p| split_order(p));
     match (mcap.is_empty(), db3.is_empty()) {
         (false, true) => Ok(Files::Mcap(mcap)),
         (true, false) => Ok(Files::Sqlite(db3)),
@@ -101,6 +107,92 @@ pub fn files(path: &Path) -> Result<Files, RecordingError> {
             "both .mcap and .db3 files: one storage per recording".into(),
         )),
     }
+}
+
+/// rosbag2's split files sort by their number (`_10` after `_9`), then by name.
+fn split_order(p: &Path) -> (String, u64, String) {
+    let stem = p.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+    let digits = stem.len() - stem.trim_end_matches(|c: char| c.is_ascii_digit()).len();
+    let (head, number) = stem.split_at(stem.len() - digits);
+    (
+        head.to_string(),
+        number.parse().unwrap_or(0),
+        p.to_string_lossy().into_owned(),
+    )
+}
+
+#[derive(serde::Deserialize)]
+struct Metadata {
+    rosbag2_bagfile_information: BagInfo,
+}
+
+#[derive(serde::Deserialize)]
+struct BagInfo {
+    storage_identifier: String,
+    #[serde(default)]
+    relative_file_paths: Vec<String>,
+}
+
+/// Largest `metadata.yaml` read: a real one lists topics and files in a few KB.
+const MAX_METADATA_BYTES: u64 = 4 << 20;
+
+fn from_metadata(dir: &Path, metadata: &Path) -> Result<Files, RecordingError> {
+    let bad = |message: String| RecordingError::Open {
+        path: metadata.display().to_string(),
+        message,
+    };
+    let size = std::fs::metadata(metadata)
+        .map_err(|e| bad(e.to_string()))?
+        .len();
+    if size > MAX_METADATA_BYTES {
+        return Err(bad(format!(
+            "{size} bytes, over the {MAX_METADATA_BYTES}-byte limit for a metadata file"
+        )));
+    }
+    let text = std::fs::read_to_string(metadata).map_err(|e| bad(e.to_string()))?;
+    let info = yaml_serde::from_str::<Metadata>(&text)
+        .map_err(|e| bad(format!("not rosbag2 metadata: {e}")))?
+        .rosbag2_bagfile_information;
+    let (wrap, ext): (fn(Vec<PathBuf>) -> Files, &str) = match info.storage_identifier.as_str() {
+        "mcap" => (Files::Mcap, "mcap"),
+        "sqlite3" => (Files::Sqlite, "db3"),
+        other => {
+            return Err(bad(format!(
+                "storage `{other}`: only mcap and sqlite3 recordings are read"
+            )));
+        }
+    };
+    let mut paths = Vec::new();
+    for rel in &info.relative_file_paths {
+        let rel_path = Path::new(rel);
+        if rel_path.is_absolute()
+            || rel_path
+                .components()
+                .any(|c| matches!(c, std::path::Component::ParentDir))
+        {
+            return Err(bad(format!(
+                "file `{rel}` is outside the recording's folder"
+            )));
+        }
+        let here = dir.join(rel_path);
+        let by_name = rel_path.file_name().map(|n| dir.join(n));
+        let found = [Some(here), by_name]
+            .into_iter()
+            .flatten()
+            .find(|p| p.is_file())
+            .ok_or_else(|| bad(format!("lists `{rel}`, which is not in the folder")))?;
+        if found.extension().and_then(|e| e.to_str()) != Some(ext) {
+            return Err(bad(format!(
+                "lists `{rel}` for {} storage, which is not a .{ext} file",
+                info.storage_identifier
+            )));
+        }
+        paths.push(found);
+    }
+    if paths.is_empty() {
+        return Err(bad("lists no storage files (relative_file_paths)".into()));
+    }
+    Ok(wrap(paths))
 }
 
 /// The recording's messages in storage order, through a channel two deep: the reader runs on
@@ -647,22 +739,54 @@ mod tests {
                 .to_string()
                 .contains("no .mcap or .db3")
         );
-        std::fs::write(dir.join("b_1.mcap"), b"").unwrap();
-        std::fs::write(dir.join("b_0.mcap"), b"").unwrap();
-        std::fs::write(dir.join("metadata.yaml"), b"").unwrap();
-        assert_eq!(
-            files(&dir).unwrap(),
-            Files::Mcap(vec![dir.join("b_0.mcap"), dir.join("b_1.mcap")])
-        );
+        for k in [10, 2, 0, 1] {
+            std::fs::write(dir.join(format!("b_{k}.mcap")), b"").unwrap();
+        }
+        let split = |ks: &[u32]| -> Vec<PathBuf> {
+            ks.iter().map(|k| dir.join(format!("b_{k}.mcap"))).collect()
+        };
+        assert_eq!(files(&dir).unwrap(), Files::Mcap(split(&[0, 1, 2, 10])));
         std::fs::write(dir.join("b_0.db3"), b"").unwrap();
         assert!(files(&dir).unwrap_err().to_string().contains("one storage"));
+        assert!(files(&dir.join("b_0.db3")).is_ok());
+        std::fs::write(dir.join("notes.txt"), b"").unwrap();
         assert!(
-            files(&dir.join("metadata.yaml"))
+            files(&dir.join("notes.txt"))
                 .unwrap_err()
                 .to_string()
                 .contains("not a recording")
         );
         assert!(files(&dir.join("missing")).is_err());
+
+        // metadata.yaml decides: its storage and its order, Foxy's folder-prefixed paths too.
+        let meta = |storage: &str, paths: &[&str]| {
+            let list: String = paths.iter().map(|p| format!("\n    - {p}")).collect();
+            std::fs::write(
+                dir.join("metadata.yaml"),
+                format!(
+                    "rosbag2_bagfile_information:\n  version: 8\n  storage_identifier: {storage}\n  relative_file_paths:{list}\n  duration:\n    nanoseconds: 1\n"
+                ),
+            )
+            .unwrap();
+            files(&dir)
+        };
+        let folder = dir.file_name().unwrap().to_str().unwrap().to_string();
+        assert_eq!(
+            meta("mcap", &["b_2.mcap", &format!("{folder}/b_0.mcap")]).unwrap(),
+            Files::Mcap(split(&[2, 0]))
+        );
+        assert_eq!(
+            meta("sqlite3", &["b_0.db3"]).unwrap(),
+            Files::Sqlite(vec![dir.join("b_0.db3")])
+        );
+        let err = |r: Result<Files, RecordingError>| r.unwrap_err().to_string();
+        assert!(err(meta("mcap", &["b_7.mcap"])).contains("`b_7.mcap`, which is not in"));
+        assert!(err(meta("mcap", &["../b_0.mcap"])).contains("outside"));
+        assert!(err(meta("mcap", &["b_0.db3"])).contains("not a .mcap file"));
+        assert!(err(meta("cdr_zstd", &["b_0.mcap"])).contains("storage `cdr_zstd`"));
+        assert!(err(meta("mcap", &[])).contains("lists no storage files"));
+        std::fs::write(dir.join("metadata.yaml"), b"[1, 2").unwrap();
+        assert!(err(files(&dir)).contains("metadata.yaml: not rosbag2 metadata"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }
