@@ -89,6 +89,36 @@ fn noiseless_frames_are_accurate_over_range_and_azimuth() {
     }
 }
 
+/// Radars whose chirp count is no multiple of the detector's staging (8 chirps per pass) and
+/// whose array is not the paper's 8: 100 chirps and 6 receivers (4 for complex sampling), the
+/// same accuracy as the paper's radar at the same places.
+#[test]
+fn other_chirp_counts_and_array_sizes_are_as_accurate() {
+    for (sampling, rx) in [(Sampling::Real, 6), (Sampling::Complex, 4)] {
+        let mut sim = noiseless(sampling);
+        sim.config.chirps_per_frame = 100;
+        sim.config.rx_antennas = rx;
+        let det = TagDetector::new(&sim.config).unwrap();
+        for (r, az_deg) in [(2.0, -35.0f64), (6.0, 0.0), (12.5, 45.0)] {
+            let az = az_deg.to_radians();
+            let scene = Scene::preset(SceneKind::Open, Target::tag(r * az.cos(), r * az.sin()));
+            let (o, t) = detect(&det, &sim, &scene, 7);
+            let d = found(o);
+            let (er, ea) = (
+                (d.range_m - t.range_m.unwrap()).abs(),
+                (d.azimuth_rad - t.azimuth_rad.unwrap()).abs(),
+            );
+            // The noiseless bounds above: the estimator's own bias only.
+            assert!(er < 3e-4, "{sampling:?} {rx} rx at {r} m {az_deg}°: {er} m");
+            assert!(
+                ea < 0.02f64.to_radians(),
+                "{sampling:?} {rx} rx at {r} m {az_deg}°: {}°",
+                ea.to_degrees()
+            );
+        }
+    }
+}
+
 /// RMSE over 200 seeded trials stays near the CRB at per-sample SNRs above the breakdown (about
 /// −34 dB here, where the 10 dB detection threshold stops being reached).
 #[test]

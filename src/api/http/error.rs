@@ -169,3 +169,110 @@ impl IntoResponse for ApiError {
         response
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The statuses README's error table promises each code (the contract clients code
+    /// against); Zenoh-only codes keep the status of their HTTP kin.
+    #[test]
+    fn every_code_has_the_documented_status() {
+        let documented: &[(u16, &[&str])] = &[
+            (400, &["malformed_request", "invalid_attachment"]),
+            (401, &["unauthorized"]),
+            (403, &["forbidden"]),
+            (404, &["not_found", "unknown_key"]),
+            (405, &["method_not_allowed"]),
+            (408, &["request_timeout"]),
+            (409, &["conflict", "lease_lost"]),
+            (413, &["payload_too_large"]),
+            (415, &["unsupported_media_type"]),
+            (
+                422,
+                &[
+                    "invalid_config",
+                    "invalid_body",
+                    "invalid_frame",
+                    "invalid_scan",
+                    "shape_mismatch",
+                    "unsupported_dtype",
+                    "fiducial_not_found",
+                    "degenerate_pairs",
+                ],
+            ),
+            (500, &["internal"]),
+            (503, &["unavailable"]),
+        ];
+        for code in ErrorCode::ALL {
+            let want = documented
+                .iter()
+                .find(|(_, codes)| codes.contains(&code.as_str()))
+                .map(|(s, _)| *s)
+                .unwrap_or_else(|| panic!("{} is not in the documented table", code.as_str()));
+            assert_eq!(status_of(code).as_u16(), want, "{}", code.as_str());
+            let e = ApiError::new(code, "m");
+            assert_eq!((e.status, e.code), (status_of(code), code));
+            let r = e.into_response();
+            assert_eq!(r.status().as_u16(), want);
+            // Only overload and shutdown say when to retry.
+            assert_eq!(
+                r.headers().get("retry-after").map(|v| v.to_str().unwrap()),
+                (want == 503).then_some("1"),
+                "{}",
+                code.as_str()
+            );
+        }
+    }
+
+    #[test]
+    fn session_and_store_errors_keep_their_code_message_and_detail() {
+        use crate::session::manager::SessionError;
+        let e: ApiError = SessionError::Unprocessable {
+            code: ErrorCode::FiducialNotFound,
+            message: "no board".into(),
+            detail: Some(serde_json::json!({"detection": 7})),
+        }
+        .into();
+        assert_eq!(
+            (e.status.as_u16(), e.code, e.message.as_str()),
+            (422, ErrorCode::FiducialNotFound, "no board")
+        );
+        assert_eq!(e.detail, Some(serde_json::json!({"detection": 7})));
+        let e: ApiError = SessionError::Unavailable.into();
+        assert_eq!(
+            (e.status.as_u16(), e.message.as_str()),
+            (503, "shutting down")
+        );
+        let e: ApiError = StoreError::SessionNotFound("s1".into()).into();
+        assert_eq!(
+            (e.code, e.message.as_str()),
+            (ErrorCode::NotFound, "session s1 not found")
+        );
+        let e: ApiError = StoreError::Backend("disk gone".into()).into();
+        assert_eq!(
+            (e.status.as_u16(), e.message.as_str()),
+            (503, "storage: disk gone")
+        );
+        let e = ApiError::not_found("x").with_detail(serde_json::json!(1));
+        assert_eq!(
+            (e.status.as_u16(), e.detail),
+            (404, Some(serde_json::json!(1)))
+        );
+        for (e, status) in [
+            (ApiError::malformed("m"), 400),
+            (ApiError::unauthorized("m"), 401),
+            (ApiError::forbidden("m"), 403),
+            (ApiError::method_not_allowed("m"), 405),
+            (ApiError::conflict("m"), 409),
+            (ApiError::unsupported_media("m"), 415),
+            (ApiError::unprocessable(ErrorCode::InvalidScan, "m"), 422),
+            (ApiError::too_large("m"), 413),
+            (ApiError::timeout("m"), 408),
+            (ApiError::internal("m"), 500),
+            (ApiError::unavailable("m"), 503),
+        ] {
+            assert_eq!((e.status.as_u16(), e.message.as_str()), (status, "m"));
+        }
+    }
+}
