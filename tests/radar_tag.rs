@@ -198,6 +198,38 @@ fn random_clear_point(kind: SceneKind, clearance: f64, rng: &mut impl Rng) -> [f
     }
 }
 
+/// The zero-Doppler (static) level the detector reports the tag against. An ON-OFF tag's
+/// reflection is half its amplitude at DC and 1/π in each first harmonic, so even alone its own
+/// static echo is 10·log10(4/π²) = 3.9 dB above its harmonic: in the open scene the ratio is at
+/// most −3.9 dB (measured −4.1 at 3 m, down to −14.5 where the ground adds); in the cluttered
+/// hall the strongest static cell is a wall or a vehicle, far stronger (measured 16–38 dB lower
+/// at the same places).
+#[test]
+fn peak_to_clutter_is_lower_in_clutter() {
+    let sim = RadarSim::paper();
+    let det = TagDetector::new(&sim.config).unwrap();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(77);
+    for t in 0..5 {
+        let p = random_clear_point(SceneKind::Cluttered, 0.5, &mut rng);
+        let p2c = |kind: SceneKind| {
+            let (o, _) = detect(&det, &sim, &Scene::preset(kind, Target::tag(p[0], p[1])), t);
+            found(o).peak_to_clutter_db
+        };
+        let (open, cluttered) = (p2c(SceneKind::Open), p2c(SceneKind::Cluttered));
+        println!("{p:?}: peak to clutter {open:.1} dB open, {cluttered:.1} dB cluttered");
+        // 0.5 dB over the tag's own DC line for the windows' scalloping; 25 dB below it for
+        // the ground at 15 m.
+        assert!(
+            (-29.0..=-3.4).contains(&open),
+            "{p:?}: {open} dB in the open"
+        );
+        assert!(
+            cluttered < open - 10.0,
+            "{p:?}: {cluttered} dB in clutter, {open} dB open"
+        );
+    }
+}
+
 /// The paper's phenomenon: in clutter the tag is always found, the corner reflector with a
 /// wide coarse-calibration window mostly is not.
 #[test]
