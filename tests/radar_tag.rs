@@ -230,6 +230,33 @@ fn peak_to_clutter_is_lower_in_clutter() {
     }
 }
 
+/// A found harmonic's cell power follows the radar equation: received power falls as the
+/// fourth power of range, 12.04 dB per doubling; the cell is a grid cell, so the Hann window's
+/// scalloping (up to 1.42 dB) moves each value (measured drops 10.96 and 12.15 dB).
+#[test]
+fn harmonic_power_falls_as_range_to_the_fourth() {
+    let sim = noiseless(Sampling::Real);
+    let det = TagDetector::new(&sim.config).unwrap();
+    let power = |r: f64| {
+        let (o, _) = detect(
+            &det,
+            &sim,
+            &Scene::preset(SceneKind::Open, Target::tag(r, 0.0)),
+            1,
+        );
+        found(o).upper_cell.power_db
+    };
+    let (p2, p4, p8) = (power(2.0), power(4.0), power(8.0));
+    println!("upper harmonic {p2:.2} dB at 2 m, {p4:.2} at 4 m, {p8:.2} at 8 m");
+    for (near, far) in [(p2, p4), (p4, p8)] {
+        let drop = near - far;
+        assert!(
+            (drop - 12.04).abs() < 1.5,
+            "{drop} dB per doubling of range"
+        );
+    }
+}
+
 /// The paper's phenomenon: in clutter the tag is always found, the corner reflector with a
 /// wide coarse-calibration window mostly is not.
 #[test]
