@@ -882,14 +882,8 @@ fn calibrate(
     let scratch = std::env::temp_dir().join(format!("caltag-calibrate-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&scratch);
     std::fs::create_dir_all(&scratch).with_context(|| format!("creating {}", scratch.display()))?;
-    let bar = indicatif::ProgressBar::new(0);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "calibrate [{bar:40}] {pos}/{len} messages, {elapsed_precise} (eta {eta})",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
+    let bar =
+        progress_bar("calibrate [{bar:40}] {pos}/{len} messages, {elapsed_precise} (eta {eta})");
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
@@ -932,14 +926,8 @@ fn replay(
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
-    let bar = indicatif::ProgressBar::new(0);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "replay [{bar:40}] {pos}/{len} messages acknowledged, {elapsed_precise}",
-        )
-        .expect("valid template")
-        .progress_chars("=> "),
-    );
+    let bar =
+        progress_bar("replay [{bar:40}] {pos}/{len} messages acknowledged, {elapsed_precise}");
     let report = runtime.block_on(async {
         let target = match (to.http, to.zenoh) {
             (Some(base), None) => Target::Http {
@@ -1301,6 +1289,17 @@ fn main() -> ExitCode {
             ExitCode::FAILURE
         }
     }
+}
+
+/// A progress bar on stderr for a recording's messages, its length set once they are counted.
+fn progress_bar(template: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(0);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(template)
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar
 }
 
 #[cfg(test)]
