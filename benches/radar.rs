@@ -1,13 +1,15 @@
 //! Tag pipeline per stage on a paper-size frame (8 × 128 × 992, int16), the hardware floor
 //! (one FFT of every chirp) beside it, and the corner-reflector baseline for comparison.
 //! Run: `cargo bench --bench radar`. After criterion's groups it prints one JSON line with
-//! the whole pipeline's and the floor's medians from interleaved runs and their ratio.
+//! the whole pipeline's and the floor's medians from interleaved runs and their ratio, and one
+//! with three tags' frame (500.2, 620.3 and 380.1 kHz, found in one pass) against one tag's.
 
-use caltag::radar::TagDetector;
+use caltag::radar::config::TagConfig;
 use caltag::radar::corner::{CornerDetector, CornerWindow};
 use caltag::radar::spectrum::FloorFft;
+use caltag::radar::{TagDetector, TagOutcome};
 use caltag::sim::radar::cube_from_frame;
-use caltag::sim::{RadarSim, Scene, SceneKind, Target};
+use caltag::sim::{RadarSim, Scene, SceneKind, SceneTag, Target};
 use criterion::{Criterion, criterion_group, criterion_main};
 use std::hint::black_box;
 use std::time::Instant;
@@ -35,7 +37,7 @@ fn radar(c: &mut Criterion) {
     });
     det.range_doppler(&cube, &mut ws);
     g.bench_function("search_and_music", |b| {
-        b.iter(|| det.search_and_refine(black_box(&cube), &mut ws).unwrap())
+        b.iter(|| det.search_and_refine(black_box(&cube), &mut ws, 0).unwrap())
     });
     g.bench_function("whole", |b| {
         b.iter(|| det.detect(black_box(&cube), &mut ws).unwrap())
@@ -79,31 +81,111 @@ fn ratio(_: &mut Criterion) {
     let det = TagDetector::new(&sim.config).unwrap();
     let mut ws = det.workspace();
     let mut floor = FloorFft::new(&sim.config);
-    let (mut whole_ms, mut floor_ms) = (Vec::new(), Vec::new());
-    for i in 0..2000 {
+    let (runs, w, f) = interleaved_medians(
+        2000,
+        || {
+            black_box(det.detect(black_box(&cube), &mut ws).unwrap());
+        },
+        || {
+            black_box(floor.run(black_box(&cube)));
+        },
+    );
+    println!(
+        "{}",
+        serde_json::json!({
+            "interleaved_runs": runs,
+            "whole_median_ms": w,
+            "floor_median_ms": f,
+            "whole_over_floor": w / f,
+        })
+    );
+}
+
+/// Runs `a` and `b` alternately `n` times; the medians (ms) after the first 100 of each, so that
+/// drift in the machine's load hits both alike.
+fn interleaved_medians(n: usize, mut a: impl FnMut(), mut b: impl FnMut()) -> (usize, f64, f64) {
+    let (mut ta, mut tb) = (Vec::new(), Vec::new());
+    for i in 0..n {
         let t = Instant::now();
-        black_box(det.detect(black_box(&cube), &mut ws).unwrap());
-        let w = t.elapsed().as_secs_f64() * 1e3;
+        a();
+        let x = t.elapsed().as_secs_f64() * 1e3;
         let t = Instant::now();
-        black_box(floor.run(black_box(&cube)));
-        let f = t.elapsed().as_secs_f64() * 1e3;
+        b();
+        let y = t.elapsed().as_secs_f64() * 1e3;
         if i >= 100 {
-            whole_ms.push(w);
-            floor_ms.push(f);
+            ta.push(x);
+            tb.push(y);
         }
     }
     let median = |v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         v[v.len() / 2]
     };
-    let (w, f) = (median(&mut whole_ms), median(&mut floor_ms));
+    (ta.len(), median(&mut ta), median(&mut tb))
+}
+
+/// The three tags (500.2, 620.3 and 380.1 kHz) in one cluttered frame.
+fn three_tag_setup() -> (
+    TagDetector,
+    caltag::radar::Cube,
+    TagDetector,
+    caltag::radar::Cube,
+) {
+    let one = RadarSim::paper();
+    let mut three = RadarSim::paper();
+    let t = one.config.tag().clone();
+    three.config.tags = [500.2e3, 620.3e3, 380.1e3]
+        .map(|f| TagConfig {
+            modulation_hz: f,
+            ..t.clone()
+        })
+        .to_vec();
+    let scene = Scene::preset(SceneKind::Cluttered, Target::tag(7.0, -1.0)).with_more_tags(vec![
+        SceneTag::new(4.5, 1.5, 620.3e3),
+        SceneTag::new(11.0, 2.5, 380.1e3),
+    ]);
+    let cube3 = cube_from_frame(&three.simulate(&scene, 1));
+    (
+        TagDetector::new(&one.config).unwrap(),
+        tag_frame(&one),
+        TagDetector::new(&three.config).unwrap(),
+        cube3,
+    )
+}
+
+fn three_tags(c: &mut Criterion) {
+    let (det1, cube1, det3, cube3) = three_tag_setup();
+    let (mut ws1, mut ws3) = (det1.workspace(), det3.workspace());
+    assert!(
+        det3.detect_all(&cube3, &mut ws3)
+            .unwrap()
+            .iter()
+            .all(|o| matches!(o, TagOutcome::Found(_)))
+    );
+    let mut g = c.benchmark_group("tags");
+    g.bench_function("one_tag", |b| {
+        b.iter(|| det1.detect_all(black_box(&cube1), &mut ws1).unwrap())
+    });
+    g.bench_function("three_tags", |b| {
+        b.iter(|| det3.detect_all(black_box(&cube3), &mut ws3).unwrap())
+    });
+    g.finish();
+    let (runs, a, b) = interleaved_medians(
+        1100,
+        || {
+            black_box(det1.detect_all(black_box(&cube1), &mut ws1).unwrap());
+        },
+        || {
+            black_box(det3.detect_all(black_box(&cube3), &mut ws3).unwrap());
+        },
+    );
     println!(
         "{}",
         serde_json::json!({
-            "interleaved_runs": whole_ms.len(),
-            "whole_median_ms": w,
-            "floor_median_ms": f,
-            "whole_over_floor": w / f,
+            "interleaved_runs": runs,
+            "one_tag_median_ms": a,
+            "three_tags_median_ms": b,
+            "three_over_one": b / a,
         })
     );
 }
@@ -150,6 +232,6 @@ fn throughput(_: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30);
-    targets = radar, ratio, throughput
+    targets = radar, ratio, three_tags, throughput
 }
 criterion_main!(benches);

@@ -466,9 +466,16 @@ fn detect_radar(
     let (json, found) = match window {
         None => {
             let det = TagDetector::new(&config)?;
-            let out = det.detect(&cube, &mut det.workspace())?;
-            let found = matches!(out, TagOutcome::Found(_));
-            (serde_json::to_string_pretty(&out)?, found)
+            let outcomes = det.detect_all(&cube, &mut det.workspace())?;
+            let found = outcomes.iter().all(|o| matches!(o, TagOutcome::Found(_)));
+            let detections = outcomes
+                .iter()
+                .zip(&config.tags)
+                .enumerate()
+                .map(|(i, (o, t))| tag_entry(i, t.modulation_hz, o))
+                .collect::<Result<Vec<_>>>()?;
+            let doc = serde_json::json!({ "detections": detections });
+            (serde_json::to_string_pretty(&doc)?, found)
         }
         Some(w) => {
             let out = CornerDetector::new(&config)?.detect(&cube, &w)?;
@@ -482,6 +489,20 @@ fn detect_radar(
     } else {
         ExitCode::from(EXIT_NOT_FOUND)
     })
+}
+
+/// One tag's entry in `detect radar`'s output: its index and its outcome, a not-found one with
+/// the configured `modulation_hz` (a found one carries the measured value).
+fn tag_entry(index: usize, modulation_hz: f64, outcome: &TagOutcome) -> Result<serde_json::Value> {
+    let mut v = serde_json::to_value(outcome)?;
+    let obj = v
+        .as_object_mut()
+        .context("a tag outcome serialises to an object")?;
+    obj.insert("tag".into(), index.into());
+    if matches!(outcome, TagOutcome::NotFound(_)) {
+        obj.insert("modulation_hz".into(), modulation_hz.into());
+    }
+    Ok(v)
 }
 
 /// Places the target at random clear spots of each scene and prints how far each method lands
@@ -1050,7 +1071,7 @@ fn bench_radar(frame: Option<&Path>, config: Option<&Path>, iterations: usize) -
         [
             &mut || det.range_doppler(black_box(&cube), &mut stage_ws.borrow_mut()),
             &mut || {
-                let _ = black_box(det.search_and_refine(&cube, &mut stage_ws.borrow_mut()));
+                let _ = black_box(det.search_and_refine(&cube, &mut stage_ws.borrow_mut(), 0));
             },
             &mut || {
                 let _ = black_box(det.detect(&cube, &mut ws));

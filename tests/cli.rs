@@ -51,9 +51,10 @@ fn simulate_then_detect_recovers_the_tag() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let d: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let d = only_detection(&out.stdout);
     let t: serde_json::Value = serde_json::from_slice(&std::fs::read(&truth).unwrap()).unwrap();
     assert_eq!(d["status"], "found");
+    assert_eq!(d["tag"], 0);
     let err = (d["x_m"].as_f64().unwrap() - t["xy_m"][0].as_f64().unwrap())
         .hypot(d["y_m"].as_f64().unwrap() - t["xy_m"][1].as_f64().unwrap());
     assert!(err < 0.02, "{err}");
@@ -105,9 +106,19 @@ fn no_tag_exits_with_not_found() {
     assert!(out.status.success());
     let out = caltag(&["detect", "radar", frame.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(3));
-    let d: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let d = only_detection(&out.stdout);
     assert_eq!(d["status"], "not_found");
     assert_eq!(d["reason"], "nothing_above_threshold");
+    assert_eq!(d["tag"], 0);
+    assert_eq!(d["modulation_hz"], 500.2e3, "the configured f_m");
+}
+
+/// The one entry of `detect radar`'s `detections` (a single-tag config).
+fn only_detection(stdout: &[u8]) -> serde_json::Value {
+    let v: serde_json::Value = serde_json::from_slice(stdout).unwrap();
+    let list = v["detections"].as_array().expect("a detections list");
+    assert_eq!(list.len(), 1, "{v}");
+    list[0].clone()
 }
 
 #[test]

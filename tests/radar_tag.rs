@@ -278,7 +278,7 @@ fn cluttered_scene_tag_always_found_corner_reflector_often_wrong() {
         let truth = f.truth.xy_m.unwrap();
         let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
         // Clutter leaves the tag's band empty, so only noise and the clutter's far sidelobes
-        // move it: worst of 200 placements measured 4.7 mm, bound 2× that.
+        // move it: worst of 200 placements measured 6.7 mm, bound 1.5× that.
         assert!(e < 0.01, "trial {t}: tag at {p:?} off by {e} m");
         worst_tag = worst_tag.max(e);
 
@@ -370,7 +370,7 @@ fn tag_on_the_left_has_positive_azimuth_and_documented_doppler() {
     assert!((d.doppler_hz - 200.0).abs() < 2.0, "{}", d.doppler_hz);
     // 499.8 kHz puts the first harmonic at −200 Hz.
     let mut sim = sim.clone();
-    sim.config.tag.modulation_hz = 499.8e3;
+    sim.config.tags[0].modulation_hz = 499.8e3;
     let det = TagDetector::new(&sim.config).unwrap();
     let d = found(
         detect(
@@ -424,7 +424,7 @@ fn oscillator_offset_of_1000_ppm_barely_moves_the_half_difference_range() {
             off.modulation_hz
         );
         // The fallback (upper − nominal f_m) would be off by f_m·10⁻³ × 0.3 mm/Hz ≈ 0.15 m.
-        let naive = (off.upper_hz - sim.config.tag.modulation_hz) * sim.config.metres_per_hz();
+        let naive = (off.upper_hz - sim.config.tag().modulation_hz) * sim.config.metres_per_hz();
         assert!((naive - truth.range_m.unwrap()).abs() > 0.1);
     }
 }
@@ -480,7 +480,7 @@ fn no_tag_in_clutter_is_not_found() {
 fn a_tag_beyond_the_region_is_reported_on_the_edge() {
     let sim = RadarSim::paper();
     let det = TagDetector::new(&sim.config).unwrap();
-    let limit = sim.config.tag.max_range_m + sim.config.tag.range_margin_m;
+    let limit = sim.config.tag().max_range_m + sim.config.tag().range_margin_m;
     let (o, _) = detect(
         &det,
         &sim,
@@ -514,4 +514,169 @@ fn mis_shaped_and_mis_typed_cubes_are_typed_errors() {
         matches!(&e, CubeError::Dtype { sampling, .. } if sampling == "complex"),
         "{e:?}"
     );
+}
+
+/// The three tags: regions 325–434, 445–554 and 565–674 kHz on the paper's radar.
+const THREE_TAGS_HZ: [f64; 3] = [500.2e3, 620.3e3, 380.1e3];
+
+fn with_tags(base: &RadarConfig, modulations: &[f64]) -> RadarConfig {
+    let mut c = base.clone();
+    c.tags = modulations
+        .iter()
+        .map(|&f| caltag::radar::config::TagConfig {
+            modulation_hz: f,
+            ..base.tag().clone()
+        })
+        .collect();
+    c
+}
+
+/// Three tags, each with its own crystal error, in the cluttered hall: one pass finds each where
+/// a single-tag detector run on the same frame for that tag alone finds it (the shared range FFT
+/// and the union of regions change no cell), and within the bound of the single-tag clutter test.
+#[test]
+fn three_tags_in_a_cluttered_frame_are_each_found_in_one_pass() {
+    use caltag::sim::SceneTag;
+    let mut sim = RadarSim::paper();
+    let base = sim.config.clone();
+    sim.config = with_tags(&base, &THREE_TAGS_HZ);
+    let det = TagDetector::new(&sim.config).unwrap();
+    let singles: Vec<TagDetector> = THREE_TAGS_HZ
+        .iter()
+        .map(|&f| TagDetector::new(&with_tags(&base, &[f])).unwrap())
+        .collect();
+    let mut ws = det.workspace();
+    let mut rng = rand_pcg::Pcg64::seed_from_u64(1903);
+    let mut worst = [0.0f64; 3];
+    for t in 0..20 {
+        let mut places: Vec<[f64; 2]> = Vec::new();
+        while places.len() < 3 {
+            let p = random_clear_point(SceneKind::Cluttered, 0.5, &mut rng);
+            if places
+                .iter()
+                .all(|q| (q[0] - p[0]).hypot(q[1] - p[1]) > 1.0)
+            {
+                places.push(p);
+            }
+        }
+        // A crystal's ±100 ppm, drawn per tag.
+        let ppm: Vec<f64> = (0..3).map(|_| rng.random_range(-100.0..100.0)).collect();
+        sim.tag.oscillator_ppm = ppm[0];
+        let more = (1..3)
+            .map(|i| SceneTag {
+                oscillator_ppm: ppm[i],
+                ..SceneTag::new(places[i][0], places[i][1], THREE_TAGS_HZ[i])
+            })
+            .collect();
+        let scene = Scene::preset(
+            SceneKind::Cluttered,
+            Target::tag(places[0][0], places[0][1]),
+        )
+        .with_more_tags(more);
+        let frame = sim.simulate(&scene, t);
+        let cube = cube_from_frame(&frame);
+        let all = det.detect_all(&cube, &mut ws).unwrap();
+        assert_eq!(all.len(), 3);
+        let truths = [
+            frame.truth.xy_m.unwrap(),
+            frame.truth.more_tags[0].unwrap().xy_m,
+            frame.truth.more_tags[1].unwrap().xy_m,
+        ];
+        for (i, o) in all.into_iter().enumerate() {
+            let d = found(o);
+            let e = (d.x_m - truths[i][0]).hypot(d.y_m - truths[i][1]);
+            worst[i] = worst[i].max(e);
+            // Same bound as one tag in the same hall (worst of 200 placements 6.7 mm).
+            assert!(
+                e < 0.01,
+                "trial {t}, tag {i} at {:?}: off by {e} m",
+                places[i]
+            );
+            let alone = found(
+                singles[i]
+                    .detect(&cube, &mut singles[i].workspace())
+                    .unwrap(),
+            );
+            assert!(
+                (alone.range_m - d.range_m).abs() < 1e-9
+                    && (alone.azimuth_rad - d.azimuth_rad).abs() < 1e-12,
+                "trial {t}, tag {i}: one pass {} m {} rad, alone {} m {} rad",
+                d.range_m,
+                d.azimuth_rad,
+                alone.range_m,
+                alone.azimuth_rad
+            );
+            let f_true = THREE_TAGS_HZ[i] * (1.0 + ppm[i] * 1e-6);
+            assert!(
+                (d.modulation_hz - f_true).abs() < 5.0,
+                "tag {i}: f_m {} Hz measured, {f_true} Hz true",
+                d.modulation_hz
+            );
+        }
+    }
+    println!(
+        "three tags, 20 cluttered frames: worst errors {:.2}, {:.2}, {:.2} mm",
+        worst[0] * 1e3,
+        worst[1] * 1e3,
+        worst[2] * 1e3
+    );
+}
+
+/// A tag missing from the frame is a not-found of its own; the others are still found.
+#[test]
+fn a_missing_tag_is_not_found_and_the_others_are() {
+    use caltag::sim::SceneTag;
+    let mut sim = RadarSim::paper();
+    sim.config = with_tags(&sim.config, &THREE_TAGS_HZ);
+    let det = TagDetector::new(&sim.config).unwrap();
+    let scene = Scene::preset(SceneKind::Indoor, Target::tag(5.0, 1.0))
+        .with_more_tags(vec![SceneTag::new(9.0, -2.0, THREE_TAGS_HZ[2])]);
+    let frame = sim.simulate(&scene, 4);
+    let all = det
+        .detect_all(&cube_from_frame(&frame), &mut det.workspace())
+        .unwrap();
+    assert!(matches!(all[0], TagOutcome::Found(_)), "{:?}", all[0]);
+    assert!(
+        matches!(
+            all[1],
+            TagOutcome::NotFound(NotFound::NothingAboveThreshold { .. })
+        ),
+        "{:?}",
+        all[1]
+    );
+    let d = found(all[2].clone());
+    let truth = frame.truth.more_tags[0].unwrap().xy_m;
+    assert!((d.x_m - truth[0]).hypot(d.y_m - truth[1]) < 0.01, "{d:?}");
+}
+
+/// Two tags whose range regions overlap are told apart by their Doppler lanes once the
+/// oscillator tolerance is narrow enough (100 ppm: lanes 200 ± 80 Hz and −669 ± 83 Hz), and
+/// refused while it spans the whole Doppler axis (the default 2000 ppm).
+#[test]
+fn overlapping_regions_are_separated_by_narrow_doppler_lanes() {
+    use caltag::sim::SceneTag;
+    let mut sim = RadarSim::paper();
+    sim.config = with_tags(&sim.config, &[500.2e3, 530.1e3]);
+    let e = TagDetector::new(&sim.config).err().expect("refused");
+    assert_eq!(e.field, "tags[1].modulation_hz", "{e}");
+    assert!(e.message.contains("tags[0]"), "{e}");
+    sim.config.processing.max_oscillator_offset_ppm = 100.0;
+    let det = TagDetector::new(&sim.config).unwrap();
+    // 6.0 and 6.3 m apart in range only: the second tag's upper harmonic sits in the first's
+    // region, 869 Hz away in Doppler.
+    let scene = Scene::preset(SceneKind::Indoor, Target::tag(6.0, 0.5))
+        .with_more_tags(vec![SceneTag::new(6.3, -1.5, 530.1e3)]);
+    let frame = sim.simulate(&scene, 9);
+    let all = det
+        .detect_all(&cube_from_frame(&frame), &mut det.workspace())
+        .unwrap();
+    let truths = [
+        frame.truth.xy_m.unwrap(),
+        frame.truth.more_tags[0].unwrap().xy_m,
+    ];
+    for (i, o) in all.into_iter().enumerate() {
+        let d = found(o);
+        let e = (d.x_m - truths[i][0]).hypot(d.y_m - truths[i][1]);
+        assert!(e < 0.01, "tag {i}: off by {e} m ({d:?})");
+    }
 }

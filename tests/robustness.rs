@@ -125,7 +125,7 @@ proptest! {
         config.chirps_per_frame = cfg_chirps;
         config.samples_per_chirp = cfg_samples;
         config.chirp_interval_s = cfg_samples as f64 / config.sample_rate_hz * 1.05;
-        config.tag.max_range_m = 1.0;
+        config.tags[0].max_range_m = 1.0;
         config.processing.range_fft_size = cfg_samples.next_power_of_two().max(16);
         config.processing.doppler_fft_size = cfg_chirps.next_power_of_two().max(4);
         config.processing.angle_snapshot_groups = 2.min(cfg_chirps);
@@ -180,9 +180,9 @@ fn no_tag_frequency_that_validates_panics_the_detector() {
         for off in [0.0, 0.5 / n, 1.0 / n, 2.0 / n, 0.04, 0.05, 0.1, 0.25] {
             for sign in [1.0, -1.0] {
                 let mut c = base.clone();
-                c.tag.modulation_hz = (k + sign * off) / tr;
+                c.tags[0].modulation_hz = (k + sign * off) / tr;
                 let Ok(det) = TagDetector::new(&c) else {
-                    assert!(off < 0.05, "{} Hz is usable", c.tag.modulation_hz);
+                    assert!(off < 0.05, "{} Hz is usable", c.tags[0].modulation_hz);
                     continue;
                 };
                 built += 1;

@@ -138,9 +138,10 @@ impl Default for Processing {
     }
 }
 
+/// A radar and the tags it looks for. In JSON the tags are `tag` (one object) or `tags` (an array
+/// of the same objects, in the order detections report them as `tag` 0, 1, …), not both.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "RadarConfigJson", into = "RadarConfigJson")]
 pub struct RadarConfig {
     /// RF frequency at the chirp's first sample (the sweep's start; TI's `startFreq`) (Hz).
     pub carrier_hz: f64,
@@ -155,15 +156,129 @@ pub struct RadarConfig {
     /// Element spacing d in wavelengths at `carrier_hz`.
     pub antenna_spacing_wavelengths: f64,
     pub sampling: Sampling,
-    pub tag: TagConfig,
-    #[serde(default)]
+    /// At least one; several must be separable (see [`RadarConfig::validate`]).
+    pub tags: Vec<TagConfig>,
     pub processing: Processing,
     /// Factory calibration of the receivers, one per antenna; absent means ideal receivers.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub rx_calibration: Option<Vec<RxCalibration>>,
     /// Known constant range offset of this radar (m), subtracted from every measured range.
-    #[serde(default, skip_serializing_if = "is_zero")]
     pub range_bias_m: f64,
+}
+
+/// [`RadarConfig`] as JSON writes it: `tag` for one tag, `tags` for several.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema), schema(as = RadarConfig))]
+#[serde(deny_unknown_fields)]
+struct RadarConfigJson {
+    /// RF frequency at the chirp's first sample (the sweep's start; TI's `startFreq`) (Hz).
+    carrier_hz: f64,
+    /// Sweep over the sampled part of the chirp (Hz).
+    bandwidth_hz: f64,
+    sample_rate_hz: f64,
+    samples_per_chirp: usize,
+    chirps_per_frame: usize,
+    /// Start-to-start time of consecutive chirps T_r (s).
+    chirp_interval_s: f64,
+    rx_antennas: usize,
+    /// Element spacing d in wavelengths at `carrier_hz`.
+    antenna_spacing_wavelengths: f64,
+    sampling: Sampling,
+    /// The tag, when there is one; give `tags` instead for several.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    tag: Option<TagConfig>,
+    /// Several tags, told apart by their modulation frequencies; detections carry the index.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    tags: Option<Vec<TagConfig>>,
+    #[serde(default)]
+    processing: Processing,
+    /// Factory calibration of the receivers, one per antenna; absent means ideal receivers.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    rx_calibration: Option<Vec<RxCalibration>>,
+    /// Known constant range offset of this radar (m), subtracted from every measured range.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    range_bias_m: f64,
+}
+
+impl TryFrom<RadarConfigJson> for RadarConfig {
+    type Error = String;
+
+    fn try_from(j: RadarConfigJson) -> Result<Self, String> {
+        let tags = match (j.tag, j.tags) {
+            (Some(t), None) => vec![t],
+            (None, Some(ts)) if !ts.is_empty() => ts,
+            (None, Some(_)) => return Err("invalid field `tags`: the list is empty".into()),
+            (None, None) => {
+                return Err("missing field `tag` (or `tags`, a list, for several tags)".into());
+            }
+            (Some(_), Some(_)) => {
+                return Err("invalid field `tags`: give either `tag` or `tags`, not both".into());
+            }
+        };
+        Ok(RadarConfig {
+            carrier_hz: j.carrier_hz,
+            bandwidth_hz: j.bandwidth_hz,
+            sample_rate_hz: j.sample_rate_hz,
+            samples_per_chirp: j.samples_per_chirp,
+            chirps_per_frame: j.chirps_per_frame,
+            chirp_interval_s: j.chirp_interval_s,
+            rx_antennas: j.rx_antennas,
+            antenna_spacing_wavelengths: j.antenna_spacing_wavelengths,
+            sampling: j.sampling,
+            tags,
+            processing: j.processing,
+            rx_calibration: j.rx_calibration,
+            range_bias_m: j.range_bias_m,
+        })
+    }
+}
+
+impl From<RadarConfig> for RadarConfigJson {
+    fn from(c: RadarConfig) -> Self {
+        let (tag, tags) = if c.tags.len() == 1 {
+            (c.tags.into_iter().next(), None)
+        } else {
+            (None, Some(c.tags))
+        };
+        RadarConfigJson {
+            carrier_hz: c.carrier_hz,
+            bandwidth_hz: c.bandwidth_hz,
+            sample_rate_hz: c.sample_rate_hz,
+            samples_per_chirp: c.samples_per_chirp,
+            chirps_per_frame: c.chirps_per_frame,
+            chirp_interval_s: c.chirp_interval_s,
+            rx_antennas: c.rx_antennas,
+            antenna_spacing_wavelengths: c.antenna_spacing_wavelengths,
+            sampling: c.sampling,
+            tag,
+            tags,
+            processing: c.processing,
+            rx_calibration: c.rx_calibration,
+            range_bias_m: c.range_bias_m,
+        }
+    }
+}
+
+#[cfg(feature = "service")]
+impl utoipa::PartialSchema for RadarConfig {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        <RadarConfigJson as utoipa::PartialSchema>::schema()
+    }
+}
+
+#[cfg(feature = "service")]
+impl utoipa::ToSchema for RadarConfig {
+    fn name() -> std::borrow::Cow<'static, str> {
+        "RadarConfig".into()
+    }
+
+    fn schemas(
+        schemas: &mut Vec<(
+            String,
+            utoipa::openapi::RefOr<utoipa::openapi::schema::Schema>,
+        )>,
+    ) {
+        <RadarConfigJson as utoipa::ToSchema>::schemas(schemas)
+    }
 }
 
 fn is_zero(x: &f64) -> bool {
@@ -183,6 +298,53 @@ fn err(field: &str, message: impl Into<String>) -> ConfigError {
         field: field.to_string(),
         message: message.into(),
     }
+}
+
+/// Most tags one radar config may hold: each costs a search region and a refinement per frame.
+pub const MAX_TAGS: usize = 16;
+
+/// Highest odd harmonic whose fold [`RadarConfig::validate`] warns about.
+pub const WARN_HARMONICS: u32 = 9;
+
+/// A block of range–Doppler cells one tag's search looks in.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SearchCells {
+    /// Beat-frequency interval (Hz).
+    pub beat_hz: (f64, f64),
+    /// Doppler lane: centre and half-width (Hz); a half-width of 1/(2 T_r) or more is the axis.
+    pub doppler_hz: (f64, f64),
+}
+
+/// The pieces an interval of tone frequencies [a, b] lands in after sampling at fs: real sampling
+/// folds into [0, fs/2] (a piece mirrored from the negative side carries the conjugate, so its
+/// Doppler flips), complex sampling wraps into [−fs/2, fs/2).
+fn fold(a: f64, b: f64, fs: f64, sampling: Sampling) -> Vec<(f64, f64, bool)> {
+    let mut out = Vec::new();
+    match sampling {
+        Sampling::Complex => {
+            let a0 = (a + fs / 2.0).rem_euclid(fs) - fs / 2.0;
+            let b0 = a0 + (b - a);
+            out.push((a0, b0.min(fs / 2.0), false));
+            if b0 > fs / 2.0 {
+                out.push((-fs / 2.0, b0 - fs, false));
+            }
+        }
+        Sampling::Real => {
+            let a0 = a.rem_euclid(fs);
+            let b0 = a0 + (b - a);
+            let h = fs / 2.0;
+            if a0 < h {
+                out.push((a0, b0.min(h), false));
+            }
+            if b0 > h && a0 < fs {
+                out.push((fs - b0.min(fs), fs - a0.max(h), true));
+            }
+            if b0 > fs {
+                out.push((0.0, b0 - fs, false));
+            }
+        }
+    }
+    out
 }
 
 /// Largest cube the detector accepts, in samples (antennas × chirps × samples).
@@ -245,12 +407,12 @@ impl RadarConfig {
             rx_antennas: 8,
             antenna_spacing_wavelengths: 0.5,
             sampling: Sampling::Real,
-            tag: TagConfig {
+            tags: vec![TagConfig {
                 modulation_hz: 500.2e3,
                 max_range_m: 15.0,
                 range_margin_m: 1.0,
                 min_doppler_hz: 60.0,
-            },
+            }],
             processing: Processing::default(),
             rx_calibration: None,
             range_bias_m: 0.0,
@@ -332,9 +494,44 @@ impl RadarConfig {
         wrap_half(modulation_hz * self.chirp_interval_s) / self.chirp_interval_s
     }
 
-    /// Beat-frequency extent of the tag region beyond f_m: Δf_max + α (Hz).
-    pub fn tag_band_hz(&self) -> f64 {
-        self.beat_hz(self.tag.max_range_m + self.tag.range_margin_m)
+    /// The first tag: the only one of a single-tag config. Panics on a config with no tags, which
+    /// neither JSON nor validation lets through.
+    pub fn tag(&self) -> &TagConfig {
+        self.tags
+            .first()
+            .expect("a radar config has at least one tag")
+    }
+
+    /// Beat-frequency extent of a tag's region beyond its f_m: Δf_max + α (Hz).
+    pub fn tag_band_hz(&self, tag: &TagConfig) -> f64 {
+        self.beat_hz(tag.max_range_m + tag.range_margin_m)
+    }
+
+    /// How far a tag's modulation may be off its nominal value (Hz), from
+    /// `processing.max_oscillator_offset_ppm`.
+    pub fn tag_drift_hz(&self, tag: &TagConfig) -> f64 {
+        tag.modulation_hz * self.processing.max_oscillator_offset_ppm * 1e-6
+    }
+
+    /// The tag's Doppler lane: centre (its first harmonic's Doppler) and half-width (Hz). The
+    /// oscillator's offset δ moves the harmonic by δ in Doppler (wrapped), so the lane is the
+    /// allowed drift plus two Doppler resolution cells of the window's main lobe; a half-width
+    /// of half the Doppler span or more means the whole axis.
+    pub fn tag_lane_hz(&self, tag: &TagConfig) -> (f64, f64) {
+        let resolution = 1.0 / (self.chirps_per_frame as f64 * self.chirp_interval_s);
+        (
+            self.expected_tag_doppler_hz(tag.modulation_hz),
+            self.tag_drift_hz(tag) + 2.0 * resolution,
+        )
+    }
+
+    /// JSON path of tag `i`'s field: `tag.x` for a single tag, `tags[i].x` for several.
+    pub fn tag_field(&self, i: usize, name: &str) -> String {
+        if self.tags.len() == 1 {
+            format!("tag.{name}")
+        } else {
+            format!("tags[{i}].{name}")
+        }
     }
 
     /// Estimated cost of one detection. The rates are measured on the paper's radar (a 1024-point
@@ -345,14 +542,18 @@ impl RadarConfig {
         let n_log_n = |n: usize| n as f64 * (n.max(2) as f64).log2();
         let (a, c) = (self.rx_antennas as f64, self.chirps_per_frame as f64);
         let df = self.sample_rate_hz / p.range_fft_size as f64;
-        let drift = self.tag.modulation_hz * p.max_oscillator_offset_ppm * 1e-6;
-        let region_bins = (2.0 * self.tag_band_hz() + 4.0 * drift) / df + 8.0;
+        let region_bins: f64 = self
+            .tags
+            .iter()
+            .map(|t| (2.0 * self.tag_band_hz(t) + 4.0 * self.tag_drift_hz(t)) / df + 8.0)
+            .sum();
         let grid_hz = p.music_range_grid_m / self.metres_per_hz();
+        let tags = self.tags.len() as f64;
         CostEstimate {
             range_fft_s: a * c * n_log_n(p.range_fft_size) * 0.12e-9,
             doppler_fft_s: region_bins * a * n_log_n(p.doppler_fft_size) * 0.25e-9,
-            range_music_s: 2.0 * 3.0 * df / grid_hz * 0.5e-6,
-            angle_music_s: std::f64::consts::PI / p.music_angle_grid_rad
+            range_music_s: tags * 2.0 * 3.0 * df / grid_hz * 0.5e-6,
+            angle_music_s: tags * std::f64::consts::PI / p.music_angle_grid_rad
                 * 0.12e-6
                 * (a / 8.0).powi(2),
         }
@@ -370,15 +571,148 @@ impl RadarConfig {
         r.cost()
     }
 
-    /// Checks every field; returns warnings for conditions that do not stop processing.
+    /// Checks every field; returns warnings for conditions that do not stop processing (one
+    /// tag's folded harmonics inside another's search cells).
     pub fn validate(&self) -> Result<Vec<String>, ConfigError> {
+        if self.tags.is_empty() {
+            return Err(err("tags", "must hold at least one tag"));
+        }
+        if self.tags.len() > MAX_TAGS {
+            return Err(err(
+                "tags",
+                format!("holds {} tags; at most {MAX_TAGS}", self.tags.len()),
+            ));
+        }
         self.validate_waveform()?;
-        self.validate_tag_band()?;
+        for i in 0..self.tags.len() {
+            self.validate_tag(i)?;
+            self.validate_tag_band(i)?;
+        }
         self.validate_processing()?;
         self.validate_cost()?;
         self.validate_calibration()?;
-        self.validate_off_clutter()?;
-        Ok(Vec::new())
+        for i in 0..self.tags.len() {
+            self.validate_off_clutter(i)?;
+        }
+        self.validate_separation()?;
+        Ok(self.harmonic_warnings())
+    }
+
+    /// The range–Doppler rectangles (beat interval, Doppler interval, both Hz) the search for tag
+    /// `i` looks in, with a guard of two range bins around the beat interval: real sampling one,
+    /// both harmonics at the same Doppler; complex sampling the upper band at +ν and the mirrored
+    /// lower band at −ν.
+    pub fn search_cells(&self, i: usize) -> Vec<SearchCells> {
+        let t = &self.tags[i];
+        let (f_m, band, drift) = (t.modulation_hz, self.tag_band_hz(t), self.tag_drift_hz(t));
+        let guard = 2.0 * self.sample_rate_hz / self.processing.range_fft_size as f64;
+        let (nu, w) = self.tag_lane_hz(t);
+        match self.sampling {
+            Sampling::Real => vec![SearchCells {
+                beat_hz: (f_m - band - 2.0 * drift - guard, f_m + band + guard),
+                doppler_hz: (nu, w),
+            }],
+            Sampling::Complex => vec![
+                SearchCells {
+                    beat_hz: (f_m - guard, f_m + band + guard),
+                    doppler_hz: (nu, w),
+                },
+                SearchCells {
+                    beat_hz: (
+                        -f_m - 2.0 * drift - guard,
+                        -f_m + band + 2.0 * drift + guard,
+                    ),
+                    doppler_hz: (-nu, w),
+                },
+            ],
+        }
+    }
+
+    /// Two lanes (centre, half-width) share a Doppler, on the circle of 1/T_r.
+    fn lanes_overlap(&self, a: (f64, f64), b: (f64, f64)) -> bool {
+        let span = 1.0 / self.chirp_interval_s;
+        let gap = wrap_half((a.0 - b.0) / span).abs() * span;
+        gap < a.1 + b.1
+    }
+
+    /// Several tags must not share a search cell: their beat intervals or their Doppler lanes
+    /// must be apart, or one tag's harmonic would be taken for the other.
+    fn validate_separation(&self) -> Result<(), ConfigError> {
+        for i in 0..self.tags.len() {
+            for j in i + 1..self.tags.len() {
+                for a in self.search_cells(i) {
+                    for b in self.search_cells(j) {
+                        let beats = a.beat_hz.0 < b.beat_hz.1 && b.beat_hz.0 < a.beat_hz.1;
+                        if beats && self.lanes_overlap(a.doppler_hz, b.doppler_hz) {
+                            return Err(err(
+                                &self.tag_field(j, "modulation_hz"),
+                                format!(
+                                    "shares search cells with tags[{i}]: beats {:.1}–{:.1} kHz \
+                                     against {:.1}–{:.1} kHz and Doppler lanes {:.0} ± {:.0} Hz \
+                                     against {:.0} ± {:.0} Hz overlap; move f_m so the regions \
+                                     are apart (by more than 2 × the beat of max_range_m + \
+                                     range_margin_m) or the lanes are (a narrower \
+                                     processing.max_oscillator_offset_ppm narrows them)",
+                                    b.beat_hz.0 / 1e3,
+                                    b.beat_hz.1 / 1e3,
+                                    a.beat_hz.0 / 1e3,
+                                    a.beat_hz.1 / 1e3,
+                                    b.doppler_hz.0,
+                                    b.doppler_hz.1,
+                                    a.doppler_hz.0,
+                                    a.doppler_hz.1,
+                                ),
+                            ));
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Where a tag's odd harmonics k·f_m (3 to [`WARN_HARMONICS`]) fold, after the ADC's
+    /// sampling, into another tag's search cells. A square wave's k-th harmonic is 1/k of the
+    /// first (−9.5 dB at 3, −17 dB at 7) before the anti-alias filter: a tag near the radar
+    /// can still out-shout a far one there.
+    fn harmonic_warnings(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let fs = self.sample_rate_hz;
+        let span = 1.0 / self.chirp_interval_s;
+        for (i, t) in self.tags.iter().enumerate() {
+            let (nu, w) = self.tag_lane_hz(t);
+            let band = self.tag_band_hz(t);
+            for k in (3..=WARN_HARMONICS).step_by(2) {
+                for sign in [1.0, -1.0] {
+                    let k = sign * k as f64;
+                    let lo = k * t.modulation_hz;
+                    for (a, b, conj) in fold(lo, lo + band, fs, self.sampling) {
+                        let d = if conj { -k * nu } else { k * nu };
+                        let d = wrap_half(d / span) * span;
+                        let lane = (d, k.abs() * w);
+                        for j in (0..self.tags.len()).filter(|&j| j != i) {
+                            let hit = self.search_cells(j).into_iter().any(|c| {
+                                a < c.beat_hz.1
+                                    && c.beat_hz.0 < b
+                                    && self.lanes_overlap(lane, c.doppler_hz)
+                            });
+                            if hit {
+                                out.push(format!(
+                                    "{}: harmonic {k:+} of {:.1} kHz folds to {:.1}–{:.1} kHz at \
+                                     {d:.0} Hz Doppler, inside tags[{j}]'s search cells: a strong \
+                                     tags[{i}] may be taken for tags[{j}]",
+                                    self.tag_field(i, "modulation_hz"),
+                                    t.modulation_hz / 1e3,
+                                    a / 1e3,
+                                    b / 1e3,
+                                ));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        out
     }
 
     /// The chirp and the array: positive, sized within the cube limit, sampled within the chirp
@@ -392,12 +726,6 @@ impl RadarConfig {
             "antenna_spacing_wavelengths",
             self.antenna_spacing_wavelengths,
         )?;
-        positive("tag.modulation_hz", self.tag.modulation_hz)?;
-        positive("tag.max_range_m", self.tag.max_range_m)?;
-        positive("tag.min_doppler_hz", self.tag.min_doppler_hz)?;
-        if !(self.tag.range_margin_m.is_finite() && self.tag.range_margin_m >= 0.0) {
-            return Err(err("tag.range_margin_m", "must be ≥ 0"));
-        }
         if !self.range_bias_m.is_finite() {
             return Err(err("range_bias_m", "must be finite"));
         }
@@ -438,21 +766,36 @@ impl RadarConfig {
         Ok(())
     }
 
-    /// The tag's search region: both harmonics below Nyquist (above 0 Hz when real sampled), the
-    /// Doppler floor below the Doppler limit.
-    fn validate_tag_band(&self) -> Result<(), ConfigError> {
+    /// Tag `i`'s own fields: positive and finite.
+    fn validate_tag(&self, i: usize) -> Result<(), ConfigError> {
+        let t = &self.tags[i];
+        let f = |name: &str| self.tag_field(i, name);
+        positive(&f("modulation_hz"), t.modulation_hz)?;
+        positive(&f("max_range_m"), t.max_range_m)?;
+        positive(&f("min_doppler_hz"), t.min_doppler_hz)?;
+        if !(t.range_margin_m.is_finite() && t.range_margin_m >= 0.0) {
+            return Err(err(&f("range_margin_m"), "must be ≥ 0"));
+        }
+        Ok(())
+    }
+
+    /// Tag `i`'s search region: both harmonics below Nyquist (above 0 Hz when real sampled),
+    /// the Doppler floor below the Doppler limit.
+    fn validate_tag_band(&self, i: usize) -> Result<(), ConfigError> {
+        let t = &self.tags[i];
+        let f = |name: &str| self.tag_field(i, name);
         let nyquist = self.sample_rate_hz / 2.0;
-        let f_m = self.tag.modulation_hz;
+        let f_m = t.modulation_hz;
         if f_m >= nyquist {
             return Err(err(
-                "tag.modulation_hz",
+                &f("modulation_hz"),
                 format!("{f_m} Hz is not below Nyquist ({nyquist} Hz)"),
             ));
         }
-        let band = self.tag_band_hz();
+        let band = self.tag_band_hz(t);
         if f_m + band >= nyquist {
             return Err(err(
-                "tag.max_range_m",
+                &f("max_range_m"),
                 format!(
                     "search region [f_m, f_m + {band:.0} Hz) reaches beyond Nyquist ({nyquist} Hz)"
                 ),
@@ -460,16 +803,16 @@ impl RadarConfig {
         }
         if self.sampling == Sampling::Real && f_m - band <= 0.0 {
             return Err(err(
-                "tag.max_range_m",
+                &f("max_range_m"),
                 format!(
                     "the lower harmonic region (f_m − {band:.0} Hz) reaches below 0 Hz: f_m is too low for this range"
                 ),
             ));
         }
         let max_doppler = 0.5 / self.chirp_interval_s;
-        if self.tag.min_doppler_hz >= max_doppler {
+        if t.min_doppler_hz >= max_doppler {
             return Err(err(
-                "tag.min_doppler_hz",
+                &f("min_doppler_hz"),
                 format!("must be below the maximum Doppler {max_doppler:.1} Hz"),
             ));
         }
@@ -585,21 +928,22 @@ impl RadarConfig {
         Ok(())
     }
 
-    /// The tag off the zero-Doppler clutter line.
-    fn validate_off_clutter(&self) -> Result<(), ConfigError> {
+    /// Tag `i` off the zero-Doppler clutter line.
+    fn validate_off_clutter(&self, i: usize) -> Result<(), ConfigError> {
+        let t = &self.tags[i];
         // The tag's Doppler is f_m·T_r's distance from an integer: within the clutter band
         // excluded around zero Doppler (or one Doppler bin of it) the search region holds no
         // cell where the tag can be, so such a config can never find it.
-        let f_m = self.tag.modulation_hz;
+        let f_m = t.modulation_hz;
         let cycles = f_m * self.chirp_interval_s;
         let frac = wrap_half(cycles).abs();
-        let min_frac = (1.5 * self.tag.min_doppler_hz * self.chirp_interval_s)
+        let min_frac = (1.5 * t.min_doppler_hz * self.chirp_interval_s)
             .max(1.0 / self.chirps_per_frame as f64);
         if frac <= min_frac {
             let n = cycles.round();
             let good = |k: f64| (n + k * (2.0 * min_frac).min(0.25)) / self.chirp_interval_s;
             return Err(err(
-                "tag.modulation_hz",
+                &self.tag_field(i, "modulation_hz"),
                 format!(
                     "× chirp_interval_s = {cycles:.4} is within {min_frac:.4} of an integer: the \
                      tag's harmonics sit at {:.1} Hz Doppler, on the zero-Doppler clutter line \
@@ -634,7 +978,12 @@ pub fn wrap_half(x: f64) -> f64 {
 
 fn json_error_field(e: &serde_json::Error) -> String {
     let msg = e.to_string();
-    for marker in ["missing field `", "unknown field `", "duplicate field `"] {
+    for marker in [
+        "missing field `",
+        "unknown field `",
+        "duplicate field `",
+        "invalid field `",
+    ] {
         if let Some(i) = msg.find(marker) {
             let rest = &msg[i + marker.len()..];
             if let Some(j) = rest.find('`') {
@@ -667,7 +1016,7 @@ mod tests {
     #[test]
     fn integer_modulation_cycles_are_refused_with_the_nearest_usable_values() {
         let mut c = RadarConfig::paper();
-        c.tag.modulation_hz = 500e3;
+        c.tags[0].modulation_hz = 500e3;
         let e = c.validate().unwrap_err().to_string();
         assert!(
             e.contains("tag.modulation_hz") && e.contains("260.0000"),
@@ -683,7 +1032,7 @@ mod tests {
             .collect();
         assert_eq!(nums.len(), 2, "{e}");
         for f in nums {
-            c.tag.modulation_hz = f;
+            c.tags[0].modulation_hz = f;
             assert!(c.validate().is_ok(), "{f} Hz");
             assert!(crate::radar::TagDetector::new(&c).is_ok(), "{f} Hz");
         }
@@ -699,9 +1048,12 @@ mod tests {
             ("carrier_hz", Box::new(|c| c.carrier_hz = f64::NAN)),
             (
                 "tag.modulation_hz",
-                Box::new(|c| c.tag.modulation_hz = 1.2e6),
+                Box::new(|c| c.tags[0].modulation_hz = 1.2e6),
             ),
-            ("tag.max_range_m", Box::new(|c| c.tag.max_range_m = 2000.0)),
+            (
+                "tag.max_range_m",
+                Box::new(|c| c.tags[0].max_range_m = 2000.0),
+            ),
             ("rx_antennas", Box::new(|c| c.rx_antennas = 1)),
             (
                 "chirp_interval_s",
@@ -726,6 +1078,101 @@ mod tests {
             let e = c.validate().unwrap_err();
             assert_eq!(e.field, field, "{e}");
         }
+    }
+
+    fn three_tags() -> RadarConfig {
+        let mut c = RadarConfig::paper();
+        let t = c.tag().clone();
+        c.tags = [500.2e3, 620.3e3, 380.1e3]
+            .map(|f| TagConfig {
+                modulation_hz: f,
+                ..t.clone()
+            })
+            .to_vec();
+        c
+    }
+
+    #[test]
+    fn several_tags_read_write_and_validate() {
+        let c = three_tags();
+        let json = serde_json::to_value(&c).unwrap();
+        assert!(json.get("tag").is_none() && json["tags"].as_array().unwrap().len() == 3);
+        let back = RadarConfig::from_json(&json.to_string()).unwrap();
+        assert_eq!(back, c);
+        // One tag is written as `tag`, as before.
+        let one = serde_json::to_value(RadarConfig::paper()).unwrap();
+        assert!(one.get("tags").is_none() && one["tag"]["modulation_hz"] == 500.2e3);
+        // Both, neither, or an empty list: the error names the field.
+        let mut both = json.clone();
+        both["tag"] = one["tag"].clone();
+        let e = RadarConfig::from_json(&both.to_string()).unwrap_err();
+        assert_eq!(e.field, "tags", "{e}");
+        let mut neither = json.clone();
+        neither.as_object_mut().unwrap().remove("tags");
+        assert_eq!(
+            RadarConfig::from_json(&neither.to_string())
+                .unwrap_err()
+                .field,
+            "tag"
+        );
+        let mut empty = json;
+        empty["tags"] = serde_json::json!([]);
+        assert_eq!(
+            RadarConfig::from_json(&empty.to_string())
+                .unwrap_err()
+                .field,
+            "tags"
+        );
+        // A bad field of the second tag is named by its index.
+        let mut bad = c.clone();
+        bad.tags[1].max_range_m = -1.0;
+        assert_eq!(bad.validate().unwrap_err().field, "tags[1].max_range_m");
+    }
+
+    /// Fold arithmetic on the paper's radar (fs 2 MHz, T_r 520 µs): 380.1 kHz × 7 = 2660.7 kHz
+    /// lands at 660.7 kHz, inside 620.3 kHz's region (565–674 kHz), and 620.3 kHz × 7 =
+    /// 4342.1 kHz at 342.1 kHz, inside 380.1 kHz's (325–434 kHz); 380.1 kHz × −7 mirrors to
+    /// 2000 − (2660.7 − 2000) − f_b = 629.7 kHz at 5 m, inside it too.
+    #[test]
+    fn folded_harmonics_inside_another_region_are_warned_about() {
+        let w = three_tags().validate().unwrap();
+        let has = |from: &str, k: &str, into: &str| {
+            w.iter().any(|m| {
+                m.starts_with(&format!("{from}.modulation_hz: harmonic {k} "))
+                    && m.contains(&format!("inside {into}'s"))
+            })
+        };
+        assert!(has("tags[2]", "+7", "tags[1]"), "{w:#?}");
+        assert!(has("tags[2]", "-7", "tags[1]"), "{w:#?}");
+        assert!(has("tags[1]", "+7", "tags[2]"), "{w:#?}");
+        assert!(!has("tags[0]", "+3", "tags[1]"), "{w:#?}");
+        // A single tag's own harmonics are not warned about.
+        assert!(RadarConfig::paper().validate().unwrap().is_empty());
+    }
+
+    #[test]
+    fn fold_maps_tones_as_an_adc_does() {
+        let fs = 2e6;
+        // Real: 1.5 MHz shows at 0.5 MHz conjugated; −0.3 MHz at 0.3 MHz conjugated;
+        // 2.2 MHz at 0.2 MHz as it is; an interval across Nyquist splits.
+        assert_eq!(
+            fold(1.5e6, 1.6e6, fs, Sampling::Real),
+            vec![(0.4e6, 0.5e6, true)]
+        );
+        assert_eq!(
+            fold(-0.3e6, -0.2e6, fs, Sampling::Real),
+            vec![(0.2e6, 0.3e6, true)]
+        );
+        assert_eq!(fold(2.2e6, 2.3e6, fs, Sampling::Real).len(), 1);
+        assert_eq!(
+            fold(0.95e6, 1.05e6, fs, Sampling::Real),
+            vec![(0.95e6, 1e6, false), (0.95e6, 1e6, true)]
+        );
+        // Complex: wraps into [−fs/2, fs/2) without conjugation.
+        assert_eq!(
+            fold(1.5e6, 1.6e6, fs, Sampling::Complex),
+            vec![(-0.5e6, -0.4e6, false)]
+        );
     }
 
     #[test]

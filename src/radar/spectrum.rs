@@ -41,12 +41,14 @@ struct Pruned {
     twiddles: Vec<Complex32>,
 }
 
-/// Range bins for [`RangeFft::transform_bins_summing`], with whether they form one band inside
-/// the half spectrum that the vectorised split can take, decided once instead of per chirp.
+/// Range bins for [`RangeFft::transform_bins_summing`], with the runs of consecutive bins inside
+/// the half spectrum that the vectorised split can take (several tags' regions are several
+/// runs), decided once instead of per chirp; `None` when some bin falls outside them.
 #[derive(Debug, Clone)]
 pub struct BinSet {
     bins: Vec<usize>,
-    band: bool,
+    /// (index of the run's first bin in `bins`, its bin, length).
+    bands: Option<Vec<(usize, usize, usize)>>,
 }
 
 impl BinSet {
@@ -127,12 +129,17 @@ impl RangeFft {
     /// [`transform_bins_summing`](Self::transform_bins_summing).
     pub fn bin_set(&self, bins: Vec<usize>) -> BinSet {
         let h = self.nfft / 2;
-        let k0 = bins.first().copied().unwrap_or(0);
-        let band = matches!(self.kind, RangeKind::Real(_, Some(_)))
-            && k0 >= 1
-            && k0 + bins.len() <= h
-            && bins.iter().enumerate().all(|(i, &k)| k == k0 + i);
-        BinSet { bins, band }
+        let mut runs: Vec<(usize, usize, usize)> = Vec::new();
+        for (i, &k) in bins.iter().enumerate() {
+            match runs.last_mut() {
+                Some((_, k0, len)) if *k0 + *len == k => *len += 1,
+                _ => runs.push((i, k, 1)),
+            }
+        }
+        let pruned = matches!(self.kind, RangeKind::Real(_, Some(_)));
+        let inside = runs.iter().all(|&(_, k0, len)| k0 >= 1 && k0 + len <= h);
+        let bands = (pruned && inside && !runs.is_empty()).then_some(runs);
+        BinSet { bins, bands }
     }
 
     pub fn scratch(&self) -> RangeScratch {
@@ -200,7 +207,7 @@ impl RangeFft {
         s: &mut RangeScratch,
         (out, stride): (&mut [Complex32], usize),
     ) {
-        let (band, bins) = (bins.band, &bins.bins[..]);
+        let (bands, bins) = (&bins.bands, &bins.bins[..]);
         let RangeKind::Real(_, Some(p)) = &self.kind else {
             let spectrum = self.transform_summing(cube, antenna, chirp, weight, s);
             for (i, &k) in bins.iter().enumerate() {
@@ -224,10 +231,11 @@ impl RangeFft {
             .process_with_scratch(&mut s.packed, &mut s.half_scratch);
         let z = &s.packed[..];
         let h = z.len();
-        if band {
-            let k0 = bins[0];
-            let t = &p.twiddles[k0..k0 + bins.len()];
-            kernels::split_band(z, k0, t, weight, out, stride);
+        if let Some(bands) = bands {
+            for &(i0, k0, len) in bands {
+                let t = &p.twiddles[k0..k0 + len];
+                kernels::split_band(z, k0, t, weight, &mut out[i0 * stride..], stride);
+            }
             return;
         }
         for (i, &k) in bins.iter().enumerate() {
@@ -734,14 +742,16 @@ mod tests {
         let want = fft.transform(&cube, 0, 1, &mut s).to_vec();
         let scale = want.iter().map(|z| z.norm()).fold(0.0, f32::max);
         // Every bin (the table path, through both ends), a contiguous band inside (the
-        // vectorised path, with a tail), and a scattered set.
-        let sets: [Vec<usize>; 3] = [
+        // vectorised path, with a tail), three bands (several tags), and a scattered set.
+        let sets: [Vec<usize>; 4] = [
             (0..=512).collect(),
             (201..264).collect(),
+            (150..203).chain(210..271).chain(300..341).collect(),
             vec![7, 3, 500, 0, 256],
         ];
-        for (bins, band) in sets.into_iter().zip([false, true, false]) {
-            assert_eq!(fft.bin_set(bins.clone()).band, band, "{bins:?}");
+        for (bins, runs) in sets.into_iter().zip([None, Some(1), Some(3), None]) {
+            let got_runs = fft.bin_set(bins.clone()).bands.map(|b| b.len());
+            assert_eq!(got_runs, runs, "{bins:?}");
             let stride = 3;
             let mut got = vec![Complex32::default(); bins.len() * stride];
             let set = fft.bin_set(bins.clone());

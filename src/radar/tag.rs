@@ -8,7 +8,7 @@
 //! shows wrap(f_m · T_r) / T_r, +200 Hz for the paper's 500.2 kHz and 520 µs.
 
 use super::array::ArrayResponse;
-use super::config::{DopplerSide, RadarConfig, Sampling};
+use super::config::{DopplerSide, RadarConfig, Sampling, wrap_half};
 use super::cube::{Cube, CubeError};
 use super::kernels;
 use super::music::{self, NoiseSubspace, ToneFit};
@@ -143,32 +143,42 @@ const SUBARRAY_FRACTION: f64 = 0.25;
 /// frame on the paper's radar).
 const STAGED_CHIRPS: usize = 8;
 
-/// Range-bin layout of the search region.
+/// Highest odd harmonic of a found tag whose folded cells are taken out of other tags' searches.
+const GHOST_HARMONICS: u32 = 15;
+
+/// How much stronger than a tag's peak another tag must be for the peak to be taken for that
+/// tag's folded harmonic (dB): a square wave's 3rd harmonic is 9.5 dB below its first.
+const GHOST_MARGIN_DB: f64 = 6.0;
+
+/// Range and coarse Doppler bins either side of a folded harmonic left out: a Hann window's
+/// main lobe is ±2 bins, and the harmonic's predicted cell is within a bin.
+const GHOST_REACH: usize = 3;
+
+/// One tag's search region: its bins among the detector's kept bins, and its Doppler lane.
 #[derive(Debug, Clone)]
 struct Region {
-    /// FFT bins kept for the Doppler stage (the tag region plus guard bins).
-    bins: Vec<usize>,
-    /// Index into `bins` for every FFT bin, or usize::MAX when not kept.
-    index_of: Vec<usize>,
-    /// Indices into `bins` searched for the upper harmonic.
+    /// Indices into the detector's kept bins searched for the upper harmonic.
     upper: Vec<usize>,
     /// Fine Doppler bins searched (of `doppler_fft_size`), as a mask.
     doppler: Vec<bool>,
     /// Coarse Doppler bins searched: those whose fine bin is searched.
     coarse_doppler: Vec<usize>,
+    /// First row of this region's upper bins in the workspace's coarse map.
+    coarse_row: usize,
 }
 
-/// Plans, windows and the region, built once per radar configuration.
+/// Plans, windows and the regions, built once per radar configuration.
 ///
-/// The Doppler stage is two-level: the map over the upper harmonic's bins is computed at the
-/// coarse size (the smallest divisor of `doppler_fft_size` that holds every chirp, 128 for the
-/// paper's 1024), whose bins are every q-th bin of the fine map; the fine map is then
+/// Every tag's region is cut from one range FFT per chirp (the kept bins are the union of the
+/// regions). The Doppler stage is two-level: the map over the upper harmonic's bins is computed
+/// at the coarse size (the smallest divisor of `doppler_fft_size` that holds every chirp, 128 for
+/// the paper's 1024), whose bins are every q-th bin of the fine map; the fine map is then
 /// evaluated only around the coarse peaks and wherever the search looks (edges, the lower
 /// harmonic), by direct DFT. Same cells, same values, an eighth of the FFT work.
 pub struct TagDetector {
     config: RadarConfig,
     range_fft: RangeFft,
-    /// The region's bins, as the range FFT computes them.
+    /// The kept bins, as the range FFT computes them.
     region_bins: BinSet,
     coarse_fft: Arc<dyn Fft<f32>>,
     /// Fine bins per coarse bin.
@@ -180,8 +190,54 @@ pub struct TagDetector {
     fine_twiddles: Vec<Complex32>,
     doppler_window: Vec<f32>,
     slow_window: Vec<f64>,
-    region: Region,
+    /// FFT bins kept for the Doppler stage (every region plus guard bins), ascending.
+    bins: Vec<usize>,
+    /// Index into `bins` for every FFT bin, or usize::MAX when not kept.
+    index_of: Vec<usize>,
+    /// One per tag, in the config's order.
+    regions: Vec<Region>,
     calibration: Vec<Complex64>,
+}
+
+/// FFT bins of tag `tag`'s region (both harmonics and guard bins), and which of them the upper
+/// harmonic is searched in.
+fn region_bins(
+    config: &RadarConfig,
+    tag: &super::config::TagConfig,
+    nfft: usize,
+    n_bins: usize,
+) -> (Vec<usize>, Vec<usize>) {
+    let df = config.sample_rate_hz / nfft as f64;
+    let f_m = tag.modulation_hz;
+    let band = config.tag_band_hz(tag);
+    let drift = config.tag_drift_hz(tag);
+    let guard = 2;
+    let bin_lo = |f: f64| (f / df).floor() as i64;
+    let bin_hi = |f: f64| (f / df).ceil() as i64;
+    let wrap = |k: i64| k.rem_euclid(nfft as i64) as usize;
+    let (upper_lo, upper_hi) = (bin_lo(f_m), bin_hi(f_m + band));
+    let (proc_lo, proc_hi) = match config.sampling {
+        Sampling::Real => (bin_lo(f_m - band - 2.0 * drift) - guard, upper_hi + guard),
+        Sampling::Complex => (upper_lo - guard, upper_hi + guard),
+    };
+    let mut bins = Vec::new();
+    let mut upper = Vec::new();
+    for k in proc_lo..=proc_hi {
+        if config.sampling == Sampling::Real && (k < 0 || k >= n_bins as i64) {
+            continue;
+        }
+        if (upper_lo..upper_hi).contains(&k) {
+            upper.push(wrap(k));
+        }
+        bins.push(wrap(k));
+    }
+    if config.sampling == Sampling::Complex {
+        // Lower harmonic sits at f_b − f_m: the mirror band below −f_m + band.
+        let lo = bin_lo(-f_m - 2.0 * drift) - guard;
+        let hi = bin_hi(-f_m + band + 2.0 * drift) + guard;
+        bins.extend((lo..=hi).map(wrap));
+    }
+    (bins, upper)
 }
 
 /// Every buffer a frame needs; one per worker, reused across frames.
@@ -213,44 +269,17 @@ impl TagDetector {
         let p = &config.processing;
         let range_fft = RangeFft::new(config, p.range_window);
         let nfft = range_fft.nfft();
-        let fs = config.sample_rate_hz;
-        let df = fs / nfft as f64;
-        let f_m = config.tag.modulation_hz;
-        let band = config.tag_band_hz();
-        let drift = f_m * p.max_oscillator_offset_ppm * 1e-6;
-        let guard = 2;
-        let bin_lo = |f: f64| (f / df).floor() as i64;
-        let bin_hi = |f: f64| (f / df).ceil() as i64;
-        let mut bins = Vec::new();
-        let mut upper = Vec::new();
-        let upper_lo = bin_lo(f_m);
-        let upper_hi = bin_hi(f_m + band);
-        let (proc_lo, proc_hi) = match config.sampling {
-            Sampling::Real => (bin_lo(f_m - band - 2.0 * drift) - guard, upper_hi + guard),
-            Sampling::Complex => (upper_lo - guard, upper_hi + guard),
-        };
-        let n_bins = range_fft.bins() as i64;
-        let wrap = |k: i64| k.rem_euclid(nfft as i64) as usize;
-        for k in proc_lo..=proc_hi {
-            if config.sampling == Sampling::Real && (k < 0 || k >= n_bins) {
-                continue;
-            }
-            if (upper_lo..upper_hi).contains(&k) {
-                upper.push(bins.len());
-            }
-            bins.push(wrap(k));
-        }
-        if config.sampling == Sampling::Complex {
-            // Lower harmonic sits at f_b − f_m: the mirror band below −f_m + band.
-            let lo = bin_lo(-f_m - 2.0 * drift) - guard;
-            let hi = bin_hi(-f_m + band + 2.0 * drift) + guard;
-            for k in lo..=hi {
-                let b = wrap(k);
-                if !bins.contains(&b) {
-                    bins.push(b);
-                }
-            }
-        }
+        let per_tag: Vec<(Vec<usize>, Vec<usize>)> = config
+            .tags
+            .iter()
+            .map(|t| region_bins(config, t, nfft, range_fft.bins()))
+            .collect();
+        let bins: Vec<usize> = per_tag
+            .iter()
+            .flat_map(|(b, _)| b.iter().copied())
+            .collect::<std::collections::BTreeSet<usize>>()
+            .into_iter()
+            .collect();
         let mut index_of = vec![usize::MAX; nfft];
         for (i, &b) in bins.iter().enumerate() {
             index_of[b] = i;
@@ -258,27 +287,42 @@ impl TagDetector {
         let nd = p.doppler_fft_size;
         let nl = config.chirps_per_frame;
         let tr = config.chirp_interval_s;
-        let expected = config.expected_tag_doppler_hz(f_m);
-        let doppler: Vec<bool> = (0..nd)
-            .map(|j| {
-                let f = bin_frequency(j, nd, 1.0 / tr);
-                let side_ok = match p.doppler_side {
-                    DopplerSide::Both => true,
-                    DopplerSide::Expected => f * expected > 0.0,
-                };
-                side_ok && f.abs() >= config.tag.min_doppler_hz
-            })
-            .collect();
         let nc = (nl..=nd).find(|&c| nd.is_multiple_of(c)).unwrap_or(nd);
         let q = nd / nc;
-        let coarse_doppler: Vec<usize> = (0..nc).filter(|&jc| doppler[jc * q]).collect();
-        if coarse_doppler.is_empty() || upper.is_empty() {
-            return Err(super::config::ConfigError {
-                field: "tag.modulation_hz".into(),
-                message: "leaves no range–Doppler cell to search (the tag's Doppler falls in \
-                          the clutter band excluded around zero or on the side not searched)"
-                    .into(),
+        let mut regions = Vec::with_capacity(config.tags.len());
+        let mut coarse_row = 0;
+        for (i, (tag, (_, upper))) in config.tags.iter().zip(&per_tag).enumerate() {
+            let expected = config.expected_tag_doppler_hz(tag.modulation_hz);
+            let (centre, half) = config.tag_lane_hz(tag);
+            let doppler: Vec<bool> = (0..nd)
+                .map(|j| {
+                    let f = bin_frequency(j, nd, 1.0 / tr);
+                    let side_ok = match p.doppler_side {
+                        DopplerSide::Both => true,
+                        DopplerSide::Expected => f * expected > 0.0,
+                    };
+                    let in_lane = wrap_half((f - centre) * tr).abs() / tr <= half;
+                    side_ok && in_lane && f.abs() >= tag.min_doppler_hz
+                })
+                .collect();
+            let coarse_doppler: Vec<usize> = (0..nc).filter(|&jc| doppler[jc * q]).collect();
+            if coarse_doppler.is_empty() || upper.is_empty() {
+                return Err(super::config::ConfigError {
+                    field: config.tag_field(i, "modulation_hz"),
+                    message: "leaves no range–Doppler cell to search (the tag's Doppler falls \
+                              in the clutter band excluded around zero or on the side not \
+                              searched)"
+                        .into(),
+                });
+            }
+            let upper: Vec<usize> = upper.iter().map(|&k| index_of[k]).collect();
+            regions.push(Region {
+                coarse_row,
+                upper,
+                doppler,
+                coarse_doppler,
             });
+            coarse_row += regions.last().map_or(0, |r| r.upper.len());
         }
         let coarse_fft = FftPlanner::<f32>::new().plan_fft_forward(nc);
         let window64 = p.doppler_window.coefficients(nl);
@@ -313,15 +357,22 @@ impl TagDetector {
             fine_twiddles,
             doppler_window,
             slow_window,
-            region: Region {
-                bins,
-                index_of,
-                upper,
-                doppler,
-                coarse_doppler,
-            },
+            bins,
+            index_of,
+            regions,
             calibration,
         })
+    }
+
+    /// The kept bin `delta` FFT bins from kept bin `bi` (wrapping for complex sampling), if kept.
+    fn neighbour(&self, bi: usize, delta: i64) -> Option<usize> {
+        let nfft = self.range_fft.nfft() as i64;
+        let k = self.bins[bi] as i64 + delta;
+        if self.config.sampling == Sampling::Real && !(0..nfft).contains(&k) {
+            return None;
+        }
+        let i = self.index_of[k.rem_euclid(nfft) as usize];
+        (i != usize::MAX).then_some(i)
     }
 
     pub fn config(&self) -> &RadarConfig {
@@ -331,7 +382,8 @@ impl TagDetector {
     pub fn workspace(&self) -> TagWorkspace {
         let c = &self.config;
         let nc = self.coarse_fft.len();
-        let nb = self.region.bins.len();
+        let nb = self.bins.len();
+        let coarse_rows: usize = self.regions.iter().map(|r| r.upper.len()).sum();
         TagWorkspace {
             range: self.range_fft.scratch(),
             spec: vec![Complex32::default(); c.rx_antennas * nb * c.chirps_per_frame],
@@ -341,7 +393,7 @@ impl TagDetector {
             zero_power: vec![0.0; self.range_fft.bins()],
             dop_buf: vec![Complex32::default(); nc],
             dop_scratch: vec![Complex32::default(); self.coarse_fft.get_inplace_scratch_len()],
-            coarse: vec![0.0; self.region.upper.len() * nc],
+            coarse: vec![0.0; coarse_rows * nc],
             slow: SlowTime::default(),
             slow_lower: SlowTime::default(),
             dec: Vec::new(),
@@ -350,24 +402,155 @@ impl TagDetector {
         }
     }
 
-    /// Finds the tag in one frame. Bad input is an `Err`; a frame without a usable tag is
-    /// `Ok(TagOutcome::NotFound)`.
+    /// Finds the config's first tag in one frame (the only one of a single-tag config). Bad
+    /// input is an `Err`; a frame without a usable tag is `Ok(TagOutcome::NotFound)`.
     pub fn detect(&self, cube: &Cube, ws: &mut TagWorkspace) -> Result<TagOutcome, CubeError> {
         cube.check(&self.config)?;
         self.range_doppler(cube, ws);
-        Ok(match self.search_and_refine(cube, ws) {
-            Ok(d) => TagOutcome::Found(d),
-            Err(nf) => TagOutcome::NotFound(nf),
-        })
+        Ok(self.outcome(cube, ws, 0))
     }
 
-    /// Stage 1, public for benchmarks: range FFT of every chirp (its region bins kept), the
+    /// Finds every tag of the config in one frame, one outcome per tag in the config's order,
+    /// from one range FFT per chirp.
+    pub fn detect_all(
+        &self,
+        cube: &Cube,
+        ws: &mut TagWorkspace,
+    ) -> Result<Vec<TagOutcome>, CubeError> {
+        cube.check(&self.config)?;
+        self.range_doppler(cube, ws);
+        let mut outcomes: Vec<TagOutcome> = (0..self.regions.len())
+            .map(|t| self.outcome(cube, ws, t))
+            .collect();
+        if outcomes.len() > 1 {
+            self.drop_folded_harmonics(cube, ws, &mut outcomes);
+        }
+        Ok(outcomes)
+    }
+
+    /// A tag's odd harmonics fold, after sampling, onto other tags' regions (the config's
+    /// warnings name where). A tag found on such a ghost of another, stronger tag (by more than
+    /// [`GHOST_MARGIN_DB`]: the 3rd harmonic is already 9.5 dB down) is searched again with the
+    /// ghosts' cells taken out of its map.
+    fn drop_folded_harmonics(&self, cube: &Cube, ws: &mut TagWorkspace, out: &mut [TagOutcome]) {
+        let found: Vec<Option<Detection>> = out
+            .iter()
+            .map(|o| match o {
+                TagOutcome::Found(d) => Some(d.clone()),
+                TagOutcome::NotFound(_) => None,
+            })
+            .collect();
+        for (i, di) in found.iter().enumerate() {
+            let Some(di) = di else { continue };
+            let mut ghosts = Vec::new();
+            for (j, dj) in found.iter().enumerate() {
+                let Some(dj) = dj else { continue };
+                if j != i && dj.upper_cell.power_db > di.upper_cell.power_db + GHOST_MARGIN_DB {
+                    ghosts.extend(self.ghosts_of(dj).into_iter().map(|g| (j, g)));
+                }
+            }
+            let hit = ghosts
+                .iter()
+                .find(|(_, g)| self.near_ghost(&di.upper_cell, g));
+            let Some(&(j, (beat, _, k))) = hit else {
+                continue;
+            };
+            let masked = self.mask_ghosts(ws, i, ghosts.iter().map(|(_, g)| *g));
+            let mut redo = self.outcome(cube, ws, i);
+            if let TagOutcome::Found(d) = &mut redo {
+                d.quality.verdict = Verdict::Degraded;
+                d.quality.notes.push(format!(
+                    "the strongest cell was harmonic {k:+} of {} folded to {:.1} kHz; {masked} \
+                     cells of other tags' folded harmonics left out of the search",
+                    self.config.tag_field(j, "modulation_hz"),
+                    beat / 1e3
+                ));
+            }
+            out[i] = redo;
+        }
+    }
+
+    /// Where found tag `d`'s odd harmonics 3 … [`GHOST_HARMONICS`] land after sampling: (beat,
+    /// Doppler, harmonic), both Hz, from its measured beat and modulation.
+    fn ghosts_of(&self, d: &Detection) -> Vec<(f64, f64, i32)> {
+        let c = &self.config;
+        let fs = c.sample_rate_hz;
+        let span = 1.0 / c.chirp_interval_s;
+        let beat = (d.range_m + c.range_bias_m) / c.metres_per_hz();
+        let mut out = Vec::new();
+        for k in (3..=GHOST_HARMONICS as i32).step_by(2) {
+            for k in [k, -k] {
+                let f = beat + k as f64 * d.modulation_hz;
+                let nu = k as f64 * d.doppler_hz;
+                let (f, nu) = match c.sampling {
+                    Sampling::Complex => ((f + fs / 2.0).rem_euclid(fs) - fs / 2.0, nu),
+                    Sampling::Real => {
+                        let f = f.rem_euclid(fs);
+                        if f > fs / 2.0 { (fs - f, -nu) } else { (f, nu) }
+                    }
+                };
+                out.push((f, wrap_half(nu / span) * span, k));
+            }
+        }
+        out
+    }
+
+    /// A cell within the main lobes (±[`GHOST_REACH`] range and coarse Doppler bins) of a ghost.
+    fn near_ghost(&self, cell: &Cell, g: &(f64, f64, i32)) -> bool {
+        let c = &self.config;
+        let df = c.sample_rate_hz / self.range_fft.nfft() as f64;
+        let dd = 1.0 / (c.chirp_interval_s * self.coarse_fft.len() as f64);
+        let span = 1.0 / c.chirp_interval_s;
+        let d_nu = wrap_half((cell.doppler_hz - g.1) / span).abs() * span;
+        (cell.beat_hz - g.0).abs() <= GHOST_REACH as f64 * df && d_nu <= GHOST_REACH as f64 * dd
+    }
+
+    /// Zeroes region `t`'s coarse cells near each ghost; returns how many.
+    fn mask_ghosts(
+        &self,
+        ws: &mut TagWorkspace,
+        t: usize,
+        ghosts: impl Iterator<Item = (f64, f64, i32)>,
+    ) -> usize {
+        let c = &self.config;
+        let region = &self.regions[t];
+        let nc = self.coarse_fft.len();
+        let nfft = self.range_fft.nfft() as i64;
+        let df = c.sample_rate_hz / nfft as f64;
+        let reach = GHOST_REACH as i64;
+        let mut masked = 0;
+        for (beat, nu, _) in ghosts {
+            let k0 = (beat / df).round() as i64;
+            let j0 = (nu * c.chirp_interval_s * nc as f64).round() as i64;
+            for k in k0 - reach..=k0 + reach {
+                let bi = self.index_of[k.rem_euclid(nfft) as usize];
+                let Ok(ui) = region.upper.binary_search(&bi) else {
+                    continue;
+                };
+                for jc in j0 - reach..=j0 + reach {
+                    let jc = jc.rem_euclid(nc as i64) as usize;
+                    ws.coarse[(region.coarse_row + ui) * nc + jc] = 0.0;
+                    masked += 1;
+                }
+            }
+        }
+        masked
+    }
+
+    fn outcome(&self, cube: &Cube, ws: &mut TagWorkspace, t: usize) -> TagOutcome {
+        match self.search_and_refine(cube, ws, t) {
+            Ok(d) => TagOutcome::Found(d),
+            Err(nf) => TagOutcome::NotFound(nf),
+        }
+    }
+
+    /// Stage 1, public for benchmarks: range FFT of every chirp (every region's bins kept), the
     /// static clutter level from the FFT of the chirps' windowed sum, and the coarse Doppler
-    /// map over the upper harmonic's bins. The cube must already fit the config.
+    /// map over every region's upper-harmonic bins. The cube must already fit the config.
     pub fn range_doppler(&self, cube: &Cube, ws: &mut TagWorkspace) {
         let c = &self.config;
         let (na, nl) = (c.rx_antennas, c.chirps_per_frame);
-        let nb = self.region.bins.len();
+        let nb = self.bins.len();
         ws.zero_power.fill(0.0);
         for m in 0..na {
             let rows = &mut ws.spec[m * nb * nl..(m + 1) * nb * nl];
@@ -397,7 +580,12 @@ impl TagDetector {
         ws.clutter_power = ws.zero_power[1..].iter().copied().fold(0.0, f64::max);
         let nc = self.coarse_fft.len();
         ws.coarse.fill(0.0);
-        for (ui, &bi) in self.region.upper.iter().enumerate() {
+        let upper = self
+            .regions
+            .iter()
+            .flat_map(|r| r.upper.iter().copied())
+            .enumerate();
+        for (ui, bi) in upper {
             let row = &mut ws.coarse[ui * nc..(ui + 1) * nc];
             for m in 0..na {
                 let src = &ws.spec[(m * nb + bi) * nl..(m * nb + bi + 1) * nl];
@@ -417,7 +605,7 @@ impl TagDetector {
     fn fine_power(&self, ws: &TagWorkspace, bi: usize, j: usize) -> f32 {
         let c = &self.config;
         let (na, nl) = (c.rx_antennas, c.chirps_per_frame);
-        let nb = self.region.bins.len();
+        let nb = self.bins.len();
         let nd = self.fine_twiddles.len();
         let mut tw = ws.fine_tw.borrow_mut();
         tw.resize(4 * nl, 0.0);
@@ -444,7 +632,7 @@ impl TagDetector {
     fn cell(&self, bi: usize, j: usize, power: f32) -> Cell {
         let c = &self.config;
         let nd = c.processing.doppler_fft_size;
-        let k = self.region.bins[bi];
+        let k = self.bins[bi];
         Cell {
             range_bin: k,
             doppler_bin: j,
@@ -457,15 +645,16 @@ impl TagDetector {
     /// The strongest searched fine cell: the coarse maximum and every coarse cell within the
     /// window's scalloping loss of it are refined over the fine bins around them (at most
     /// `MAX_CANDIDATES`, strongest first). Returns (bin index, fine Doppler bin, power).
-    fn fine_peak(&self, ws: &TagWorkspace, best_coarse: f32) -> (usize, usize, f32) {
+    fn fine_peak(&self, ws: &TagWorkspace, t: usize, best_coarse: f32) -> (usize, usize, f32) {
         const MAX_CANDIDATES: usize = 4;
         let nc = self.coarse_fft.len();
         let nd = self.fine_twiddles.len();
         let q = self.q;
+        let region = &self.regions[t];
         let mut candidates: Vec<(f32, usize, usize)> = Vec::new();
-        for (ui, &bi) in self.region.upper.iter().enumerate() {
-            for &jc in &self.region.coarse_doppler {
-                let v = ws.coarse[ui * nc + jc];
+        for (ui, &bi) in region.upper.iter().enumerate() {
+            for &jc in &region.coarse_doppler {
+                let v = ws.coarse[(region.coarse_row + ui) * nc + jc];
                 if v >= best_coarse * self.scallop {
                     candidates.push((v, bi, jc));
                 }
@@ -480,7 +669,7 @@ impl TagDetector {
         for &(_, bi, jc) in &candidates {
             for off in 1..q {
                 for j in [(jc * q + off) % nd, (jc * q + nd - off) % nd] {
-                    if !self.region.doppler[j] {
+                    if !region.doppler[j] {
                         continue;
                     }
                     let v = self.fine_power(ws, bi, j);
@@ -493,17 +682,19 @@ impl TagDetector {
         best
     }
 
-    /// Stage 2, public for benchmarks: peak search in the map [`range_doppler`](Self::range_doppler)
-    /// left in `ws`, then MUSIC in range and angle.
+    /// Stage 2, public for benchmarks: tag `t`'s peak search in the map
+    /// [`range_doppler`](Self::range_doppler) left in `ws`, then MUSIC in range and angle.
     pub fn search_and_refine(
         &self,
         cube: &Cube,
         ws: &mut TagWorkspace,
+        t: usize,
     ) -> Result<Detection, NotFound> {
         let c = &self.config;
         let p = &c.processing;
-        let (median, best_coarse) = self.region_median(ws);
-        let (bi, j, best_p) = self.fine_peak(ws, best_coarse);
+        let f_m = c.tags[t].modulation_hz;
+        let (median, best_coarse) = self.region_median(ws, t);
+        let (bi, j, best_p) = self.fine_peak(ws, t, best_coarse);
         let snr_db = 10.0 * ((best_p as f64) / (median as f64).max(1e-30)).log10();
         if snr_db.is_nan() || snr_db < p.detection_threshold_db {
             return Err(NotFound::NothingAboveThreshold {
@@ -512,9 +703,10 @@ impl TagDetector {
             });
         }
         let upper_cell = self.cell(bi, j, best_p);
-        self.check_edges(ws, bi, j, best_p, &upper_cell)?;
+        self.check_edges(ws, t, (bi, j), best_p, &upper_cell)?;
         let doppler_hz = self.refine_doppler(ws, bi, j, &upper_cell);
-        let (lower, expected_lower) = self.lower_harmonic(ws, bi, j, best_p, median, &upper_cell);
+        let (lower, expected_lower) =
+            self.lower_harmonic(ws, f_m, (bi, j), (best_p, median), &upper_cell);
         let mut notes = Vec::new();
         if lower.is_none() {
             if p.require_lower_harmonic {
@@ -529,8 +721,7 @@ impl TagDetector {
         }
         let lower_cell = lower.map(|(li, jj, v)| self.cell(li, jj, v));
 
-        let refined = self.refine(cube, ws, doppler_hz, &upper_cell, lower_cell.as_ref())?;
-        let f_m = c.tag.modulation_hz;
+        let refined = self.refine(cube, ws, f_m, doppler_hz, &upper_cell, lower_cell.as_ref())?;
         let range_m = (match (c.sampling, refined.lower_hz) {
             (Sampling::Real, Some(lo)) => (refined.upper_hz - lo) / 2.0,
             (Sampling::Complex, Some(lo)) => (refined.upper_hz + lo) / 2.0,
@@ -576,13 +767,14 @@ impl TagDetector {
 
     /// The median power of the search region's coarse map (the SNR's reference) and its
     /// strongest cell.
-    fn region_median(&self, ws: &mut TagWorkspace) -> (f32, f32) {
+    fn region_median(&self, ws: &mut TagWorkspace, t: usize) -> (f32, f32) {
         let nc = self.coarse_fft.len();
+        let region = &self.regions[t];
         let mut best_coarse = f32::MIN;
         ws.median_buf.clear();
-        for ui in 0..self.region.upper.len() {
-            for &jc in &self.region.coarse_doppler {
-                let v = ws.coarse[ui * nc + jc];
+        for ui in 0..region.upper.len() {
+            for &jc in &region.coarse_doppler {
+                let v = ws.coarse[(region.coarse_row + ui) * nc + jc];
                 ws.median_buf.push(v);
                 best_coarse = best_coarse.max(v);
             }
@@ -599,15 +791,17 @@ impl TagDetector {
     fn check_edges(
         &self,
         ws: &TagWorkspace,
-        bi: usize,
-        j: usize,
+        t: usize,
+        (bi, j): (usize, usize),
         best_p: f32,
         upper_cell: &Cell,
     ) -> Result<(), NotFound> {
         let nd = self.config.processing.doppler_fft_size;
+        let region = &self.regions[t];
         let power = |bi: usize, j: usize| self.fine_power(ws, bi, j);
-        let far_edge = *self.region.upper.last().expect("non-empty region");
-        if bi == far_edge && bi + 1 < self.region.bins.len() && power(bi + 1, j) > best_p {
+        let far_edge = *region.upper.last().expect("non-empty region");
+        let beyond = self.neighbour(bi, 1);
+        if bi == far_edge && beyond.is_some_and(|n| power(n, j) > best_p) {
             return Err(NotFound::PeakOnRegionEdge {
                 edge: "far-range".into(),
                 beat_hz: upper_cell.beat_hz,
@@ -619,12 +813,19 @@ impl TagDetector {
         } else {
             (j + 1) % nd
         };
-        if !self.region.doppler[inward] && power(bi, inward) > best_p {
-            return Err(NotFound::PeakOnRegionEdge {
-                edge: "minimum-Doppler".into(),
-                beat_hz: upper_cell.beat_hz,
-                doppler_hz: upper_cell.doppler_hz,
-            });
+        let outward = if upper_cell.doppler_hz > 0.0 {
+            (j + 1) % nd
+        } else {
+            (j + nd - 1) % nd
+        };
+        for (n, edge) in [(inward, "minimum-Doppler"), (outward, "Doppler-lane")] {
+            if !region.doppler[n] && power(bi, n) > best_p {
+                return Err(NotFound::PeakOnRegionEdge {
+                    edge: edge.into(),
+                    beat_hz: upper_cell.beat_hz,
+                    doppler_hz: upper_cell.doppler_hz,
+                });
+            }
         }
         Ok(())
     }
@@ -649,10 +850,9 @@ impl TagDetector {
     fn lower_harmonic(
         &self,
         ws: &TagWorkspace,
-        bi: usize,
-        j: usize,
-        best_p: f32,
-        median: f32,
+        f_m: f64,
+        (bi, j): (usize, usize),
+        (best_p, median): (f32, f32),
         upper_cell: &Cell,
     ) -> (Option<(usize, usize, f32)>, f64) {
         let c = &self.config;
@@ -661,7 +861,6 @@ impl TagDetector {
         let nfft = self.range_fft.nfft();
         let df = c.sample_rate_hz / nfft as f64;
         let power = |bi: usize, j: usize| self.fine_power(ws, bi, j);
-        let f_m = c.tag.modulation_hz;
         let drift = f_m * p.max_oscillator_offset_ppm * 1e-6;
         let (expected_lower, lower_doppler_bin) = match c.sampling {
             Sampling::Real => (2.0 * f_m - upper_cell.beat_hz, j),
@@ -672,7 +871,7 @@ impl TagDetector {
         let mut lower: Option<(usize, usize, f32)> = None;
         for kb in centre_bin - tol_bins..=centre_bin + tol_bins {
             let k = kb.rem_euclid(nfft as i64) as usize;
-            let li = self.region.index_of[k];
+            let li = self.index_of[k];
             if li == usize::MAX || li == bi {
                 continue;
             }
@@ -685,10 +884,10 @@ impl TagDetector {
             }
         }
         let lower = lower.filter(|&(li, jj, v)| {
-            let local_max = [li.wrapping_sub(1), li + 1]
-                .iter()
-                .filter(|&&n| n < self.region.bins.len())
-                .all(|&n| power(n, jj) <= v);
+            let local_max = [-1, 1]
+                .into_iter()
+                .filter_map(|d| self.neighbour(li, d))
+                .all(|n| power(n, jj) <= v);
             let strong =
                 10.0 * ((best_p / v.max(1e-30)) as f64).log10() <= p.lower_harmonic_max_drop_db;
             let above = 10.0 * ((v / median.max(1e-30)) as f64).log10() >= p.detection_threshold_db;
@@ -701,13 +900,14 @@ impl TagDetector {
         &self,
         cube: &Cube,
         ws: &mut TagWorkspace,
+        f_m: f64,
         doppler_hz: f64,
         upper: &Cell,
         lower: Option<&Cell>,
     ) -> Result<Refined, NotFound> {
-        let dec = self.decimate_harmonics(cube, ws, doppler_hz, upper, lower);
-        let (upper_hz, lower_hz) = self.range_music(ws, &dec, upper, lower)?;
-        let snapshots = self.angle_snapshots(ws, &dec, upper_hz, lower_hz)?;
+        let dec = self.decimate_harmonics(cube, ws, f_m, doppler_hz, upper, lower);
+        let (upper_hz, lower_hz) = self.range_music(ws, &dec, f_m, upper, lower)?;
+        let snapshots = self.angle_snapshots(ws, &dec, f_m, upper_hz, lower_hz)?;
         let c = &self.config;
         let p = &c.processing;
         // The amplitudes are the tone's phase at the middle of the decimated samples, where the
@@ -735,6 +935,7 @@ impl TagDetector {
         &self,
         cube: &Cube,
         ws: &mut TagWorkspace,
+        f_m: f64,
         doppler_hz: f64,
         upper: &Cell,
         lower: Option<&Cell>,
@@ -742,7 +943,6 @@ impl TagDetector {
         let c = &self.config;
         let fs = c.sample_rate_hz;
         let df = fs / self.range_fft.nfft() as f64;
-        let f_m = c.tag.modulation_hz;
         let groups = c.processing.angle_snapshot_groups;
         ws.slow.compute(
             cube,
@@ -788,13 +988,13 @@ impl TagDetector {
         &self,
         ws: &TagWorkspace,
         dec: &Decimator,
+        f_m: f64,
         upper: &Cell,
         lower: Option<&Cell>,
     ) -> Result<(f64, Option<f64>), NotFound> {
         let c = &self.config;
         let p = &c.processing;
         let half = 1.5 * c.sample_rate_hz / self.range_fft.nfft() as f64;
-        let f_m = c.tag.modulation_hz;
         let grid_hz = p.music_range_grid_m / c.metres_per_hz();
         let step = dec.omega(f_m + grid_hz, f_m);
         let refine = p.off_grid_refinement;
@@ -873,11 +1073,11 @@ impl TagDetector {
         &self,
         ws: &TagWorkspace,
         dec: &Decimator,
+        f_m: f64,
         upper_hz: f64,
         lower_hz: Option<f64>,
     ) -> Result<Vec<Vec<Complex64>>, NotFound> {
         let c = &self.config;
-        let f_m = c.tag.modulation_hz;
         let two_in_one_band = self.two_in_one_band(lower_hz.is_some());
         let fail = || music_failed("amplitudes");
         let wu = dec.omega(upper_hz, f_m);

@@ -313,6 +313,13 @@ impl Manager {
             req.radar.rx_calibration = Some(self.array_calibration_of(&from, &req.station).await?);
         }
         req.radar.validate().map_err(|e| invalid(e.to_string()))?;
+        if req.radar.tags.len() > 1 {
+            return Err(invalid(format!(
+                "radar config: `tags` holds {} tags; a session pairs one tag per position so \
+                 far (give `tag`); `caltag detect radar` finds several",
+                req.radar.tags.len()
+            )));
+        }
         req.lidar.validate().map_err(invalid)?;
         req.pairing.validate().map_err(invalid)?;
         req.solver

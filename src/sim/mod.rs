@@ -6,5 +6,5 @@ pub mod lidar;
 pub mod radar;
 pub mod scenes;
 
-pub use radar::{Noise, OutputDtype, RadarSim, RadarTruth, SimFrame};
-pub use scenes::{Pose2, Scene, SceneKind, Target};
+pub use radar::{Noise, OutputDtype, RadarSim, RadarTruth, SimFrame, TagTruth};
+pub use scenes::{Pose2, Scene, SceneKind, SceneTag, Target};

@@ -184,6 +184,19 @@ pub struct RadarTruth {
     pub modulation_hz: Option<f64>,
     /// Samples clipped by int16 saturation.
     pub clipped: usize,
+    /// The scene's further tags, in its order: where each is, `None` when out of view.
+    #[serde(default)]
+    pub more_tags: Vec<Option<TagTruth>>,
+}
+
+/// Where one of the scene's further tags is, in the radar frame.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TagTruth {
+    pub range_m: f64,
+    pub azimuth_rad: f64,
+    pub xy_m: [f64; 2],
+    /// The frequency it actually runs at (its oscillator's error included).
+    pub modulation_hz: f64,
 }
 
 pub struct SimFrame {
@@ -207,6 +220,13 @@ impl SimFrame {
 }
 
 /// One scatterer as the radar sees it.
+/// A tag the radar sees, with its first harmonics' amplitudes per receiver.
+struct LitTag {
+    truth: TagTruth,
+    upper_amplitude: Vec<f64>,
+    lower_amplitude: Vec<f64>,
+}
+
 struct Echo {
     range_m: f64,
     azimuth_rad: f64,
@@ -309,10 +329,21 @@ impl RadarSim {
             },
             modulation_hz: None,
             clipped: 0,
+            more_tags: Vec::new(),
         };
-        let dynamic = match scene.target {
+        let mut dynamic = match scene.target {
             Target::Tag { position, rcs_m2 } => {
-                self.tag_tones(position, rcs_m2, &gains, &mut rng, &mut stat, &mut truth)
+                let f_m = c.tag().modulation_hz * (1.0 + self.tag.oscillator_ppm * 1e-6);
+                let (tones, lit) =
+                    self.tag_tones(position, rcs_m2, f_m, &gains, &mut rng, &mut stat);
+                if let Some(lit) = lit {
+                    truth.upper_amplitude = lit.upper_amplitude;
+                    truth.lower_amplitude = lit.lower_amplitude;
+                    truth.range_m = Some(lit.truth.range_m);
+                    truth.azimuth_rad = Some(lit.truth.azimuth_rad);
+                    truth.modulation_hz = Some(f_m);
+                }
+                tones
             }
             Target::CornerReflector { position, rcs_m2 } => {
                 self.reflector_tone(position, rcs_m2, &gains, &mut rng, &mut stat, &mut truth);
@@ -320,6 +351,13 @@ impl RadarSim {
             }
             Target::None => Vec::new(),
         };
+        for t in &scene.more_tags {
+            let f_m = t.modulation_hz * (1.0 + t.oscillator_ppm * 1e-6);
+            let (tones, lit) =
+                self.tag_tones(t.position, t.rcs_m2, f_m, &gains, &mut rng, &mut stat);
+            dynamic.extend(tones);
+            truth.more_tags.push(lit.map(|l| l.truth));
+        }
         if let (Some(r), Some(a)) = (truth.range_m, truth.azimuth_rad) {
             truth.xy_m = Some([r * a.cos(), r * a.sin()]);
         }
@@ -373,22 +411,25 @@ impl RadarSim {
     /// The tag's echo: its square wave's mean, the OFF leakage and the mount go into the static
     /// part; each odd harmonic k·f_m (up to `max_harmonic`) is returned as a tone that rotates
     /// from chirp to chirp.
+    /// A tag running at `f_m` (Hz): its static part added to `stat`, its harmonics returned as
+    /// tones, and where it is when the radar sees it.
     fn tag_tones(
         &self,
         position: [f64; 2],
         rcs_m2: f64,
+        f_m: f64,
         gains: &[Complex64],
         rng: &mut rand_pcg::Pcg64,
         stat: &mut [Complex64],
-        truth: &mut RadarTruth,
-    ) -> Vec<Tone> {
+    ) -> (Vec<Tone>, Option<LitTag>) {
         let c = &self.config;
         let na = c.rx_antennas;
         let mut dynamic = Vec::new();
         let Some(e) = self.echo(position, rcs_m2, rng) else {
-            return dynamic;
+            return (dynamic, None);
         };
-        let f_m = c.tag.modulation_hz * (1.0 + self.tag.oscillator_ppm * 1e-6);
+        let mut upper_amplitude = vec![0.0; na];
+        let mut lower_amplitude = vec![0.0; na];
         let eps = self.tag.off_reflection;
         let psi: f64 = rng.random_range(0.0..1.0);
         let fb = c.beat_hz(e.range_m);
@@ -423,19 +464,27 @@ impl RadarSim {
             dynamic.push((f, k as f64 * f_m, per_m, offsets.clone()));
             if k == 1 || k == -1 {
                 let dst = if k == 1 {
-                    &mut truth.upper_amplitude
+                    &mut upper_amplitude
                 } else {
-                    &mut truth.lower_amplitude
+                    &mut lower_amplitude
                 };
                 for m in 0..na {
                     dst[m] = amp.norm() * gains[m].norm();
                 }
             }
         }
-        truth.range_m = Some(e.range_m - self.range_bias_m);
-        truth.azimuth_rad = Some(e.azimuth_rad);
-        truth.modulation_hz = Some(f_m);
-        dynamic
+        let (range_m, azimuth_rad) = (e.range_m - self.range_bias_m, e.azimuth_rad);
+        let lit = LitTag {
+            truth: TagTruth {
+                range_m,
+                azimuth_rad,
+                xy_m: [range_m * azimuth_rad.cos(), range_m * azimuth_rad.sin()],
+                modulation_hz: f_m,
+            },
+            upper_amplitude,
+            lower_amplitude,
+        };
+        (dynamic, Some(lit))
     }
 
     /// A corner reflector's echo: one static tone.

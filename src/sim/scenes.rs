@@ -256,6 +256,33 @@ pub struct Scene {
     pub distractors: Vec<Distractor>,
     /// A hall's ceiling this high above the scene origin's floor (m); none outdoors.
     pub ceiling_m: Option<f64>,
+    /// Further tags standing in the scene with `target`, each at its own modulation frequency.
+    #[serde(default)]
+    pub more_tags: Vec<SceneTag>,
+}
+
+/// A further CalTag board, on its own tripod like `target`, modulating at its own frequency.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SceneTag {
+    pub position: [f64; 2],
+    /// RCS when ON (m²).
+    pub rcs_m2: f64,
+    /// Nominal f_m (Hz): its entry in the radar config's `tags`.
+    pub modulation_hz: f64,
+    /// This tag's oscillator error (ppm): it runs at f_m (1 + ppm·10⁻⁶).
+    pub oscillator_ppm: f64,
+}
+
+impl SceneTag {
+    /// A board like [`Target::tag`]'s, at `modulation_hz`, its oscillator exact.
+    pub fn new(x: f64, y: f64, modulation_hz: f64) -> Self {
+        SceneTag {
+            position: [x, y],
+            rcs_m2: 0.5,
+            modulation_hz,
+            oscillator_ppm: 0.0,
+        }
+    }
 }
 
 impl Scene {
@@ -384,6 +411,12 @@ impl Scene {
         s
     }
 
+    /// Stands further tags in the scene beside `target`.
+    pub fn with_more_tags(mut self, tags: Vec<SceneTag>) -> Scene {
+        self.more_tags = tags;
+        self
+    }
+
     /// The preset scenes. Their region of interest is 1–15 m ahead of the origin within ±50°.
     pub fn preset(kind: SceneKind, target: Target) -> Scene {
         let mut s = Scene {
@@ -403,6 +436,7 @@ impl Scene {
             ramps: Vec::new(),
             distractors: Vec::new(),
             ceiling_m: None,
+            more_tags: Vec::new(),
         };
         match kind {
             SceneKind::Open => {

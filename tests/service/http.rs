@@ -174,7 +174,7 @@ async fn every_error_code_answers_with_the_error_body() {
         }),
         // f_m·T_r = 260 exactly: the tag on the clutter line; it once passed with a warning
         // and every radar upload then answered 500 (an empty search region).
-        ("tag.modulation_hz", |c| c.tag.modulation_hz = 500e3),
+        ("tag.modulation_hz", |c| c.tags[0].modulation_hz = 500e3),
     ];
     for (field, edit) in bad_configs {
         let mut bad = caltag::radar::RadarConfig::paper();
