@@ -2,6 +2,7 @@
 //! refinement, the paper's evaluation protocol, and one `solve` that runs them as asked.
 
 pub mod array;
+pub mod associate;
 pub mod evaluate;
 pub mod kabsch;
 pub mod robust;

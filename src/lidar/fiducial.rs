@@ -318,6 +318,40 @@ pub fn detect_with_scenery(
     }
 }
 
+/// Every board in a scan (several tags stand in view at once): each candidate that passes the
+/// checks and the height priors, most board-like first, each `good` with `candidates` the
+/// number found. The outcome's errors are [`detect`]'s when there is none.
+pub fn detect_boards(
+    cloud: &PointCloud,
+    config: &LidarConfig,
+    scenery: Option<&Scenery>,
+) -> Result<Vec<LidarDetection>, LidarNotFound> {
+    let candidates = within_priors(
+        candidates_of(cloud, config, scenery, &mut None, None)?,
+        config,
+    )?;
+    // Two candidates closer than the board's edge are one board found from two seeds (its
+    // crossings on rings the first walk did not reach): the more board-like stays.
+    let mut kept: Vec<Candidate> = Vec::new();
+    for k in candidates {
+        let near = |o: &Candidate| {
+            (o.det.x_m - k.det.x_m).hypot(o.det.y_m - k.det.y_m) < config.fiducial_size_m
+        };
+        if !kept.iter().any(near) {
+            kept.push(k);
+        }
+    }
+    let count = kept.len();
+    Ok(kept
+        .into_iter()
+        .map(|k| LidarDetection {
+            candidates: count,
+            verdict: LidarVerdict::Good,
+            ..k.det
+        })
+        .collect())
+}
+
 /// As [`detect`], also returning one line per board-wide segment examined (where it is and
 /// what became of it) and per segment within 0.5 m of `near`, for finding out why a board was
 /// missed.
@@ -722,6 +756,17 @@ fn run(
     trace: &mut Option<Vec<String>>,
     near: Option<[f64; 2]>,
 ) -> Result<LidarDetection, LidarNotFound> {
+    choose(candidates_of(cloud, c, scenery, trace, near)?, c)
+}
+
+/// Every board-like candidate of the scan, before the height priors.
+fn candidates_of(
+    cloud: &PointCloud,
+    c: &LidarConfig,
+    scenery: Option<&Scenery>,
+    trace: &mut Option<Vec<String>>,
+    near: Option<[f64; 2]>,
+) -> Result<Vec<Candidate>, LidarNotFound> {
     let mut trace = Trace(trace);
     let floor = floor_of(cloud, c)?;
     let pts = band(cloud, c, &floor);
@@ -761,7 +806,7 @@ fn run(
             off_mount: count(Reject::OffMount),
         });
     }
-    choose(candidates, c)
+    Ok(candidates)
 }
 
 fn floor_of(cloud: &PointCloud, c: &LidarConfig) -> Result<Plane, LidarNotFound> {
@@ -812,10 +857,25 @@ fn band(cloud: &PointCloud, c: &LidarConfig, floor: &Plane) -> Vec<Pt> {
 }
 
 /// The best-scored candidate that fits the height priors; ambiguous when others remain.
-fn choose(
+fn choose(candidates: Vec<Candidate>, c: &LidarConfig) -> Result<LidarDetection, LidarNotFound> {
+    let mut candidates = within_priors(candidates, c)?;
+    let count = candidates.len();
+    let mut best = candidates.swap_remove(0).det;
+    best.candidates = count;
+    best.verdict = if count > 1 {
+        LidarVerdict::Ambiguous
+    } else {
+        LidarVerdict::Good
+    };
+    Ok(best)
+}
+
+/// The candidates that fit the height priors, most board-like first; none is an error listing
+/// the heights of those there were.
+fn within_priors(
     mut candidates: Vec<Candidate>,
     c: &LidarConfig,
-) -> Result<LidarDetection, LidarNotFound> {
+) -> Result<Vec<Candidate>, LidarNotFound> {
     let all = candidates.len();
     let mut heights: Vec<f64> = candidates
         .iter()
@@ -830,15 +890,7 @@ fn choose(
         });
     }
     candidates.sort_by(|a, b| a.score.total_cmp(&b.score));
-    let count = candidates.len();
-    let mut best = candidates.swap_remove(0).det;
-    best.candidates = count;
-    best.verdict = if count > 1 {
-        LidarVerdict::Ambiguous
-    } else {
-        LidarVerdict::Good
-    };
-    Ok(best)
+    Ok(candidates)
 }
 
 /// One scan's in-band points cut into ring segments, with what every step of the search

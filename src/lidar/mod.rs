@@ -7,5 +7,7 @@ pub mod fiducial;
 pub mod scenery;
 
 pub use cloud::PointCloud;
-pub use fiducial::{LidarConfig, LidarDetection, LidarOutcome, detect, detect_with_scenery};
+pub use fiducial::{
+    LidarConfig, LidarDetection, LidarOutcome, detect, detect_boards, detect_with_scenery,
+};
 pub use scenery::Scenery;

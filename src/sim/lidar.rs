@@ -164,6 +164,8 @@ pub enum Surface {
     Column,
     Crate,
     Target,
+    /// The boards of the scene's further tags (`Scene::more_tags`).
+    MoreTag,
     /// Whatever holds the target up: mast, tripod, stand, base, pole and the hand holding it.
     Mount,
     Distractor,
@@ -182,6 +184,8 @@ pub struct LidarScan {
     pub target_xyz: Option<V3>,
     /// Beams (rings) with at least one hit on the target.
     pub target_beams: usize,
+    /// The board centres of the scene's further tags in the LiDAR frame, in its order.
+    pub more_tags_xyz: Vec<V3>,
 }
 
 /// The scene as solids, each labelled with what it is.
@@ -189,6 +193,8 @@ struct Solids {
     shapes: Vec<(Shape, Surface)>,
     /// The target's reference point in the scene frame.
     reference: Option<V3>,
+    /// The further tags' board centres in the scene frame.
+    more: Vec<V3>,
 }
 
 fn push_mount(
@@ -464,16 +470,38 @@ impl LidarSim {
                 Surface::Vehicle,
             ));
         }
-        let reference = self.push_target(&mut out, scene);
+        let reference = scene
+            .target
+            .position()
+            .map(|pos| self.push_target(&mut out, scene, pos, &scene.target, Surface::Target));
+        let more = scene
+            .more_tags
+            .iter()
+            .map(|t| {
+                let target = Target::Tag {
+                    position: t.position,
+                    rcs_m2: t.rcs_m2,
+                };
+                self.push_target(&mut out, scene, t.position, &target, Surface::MoreTag)
+            })
+            .collect();
         Solids {
             shapes: out,
             reference,
+            more,
         }
     }
 
-    /// The target's solids and mount; returns its reference point.
-    fn push_target(&self, out: &mut Vec<(Shape, Surface)>, scene: &Scene) -> Option<V3> {
-        let pos = scene.target.position()?;
+    /// A target's solids (labelled `surface`) and mount, standing at `pos` as the scene's
+    /// target does (height, mount, tilt, facing); returns its reference point.
+    fn push_target(
+        &self,
+        out: &mut Vec<(Shape, Surface)>,
+        scene: &Scene,
+        pos: [f64; 2],
+        target: &Target,
+        surface: Surface,
+    ) -> V3 {
         let centre = [pos[0], pos[1], scene.floor.z(pos) + scene.target_height_m];
         let f = scene.target_facing;
         let (dx, dy) = (f[0] - pos[0], f[1] - pos[1]);
@@ -496,14 +524,14 @@ impl LidarSim {
         // held pole that goes on up stays behind it).
         let board = |depth: f64, out: &mut Vec<(Shape, Surface)>| {
             let c = add_scaled(centre, normal, depth);
-            out.push((Shape::rectangle(c, side, half, up, half), Surface::Target));
+            out.push((Shape::rectangle(c, side, half, up, half), surface));
             let (low, high) = (add_scaled(c, up, -half), add_scaled(c, up, half));
             let ahead = |p: V3| p[0] * towards[0] + p[1] * towards[1];
             let back = (ahead(low) - ahead(high)).max(0.0);
             let foot = add_scaled(low, towards, -0.03 - back);
             push_mount(out, scene, [foot[0], foot[1]], low[2], behind);
         };
-        match scene.target {
+        match target {
             Target::Tag { .. } => board(0.0, out),
             Target::CornerReflector { .. } if self.corner_mount == CornerMount::Bare => {
                 // Three orthogonal edges whose sum points at the radar: the opening faces it,
@@ -542,7 +570,7 @@ impl LidarSim {
             Target::CornerReflector { .. } => board(self.trihedral_edge_m / 3f64.sqrt(), out),
             Target::None => {}
         }
-        Some(centre)
+        centre
     }
 
     /// Simulates one scan; `seed` fixes the phase, noise and dropouts.
@@ -622,7 +650,7 @@ impl LidarSim {
                 points.push([noisy * local[0], noisy * local[1], noisy * local[2]]);
                 intensity.push(
                     match s {
-                        Surface::Target => 200.0,
+                        Surface::Target | Surface::MoreTag => 200.0,
                         Surface::Mount | Surface::Column | Surface::Crate => 60.0,
                         Surface::Distractor | Surface::Vehicle => 80.0,
                         Surface::Wall | Surface::Step => 40.0,
@@ -635,10 +663,12 @@ impl LidarSim {
                 surfaces.push(s);
             }
         }
-        let target_xyz = solids.reference.map(|p| {
+        let local = |p: V3| {
             let q = self.pose.to_local([p[0], p[1]]);
             [q[0], q[1], p[2] - origin[2]]
-        });
+        };
+        let target_xyz = solids.reference.map(local);
+        let more_tags_xyz = solids.more.iter().map(|&p| local(p)).collect();
         LidarScan {
             cloud: PointCloud {
                 points,
@@ -649,6 +679,7 @@ impl LidarSim {
             surfaces,
             target_xyz,
             target_beams: target_beams.iter().filter(|b| **b).count(),
+            more_tags_xyz,
         }
     }
 }
