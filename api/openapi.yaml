@@ -2507,6 +2507,9 @@ components:
             type: string
     RadarConfig:
       type: object
+      description: |-
+        A radar and the tags it looks for: exactly one of `tag` (one tag) and `tags` (several, at
+        most 16, separable in range or Doppler).
       required:
       - carrier_hz
       - bandwidth_hz
@@ -2517,7 +2520,6 @@ components:
       - rx_antennas
       - antenna_spacing_wavelengths
       - sampling
-      - tag
       properties:
         carrier_hz:
           type: number
@@ -2550,7 +2552,17 @@ components:
         sampling:
           $ref: '#/components/schemas/Sampling'
         tag:
-          $ref: '#/components/schemas/TagConfig'
+          oneOf:
+          - $ref: '#/components/schemas/TagConfig'
+            description: The tag, when there is one; give `tags` instead for several.
+          - type: 'null'
+        tags:
+          type:
+          - array
+          - 'null'
+          items:
+            $ref: '#/components/schemas/TagConfig'
+          description: Several tags, told apart by their modulation frequencies; detections carry the index.
         processing:
           $ref: '#/components/schemas/Processing'
         rx_calibration:

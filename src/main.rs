@@ -626,7 +626,19 @@ fn detect_lidar(
 }
 
 /// One side of a pair as `caltag detect` printed it, or just x_m/y_m (radar: or range/azimuth).
+/// `detect radar`'s `{"detections": [...]}` is taken when it holds one entry (one tag); with
+/// several tags the pair names its tag's entry.
 fn point_of(v: &serde_json::Value, what: &str) -> Result<[f64; 2]> {
+    if let Some(list) = v.get("detections").and_then(|d| d.as_array()) {
+        return match list.as_slice() {
+            [one] => point_of(one, what),
+            _ => bail!(
+                "{what} holds {} detections (one per tag): give the entry of the tag this \
+                 pair's board is",
+                list.len()
+            ),
+        };
+    }
     if v.get("status").and_then(|s| s.as_str()) == Some("not_found") {
         bail!("{what} is a not-found detection");
     }

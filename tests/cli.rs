@@ -667,3 +667,81 @@ fn solve_calibrates_the_array_on_top_of_a_drifted_factory_calibration() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+/// A radar config with two tags: `detect radar` lists both, the one in the frame found and the
+/// absent one not found with its configured f_m (exit 3); tags that share cells are refused
+/// naming the later one (exit 1).
+#[test]
+fn detect_radar_lists_every_configured_tag() {
+    let dir = tempdir();
+    let mut config = caltag::radar::RadarConfig::paper();
+    config.tags.push(caltag::radar::config::TagConfig {
+        modulation_hz: 620.3e3,
+        ..config.tag().clone()
+    });
+    let cfg = dir.join("two-tags.json");
+    std::fs::write(&cfg, serde_json::to_vec(&config).unwrap()).unwrap();
+    let frame = dir.join("frame.npy");
+    let out = caltag(&[
+        "simulate",
+        "radar",
+        "--scene",
+        "indoor",
+        "--target",
+        "tag",
+        "--at",
+        "6,1",
+        "--seed",
+        "3",
+        "--config",
+        cfg.to_str().unwrap(),
+        "-o",
+        frame.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = caltag(&[
+        "detect",
+        "radar",
+        frame.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let list = v["detections"].as_array().unwrap();
+    assert_eq!(list.len(), 2, "{v}");
+    assert_eq!(
+        (&list[0]["tag"], &list[0]["status"]),
+        (&0.into(), &"found".into())
+    );
+    let err =
+        (list[0]["x_m"].as_f64().unwrap() - 6.0).hypot(list[0]["y_m"].as_f64().unwrap() - 1.0);
+    assert!(err < 0.02, "{err}");
+    assert_eq!(list[1]["tag"], 1);
+    assert_eq!(list[1]["status"], "not_found");
+    assert_eq!(list[1]["modulation_hz"], 620.3e3);
+    config.tags[1].modulation_hz = 520.1e3;
+    std::fs::write(&cfg, serde_json::to_vec(&config).unwrap()).unwrap();
+    let out = caltag(&[
+        "detect",
+        "radar",
+        frame.to_str().unwrap(),
+        "--config",
+        cfg.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(
+        stderr.contains("tags[1].modulation_hz") && stderr.contains("tags[0]"),
+        "{stderr}"
+    );
+}

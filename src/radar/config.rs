@@ -165,7 +165,8 @@ pub struct RadarConfig {
     pub range_bias_m: f64,
 }
 
-/// [`RadarConfig`] as JSON writes it: `tag` for one tag, `tags` for several.
+/// A radar and the tags it looks for: exactly one of `tag` (one tag) and `tags` (several, at
+/// most 16, separable in range or Doppler).
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[cfg_attr(feature = "service", derive(utoipa::ToSchema), schema(as = RadarConfig))]
 #[serde(deny_unknown_fields)]

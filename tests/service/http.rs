@@ -167,8 +167,21 @@ async fn every_error_code_answers_with_the_error_body() {
     // A bad field, and settings that would hang the DSP pool on the first frame (F1), are
     // refused at creation naming the field.
     type Edit = fn(&mut caltag::radar::RadarConfig);
-    let bad_configs: [(&str, Edit); 3] = [
+    let bad_configs: [(&str, Edit); 5] = [
         ("bandwidth_hz", |c| c.bandwidth_hz = -1.0),
+        // Two tags sharing cells, then two separable ones: sessions pair one tag per position.
+        ("tags[1].modulation_hz", |c| {
+            c.tags.push(caltag::radar::config::TagConfig {
+                modulation_hz: 510.1e3,
+                ..c.tags[0].clone()
+            })
+        }),
+        ("`tags` holds 2 tags", |c| {
+            c.tags.push(caltag::radar::config::TagConfig {
+                modulation_hz: 620.3e3,
+                ..c.tags[0].clone()
+            })
+        }),
         ("max_oscillator_offset_ppm", |c| {
             c.processing.max_oscillator_offset_ppm = 1e15
         }),
