@@ -226,6 +226,14 @@ mod tests {
     };
 
     #[test]
+    fn turn_is_twice_the_signed_area() {
+        assert_eq!(turn([0.0, 0.0], [1.0, 0.0], [0.0, 1.0]), 1.0);
+        assert_eq!(turn([0.0, 0.0], [0.0, 1.0], [1.0, 0.0]), -1.0);
+        // (3, 1) × (1, 5) = 3·5 − 1·1.
+        assert_eq!(turn([1.0, 2.0], [4.0, 3.0], [2.0, 7.0]), 14.0);
+    }
+
+    #[test]
     fn a_scalene_triangle_is_matched_whatever_order_the_lidar_lists_it() {
         let radar = [[4.0, 1.0], [7.5, -2.0], [11.0, 3.0]];
         let mut lidar = moved(&radar, &E);
