@@ -292,6 +292,45 @@ mod tests {
         ));
     }
 
+    /// The turning sense counts only beyond what the tolerance can flip: twice the area over
+    /// 2 × tolerance × the longest side (1.0 here, for 0.05 m and 10 m).
+    #[test]
+    fn a_flat_triangle_s_sense_is_noise_and_a_measured_one_is_not() {
+        let noisy = [[0.0, 0.0], [10.0, 0.0], [3.0, 0.05]];
+        let flipped = [[0.0, 0.0], [10.0, 0.0], [3.0, -0.05]];
+        // Twice the area 0.5 either way: within the tolerance's reach, so matched.
+        assert!(by_distances(&noisy, &flipped, 0.05).is_ok());
+        let measured = [[0.0, 0.0], [10.0, 0.0], [3.0, 0.2]];
+        let mirror = [[0.0, 0.0], [10.0, 0.0], [3.0, -0.2]];
+        // Twice the area 2.0: a mirror, refused.
+        let e = by_distances(&measured, &mirror, 0.05).unwrap_err();
+        assert!(
+            matches!(e, AssociationError::NoConsistentAssignment { .. }),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn sizes_beyond_the_enumeration_are_refused() {
+        let p = |n: usize| {
+            (0..n)
+                .map(|i| [i as f64, (i * i) as f64])
+                .collect::<Vec<_>>()
+        };
+        for (tags, boards) in [
+            (0, 3),
+            (MAX_TAGS + 1, MAX_BOARDS),
+            (3, MAX_BOARDS + 1),
+            (3, 2),
+        ] {
+            assert_eq!(
+                by_distances(&p(tags), &p(boards), 0.05),
+                Err(AssociationError::Sizes { tags, boards })
+            );
+        }
+        assert!(by_distances(&p(MAX_TAGS), &p(MAX_BOARDS), 0.05).is_ok());
+    }
+
     #[test]
     fn the_extrinsic_takes_the_board_in_the_gate_and_refuses_two() {
         let radar = [[4.0, 1.0], [8.0, -1.0]];
