@@ -316,6 +316,22 @@ pub struct SearchCells {
     pub doppler_hz: (f64, f64),
 }
 
+/// Where one tone at `f` (Hz) lands after sampling at fs, and whether it arrives conjugated (real
+/// sampling mirrors the upper half of [0, fs) into [0, fs/2]; complex wraps into [−fs/2, fs/2)).
+pub(crate) fn fold_tone(f: f64, fs: f64, sampling: Sampling) -> (f64, bool) {
+    match sampling {
+        Sampling::Complex => ((f + fs / 2.0).rem_euclid(fs) - fs / 2.0, false),
+        Sampling::Real => {
+            let f = f.rem_euclid(fs);
+            if f > fs / 2.0 {
+                (fs - f, true)
+            } else {
+                (f, false)
+            }
+        }
+    }
+}
+
 /// The pieces an interval of tone frequencies [a, b] lands in after sampling at fs: real sampling
 /// folds into [0, fs/2] (a piece mirrored from the negative side carries the conjugate, so its
 /// Doppler flips), complex sampling wraps into [−fs/2, fs/2).
@@ -492,7 +508,17 @@ impl RadarConfig {
 
     /// Doppler of the tag's first harmonic: f_m · T_r wrapped to (−½, ½] cycles per chirp.
     pub fn expected_tag_doppler_hz(&self, modulation_hz: f64) -> f64 {
-        wrap_half(modulation_hz * self.chirp_interval_s) / self.chirp_interval_s
+        self.wrap_doppler_hz(modulation_hz)
+    }
+
+    /// A slow-time frequency wrapped to the Doppler span (−1/(2T_r), 1/(2T_r)] (Hz).
+    pub fn wrap_doppler_hz(&self, hz: f64) -> f64 {
+        wrap_half(hz * self.chirp_interval_s) / self.chirp_interval_s
+    }
+
+    /// How far apart two Doppler frequencies are on the circle of 1/T_r (Hz).
+    pub fn doppler_gap_hz(&self, a: f64, b: f64) -> f64 {
+        self.wrap_doppler_hz(a - b).abs()
     }
 
     /// The first tag: the only one of a single-tag config. Panics on a config with no tags, which
@@ -595,8 +621,10 @@ impl RadarConfig {
         for i in 0..self.tags.len() {
             self.validate_off_clutter(i)?;
         }
-        self.validate_separation()?;
-        Ok(self.harmonic_warnings())
+        let cells: Vec<Vec<SearchCells>> =
+            (0..self.tags.len()).map(|i| self.search_cells(i)).collect();
+        self.validate_separation(&cells)?;
+        Ok(self.harmonic_warnings(&cells))
     }
 
     /// The range–Doppler rectangles (beat interval, Doppler interval, both Hz) the search for tag
@@ -631,18 +659,16 @@ impl RadarConfig {
 
     /// Two lanes (centre, half-width) share a Doppler, on the circle of 1/T_r.
     fn lanes_overlap(&self, a: (f64, f64), b: (f64, f64)) -> bool {
-        let span = 1.0 / self.chirp_interval_s;
-        let gap = wrap_half((a.0 - b.0) / span).abs() * span;
-        gap < a.1 + b.1
+        self.doppler_gap_hz(a.0, b.0) < a.1 + b.1
     }
 
     /// Several tags must not share a search cell: their beat intervals or their Doppler lanes
     /// must be apart, or one tag's harmonic would be taken for the other.
-    fn validate_separation(&self) -> Result<(), ConfigError> {
+    fn validate_separation(&self, cells: &[Vec<SearchCells>]) -> Result<(), ConfigError> {
         for i in 0..self.tags.len() {
             for j in i + 1..self.tags.len() {
-                for a in self.search_cells(i) {
-                    for b in self.search_cells(j) {
+                for a in &cells[i] {
+                    for b in &cells[j] {
                         let beats = a.beat_hz.0 < b.beat_hz.1 && b.beat_hz.0 < a.beat_hz.1;
                         if beats && self.lanes_overlap(a.doppler_hz, b.doppler_hz) {
                             return Err(err(
@@ -676,10 +702,9 @@ impl RadarConfig {
     /// sampling, into another tag's search cells. A square wave's k-th harmonic is 1/k of the
     /// first (−9.5 dB at 3, −17 dB at 7) before the anti-alias filter: a tag near the radar
     /// can still out-shout a far one there.
-    fn harmonic_warnings(&self) -> Vec<String> {
+    fn harmonic_warnings(&self, cells: &[Vec<SearchCells>]) -> Vec<String> {
         let mut out = Vec::new();
         let fs = self.sample_rate_hz;
-        let span = 1.0 / self.chirp_interval_s;
         for (i, t) in self.tags.iter().enumerate() {
             let (nu, w) = self.tag_lane_hz(t);
             let band = self.tag_band_hz(t);
@@ -688,11 +713,10 @@ impl RadarConfig {
                     let k = sign * k as f64;
                     let lo = k * t.modulation_hz;
                     for (a, b, conj) in fold(lo, lo + band, fs, self.sampling) {
-                        let d = if conj { -k * nu } else { k * nu };
-                        let d = wrap_half(d / span) * span;
+                        let d = self.wrap_doppler_hz(if conj { -k * nu } else { k * nu });
                         let lane = (d, k.abs() * w);
                         for j in (0..self.tags.len()).filter(|&j| j != i) {
-                            let hit = self.search_cells(j).into_iter().any(|c| {
+                            let hit = cells[j].iter().any(|c| {
                                 a < c.beat_hz.1
                                     && c.beat_hz.0 < b
                                     && self.lanes_overlap(lane, c.doppler_hz)

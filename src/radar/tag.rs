@@ -8,7 +8,7 @@
 //! shows wrap(f_m · T_r) / T_r, +200 Hz for the paper's 500.2 kHz and 520 µs.
 
 use super::array::ArrayResponse;
-use super::config::{DopplerSide, RadarConfig, Sampling, wrap_half};
+use super::config::{DopplerSide, RadarConfig, Sampling, TagConfig, fold_tone};
 use super::cube::{Cube, CubeError};
 use super::kernels;
 use super::music::{self, NoiseSubspace, ToneFit};
@@ -203,7 +203,7 @@ pub struct TagDetector {
 /// harmonic is searched in.
 fn region_bins(
     config: &RadarConfig,
-    tag: &super::config::TagConfig,
+    tag: &TagConfig,
     nfft: usize,
     n_bins: usize,
 ) -> (Vec<usize>, Vec<usize>) {
@@ -301,7 +301,7 @@ impl TagDetector {
                         DopplerSide::Both => true,
                         DopplerSide::Expected => f * expected > 0.0,
                     };
-                    let in_lane = wrap_half((f - centre) * tr).abs() / tr <= half;
+                    let in_lane = config.doppler_gap_hz(f, centre) <= half;
                     side_ok && in_lane && f.abs() >= tag.min_doppler_hz
                 })
                 .collect();
@@ -316,13 +316,14 @@ impl TagDetector {
                 });
             }
             let upper: Vec<usize> = upper.iter().map(|&k| index_of[k]).collect();
+            let rows = upper.len();
             regions.push(Region {
                 coarse_row,
                 upper,
                 doppler,
                 coarse_doppler,
             });
-            coarse_row += regions.last().map_or(0, |r| r.upper.len());
+            coarse_row += rows;
         }
         let coarse_fft = FftPlanner::<f32>::new().plan_fft_forward(nc);
         let window64 = p.doppler_window.coefficients(nl);
@@ -474,22 +475,17 @@ impl TagDetector {
     /// Doppler, harmonic), both Hz, from its measured beat and modulation.
     fn ghosts_of(&self, d: &Detection) -> Vec<(f64, f64, i32)> {
         let c = &self.config;
-        let fs = c.sample_rate_hz;
-        let span = 1.0 / c.chirp_interval_s;
         let beat = (d.range_m + c.range_bias_m) / c.metres_per_hz();
         let mut out = Vec::new();
         for k in (3..=GHOST_HARMONICS as i32).step_by(2) {
             for k in [k, -k] {
-                let f = beat + k as f64 * d.modulation_hz;
                 let nu = k as f64 * d.doppler_hz;
-                let (f, nu) = match c.sampling {
-                    Sampling::Complex => ((f + fs / 2.0).rem_euclid(fs) - fs / 2.0, nu),
-                    Sampling::Real => {
-                        let f = f.rem_euclid(fs);
-                        if f > fs / 2.0 { (fs - f, -nu) } else { (f, nu) }
-                    }
-                };
-                out.push((f, wrap_half(nu / span) * span, k));
+                let (f, conj) = fold_tone(
+                    beat + k as f64 * d.modulation_hz,
+                    c.sample_rate_hz,
+                    c.sampling,
+                );
+                out.push((f, c.wrap_doppler_hz(if conj { -nu } else { nu }), k));
             }
         }
         out
@@ -500,8 +496,7 @@ impl TagDetector {
         let c = &self.config;
         let df = c.sample_rate_hz / self.range_fft.nfft() as f64;
         let dd = 1.0 / (c.chirp_interval_s * self.coarse_fft.len() as f64);
-        let span = 1.0 / c.chirp_interval_s;
-        let d_nu = wrap_half((cell.doppler_hz - g.1) / span).abs() * span;
+        let d_nu = c.doppler_gap_hz(cell.doppler_hz, g.1);
         (cell.beat_hz - g.0).abs() <= GHOST_REACH as f64 * df && d_nu <= GHOST_REACH as f64 * dd
     }
 
@@ -692,7 +687,8 @@ impl TagDetector {
     ) -> Result<Detection, NotFound> {
         let c = &self.config;
         let p = &c.processing;
-        let f_m = c.tags[t].modulation_hz;
+        let tag = &c.tags[t];
+        let f_m = tag.modulation_hz;
         let (median, best_coarse) = self.region_median(ws, t);
         let (bi, j, best_p) = self.fine_peak(ws, t, best_coarse);
         let snr_db = 10.0 * ((best_p as f64) / (median as f64).max(1e-30)).log10();
@@ -706,7 +702,7 @@ impl TagDetector {
         self.check_edges(ws, t, (bi, j), best_p, &upper_cell)?;
         let doppler_hz = self.refine_doppler(ws, bi, j, &upper_cell);
         let (lower, expected_lower) =
-            self.lower_harmonic(ws, f_m, (bi, j), (best_p, median), &upper_cell);
+            self.lower_harmonic(ws, tag, (bi, j), (best_p, median), &upper_cell);
         let mut notes = Vec::new();
         if lower.is_none() {
             if p.require_lower_harmonic {
@@ -850,7 +846,7 @@ impl TagDetector {
     fn lower_harmonic(
         &self,
         ws: &TagWorkspace,
-        f_m: f64,
+        tag: &TagConfig,
         (bi, j): (usize, usize),
         (best_p, median): (f32, f32),
         upper_cell: &Cell,
@@ -861,7 +857,8 @@ impl TagDetector {
         let nfft = self.range_fft.nfft();
         let df = c.sample_rate_hz / nfft as f64;
         let power = |bi: usize, j: usize| self.fine_power(ws, bi, j);
-        let drift = f_m * p.max_oscillator_offset_ppm * 1e-6;
+        let f_m = tag.modulation_hz;
+        let drift = c.tag_drift_hz(tag);
         let (expected_lower, lower_doppler_bin) = match c.sampling {
             Sampling::Real => (2.0 * f_m - upper_cell.beat_hz, j),
             Sampling::Complex => (upper_cell.beat_hz - 2.0 * f_m, (nd - j) % nd),

@@ -470,19 +470,16 @@ impl LidarSim {
                 Surface::Vehicle,
             ));
         }
-        let reference = scene
-            .target
-            .position()
-            .map(|pos| self.push_target(&mut out, scene, pos, &scene.target, Surface::Target));
+        let reference = self.push_target(&mut out, scene, &scene.target, Surface::Target);
         let more = scene
             .more_tags
             .iter()
-            .map(|t| {
+            .filter_map(|t| {
                 let target = Target::Tag {
                     position: t.position,
                     rcs_m2: t.rcs_m2,
                 };
-                self.push_target(&mut out, scene, t.position, &target, Surface::MoreTag)
+                self.push_target(&mut out, scene, &target, Surface::MoreTag)
             })
             .collect();
         Solids {
@@ -492,16 +489,16 @@ impl LidarSim {
         }
     }
 
-    /// A target's solids (labelled `surface`) and mount, standing at `pos` as the scene's
-    /// target does (height, mount, tilt, facing); returns its reference point.
+    /// A target's solids (labelled `surface`) and mount, standing as the scene's target does
+    /// (height, mount, tilt, facing); returns its reference point, none without a target.
     fn push_target(
         &self,
         out: &mut Vec<(Shape, Surface)>,
         scene: &Scene,
-        pos: [f64; 2],
         target: &Target,
         surface: Surface,
-    ) -> V3 {
+    ) -> Option<V3> {
+        let pos = target.position()?;
         let centre = [pos[0], pos[1], scene.floor.z(pos) + scene.target_height_m];
         let f = scene.target_facing;
         let (dx, dy) = (f[0] - pos[0], f[1] - pos[1]);
@@ -570,7 +567,7 @@ impl LidarSim {
             Target::CornerReflector { .. } => board(self.trihedral_edge_m / 3f64.sqrt(), out),
             Target::None => {}
         }
-        centre
+        Some(centre)
     }
 
     /// Simulates one scan; `seed` fixes the phase, noise and dropouts.
