@@ -368,11 +368,19 @@ paths:
         schema:
           type: integer
           format: int64
+      - name: tag
+        in: query
+        description: The tag's index in the radar config; 0 (the only one with one tag) when absent.
+        required: false
+        schema:
+          type: integer
+          maximum: 5
+          minimum: 0
       responses:
         '204':
           description: 'Dropped: its detections no longer form a correspondence'
         '400':
-          description: Malformed position
+          description: Malformed position or tag
           content:
             application/json:
               schema:
@@ -390,7 +398,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
-          description: Unknown session or position
+          description: Unknown session, or no correspondence of that tag at the position
           content:
             application/json:
               schema:
@@ -416,6 +424,14 @@ paths:
         schema:
           type: integer
           format: int64
+      - name: tag
+        in: query
+        description: The tag's index in the radar config; 0 (the only one with one tag) when absent.
+        required: false
+        schema:
+          type: integer
+          maximum: 5
+          minimum: 0
       requestBody:
         content:
           application/json:
@@ -430,7 +446,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/Correspondence'
         '400':
-          description: Malformed JSON or position
+          description: Malformed JSON, position or tag
           content:
             application/json:
               schema:
@@ -448,7 +464,7 @@ paths:
               schema:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
-          description: Unknown session or position
+          description: Unknown session, or no correspondence of that tag at the position
           content:
             application/json:
               schema:
@@ -897,7 +913,7 @@ paths:
         required: true
       responses:
         '200':
-          description: The fiducial was found; the detection is stored
+          description: 'The fiducial was found (several tags: `detail.boards` holds every board); the detection is stored'
           content:
             application/json:
               schema:
@@ -1013,7 +1029,7 @@ paths:
         required: true
       responses:
         '200':
-          description: The tag was found; the detection is stored
+          description: 'The tag was found (several tags: at least one; `detail.tags` holds each tag''s outcome); the detection is stored'
           content:
             application/json:
               schema:
@@ -1372,6 +1388,12 @@ components:
         position:
           type: integer
           format: int64
+        tag:
+          type: integer
+          description: |-
+            The tag's index in the radar config (0 with one tag): a position holds one
+            correspondence per tag seen there.
+          minimum: 0
         source:
           $ref: '#/components/schemas/PairingSource'
         radar:
@@ -1388,6 +1410,16 @@ components:
         excluded:
           type: boolean
           description: Left out of solves (kept for the record).
+        matched:
+          oneOf:
+          - $ref: '#/components/schemas/Matched'
+            description: 'Several tags: how the LiDAR board was told to be this tag''s.'
+          - type: 'null'
+        unmatched:
+          type:
+          - string
+          - 'null'
+          description: 'Several tags: why boards were seen here but none could be told to be this tag''s.'
         t_start_s:
           type:
           - number
@@ -1523,6 +1555,12 @@ components:
       oneOf:
       - $ref: '#/components/schemas/TagOutcome'
       - $ref: '#/components/schemas/LidarOutcome'
+      - $ref: '#/components/schemas/RadarTags'
+        description: 'A radar frame of a session with several tags: one outcome per configured tag.'
+      - $ref: '#/components/schemas/LidarBoards'
+        description: |-
+          A LiDAR scan of a session with several tags: every board found (none found is a
+          `Lidar` not-found outcome).
       - $ref: '#/components/schemas/Lost'
       description: |-
         The detector output kept with a detection: the radar's or the LiDAR's. Sent as the
@@ -1710,6 +1748,19 @@ components:
             type: string
             enum:
             - fixed_height
+    LidarBoards:
+      type: object
+      description: |-
+        The boards a scan (merged with its dwell) shows, most board-like first; which tag each is
+        comes from pairing (the tags' distances, then the extrinsic).
+      required:
+      - boards
+      properties:
+        boards:
+          type: array
+          items:
+            $ref: '#/components/schemas/LidarDetection'
+      additionalProperties: false
     LidarConfig:
       type: object
       properties:
@@ -2232,6 +2283,26 @@ components:
       type: string
       enum:
       - queue_full
+    Matched:
+      type: object
+      description: How a board was matched with a tag, when several tags stand in view.
+      required:
+      - by
+      - worst_m
+      properties:
+        by:
+          $ref: '#/components/schemas/MatchedBy'
+        worst_m:
+          type: number
+          format: double
+          description: |-
+            By distances: the largest |radar − LiDAR| distance mismatch among the position's tags;
+            by extrinsic: how far the extrinsic puts the tag from its board (m).
+    MatchedBy:
+      type: string
+      enum:
+      - distances
+      - extrinsic
     MeanStd:
       type: object
       required:
@@ -2364,6 +2435,21 @@ components:
           format: double
           description: Scans without a `position` merge when taken within this long of each other (s).
           default: 1.0
+        association_tolerance_m:
+          type: number
+          format: double
+          description: |-
+            Several tags: how far a distance between two tags may differ between the sensors for
+            a board assignment (m): about 3σ of a difference of two distances, each off by up to
+            the radar's ≲ 1 cm and the LiDAR board centroid's ≲ 2 cm.
+          default: 0.1
+        association_gate_m:
+          type: number
+          format: double
+          description: |-
+            Several tags: how near the solved extrinsic must put a tag to a board for it to be that
+            tag's, where the distances could not tell (m).
+          default: 0.25
       additionalProperties: false
     PairingSource:
       type: string
@@ -2377,7 +2463,7 @@ components:
       properties:
         excluded:
           type: boolean
-          description: Leave the position out of solves (true) or put it back (false).
+          description: Leave the position's tag out of solves (true) or put it back (false).
       additionalProperties: false
     Plane:
       type: object
@@ -2576,6 +2662,17 @@ components:
           type: number
           format: double
           description: Known constant range offset of this radar (m), subtracted from every measured range.
+      additionalProperties: false
+    RadarTags:
+      type: object
+      description: One outcome per configured tag, in the config's order (`tag` indexes it).
+      required:
+      - tags
+      properties:
+        tags:
+          type: array
+          items:
+            $ref: '#/components/schemas/TagOutcome'
       additionalProperties: false
     Roi:
       type: object
@@ -2820,6 +2917,12 @@ components:
               type: integer
               format: int64
             description: The positions (correspondence numbers) the solve used, in pair order.
+          tags:
+            type: array
+            items:
+              type: integer
+              minimum: 0
+            description: Each pair's tag, beside `positions` (all 0 with one tag).
           verdict:
             $ref: '#/components/schemas/Verdict'
           tolerances:

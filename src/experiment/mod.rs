@@ -11,5 +11,6 @@
 //! with the truth.
 
 pub mod runs;
+pub mod several;
 
 pub use runs::*;

@@ -16,7 +16,7 @@ use crate::session::pairing::{self, Correspondence, Losses};
 use crate::session::solve::SolveOverrides;
 use crate::store::model::{
     Check, DetectionDetail, DetectionRecord, ExportConfig, Fence, FrameMeta, Lost, NewDetection,
-    NewSession, Override, PairingConfig, Sensor, Session, SessionConfig, SolutionRecord,
+    NewSession, Override, PairingConfig, RadarTags, Sensor, Session, SessionConfig, SolutionRecord,
     Tolerances, Verdict,
 };
 use crate::store::{Store, StoreError};
@@ -120,6 +120,9 @@ pub struct SolutionView {
     pub solution: calib::Solution,
     /// The positions (correspondence numbers) the solve used, in pair order.
     pub positions: Vec<i64>,
+    /// Each pair's tag, beside `positions` (all 0 with one tag).
+    #[serde(default)]
+    pub tags: Vec<usize>,
     pub verdict: Verdict,
     pub tolerances: Tolerances,
     pub solution_id: i64,
@@ -196,6 +199,7 @@ struct StoredSolution<'a> {
     #[serde(flatten)]
     solution: &'a calib::Solution,
     positions: &'a [i64],
+    tags: &'a [usize],
     verdict: &'a Verdict,
     tolerances: &'a Tolerances,
 }
@@ -220,16 +224,26 @@ pub struct DetectorSlot {
 }
 
 impl DetectorSlot {
-    fn detect(&self, cube: &Cube) -> Result<TagOutcome, crate::radar::cube::CubeError> {
+    /// Runs `f` with a spare workspace (or a new one), and keeps the workspace for the next.
+    fn with_workspace<T>(&self, f: impl FnOnce(&TagDetector, &mut TagWorkspace) -> T) -> T {
         let taken = self.spare.lock().ok().and_then(|mut v| v.pop());
         let mut ws = taken.unwrap_or_else(|| self.detector.workspace());
-        let out = self.detector.detect(cube, &mut ws);
+        let out = f(&self.detector, &mut ws);
         if let Ok(mut v) = self.spare.lock()
             && v.len() < self.keep
         {
             v.push(ws);
         }
         out
+    }
+
+    fn detect(&self, cube: &Cube) -> Result<TagOutcome, crate::radar::cube::CubeError> {
+        self.with_workspace(|d, ws| d.detect(cube, ws))
+    }
+
+    /// Every configured tag's outcome, in the config's order.
+    fn detect_all(&self, cube: &Cube) -> Result<Vec<TagOutcome>, crate::radar::cube::CubeError> {
+        self.with_workspace(|d, ws| d.detect_all(cube, ws))
     }
 }
 
@@ -312,14 +326,16 @@ impl Manager {
         if let Some(from) = req.rx_calibration_from.take() {
             req.radar.rx_calibration = Some(self.array_calibration_of(&from, &req.station).await?);
         }
-        req.radar.validate().map_err(|e| invalid(e.to_string()))?;
-        if req.radar.tags.len() > 1 {
+        if req.radar.tags.len() > calib::associate::MAX_TAGS {
             return Err(invalid(format!(
-                "radar config: `tags` holds {} tags; a session pairs one tag per position so \
-                 far (give `tag`); `caltag detect radar` finds several",
-                req.radar.tags.len()
+                "radar config: `tags` holds {} tags; a session tells at most {} apart by their \
+                 distances (`caltag detect radar` finds up to {})",
+                req.radar.tags.len(),
+                calib::associate::MAX_TAGS,
+                crate::radar::config::MAX_TAGS
             )));
         }
+        req.radar.validate().map_err(|e| invalid(e.to_string()))?;
         req.lidar.validate().map_err(invalid)?;
         req.pairing.validate().map_err(invalid)?;
         req.solver
@@ -436,23 +452,29 @@ impl Manager {
         let cube = Cube::from_npy(array, &session.config.radar)
             .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidFrame, e.to_string()))?;
         let det = self.tag_detector(session).await?;
-        let outcome = self
-            .run_dsp(move || det.detect(&cube))
-            .await?
-            .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidFrame, e.to_string()))?;
-        let xy = match &outcome {
-            TagOutcome::Found(d) => Some([d.x_m, d.y_m]),
-            TagOutcome::NotFound(_) => None,
+        let several = session.config.radar.tags.len() > 1;
+        let invalid = |e: crate::radar::cube::CubeError| {
+            SessionError::unprocessable(ErrorCode::InvalidFrame, e.to_string())
         };
-        self.record(
-            session,
-            Sensor::Radar,
-            xy,
-            DetectionDetail::Radar(outcome),
-            frame,
-            meta,
-        )
-        .await
+        let (xy, detail) = if several {
+            let tags = self
+                .run_dsp(move || det.detect_all(&cube))
+                .await?
+                .map_err(invalid)?;
+            (None, DetectionDetail::RadarTags(RadarTags { tags }))
+        } else {
+            let outcome = self
+                .run_dsp(move || det.detect(&cube))
+                .await?
+                .map_err(invalid)?;
+            let xy = match &outcome {
+                TagOutcome::Found(d) => Some([d.x_m, d.y_m]),
+                TagOutcome::NotFound(_) => None,
+            };
+            (xy, DetectionDetail::Radar(outcome))
+        };
+        self.record(session, Sensor::Radar, xy, detail, frame, meta)
+            .await
     }
 
     /// Detects the fiducial in a decoded scan merged with the earlier scans of its dwell (see
@@ -476,6 +498,19 @@ impl Manager {
             .unwrap_or_else(crate::store::now_s);
         let (dwell, id) = (self.dwell.clone(), session.id.clone());
         let (position, key) = (meta.position, meta.idempotency_key.clone());
+        if session.config.radar.tags.len() > 1 {
+            let detail = self
+                .run_dsp(move || {
+                    let n = cloud.points.len();
+                    let Merged { cloud: merged, .. } =
+                        dwell.merge(&id, cloud, position, t_s, key.as_deref(), rule);
+                    boards_of_dwell(&dwell, &id, &merged, n, &cfg)
+                })
+                .await?;
+            return self
+                .record(session, Sensor::Lidar, None, detail, frame, meta)
+                .await;
+        }
         let outcome = self
             .run_dsp(move || {
                 let n = cloud.points.len();
@@ -612,35 +647,48 @@ impl Manager {
             &detections,
             &overrides,
             &session.config.pairing,
+            session.config.radar.tags.len(),
         ))
     }
 
+    /// Tag `tag`'s correspondence at position `k`.
     pub async fn correspondence(
         &self,
         session: &Session,
         k: i64,
+        tag: usize,
     ) -> Result<Correspondence, SessionError> {
         self.correspondences(session)
             .await?
             .into_iter()
-            .find(|c| c.position == k)
-            .ok_or_else(|| SessionError::NotFound(format!("no correspondence at position {k}")))
+            .find(|c| c.position == k && c.tag == tag)
+            .ok_or_else(|| {
+                SessionError::NotFound(if tag == 0 {
+                    format!("no correspondence at position {k}")
+                } else {
+                    format!("no correspondence of tag {tag} at position {k}")
+                })
+            })
     }
 
-    /// Excludes (or re-includes) a position, or drops it; it must exist now.
+    /// Excludes (or re-includes) a position's tag, or drops it; it must exist now.
     pub async fn set_override(
         &self,
         session: &Session,
         k: i64,
+        tag: usize,
         state: Option<Override>,
     ) -> Result<(), SessionError> {
-        let c = self.correspondence(session, k).await?;
+        let c = self.correspondence(session, k, tag).await?;
         let key = c.override_key();
         if key != k {
             // A key stored under the number alone would follow the number, not the stop.
-            self.store.set_override(&session.id, k, None).await?;
+            self.store.set_override(&session.id, k, tag, None).await?;
         }
-        Ok(self.store.set_override(&session.id, key, state).await?)
+        Ok(self
+            .store
+            .set_override(&session.id, key, tag, state)
+            .await?)
     }
 
     /// Solves with the session's options and tolerances changed by `overrides`, judges, stores.
@@ -655,6 +703,7 @@ impl Manager {
         let (corr, losses) = self.pairing(session).await?;
         let usable: Vec<&Correspondence> = corr.iter().filter(|c| c.usable().is_some()).collect();
         let positions: Vec<i64> = usable.iter().map(|c| c.position).collect();
+        let tags: Vec<usize> = usable.iter().map(|c| c.tag).collect();
         let pairs: Vec<Pair> = usable
             .iter()
             .filter_map(|c| c.usable())
@@ -714,6 +763,7 @@ impl Manager {
         let value = serde_json::to_value(StoredSolution {
             solution: &solution,
             positions: &positions,
+            tags: &tags,
             verdict: &verdict,
             tolerances: &tolerances,
         })
@@ -731,6 +781,45 @@ impl Manager {
             .await?
             .map(|r| SolutionView::from_record(&r))
             .transpose()
+    }
+}
+
+/// Every board a dwell's merged cloud shows; when one of them is no longer in the newest scan
+/// (a tag carried away), the dwell restarts from that scan alone. Without scenery: the boards
+/// of the other tags stand still through every dwell, and the scenery would learn them.
+fn boards_of_dwell(
+    dwell: &DwellCache,
+    id: &str,
+    merged: &PointCloud,
+    newest_points: usize,
+    cfg: &LidarConfig,
+) -> DetectionDetail {
+    let size = cfg.fiducial_size_m;
+    let newest = &merged.points[merged.points.len() - newest_points..];
+    let mut found = lidar::detect_boards(merged, cfg, None);
+    if merged.scans > 1
+        && let Ok(boards) = &found
+        && !boards
+            .iter()
+            .all(|b| Board::of(b, size).still_there(newest))
+    {
+        dwell.restart(id);
+        let alone = PointCloud {
+            points: newest.to_vec(),
+            scans: 1,
+            ..PointCloud::default()
+        };
+        found = lidar::detect_boards(&alone, cfg, None);
+    }
+    match found {
+        Ok(boards) => {
+            dwell.found(id, boards.first().map(|b| Board::of(b, size)));
+            DetectionDetail::LidarBoards(crate::store::model::LidarBoards { boards })
+        }
+        Err(n) => {
+            dwell.found(id, None);
+            DetectionDetail::Lidar(LidarOutcome::NotFound(n))
+        }
     }
 }
 

@@ -8,4 +8,5 @@ pub mod lease;
 pub mod manager;
 pub mod pairing;
 pub mod recording;
+pub(crate) mod several;
 pub mod solve;

@@ -14,9 +14,10 @@
 //! carry one, else the server's receive time. Automatic positions are numbered in time order
 //! after the largest explicit position, so their numbers stay put while uploads arrive in order.
 
-use crate::radar::TagOutcome;
 use crate::radar::array::ArrayResponse;
-use crate::store::model::{DetectionDetail, DetectionRecord, Override, PairingConfig, Sensor};
+use crate::store::model::{
+    DetectionDetail, DetectionRecord, Override, PairingConfig, Sensor, Sighting,
+};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
@@ -58,6 +59,10 @@ pub enum PairingSource {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct Correspondence {
     pub position: i64,
+    /// The tag's index in the radar config (0 with one tag): a position holds one
+    /// correspondence per tag seen there.
+    #[serde(default)]
+    pub tag: usize,
     pub source: PairingSource,
     pub radar: Option<SideAggregate>,
     pub lidar: Option<SideAggregate>,
@@ -66,6 +71,12 @@ pub struct Correspondence {
     pub lost: LostCounts,
     /// Left out of solves (kept for the record).
     pub excluded: bool,
+    /// Several tags: how the LiDAR board was told to be this tag's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub matched: Option<Matched>,
+    /// Several tags: why boards were seen here but none could be told to be this tag's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub unmatched: Option<String>,
     /// The time span the aggregates cover (s; automatic positions only).
     pub t_start_s: Option<f64>,
     pub t_end_s: Option<f64>,
@@ -74,6 +85,24 @@ pub struct Correspondence {
     /// the stop it was made for, not with its number.
     #[serde(skip)]
     pub stop_id: Option<i64>,
+}
+
+/// How a board was matched with a tag, when several tags stand in view.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct Matched {
+    pub by: MatchedBy,
+    /// By distances: the largest |radar − LiDAR| distance mismatch among the position's tags;
+    /// by extrinsic: how far the extrinsic puts the tag from its board (m).
+    pub worst_m: f64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum MatchedBy {
+    /// The tags' pairwise distances and turning sense, seen by both sensors at once.
+    Distances,
+    /// The extrinsic solved from the correspondences matched by distances.
+    Extrinsic,
 }
 
 /// Where automatic positions' overrides are kept, far below any position a client sends.
@@ -101,7 +130,7 @@ impl Correspondence {
     }
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
+pub(crate) fn median(mut v: Vec<f64>) -> f64 {
     v.sort_by(f64::total_cmp);
     let n = v.len();
     if n == 0 {
@@ -117,26 +146,31 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// detected on its dwell so far, so a position's later detections see more of the board than
 /// its first, and they overlap (a median over all would count one scan many times).
 fn aggregate(records: &[&DetectionRecord]) -> Option<SideAggregate> {
-    let scans = |r: &DetectionRecord| r.detail.scans();
-    let found: Vec<&DetectionRecord> = records
+    let found: Vec<Sighting> = records
         .iter()
-        .copied()
-        .filter(|r| r.xy_m.is_some())
-        .collect();
-    let most = found.iter().map(|r| scans(r)).max()?;
-    let pts: Vec<[f64; 2]> = found
-        .iter()
-        .filter(|r| scans(r) == most)
-        .filter_map(|r| r.xy_m)
-        .collect();
-    let responses: Vec<&ArrayResponse> = found
-        .iter()
-        .filter(|r| scans(r) == most)
-        .filter_map(|r| match &r.detail {
-            DetectionDetail::Radar(TagOutcome::Found(d)) => d.array_response.as_deref(),
-            _ => None,
+        .filter_map(|r| {
+            Some(Sighting {
+                tag: None,
+                xy_m: r.xy_m?,
+                scans: r.detail.scans(),
+                array_response: match &r.detail {
+                    DetectionDetail::Radar(crate::radar::TagOutcome::Found(d)) => {
+                        d.array_response.as_deref()
+                    }
+                    _ => None,
+                },
+            })
         })
         .collect();
+    aggregate_sightings(records.len(), &found)
+}
+
+/// [`aggregate`] of the sightings of one fiducial, found in some of `frames` uploads.
+pub(crate) fn aggregate_sightings(frames: usize, found: &[Sighting]) -> Option<SideAggregate> {
+    let most = found.iter().map(|s| s.scans).max()?;
+    let top: Vec<&Sighting> = found.iter().filter(|s| s.scans == most).collect();
+    let pts: Vec<[f64; 2]> = top.iter().map(|s| s.xy_m).collect();
+    let responses: Vec<&ArrayResponse> = top.iter().filter_map(|s| s.array_response).collect();
     let n = pts.len() as f64;
     let std = |k: usize| {
         let m = pts.iter().map(|p| p[k]).sum::<f64>() / n;
@@ -146,7 +180,7 @@ fn aggregate(records: &[&DetectionRecord]) -> Option<SideAggregate> {
         x_m: median(pts.iter().map(|p| p[0]).collect()),
         y_m: median(pts.iter().map(|p| p[1]).collect()),
         found: found.len(),
-        frames: records.len(),
+        frames,
         spread_m: [std(0), std(1)],
         scans: most,
         array_response: ArrayResponse::mean(&responses),
@@ -216,11 +250,11 @@ pub fn segments(points: &[(f64, [f64; 2])], cfg: &PairingConfig) -> Vec<Segment>
         .collect()
 }
 
-fn stable(s: &Segment, cfg: &PairingConfig) -> bool {
+pub(crate) fn stable(s: &Segment, cfg: &PairingConfig) -> bool {
     s.members >= cfg.min_frames && s.t_end_s - s.t_start_s >= cfg.dwell_s
 }
 
-fn time_of(d: &DetectionRecord, client_clock: bool) -> f64 {
+pub(crate) fn time_of(d: &DetectionRecord, client_clock: bool) -> f64 {
     if client_clock {
         d.timestamp_s.unwrap_or(d.received_at_s)
     } else {
@@ -232,10 +266,11 @@ fn time_of(d: &DetectionRecord, client_clock: bool) -> f64 {
 /// positions left out).
 pub fn correspondences(
     detections: &[DetectionRecord],
-    overrides: &[(i64, Override)],
+    overrides: &[(i64, usize, Override)],
     cfg: &PairingConfig,
+    tags: usize,
 ) -> Vec<Correspondence> {
-    pair(detections, overrides, cfg).0
+    pair(detections, overrides, cfg, tags).0
 }
 
 /// Samples that arrived but were never detected on (a full Zenoh queue), and where they fell.
@@ -286,13 +321,16 @@ impl LostCounts {
     }
 }
 
-/// [`correspondences`] and what the session lost.
+/// [`correspondences`] and what the session lost; `tags` is how many tags the radar config
+/// holds (overrides are keyed by position, or stop, and tag).
 pub fn pair(
     detections: &[DetectionRecord],
-    overrides: &[(i64, Override)],
+    overrides: &[(i64, usize, Override)],
     cfg: &PairingConfig,
+    tags: usize,
 ) -> (Vec<Correspondence>, Losses) {
-    let overrides: BTreeMap<i64, Override> = overrides.iter().copied().collect();
+    let overrides: BTreeMap<(i64, usize), Override> =
+        overrides.iter().map(|&(k, t, o)| ((k, t), o)).collect();
     let arrived: std::collections::HashSet<&str> = detections
         .iter()
         .filter(|d| !d.lost())
@@ -303,12 +341,7 @@ pub fn pair(
         DetectionDetail::Lost(l) => l.idempotency_key().is_some_and(|k| arrived.contains(k)),
         _ => false,
     };
-    type Sides<'a> = (
-        Vec<&'a DetectionRecord>,
-        Vec<&'a DetectionRecord>,
-        LostCounts,
-    );
-    let mut by_pos: BTreeMap<i64, Sides> = BTreeMap::new();
+    let mut by_pos: ByPosition = BTreeMap::new();
     let mut unplaced: Vec<&DetectionRecord> = Vec::new();
     for d in detections {
         if d.lost() && recovered(d) {
@@ -333,15 +366,22 @@ pub fn pair(
             None => unplaced.push(d),
         }
     }
+    if tags > 1 {
+        let out = crate::session::several::pair(by_pos, &unplaced, cfg, tags, &mut losses);
+        return apply_overrides(out, &overrides, losses);
+    }
     let mut out: Vec<Correspondence> = by_pos
         .into_iter()
         .map(|(p, (r, l, lost))| Correspondence {
             position: p,
+            tag: 0,
             source: PairingSource::Explicit,
             radar: aggregate(&r),
             lidar: aggregate(&l),
             lost,
             excluded: false,
+            matched: None,
+            unmatched: None,
             t_start_s: None,
             t_end_s: None,
             stop_id: None,
@@ -349,12 +389,30 @@ pub fn pair(
         .collect();
     let next = out.last().map_or(0, |c| c.position + 1);
     out.extend(automatic(&unplaced, cfg, next, &mut losses));
+    apply_overrides(out, &overrides, losses)
+}
+
+/// Positions (their samples per sensor, lost ones counted) by the uploads' `position`.
+pub(crate) type ByPosition<'a> = BTreeMap<
+    i64,
+    (
+        Vec<&'a DetectionRecord>,
+        Vec<&'a DetectionRecord>,
+        LostCounts,
+    ),
+>;
+
+fn apply_overrides(
+    mut out: Vec<Correspondence>,
+    overrides: &BTreeMap<(i64, usize), Override>,
+    mut losses: Losses,
+) -> (Vec<Correspondence>, Losses) {
     // An automatic stop's override by its stop; one stored under its number before stops had
     // keys still applies to the number.
     let state = |c: &Correspondence| {
         overrides
-            .get(&c.override_key())
-            .or_else(|| overrides.get(&c.position))
+            .get(&(c.override_key(), c.tag))
+            .or_else(|| overrides.get(&(c.position, c.tag)))
             .copied()
     };
     out.retain(|c| state(c) != Some(Override::Dropped));
@@ -366,18 +424,19 @@ pub fn pair(
         .filter(|c| !c.excluded && c.lost_a_side())
         .map(|c| c.position)
         .collect();
+    losses.positions.dedup();
     (out, losses)
 }
 
-fn automatic(
-    unplaced: &[&DetectionRecord],
-    cfg: &PairingConfig,
-    first_position: i64,
-    losses: &mut Losses,
-) -> Vec<Correspondence> {
+/// One sensor's samples in time order.
+pub(crate) type Stream<'d> = Vec<(f64, &'d DetectionRecord)>;
+
+/// Every unplaced sample per sensor (radar, LiDAR) in time order, lost ones included (for runs
+/// of losses), on the client's clock when every upload carries a timestamp.
+pub(crate) fn streams<'d>(unplaced: &[&'d DetectionRecord]) -> (Stream<'d>, Stream<'d>) {
     let client_clock = !unplaced.is_empty() && unplaced.iter().all(|d| d.timestamp_s.is_some());
     let stream = |sensor: Sensor| {
-        let mut v: Vec<(f64, &DetectionRecord)> = unplaced
+        let mut v: Stream = unplaced
             .iter()
             .filter(|d| d.sensor == sensor)
             .map(|d| (time_of(d, client_clock), *d))
@@ -386,11 +445,20 @@ fn automatic(
         v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.id.cmp(&b.1.id)));
         v
     };
-    // Every sample in arrival order per sensor, lost ones included (for runs of losses).
-    let (all_radar, all_lidar) = (stream(Sensor::Radar), stream(Sensor::Lidar));
-    fn kept<'d>(s: &[(f64, &'d DetectionRecord)]) -> Vec<(f64, &'d DetectionRecord)> {
-        s.iter().filter(|(_, d)| !d.lost()).copied().collect()
-    }
+    (stream(Sensor::Radar), stream(Sensor::Lidar))
+}
+
+pub(crate) fn kept<'d>(s: &[(f64, &'d DetectionRecord)]) -> Stream<'d> {
+    s.iter().filter(|(_, d)| !d.lost()).copied().collect()
+}
+
+fn automatic(
+    unplaced: &[&DetectionRecord],
+    cfg: &PairingConfig,
+    first_position: i64,
+    losses: &mut Losses,
+) -> Vec<Correspondence> {
+    let (all_radar, all_lidar) = streams(unplaced);
     let (radar, lidar) = (kept(&all_radar), kept(&all_lidar));
     let stable_segments = |s: &[(f64, &DetectionRecord)]| {
         let pts: Vec<(f64, [f64; 2])> = s
@@ -445,11 +513,14 @@ fn automatic(
                 found.push((
                     Correspondence {
                         position: 0,
+                        tag: 0,
                         source: PairingSource::Automatic,
                         radar: ra,
                         lidar: la,
                         lost: LostCounts::default(),
                         excluded: false,
+                        matched: None,
+                        unmatched: None,
                         t_start_s: Some(t0),
                         t_end_s: Some(t1),
                         stop_id: rw.iter().chain(&lw).map(|d| d.id).min(),
@@ -507,11 +578,14 @@ fn automatic(
             found.push((
                 Correspondence {
                     position: 0,
+                    tag: 0,
                     source: PairingSource::Automatic,
                     radar: radar_side,
                     lidar: lidar_side,
                     lost: LostCounts::default(),
                     excluded: false,
+                    matched: None,
+                    unmatched: None,
                     t_start_s: Some(span[0]),
                     t_end_s: Some(span[1]),
                     stop_id: members.iter().map(|d| d.id).min(),
@@ -520,9 +594,30 @@ fn automatic(
             ));
         }
     }
+    attribute_losses(&mut found, &all_radar, &all_lidar, cfg, losses);
+    found
+        .into_iter()
+        .enumerate()
+        .map(|(k, (mut c, _))| {
+            c.position = first_position + k as i64;
+            c
+        })
+        .collect()
+}
+
+/// Sorts automatic correspondences by the start of the span their stop covers, counts each
+/// lost sample in the spans it falls in, and the rest outside positions, with runs of them
+/// long enough to be a vanished stop.
+pub(crate) fn attribute_losses(
+    found: &mut [(Correspondence, [f64; 2])],
+    all_radar: &[(f64, &DetectionRecord)],
+    all_lidar: &[(f64, &DetectionRecord)],
+    cfg: &PairingConfig,
+    losses: &mut Losses,
+) {
     found.sort_by(|a, b| a.1[0].total_cmp(&b.1[0]));
     let mut attributed = std::collections::HashSet::new();
-    for (c, span) in &mut found {
+    for (c, span) in found.iter_mut() {
         for (sensor, s) in [(Sensor::Radar, &all_radar), (Sensor::Lidar, &all_lidar)] {
             for (t, d) in s.iter() {
                 if d.lost() && *t >= span[0] - 1e-6 && *t <= span[1] + 1e-6 {
@@ -559,7 +654,7 @@ fn automatic(
             }
         }
     }
-    let (lr, ll) = (runs(&all_radar), runs(&all_lidar));
+    let (lr, ll) = (runs(all_radar), runs(all_lidar));
     for a in &lr {
         for b in &ll {
             let (t0, t1) = (a[0].max(b[0]), a[1].min(b[1]));
@@ -568,14 +663,6 @@ fn automatic(
             }
         }
     }
-    found
-        .into_iter()
-        .enumerate()
-        .map(|(k, (mut c, _))| {
-            c.position = first_position + k as i64;
-            c
-        })
-        .collect()
 }
 
 #[cfg(test)]
@@ -694,7 +781,7 @@ mod tests {
         let places = grid();
         for seed in 0..5 {
             let d = walk(&places, 3.0, 2.0, seed);
-            let c = correspondences(&d, &[], &PairingConfig::default());
+            let c = correspondences(&d, &[], &PairingConfig::default(), 1);
             assert_eq!(c.len(), 9, "seed {seed}: {c:#?}");
             for (k, (c, p)) in c.iter().zip(&places).enumerate() {
                 assert_eq!(c.position, k as i64);
@@ -753,7 +840,7 @@ mod tests {
             .collect();
         let n_lost = d.iter().filter(|d| d.lost()).count();
         assert!(n_lost >= 30, "{n_lost}");
-        let (c, losses) = pair(&d, &[], &PairingConfig::default());
+        let (c, losses) = pair(&d, &[], &PairingConfig::default(), 1);
         assert_eq!(c.len(), 9, "{c:#?}");
         assert!(c[2].radar.is_some() && c[2].lidar.is_none(), "{:?}", c[2]);
         assert_eq!(
@@ -790,12 +877,17 @@ mod tests {
                     d
                 }),
         );
-        let (c, losses) = pair(&again, &[], &PairingConfig::default());
+        let (c, losses) = pair(&again, &[], &PairingConfig::default(), 1);
         assert!(c.iter().all(|c| c.usable().is_some()), "{c:#?}");
         assert_eq!((losses.lidar, losses.recovered), (0, n_lost));
         assert_eq!(losses.positions_lost(), 0);
         // An exclusion is the operator's choice: an excluded position costs nothing.
-        let (_, losses) = pair(&d, &[(stop, Override::Excluded)], &PairingConfig::default());
+        let (_, losses) = pair(
+            &d,
+            &[(stop, 0, Override::Excluded)],
+            &PairingConfig::default(),
+            1,
+        );
         assert!(losses.positions.is_empty(), "{losses:?}");
     }
 
@@ -812,7 +904,7 @@ mod tests {
                 }
             })
             .collect();
-        let (c, losses) = pair(&d, &[], &PairingConfig::default());
+        let (c, losses) = pair(&d, &[], &PairingConfig::default(), 1);
         assert_eq!(c.len(), 8, "the fifth stop vanished: {c:#?}");
         assert!(losses.positions.is_empty());
         assert_eq!(losses.possible_stops.len(), 1, "{losses:?}");
@@ -830,7 +922,7 @@ mod tests {
             .into_iter()
             .map(|d| if d.id % 10 == 0 { lose(d, None) } else { d })
             .collect();
-        let (c, losses) = pair(&d, &[], &PairingConfig::default());
+        let (c, losses) = pair(&d, &[], &PairingConfig::default(), 1);
         assert_eq!(c.len(), 9);
         assert!(c.iter().all(|c| c.usable().is_some()));
         assert_eq!(losses.positions_lost(), 0, "{losses:?}");
@@ -855,7 +947,7 @@ mod tests {
             l.position = Some(0);
             d.extend([r, l]);
         }
-        let (c, losses) = pair(&d, &[], &PairingConfig::default());
+        let (c, losses) = pair(&d, &[], &PairingConfig::default(), 1);
         assert_eq!(c.len(), 1);
         assert_eq!(c[0].lost, LostCounts { radar: 0, lidar: 3 });
         assert!(c[0].lidar.is_none() && c[0].radar.as_ref().unwrap().frames == 3);
@@ -866,7 +958,7 @@ mod tests {
     fn a_short_stop_is_not_a_position() {
         let places = grid();
         let d = walk(&places, 0.6, 2.0, 7);
-        let c = correspondences(&d, &[], &PairingConfig::default());
+        let c = correspondences(&d, &[], &PairingConfig::default(), 1);
         // Only the last place, where the walk ends still for 2.6 s, lasts the dwell.
         assert_eq!(c.len(), 1, "{c:#?}");
         let (r, _) = c[0].usable().unwrap();
@@ -889,7 +981,7 @@ mod tests {
                 Some([5.0, 0.0]),
             ));
         }
-        assert!(correspondences(&d, &[], &PairingConfig::default()).is_empty());
+        assert!(correspondences(&d, &[], &PairingConfig::default(), 1).is_empty());
     }
 
     #[test]
@@ -902,8 +994,9 @@ mod tests {
         }
         let c = correspondences(
             &d,
-            &[(8, Override::Excluded), (9, Override::Dropped)],
+            &[(8, 0, Override::Excluded), (9, 0, Override::Dropped)],
             &PairingConfig::default(),
+            1,
         );
         let pos: Vec<(i64, PairingSource, bool)> = c
             .iter()
@@ -924,16 +1017,16 @@ mod tests {
     fn an_exclusion_follows_its_stop_when_positions_are_renumbered() {
         let places = grid();
         let mut d = walk(&places[..3], 3.0, 2.0, 5);
-        let before = correspondences(&d, &[], &PairingConfig::default());
+        let before = correspondences(&d, &[], &PairingConfig::default(), 1);
         assert_eq!(before.len(), 3, "{before:?}");
         let second = &before[1];
-        let overrides = [(second.override_key(), Override::Excluded)];
+        let overrides = [(second.override_key(), 0, Override::Excluded)];
         for (i, sensor) in [Sensor::Radar, Sensor::Lidar].into_iter().enumerate() {
             let mut e = det(20_000 + i as i64, sensor, 0.0, Some([4.0, 1.0]));
             e.position = Some(5);
             d.push(e);
         }
-        let after = correspondences(&d, &overrides, &PairingConfig::default());
+        let after = correspondences(&d, &overrides, &PairingConfig::default(), 1);
         let auto: Vec<&Correspondence> = after
             .iter()
             .filter(|c| c.source == PairingSource::Automatic)
@@ -958,7 +1051,7 @@ mod tests {
         for x in d.iter_mut().filter(|x| x.sensor == Sensor::Lidar) {
             x.timestamp_s = None;
         }
-        let c = correspondences(&d, &[], &PairingConfig::default());
+        let c = correspondences(&d, &[], &PairingConfig::default(), 1);
         assert_eq!(c.len(), 1);
         assert!(c[0].t_start_s.unwrap() > 1e9);
     }
@@ -983,7 +1076,7 @@ mod tests {
         let mut r = det(9, Sensor::Radar, 0.0, Some([4.0, 0.0]));
         r.position = Some(0);
         d.push(r);
-        let c = correspondences(&d, &[], &PairingConfig::default());
+        let c = correspondences(&d, &[], &PairingConfig::default(), 1);
         let l = c[0].lidar.as_ref().unwrap();
         assert_eq!((l.x_m, l.scans, l.found, l.frames), (5.0, 5, 5, 5));
         assert!((l.y_m - 1.004).abs() < 1e-12, "{}", l.y_m);
@@ -994,7 +1087,7 @@ mod tests {
             let [x, y] = r.xy_m.unwrap();
             r.detail = lidar_found(x, y, 1);
         }
-        let l = correspondences(&d, &[], &PairingConfig::default())[0]
+        let l = correspondences(&d, &[], &PairingConfig::default(), 1)[0]
             .lidar
             .clone()
             .unwrap();

@@ -50,6 +50,9 @@ pub(crate) fn parse_cursor(c: &str) -> Result<(f64, String), StoreError> {
     }
 }
 
+/// A stored override: (position or automatic stop key, tag, state).
+pub type OverrideRow = (i64, usize, Override);
+
 /// One page of a listing, with the cursor of the next page.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Page<T> {
@@ -81,17 +84,19 @@ pub trait Store: Send + Sync {
         &'a self,
         session_id: &'a str,
     ) -> BoxFuture<'a, Result<Vec<DetectionRecord>, StoreError>>;
-    /// Sets (`Some`) or clears (`None`) a position's override.
+    /// Sets (`Some`) or clears (`None`) the override of a position's (or stop's) tag.
     fn set_override<'a>(
         &'a self,
         session_id: &'a str,
         position: i64,
+        tag: usize,
         state: Option<Override>,
     ) -> BoxFuture<'a, Result<(), StoreError>>;
+    /// (position or stop key, tag, state), ordered by position and tag.
     fn list_overrides<'a>(
         &'a self,
         session_id: &'a str,
-    ) -> BoxFuture<'a, Result<Vec<(i64, Override)>, StoreError>>;
+    ) -> BoxFuture<'a, Result<Vec<OverrideRow>, StoreError>>;
     fn add_solution<'a>(
         &'a self,
         session_id: &'a str,

@@ -87,6 +87,13 @@ pub struct PairingConfig {
     pub lidar_merge_scans: usize,
     /// Scans without a `position` merge when taken within this long of each other (s).
     pub lidar_merge_window_s: f64,
+    /// Several tags: how far a distance between two tags may differ between the sensors for
+    /// a board assignment (m): about 3σ of a difference of two distances, each off by up to
+    /// the radar's ≲ 1 cm and the LiDAR board centroid's ≲ 2 cm.
+    pub association_tolerance_m: f64,
+    /// Several tags: how near the solved extrinsic must put a tag to a board for it to be that
+    /// tag's, where the distances could not tell (m).
+    pub association_gate_m: f64,
 }
 
 impl Default for PairingConfig {
@@ -98,6 +105,8 @@ impl Default for PairingConfig {
             break_frames: 2,
             lidar_merge_scans: 10,
             lidar_merge_window_s: 1.0,
+            association_tolerance_m: 0.1,
+            association_gate_m: 0.25,
         }
     }
 }
@@ -120,6 +129,16 @@ impl PairingConfig {
             && (0.0..=60.0).contains(&self.lidar_merge_window_s))
         {
             return Err("pairing.lidar_merge_window_s must be 0 to 60 seconds".into());
+        }
+        for (name, v) in [
+            ("association_tolerance_m", self.association_tolerance_m),
+            ("association_gate_m", self.association_gate_m),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v <= 5.0) {
+                return Err(format!(
+                    "pairing.{name} must be above 0 and at most 5 metres"
+                ));
+            }
         }
         Ok(())
     }
@@ -393,7 +412,38 @@ impl Tolerances {
 pub enum DetectionDetail {
     Radar(crate::radar::TagOutcome),
     Lidar(crate::lidar::LidarOutcome),
+    /// A radar frame of a session with several tags: one outcome per configured tag.
+    RadarTags(RadarTags),
+    /// A LiDAR scan of a session with several tags: every board found (none found is a
+    /// `Lidar` not-found outcome).
+    LidarBoards(LidarBoards),
     Lost(Lost),
+}
+
+/// One outcome per configured tag, in the config's order (`tag` indexes it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct RadarTags {
+    pub tags: Vec<crate::radar::TagOutcome>,
+}
+
+/// The boards a scan (merged with its dwell) shows, most board-like first; which tag each is
+/// comes from pairing (the tags' distances, then the extrinsic).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct LidarBoards {
+    pub boards: Vec<crate::lidar::LidarDetection>,
+}
+
+/// One fiducial found in one upload.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sighting<'a> {
+    /// The radar tag's index; `None` for a LiDAR board (unlabelled).
+    pub tag: Option<usize>,
+    pub xy_m: [f64; 2],
+    /// Scans merged in the detection (1 for radar).
+    pub scans: usize,
+    pub array_response: Option<&'a crate::radar::array::ArrayResponse>,
 }
 
 /// A sample that arrived but was never detected on: kept so that a session can say which
@@ -438,10 +488,57 @@ impl DetectionDetail {
         if let Ok(lost) = serde_json::from_str::<Lost>(json) {
             return Ok(DetectionDetail::Lost(lost));
         }
+        // The store writes details compactly with serde_json, a list's one field first.
+        let listed = |key: &str| json.starts_with(&format!("{{\"{key}\":"));
         Ok(match sensor {
+            Sensor::Radar if listed("tags") => {
+                DetectionDetail::RadarTags(serde_json::from_str(json)?)
+            }
+            Sensor::Lidar if listed("boards") => {
+                DetectionDetail::LidarBoards(serde_json::from_str(json)?)
+            }
             Sensor::Radar => DetectionDetail::Radar(serde_json::from_str(json)?),
             Sensor::Lidar => DetectionDetail::Lidar(serde_json::from_str(json)?),
         })
+    }
+
+    /// Every fiducial this upload found: a single-tag radar frame's as tag 0.
+    pub fn sightings(&self) -> Vec<Sighting<'_>> {
+        use crate::lidar::LidarOutcome;
+        use crate::radar::TagOutcome;
+        fn radar(tag: usize, o: &TagOutcome) -> Option<Sighting<'_>> {
+            match o {
+                TagOutcome::Found(d) => Some(Sighting {
+                    tag: Some(tag),
+                    xy_m: [d.x_m, d.y_m],
+                    scans: 1,
+                    array_response: d.array_response.as_deref(),
+                }),
+                TagOutcome::NotFound(_) => None,
+            }
+        }
+        fn board(d: &crate::lidar::LidarDetection) -> Sighting<'_> {
+            Sighting {
+                tag: None,
+                xy_m: [d.x_m, d.y_m],
+                scans: d.scans.max(1),
+                array_response: None,
+            }
+        }
+        match self {
+            DetectionDetail::Radar(o) => radar(0, o).into_iter().collect(),
+            DetectionDetail::RadarTags(t) => t
+                .tags
+                .iter()
+                .enumerate()
+                .filter_map(|(k, o)| radar(k, o))
+                .collect(),
+            DetectionDetail::Lidar(LidarOutcome::Found(d)) => vec![board(d)],
+            DetectionDetail::LidarBoards(b) => b.boards.iter().map(board).collect(),
+            DetectionDetail::Lidar(LidarOutcome::NotFound(_)) | DetectionDetail::Lost(_) => {
+                Vec::new()
+            }
+        }
     }
 
     /// Why nothing was found (`nothing_above_threshold`, `no_candidate`, …); `None` when found.
@@ -452,6 +549,12 @@ impl DetectionDetail {
             DetectionDetail::Radar(TagOutcome::NotFound(n)) => Some(n.reason()),
             DetectionDetail::Lidar(LidarOutcome::NotFound(n)) => Some(n.reason()),
             DetectionDetail::Lost(_) => Some("lost"),
+            DetectionDetail::RadarTags(t) if self.sightings().is_empty() => {
+                t.tags.first().and_then(|o| match o {
+                    TagOutcome::NotFound(n) => Some(n.reason()),
+                    TagOutcome::Found(_) => None,
+                })
+            }
             _ => None,
         }
     }
@@ -466,6 +569,17 @@ impl DetectionDetail {
             DetectionDetail::Lost(_) => {
                 Some("the session's queue was full and dropped this sample before detection".into())
             }
+            DetectionDetail::RadarTags(t) if self.sightings().is_empty() => Some(
+                t.tags
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(k, o)| match o {
+                        TagOutcome::NotFound(n) => Some(format!("tag {k}: {n}")),
+                        TagOutcome::Found(_) => None,
+                    })
+                    .collect::<Vec<_>>()
+                    .join("; "),
+            ),
             _ => None,
         }
     }
@@ -474,6 +588,9 @@ impl DetectionDetail {
     pub fn scans(&self) -> usize {
         match self {
             DetectionDetail::Lidar(crate::lidar::LidarOutcome::Found(d)) => d.scans.max(1),
+            DetectionDetail::LidarBoards(b) => {
+                b.boards.iter().map(|d| d.scans.max(1)).max().unwrap_or(1)
+            }
             _ => 1,
         }
     }

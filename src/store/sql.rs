@@ -290,8 +290,10 @@ macro_rules! sql_store {
                 &'a self,
                 session_id: &'a str,
                 position: i64,
+                tag: usize,
                 state: Option<Override>,
             ) -> BoxFuture<'a, Result<(), StoreError>> {
+                let tag = i64::try_from(tag).unwrap_or(i64::MAX);
                 Box::pin(async move {
                     self.require_session(session_id).await?;
                     match state {
@@ -301,12 +303,13 @@ macro_rules! sql_store {
                                 Override::Dropped => "dropped",
                             };
                             sqlx::query(
-                                "INSERT INTO correspondence_overrides (session_id, position, state)
-                                 VALUES ($1, $2, $3)
-                                 ON CONFLICT (session_id, position) DO UPDATE SET state = excluded.state",
+                                "INSERT INTO correspondence_overrides (session_id, position, tag, state)
+                                 VALUES ($1, $2, $3, $4)
+                                 ON CONFLICT (session_id, position, tag) DO UPDATE SET state = excluded.state",
                             )
                             .bind(session_id)
                             .bind(position)
+                            .bind(tag)
                             .bind(s)
                             .execute(&self.pool)
                             .await
@@ -315,10 +318,11 @@ macro_rules! sql_store {
                         None => {
                             sqlx::query(
                                 "DELETE FROM correspondence_overrides
-                                 WHERE session_id = $1 AND position = $2",
+                                 WHERE session_id = $1 AND position = $2 AND tag = $3",
                             )
                             .bind(session_id)
                             .bind(position)
+                            .bind(tag)
                             .execute(&self.pool)
                             .await
                             .map_err(backend)?;
@@ -331,12 +335,12 @@ macro_rules! sql_store {
             fn list_overrides<'a>(
                 &'a self,
                 session_id: &'a str,
-            ) -> BoxFuture<'a, Result<Vec<(i64, Override)>, StoreError>> {
+            ) -> BoxFuture<'a, Result<Vec<crate::store::OverrideRow>, StoreError>> {
                 Box::pin(async move {
                     self.require_session(session_id).await?;
                     let rows = sqlx::query(
-                        "SELECT position, state FROM correspondence_overrides
-                         WHERE session_id = $1 ORDER BY position",
+                        "SELECT position, tag, state FROM correspondence_overrides
+                         WHERE session_id = $1 ORDER BY position, tag",
                     )
                     .bind(session_id)
                     .fetch_all(&self.pool)
@@ -350,7 +354,10 @@ macro_rules! sql_store {
                                 "dropped" => Override::Dropped,
                                 other => return Err(corrupt("override state", other)),
                             };
-                            Ok((r.get("position"), o))
+                            let tag: i64 = r.get("tag");
+                            let tag = usize::try_from(tag)
+                                .map_err(|_| corrupt("override tag", tag))?;
+                            Ok((r.get("position"), tag, o))
                         })
                         .collect()
                 })

@@ -266,6 +266,20 @@ pub fn assert_pose(terr_m: f64, yaw_err_deg: f64, sol: &serde_json::Value) {
     );
 }
 
+/// The bound on a pose solved from three tags at three placements of the station: 5 mm and
+/// 0.08°. A pair's residual is ≈ 4 mm rms (the LiDAR board centroid's 3–4 mm, the radar's ≈ 1 mm;
+/// 3.8 mm measured over Zenoh), so nine pairs leave σ ≈ 4/√9 = 1.3 mm per axis, and the yaw
+/// σ ≈ 4 mm / (√9 × 3.5 m, the places' rms distance from their centroid) = 0.022°; both bounds
+/// at the 99.9 % point, 3.7σ (measured 0.8–4.0 mm and 0.011–0.025° over HTTP, recordings and
+/// Zenoh).
+pub fn assert_three_tag_pose(terr_m: f64, yaw_err_deg: f64, sol: &serde_json::Value) {
+    assert!(
+        terr_m < 0.005 && yaw_err_deg < 0.08,
+        "pose off by {:.2} mm, {yaw_err_deg:.4}°: {sol}",
+        terr_m * 1e3
+    );
+}
+
 /// One query's first reply: its payload, or the error reply's text (or "no reply: …" when no
 /// replica answered within 60 s).
 #[cfg(feature = "service")]

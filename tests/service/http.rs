@@ -169,18 +169,20 @@ async fn every_error_code_answers_with_the_error_body() {
     type Edit = fn(&mut caltag::radar::RadarConfig);
     let bad_configs: [(&str, Edit); 5] = [
         ("bandwidth_hz", |c| c.bandwidth_hz = -1.0),
-        // Two tags sharing cells, then two separable ones: sessions pair one tag per position.
+        // Two tags sharing cells; more tags than pairing tells apart by their distances.
         ("tags[1].modulation_hz", |c| {
             c.tags.push(caltag::radar::config::TagConfig {
                 modulation_hz: 510.1e3,
                 ..c.tags[0].clone()
             })
         }),
-        ("`tags` holds 2 tags", |c| {
-            c.tags.push(caltag::radar::config::TagConfig {
-                modulation_hz: 620.3e3,
-                ..c.tags[0].clone()
-            })
+        ("`tags` holds 7 tags", |c| {
+            for k in 1..7 {
+                c.tags.push(caltag::radar::config::TagConfig {
+                    modulation_hz: 300e3 + 50.3e3 * k as f64,
+                    ..c.tags[0].clone()
+                })
+            }
         }),
         ("max_oscillator_offset_ppm", |c| {
             c.processing.max_oscillator_offset_ppm = 1e15
@@ -993,6 +995,145 @@ async fn a_roof_lidar_and_bumper_radar_station_calibrates_on_default_lidar_setti
     common::assert_pose(terr, yerr, &sol);
 }
 
+/// Three tags with their own modulation frequencies at three placements of the cluttered
+/// station: each frame yields a correspondence per tag, the boards are told apart by the tags'
+/// distances, one tag of one placement is excluded alone, and the nine (then eight) solve.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn three_tags_at_three_placements_calibrate_over_http() {
+    use caltag::experiment::several::Station;
+    let app = test_app("three-tags", 80 << 20).await;
+    let st = Station::new(SceneKind::Cluttered, 12);
+    let body = serde_json::json!({"station": "eol-1", "radar": st.sim.config});
+    let (s, v) = call(
+        &app,
+        "POST",
+        "/v1/sessions",
+        Some("application/json"),
+        serde_json::to_vec(&body).unwrap(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let id = v["id"].as_str().unwrap().to_string();
+    let lsim = common::station_lidar();
+    for p in 0..3 {
+        let scene = st.scene(p, 1200 + p as u64);
+        for f in upload_frames(&app, &id, p, &st.sim, &scene).await {
+            let tags = f["detail"]["tags"].as_array().expect("one outcome per tag");
+            assert_eq!(tags.len(), 3);
+            for (t, o) in tags.iter().enumerate() {
+                assert_eq!(o["status"], "found", "placement {p}, tag {t}: {o}");
+            }
+        }
+        for k in 0..5 {
+            let scan = lsim.simulate(&scene, 12_000 + 10 * p as u64 + k);
+            let (s, v) = call(
+                &app,
+                "POST",
+                &format!("/v1/sessions/{id}/lidar?position={p}"),
+                Some("application/x-pcd"),
+                caltag::formats::pcd::write(
+                    &scan.cloud.points,
+                    None,
+                    caltag::formats::pcd::Encoding::Binary,
+                ),
+            )
+            .await;
+            assert_eq!(s, StatusCode::OK, "{v}");
+            assert!(v["detail"]["boards"].as_array().unwrap().len() >= 3, "{v}");
+        }
+    }
+    let (s, corr) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/correspondences"),
+        None,
+        Vec::new(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK);
+    let corr = corr.as_array().unwrap();
+    assert_eq!(corr.len(), 9, "{corr:#?}");
+    for (k, c) in corr.iter().enumerate() {
+        assert_eq!(
+            (c["position"].as_u64(), c["tag"].as_u64()),
+            (Some(k as u64 / 3), Some(k as u64 % 3))
+        );
+        assert_eq!(c["matched"]["by"], "distances", "{c}");
+        // The board matched is the one standing where the truth puts this tag.
+        let (p, t) = (k / 3, k % 3);
+        let truth = st.places[p][t];
+        let l = [
+            c["lidar"]["x_m"].as_f64().unwrap(),
+            c["lidar"]["y_m"].as_f64().unwrap(),
+        ];
+        assert!(
+            (l[0] - truth[0]).hypot(l[1] - truth[1]) < 0.1,
+            "placement {p} tag {t}: board at {l:?}, the tag stands at {truth:?}"
+        );
+    }
+    let (s, sol) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/solve"),
+        Some("application/json"),
+        br#"{"method": "robust"}"#.to_vec(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{sol}");
+    assert_eq!(
+        sol["positions"],
+        serde_json::json!([0, 0, 0, 1, 1, 1, 2, 2, 2])
+    );
+    assert_eq!(sol["tags"], serde_json::json!([0, 1, 2, 0, 1, 2, 0, 1, 2]));
+    let truth = Pose2::new(st.truth.x_m, st.truth.y_m, st.truth.yaw_rad);
+    let (terr, yerr) = common::pose_error(&sol, truth);
+    println!(
+        "3 tags × 3 placements over HTTP (cluttered station): {:.2} mm, {yerr:.4}°",
+        terr * 1e3
+    );
+    common::assert_three_tag_pose(terr, yerr, &sol);
+    let (s, v) = call(
+        &app,
+        "PATCH",
+        &format!("/v1/sessions/{id}/correspondences/1?tag=2"),
+        Some("application/json"),
+        br#"{"excluded": true}"#.to_vec(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{v}");
+    assert_eq!(
+        (
+            v["position"].as_u64(),
+            v["tag"].as_u64(),
+            v["excluded"].as_bool()
+        ),
+        (Some(1), Some(2), Some(true))
+    );
+    let (s, v) = call(
+        &app,
+        "PATCH",
+        &format!("/v1/sessions/{id}/correspondences/1?tag=7"),
+        Some("application/json"),
+        br#"{"excluded": true}"#.to_vec(),
+    )
+    .await;
+    assert_eq!((s, code(&v)), (StatusCode::NOT_FOUND, "not_found"), "{v}");
+    let (s, sol) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/solve"),
+        Some("application/json"),
+        br#"{"method": "robust"}"#.to_vec(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{sol}");
+    assert_eq!(sol["tags"], serde_json::json!([0, 1, 2, 0, 1, 0, 1, 2]));
+    assert_eq!(
+        sol["positions"],
+        serde_json::json!([0, 0, 0, 1, 1, 2, 2, 2])
+    );
+}
+
 #[tokio::test]
 async fn run_serves_on_port_zero_and_shuts_down_cleanly() {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
@@ -1327,16 +1468,17 @@ impl caltag::store::Store for LookupsFail {
         &'a self,
         session_id: &'a str,
         position: i64,
+        tag: usize,
         state: Option<caltag::store::model::Override>,
     ) -> caltag::store::BoxFuture<'a, Result<(), caltag::store::StoreError>> {
-        self.0.set_override(session_id, position, state)
+        self.0.set_override(session_id, position, tag, state)
     }
     fn list_overrides<'a>(
         &'a self,
         session_id: &'a str,
     ) -> caltag::store::BoxFuture<
         'a,
-        Result<Vec<(i64, caltag::store::model::Override)>, caltag::store::StoreError>,
+        Result<Vec<(i64, usize, caltag::store::model::Override)>, caltag::store::StoreError>,
     > {
         self.0.list_overrides(session_id)
     }
@@ -1619,6 +1761,7 @@ impl caltag::store::Store for BrokenStore {
         &'a self,
         _: &'a str,
         _: i64,
+        _: usize,
         _: Option<caltag::store::model::Override>,
     ) -> caltag::store::BoxFuture<'a, Result<(), caltag::store::StoreError>> {
         broken!(self)
@@ -1628,7 +1771,7 @@ impl caltag::store::Store for BrokenStore {
         _: &'a str,
     ) -> caltag::store::BoxFuture<
         'a,
-        Result<Vec<(i64, caltag::store::model::Override)>, caltag::store::StoreError>,
+        Result<Vec<(i64, usize, caltag::store::model::Override)>, caltag::store::StoreError>,
     > {
         broken!(self)
     }

@@ -7,6 +7,8 @@ use crate::bag::{
     LIDAR_TOPIC, RADAR_TOPIC, Recorded, station_run, station_run_with, write_mcap_from_rust,
 };
 use crate::common;
+use caltag::formats::npy;
+use caltag::lidar::PointCloud;
 use caltag::sim::Pose2;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -135,6 +137,92 @@ fn recordings_from_rosbags_and_from_rust_calibrate_and_their_faults_are_named() 
         e.contains(RADAR_TOPIC) && e.contains("message 0") && e.contains("[8, 64, 992]"),
         "{e}"
     );
+    let _ = std::fs::remove_dir_all(&r.dir);
+}
+
+/// Three tags (500.2, 620.3, 380.1 kHz) carried to three placements of the cluttered station
+/// ([`caltag::experiment::several::Station`]): still for 2 s at each (5 radar frames every
+/// 0.5 s, 9 LiDAR scans every 0.25 s), carried for 3 s between. The radar config to calibrate
+/// with is the station's (`st.sim.config`).
+pub fn three_tag_run(tag: &str, st: &caltag::experiment::several::Station) -> Recorded {
+    let dir = std::env::temp_dir().join(format!("caltag-bag-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let lsim = common::station_lidar();
+    let t0: u64 = 1_765_000_000_000_000_000;
+    let mut messages = Vec::new();
+    for p in 0..3u64 {
+        let scene = st.scene(p as usize, 1200 + p);
+        let start = t0 + p * 5_000_000_000;
+        let mut events: Vec<(&'static str, u64, PathBuf)> = Vec::new();
+        for f in 0..5u64 {
+            let file = dir.join(format!("r{p}_{f}.npy"));
+            let frame = st.sim.simulate(&scene, 300 * p + f);
+            std::fs::write(&file, npy::write(&frame.to_npy())).unwrap();
+            events.push(("radar", start + f * 500_000_000, file));
+        }
+        for j in 0..9u64 {
+            let file = dir.join(format!("l{p}_{j}.npy"));
+            let scan = lsim.simulate(&scene, 3000 * p + j);
+            let cloud = PointCloud::new(scan.cloud.points.clone(), None).unwrap();
+            std::fs::write(&file, npy::write(&cloud.to_npy())).unwrap();
+            events.push(("lidar", start + j * 250_000_000, file));
+        }
+        events.sort_by_key(|e| e.1);
+        messages.extend(events);
+    }
+    Recorded {
+        pose: Pose2::new(st.truth.x_m, st.truth.y_m, st.truth.yaw_rad),
+        dir,
+        messages,
+    }
+}
+
+/// Three tags at three placements recorded as a vehicle records them: `caltag calibrate` with
+/// the three-tag radar config finds each tag's stops by stillness and solves nine
+/// correspondences, each tag's board told apart by the tags' distances.
+#[test]
+fn a_recording_of_three_tags_at_three_placements_calibrates() {
+    let st = caltag::experiment::several::Station::new(caltag::sim::SceneKind::Cluttered, 12);
+    let r = three_tag_run("three-tags", &st);
+    std::fs::write(
+        r.dir.join("radar.json"),
+        serde_json::to_vec(&st.sim.config).unwrap(),
+    )
+    .unwrap();
+    std::fs::write(r.dir.join("robust.json"), br#"{"method": "robust"}"#).unwrap();
+    let rust = r.dir.join("rust.mcap");
+    write_mcap_from_rust(&r, &rust, Some(mcap::Compression::Zstd));
+    let out = calibrate(
+        &rust,
+        &r.dir,
+        &["--options", r.dir.join("robust.json").to_str().unwrap()],
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let positions = v["positions"].as_array().unwrap();
+    let mut keys: Vec<(u64, u64)> = positions
+        .iter()
+        .filter(|p| p["radar"].is_object() && p["lidar"].is_object())
+        .map(|p| (p["position"].as_u64().unwrap(), p["tag"].as_u64().unwrap()))
+        .collect();
+    keys.sort();
+    assert_eq!(
+        keys,
+        (0..9).map(|k| (k / 3, k % 3)).collect::<Vec<_>>(),
+        "{}",
+        v["positions"]
+    );
+    let (terr, yerr) = common::pose_error(&v["solution"], r.pose);
+    println!(
+        "three tags recorded: 9 correspondences, extrinsic off by {:.2} mm, {yerr:.4}°",
+        terr * 1e3
+    );
+    common::assert_three_tag_pose(terr, yerr, &v["solution"]);
     let _ = std::fs::remove_dir_all(&r.dir);
 }
 

@@ -241,25 +241,39 @@ async fn idempotency_keys_store_once_and_overrides_toggle(b: Backend) {
     assert_eq!(all[0].detail, not_found());
 
     store
-        .set_override(&s.id, 2, Some(Override::Excluded))
+        .set_override(&s.id, 2, 0, Some(Override::Excluded))
         .await
         .unwrap();
     store
-        .set_override(&s.id, 3, Some(Override::Dropped))
+        .set_override(&s.id, 3, 0, Some(Override::Dropped))
         .await
         .unwrap();
     store
-        .set_override(&s.id, 2, Some(Override::Dropped))
+        .set_override(&s.id, 2, 0, Some(Override::Dropped))
         .await
         .unwrap();
     assert_eq!(
         store.list_overrides(&s.id).await.unwrap(),
-        vec![(2, Override::Dropped), (3, Override::Dropped)]
+        vec![(2, 0, Override::Dropped), (3, 0, Override::Dropped)]
     );
-    store.set_override(&s.id, 3, None).await.unwrap();
+    store.set_override(&s.id, 3, 0, None).await.unwrap();
     assert_eq!(
         store.list_overrides(&s.id).await.unwrap(),
-        vec![(2, Override::Dropped)]
+        vec![(2, 0, Override::Dropped)]
+    );
+    // A position's other tag is its own correspondence: overridden alone.
+    store
+        .set_override(&s.id, 2, 1, Some(Override::Excluded))
+        .await
+        .unwrap();
+    assert_eq!(
+        store.list_overrides(&s.id).await.unwrap(),
+        vec![(2, 0, Override::Dropped), (2, 1, Override::Excluded)]
+    );
+    store.set_override(&s.id, 2, 1, None).await.unwrap();
+    assert_eq!(
+        store.list_overrides(&s.id).await.unwrap(),
+        vec![(2, 0, Override::Dropped)]
     );
 
     assert!(store.latest_solution(&s.id).await.unwrap().is_none());
@@ -464,6 +478,64 @@ async fn racing_replicas_take_an_expired_lease_once(b: Backend) {
     }
     drop((r1, r2));
     f.cleanup().await;
+}
+
+/// A database written before overrides had tags (migrations 0001–0002 only, as a station's disk
+/// holds it) opens with its overrides kept as tag 0's, and takes other tags' beside them.
+#[tokio::test]
+async fn an_older_database_keeps_its_overrides_as_tag_zero() {
+    use sqlx::Connection;
+    let dir = std::env::temp_dir().join(format!("caltag-store-upgrade-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let old = dir.join("migrations");
+    std::fs::create_dir_all(&old).unwrap();
+    for m in ["0001_init.sql", "0002_station_leases.sql"] {
+        std::fs::copy(
+            std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+                .join("migrations/sqlite")
+                .join(m),
+            old.join(m),
+        )
+        .unwrap();
+    }
+    let url = format!("sqlite://{}?mode=rwc", dir.join("caltag.db").display());
+    let mut c = sqlx::SqliteConnection::connect(&url).await.unwrap();
+    sqlx::migrate::Migrator::new(old.as_path())
+        .await
+        .unwrap()
+        .run(&mut c)
+        .await
+        .unwrap();
+    let config = serde_json::json!({"radar": caltag::radar::RadarConfig::paper()}).to_string();
+    sqlx::query(
+        "INSERT INTO sessions (id, station, vehicle, config, created_at) VALUES ('old', 'eol-1', NULL, $1, 1.0)",
+    )
+    .bind(config)
+    .execute(&mut c)
+    .await
+    .unwrap();
+    sqlx::query(
+        "INSERT INTO correspondence_overrides (session_id, position, state) VALUES ('old', 4, 'excluded')",
+    )
+    .execute(&mut c)
+    .await
+    .unwrap();
+    c.close().await.unwrap();
+    let store = SqliteStore::open(&dir).await.unwrap();
+    assert_eq!(
+        store.list_overrides("old").await.unwrap(),
+        vec![(4, 0, Override::Excluded)]
+    );
+    store
+        .set_override("old", 4, 2, Some(Override::Dropped))
+        .await
+        .unwrap();
+    assert_eq!(
+        store.list_overrides("old").await.unwrap(),
+        vec![(4, 0, Override::Excluded), (4, 2, Override::Dropped)]
+    );
+    store.close().await;
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A data directory whose database was truncated to 0 bytes, deleted, or overwritten is refused

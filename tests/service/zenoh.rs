@@ -215,6 +215,114 @@ async fn a_whole_calibration_over_zenoh_is_readable_over_http() {
     run.server.stop().await;
 }
 
+/// A vehicle over Zenoh with three tags carried to three placements, no `position` given: the
+/// service finds each tag's stops by stillness, tracks each board, tells the boards apart by
+/// the tags' distances and solves nine correspondences.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn three_tags_walked_to_three_stops_over_zenoh_pair_by_stillness() {
+    use caltag::experiment::several::Station;
+    let run = start("three-tags", 64).await;
+    let z = &run.client;
+    let st = Station::new(SceneKind::Cluttered, 12);
+    let created = query(
+        z,
+        "caltag/eol-3/veh-3/create",
+        Some(serde_json::to_vec(&serde_json::json!({"radar": st.sim.config})).unwrap()),
+    )
+    .await
+    .unwrap();
+    assert_eq!(json(&created)["id"], "veh-3");
+    let detections = z
+        .declare_subscriber("caltag/eol-3/veh-3/detection/*")
+        .await
+        .unwrap();
+    let lsim = common::station_lidar();
+    // 1.5 s still at each stop (10 Hz each sensor, the LiDAR 50 ms after the radar), 4 s to
+    // carry the tags on; no sample while they are carried.
+    let mut t = 1000.0;
+    for p in 0..3 {
+        let scene = st.scene(p, 1200 + p as u64);
+        let mut sent = 0;
+        for k in 0..15u64 {
+            let at = |dt: f64| {
+                serde_json::to_vec(&serde_json::json!({"timestamp": t + k as f64 * 0.1 + dt}))
+                    .unwrap()
+            };
+            let frame = st.sim.simulate(&scene, 7_000 + 100 * p as u64 + k);
+            z.put("caltag/eol-3/veh-3/radar", npy::write(&frame.to_npy()))
+                .attachment(at(0.0))
+                .congestion_control(CongestionControl::Block)
+                .await
+                .unwrap();
+            let scan = lsim.simulate(&scene, 17_000 + 100 * p as u64 + k);
+            let msg = cdr::cloud_message(&scan.cloud.points, None, 16, false);
+            z.put(
+                "caltag/eol-3/veh-3/lidar",
+                cdr::encode_pointcloud2(&msg, false),
+            )
+            .attachment(at(0.05))
+            .congestion_control(CongestionControl::Block)
+            .await
+            .unwrap();
+            sent += 2;
+        }
+        for _ in 0..sent {
+            tokio::time::timeout(Duration::from_secs(120), detections.recv_async())
+                .await
+                .expect("a detection is published for every upload")
+                .unwrap();
+        }
+        t += 1.5 + 4.0;
+    }
+    let state = json(&query(z, "caltag/eol-3/veh-3/state", None).await.unwrap());
+    let corr = state["correspondences"].as_array().unwrap();
+    let mut keys: Vec<(u64, u64)> = corr
+        .iter()
+        .map(|c| (c["position"].as_u64().unwrap(), c["tag"].as_u64().unwrap()))
+        .collect();
+    keys.sort();
+    assert_eq!(
+        keys,
+        (0..9).map(|k| (k / 3, k % 3)).collect::<Vec<_>>(),
+        "{corr:#?}"
+    );
+    for c in corr {
+        assert_eq!(c["source"], "automatic");
+        assert_eq!(c["matched"]["by"], "distances", "{c}");
+        let (p, tag) = (
+            c["position"].as_u64().unwrap() as usize,
+            c["tag"].as_u64().unwrap() as usize,
+        );
+        let truth = st.places[p][tag];
+        let l = [
+            c["lidar"]["x_m"].as_f64().unwrap(),
+            c["lidar"]["y_m"].as_f64().unwrap(),
+        ];
+        assert!(
+            (l[0] - truth[0]).hypot(l[1] - truth[1]) < 0.1,
+            "stop {p} tag {tag}: board at {l:?}, the tag stands at {truth:?}"
+        );
+    }
+    let sol = json(
+        &query(
+            z,
+            "caltag/eol-3/veh-3/solve",
+            Some(br#"{"method": "robust"}"#.to_vec()),
+        )
+        .await
+        .unwrap(),
+    );
+    let truth = Pose2::new(st.truth.x_m, st.truth.y_m, st.truth.yaw_rad);
+    let (terr, yerr) = common::pose_error(&sol, truth);
+    println!(
+        "3 tags × 3 stops over Zenoh by stillness: {:.2} mm, {yerr:.4}°",
+        terr * 1e3
+    );
+    common::assert_three_tag_pose(terr, yerr, &sol);
+    run.client.close().await.unwrap();
+    run.server.stop().await;
+}
+
 /// A flood the worker cannot keep up with, made certain rather than left to the machine's
 /// speed: the store (PostgreSQL) has its detections table locked by the test while the frames
 /// arrive, so the worker stalls on its first frame's write and the queue keeps only the newest

@@ -272,8 +272,10 @@ fn idempotency_key(headers: &HeaderMap) -> Result<Option<String>, ApiError> {
     }
 }
 
+/// 200 when the upload found a fiducial (with several tags: at least one, each tag's outcome
+/// in `detail.tags`), else the stored record as a `fiducial_not_found` error's detail.
 fn record_detection_response(record: DetectionRecord) -> Response {
-    let found = record.xy_m.is_some();
+    let found = !record.detail.sightings().is_empty();
     if found {
         (StatusCode::OK, Json(record)).into_response()
     } else {
@@ -299,7 +301,7 @@ fn record_detection_response(record: DetectionRecord) -> Response {
         (Binary = "application/octet-stream"),
     )),
     responses(
-        (status = 200, description = "The tag was found; the detection is stored", body = DetectionRecord),
+        (status = 200, description = "The tag was found (several tags: at least one; `detail.tags` holds each tag's outcome); the detection is stored", body = DetectionRecord),
         (status = 400, description = "Malformed query or header", body = ErrorBody),
         (status = 401, description = "Missing or unknown token", body = ErrorBody),
         (status = 403, description = "Another station's session", body = ErrorBody),
@@ -342,7 +344,7 @@ pub async fn upload_radar(State(s): State<AppState>, mut up: Upload) -> Result<R
         (Binary = "application/x-ros2-pointcloud2-cdr"),
     )),
     responses(
-        (status = 200, description = "The fiducial was found; the detection is stored", body = DetectionRecord),
+        (status = 200, description = "The fiducial was found (several tags: `detail.boards` holds every board); the detection is stored", body = DetectionRecord),
         (status = 400, description = "Malformed query or header", body = ErrorBody),
         (status = 401, description = "Missing or unknown token", body = ErrorBody),
         (status = 403, description = "Another station's session", body = ErrorBody),

@@ -925,7 +925,7 @@ impl Shared {
             "detections": {
                 "radar": detections.iter().filter(|d| d.sensor == Sensor::Radar && !d.lost()).count(),
                 "lidar": detections.iter().filter(|d| d.sensor == Sensor::Lidar && !d.lost()).count(),
-                "found": detections.iter().filter(|d| d.xy_m.is_some()).count(),
+                "found": detections.iter().filter(|d| !d.detail.sightings().is_empty()).count(),
             },
             "queue": {"queued": queued, "dropped": dropped, "processed": processed},
             "correspondences": correspondences,
