@@ -267,6 +267,57 @@ pub(crate) mod tests {
         assert!(est.x_m.abs() < 1e-12 && est.y_m.abs() < 1e-12);
     }
 
+    /// The homogeneous matrix the exports write moves a point as `apply` does, and `apply_inverse`
+    /// undoes it.
+    #[test]
+    fn the_matrix_and_the_inverse_are_the_same_transform() {
+        let e = Extrinsic {
+            x_m: 1.25,
+            y_m: -0.5,
+            yaw_rad: 0.6,
+        };
+        let m = e.matrix();
+        assert_eq!(m[2], [0.0, 0.0, 1.0]);
+        for q in [[0.0, 0.0], [3.0, -1.0], [-2.5, 4.0]] {
+            let h = [q[0], q[1], 1.0];
+            let row = |r: usize| (0..3).map(|k| m[r][k] * h[k]).sum::<f64>();
+            let p = e.apply(q);
+            assert!((row(0) - p[0]).abs() < 1e-12 && (row(1) - p[1]).abs() < 1e-12);
+            let back = e.apply_inverse(p);
+            assert!((back[0] - q[0]).abs() < 1e-12 && (back[1] - q[1]).abs() < 1e-12);
+        }
+        // A quarter turn: x → y, y → −x.
+        let r = Extrinsic {
+            x_m: 0.0,
+            y_m: 0.0,
+            yaw_rad: std::f64::consts::FRAC_PI_2,
+        }
+        .matrix();
+        assert!((r[0][1] + 1.0).abs() < 1e-12 && (r[1][0] - 1.0).abs() < 1e-12);
+    }
+
+    /// The error between two extrinsics: the translation apart, and how far a point `reach`
+    /// away moves (translation plus yaw × reach), the yaw wrapped.
+    #[test]
+    fn error_to_adds_the_yaw_lever_to_the_translation() {
+        let a = Extrinsic {
+            x_m: 1.0,
+            y_m: 2.0,
+            yaw_rad: 3.1,
+        };
+        let b = Extrinsic {
+            x_m: 4.0,
+            y_m: 6.0,
+            yaw_rad: -3.1,
+        };
+        let (dt, moved) = a.error_to(&b, 10.0);
+        assert!((dt - 5.0).abs() < 1e-12);
+        // 3.1 − (−3.1) = 6.2 rad wraps to 6.2 − 2π = −0.0832 rad.
+        let dyaw = 2.0 * std::f64::consts::PI - 6.2;
+        assert!((moved - (5.0 + 10.0 * dyaw)).abs() < 1e-12, "{moved}");
+        assert_eq!(a.error_to(&b, -1.0).1, 5.0);
+    }
+
     #[test]
     fn degenerate_inputs_are_errors() {
         let p = Pair {
