@@ -227,6 +227,10 @@ enum DetectSensor {
         /// scenery: a look-alike standing still (a bag on a chair, a cone) is not taken.
         #[arg(long, value_name = "SCANS")]
         elsewhere: Vec<String>,
+        /// Print every board the dwell shows (`{"boards": [...]}`, most board-like first), for
+        /// several tags standing at once; exit 0 when at least one is found.
+        #[arg(long)]
+        boards: bool,
     },
 }
 
@@ -591,6 +595,7 @@ fn detect_lidar(
     scans: &[PathBuf],
     config: Option<&Path>,
     elsewhere: &[String],
+    boards: bool,
 ) -> Result<ExitCode> {
     let config = load_lidar_config(config)?;
     let mut scenery = caltag::lidar::Scenery::new();
@@ -615,6 +620,23 @@ fn detect_lidar(
         }
     }
     let clouds = read_clouds(scans)?;
+    if boards {
+        let found =
+            caltag::lidar::detect_boards(&PointCloud::merge(&clouds), &config, Some(&scenery));
+        let (json, code) = match found {
+            Ok(b) if !b.is_empty() => (serde_json::json!({ "boards": b }), ExitCode::SUCCESS),
+            Ok(_) => (
+                serde_json::json!({"boards": [], "status": "not_found"}),
+                ExitCode::from(EXIT_NOT_FOUND),
+            ),
+            Err(n) => (
+                serde_json::json!({"boards": [], "status": "not_found", "reason": n.reason(), "detail": n.to_string()}),
+                ExitCode::from(EXIT_NOT_FOUND),
+            ),
+        };
+        println!("{}", serde_json::to_string_pretty(&json)?);
+        return Ok(code);
+    }
     let out =
         caltag::lidar::detect_with_scenery(&PointCloud::merge(&clouds), &config, Some(&scenery));
     println!("{}", serde_json::to_string_pretty(&out)?);
@@ -1188,8 +1210,9 @@ fn run() -> Result<ExitCode> {
                     scans,
                     config,
                     elsewhere,
+                    boards,
                 },
-        } => detect_lidar(&scans, config.as_deref(), &elsewhere),
+        } => detect_lidar(&scans, config.as_deref(), &elsewhere, boards),
         Command::Simulate {
             sensor: SimulateSensor::Lidar(args),
         } => simulate_lidar(args),

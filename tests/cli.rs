@@ -745,3 +745,75 @@ fn detect_radar_lists_every_configured_tag() {
         "{stderr}"
     );
 }
+
+/// Three tags' boards in one dwell of the station (roof LiDAR, cluttered hall): `detect lidar
+/// --boards` lists each, within 2 cm of its board's centre in the plane (the single-board
+/// bound of the LiDAR tests), and a scan of the empty hall exits 3.
+#[test]
+fn detect_lidar_lists_every_board_of_a_dwell() {
+    use caltag::experiment::several::Station;
+    let dir = tempdir();
+    let st = Station::new(caltag::sim::SceneKind::Cluttered, 12);
+    let scene = st.scene(1, 1201);
+    let lidar = caltag::experiment::Geometry::Station.lidar();
+    let mut files = Vec::new();
+    let mut truth = Vec::new();
+    for k in 0..5 {
+        let scan = lidar.simulate(&scene, 40 + k);
+        if k == 0 {
+            truth.push(scan.target_xyz.unwrap());
+            truth.extend(scan.more_tags_xyz.iter().copied());
+        }
+        let f = dir.join(format!("scan{k}.pcd"));
+        std::fs::write(
+            &f,
+            caltag::formats::pcd::write(
+                &scan.cloud.points,
+                None,
+                caltag::formats::pcd::Encoding::Binary,
+            ),
+        )
+        .unwrap();
+        files.push(f);
+    }
+    let mut args = vec!["detect", "lidar", "--boards"];
+    args.extend(files.iter().map(|f| f.to_str().unwrap()));
+    let out = caltag(&args);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let boards = v["boards"].as_array().unwrap();
+    assert!(boards.len() >= 3, "{v}");
+    for c in &truth {
+        let d = boards
+            .iter()
+            .map(|b| (b["x_m"].as_f64().unwrap() - c[0]).hypot(b["y_m"].as_f64().unwrap() - c[1]))
+            .fold(f64::INFINITY, f64::min);
+        assert!(d < 0.02, "no board within 2 cm of {c:?}: {v}");
+    }
+    let mut empty = scene.clone();
+    empty.target = caltag::sim::Target::None;
+    empty.more_tags.clear();
+    let f = dir.join("empty.pcd");
+    std::fs::write(
+        &f,
+        caltag::formats::pcd::write(
+            &lidar.simulate(&empty, 7).cloud.points,
+            None,
+            caltag::formats::pcd::Encoding::Binary,
+        ),
+    )
+    .unwrap();
+    let out = caltag(&["detect", "lidar", "--boards", f.to_str().unwrap()]);
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["status"], "not_found");
+}
