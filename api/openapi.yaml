@@ -127,6 +127,7 @@ paths:
                   doppler_window: hann
                   lower_harmonic_max_drop_db: 12.0
                   max_oscillator_offset_ppm: 2000.0
+                  max_radial_speed_mps: 0.0
                   music_angle_grid_rad: 0.004363323129985824
                   music_range_grid_m: 0.02
                   off_grid_refinement: true
@@ -1515,6 +1516,15 @@ components:
         doppler_hz:
           type: number
           format: double
+        radial_speed_mps:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            Its speed away from the radar (m/s), from the harmonics' Doppler split, when
+            `processing.max_radial_speed_mps` allows motion and the lower harmonic was found; the
+            range is taken with that Doppler out.
         modulation_hz:
           type: number
           format: double
@@ -2559,6 +2569,17 @@ components:
           format: double
           description: Largest oscillator offset the search tolerates (ppm). Default 2000.
           default: 2000.0
+        max_radial_speed_mps:
+          type: number
+          format: double
+          description: |-
+            Fastest the tag may move towards or away from the radar (m/s), for a tag walked through
+            the view. Motion shifts both harmonics by its Doppler f_D = 2 v_r / λ: the upper to
+            ν + f_D and the lower's image to ν − f_D, so the lower is searched that far off the
+            upper's mirror, and f_D (half their Doppler difference) is taken out of the range. At
+            most λ / (8 T_r), where that difference would wrap (3 m/s on the paper's radar).
+            Default 0: a tag standing still.
+          default: 0.0
       additionalProperties: false
     Protocol:
       type: object
@@ -3108,6 +3129,15 @@ components:
         doppler_hz:
           type: number
           format: double
+        radial_speed_mps:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            Its speed away from the radar (m/s), from the harmonics' Doppler split, when
+            `processing.max_radial_speed_mps` allows motion and the lower harmonic was found; the
+            range is taken with that Doppler out.
         modulation_hz:
           type: number
           format: double

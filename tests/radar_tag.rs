@@ -680,3 +680,128 @@ fn overlapping_regions_are_separated_by_narrow_doppler_lanes() {
         assert!(e < 0.01, "tag {i}: off by {e} m ({d:?})");
     }
 }
+
+/// A tag carried at walking pace: its harmonics split in Doppler by ±f_D = ±2 v_r / λ (±160 Hz
+/// at 1 m/s on the paper's 24 GHz radar, 21 Doppler bins of 15 Hz), and its beats shift by f_D
+/// too, which in the half-difference range is f_D × 0.30 mm/Hz = 48 mm. With
+/// `max_radial_speed_mps` the lower harmonic is found off the upper's mirror, f_D is measured
+/// from the split and taken out: noiseless, walking away, towards and across the line of sight
+/// (and standing still), the range and azimuth are as accurate as a still tag's, and the
+/// measured radial speed is the truth's.
+#[test]
+fn a_walked_tag_is_found_with_its_doppler_taken_out_of_the_range() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        let mut sim = noiseless(sampling);
+        sim.config.processing.max_radial_speed_mps = 1.5;
+        let det = TagDetector::new(&sim.config).unwrap();
+        let still = TagDetector::new(&noiseless(sampling).config).unwrap();
+        for (r, az_deg) in [(3.0, -20.0f64), (6.0, 0.0), (9.5, 35.0)] {
+            let az = az_deg.to_radians();
+            let p = [r * az.cos(), r * az.sin()];
+            let away = [az.cos(), az.sin()];
+            for (what, v) in [
+                ("away 1 m/s", away),
+                ("towards 1.4 m/s", [-1.4 * away[0], -1.4 * away[1]]),
+                ("across 1 m/s", [-away[1], away[0]]),
+                ("still", [0.0, 0.0]),
+            ] {
+                let mut scene = Scene::preset(SceneKind::Open, Target::tag(p[0], p[1]));
+                scene.target_velocity_mps = v;
+                let frame = sim.simulate(&scene, 5 + r as u64);
+                let t = &frame.truth;
+                let cube = cube_from_frame(&frame);
+                let d = found(det.detect(&cube, &mut det.workspace()).unwrap());
+                let (er, ea) = (
+                    (d.range_m - t.range_m.unwrap()).abs(),
+                    (d.azimuth_rad - t.azimuth_rad.unwrap()).abs(),
+                );
+                let speed = t.doppler_hz * sim.config.wavelength_m() / 2.0;
+                let measured = d.radial_speed_mps.expect("the split is measured");
+                eprintln!(
+                    "upper {:?} lower {:?} doppler {} notes {:?}",
+                    d.upper_cell, d.lower_cell, d.doppler_hz, d.quality.notes
+                );
+                println!(
+                    "{sampling:?} {r} m {az_deg}° {what}: range {:.3} mm, azimuth {:.5}°, speed {measured:.4} (truth {speed:.4}) m/s",
+                    er * 1e3,
+                    ea.to_degrees()
+                );
+                // A still tag's noiseless bounds (0.2 mm, 0.005°): the split must cost nothing.
+                assert!(
+                    er < 2e-4 && ea.to_degrees() < 0.005,
+                    "{sampling:?} {r} m {what}: {er} m, {ea} rad"
+                );
+                // Half a fine Doppler bin (1.9 Hz) of f_D is 0.012 m/s.
+                assert!(
+                    (measured - speed).abs() < 0.012,
+                    "{what}: {measured} vs {speed}"
+                );
+                assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
+                // The still-tag search finds the upper and misses or mistakes the lower: its
+                // range is off by the Doppler's beat shift or by the oscillator's offset.
+                if what != "still" && what != "across 1 m/s" {
+                    let s = still.detect(&cube, &mut still.workspace()).unwrap();
+                    if let TagOutcome::Found(s) = s {
+                        assert!(
+                            (s.range_m - t.range_m.unwrap()).abs() > 0.02,
+                            "{what}: a still-tag search was not fooled ({} m)",
+                            s.range_m - t.range_m.unwrap()
+                        );
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Walking away at 1 m/s in noise (−20 dB per sample, 200 frames): the range and azimuth RMSE
+/// stay within the still tag's bounds of the Cramér–Rao bound (range 0.8–1.6×, azimuth
+/// 0.8–1.2×, see `noisy_rmse_is_near_the_cramer_rao_bound`). The Doppler taken out of the range
+/// adds little: f_D is measured over the frame's 67 ms of slow time, the beat over a chirp's
+/// 0.5 ms, so its error in Hz is about a hundredth of the beat's.
+#[test]
+fn a_walked_tag_in_noise_stays_near_the_cramer_rao_bound() {
+    let mut sim = RadarSim::paper();
+    sim.config.processing.max_radial_speed_mps = 1.5;
+    sim.noise = Noise::SnrDb(-20.0);
+    let det = TagDetector::new(&sim.config).unwrap();
+    let mut ws = det.workspace();
+    let p = [6.5, 2.5];
+    let r = p[0] / f64::hypot(p[0], p[1]);
+    let mut scene = Scene::preset(SceneKind::Open, Target::tag(p[0], p[1]));
+    scene.target_velocity_mps = [r, p[1] / f64::hypot(p[0], p[1])];
+    let (mut se_r, mut se_a, mut se_v) = (0.0, 0.0, 0.0);
+    let mut bound = None;
+    let trials = 200;
+    for seed in 0..trials {
+        let f = sim.simulate(&scene, 20_000 + seed);
+        bound = crb::tag_bounds(&sim.config, &f.truth);
+        let d = found(det.detect(&cube_from_frame(&f), &mut ws).unwrap());
+        se_r += (d.range_m - f.truth.range_m.unwrap()).powi(2);
+        se_a += (d.azimuth_rad - f.truth.azimuth_rad.unwrap()).powi(2);
+        se_v += (d.radial_speed_mps.unwrap() - 1.0).powi(2);
+    }
+    let b = bound.unwrap();
+    let n = trials as f64;
+    let (rmse_r, rmse_a, rmse_v) = ((se_r / n).sqrt(), (se_a / n).sqrt(), (se_v / n).sqrt());
+    println!(
+        "walked 1 m/s, −20 dB: range RMSE {:.3} mm (×{:.2} CRB), azimuth {:.4}° (×{:.2}), speed {:.4} m/s",
+        rmse_r * 1e3,
+        rmse_r / b.range_m,
+        rmse_a.to_degrees(),
+        rmse_a / b.azimuth_rad,
+        rmse_v
+    );
+    assert!(
+        (0.8..=1.6).contains(&(rmse_r / b.range_m)),
+        "range RMSE {rmse_r} vs CRB {}",
+        b.range_m
+    );
+    assert!(
+        (0.8..=1.2).contains(&(rmse_a / b.azimuth_rad)),
+        "azimuth RMSE {rmse_a} vs CRB {}",
+        b.azimuth_rad
+    );
+    // Half a fine Doppler bin (1.9 Hz, 0.012 m/s) is the interpolation's worst case.
+    assert!(rmse_v < 0.012, "speed RMSE {rmse_v} m/s");
+}

@@ -114,6 +114,13 @@ pub struct Processing {
     pub angle_snapshot_groups: usize,
     /// Largest oscillator offset the search tolerates (ppm). Default 2000.
     pub max_oscillator_offset_ppm: f64,
+    /// Fastest the tag may move towards or away from the radar (m/s), for a tag walked through
+    /// the view. Motion shifts both harmonics by its Doppler f_D = 2 v_r / λ: the upper to
+    /// ν + f_D and the lower's image to ν − f_D, so the lower is searched that far off the
+    /// upper's mirror, and f_D (half their Doppler difference) is taken out of the range. At
+    /// most λ / (8 T_r), where that difference would wrap (3 m/s on the paper's radar).
+    /// Default 0: a tag standing still.
+    pub max_radial_speed_mps: f64,
 }
 
 impl Default for Processing {
@@ -134,6 +141,7 @@ impl Default for Processing {
             doppler_side: DopplerSide::Expected,
             angle_snapshot_groups: 4,
             max_oscillator_offset_ppm: 2000.0,
+            max_radial_speed_mps: 0.0,
         }
     }
 }
@@ -541,15 +549,27 @@ impl RadarConfig {
     }
 
     /// The tag's Doppler lane: centre (its first harmonic's Doppler) and half-width (Hz). The
-    /// oscillator's offset δ moves the harmonic by δ in Doppler (wrapped), so the lane is the
-    /// allowed drift plus two Doppler resolution cells of the window's main lobe; a half-width
-    /// of half the Doppler span or more means the whole axis.
+    /// oscillator's offset δ moves the harmonic by δ in Doppler (wrapped), and motion by up to
+    /// the largest f_D, so the lane is the allowed drift and motion plus two Doppler resolution
+    /// cells of the window's main lobe; a half-width of half the Doppler span or more means the
+    /// whole axis.
     pub fn tag_lane_hz(&self, tag: &TagConfig) -> (f64, f64) {
         let resolution = 1.0 / (self.chirps_per_frame as f64 * self.chirp_interval_s);
         (
             self.expected_tag_doppler_hz(tag.modulation_hz),
-            self.tag_drift_hz(tag) + 2.0 * resolution,
+            self.tag_drift_hz(tag) + self.max_motion_doppler_hz() + 2.0 * resolution,
         )
+    }
+
+    /// The largest motion Doppler the search allows: 2 × `max_radial_speed_mps` / λ (Hz).
+    pub fn max_motion_doppler_hz(&self) -> f64 {
+        2.0 * self.processing.max_radial_speed_mps / self.wavelength_m()
+    }
+
+    /// λ / (8 T_r): the speed whose harmonics' Doppler difference 4 v / λ reaches half the
+    /// Doppler span (m/s).
+    pub fn max_unambiguous_speed_mps(&self) -> f64 {
+        self.wavelength_m() / (8.0 * self.chirp_interval_s)
     }
 
     /// JSON path of tag `i`'s field: `tag.x` for a single tag, `tags[i].x` for several.
@@ -890,6 +910,18 @@ impl RadarConfig {
             return Err(err(
                 "processing.max_oscillator_offset_ppm",
                 format!("must be 0 to {MAX_OSCILLATOR_OFFSET_PPM} ppm"),
+            ));
+        }
+        let fastest = self.max_unambiguous_speed_mps();
+        if !(p.max_radial_speed_mps.is_finite()
+            && (0.0..=fastest).contains(&p.max_radial_speed_mps))
+        {
+            return Err(err(
+                "processing.max_radial_speed_mps",
+                format!(
+                    "must be 0 to {fastest:.2} m/s (λ / (8 T_r): beyond it the harmonics' Doppler \
+                     difference wraps)"
+                ),
             ));
         }
         if let Some(l) = p.subarray_len

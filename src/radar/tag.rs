@@ -62,6 +62,11 @@ pub struct Detection {
     pub x_m: f64,
     pub y_m: f64,
     pub doppler_hz: f64,
+    /// Its speed away from the radar (m/s), from the harmonics' Doppler split, when
+    /// `processing.max_radial_speed_mps` allows motion and the lower harmonic was found; the
+    /// range is taken with that Doppler out.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub radial_speed_mps: Option<f64>,
     /// The tag's modulation frequency as measured (midpoint of the two harmonics).
     pub modulation_hz: f64,
     /// Refined frequencies of the upper and lower harmonic (Hz).
@@ -123,6 +128,13 @@ impl NotFound {
 pub enum TagOutcome {
     Found(Detection),
     NotFound(NotFound),
+}
+
+/// Which harmonic [`TagDetector::lower_harmonic`] looks for from the other's cell.
+#[derive(Clone, Copy)]
+enum Mirror {
+    Lower,
+    Upper,
 }
 
 /// Longest decimation filter, as a fraction of a chirp's samples. The decimated sequence
@@ -698,11 +710,41 @@ impl TagDetector {
                 threshold_db: p.detection_threshold_db,
             });
         }
-        let upper_cell = self.cell(bi, j, best_p);
+        let mut upper_cell = self.cell(bi, j, best_p);
         self.check_edges(ws, t, (bi, j), best_p, &upper_cell)?;
+        let (mut lower, mut expected_lower) = self.lower_harmonic(
+            ws,
+            tag,
+            (bi, j),
+            (best_p, median),
+            &upper_cell,
+            Mirror::Lower,
+        );
+        let (mut bi, mut j) = (bi, j);
+        // A moving tag's upper harmonic can sit in the zero-Doppler notch (f_D ≈ −ν) where the
+        // search does not look: the peak found is then weaker than the lower harmonic it led
+        // to by more than the harmonics can differ. The upper is searched again from the lower.
+        if p.max_radial_speed_mps > 0.0
+            && let Some((li, jj, lv)) = lower
+            && 10.0 * ((lv / best_p.max(1e-30)) as f64).log10() > p.lower_harmonic_max_drop_db
+        {
+            let lower_cell = self.cell(li, jj, lv);
+            if let (Some((ui, uj, uv)), _) =
+                self.lower_harmonic(ws, tag, (li, jj), (lv, median), &lower_cell, Mirror::Upper)
+            {
+                (bi, j) = (ui, uj);
+                upper_cell = self.cell(ui, uj, uv);
+                (lower, expected_lower) = self.lower_harmonic(
+                    ws,
+                    tag,
+                    (ui, uj),
+                    (uv, median),
+                    &upper_cell,
+                    Mirror::Lower,
+                );
+            }
+        }
         let doppler_hz = self.refine_doppler(ws, bi, j, &upper_cell);
-        let (lower, expected_lower) =
-            self.lower_harmonic(ws, tag, (bi, j), (best_p, median), &upper_cell);
         let mut notes = Vec::new();
         if lower.is_none() {
             if p.require_lower_harmonic {
@@ -716,11 +758,37 @@ impl TagDetector {
             ));
         }
         let lower_cell = lower.map(|(li, jj, v)| self.cell(li, jj, v));
-
-        let refined = self.refine(cube, ws, f_m, doppler_hz, &upper_cell, lower_cell.as_ref())?;
+        // A moving tag's harmonics sit f_D either side of where a still one's would: the upper
+        // at ν + f_D, the lower's (real: image's) Doppler at ν − f_D (real) or −ν + f_D
+        // (complex). Half their difference (sum) is f_D, which also shifts both beats.
+        let motion_hz = match (lower, &lower_cell) {
+            (Some((li, jj, _)), Some(lc)) if p.max_radial_speed_mps > 0.0 => {
+                let nu_l = self.refine_doppler(ws, li, jj, lc);
+                let twice = match c.sampling {
+                    Sampling::Real => c.wrap_doppler_hz(doppler_hz - nu_l),
+                    Sampling::Complex => c.wrap_doppler_hz(doppler_hz + nu_l),
+                };
+                Some((twice / 2.0, nu_l))
+            }
+            _ => None,
+        };
+        // Apart by more than a quarter of the slow-time DFT's main lobe, the two are taken each
+        // at its own Doppler (the lower one's DFT at the upper's would lose it to the sinc).
+        let lobe = 1.0 / (c.chirps_per_frame as f64 * c.chirp_interval_s);
+        let split =
+            motion_hz.and_then(|(f_d, nu_l)| (2.0 * f_d.abs() > 0.25 * lobe).then_some(nu_l));
+        let refined = self.refine(
+            cube,
+            ws,
+            f_m,
+            (doppler_hz, split),
+            &upper_cell,
+            lower_cell.as_ref(),
+        )?;
+        let f_d = motion_hz.map_or(0.0, |m| m.0);
         let range_m = (match (c.sampling, refined.lower_hz) {
-            (Sampling::Real, Some(lo)) => (refined.upper_hz - lo) / 2.0,
-            (Sampling::Complex, Some(lo)) => (refined.upper_hz + lo) / 2.0,
+            (Sampling::Real, Some(lo)) => (refined.upper_hz - lo) / 2.0 - f_d,
+            (Sampling::Complex, Some(lo)) => (refined.upper_hz + lo) / 2.0 - f_d,
             (_, None) => refined.upper_hz - f_m,
         }) * c.metres_per_hz()
             - c.range_bias_m;
@@ -742,6 +810,7 @@ impl TagDetector {
             x_m: range_m * az.cos(),
             y_m: range_m * az.sin(),
             doppler_hz,
+            radial_speed_mps: motion_hz.map(|(f_d, _)| f_d * c.wavelength_m() / 2.0),
             modulation_hz,
             upper_hz: refined.upper_hz,
             lower_hz: refined.lower_hz,
@@ -843,6 +912,8 @@ impl TagDetector {
     /// The lower harmonic's cell near 2 f_m − f_upper (real) or f_upper − 2 f_m (complex),
     /// within the oscillator's drift: a local maximum above threshold and within the allowed
     /// drop of the upper one, or `None`; with the frequency where it was expected.
+    /// With [`Mirror::Upper`], the other way round: the upper harmonic's cell from the lower's
+    /// (`upper_cell` is then the lower's).
     fn lower_harmonic(
         &self,
         ws: &TagWorkspace,
@@ -850,6 +921,7 @@ impl TagDetector {
         (bi, j): (usize, usize),
         (best_p, median): (f32, f32),
         upper_cell: &Cell,
+        mirror: Mirror,
     ) -> (Option<(usize, usize, f32)>, f64) {
         let c = &self.config;
         let p = &c.processing;
@@ -859,24 +931,55 @@ impl TagDetector {
         let power = |bi: usize, j: usize| self.fine_power(ws, bi, j);
         let f_m = tag.modulation_hz;
         let drift = c.tag_drift_hz(tag);
+        let sign = match mirror {
+            Mirror::Lower => -1.0,
+            Mirror::Upper => 1.0,
+        };
         let (expected_lower, lower_doppler_bin) = match c.sampling {
             Sampling::Real => (2.0 * f_m - upper_cell.beat_hz, j),
-            Sampling::Complex => (upper_cell.beat_hz - 2.0 * f_m, (nd - j) % nd),
+            Sampling::Complex => (upper_cell.beat_hz + sign * 2.0 * f_m, (nd - j) % nd),
         };
         let tol_bins = 2 + (2.0 * drift / df).ceil() as i64;
         let centre_bin = (expected_lower / df).round() as i64;
+        // Motion moves the lower harmonic 2 f_D off the upper's mirror in Doppler: every fine bin
+        // within that reach, or, when it is wide, every q-th first and then the fine bins beside
+        // the best.
+        let reach =
+            1 + (2.0 * c.max_motion_doppler_hz() * nd as f64 * c.chirp_interval_s).ceil() as usize;
+        let reach = reach.min(nd / 2);
+        let stride = if reach > 2 * self.q { self.q } else { 1 };
+        let offsets = |reach: usize, stride: usize| {
+            (0..=reach / stride).flat_map(move |i| {
+                let d = i * stride;
+                [d, nd - d % nd]
+                    .into_iter()
+                    .take(if d == 0 { 1 } else { 2 })
+            })
+        };
         let mut lower: Option<(usize, usize, f32)> = None;
-        for kb in centre_bin - tol_bins..=centre_bin + tol_bins {
-            let k = kb.rem_euclid(nfft as i64) as usize;
-            let li = self.index_of[k];
-            if li == usize::MAX || li == bi {
-                continue;
-            }
-            for dj in [nd - 1, 0, 1] {
+        let bins: Vec<usize> = (centre_bin - tol_bins..=centre_bin + tol_bins)
+            .map(|kb| self.index_of[kb.rem_euclid(nfft as i64) as usize])
+            .filter(|&li| li != usize::MAX && li != bi)
+            .collect();
+        for &li in &bins {
+            for dj in offsets(reach, stride) {
                 let jj = (lower_doppler_bin + dj) % nd;
                 let v = power(li, jj);
                 if lower.is_none_or(|(_, _, bv)| v > bv) {
                     lower = Some((li, jj, v));
+                }
+            }
+        }
+        if stride > 1
+            && let Some((_, j0, _)) = lower
+        {
+            for &li in &bins {
+                for dj in offsets(stride, 1) {
+                    let jj = (j0 + dj) % nd;
+                    let v = power(li, jj);
+                    if lower.is_none_or(|(_, _, bv)| v > bv) {
+                        lower = Some((li, jj, v));
+                    }
                 }
             }
         }
@@ -893,18 +996,21 @@ impl TagDetector {
         (lower, expected_lower)
     }
 
+    /// `split`: the lower harmonic's own Doppler, when a moving tag puts it too far from the
+    /// upper's mirror to share its slow-time DFT.
     fn refine(
         &self,
         cube: &Cube,
         ws: &mut TagWorkspace,
         f_m: f64,
-        doppler_hz: f64,
+        (doppler_hz, split): (f64, Option<f64>),
         upper: &Cell,
         lower: Option<&Cell>,
     ) -> Result<Refined, NotFound> {
-        let dec = self.decimate_harmonics(cube, ws, f_m, doppler_hz, upper, lower);
-        let (upper_hz, lower_hz) = self.range_music(ws, &dec, f_m, upper, lower)?;
-        let snapshots = self.angle_snapshots(ws, &dec, f_m, upper_hz, lower_hz)?;
+        let dec = self.decimate_harmonics(cube, ws, f_m, (doppler_hz, split), upper, lower);
+        let split = split.is_some();
+        let (upper_hz, lower_hz) = self.range_music(ws, &dec, f_m, upper, lower, split)?;
+        let snapshots = self.angle_snapshots(ws, &dec, f_m, upper_hz, lower_hz, split)?;
         let c = &self.config;
         let p = &c.processing;
         // The amplitudes are the tone's phase at the middle of the decimated samples, where the
@@ -927,13 +1033,14 @@ impl TagDetector {
     }
 
     /// Slow-time samples at the tag's Doppler, mixed down and decimated around each harmonic
-    /// into `ws.dec` (and `ws.dec_lower` for complex sampling's lower harmonic).
+    /// into `ws.dec` (and `ws.dec_lower` for complex sampling's lower harmonic, or a moving
+    /// tag's at its own Doppler `split`).
     fn decimate_harmonics(
         &self,
         cube: &Cube,
         ws: &mut TagWorkspace,
         f_m: f64,
-        doppler_hz: f64,
+        (doppler_hz, split): (f64, Option<f64>),
         upper: &Cell,
         lower: Option<&Cell>,
     ) -> Decimator {
@@ -960,23 +1067,30 @@ impl TagDetector {
         let n = c.samples_per_chirp;
         let max_taps = (n as f64 * MAX_FILTER_FRACTION).round() as usize;
         let dec = Decimator::design_within(fs, need, 80.0, n, max_taps);
-        decimate_all(&dec, &dec.mixed(f_m, n), &ws.slow, &mut ws.dec);
-        if c.sampling == Sampling::Complex && lower.is_some() {
-            ws.slow_lower.compute(
-                cube,
-                &self.slow_window,
-                -doppler_hz,
-                c.chirp_interval_s,
-                groups,
-            );
-            decimate_all(&dec, &dec.mixed(-f_m, n), &ws.slow_lower, &mut ws.dec_lower);
+        let upper_taps = dec.mixed(f_m, n);
+        decimate_all(&dec, &upper_taps, &ws.slow, &mut ws.dec);
+        let lower_band = match (c.sampling, lower) {
+            (Sampling::Complex, Some(_)) => Some((split.unwrap_or(-doppler_hz), -f_m)),
+            (Sampling::Real, Some(_)) => split.map(|nu| (nu, f_m)),
+            (_, None) => None,
+        };
+        if let Some((nu, centre)) = lower_band {
+            ws.slow_lower
+                .compute(cube, &self.slow_window, nu, c.chirp_interval_s, groups);
+            let taps = if centre == f_m {
+                upper_taps
+            } else {
+                dec.mixed(centre, n)
+            };
+            decimate_all(&dec, &taps, &ws.slow_lower, &mut ws.dec_lower);
         }
         dec
     }
 
-    /// Both harmonics sampled in one band: real sampling puts the lower one at −f_m's mirror.
-    fn two_in_one_band(&self, lower: bool) -> bool {
-        self.config.sampling == Sampling::Real && lower
+    /// Both harmonics sampled in one band: real sampling puts the lower one at −f_m's mirror,
+    /// in the upper's slow-time DFT unless motion split them (`split`).
+    fn two_in_one_band(&self, lower: bool, split: bool) -> bool {
+        self.config.sampling == Sampling::Real && lower && !split
     }
 
     /// 1D MUSIC along range: each harmonic's frequency within ±1.5 coarse bins of its cell
@@ -988,6 +1102,7 @@ impl TagDetector {
         f_m: f64,
         upper: &Cell,
         lower: Option<&Cell>,
+        split: bool,
     ) -> Result<(f64, Option<f64>), NotFound> {
         let c = &self.config;
         let p = &c.processing;
@@ -1022,8 +1137,11 @@ impl TagDetector {
             .map(|(w, _)| dec.frequency(w, centre))
             .ok_or_else(|| music_failed(what))
         };
-        if self.two_in_one_band(lower.is_some()) {
-            let lo_cell = lower.expect("checked");
+        if c.sampling == Sampling::Real
+            && let Some(lo_cell) = lower
+        {
+            // Both harmonics in one band of mixing centre f_m: in one slow-time DFT, or, split
+            // by motion, each stronger in its own Doppler's.
             let midpoint = (upper.beat_hz + lo_cell.beat_hz) / 2.0;
             let ns = subspace(&ws.dec, 2)?;
             let upper_hz = peak(
@@ -1033,8 +1151,13 @@ impl TagDetector {
                 f_m,
                 "upper window",
             )?;
+            let ns_lower = if split {
+                subspace(&ws.dec_lower, 2)?
+            } else {
+                ns
+            };
             let lower_hz = peak(
-                &ns,
+                &ns_lower,
                 lo_cell.beat_hz - half,
                 (lo_cell.beat_hz + half).min(midpoint),
                 f_m,
@@ -1073,13 +1196,17 @@ impl TagDetector {
         f_m: f64,
         upper_hz: f64,
         lower_hz: Option<f64>,
+        split: bool,
     ) -> Result<Vec<Vec<Complex64>>, NotFound> {
         let c = &self.config;
-        let two_in_one_band = self.two_in_one_band(lower_hz.is_some());
+        let two_in_one_band = self.two_in_one_band(lower_hz.is_some(), split);
+        // Real sampling split by motion: both tones fitted in each band, the upper taken from
+        // its own Doppler's and the lower from its.
+        let real_split = c.sampling == Sampling::Real && split && lower_hz.is_some();
         let fail = || music_failed("amplitudes");
         let wu = dec.omega(upper_hz, f_m);
         let k = ws.dec[0][0].len();
-        let fit_upper = if two_in_one_band {
+        let fit_upper = if two_in_one_band || real_split {
             let wl = dec.omega(lower_hz.expect("checked"), f_m);
             ToneFit::new(&[wu, wl], k)
         } else {
@@ -1087,7 +1214,7 @@ impl TagDetector {
         }
         .ok_or_else(fail)?;
         let fit_lower = match lower_hz {
-            Some(lhz) if !two_in_one_band => Some(
+            Some(lhz) if !two_in_one_band && !real_split => Some(
                 ToneFit::new(&[dec.omega(lhz, -f_m)], ws.dec_lower[0][0].len()).ok_or_else(fail)?,
             ),
             _ => None,
@@ -1102,6 +1229,9 @@ impl TagDetector {
                 up.push(a[0] / cal);
                 if two_in_one_band {
                     lo.push(a[1].conj() / cal);
+                } else if real_split {
+                    let b = fit_upper.fit(&ws.dec_lower[g][m]).ok_or_else(fail)?;
+                    lo.push(b[1].conj() / cal);
                 } else if let Some(fit) = &fit_lower {
                     let b = fit.fit(&ws.dec_lower[g][m]).ok_or_else(fail)?;
                     lo.push(b[0] / cal);

@@ -187,6 +187,9 @@ pub struct RadarTruth {
     /// The scene's further tags, in its order: where each is, `None` when out of view.
     #[serde(default)]
     pub more_tags: Vec<Option<TagTruth>>,
+    /// The tag's motion Doppler f_D = 2 v_r / λ (Hz; positive moving away), 0 standing still.
+    #[serde(default)]
+    pub doppler_hz: f64,
 }
 
 /// Where one of the scene's further tags is, in the radar frame.
@@ -197,6 +200,8 @@ pub struct TagTruth {
     pub xy_m: [f64; 2],
     /// The frequency it actually runs at (its oscillator's error included).
     pub modulation_hz: f64,
+    /// Its motion's Doppler f_D = 2 v_r / λ (Hz; positive moving away), 0 standing still.
+    pub doppler_hz: f64,
 }
 
 pub struct SimFrame {
@@ -330,18 +335,26 @@ impl RadarSim {
             modulation_hz: None,
             clipped: 0,
             more_tags: Vec::new(),
+            doppler_hz: 0.0,
         };
         let mut dynamic = match scene.target {
             Target::Tag { position, rcs_m2 } => {
                 let f_m = c.tag().modulation_hz * (1.0 + self.tag.oscillator_ppm * 1e-6);
-                let (tones, lit) =
-                    self.tag_tones(position, rcs_m2, f_m, &gains, &mut rng, &mut stat);
+                let (tones, lit) = self.tag_tones(
+                    (position, scene.target_velocity_mps),
+                    rcs_m2,
+                    f_m,
+                    &gains,
+                    &mut rng,
+                    &mut stat,
+                );
                 if let Some(lit) = lit {
                     truth.upper_amplitude = lit.upper_amplitude;
                     truth.lower_amplitude = lit.lower_amplitude;
                     truth.range_m = Some(lit.truth.range_m);
                     truth.azimuth_rad = Some(lit.truth.azimuth_rad);
                     truth.modulation_hz = Some(f_m);
+                    truth.doppler_hz = lit.truth.doppler_hz;
                 }
                 tones
             }
@@ -353,8 +366,14 @@ impl RadarSim {
         };
         for t in &scene.more_tags {
             let f_m = t.modulation_hz * (1.0 + t.oscillator_ppm * 1e-6);
-            let (tones, lit) =
-                self.tag_tones(t.position, t.rcs_m2, f_m, &gains, &mut rng, &mut stat);
+            let (tones, lit) = self.tag_tones(
+                (t.position, t.velocity_mps),
+                t.rcs_m2,
+                f_m,
+                &gains,
+                &mut rng,
+                &mut stat,
+            );
             dynamic.extend(tones);
             truth.more_tags.push(lit.map(|l| l.truth));
         }
@@ -408,14 +427,19 @@ impl RadarSim {
             .collect()
     }
 
-    /// The tag's echo: its square wave's mean, the OFF leakage and the mount go into the static
-    /// part; each odd harmonic k·f_m (up to `max_harmonic`) is returned as a tone that rotates
-    /// from chirp to chirp.
-    /// A tag running at `f_m` (Hz): its static part added to `stat`, its harmonics returned as
-    /// tones, and where it is when the radar sees it.
+    /// A tag running at `f_m` (Hz) at `position` (the frame's middle) moving at `velocity`
+    /// (scene frame, m/s): its square wave's mean, the OFF leakage and the mount (static part,
+    /// added to `stat`, when it stands still) and each odd harmonic k·f_m (up to `max_harmonic`)
+    /// returned as tones that rotate from chirp to chirp; with where it is when the radar sees it.
+    ///
+    /// Motion: the round trip τ grows at 2 v_r / c, so the carrier's phase 2π f_c τ turns at the
+    /// Doppler f_D = 2 v_r / λ, in fast time (the beat) and slow time (chirp to chirp) alike;
+    /// every tone of the tag, its mean and mount included, shifts by f_D in both. Over a frame
+    /// (67 ms on the paper's radar, 6.7 cm at 1 m/s against 0.6 m range bins) the range's own
+    /// drift is left out.
     fn tag_tones(
         &self,
-        position: [f64; 2],
+        (position, velocity): ([f64; 2], [f64; 2]),
         rcs_m2: f64,
         f_m: f64,
         gains: &[Complex64],
@@ -432,7 +456,8 @@ impl RadarSim {
         let mut lower_amplitude = vec![0.0; na];
         let eps = self.tag.off_reflection;
         let psi: f64 = rng.random_range(0.0..1.0);
-        let fb = c.beat_hz(e.range_m);
+        let f_d = self.doppler_of(position, velocity);
+        let fb = c.beat_hz(e.range_m) + f_d;
         let base = Complex64::from_polar(e.amplitude, e.phase);
         let dc = base * (eps + (1.0 - eps) * 0.5);
         let mount = self.echo(position, self.tag.mount_rcs_m2, rng);
@@ -440,7 +465,15 @@ impl RadarSim {
             .map(|m| gains[m] * self.steer(e.azimuth_rad, m) * dc * self.h(fb))
             .collect();
         let offsets = self.beat_offsets(e.azimuth_rad);
-        self.add_tone(stat, fb, &coeff, &offsets);
+        let mut still =
+            |f: f64, coeff: Vec<Complex64>, offsets: Vec<f64>, dynamic: &mut Vec<Tone>| {
+                if f_d == 0.0 {
+                    self.add_tone(stat, f, &coeff, &offsets);
+                } else {
+                    dynamic.push((f, f_d, coeff, offsets));
+                }
+            };
+        still(fb, coeff, offsets.clone(), &mut dynamic);
         if let Some(me) = mount {
             let coeff: Vec<Complex64> = (0..na)
                 .map(|m| {
@@ -450,7 +483,7 @@ impl RadarSim {
                         * self.h(fb)
                 })
                 .collect();
-            self.add_tone(stat, fb, &coeff, &self.beat_offsets(me.azimuth_rad));
+            still(fb, coeff, self.beat_offsets(me.azimuth_rad), &mut dynamic);
         }
         let kmax = self.tag.max_harmonic as i64;
         for k in (-kmax..=kmax).filter(|k| k % 2 != 0) {
@@ -461,7 +494,7 @@ impl RadarSim {
             let per_m: Vec<Complex64> = (0..na)
                 .map(|m| gains[m] * self.steer(e.azimuth_rad, m) * amp)
                 .collect();
-            dynamic.push((f, k as f64 * f_m, per_m, offsets.clone()));
+            dynamic.push((f, k as f64 * f_m + f_d, per_m, offsets.clone()));
             if k == 1 || k == -1 {
                 let dst = if k == 1 {
                     &mut upper_amplitude
@@ -480,11 +513,27 @@ impl RadarSim {
                 azimuth_rad,
                 xy_m: [range_m * azimuth_rad.cos(), range_m * azimuth_rad.sin()],
                 modulation_hz: f_m,
+                doppler_hz: f_d,
             },
             upper_amplitude,
             lower_amplitude,
         };
         (dynamic, Some(lit))
+    }
+
+    /// The Doppler f_D = 2 v_r / λ (Hz) of a point at `position` moving at `velocity` (scene
+    /// frame): v_r its speed away from the radar.
+    fn doppler_of(&self, position: [f64; 2], velocity: [f64; 2]) -> f64 {
+        if velocity == [0.0, 0.0] {
+            return 0.0;
+        }
+        let (dx, dy) = (position[0] - self.pose.x, position[1] - self.pose.y);
+        let r = dx.hypot(dy);
+        if r == 0.0 {
+            return 0.0;
+        }
+        let v_r = (velocity[0] * dx + velocity[1] * dy) / r;
+        2.0 * v_r / self.config.wavelength_m()
     }
 
     /// A corner reflector's echo: one static tone.

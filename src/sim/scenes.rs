@@ -259,6 +259,10 @@ pub struct Scene {
     /// Further tags standing in the scene with `target`, each at its own modulation frequency.
     #[serde(default)]
     pub more_tags: Vec<SceneTag>,
+    /// The target tag's velocity in the scene's plane (m/s): carried through the view. A radar
+    /// frame sees it at `target`'s position (the frame's middle) moving at this velocity.
+    #[serde(default)]
+    pub target_velocity_mps: [f64; 2],
 }
 
 /// A further CalTag board, on its own tripod like `target`, modulating at its own frequency.
@@ -271,6 +275,9 @@ pub struct SceneTag {
     pub modulation_hz: f64,
     /// This tag's oscillator error (ppm): it runs at f_m (1 + ppm·10⁻⁶).
     pub oscillator_ppm: f64,
+    /// Its velocity in the scene's plane (m/s), as `Scene::target_velocity_mps`.
+    #[serde(default)]
+    pub velocity_mps: [f64; 2],
 }
 
 impl SceneTag {
@@ -281,6 +288,7 @@ impl SceneTag {
             rcs_m2: 0.5,
             modulation_hz,
             oscillator_ppm: 0.0,
+            velocity_mps: [0.0, 0.0],
         }
     }
 }
@@ -437,6 +445,7 @@ impl Scene {
             distractors: Vec::new(),
             ceiling_m: None,
             more_tags: Vec::new(),
+            target_velocity_mps: [0.0, 0.0],
         };
         match kind {
             SceneKind::Open => {
