@@ -6,6 +6,7 @@ pub mod associate;
 pub mod evaluate;
 pub mod kabsch;
 pub mod robust;
+pub mod walk;
 
 pub use kabsch::{CalibError, Extrinsic, Pair, kabsch, rmse};
 

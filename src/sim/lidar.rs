@@ -570,6 +570,31 @@ impl LidarSim {
         Some(centre)
     }
 
+    /// One scan of a scene in motion, `scene_at(t)` being the scene at time `t`: the sweep,
+    /// stamped `stamp_s` as it passes azimuth 0 (straight ahead) and turning counter-clockwise
+    /// once per `period_s` (as [`simulate`](Self::simulate) lays out its columns), reaches the
+    /// target at its own time, and the scan shows the scene as it is then. Returns the scan and
+    /// that time. The sweep crosses a 0.2 m board at 4 m in about 1 ms (0.8 mm at walking
+    /// pace): the board is taken as standing still while it is swept.
+    pub fn simulate_sweep(
+        &self,
+        scene_at: &dyn Fn(f64) -> Scene,
+        stamp_s: f64,
+        period_s: f64,
+        seed: u64,
+    ) -> (LidarScan, f64) {
+        let mut t = stamp_s;
+        for _ in 0..4 {
+            let Some(p) = scene_at(t).target.position() else {
+                break;
+            };
+            let q = self.pose.to_local(p);
+            let az = q[1].atan2(q[0]).rem_euclid(TAU);
+            t = stamp_s + az / TAU * period_s;
+        }
+        (self.simulate(&scene_at(t), seed), t)
+    }
+
     /// Simulates one scan; `seed` fixes the phase, noise and dropouts.
     pub fn simulate(&self, scene: &Scene, seed: u64) -> LidarScan {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(seed ^ 0x11da_0000);
