@@ -1473,6 +1473,13 @@ components:
           $ref: '#/components/schemas/Tolerances'
         export:
           $ref: '#/components/schemas/ExportConfig'
+        walk:
+          oneOf:
+          - $ref: '#/components/schemas/WalkConfig'
+            description: |-
+              A tag walked through the view: pair uploads by their timestamps, not by positions or
+              stillness.
+          - type: 'null'
         rx_calibration_from:
           type:
           - string
@@ -1671,6 +1678,23 @@ components:
             exports write 0 and say so.
           default: null
       additionalProperties: false
+    Extrinsic:
+      type: object
+      description: 'Radar → LiDAR transform: p_L = R(yaw) p_R + (x, y).'
+      required:
+      - x_m
+      - y_m
+      - yaw_rad
+      properties:
+        x_m:
+          type: number
+          format: double
+        y_m:
+          type: number
+          format: double
+        yaw_rad:
+          type: number
+          format: double
     Extrinsics:
       allOf:
       - $ref: '#/components/schemas/SolutionView'
@@ -2782,6 +2806,13 @@ components:
         export:
           $ref: '#/components/schemas/ExportConfig'
           description: Frame names and the mounting height the exports use.
+        walk:
+          oneOf:
+          - $ref: '#/components/schemas/WalkConfig'
+            description: |-
+              A tag walked through the view instead of held still at positions: uploads are paired
+              by their timestamps (see `calib::walk`).
+          - type: 'null'
     SessionPage:
       type: object
       required:
@@ -2944,6 +2975,13 @@ components:
               type: integer
               minimum: 0
             description: Each pair's tag, beside `positions` (all 0 with one tag).
+          walk:
+            oneOf:
+            - $ref: '#/components/schemas/WalkSolution'
+              description: |-
+                A walked session's pairing by time: the clock offset used, the pairs the times gave
+                and those its fit kept (`positions` is then empty).
+            - type: 'null'
           verdict:
             $ref: '#/components/schemas/Verdict'
           tolerances:
@@ -3412,6 +3450,104 @@ components:
           type: array
           items:
             $ref: '#/components/schemas/Check'
+    WalkConfig:
+      type: object
+      description: 'A walked session: every radar frame paired with the LiDAR''s board track at its time.'
+      required:
+      - scan_period_s
+      properties:
+        scan_period_s:
+          type: number
+          format: double
+          description: |-
+            The LiDAR's scan period (s): a board's time is its scan's `timestamp` (the sweep
+            straight ahead) plus the sweep's share of a turn to the board's azimuth,
+            counter-clockwise.
+        options:
+          $ref: '#/components/schemas/WalkOptions'
+      additionalProperties: false
+    WalkOptions:
+      type: object
+      properties:
+        clock_offset_s:
+          type:
+          - number
+          - 'null'
+          format: double
+          description: |-
+            The LiDAR clock's lead over the radar's (s); `None`: estimated within
+            ±`max_offset_s`.
+          default: null
+        max_offset_s:
+          type: number
+          format: double
+          default: 0.25
+        max_gap_s:
+          type: number
+          format: double
+          description: |-
+            Longest gap between two LiDAR samples a radar time may fall in (s): a longer one is a
+            lost board, not a straight walk.
+          default: 0.25
+        sigma_radar_m:
+          type: number
+          format: double
+          description: One radar detection's and one LiDAR board centroid's position error (m, 1σ).
+          default: 0.003
+        sigma_lidar_m:
+          type: number
+          format: double
+          default: 0.01
+        sigma_time_s:
+          type: number
+          format: double
+          description: 'The stamps'' error (s, 1σ): jitter, and the sweep''s time across the board.'
+          default: 0.002
+        max_speed_mps:
+          type: number
+          format: double
+          description: |-
+            Fastest the tag is carried (m/s): a LiDAR board farther from both its neighbours in the
+            track than this allows (plus `outlier_m`) is another object the scan took for it.
+          default: 2.0
+        outlier_m:
+          type: number
+          format: double
+          description: |-
+            A pair whose residual exceeds this after a fit is left out of the next (m), and so is a
+            board this far off any walk through its neighbours.
+          default: 0.1
+      additionalProperties: false
+    WalkSolution:
+      type: object
+      description: A walk's extrinsic, with the offset it was paired at.
+      required:
+      - extrinsic
+      - clock_offset_s
+      - estimated_offset
+      - pairs
+      - paired
+      - rmse_m
+      properties:
+        extrinsic:
+          $ref: '#/components/schemas/Extrinsic'
+        clock_offset_s:
+          type: number
+          format: double
+          description: 'The LiDAR clock''s lead used (s): stated, or estimated.'
+        estimated_offset:
+          type: boolean
+        pairs:
+          type: integer
+          description: Pairs the fit kept, of those the times gave.
+          minimum: 0
+        paired:
+          type: integer
+          minimum: 0
+        rmse_m:
+          type: number
+          format: double
+          description: Weighted root-mean-square residual of the pairs kept (m).
     Window:
       type: string
       enum:

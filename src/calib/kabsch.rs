@@ -19,6 +19,7 @@ pub struct Pair {
 
 /// Radar → LiDAR transform: p_L = R(yaw) p_R + (x, y).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 pub struct Extrinsic {
     pub x_m: f64,
     pub y_m: f64,

@@ -20,6 +20,7 @@ pub struct Timed {
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(default, deny_unknown_fields)]
 pub struct WalkOptions {
     /// The LiDAR clock's lead over the radar's (s); `None`: estimated within
@@ -160,6 +161,7 @@ pub fn pairs_at(
 
 /// A walk's extrinsic, with the offset it was paired at.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 pub struct WalkSolution {
     pub extrinsic: Extrinsic,
     /// The LiDAR clock's lead used (s): stated, or estimated.
@@ -179,7 +181,7 @@ fn fit(
     lidar: &[Timed],
     offset_s: f64,
     opt: &WalkOptions,
-) -> Result<(Extrinsic, f64, usize, usize), CalibError> {
+) -> Result<(Extrinsic, f64, Vec<Pair>, usize), CalibError> {
     let (mut pairs, mut w) = pairs_at(radar, lidar, offset_s, opt);
     let paired = pairs.len();
     let mut e = super::kabsch::kabsch_weighted(&pairs, &w)?;
@@ -203,7 +205,7 @@ fn fit(
         .zip(&w)
         .map(|(r, w)| w * r * r)
         .sum();
-    Ok((e, (ss / wsum).sqrt(), pairs.len(), paired))
+    Ok((e, (ss / wsum).sqrt(), pairs, paired))
 }
 
 /// Pairs the walk by time (the offset stated, or estimated: [`estimate_offset`]) and fits the
@@ -213,6 +215,16 @@ pub fn solve_walk(
     lidar: &[Timed],
     opt: &WalkOptions,
 ) -> Result<WalkSolution, CalibError> {
+    walk_pairs(radar, lidar, opt).map(|w| w.0)
+}
+
+/// [`solve_walk`] with the pairs its fit kept, for a solve of their own (RANSAC, protocol,
+/// covariance).
+pub fn walk_pairs(
+    radar: &[Timed],
+    lidar: &[Timed],
+    opt: &WalkOptions,
+) -> Result<(WalkSolution, Vec<Pair>), CalibError> {
     opt.validate()
         .map_err(|detail| CalibError::Degenerate { detail })?;
     let lidar = clean_track(lidar, opt);
@@ -221,14 +233,17 @@ pub fn solve_walk(
         None => estimate_offset(radar, &lidar, opt)?,
     };
     let (e, rmse_m, pairs, paired) = fit(radar, &lidar, offset, opt)?;
-    Ok(WalkSolution {
-        extrinsic: e,
-        clock_offset_s: offset,
-        estimated_offset: opt.clock_offset_s.is_none(),
+    Ok((
+        WalkSolution {
+            extrinsic: e,
+            clock_offset_s: offset,
+            estimated_offset: opt.clock_offset_s.is_none(),
+            pairs: pairs.len(),
+            paired,
+            rmse_m,
+        },
         pairs,
-        paired,
-        rmse_m,
-    })
+    ))
 }
 
 /// The clock offset whose pairs a rigid motion fits best (weighted residual of the pairs kept),
@@ -249,7 +264,7 @@ pub fn estimate_offset(
     let grid: Vec<(f64, Option<(f64, usize)>)> = (0..=n)
         .map(|i| {
             let o = -m + 2.0 * m * i as f64 / n as f64;
-            (o, fit(radar, lidar, o, opt).ok().map(|f| (f.1, f.2)))
+            (o, fit(radar, lidar, o, opt).ok().map(|f| (f.1, f.2.len())))
         })
         .collect();
     let most = grid
@@ -260,7 +275,7 @@ pub fn estimate_offset(
     let score = |o: f64| {
         fit(radar, lidar, o, opt)
             .ok()
-            .filter(|f| 2 * f.2 >= most)
+            .filter(|f| 2 * f.2.len() >= most)
             .map_or(f64::INFINITY, |f| f.1)
     };
     let (best, _) = grid

@@ -12,5 +12,6 @@
 
 pub mod runs;
 pub mod several;
+pub mod walk;
 
 pub use runs::*;

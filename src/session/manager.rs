@@ -17,7 +17,7 @@ use crate::session::solve::SolveOverrides;
 use crate::store::model::{
     Check, DetectionDetail, DetectionRecord, ExportConfig, Fence, FrameMeta, Lost, NewDetection,
     NewSession, Override, PairingConfig, RadarTags, Sensor, Session, SessionConfig, SolutionRecord,
-    Tolerances, Verdict,
+    Tolerances, Verdict, WalkConfig,
 };
 use crate::store::{Store, StoreError};
 use serde::{Deserialize, Serialize};
@@ -93,6 +93,10 @@ pub struct CreateSession {
     pub tolerances: Tolerances,
     #[serde(default)]
     pub export: ExportConfig,
+    /// A tag walked through the view: pair uploads by their timestamps, not by positions or
+    /// stillness.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub walk: Option<WalkConfig>,
     /// Another session of the same station whose latest solution self-calibrated the radar's
     /// array: its `array.rx_calibration` becomes this session's `radar.rx_calibration`, so a
     /// radar calibrated once keeps its calibration in later sessions.
@@ -123,6 +127,10 @@ pub struct SolutionView {
     /// Each pair's tag, beside `positions` (all 0 with one tag).
     #[serde(default)]
     pub tags: Vec<usize>,
+    /// A walked session's pairing by time: the clock offset used, the pairs the times gave
+    /// and those its fit kept (`positions` is then empty).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub walk: Option<calib::walk::WalkSolution>,
     pub verdict: Verdict,
     pub tolerances: Tolerances,
     pub solution_id: i64,
@@ -200,6 +208,8 @@ struct StoredSolution<'a> {
     solution: &'a calib::Solution,
     positions: &'a [i64],
     tags: &'a [usize],
+    #[serde(skip_serializing_if = "Option::is_none")]
+    walk: Option<&'a calib::walk::WalkSolution>,
     verdict: &'a Verdict,
     tolerances: &'a Tolerances,
 }
@@ -343,6 +353,22 @@ impl Manager {
             .map_err(|e| invalid(format!("solver.{e}")))?;
         req.tolerances.validate().map_err(invalid)?;
         req.export.validate().map_err(invalid)?;
+        if let Some(w) = &req.walk {
+            w.validate().map_err(invalid)?;
+            if req.radar.processing.max_radial_speed_mps <= 0.0 {
+                return Err(invalid(
+                    "walk: radar.processing.max_radial_speed_mps must allow the walking speed \
+                     (e.g. 1.5 m/s): a still-tag search mistakes a walked tag's range by its \
+                     Doppler"
+                        .into(),
+                ));
+            }
+            if req.radar.tags.len() > 1 {
+                return Err(invalid(
+                    "walk: one tag is walked at a time (`tags` holds several)".into(),
+                ));
+            }
+        }
         let new = NewSession {
             id: req.id,
             station: req.station,
@@ -354,6 +380,7 @@ impl Manager {
                 pairing: req.pairing,
                 tolerances: req.tolerances,
                 export: req.export,
+                walk: req.walk,
             },
         };
         Ok(self.store.create_session(new).await?)
@@ -488,8 +515,13 @@ impl Manager {
     ) -> Result<DetectionRecord, SessionError> {
         check_timestamp(meta.timestamp_s)?;
         let cfg = session.config.lidar.clone();
+        // A walked board moves from scan to scan: each is detected alone.
         let rule = DwellRule {
-            scans: session.config.pairing.lidar_merge_scans,
+            scans: if session.config.walk.is_some() {
+                1
+            } else {
+                session.config.pairing.lidar_merge_scans
+            },
             window_s: session.config.pairing.lidar_merge_window_s,
         };
         let t_s = meta
@@ -700,6 +732,9 @@ impl Manager {
         let (opts, tolerances) = overrides
             .apply(&session.config.solver, &session.config.tolerances)
             .map_err(|e| SessionError::unprocessable(ErrorCode::InvalidBody, e))?;
+        if let Some(walk) = &session.config.walk {
+            return self.solve_walk(session, walk, opts, tolerances).await;
+        }
         let (corr, losses) = self.pairing(session).await?;
         let usable: Vec<&Correspondence> = corr.iter().filter(|c| c.usable().is_some()).collect();
         let positions: Vec<i64> = usable.iter().map(|c| c.position).collect();
@@ -766,6 +801,76 @@ impl Manager {
             tags: &tags,
             verdict: &verdict,
             tolerances: &tolerances,
+            walk: None,
+        })
+        .map_err(|e| SessionError::Internal(e.to_string()))?;
+        let record = self.store.add_solution(&session.id, value).await?;
+        SolutionView::from_record(&record)
+    }
+
+    /// A walked session's solve: every radar frame with a timestamp paired with the LiDAR's
+    /// board track at its time (`calib::walk`, the clock offset stated or estimated), the pairs
+    /// the walk's fit kept solved as any session's (RANSAC, protocol, covariance), judged.
+    async fn solve_walk(
+        &self,
+        session: &Session,
+        walk: &WalkConfig,
+        opts: SolveOptions,
+        tolerances: Tolerances,
+    ) -> Result<SolutionView, SessionError> {
+        let detections = self.store.list_detections(&session.id).await?;
+        let (mut radar, mut lidar) = (Vec::new(), Vec::new());
+        let mut unstamped = [0usize; 2];
+        for d in detections.iter().filter(|d| !d.lost()) {
+            let Some(seen) = d.detail.sightings().into_iter().next() else {
+                continue;
+            };
+            let Some(t) = d.timestamp_s else {
+                unstamped[usize::from(d.sensor == Sensor::Lidar)] += 1;
+                continue;
+            };
+            match d.sensor {
+                Sensor::Radar => radar.push(calib::walk::Timed {
+                    t_s: t,
+                    xy_m: seen.xy_m,
+                }),
+                Sensor::Lidar => lidar.push(calib::walk::Timed {
+                    t_s: calib::walk::board_time_s(t, seen.xy_m, walk.scan_period_s),
+                    xy_m: seen.xy_m,
+                }),
+            }
+        }
+        let degenerate = |message: String| SessionError::Unprocessable {
+            code: ErrorCode::DegeneratePairs,
+            message,
+            detail: Some(serde_json::json!({
+                "radar_unstamped": unstamped[0],
+                "lidar_unstamped": unstamped[1],
+            })),
+        };
+        if unstamped != [0, 0] {
+            return Err(degenerate(format!(
+                "a walk pairs uploads by their `timestamp`: {} radar and {} LiDAR detections have none",
+                unstamped[0], unstamped[1]
+            )));
+        }
+        let options = walk.options.clone();
+        let (summary, pairs) = self
+            .run_dsp(move || calib::walk::walk_pairs(&radar, &lidar, &options))
+            .await?
+            .map_err(|e| degenerate(format!("walk: {e}")))?;
+        let solution = self
+            .run_dsp(move || calib::solve(&pairs, &opts))
+            .await?
+            .map_err(|e| degenerate(e.to_string()))?;
+        let verdict = tolerances.judge(&solution);
+        let value = serde_json::to_value(StoredSolution {
+            solution: &solution,
+            positions: &[],
+            tags: &[],
+            verdict: &verdict,
+            tolerances: &tolerances,
+            walk: Some(&summary),
         })
         .map_err(|e| SessionError::Internal(e.to_string()))?;
         let record = self.store.add_solution(&session.id, value).await?;

@@ -581,6 +581,7 @@ pub async fn calibrate(
             pairing: Default::default(),
             tolerances: Default::default(),
             export: Default::default(),
+            walk: None,
             rx_calibration_from: None,
         })
         .await?;

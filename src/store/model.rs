@@ -21,6 +21,34 @@ pub struct SessionConfig {
     /// Frame names and the mounting height the exports use.
     #[serde(default)]
     pub export: ExportConfig,
+    /// A tag walked through the view instead of held still at positions: uploads are paired
+    /// by their timestamps (see `calib::walk`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub walk: Option<WalkConfig>,
+}
+
+/// A walked session: every radar frame paired with the LiDAR's board track at its time.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct WalkConfig {
+    /// The LiDAR's scan period (s): a board's time is its scan's `timestamp` (the sweep
+    /// straight ahead) plus the sweep's share of a turn to the board's azimuth,
+    /// counter-clockwise.
+    pub scan_period_s: f64,
+    #[serde(default)]
+    pub options: crate::calib::walk::WalkOptions,
+}
+
+impl WalkConfig {
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.scan_period_s.is_finite()
+            && self.scan_period_s > 0.0
+            && self.scan_period_s <= 1.0)
+        {
+            return Err("walk.scan_period_s must be above 0 and at most 1 s".into());
+        }
+        self.options.validate()
+    }
 }
 
 /// What a solution must meet for its verdict to be `pass`.

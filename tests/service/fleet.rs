@@ -714,6 +714,7 @@ async fn a_takeover_by_query_replays_the_standby_samples() {
                 pairing: Default::default(),
                 tolerances: Default::default(),
                 export: Default::default(),
+                walk: None,
             },
         })
         .await

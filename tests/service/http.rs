@@ -1134,6 +1134,118 @@ async fn three_tags_at_three_placements_calibrate_over_http() {
     );
 }
 
+/// A session fed a 30 s walk over HTTP: every radar frame and LiDAR scan uploaded with its own
+/// clock's `timestamp` (the LiDAR's 40 ms ahead), each scan detected alone, the walk paired by
+/// time with the offset estimated, and the pairs solved and judged as any session's. A walk
+/// whose radar config searches for a still tag is refused at creation, naming the setting.
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_walked_tag_calibrates_a_session_over_http() {
+    use caltag::experiment::walk::station;
+    let app = test_app("walk", 80 << 20).await;
+    let st = station(SceneKind::Indoor, 31);
+    let mut still = st.sim.config.clone();
+    still.processing.max_radial_speed_mps = 0.0;
+    let refused =
+        serde_json::json!({"station": "eol-1", "radar": still, "walk": {"scan_period_s": 0.1}});
+    let (s, v) = call(
+        &app,
+        "POST",
+        "/v1/sessions",
+        Some("application/json"),
+        serde_json::to_vec(&refused).unwrap(),
+    )
+    .await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::UNPROCESSABLE_ENTITY, "invalid_config"),
+        "{v}"
+    );
+    assert!(
+        v["error"]["message"]
+            .as_str()
+            .unwrap()
+            .contains("max_radial_speed_mps"),
+        "{v}"
+    );
+    let body = serde_json::json!({"station": "eol-1", "radar": st.sim.config, "walk": {"scan_period_s": 0.1}});
+    let (s, v) = call(
+        &app,
+        "POST",
+        "/v1/sessions",
+        Some("application/json"),
+        serde_json::to_vec(&body).unwrap(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::CREATED, "{v}");
+    let id = v["id"].as_str().unwrap().to_string();
+    for k in 0..450u64 {
+        let t = k as f64 / 15.0;
+        let frame = st.sim.simulate(&st.scene_at(t), 1000 + k);
+        let (s, v) = call(
+            &app,
+            "POST",
+            &format!("/v1/sessions/{id}/radar?timestamp={t}"),
+            Some("application/x-npy"),
+            npy::write(&frame.to_npy()),
+        )
+        .await;
+        assert!(
+            s == StatusCode::OK || code(&v) == "fiducial_not_found",
+            "{v}"
+        );
+    }
+    let lsim = common::station_lidar();
+    for j in 0..300u64 {
+        let stamp = j as f64 * 0.1 - 0.03;
+        let (scan, _) = lsim.simulate_sweep(&|t| st.scene_at(t), stamp, 0.1, 5000 + j);
+        let (s, v) = call(
+            &app,
+            "POST",
+            &format!("/v1/sessions/{id}/lidar?timestamp={}", stamp + 0.04),
+            Some("application/x-pcd"),
+            caltag::formats::pcd::write(
+                &scan.cloud.points,
+                None,
+                caltag::formats::pcd::Encoding::Binary,
+            ),
+        )
+        .await;
+        assert!(
+            s == StatusCode::OK || code(&v) == "fiducial_not_found",
+            "{v}"
+        );
+        if s == StatusCode::OK {
+            assert_eq!(
+                v["detail"]["scans"], 1,
+                "a walked scan is detected alone: {v}"
+            );
+        }
+    }
+    let (s, sol) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/solve"),
+        Some("application/json"),
+        br#"{"method": "robust"}"#.to_vec(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{sol}");
+    let truth = Pose2::new(st.truth.x_m, st.truth.y_m, st.truth.yaw_rad);
+    let (terr, yerr) = common::pose_error(&sol, truth);
+    let offset = sol["walk"]["clock_offset_s"].as_f64().unwrap();
+    println!(
+        "30 s walk over HTTP: {} of {} pairs kept, offset {offset:.4} s, {:.2} mm, {yerr:.4}°",
+        sol["walk"]["pairs"],
+        sol["walk"]["paired"],
+        terr * 1e3
+    );
+    // tests/walked_tag.rs's bounds: 8 mm / 0.08°, the offset within 5 ms.
+    assert!(terr < 0.008 && yerr < 0.08, "{terr} m, {yerr}°: {sol}");
+    assert!((offset - 0.04).abs() < 0.005, "{sol}");
+    assert!(sol["walk"]["pairs"].as_u64().unwrap() > 300, "{sol}");
+    assert_eq!(sol["verdict"]["pass"], true, "{sol}");
+}
+
 #[tokio::test]
 async fn run_serves_on_port_zero_and_shuts_down_cleanly() {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};

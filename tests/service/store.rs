@@ -97,6 +97,7 @@ fn new_session(station: &str) -> NewSession {
             pairing: Default::default(),
             tolerances: Default::default(),
             export: Default::default(),
+            walk: None,
         },
     }
 }
