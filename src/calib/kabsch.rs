@@ -319,6 +319,48 @@ pub(crate) mod tests {
         assert_eq!(a.error_to(&b, -1.0).1, 5.0);
     }
 
+    /// A weight is a multiplicity: weights (3, 1, 2, 1, 1) fit as the pairs repeated that often,
+    /// on noisy pairs where the weights move the result.
+    #[test]
+    fn weights_count_as_repeated_pairs() {
+        let e = Extrinsic {
+            x_m: 0.4,
+            y_m: -1.1,
+            yaw_rad: 0.3,
+        };
+        let radar = [[2.0, 1.0], [5.0, -2.0], [8.0, 3.0], [4.0, 4.0], [9.0, -1.0]];
+        let mut pairs = pairs_for(&e, &radar);
+        for (k, p) in pairs.iter_mut().enumerate() {
+            p.lidar[0] += 0.05 * (k as f64 - 2.0);
+            p.lidar[1] -= 0.03 * (k as f64 * k as f64 - 3.0);
+        }
+        let w = [3.0, 1.0, 2.0, 1.0, 1.0];
+        let repeated: Vec<Pair> = pairs
+            .iter()
+            .zip(w)
+            .flat_map(|(p, n)| std::iter::repeat_n(*p, n as usize))
+            .collect();
+        let (a, b) = (
+            kabsch_weighted(&pairs, &w).unwrap(),
+            kabsch(&repeated).unwrap(),
+        );
+        assert!((a.x_m - b.x_m).abs() < 1e-12 && (a.y_m - b.y_m).abs() < 1e-12);
+        assert!((a.yaw_rad - b.yaw_rad).abs() < 1e-12);
+        let u = kabsch(&pairs).unwrap();
+        assert!((u.x_m - a.x_m).abs() > 1e-3, "the weights must matter here");
+    }
+
+    /// Radar positions within a millimetre of each other (mean squared spread under 1e-6 m²)
+    /// leave the rotation undetermined.
+    #[test]
+    fn positions_a_millimetre_apart_are_degenerate() {
+        let radar = [[3.0, 1.0], [3.0008, 1.0], [3.0, 1.0008]];
+        let pairs = pairs_for(&Extrinsic::default(), &radar);
+        assert!(matches!(kabsch(&pairs), Err(CalibError::Degenerate { .. })));
+        let wider = [[3.0, 1.0], [3.002, 1.0], [3.0, 1.002]];
+        assert!(kabsch(&pairs_for(&Extrinsic::default(), &wider)).is_ok());
+    }
+
     #[test]
     fn degenerate_inputs_are_errors() {
         let p = Pair {

@@ -296,6 +296,47 @@ mod tests {
         v
     }
 
+    /// RANSAC's minimal sample: two pairs give the exact SE(2) (any yaw, any quadrant), and
+    /// two radar points under 0.2 m apart give none (their bearing is too uncertain).
+    #[test]
+    fn two_pairs_give_the_exact_transform_unless_too_close() {
+        for yaw in [-2.8, -1.2, 0.0, 0.7, 2.2] {
+            let e = Extrinsic {
+                x_m: 1.5,
+                y_m: -0.7,
+                yaw_rad: yaw,
+            };
+            let (qa, qb) = ([2.0, -1.0], [6.5, 2.5]);
+            let a = Pair {
+                radar: qa,
+                lidar: e.apply(qa),
+            };
+            let b = Pair {
+                radar: qb,
+                lidar: e.apply(qb),
+            };
+            let got = from_two(&a, &b).unwrap();
+            assert!((got.x_m - e.x_m).abs() < 1e-12 && (got.y_m - e.y_m).abs() < 1e-12);
+            assert!(wrap_pi(got.yaw_rad - yaw).abs() < 1e-12, "{yaw}: {got:?}");
+        }
+        let near = |d: f64| {
+            let e = Extrinsic::default();
+            let (qa, qb) = ([3.0, 1.0], [3.0, 1.0 + d]);
+            from_two(
+                &Pair {
+                    radar: qa,
+                    lidar: e.apply(qa),
+                },
+                &Pair {
+                    radar: qb,
+                    lidar: e.apply(qb),
+                },
+            )
+        };
+        assert!(near(0.19).is_none());
+        assert!(near(0.21).is_some());
+    }
+
     #[test]
     fn ransac_rejects_two_of_nine_corrupted_pairs() {
         let truth = Extrinsic {
