@@ -805,3 +805,34 @@ fn a_walked_tag_in_noise_stays_near_the_cramer_rao_bound() {
     // Half a fine Doppler bin (1.9 Hz, 0.012 m/s) is the interpolation's worst case.
     assert!(rmse_v < 0.012, "speed RMSE {rmse_v} m/s");
 }
+
+/// A strong tag's folded harmonic in an absent tag's region: the 380.1 kHz tag's 7th harmonic
+/// image, 7 f_m − f_b = 2652.3 kHz for a tag at 2.5 m, folds about the 2 MHz sample rate to
+/// 652.3 kHz, 32 kHz (9.4 m) into 620.3 kHz's region. Searched alone (one tag's config, no other
+/// tag to blame), the ghost is taken for a tag there; searched with both, the ghost check leaves
+/// 620.3 kHz not found and keeps 380.1 kHz.
+#[test]
+fn a_folded_harmonic_of_a_strong_tag_is_not_taken_for_an_absent_one() {
+    let mut sim = RadarSim::paper();
+    sim.config = with_tags(&sim.config, &[380.1e3, 620.3e3]);
+    let scene = Scene::preset(SceneKind::Open, Target::tag(2.5, 0.3));
+    let frame = sim.simulate(&scene, 9);
+    let cube = cube_from_frame(&frame);
+    let alone = with_tags(&sim.config, &[620.3e3]);
+    let single = TagDetector::new(&alone).unwrap();
+    let ghost = found(single.detect(&cube, &mut single.workspace()).unwrap());
+    println!(
+        "the ghost, searched alone: {:.2} m at {:.1}°",
+        ghost.range_m,
+        ghost.azimuth_rad.to_degrees()
+    );
+    assert!((ghost.range_m - 9.4).abs() < 0.3, "{ghost:?}");
+    let det = TagDetector::new(&sim.config).unwrap();
+    let all = det.detect_all(&cube, &mut det.workspace()).unwrap();
+    let real = found(all[0].clone());
+    assert!(
+        (real.range_m - frame.truth.range_m.unwrap()).abs() < 0.005,
+        "{real:?}"
+    );
+    assert!(matches!(all[1], TagOutcome::NotFound(_)), "{:?}", all[1]);
+}
