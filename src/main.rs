@@ -249,6 +249,8 @@ enum ExperimentKind {
     Resolution,
     /// An uncalibrated radar with and without array self-calibration.
     Array,
+    /// One tag at nine placements, three tags at three, a 30 s walk: accuracy and station time.
+    Procedures,
     All,
 }
 
@@ -781,7 +783,15 @@ fn experiment(
         ExperimentKind::Window => vec!["window"],
         ExperimentKind::Resolution => vec!["resolution"],
         ExperimentKind::Array => vec!["array"],
-        ExperimentKind::All => vec!["clutter", "rotation", "window", "resolution", "array"],
+        ExperimentKind::Procedures => vec!["procedures"],
+        ExperimentKind::All => vec![
+            "clutter",
+            "rotation",
+            "window",
+            "resolution",
+            "array",
+            "procedures",
+        ],
     };
     let total: usize = names
         .iter()

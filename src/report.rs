@@ -235,6 +235,7 @@ pub fn run_and_write(
         "window" => window,
         "resolution" => resolution,
         "array" => array,
+        "procedures" => procedures,
         other => return Err(ReportError::Unknown(other.to_string())),
     };
     std::fs::create_dir_all(out).map_err(|source| ReportError::Io {
@@ -361,6 +362,39 @@ fn window(settings: &Settings, tick: &(dyn Fn() + Sync)) -> Report {
                 ]
             })
             .collect(),
+    };
+    (serde_json::to_string_pretty(&r), md, chart)
+}
+
+/// The procedures: one tag at nine places, three tags at three, a 30 s walk; accuracy and the
+/// time at the station.
+fn procedures(settings: &Settings, tick: &(dyn Fn() + Sync)) -> Report {
+    let r = experiment::procedures(settings, tick);
+    let md = markdown_table(
+        "Procedures at the cluttered station: accuracy and time",
+        "procedure",
+        &r.rows,
+    ) + &format!(
+        "\nTime at the station ({} s to carry a tripod or pick the pole up, {} s to hold a placement \
+         still, a {} s walk): {}.\n",
+        experiment::CARRY_S,
+        experiment::HOLD_S,
+        experiment::WALK_S,
+        r.rows
+            .iter()
+            .zip(&r.station_time_s)
+            .map(|(row, t)| format!("{} {t:.0} s", row.label))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let xs: Vec<f64> = (0..r.rows.len()).map(|k| k as f64).collect();
+    let chart = Chart {
+        title: "Extrinsic error at 10 m by procedure".into(),
+        x_label: "procedure".into(),
+        y_label: "error at 10 m (cm)".into(),
+        categories: Some(r.rows.iter().map(|row| row.label.clone()).collect()),
+        log_x: false,
+        series: vec![series("error at 10 m", &xs, &r.rows, error_at_10m)],
     };
     (serde_json::to_string_pretty(&r), md, chart)
 }

@@ -793,6 +793,7 @@ pub fn ticks(name: &str, settings: &Settings) -> usize {
         "rotation" => 4 * settings.trials,
         "window" | "resolution" => settings.trials,
         "array" => 2 * settings.trials,
+        "procedures" => 3 * settings.trials,
         _ => 0,
     }
 }
@@ -846,4 +847,69 @@ pub fn markdown_table(title: &str, first: &str, rows: &[Summary]) -> String {
         s.push('\n');
     }
     s
+}
+
+/// The station's time model for the procedures (s): carrying a tripod (or the pole) to its next
+/// place and setting it down, and holding a placement still (the 1 s pairing dwell, a radar
+/// frame and a 5-scan LiDAR dwell, with margin).
+pub const CARRY_S: f64 = 10.0;
+pub const HOLD_S: f64 = 3.0;
+/// The walk's length (s).
+pub const WALK_S: f64 = 30.0;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProceduresResult {
+    pub settings: Settings,
+    pub rows: Vec<Summary>,
+    /// Time at the station per procedure, by the model above (s), beside `rows`.
+    pub station_time_s: Vec<f64>,
+}
+
+/// Three ways to collect the pairs at the cluttered station: one tag carried to nine places
+/// (the paper's), three tags at three placements (nine tripod moves, three holds), and the tag
+/// walked for 30 s (the LiDAR clock 40 ms ahead, estimated). Accuracy over `trials` runs each;
+/// time at the station by [`CARRY_S`], [`HOLD_S`] and [`WALK_S`].
+pub fn procedures(settings: &Settings, progress: &(dyn Fn() + Sync)) -> ProceduresResult {
+    let cfg = RadarConfig::paper();
+    let tag = TagDetector::new(&cfg).expect("paper config is valid");
+    let kind = SceneKind::Cluttered;
+    let nine = par_trials(settings, progress, |t| {
+        let seed = seed_for(settings, 6, 0, t);
+        let (caps, truth) = Captures::new(kind, Fiducial::Tag, 0.0, settings, seed);
+        evaluate(&caps.pairs(RadarMethod::Tag(&tag), &truth), &truth, seed)
+    });
+    let three = par_trials(settings, progress, |t| {
+        let seed = seed_for(settings, 6, 1, t);
+        let st = super::several::Station::new(kind, seed);
+        let pairs: Option<Vec<Pair>> = (0..3)
+            .map(|p| st.placement_pairs(p, seed * 100 + p as u64).ok())
+            .collect::<Option<Vec<Vec<Pair>>>>()
+            .map(|v| v.concat());
+        pairs.and_then(|p| evaluate(&p, &st.truth, seed))
+    });
+    let walked = par_trials(settings, progress, |t| {
+        let seed = seed_for(settings, 6, 2, t);
+        let st = super::walk::station(kind, seed);
+        let rec = super::walk::record(&st, 0.04, seed);
+        let (_, pairs) = crate::calib::walk::walk_pairs(
+            &rec.radar,
+            &rec.lidar,
+            &crate::calib::walk::WalkOptions::default(),
+        )
+        .ok()?;
+        evaluate(&pairs, &st.truth, seed)
+    });
+    ProceduresResult {
+        settings: settings.clone(),
+        rows: vec![
+            summarise("1 tag × 9 placements".into(), &nine),
+            summarise("3 tags × 3 placements".into(), &three),
+            summarise("1 tag walked for 30 s".into(), &walked),
+        ],
+        station_time_s: vec![
+            9.0 * (CARRY_S + HOLD_S),
+            9.0 * CARRY_S + 3.0 * HOLD_S,
+            CARRY_S + WALK_S,
+        ],
+    }
 }

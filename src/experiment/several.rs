@@ -113,3 +113,55 @@ impl Station {
         )
     }
 }
+
+/// The tolerance the station's distance match uses (m): radar ≲ 1 cm, LiDAR board centroid
+/// ≲ 2 cm, so 3σ of a distance difference stays below 0.1 m while the layout's distances
+/// differ by metres.
+pub const ASSOCIATION_TOLERANCE_M: f64 = 0.1;
+
+impl Station {
+    /// Placement `p`'s pairs as a station takes them: one radar frame (every tag in one pass),
+    /// a 5-scan LiDAR dwell's boards, the boards told apart by the tags' distances. An error
+    /// says which step failed.
+    pub fn placement_pairs(&self, p: usize, seed: u64) -> Result<Vec<crate::calib::Pair>, String> {
+        use crate::radar::{TagDetector, TagOutcome};
+        let scene = self.scene(p, seed);
+        let det = TagDetector::new(&self.sim.config).map_err(|e| e.to_string())?;
+        let frame = self.sim.simulate(&scene, seed);
+        let radar: Vec<[f64; 2]> = det
+            .detect_all(
+                &crate::sim::radar::cube_from_frame(&frame),
+                &mut det.workspace(),
+            )
+            .map_err(|e| e.to_string())?
+            .into_iter()
+            .enumerate()
+            .map(|(t, o)| match o {
+                TagOutcome::Found(d) => Ok([d.x_m, d.y_m]),
+                TagOutcome::NotFound(n) => Err(format!("placement {p}, tag {t}: {n}")),
+            })
+            .collect::<Result<_, _>>()?;
+        let lidar = Geometry::Station.lidar();
+        let clouds: Vec<crate::lidar::PointCloud> = (0..5)
+            .map(|k| lidar.simulate(&scene, seed * 10 + k).cloud)
+            .collect();
+        let boards: Vec<[f64; 2]> = crate::lidar::detect_boards(
+            &crate::lidar::PointCloud::merge(&clouds),
+            &crate::lidar::LidarConfig::default(),
+            None,
+        )
+        .map_err(|e| format!("placement {p}: {e}"))?
+        .iter()
+        .map(|d| [d.x_m, d.y_m])
+        .collect();
+        let a = crate::calib::associate::by_distances(&radar, &boards, ASSOCIATION_TOLERANCE_M)
+            .map_err(|e| format!("placement {p}: {e}"))?;
+        Ok(a.matches
+            .iter()
+            .map(|m| crate::calib::Pair {
+                radar: radar[m.tag],
+                lidar: boards[m.board],
+            })
+            .collect())
+    }
+}

@@ -3,7 +3,11 @@
 //! experiments.
 
 use crate::calib::Extrinsic;
+use crate::calib::walk::{Timed, board_time_s};
 use crate::experiment::{Geometry, STATION_RADAR_HEIGHT_M};
+use crate::lidar::{LidarConfig, LidarOutcome};
+use crate::radar::{TagDetector, TagOutcome};
+use crate::sim::radar::cube_from_frame;
 use crate::sim::scenes::Mount;
 use crate::sim::{RadarSim, Scene, SceneKind, Target};
 
@@ -85,5 +89,70 @@ impl Station {
         scene.target = Target::tag(q[0], q[1]);
         scene.target_velocity_mps = [c * v[0] - s * v[1], s * v[0] + c * v[1]];
         scene
+    }
+}
+
+/// The LiDAR's scan period (s): 10 Hz.
+pub const SCAN_PERIOD_S: f64 = 0.1;
+
+/// A walk's detections, each sensor's with its stamps.
+pub struct Recorded {
+    pub radar: Vec<Timed>,
+    pub lidar: Vec<Timed>,
+    /// Radar frames and LiDAR scans taken.
+    pub frames: usize,
+    pub scans: usize,
+}
+
+/// 30 s of the walk: a radar frame every 1/15 s (stamped at its middle), a LiDAR scan every
+/// 0.1 s stamped on a clock `lidar_clock_lead_s` ahead, each scan detected alone with default
+/// settings at the time its sweep passed the board; `seed` picks the noise.
+pub fn record(st: &Station, lidar_clock_lead_s: f64, seed: u64) -> Recorded {
+    let base = seed.wrapping_mul(100_003);
+    let det = TagDetector::new(&st.sim.config).expect("the station's radar config is valid");
+    let mut ws = det.workspace();
+    let frames = 450;
+    let radar = (0..frames)
+        .filter_map(|k| {
+            let t = k as f64 / 15.0;
+            let frame = st.sim.simulate(&st.scene_at(t), base + 1000 + k as u64);
+            match det.detect(&cube_from_frame(&frame), &mut ws) {
+                Ok(TagOutcome::Found(d)) => Some(Timed {
+                    t_s: t,
+                    xy_m: [d.x_m, d.y_m],
+                }),
+                _ => None,
+            }
+        })
+        .collect();
+    let lidar_sim = Geometry::Station.lidar();
+    let cfg = LidarConfig::default();
+    let scans = 300;
+    let lidar = (0..scans)
+        .filter_map(|j| {
+            let stamp = j as f64 * SCAN_PERIOD_S - 0.03;
+            let (scan, _) = lidar_sim.simulate_sweep(
+                &|t| st.scene_at(t),
+                stamp,
+                SCAN_PERIOD_S,
+                5000 + j as u64,
+            );
+            match crate::lidar::detect(&scan.cloud, &cfg) {
+                LidarOutcome::Found(d) => {
+                    let xy = [d.x_m, d.y_m];
+                    Some(Timed {
+                        t_s: board_time_s(stamp + lidar_clock_lead_s, xy, SCAN_PERIOD_S),
+                        xy_m: xy,
+                    })
+                }
+                LidarOutcome::NotFound(_) => None,
+            }
+        })
+        .collect();
+    Recorded {
+        radar,
+        lidar,
+        frames,
+        scans,
     }
 }
