@@ -323,6 +323,99 @@ async fn three_tags_walked_to_three_stops_over_zenoh_pair_by_stillness() {
     run.server.stop().await;
 }
 
+/// A vehicle over Zenoh with the tag walked for 30 s: each sample's attachment carries its own
+/// clock's timestamp (the LiDAR's 40 ms ahead), the session pairs the walk by time and solves
+/// as over HTTP (tests/service/http.rs's walked session).
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_walked_tag_calibrates_a_session_over_zenoh() {
+    use caltag::experiment::walk::{SCAN_PERIOD_S, station};
+    let run = start("walk", 64).await;
+    let z = &run.client;
+    let st = station(SceneKind::Indoor, 31);
+    let created = query(
+        z,
+        "caltag/eol-4/walk-1/create",
+        Some(
+            serde_json::to_vec(&serde_json::json!({
+                "radar": st.sim.config,
+                "walk": {"scan_period_s": SCAN_PERIOD_S},
+            }))
+            .unwrap(),
+        ),
+    )
+    .await
+    .unwrap();
+    assert_eq!(json(&created)["id"], "walk-1");
+    let detections = z
+        .declare_subscriber("caltag/eol-4/walk-1/detection/*")
+        .await
+        .unwrap();
+    let at = |t: f64| serde_json::to_vec(&serde_json::json!({ "timestamp": t })).unwrap();
+    let lsim = common::station_lidar();
+    // Interleaved as they stream: three radar frames per two scans.
+    let mut sent = 0;
+    for k in 0..150u64 {
+        for f in 0..3 {
+            let i = 3 * k + f;
+            let t = i as f64 / 15.0;
+            let frame = st.sim.simulate(&st.scene_at(t), 1000 + i);
+            z.put("caltag/eol-4/walk-1/radar", npy::write(&frame.to_npy()))
+                .attachment(at(t))
+                .congestion_control(CongestionControl::Block)
+                .await
+                .unwrap();
+            sent += 1;
+        }
+        for g in 0..2 {
+            let j = 2 * k + g;
+            let stamp = j as f64 * SCAN_PERIOD_S - 0.03;
+            let (scan, _) =
+                lsim.simulate_sweep(&|t| st.scene_at(t), stamp, SCAN_PERIOD_S, 5000 + j);
+            let msg = cdr::cloud_message(&scan.cloud.points, None, 16, false);
+            z.put(
+                "caltag/eol-4/walk-1/lidar",
+                cdr::encode_pointcloud2(&msg, false),
+            )
+            .attachment(at(stamp + 0.04))
+            .congestion_control(CongestionControl::Block)
+            .await
+            .unwrap();
+            sent += 1;
+        }
+        // Keep the queue short: every sample answered before the next batch.
+        while sent > 0 {
+            tokio::time::timeout(Duration::from_secs(120), detections.recv_async())
+                .await
+                .expect("a detection is published for every upload")
+                .unwrap();
+            sent -= 1;
+        }
+    }
+    let sol = json(
+        &query(
+            z,
+            "caltag/eol-4/walk-1/solve",
+            Some(br#"{"method": "robust"}"#.to_vec()),
+        )
+        .await
+        .unwrap(),
+    );
+    let truth = Pose2::new(st.truth.x_m, st.truth.y_m, st.truth.yaw_rad);
+    let (terr, yerr) = common::pose_error(&sol, truth);
+    let offset = sol["walk"]["clock_offset_s"].as_f64().unwrap();
+    println!(
+        "30 s walk over Zenoh: {} of {} pairs kept, offset {offset:.4} s, {:.2} mm, {yerr:.4}°",
+        sol["walk"]["pairs"],
+        sol["walk"]["paired"],
+        terr * 1e3
+    );
+    // tests/walked_tag.rs's bounds: 8 mm / 0.08°, the offset within 5 ms.
+    assert!(terr < 0.008 && yerr < 0.08, "{terr} m, {yerr}°: {sol}");
+    assert!((offset - 0.04).abs() < 0.005, "{sol}");
+    run.client.close().await.unwrap();
+    run.server.stop().await;
+}
+
 /// A flood the worker cannot keep up with, made certain rather than left to the machine's
 /// speed: the store (PostgreSQL) has its detections table locked by the test while the frames
 /// arrive, so the worker stalls on its first frame's write and the queue keeps only the newest
