@@ -8,7 +8,8 @@
 //! - [`lidar`]: point clouds → the fiducial (floor removal, rings, surface segments, the board).
 //! - [`calib`]: radar/LiDAR pairs → the extrinsic (Kabsch, RANSAC, weighted refinement) and the
 //!   paper's evaluation protocol; with the radar's array responses, the receivers' gains and
-//!   phases too (`calib::array`).
+//!   phases too (`calib::array`); which board is which of several tags (`calib::associate`);
+//!   a walked tag's pairs by time (`calib::walk`).
 //! - [`experiment`]: the paper's experiments on the simulator.
 //!
 //! Feature `service`, each layer using only those above it in this list:
