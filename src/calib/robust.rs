@@ -358,6 +358,36 @@ mod tests {
         assert!((c.extrinsic.x_m - 0.3).abs() < 1e-9 && (c.extrinsic.yaw_rad - 0.4).abs() < 1e-9);
     }
 
+    /// Over 60 pairs (a walk's hundreds) the hypotheses are seeded draws, not every pair of
+    /// pairs: 80 pairs with 8 corrupted by a metre, the 72 good ones found exactly.
+    #[test]
+    fn ransac_over_many_pairs_draws_its_hypotheses() {
+        let truth = Extrinsic {
+            x_m: -0.6,
+            y_m: 0.9,
+            yaw_rad: -1.1,
+        };
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let mut pairs: Vec<Pair> = (0..80)
+            .map(|_| {
+                let q = [rng.random_range(2.0..12.0), rng.random_range(-5.0..5.0)];
+                Pair {
+                    radar: q,
+                    lidar: truth.apply(q),
+                }
+            })
+            .collect();
+        let bad: Vec<usize> = (0..8).map(|k| 3 + 9 * k).collect();
+        for &k in &bad {
+            pairs[k].lidar[k % 2] += 1.0;
+        }
+        let c = ransac(&pairs, 0.1, 3).unwrap();
+        let good: Vec<usize> = (0..80).filter(|k| !bad.contains(k)).collect();
+        assert_eq!(c.inliers, good);
+        assert!((c.extrinsic.x_m - truth.x_m).abs() < 1e-9);
+        assert!(wrap_pi(c.extrinsic.yaw_rad - truth.yaw_rad).abs() < 1e-9);
+    }
+
     #[test]
     fn refinement_covariance_matches_the_spread_of_solutions() {
         let truth = Extrinsic {
