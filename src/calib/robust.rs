@@ -356,6 +356,20 @@ mod tests {
         let c = ransac(&pairs, 0.1, 1).unwrap();
         assert_eq!(c.inliers, vec![0, 1, 3, 4, 5, 7, 8]);
         assert!((c.extrinsic.x_m - 0.3).abs() < 1e-9 && (c.extrinsic.yaw_rad - 0.4).abs() < 1e-9);
+        // The first hypotheses tried are the corrupted ones: a larger consensus must replace
+        // them.
+        let mut first_bad: Vec<Pair> = positions()
+            .iter()
+            .map(|&q| Pair {
+                radar: q,
+                lidar: truth.apply(q),
+            })
+            .collect();
+        first_bad[0].lidar[0] += 1.0;
+        first_bad[1].lidar[1] -= 1.0;
+        let c = ransac(&first_bad, 0.1, 1).unwrap();
+        assert_eq!(c.inliers, vec![2, 3, 4, 5, 6, 7, 8]);
+        assert!((c.extrinsic.y_m + 0.2).abs() < 1e-9 && (c.extrinsic.yaw_rad - 0.4).abs() < 1e-9);
     }
 
     /// Over 60 pairs (a walk's hundreds) the hypotheses are seeded draws, not every pair of
