@@ -372,6 +372,48 @@ mod tests {
         assert!((c.extrinsic.y_m + 0.2).abs() < 1e-9 && (c.extrinsic.yaw_rad - 0.4).abs() < 1e-9);
     }
 
+    /// Two consensuses of four pairs each, one exact and one 1 mm noisy under another
+    /// transform, the noisy one listed first: the one with the smaller inlier error is kept.
+    #[test]
+    fn a_tie_between_consensuses_goes_to_the_smaller_error() {
+        let a = Extrinsic {
+            x_m: 0.2,
+            y_m: -0.1,
+            yaw_rad: 0.3,
+        };
+        let b = Extrinsic {
+            x_m: -2.0,
+            y_m: 3.0,
+            yaw_rad: -1.0,
+        };
+        let spots = [[3.0, -2.0], [6.0, 2.5], [9.0, -1.0], [4.5, 4.0]];
+        let noisy = [[0.001, -0.0007], [-0.0008, 0.001], [0.0007, 0.0008], [-0.001, -0.0007]];
+        let mut pairs: Vec<Pair> = spots
+            .iter()
+            .zip(noisy)
+            .map(|(&q, d)| {
+                let l = b.apply(q);
+                Pair {
+                    radar: q,
+                    lidar: [l[0] + d[0], l[1] + d[1]],
+                }
+            })
+            .collect();
+        pairs.extend(spots.iter().map(|&q| {
+            let q = [q[0] + 1.5, -q[1]];
+            Pair {
+                radar: q,
+                lidar: a.apply(q),
+            }
+        }));
+        let c = ransac(&pairs, 0.1, 1).unwrap();
+        assert_eq!(c.inliers, vec![4, 5, 6, 7]);
+        assert!(
+            (c.extrinsic.x_m - a.x_m).abs() < 1e-9
+                && (c.extrinsic.yaw_rad - a.yaw_rad).abs() < 1e-9
+        );
+    }
+
     /// Over 60 pairs (a walk's hundreds) the hypotheses are seeded draws, not every pair of
     /// pairs: 80 pairs with 8 corrupted by a metre, the 72 good ones found exactly.
     #[test]
