@@ -449,19 +449,16 @@ mod tests {
         assert!(wrap_pi(c.extrinsic.yaw_rad - truth.yaw_rad).abs() < 1e-9);
     }
 
-    #[test]
-    fn refinement_covariance_matches_the_spread_of_solutions() {
+    /// Refines 400 seeded noisy sets of `positions()` (radar noise in range and azimuth, LiDAR
+    /// noise isotropic where `noise` has any) and asserts each parameter's spread is within
+    /// 30 % of the predicted standard deviation.
+    fn assert_covariance_matches_spread(noise: &NoiseModel, seed: u64) {
         let truth = Extrinsic {
             x_m: 0.5,
             y_m: 0.1,
             yaw_rad: -0.2,
         };
-        let noise = NoiseModel {
-            sigma_range_m: 0.01,
-            sigma_azimuth_rad: 0.5f64.to_radians(),
-            sigma_lidar_m: 0.0,
-        };
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
         let trials = 400;
         let mut sols = Vec::new();
         let mut predicted = None;
@@ -472,14 +469,20 @@ mod tests {
                     let (r, a) = (q[0].hypot(q[1]), q[1].atan2(q[0]));
                     let rn = r + noise.sigma_range_m * rng.sample::<f64, _>(StandardNormal);
                     let an = a + noise.sigma_azimuth_rad * rng.sample::<f64, _>(StandardNormal);
+                    let mut lidar = truth.apply(q);
+                    if noise.sigma_lidar_m > 0.0 {
+                        for v in &mut lidar {
+                            *v += noise.sigma_lidar_m * rng.sample::<f64, _>(StandardNormal);
+                        }
+                    }
                     Pair {
                         radar: [rn * an.cos(), rn * an.sin()],
-                        lidar: truth.apply(q),
+                        lidar,
                     }
                 })
                 .collect();
             let start = kabsch(&pairs).unwrap();
-            let r = refine_weighted(&pairs, &start, &noise, false).unwrap();
+            let r = refine_weighted(&pairs, &start, noise, false).unwrap();
             predicted = Some(r.covariance.clone());
             sols.push([r.extrinsic.x_m, r.extrinsic.y_m, r.extrinsic.yaw_rad]);
         }
@@ -495,57 +498,31 @@ mod tests {
         }
     }
 
+    #[test]
+    fn refinement_covariance_matches_the_spread_of_solutions() {
+        assert_covariance_matches_spread(
+            &NoiseModel {
+                sigma_range_m: 0.01,
+                sigma_azimuth_rad: 0.5f64.to_radians(),
+                sigma_lidar_m: 0.0,
+            },
+            3,
+        );
+    }
+
     /// With the LiDAR's error dominant (3 cm isotropic against a 0.1° radar azimuth), the
     /// polar weights carry it as σ_r² + σ_l² in range and σ_a² + σ_l²/r² in azimuth: the
     /// predicted standard deviations still match the spread of 400 seeded solutions within 30 %.
     #[test]
     fn refinement_covariance_carries_the_lidar_error() {
-        let truth = Extrinsic {
-            x_m: 0.5,
-            y_m: 0.1,
-            yaw_rad: -0.2,
-        };
-        let noise = NoiseModel {
-            sigma_range_m: 0.002,
-            sigma_azimuth_rad: 0.1f64.to_radians(),
-            sigma_lidar_m: 0.03,
-        };
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(4);
-        let trials = 400;
-        let mut sols = Vec::new();
-        let mut predicted = None;
-        for _ in 0..trials {
-            let pairs: Vec<Pair> = positions()
-                .iter()
-                .map(|&q| {
-                    let (r, a) = (q[0].hypot(q[1]), q[1].atan2(q[0]));
-                    let rn = r + noise.sigma_range_m * rng.sample::<f64, _>(StandardNormal);
-                    let an = a + noise.sigma_azimuth_rad * rng.sample::<f64, _>(StandardNormal);
-                    let l = truth.apply(q);
-                    Pair {
-                        radar: [rn * an.cos(), rn * an.sin()],
-                        lidar: [
-                            l[0] + noise.sigma_lidar_m * rng.sample::<f64, _>(StandardNormal),
-                            l[1] + noise.sigma_lidar_m * rng.sample::<f64, _>(StandardNormal),
-                        ],
-                    }
-                })
-                .collect();
-            let start = kabsch(&pairs).unwrap();
-            let r = refine_weighted(&pairs, &start, &noise, false).unwrap();
-            predicted = Some(r.covariance.clone());
-            sols.push([r.extrinsic.x_m, r.extrinsic.y_m, r.extrinsic.yaw_rad]);
-        }
-        let cov = predicted.unwrap();
-        for k in 0..3 {
-            let mean = sols.iter().map(|s| s[k]).sum::<f64>() / trials as f64;
-            let var = sols.iter().map(|s| (s[k] - mean).powi(2)).sum::<f64>() / (trials - 1) as f64;
-            let ratio = (var / cov[k][k]).sqrt();
-            assert!(
-                (0.7..1.3).contains(&ratio),
-                "parameter {k}: empirical/predicted std {ratio}"
-            );
-        }
+        assert_covariance_matches_spread(
+            &NoiseModel {
+                sigma_range_m: 0.002,
+                sigma_azimuth_rad: 0.1f64.to_radians(),
+                sigma_lidar_m: 0.03,
+            },
+            4,
+        );
     }
 
     #[test]
