@@ -666,7 +666,7 @@ pub(crate) fn attribute_losses(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::lidar::LidarOutcome;
     use crate::radar::TagOutcome;
@@ -701,7 +701,12 @@ mod tests {
 
     /// A LiDAR detection of the board at (x, y) made on `scans` merged scans.
     fn lidar_found(x_m: f64, y_m: f64, scans: usize) -> DetectionDetail {
-        DetectionDetail::Lidar(LidarOutcome::Found(crate::lidar::LidarDetection {
+        DetectionDetail::Lidar(LidarOutcome::Found(board_at(x_m, y_m, scans)))
+    }
+
+    /// A board found at (x, y) on `scans` merged scans, as the LiDAR detector reports one.
+    pub(crate) fn board_at(x_m: f64, y_m: f64, scans: usize) -> crate::lidar::LidarDetection {
+        crate::lidar::LidarDetection {
             x_m,
             y_m,
             z_m: 0.0,
@@ -721,7 +726,7 @@ mod tests {
                 normal: [0.0, 0.0, 1.0],
                 d: 1.5,
             },
-        }))
+        }
     }
 
     /// A walk over `places`: `still_s` at each, `move_s` carrying the tag to the next, radar at

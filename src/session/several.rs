@@ -778,27 +778,7 @@ mod tests {
     }
 
     fn board(xy: [f64; 2]) -> LidarDetection {
-        LidarDetection {
-            x_m: xy[0],
-            y_m: xy[1],
-            z_m: 0.0,
-            z_determined: true,
-            height_above_floor_m: 1.0,
-            points: 40,
-            points_per_scan: 40.0,
-            scans: 1,
-            rings: 3,
-            cluster_points: 60,
-            spread_m: [0.01, 0.05],
-            extent_m: 0.2,
-            curvature_per_m: None,
-            candidates: 3,
-            verdict: crate::lidar::fiducial::LidarVerdict::Good,
-            floor: crate::lidar::bev::Plane {
-                normal: [0.0, 0.0, 1.0],
-                d: 1.5,
-            },
-        }
+        crate::session::pairing::tests::board_at(xy[0], xy[1], 1)
     }
 
     fn record(
