@@ -485,6 +485,46 @@ paths:
       security:
       - {}
       - station_token: []
+  /v1/sessions/{id}/coverage:
+    get:
+      tags:
+      - live
+      operationId: coverage
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          description: Correspondences per sector and where to place the tag next (radar frame)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/Coverage'
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Another station's session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
   /v1/sessions/{id}/detections:
     get:
       tags:
@@ -532,6 +572,115 @@ paths:
                 $ref: '#/components/schemas/ErrorBody'
         '404':
           description: Unknown session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/detections/{n}/map:
+    get:
+      tags:
+      - live
+      description: 'The range–Doppler region a radar detection was searched in, pooled to at most 64 × 64 cells (JSON under 64 KB), with the search outline and the harmonics found: what the dashboard draws.'
+      operationId: region_map
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      - name: n
+        in: path
+        description: The radar detection's id
+        required: true
+        schema:
+          type: integer
+          format: int64
+      - name: tag
+        in: query
+        description: The tag's index in the radar config; 0 (the only one with one tag) when absent.
+        required: false
+        schema:
+          type: integer
+          maximum: 5
+          minimum: 0
+      responses:
+        '200':
+          description: The tag's map
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/RegionMap'
+        '400':
+          description: Malformed path or query
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Another station's session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session, no such detection, or one without a map (a LiDAR scan, a lost sample, a tag the config does not have)
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+      security:
+      - {}
+      - station_token: []
+  /v1/sessions/{id}/events:
+    get:
+      tags:
+      - live
+      description: 'Server-sent events (`text/event-stream`), one per change of the session once it is durable: `detection` (a frame or scan stored, found or not; `detection_id`, `sensor`), `correspondence` (one excluded, re-included or dropped), `solution` (a solve stored). Each event''s data is a `SessionEvent` whose `kind` is the event''s name; fetch what changed through the other routes. The first event, `ready`, says the subscription is in place. `resync` means notices were missed (the client fell behind): reload everything. Only this replica''s changes are sent. The stream ends when the service stops.'
+      operationId: events
+      parameters:
+      - name: id
+        in: path
+        description: Session id
+        required: true
+        schema:
+          type: string
+      responses:
+        '200':
+          description: The event stream
+          content:
+            text/event-stream:
+              schema:
+                $ref: '#/components/schemas/StreamEvent'
+        '401':
+          description: Missing or unknown token
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '403':
+          description: Another station's session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '404':
+          description: Unknown session
+          content:
+            application/json:
+              schema:
+                $ref: '#/components/schemas/ErrorBody'
+        '503':
+          description: '`unavailable`: too many open streams'
           content:
             application/json:
               schema:
@@ -1432,6 +1581,31 @@ components:
           - number
           - 'null'
           format: double
+    Coverage:
+      type: object
+      description: |-
+        The field of view's nine sectors with the usable correspondences in each, and the one to
+        fill next.
+      required:
+      - sectors
+      - positions
+      properties:
+        sectors:
+          type: array
+          items:
+            $ref: '#/components/schemas/Sector'
+          description: Near, mid, far (thirds of `solver.max_range_m`) by right, centre, left (beyond ±20°).
+        next:
+          oneOf:
+          - $ref: '#/components/schemas/Sector'
+            description: |-
+              The emptiest sector (the first of equals in the order near, mid, far; right, centre,
+              left), where the tag should stand next; `None` once every sector holds two.
+          - type: 'null'
+        positions:
+          type: integer
+          description: Usable correspondences (radar side found, not excluded), over all tags.
+          minimum: 0
     CreateSession:
       type: object
       description: A session as a station asks for it.
@@ -1655,6 +1829,14 @@ components:
           type: string
           description: 'For a person: what is wrong and, where it helps, what to do.'
         detail: {}
+    EventKind:
+      type: string
+      enum:
+      - detection
+      - correspondence
+      - solution
+      - ready
+      - resync
     ExportConfig:
       type: object
       description: The frames an export names, and the one coordinate the calibration cannot see.
@@ -2317,6 +2499,26 @@ components:
       type: string
       enum:
       - queue_full
+    MapMark:
+      type: object
+      required:
+      - harmonic
+      - beat_hz
+      - doppler_hz
+      - power_db
+      properties:
+        harmonic:
+          type: string
+          description: '`upper` or `lower`.'
+        beat_hz:
+          type: number
+          format: double
+        doppler_hz:
+          type: number
+          format: double
+        power_db:
+          type: number
+          format: double
     Matched:
       type: object
       description: How a board was matched with a tag, when several tags stand in view.
@@ -2719,6 +2921,65 @@ components:
           items:
             $ref: '#/components/schemas/TagOutcome'
       additionalProperties: false
+    RegionMap:
+      type: object
+      required:
+      - tag
+      - modulation_hz
+      - beat_hz
+      - range_m
+      - doppler_hz
+      - power_db
+      - search
+      - harmonics
+      properties:
+        tag:
+          type: integer
+          description: The tag's index in the radar config.
+          minimum: 0
+        modulation_hz:
+          type: number
+          format: double
+        beat_hz:
+          type: array
+          items:
+            type: number
+            format: double
+          description: |-
+            Each row's beat frequency (Hz), ascending: both harmonics' bands of the tag (a pooled
+            row's is its bins' mean).
+        range_m:
+          type: array
+          items:
+            type: number
+            format: double
+          description: |-
+            The tag range a row's beat would mean were it the upper harmonic, (f_b − f_m) in metres
+            (the lower harmonic's band reads negative for real sampling).
+        doppler_hz:
+          type: array
+          items:
+            type: number
+            format: double
+          description: Each column's Doppler frequency (Hz), ascending over [−1/(2T_r), 1/(2T_r)).
+        power_db:
+          type: array
+          items:
+            type: array
+            items:
+              type: number
+              format: float
+          description: |-
+            Power summed over antennas in dB above the map's median, `[row][column]`, 0.1 dB steps;
+            a pooled cell is its cells' maximum.
+        search:
+          $ref: '#/components/schemas/SearchOutline'
+          description: Where the upper harmonic was searched.
+        harmonics:
+          type: array
+          items:
+            $ref: '#/components/schemas/MapMark'
+          description: The harmonics found (none when the tag was not found).
     Roi:
       type: object
       description: Optional region of interest in the LiDAR frame.
@@ -2760,6 +3021,73 @@ components:
       enum:
       - real
       - complex
+    SearchOutline:
+      type: object
+      required:
+      - beat_hz
+      - doppler_hz
+      properties:
+        beat_hz:
+          type: array
+          items:
+            type: number
+            format: double
+          description: 'Beat frequencies searched for the upper harmonic (Hz): [low, high].'
+        doppler_hz:
+          type: array
+          items:
+            type: array
+            items:
+              type: number
+              format: double
+          description: |-
+            Doppler intervals searched (Hz), each [low, high], ascending: the tag's lane less the
+            clutter band around zero.
+    Sector:
+      type: object
+      description: |-
+        One of the nine parts of the field of view the guidance counts positions in: near, mid and
+        far (thirds of the farthest range) by right, centre and left (beyond ±20°).
+      required:
+      - label
+      - band
+      - side
+      - range_m
+      - azimuth_rad
+      - count
+      - centre_xy_m
+      properties:
+        label:
+          type: string
+          description: e.g. "far left (10–15+ m, azimuth > 20°)".
+        band:
+          type: string
+          description: '`near`, `mid` or `far`.'
+        side:
+          type: string
+          description: '`right`, `centre` or `left`.'
+        range_m:
+          type: array
+          items:
+            type: number
+            format: double
+          description: '[nearest, farthest] range (m); the far band''s upper end is the farthest range.'
+        azimuth_rad:
+          type: array
+          items:
+            type: number
+            format: double
+          description: '[from, to] azimuth (rad), ±π/2 at the open sides.'
+        count:
+          type: integer
+          description: Radar positions inside.
+          minimum: 0
+        centre_xy_m:
+          type: array
+          items:
+            type: number
+            format: double
+          description: 'Where to stand a tag in it: the middle of its range and azimuth, radar frame (m).'
     Sensor:
       type: string
       enum:
@@ -2812,6 +3140,23 @@ components:
             description: |-
               A tag walked through the view instead of held still at positions: uploads are paired
               by their timestamps (see `calib::walk`).
+          - type: 'null'
+    SessionEvent:
+      type: object
+      required:
+      - kind
+      properties:
+        kind:
+          $ref: '#/components/schemas/EventKind'
+        detection_id:
+          type:
+          - integer
+          - 'null'
+          format: int64
+          description: The stored detection (`detection` notices).
+        sensor:
+          oneOf:
+          - $ref: '#/components/schemas/Sensor'
           - type: 'null'
     SessionPage:
       type: object
@@ -3110,6 +3455,22 @@ components:
         status:
           type: string
           description: '`ok` (alive) or `ready` (the store answers).'
+    StreamEvent:
+      type: object
+      description: |-
+        One server-sent event as it crosses the wire (the document's schema of the stream's
+        messages; the stream writes these two fields itself).
+      required:
+      - event
+      - data
+      properties:
+        event:
+          $ref: '#/components/schemas/EventKind'
+          description: The event's name.
+        data:
+          type: string
+          description: A `SessionEvent` as JSON, whose `kind` is `event`.
+          contentMediaType: application/json
     TagConfig:
       type: object
       required:
@@ -3568,5 +3929,7 @@ tags:
   description: Radar/LiDAR pairs by position
 - name: solve
   description: Extrinsic solutions and their exports
+- name: live
+  description: 'What the station dashboard (`/ui`) watches: change events, region maps, coverage'
 - name: operations
   description: Health, readiness, metrics

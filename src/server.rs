@@ -51,6 +51,11 @@ pub async fn run(
         None
     };
     tracing::info!(addr = %listener.local_addr()?, data = %config.data_dir.display(), zenoh = config.zenoh.enabled, "caltag serving");
+    let streams = manager.clone();
+    let shutdown = async move {
+        shutdown.await;
+        streams.end_streams();
+    };
     serve(listener, app(state), &config, shutdown).await;
     if let Some(z) = zenoh {
         z.close().await;

@@ -48,6 +48,9 @@ fn the_document_is_openapi_3_1_and_lists_every_route() {
         ("/v1/sessions/{id}/extrinsics/tf", &["get"]),
         ("/v1/sessions/{id}/extrinsics/tf-params", &["get"]),
         ("/v1/sessions/{id}/extrinsics/autoware", &["get"]),
+        ("/v1/sessions/{id}/events", &["get"]),
+        ("/v1/sessions/{id}/detections/{n}/map", &["get"]),
+        ("/v1/sessions/{id}/coverage", &["get"]),
     ] {
         let item = paths
             .get(route)
@@ -70,7 +73,7 @@ fn the_document_is_openapi_3_1_and_lists_every_route() {
     }
     assert_eq!(
         paths.len(),
-        17,
+        20,
         "a route in the document is not in this list"
     );
     let schemas = doc["components"]["schemas"].as_object().unwrap();
@@ -131,7 +134,8 @@ async fn the_router_serves_exactly_the_documented_operations() {
     for (template, item) in doc["paths"].as_object().unwrap() {
         let path = template
             .replace("{id}", "nosuchsession")
-            .replace("{k}", "1");
+            .replace("{k}", "1")
+            .replace("{n}", "1");
         for m in all {
             let (status, body) = call(&m.to_uppercase(), path.clone()).await;
             let text = String::from_utf8_lossy(&body);

@@ -836,3 +836,115 @@ fn a_folded_harmonic_of_a_strong_tag_is_not_taken_for_an_absent_one() {
     );
     assert!(matches!(all[1], TagOutcome::NotFound(_)), "{:?}", all[1]);
 }
+
+/// The dashboard's picture of a frame: the brightest searched cell is where the detector put
+/// the upper harmonic, the lower one sits on its mirror, zero Doppler lies outside the search,
+/// and the whole stays under the 64 KB a stored detection may spend on it.
+#[test]
+fn the_region_map_shows_the_harmonics_found_inside_the_search_outline() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        let mut sim = RadarSim::paper();
+        sim.config.sampling = sampling;
+        let det = TagDetector::new(&sim.config).unwrap();
+        let mut ws = det.workspace();
+        let frame = sim.simulate(
+            &Scene::preset(SceneKind::Cluttered, Target::tag(7.0, -1.0)),
+            3,
+        );
+        let cube = cube_from_frame(&frame);
+        let outcome = det.detect(&cube, &mut ws).unwrap();
+        let d = match &outcome {
+            TagOutcome::Found(d) => d.clone(),
+            TagOutcome::NotFound(n) => panic!("{sampling:?}: {n}"),
+        };
+        let map = det.region_map(&mut ws, 0, &outcome);
+        let json = serde_json::to_vec(&map).unwrap();
+        assert!(json.len() <= 64 * 1024, "{} bytes", json.len());
+        let (rows, cols) = (map.beat_hz.len(), map.doppler_hz.len());
+        assert!(
+            rows > 4 && rows <= 64 && cols > 4 && cols <= 64,
+            "{rows} × {cols}"
+        );
+        assert_eq!(map.power_db.len(), rows);
+        assert!(map.power_db.iter().all(|r| r.len() == cols));
+        assert!(map.doppler_hz.windows(2).all(|w| w[0] < w[1]));
+        assert!(map.beat_hz.windows(2).all(|w| w[0] < w[1]));
+        // Brightest cell of the searched part of the map.
+        let searched = |r: usize, k: usize| {
+            let b = map.beat_hz[r];
+            let f = map.doppler_hz[k];
+            b >= map.search.beat_hz[0]
+                && b <= map.search.beat_hz[1]
+                && map.search.doppler_hz.iter().any(|i| f >= i[0] && f <= i[1])
+        };
+        let mut best = (0, 0, f32::MIN);
+        for r in 0..rows {
+            for k in 0..cols {
+                if searched(r, k) && map.power_db[r][k] > best.2 {
+                    best = (r, k, map.power_db[r][k]);
+                }
+            }
+        }
+        let nearest = |axis: &[f64], v: f64| {
+            (0..axis.len())
+                .min_by(|&a, &b| (axis[a] - v).abs().total_cmp(&(axis[b] - v).abs()))
+                .unwrap()
+        };
+        let upper = &map.harmonics[0];
+        assert_eq!(upper.harmonic, "upper");
+        assert_eq!(upper.beat_hz, d.upper_cell.beat_hz);
+        // One pooled cell either way: pooling by maximum moves a peak by at most that.
+        let (ur, uk) = (
+            nearest(&map.beat_hz, upper.beat_hz),
+            nearest(&map.doppler_hz, upper.doppler_hz),
+        );
+        assert!(
+            best.0.abs_diff(ur) <= 1 && best.1.abs_diff(uk) <= 1,
+            "{sampling:?}: brightest searched cell {best:?}, upper at row {ur} col {uk}"
+        );
+        // The tag's range is the upper harmonic's row read as a range.
+        assert!(
+            (map.range_m[ur] - d.range_m).abs() < 0.5,
+            "{sampling:?}: row range {} vs {}",
+            map.range_m[ur],
+            d.range_m
+        );
+        let lower = map
+            .harmonics
+            .iter()
+            .find(|m| m.harmonic == "lower")
+            .unwrap();
+        let expected_lower = match sampling {
+            Sampling::Real => 2.0 * d.modulation_hz - upper.beat_hz,
+            Sampling::Complex => upper.beat_hz - 2.0 * d.modulation_hz,
+        };
+        let df = sim.config.sample_rate_hz / sim.config.processing.range_fft_size as f64;
+        assert!(
+            (lower.beat_hz - expected_lower).abs() < 3.0 * df,
+            "{sampling:?}: lower at {} Hz, expected {expected_lower}",
+            lower.beat_hz
+        );
+        assert!(
+            map.beat_hz.first().unwrap() <= &lower.beat_hz
+                && map.beat_hz.last().unwrap() >= &lower.beat_hz,
+            "the lower harmonic's band is in the map"
+        );
+        // Zero Doppler (where anything static would be) is never searched, and the upper
+        // harmonic stands above the map's noise by at least the detection threshold.
+        assert!(
+            !map.search
+                .doppler_hz
+                .iter()
+                .any(|i| i[0] <= 0.0 && i[1] >= 0.0)
+        );
+        assert!(
+            upper.power_db >= sim.config.processing.detection_threshold_db,
+            "{sampling:?}: upper at {} dB above the median",
+            upper.power_db
+        );
+        // Without a tag, nothing is marked.
+        let empty = sim.simulate(&Scene::preset(SceneKind::Cluttered, Target::None), 4);
+        let none = det.detect(&cube_from_frame(&empty), &mut ws).unwrap();
+        assert!(det.region_map(&mut ws, 0, &none).harmonics.is_empty());
+    }
+}

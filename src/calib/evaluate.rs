@@ -4,6 +4,7 @@ use super::kabsch::{CalibError, Pair, check_pairs, kabsch, residuals, rmse};
 use rand::SeedableRng;
 use rand::seq::index::sample;
 use serde::{Deserialize, Serialize};
+use std::f64::consts::FRAC_PI_2;
 
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, Default)]
 #[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
@@ -163,6 +164,83 @@ pub struct Geometry {
     pub empty_sectors: Vec<String>,
 }
 
+/// One of the nine parts of the field of view the guidance counts positions in: near, mid and
+/// far (thirds of the farthest range) by right, centre and left (beyond ±20°).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
+pub struct Sector {
+    /// e.g. "far left (10–15+ m, azimuth > 20°)".
+    pub label: String,
+    /// `near`, `mid` or `far`.
+    pub band: String,
+    /// `right`, `centre` or `left`.
+    pub side: String,
+    /// [nearest, farthest] range (m); the far band's upper end is the farthest range.
+    pub range_m: [f64; 2],
+    /// [from, to] azimuth (rad), ±π/2 at the open sides.
+    pub azimuth_rad: [f64; 2],
+    /// Radar positions inside.
+    pub count: usize,
+    /// Where to stand a tag in it: the middle of its range and azimuth, radar frame (m).
+    pub centre_xy_m: [f64; 2],
+}
+
+/// Positions per sector, in the order near, mid, far and, within each, right, centre, left.
+pub fn sectors(radar: impl Iterator<Item = [f64; 2]> + Clone, max_range_m: f64) -> Vec<Sector> {
+    let third = max_range_m / 3.0;
+    let bands = [
+        ("near", 0.0, third),
+        ("mid", third, 2.0 * third),
+        ("far", 2.0 * third, f64::INFINITY),
+    ];
+    let side = 20f64.to_radians();
+    let sides = [
+        ("right", f64::NEG_INFINITY, -side),
+        ("centre", -side, side),
+        ("left", side, f64::INFINITY),
+    ];
+    let mut out = Vec::with_capacity(9);
+    for (bn, r0, r1) in bands {
+        for (sn, a0, a1) in sides {
+            let count = radar
+                .clone()
+                .filter(|p| {
+                    let r = p[0].hypot(p[1]);
+                    let a = p[1].atan2(p[0]);
+                    r >= r0 && r < r1 && a >= a0 && a < a1
+                })
+                .count();
+            let r1s = if r1.is_finite() {
+                format!("{r1:.0}")
+            } else {
+                format!("{max_range_m:.0}+")
+            };
+            let az = match sn {
+                "right" => "< −20°",
+                "centre" => "±20°",
+                _ => "> 20°",
+            };
+            let range_m = [r0, r1.min(max_range_m)];
+            let azimuth_rad = [a0.max(-FRAC_PI_2), a1.min(FRAC_PI_2)];
+            // Halfway into the open sides (±55°), not at their edge.
+            let (r, a) = (
+                (range_m[0] + range_m[1]) / 2.0,
+                (azimuth_rad[0] + azimuth_rad[1]) / 2.0,
+            );
+            out.push(Sector {
+                label: format!("{bn} {sn} ({r0:.0}–{r1s} m, azimuth {az})"),
+                band: bn.into(),
+                side: sn.into(),
+                range_m,
+                azimuth_rad,
+                count,
+                centre_xy_m: [r * a.cos(), r * a.sin()],
+            });
+        }
+    }
+    out
+}
+
 /// Ratio below which placements are refused as collinear, and below which a warning is given.
 pub const COLLINEAR_ERROR: f64 = 0.02;
 pub const COLLINEAR_WARNING: f64 = 0.15;
@@ -191,40 +269,11 @@ pub fn geometry(pairs: &[Pair], max_range_m: f64) -> Geometry {
             "positions are nearly collinear (spread ratio {spread_ratio:.3}): yaw and the translation across the line are poorly constrained; add positions off that line"
         ));
     }
-    let third = max_range_m / 3.0;
-    let bands = [
-        ("near", 0.0, third),
-        ("mid", third, 2.0 * third),
-        ("far", 2.0 * third, f64::INFINITY),
-    ];
-    let sides = [
-        ("right", f64::NEG_INFINITY, -20f64.to_radians()),
-        ("centre", -20f64.to_radians(), 20f64.to_radians()),
-        ("left", 20f64.to_radians(), f64::INFINITY),
-    ];
-    let mut empty_sectors = Vec::new();
-    for (bn, r0, r1) in bands {
-        for (sn, a0, a1) in sides {
-            let any = pairs.iter().any(|p| {
-                let r = p.radar[0].hypot(p.radar[1]);
-                let a = p.radar[1].atan2(p.radar[0]);
-                r >= r0 && r < r1 && a >= a0 && a < a1
-            });
-            if !any {
-                let r1s = if r1.is_finite() {
-                    format!("{r1:.0}")
-                } else {
-                    format!("{max_range_m:.0}+")
-                };
-                let az = match sn {
-                    "right" => "< −20°",
-                    "centre" => "±20°",
-                    _ => "> 20°",
-                };
-                empty_sectors.push(format!("{bn} {sn} ({r0:.0}–{r1s} m, azimuth {az})"));
-            }
-        }
-    }
+    let empty_sectors = sectors(pairs.iter().map(|p| p.radar), max_range_m)
+        .into_iter()
+        .filter(|s| s.count == 0)
+        .map(|s| s.label)
+        .collect();
     Geometry {
         spread_ratio,
         warnings,

@@ -19,6 +19,9 @@ use rustfft::num_complex::{Complex32, Complex64};
 use rustfft::{Fft, FftPlanner};
 use serde::{Deserialize, Serialize};
 use std::cell::RefCell;
+
+mod map;
+pub use map::{MapMark, RegionMap, SearchOutline};
 use std::f64::consts::PI;
 use std::sync::Arc;
 
@@ -177,6 +180,9 @@ struct Region {
     coarse_doppler: Vec<usize>,
     /// First row of this region's upper bins in the workspace's coarse map.
     coarse_row: usize,
+    /// Every kept bin of this tag (both harmonics and guards), ascending by beat frequency:
+    /// the rows of its [`RegionMap`].
+    own: Vec<usize>,
 }
 
 /// Plans, windows and the regions, built once per radar configuration.
@@ -303,7 +309,7 @@ impl TagDetector {
         let q = nd / nc;
         let mut regions = Vec::with_capacity(config.tags.len());
         let mut coarse_row = 0;
-        for (i, (tag, (_, upper))) in config.tags.iter().zip(&per_tag).enumerate() {
+        for (i, (tag, (own, upper))) in config.tags.iter().zip(&per_tag).enumerate() {
             let expected = config.expected_tag_doppler_hz(tag.modulation_hz);
             let (centre, half) = config.tag_lane_hz(tag);
             let doppler: Vec<bool> = (0..nd)
@@ -329,11 +335,17 @@ impl TagDetector {
             }
             let upper: Vec<usize> = upper.iter().map(|&k| index_of[k]).collect();
             let rows = upper.len();
+            let mut own: Vec<usize> = own.iter().map(|&k| index_of[k]).collect();
+            own.sort_by(|&a, &b| {
+                bin_frequency(bins[a], nfft, 1.0).total_cmp(&bin_frequency(bins[b], nfft, 1.0))
+            });
+            own.dedup();
             regions.push(Region {
                 coarse_row,
                 upper,
                 doppler,
                 coarse_doppler,
+                own,
             });
             coarse_row += rows;
         }
@@ -594,15 +606,29 @@ impl TagDetector {
             .enumerate();
         for (ui, bi) in upper {
             let row = &mut ws.coarse[ui * nc..(ui + 1) * nc];
-            for m in 0..na {
-                let src = &ws.spec[(m * nb + bi) * nl..(m * nb + bi + 1) * nl];
-                ws.dop_buf[..nl].copy_from_slice(src);
-                ws.dop_buf[nl..].fill(Complex32::default());
-                self.coarse_fft
-                    .process_with_scratch(&mut ws.dop_buf, &mut ws.dop_scratch);
-                for (p, z) in row.iter_mut().zip(&ws.dop_buf) {
-                    *p += z.norm_sqr();
-                }
+            self.add_coarse_row(&ws.spec, &mut ws.dop_buf, &mut ws.dop_scratch, bi, row);
+        }
+    }
+
+    /// Adds kept bin `bi`'s coarse Doppler power, summed over antennas, into `row`.
+    fn add_coarse_row(
+        &self,
+        spec: &[Complex32],
+        buf: &mut [Complex32],
+        scratch: &mut [Complex32],
+        bi: usize,
+        row: &mut [f32],
+    ) {
+        let c = &self.config;
+        let (na, nl) = (c.rx_antennas, c.chirps_per_frame);
+        let nb = self.bins.len();
+        for m in 0..na {
+            let src = &spec[(m * nb + bi) * nl..(m * nb + bi + 1) * nl];
+            buf[..nl].copy_from_slice(src);
+            buf[nl..].fill(Complex32::default());
+            self.coarse_fft.process_with_scratch(buf, scratch);
+            for (p, z) in row.iter_mut().zip(buf.iter()) {
+                *p += z.norm_sqr();
             }
         }
     }

@@ -8,10 +8,11 @@ use crate::calib::{self, Pair, SolveOptions};
 use crate::formats::npy::{NpyArray, NpyError, NpyReader};
 use crate::lidar::{self, LidarConfig, LidarOutcome, PointCloud};
 use crate::radar::config::Sampling;
-use crate::radar::tag::TagWorkspace;
+use crate::radar::tag::{RegionMap, TagWorkspace};
 use crate::radar::{Cube, RadarConfig, TagDetector, TagOutcome};
 use crate::session::dwell::{Board, DwellCache, DwellRule, Merged};
 pub use crate::session::error::ErrorCode;
+use crate::session::events::{EventKind, Events, SessionEvent};
 use crate::session::pairing::{self, Correspondence, Losses};
 use crate::session::solve::SolveOverrides;
 use crate::store::model::{
@@ -222,6 +223,7 @@ pub struct Manager {
     detectors: Mutex<HashMap<String, Arc<DetectorSlot>>>,
     dsp_threads: usize,
     dwell: Arc<DwellCache>,
+    events: Events,
 }
 
 /// A session's detector and the workspaces of the DSP workers that ran it: a worker takes one
@@ -247,13 +249,32 @@ impl DetectorSlot {
         out
     }
 
-    fn detect(&self, cube: &Cube) -> Result<TagOutcome, crate::radar::cube::CubeError> {
-        self.with_workspace(|d, ws| d.detect(cube, ws))
+    /// The first tag's outcome and its dashboard map.
+    fn detect(
+        &self,
+        cube: &Cube,
+    ) -> Result<(TagOutcome, RegionMap), crate::radar::cube::CubeError> {
+        self.with_workspace(|d, ws| {
+            let o = d.detect(cube, ws)?;
+            let map = d.region_map(ws, 0, &o);
+            Ok((o, map))
+        })
     }
 
-    /// Every configured tag's outcome, in the config's order.
-    fn detect_all(&self, cube: &Cube) -> Result<Vec<TagOutcome>, crate::radar::cube::CubeError> {
-        self.with_workspace(|d, ws| d.detect_all(cube, ws))
+    /// Every configured tag's outcome, in the config's order, and each one's map.
+    fn detect_all(
+        &self,
+        cube: &Cube,
+    ) -> Result<(Vec<TagOutcome>, Vec<RegionMap>), crate::radar::cube::CubeError> {
+        self.with_workspace(|d, ws| {
+            let all = d.detect_all(cube, ws)?;
+            let maps = all
+                .iter()
+                .enumerate()
+                .map(|(t, o)| d.region_map(ws, t, o))
+                .collect();
+            Ok((all, maps))
+        })
     }
 }
 
@@ -280,7 +301,37 @@ impl Manager {
             detectors: Mutex::new(HashMap::new()),
             dsp_threads: dsp_threads.max(1),
             dwell: Arc::new(DwellCache::default()),
+            events: Events::default(),
         }
+    }
+
+    /// Change notices of every session (filter by `session_id`).
+    pub fn subscribe(&self) -> tokio::sync::broadcast::Receiver<SessionEvent> {
+        self.events.subscribe()
+    }
+
+    /// Flips when the service stops, to end live streams (see [`Events::closing`]).
+    pub fn closing(&self) -> tokio::sync::watch::Receiver<bool> {
+        self.events.closing()
+    }
+
+    /// Ends live streams: called as the service stops accepting connections.
+    pub fn end_streams(&self) {
+        self.events.close();
+    }
+
+    /// Live event streams open now.
+    pub fn watchers(&self) -> usize {
+        self.events.watchers()
+    }
+
+    fn notify(&self, session: &Session, kind: EventKind, record: Option<&DetectionRecord>) {
+        self.events.publish(SessionEvent {
+            session_id: session.id.clone(),
+            kind,
+            detection_id: record.map(|r| r.id),
+            sensor: record.map(|r| r.sensor),
+        });
     }
 
     /// Stops handing out DSP threads: waiting work answers `Unavailable`.
@@ -483,25 +534,27 @@ impl Manager {
         let invalid = |e: crate::radar::cube::CubeError| {
             SessionError::unprocessable(ErrorCode::InvalidFrame, e.to_string())
         };
-        let (xy, detail) = if several {
-            let tags = self
-                .run_dsp(move || det.detect_all(&cube))
+        let maps_json = |maps: &[RegionMap]| serde_json::to_string(maps).ok();
+        let (xy, detail, maps) = if several {
+            let (tags, maps) = self
+                .run_dsp(move || det.detect_all(&cube).map(|(t, m)| (t, maps_json(&m))))
                 .await?
                 .map_err(invalid)?;
-            (None, DetectionDetail::RadarTags(RadarTags { tags }))
+            (None, DetectionDetail::RadarTags(RadarTags { tags }), maps)
         } else {
-            let outcome = self
-                .run_dsp(move || det.detect(&cube))
+            let (outcome, maps) = self
+                .run_dsp(move || det.detect(&cube).map(|(o, m)| (o, maps_json(&[m]))))
                 .await?
                 .map_err(invalid)?;
             let xy = match &outcome {
                 TagOutcome::Found(d) => Some([d.x_m, d.y_m]),
                 TagOutcome::NotFound(_) => None,
             };
-            (xy, DetectionDetail::Radar(outcome))
+            (xy, DetectionDetail::Radar(outcome), maps)
         };
-        self.record(session, Sensor::Radar, xy, detail, frame, meta)
-            .await
+        let mut new = new_detection(session, Sensor::Radar, meta, xy, detail, frame.clone());
+        new.region_maps = maps;
+        self.record(session, new, frame, meta).await
     }
 
     /// Detects the fiducial in a decoded scan merged with the earlier scans of its dwell (see
@@ -539,9 +592,8 @@ impl Manager {
                     boards_of_dwell(&dwell, &id, &merged, n, &cfg)
                 })
                 .await?;
-            return self
-                .record(session, Sensor::Lidar, None, detail, frame, meta)
-                .await;
+            let new = new_detection(session, Sensor::Lidar, meta, None, detail, frame.clone());
+            return self.record(session, new, frame, meta).await;
         }
         let outcome = self
             .run_dsp(move || {
@@ -578,15 +630,15 @@ impl Manager {
             LidarOutcome::Found(d) => Some([d.x_m, d.y_m]),
             LidarOutcome::NotFound(_) => None,
         };
-        self.record(
+        let new = new_detection(
             session,
             Sensor::Lidar,
+            meta,
             xy,
             DetectionDetail::Lidar(outcome),
-            frame,
-            meta,
-        )
-        .await
+            frame.clone(),
+        );
+        self.record(session, new, frame, meta).await
     }
 
     /// Stores a detection. A retry with a used idempotency key returns the first record; the
@@ -594,23 +646,13 @@ impl Manager {
     async fn record(
         &self,
         session: &Session,
-        sensor: Sensor,
-        xy_m: Option<[f64; 2]>,
-        detail: DetectionDetail,
+        new: NewDetection,
         frame: FrameMeta,
         meta: &UploadMeta,
     ) -> Result<DetectionRecord, SessionError> {
-        let record = self
-            .store
-            .add_detection(new_detection(
-                session,
-                sensor,
-                meta,
-                xy_m,
-                detail,
-                frame.clone(),
-            ))
-            .await?;
+        let sensor = new.sensor;
+        let record = self.store.add_detection(new).await?;
+        self.notify(session, EventKind::Detection, Some(&record));
         let outcome = record.detail.reason().unwrap_or("found");
         crate::telemetry::detection(sensor.as_str(), outcome);
         if let Some(key) = &meta.idempotency_key
@@ -639,13 +681,24 @@ impl Manager {
         check_timestamp(meta.timestamp_s)?;
         let key = meta.idempotency_key.clone();
         let detail = DetectionDetail::Lost(Lost::queue_full(key.clone()));
-        Ok(self
+        let record = self
             .store
             .add_detection(NewDetection {
                 idempotency_key: key.map(|k| format!("lost:{k}")),
                 ..new_detection(session, sensor, meta, None, detail, FrameMeta::default())
             })
-            .await?)
+            .await?;
+        self.notify(session, EventKind::Detection, Some(&record));
+        Ok(record)
+    }
+
+    /// A radar detection's dashboard maps (JSON array, one per tag), if it kept them.
+    pub async fn region_maps(
+        &self,
+        session: &Session,
+        detection_id: i64,
+    ) -> Result<Option<String>, SessionError> {
+        Ok(self.store.region_maps(&session.id, detection_id).await?)
     }
 
     pub async fn detections(
@@ -717,10 +770,11 @@ impl Manager {
             // A key stored under the number alone would follow the number, not the stop.
             self.store.set_override(&session.id, k, tag, None).await?;
         }
-        Ok(self
-            .store
+        self.store
             .set_override(&session.id, key, tag, state)
-            .await?)
+            .await?;
+        self.notify(session, EventKind::Correspondence, None);
+        Ok(())
     }
 
     /// Solves with the session's options and tolerances changed by `overrides`, judges, stores.
@@ -805,6 +859,7 @@ impl Manager {
         })
         .map_err(|e| SessionError::Internal(e.to_string()))?;
         let record = self.store.add_solution(&session.id, value).await?;
+        self.notify(session, EventKind::Solution, None);
         SolutionView::from_record(&record)
     }
 
@@ -874,6 +929,7 @@ impl Manager {
         })
         .map_err(|e| SessionError::Internal(e.to_string()))?;
         let record = self.store.add_solution(&session.id, value).await?;
+        self.notify(session, EventKind::Solution, None);
         SolutionView::from_record(&record)
     }
 
@@ -947,6 +1003,7 @@ fn new_detection(
         idempotency_key: meta.idempotency_key.clone(),
         received_at_s: meta.received_at_s,
         fence: meta.fence.clone(),
+        region_maps: None,
     }
 }
 

@@ -2,6 +2,7 @@
 
 pub mod dwell;
 pub mod error;
+pub mod events;
 pub mod export;
 pub mod ingest;
 pub mod lease;

@@ -84,6 +84,12 @@ pub trait Store: Send + Sync {
         &'a self,
         session_id: &'a str,
     ) -> BoxFuture<'a, Result<Vec<DetectionRecord>, StoreError>>;
+    /// A detection's dashboard maps (JSON), `None` for an unknown detection or one without.
+    fn region_maps<'a>(
+        &'a self,
+        session_id: &'a str,
+        detection_id: i64,
+    ) -> BoxFuture<'a, Result<Option<String>, StoreError>>;
     /// Sets (`Some`) or clears (`None`) the override of a position's (or stop's) tag.
     fn set_override<'a>(
         &'a self,

@@ -306,6 +306,10 @@ pub struct NewDetection {
     /// cut off) cannot commit what its successor now owns.
     #[serde(skip)]
     pub fence: Option<Fence>,
+    /// A radar detection's maps for the dashboard, one per tag, as JSON
+    /// (`[RegionMap, …]`); stored beside the detection, not read with it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub region_maps: Option<String>,
 }
 
 /// A station lease that a write requires.

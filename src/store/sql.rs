@@ -216,8 +216,8 @@ macro_rules! sql_store {
                         .as_ref()
                         .map_or((None, None), |f| (Some(&f.station), Some(&f.owner)));
                     let inserted = sqlx::query(concat!(
-                        "INSERT INTO detections (session_id, sensor, position, timestamp, received_at, found, x, y, detail, frame, idempotency_key)
-                         SELECT $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11
+                        "INSERT INTO detections (session_id, sensor, position, timestamp, received_at, found, x, y, detail, frame, idempotency_key, region_maps)
+                         SELECT $1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $14
                          WHERE CAST($12 AS TEXT) IS NULL OR EXISTS (
                              SELECT 1 FROM station_leases
                              WHERE station = $12 AND owner = $13 AND expires_at > ",
@@ -240,6 +240,7 @@ macro_rules! sql_store {
                     .bind(&new.idempotency_key)
                     .bind(fence_station)
                     .bind(fence_owner)
+                    .bind(&new.region_maps)
                     .fetch_optional(&self.pool)
                     .await
                     .map_err(backend)?;
@@ -283,6 +284,25 @@ macro_rules! sql_store {
                             .await
                             .map_err(backend)?;
                     rows.iter().map(detection_from_row).collect()
+                })
+            }
+
+            fn region_maps<'a>(
+                &'a self,
+                session_id: &'a str,
+                detection_id: i64,
+            ) -> BoxFuture<'a, Result<Option<String>, StoreError>> {
+                Box::pin(async move {
+                    self.require_session(session_id).await?;
+                    let row = sqlx::query(
+                        "SELECT region_maps FROM detections WHERE session_id = $1 AND id = $2",
+                    )
+                    .bind(session_id)
+                    .bind(detection_id)
+                    .fetch_optional(&self.pool)
+                    .await
+                    .map_err(backend)?;
+                    Ok(row.and_then(|r| r.get::<Option<String>, _>("region_maps")))
                 })
             }
 

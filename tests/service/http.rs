@@ -1576,6 +1576,13 @@ impl caltag::store::Store for LookupsFail {
     > {
         self.0.list_detections(session_id)
     }
+    fn region_maps<'a>(
+        &'a self,
+        session_id: &'a str,
+        detection_id: i64,
+    ) -> caltag::store::BoxFuture<'a, Result<Option<String>, caltag::store::StoreError>> {
+        self.0.region_maps(session_id, detection_id)
+    }
     fn set_override<'a>(
         &'a self,
         session_id: &'a str,
@@ -1867,6 +1874,13 @@ impl caltag::store::Store for BrokenStore {
         'a,
         Result<Vec<caltag::store::model::DetectionRecord>, caltag::store::StoreError>,
     > {
+        broken!(self)
+    }
+    fn region_maps<'a>(
+        &'a self,
+        _: &'a str,
+        _: i64,
+    ) -> caltag::store::BoxFuture<'a, Result<Option<String>, caltag::store::StoreError>> {
         broken!(self)
     }
     fn set_override<'a>(
@@ -2258,4 +2272,269 @@ async fn graceful_shutdown_finishes_the_request_in_flight() {
     let store = SqliteStore::open(&dir).await.unwrap();
     use caltag::store::Store;
     assert_eq!(store.list_detections(&id).await.unwrap().len(), 1);
+}
+
+/// The next server-sent event of a stream: (event name, data as JSON). Comment lines (the
+/// keep-alives) are skipped; past 30 s the test fails.
+async fn next_event(body: &mut Body, buf: &mut String) -> (String, serde_json::Value) {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(30);
+    loop {
+        if let Some(end) = buf.find("\n\n") {
+            let block: String = buf.drain(..end + 2).collect();
+            let (mut name, mut data) = (String::from("message"), String::new());
+            for line in block.lines() {
+                if let Some(v) = line.strip_prefix("event:") {
+                    name = v.trim().into();
+                } else if let Some(v) = line.strip_prefix("data:") {
+                    data.push_str(v.trim());
+                }
+            }
+            if data.is_empty() && name == "message" {
+                continue;
+            }
+            let data: serde_json::Value = serde_json::from_str(&data).unwrap();
+            // The data is a SessionEvent named as the event (what schemathesis checks too).
+            assert_eq!(data["kind"], name.as_str(), "{block}");
+            return (name, data);
+        }
+        let frame = tokio::time::timeout_at(deadline, body.frame())
+            .await
+            .expect("timed out waiting for an event")
+            .expect("the event stream ended")
+            .unwrap();
+        if let Ok(data) = frame.into_data() {
+            buf.push_str(std::str::from_utf8(&data).unwrap());
+        }
+    }
+}
+
+/// What the dashboard reads besides the records: each radar upload's region map (JSON under
+/// 64 KB, the harmonics found; 404 for a LiDAR scan or a tag the config lacks), the coverage
+/// of the nine sectors with the one to fill next, and the event stream: `ready` once
+/// subscribed, then every stored detection by id, an exclusion and a solve, and only this
+/// session's.
+#[tokio::test]
+async fn the_dashboard_routes_serve_maps_coverage_and_session_events() {
+    let app = test_app("live", 80 << 20).await;
+    let id = create(&app).await;
+    let other = create(&app).await;
+    let resp = app
+        .clone()
+        .oneshot(
+            Request::get(format!("/v1/sessions/{id}/events"))
+                .body(Body::empty())
+                .unwrap(),
+        )
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    assert_eq!(resp.headers()["content-type"], "text/event-stream");
+    let mut events = resp.into_body();
+    let mut buf = String::new();
+    assert_eq!(next_event(&mut events, &mut buf).await.0, "ready");
+    let rsim = RadarSim::paper();
+    let lsim = LidarSim::default();
+    let places = common::places(Pose2::default());
+    // Another session's upload is not this stream's.
+    let scene = |p: [f64; 2]| Scene::preset(SceneKind::Cluttered, Target::tag(p[0], p[1]));
+    upload_frames(&app, &other, 0, &rsim, &scene(places[0])).await;
+    let radar = upload_frames(&app, &id, 0, &rsim, &scene(places[0])).await;
+    for r in &radar {
+        let (name, e) = next_event(&mut events, &mut buf).await;
+        assert_eq!(name, "detection");
+        assert_eq!(e["detection_id"], r["id"], "{e}");
+        assert_eq!(e["sensor"], "radar");
+    }
+    let n = radar[1]["id"].as_i64().unwrap();
+    let map_uri = format!("/v1/sessions/{id}/detections/{n}/map");
+    let resp = app
+        .clone()
+        .oneshot(Request::get(&map_uri).body(Body::empty()).unwrap())
+        .await
+        .unwrap();
+    assert_eq!(resp.status(), StatusCode::OK);
+    let bytes = resp.into_body().collect().await.unwrap().to_bytes();
+    assert!(bytes.len() <= 64 * 1024, "{} bytes", bytes.len());
+    let map: serde_json::Value = serde_json::from_slice(&bytes).unwrap();
+    assert_eq!(map["tag"], 0);
+    assert_eq!(map["harmonics"][0]["harmonic"], "upper");
+    assert_eq!(
+        map["harmonics"][0]["beat_hz"],
+        radar[1]["detail"]["upper_cell"]["beat_hz"]
+    );
+    let rows = map["power_db"].as_array().unwrap();
+    assert_eq!(rows.len(), map["beat_hz"].as_array().unwrap().len());
+    let (s, v) = call(&app, "GET", &format!("{map_uri}?tag=1"), None, vec![]).await;
+    assert_eq!((s, code(&v)), (StatusCode::NOT_FOUND, "not_found"), "{v}");
+    let (s, v) = call(&app, "GET", &format!("{map_uri}?tag=x"), None, vec![]).await;
+    assert_eq!(
+        (s, code(&v)),
+        (StatusCode::BAD_REQUEST, "malformed_request"),
+        "{v}"
+    );
+    let (s, v) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/detections/abc/map"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(s, StatusCode::BAD_REQUEST, "{v}");
+    // A LiDAR scan keeps no map.
+    let scan = lsim.simulate(&scene(places[0]), 7);
+    let (s, l) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/lidar?position=0"),
+        Some("application/x-pcd"),
+        caltag::formats::pcd::write(
+            &scan.cloud.points,
+            None,
+            caltag::formats::pcd::Encoding::Binary,
+        ),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{l}");
+    let (name, e) = next_event(&mut events, &mut buf).await;
+    assert_eq!(
+        (name.as_str(), &e["sensor"]),
+        ("detection", &"lidar".into())
+    );
+    assert_eq!(e["detection_id"], l["id"]);
+    let (s, v) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/detections/{}/map", l["id"]),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(s, StatusCode::NOT_FOUND, "{v}");
+    // Coverage: the one usable position is counted in its sector, and the next is elsewhere.
+    let (s, cov) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/coverage"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{cov}");
+    assert_eq!(cov["positions"], 1);
+    let sectors = cov["sectors"].as_array().unwrap();
+    assert_eq!(sectors.len(), 9);
+    let p = places[0];
+    let (r, a) = (p[0].hypot(p[1]), p[1].atan2(p[0]));
+    let holding: Vec<&serde_json::Value> = sectors.iter().filter(|s| s["count"] == 1).collect();
+    assert_eq!(holding.len(), 1, "{cov}");
+    let h = holding[0];
+    let within = |v: f64, lim: &serde_json::Value| {
+        v >= lim[0].as_f64().unwrap() && v < lim[1].as_f64().unwrap()
+    };
+    assert!(
+        within(r, &h["range_m"]) && within(a, &h["azimuth_rad"]),
+        "{h}"
+    );
+    assert_eq!(cov["next"]["count"], 0);
+    // Excluding it is an event, and it no longer counts.
+    let (s, v) = call(
+        &app,
+        "PATCH",
+        &format!("/v1/sessions/{id}/correspondences/0"),
+        Some("application/json"),
+        br#"{"excluded": true}"#.to_vec(),
+    )
+    .await;
+    assert!(s.is_success(), "{v}");
+    assert_eq!(next_event(&mut events, &mut buf).await.0, "correspondence");
+    let (_, cov) = call(
+        &app,
+        "GET",
+        &format!("/v1/sessions/{id}/coverage"),
+        None,
+        vec![],
+    )
+    .await;
+    assert_eq!(cov["positions"], 0);
+    // Three more placements, a solve: its event follows the stored solution.
+    let (s, v) = call(
+        &app,
+        "PATCH",
+        &format!("/v1/sessions/{id}/correspondences/0"),
+        Some("application/json"),
+        br#"{"excluded": false}"#.to_vec(),
+    )
+    .await;
+    assert!(s.is_success(), "{v}");
+    for (k, &p) in places.iter().enumerate().skip(1).take(3) {
+        upload_frames(&app, &id, k, &rsim, &scene(p)).await;
+        for f in 0..3 {
+            let scan = lsim.simulate(&scene(p), 100 * k as u64 + f);
+            upload_scan(
+                &app,
+                &id,
+                k,
+                &scan.cloud.points,
+                caltag::formats::pcd::Encoding::Binary,
+            )
+            .await;
+        }
+    }
+    let (s, sol) = call(
+        &app,
+        "POST",
+        &format!("/v1/sessions/{id}/solve"),
+        Some("application/json"),
+        b"{}".to_vec(),
+    )
+    .await;
+    assert_eq!(s, StatusCode::OK, "{sol}");
+    loop {
+        let (name, _) = next_event(&mut events, &mut buf).await;
+        if name == "solution" {
+            break;
+        }
+        assert!(
+            ["detection", "correspondence"].contains(&name.as_str()),
+            "{name}"
+        );
+    }
+}
+
+/// The dashboard's pages and assets come from the binary with a policy that allows only this
+/// origin's script; unknown assets are 404 in the error shape.
+#[tokio::test]
+async fn the_dashboard_pages_are_served_self_contained() {
+    let app = test_app("ui", 1 << 20).await;
+    for (uri, media, needle) in [
+        ("/ui", "text/html", "CalTag sessions"),
+        ("/ui/sessions/abc", "text/html", "What the radar saw"),
+        ("/ui/assets/app.js", "text/javascript", "/events"),
+        ("/ui/assets/app.css", "text/css", ":focus-visible"),
+    ] {
+        let resp = app
+            .clone()
+            .oneshot(Request::get(uri).body(Body::empty()).unwrap())
+            .await
+            .unwrap();
+        assert_eq!(resp.status(), StatusCode::OK, "{uri}");
+        let h = resp.headers();
+        assert!(
+            h["content-type"].to_str().unwrap().starts_with(media),
+            "{uri}"
+        );
+        let csp = h["content-security-policy"].to_str().unwrap();
+        assert!(csp.contains("script-src 'self'"), "{csp}");
+        let text = resp.into_body().collect().await.unwrap().to_bytes();
+        let text = std::str::from_utf8(&text).unwrap();
+        assert!(text.contains(needle), "{uri} lacks {needle}");
+        // Nothing from another origin: no CDN on a plant network.
+        assert!(
+            !text.contains("http://") && !text.contains("https://"),
+            "{uri}"
+        );
+    }
+    let (s, v) = call(&app, "GET", "/ui/assets/other.js", None, vec![]).await;
+    assert_eq!((s, code(&v)), (StatusCode::NOT_FOUND, "not_found"));
 }

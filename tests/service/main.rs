@@ -10,6 +10,7 @@
 //! - `zenoh`: the Zenoh door on loopback, and the cross-door error codes.
 //! - `store`: both store backends (SQLite, PostgreSQL) through one trait.
 //! - `crash`: the binary killed mid-upload; what was acknowledged survives.
+//! - `dashboard`: the station dashboard in headless Chromium through chromedriver.
 //! - `fleet`: several instances on one PostgreSQL, leases and takeover.
 //! - `interop`: a calibration from the Python Zenoh client.
 //! - `recording`: `caltag calibrate` on rosbag2 recordings (rosbags and the mcap crate).
@@ -20,6 +21,7 @@
 mod bag;
 mod common;
 mod crash;
+mod dashboard;
 mod docker;
 mod fleet;
 mod http;

@@ -128,6 +128,7 @@ fn detection(session: &str, key: Option<&str>, position: i64) -> NewDetection {
         idempotency_key: key.map(String::from),
         received_at_s: None,
         fence: None,
+        region_maps: None,
     }
 }
 

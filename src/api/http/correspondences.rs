@@ -41,7 +41,7 @@ pub struct TagQuery {
     tag: Option<usize>,
 }
 
-fn tag_of(q: Result<Query<TagQuery>, QueryRejection>) -> Result<usize, ApiError> {
+pub(crate) fn tag_of(q: Result<Query<TagQuery>, QueryRejection>) -> Result<usize, ApiError> {
     let Query(q) = q.map_err(|r| ApiError::malformed(r.body_text()))?;
     Ok(q.tag.unwrap_or(0))
 }

@@ -3,9 +3,11 @@
 mod correspondences;
 pub mod error;
 mod extrinsics;
+pub mod live;
 pub mod openapi;
 mod sessions;
 mod solve;
+mod ui;
 mod uploads;
 
 use crate::session::error::ErrorCode;
@@ -317,6 +319,15 @@ pub fn app(state: AppState) -> Router {
             patch(correspondences::patch_correspondence)
                 .delete(correspondences::drop_correspondence),
         )
+        .route(
+            "/v1/sessions/{id}/detections/{n}/map",
+            get(live::region_map),
+        )
+        .route("/v1/sessions/{id}/events", get(live::events))
+        .route("/v1/sessions/{id}/coverage", get(live::coverage))
+        .route("/ui", get(ui::index))
+        .route("/ui/sessions/{id}", get(ui::session))
+        .route("/ui/assets/{file}", get(ui::asset))
         .route("/v1/sessions/{id}/solve", post(solve::solve))
         .route(
             "/v1/sessions/{id}/extrinsics",

@@ -43,6 +43,9 @@ use utoipa::{Modify, OpenApi};
         extrinsics::get_tf,
         extrinsics::get_tf_params,
         extrinsics::get_autoware,
+        super::live::events,
+        super::live::region_map,
+        super::live::coverage,
     ),
     components(schemas(
         Status,
@@ -64,6 +67,14 @@ use utoipa::{Modify, OpenApi};
         crate::session::export::Extrinsics,
         crate::session::export::Transform,
         crate::store::model::ExportConfig,
+        crate::session::events::SessionEvent,
+        super::live::StreamEvent,
+        crate::session::events::EventKind,
+        crate::radar::tag::RegionMap,
+        crate::radar::tag::SearchOutline,
+        crate::radar::tag::MapMark,
+        super::live::Coverage,
+        crate::calib::evaluate::Sector,
     )),
     modifiers(&StationToken, &Oas31Shapes, &FlatOutcomes),
     tags(
@@ -71,6 +82,7 @@ use utoipa::{Modify, OpenApi};
         (name = "uploads", description = "Radar frames and LiDAR scans"),
         (name = "correspondences", description = "Radar/LiDAR pairs by position"),
         (name = "solve", description = "Extrinsic solutions and their exports"),
+        (name = "live", description = "What the station dashboard (`/ui`) watches: change events, region maps, coverage"),
         (name = "operations", description = "Health, readiness, metrics"),
     ),
 )]
