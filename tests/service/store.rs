@@ -83,6 +83,7 @@ on_both_backends!(
     concurrent_writers_never_lose_or_double_count,
     station_leases_exclude_take_over_on_expiry_and_fence_writes,
     racing_replicas_take_an_expired_lease_once,
+    region_maps_are_kept_beside_their_detection,
 );
 
 fn new_session(station: &str) -> NewSession {
@@ -208,6 +209,47 @@ async fn sessions_round_trip_page_and_cascade(b: Backend) {
         Err(StoreError::SessionNotFound(_))
     ));
     drop(store);
+    f.cleanup().await;
+}
+
+/// A radar detection's dashboard maps are stored with it and read by id alone: not with the
+/// detection list, not for another session's id, not for a detection without them; a retry
+/// under the same key keeps the first maps.
+async fn region_maps_are_kept_beside_their_detection(b: Backend) {
+    let f = Fixture::new(b, "maps").await;
+    let store = f.open().await;
+    let s = store.create_session(new_session("A")).await.unwrap();
+    let other = store.create_session(new_session("A")).await.unwrap();
+    let maps = r#"[{"tag":0,"power_db":[[1.5,2.0]]}]"#.to_string();
+    let with = store
+        .add_detection(NewDetection {
+            region_maps: Some(maps.clone()),
+            ..detection(&s.id, Some("m1"), 1)
+        })
+        .await
+        .unwrap();
+    let retry = store
+        .add_detection(NewDetection {
+            region_maps: Some("[]".into()),
+            ..detection(&s.id, Some("m1"), 1)
+        })
+        .await
+        .unwrap();
+    assert_eq!(retry.id, with.id);
+    let without = store
+        .add_detection(detection(&s.id, None, 2))
+        .await
+        .unwrap();
+    assert_eq!(store.region_maps(&s.id, with.id).await.unwrap(), Some(maps));
+    assert_eq!(store.region_maps(&s.id, without.id).await.unwrap(), None);
+    assert_eq!(store.region_maps(&other.id, with.id).await.unwrap(), None);
+    assert_eq!(store.region_maps(&s.id, with.id + 100).await.unwrap(), None);
+    assert!(matches!(
+        store.region_maps("no-such-session", with.id).await,
+        Err(caltag::store::StoreError::SessionNotFound(_))
+    ));
+    assert_eq!(store.list_detections(&s.id).await.unwrap().len(), 2);
+    store.close().await;
     f.cleanup().await;
 }
 
