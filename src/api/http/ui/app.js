@@ -137,6 +137,7 @@ const state = {
   coverage: null,
   solution: null,
   latestRadar: null,
+  pendingRadar: null,
   map: null,
   mapTag: 0,
   events: 0,
@@ -150,7 +151,7 @@ async function sessionPage() {
   $('solve').addEventListener('click', solve);
   $('map-tag').addEventListener('change', () => {
     state.mapTag = Number($('map-tag').value);
-    refreshMap();
+    refreshMap().catch((e) => showError('map', e));
   });
   try {
     state.session = await getJson(base());
@@ -192,7 +193,7 @@ function schedule(...parts) {
       pending.clear();
       await Promise.all(parts.map((p) => ({
         corr: refreshCorrespondences, coverage: refreshCoverage, solution: refreshSolution,
-        map: refreshMap, radar: refreshLatestRadar,
+        map: () => refreshMap(state.pendingRadar), radar: refreshLatestRadar,
       })[p]().catch((e) => showError(p, e))));
       drawPositions();
       document.body.dataset.refreshed = String(Number(document.body.dataset.refreshed || 0) + 1);
@@ -228,17 +229,21 @@ async function refreshSolution() {
 
 async function refreshLatestRadar() {
   const radar = await getJson(base() + '/detections?sensor=radar');
-  const stored = radar.filter((d) => !(d.detail && d.detail.outcome === 'lost'));
-  state.latestRadar = stored.length ? stored[stored.length - 1].id : null;
-  await refreshMap();
+  // A sample lost before detection (`status: lost`) has no map.
+  const stored = radar.filter((d) => !(d.detail && d.detail.status === 'lost'));
+  if (stored.length) await refreshMap(stored[stored.length - 1].id);
 }
 
-async function refreshMap() {
-  if (state.latestRadar === null) return;
+/// Detection `id`'s map (default: the one shown, for another tag); one without a map (a lost
+/// sample) leaves the picture as it was.
+async function refreshMap(id = state.latestRadar) {
+  if (id === null || id === undefined) return;
   try {
-    state.map = await getJson(base() + '/detections/' + state.latestRadar + '/map?tag=' + state.mapTag);
+    state.map = await getJson(base() + '/detections/' + id + '/map?tag=' + state.mapTag);
+    state.latestRadar = id;
   } catch (e) {
     if (e.status !== 404) throw e;
+    if (id !== state.latestRadar) return;
     state.map = null;
   }
   drawHeatmap();
@@ -295,7 +300,7 @@ function handle(block) {
     schedule('corr', 'coverage', 'solution', 'radar');
   } else if (kind === 'detection') {
     if (e.sensor === 'radar' && e.detection_id !== undefined) {
-      state.latestRadar = e.detection_id;
+      state.pendingRadar = e.detection_id;
       schedule('map');
     }
     schedule('corr', 'coverage');
