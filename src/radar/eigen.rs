@@ -4,6 +4,10 @@
 //! wanted vectors by inverse iteration on the tridiagonal, mapped back through the
 //! reflectors — which skips the O(n³) accumulation of all n vectors that a full
 //! decomposition spends most of its time on.
+//!
+//! Where only the largest few pairs are wanted and they stand well above the rest (a MUSIC
+//! signal subspace over its noise floor), [`largest`] gets them by Lanczos in a handful of
+//! matrix–vector products, O(n²) each, instead of the tridiagonalisation's O(n³).
 
 use nalgebra::DMatrix;
 
@@ -18,6 +22,15 @@ pub struct Tridiagonal {
 }
 
 impl Tridiagonal {
+    /// A matrix that is tridiagonal already (no reflectors): `off_diagonal[i]` = T[i + 1, i].
+    fn from_parts(diagonal: Vec<f64>, off_diagonal: Vec<f64>) -> Tridiagonal {
+        Tridiagonal {
+            diagonal,
+            off_diagonal,
+            reflectors: Vec::new(),
+        }
+    }
+
     /// Reduces `a`, which must be square and symmetric (only its lower triangle is read).
     pub fn new(mut a: DMatrix<f64>) -> Tridiagonal {
         let n = a.nrows();
@@ -192,6 +205,101 @@ impl Tridiagonal {
     }
 }
 
+/// Residual, relative to ‖A‖ (Frobenius), below which a Ritz pair is taken as converged: its
+/// vector is then within that over the eigenvalue gap of the true one, far below anything a
+/// MUSIC peak can resolve, and within a few ulps of what the dense path gives.
+const LANCZOS_TOLERANCE: f64 = 1e-13;
+
+/// The `k` largest eigenvalues of the symmetric `a` (descending) and their unit eigenvectors,
+/// by Lanczos with full reorthogonalisation from a fixed pseudo-random start, stopped once every
+/// wanted Ritz pair's residual ‖A y − θ y‖ is below [`LANCZOS_TOLERANCE`]·‖A‖. None if that
+/// has not happened within n / 2 steps (n for n ≤ 16; past that the dense path is about as
+/// cheap), `k` is 0 or
+/// not below n, or `a` holds a non-finite value; the caller then takes the dense path.
+pub fn largest(a: &DMatrix<f64>, k: usize) -> Option<(Vec<f64>, Vec<Vec<f64>>)> {
+    let n = a.nrows();
+    if k == 0 || k >= n || a.ncols() != n {
+        return None;
+    }
+    let norm = a.norm();
+    if !(norm.is_finite() && norm > 0.0) {
+        return None;
+    }
+    let tol = LANCZOS_TOLERANCE * norm;
+    let mut state = 0x2545_F491_4F6C_DD1Du64;
+    let mut random = move || {
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    };
+    let s = a.as_slice();
+    let mut basis: Vec<Vec<f64>> = Vec::new();
+    let (mut alpha, mut beta) = (Vec::new(), Vec::new());
+    let mut v: Vec<f64> = (0..n).map(|_| random()).collect();
+    if !orthonormalise(&mut v, &[]) {
+        return None;
+    }
+    let mut w = vec![0.0; n];
+    // Small matrices may take all n steps (where the space closes exactly); larger ones stop
+    // at n / 2, past which the dense path costs no more.
+    let steps = if n <= 16 { n } else { n.div_ceil(2) };
+    for _ in 0..steps {
+        w.fill(0.0);
+        for (col, &vj) in s.chunks_exact(n).zip(&v) {
+            for (wi, &aij) in w.iter_mut().zip(col) {
+                *wi += aij * vj;
+            }
+        }
+        alpha.push(w.iter().zip(&v).map(|(x, y)| x * y).sum::<f64>());
+        basis.push(std::mem::take(&mut v));
+        // Twice is enough (Kahan's "twice is enough"): the basis stays orthogonal to rounding.
+        for _ in 0..2 {
+            for u in &basis {
+                let d: f64 = u.iter().zip(&w).map(|(x, y)| x * y).sum();
+                for (wi, &ui) in w.iter_mut().zip(u) {
+                    *wi -= d * ui;
+                }
+            }
+        }
+        let b = w.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let m = basis.len();
+        if m >= k {
+            let tri = Tridiagonal::from_parts(alpha.clone(), beta.clone());
+            let values = tri.eigenvalues()?;
+            let ritz = tri.eigenvectors(&values[..k]);
+            // The residual of Ritz pair (θ, Q s) is b·|s_m|.
+            if ritz.iter().all(|y| b * y[m - 1].abs() <= tol) {
+                let vectors = ritz
+                    .iter()
+                    .map(|y| {
+                        let mut x = vec![0.0; n];
+                        for (q, &c) in basis.iter().zip(y) {
+                            for (xi, &qi) in x.iter_mut().zip(q) {
+                                *xi += c * qi;
+                            }
+                        }
+                        x
+                    })
+                    .collect();
+                return Some((values[..k].to_vec(), vectors));
+            }
+        }
+        if b > tol {
+            v = w.iter().map(|x| x / b).collect();
+            beta.push(b);
+        } else {
+            // An invariant subspace without every wanted pair: go on from a fresh direction.
+            v = (0..n).map(|_| random()).collect();
+            if !orthonormalise(&mut v, &basis) {
+                return None;
+            }
+            beta.push(0.0);
+        }
+    }
+    None
+}
+
 /// Removes from `v` its components along the orthonormal `basis` and scales it to unit
 /// length; false if nothing (or nothing finite) is left.
 fn orthonormalise(v: &mut [f64], basis: &[Vec<f64>]) -> bool {
@@ -319,6 +427,60 @@ mod tests {
                 &s * s.transpose() * 1e4 + DMatrix::identity(n, n) + (&b * b.transpose()) * 1e-2;
             check(cov, 2);
         }
+    }
+
+    /// Lanczos against the dense decomposition: eigenvalues to 1e-12 of the largest, vectors
+    /// to the same up to sign, on covariance-like matrices (signal directions over a noise
+    /// floor, the case it is for) of every size MUSIC uses.
+    #[test]
+    fn lanczos_finds_the_largest_pairs_of_covariance_like_matrices() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+        for n in [4, 8, 17, 35, 47, 60] {
+            for k in [1, 2] {
+                let s = DMatrix::<f64>::from_fn(n, k, |_, _| rng.random_range(-1.0..1.0));
+                let b = DMatrix::<f64>::from_fn(n, 3 * n, |_, _| rng.random_range(-1.0..1.0));
+                let a = &s * s.transpose() * 50.0 * n as f64 + &b * b.transpose() / (3 * n) as f64;
+                let full = SymmetricEigen::new(a.clone());
+                let mut order: Vec<usize> = (0..n).collect();
+                order.sort_by(|&i, &j| full.eigenvalues[j].total_cmp(&full.eigenvalues[i]));
+                let (values, vectors) = largest(&a, k).expect("converges");
+                let scale = full.eigenvalues[order[0]];
+                for (i, (&got, u)) in values.iter().zip(&vectors).enumerate() {
+                    let want = full.eigenvalues[order[i]];
+                    assert!(
+                        (got - want).abs() <= 1e-12 * scale,
+                        "n {n}: λ{i} {got} vs {want}"
+                    );
+                    let dense = full.eigenvectors.column(order[i]);
+                    let dot: f64 = u.iter().zip(dense.iter()).map(|(x, y)| x * y).sum();
+                    assert!(
+                        (dot.abs() - 1.0).abs() < 1e-10,
+                        "n {n}: vector {i} · dense = {dot}"
+                    );
+                }
+            }
+        }
+        // Rank-deficient (the noiseless case): the Krylov space closes after k steps.
+        let s = DMatrix::<f64>::from_fn(20, 2, |_, _| rng.random_range(-1.0..1.0));
+        let a = &s * s.transpose();
+        let (values, _) = largest(&a, 2).expect("an exact invariant subspace");
+        let full = SymmetricEigen::new(a);
+        let mut want: Vec<f64> = full.eigenvalues.iter().copied().collect();
+        want.sort_by(|a, b| b.total_cmp(a));
+        assert!(
+            (values[0] - want[0]).abs() < 1e-12 * want[0]
+                && (values[1] - want[1]).abs() < 1e-12 * want[0]
+        );
+        let (values, vectors) = largest(&DMatrix::identity(5, 5), 1).expect("one step");
+        assert!(
+            (values[0] - 1.0).abs() < 1e-15
+                && (vectors[0].iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-12
+        );
+        assert!(largest(&DMatrix::zeros(5, 5), 1).is_none());
+        assert!(largest(&DMatrix::identity(5, 5), 5).is_none());
+        let mut bad = DMatrix::identity(5, 5);
+        bad[(2, 3)] = f64::NAN;
+        assert!(largest(&bad, 1).is_none());
     }
 
     #[test]

@@ -198,6 +198,58 @@ dispatched! {
 }
 
 dispatched! {
+    /// dst += c·x over split complex f32 slices (dst at least as long as x).
+    fn complex_axpy<>(dst_re: &mut [f32], dst_im: &mut [f32], c: (f32, f32), x_re: &[f32], x_im: &[f32]) {
+        let n = x_re.len().min(x_im.len());
+        let (dst_re, dst_im, x_re, x_im) = (&mut dst_re[..n], &mut dst_im[..n], &x_re[..n], &x_im[..n]);
+        let (cr, ci) = c;
+        for i in 0..n {
+            dst_re[i] = M::mul_add(cr, x_re[i], M::mul_add(-ci, x_im[i], dst_re[i]));
+            dst_im[i] = M::mul_add(cr, x_im[i], M::mul_add(ci, x_re[i], dst_im[i]));
+        }
+    } with M
+}
+
+dispatched! {
+    /// dst[i] += x[i].
+    fn add_into<>(dst: &mut [f32], x: &[f32]) {
+        let n = dst.len().min(x.len());
+        let (dst, x) = (&mut dst[..n], &x[..n]);
+        for i in 0..n {
+            dst[i] += x[i];
+        }
+    } with M
+}
+
+dispatched! {
+    /// acc[j] += a·x*[w + j] − b·x*[j] for every j < acc's length, over split f64 slices (`x`
+    /// as (re, im), `w` its offset of the second window): one sequence's step of the smoothed
+    /// covariance's diagonal recurrence, for one row.
+    fn conj_rank2_update<>(
+        acc_re: &mut [f64],
+        acc_im: &mut [f64],
+        a: (f64, f64),
+        b: (f64, f64),
+        x_re: &[f64],
+        x_im: &[f64],
+        w: usize,
+    ) {
+        let n = acc_re.len().min(acc_im.len());
+        let (acc_re, acc_im) = (&mut acc_re[..n], &mut acc_im[..n]);
+        let (head_re, head_im) = (&x_re[..n], &x_im[..n]);
+        let (tail_re, tail_im) = (&x_re[w..w + n], &x_im[w..w + n]);
+        let ((ar, ai), (br, bi)) = (a, b);
+        for j in 0..n {
+            let (cr, ci, dr, di) = (tail_re[j], tail_im[j], head_re[j], head_im[j]);
+            let re = M::mul_add64(ar, cr, M::mul_add64(ai, ci, M::mul_add64(-br, dr, M::mul_add64(-bi, di, acc_re[j]))));
+            let im = M::mul_add64(ai, cr, M::mul_add64(-ar, ci, M::mul_add64(-bi, dr, M::mul_add64(br, di, acc_im[j]))));
+            acc_re[j] = re;
+            acc_im[j] = im;
+        }
+    } with M
+}
+
+dispatched! {
     /// Σ x[l]·t[l] for interleaved complex `x` and the twiddles given as (re, re, …) and
     /// (im, im, …) duplicated per lane pair, so every term is two plain multiply-adds and the
     /// loop vectorises; as (re, im).

@@ -3,7 +3,7 @@
 //! Both uses share one model, x[n] = Σ_i s_i e^{jω_i n} + noise, so one implementation serves
 //! range (ω in radians per decimated sample) and angle (ω = 2π d sin θ per element).
 
-use super::eigen::Tridiagonal;
+use super::eigen::{self, Tridiagonal};
 use super::kernels;
 use nalgebra::{DMatrix, SymmetricEigen};
 use rustfft::num_complex::Complex64;
@@ -19,31 +19,46 @@ pub fn smoothed_covariance(sequences: &[&[Complex64]], l: usize) -> DMatrix<Comp
         return r;
     }
     let mut count = 0usize;
-    let used: Vec<&[Complex64]> = sequences.iter().copied().filter(|s| s.len() >= l).collect();
-    for seq in &used {
-        let w = seq.len() - l + 1;
-        let re: Vec<f64> = seq.iter().map(|z| z.re).collect();
-        let im: Vec<f64> = seq.iter().map(|z| z.im).collect();
+    let used: Vec<(Vec<f64>, Vec<f64>)> = sequences
+        .iter()
+        .filter(|s| s.len() >= l)
+        .map(|s| {
+            (
+                s.iter().map(|z| z.re).collect(),
+                s.iter().map(|z| z.im).collect(),
+            )
+        })
+        .collect();
+    // Row-major upper triangle, split: row[i][j] = R(i, j) for j ≥ i.
+    let (mut row_re, mut row_im) = (vec![0.0; l * l], vec![0.0; l * l]);
+    for (re, im) in &used {
+        let w = re.len() - l + 1;
         for j in 0..l {
             // Σ_s x[s]·x*[s+j]
             let (sr, si) = kernels::correlate(&re[..w], &im[..w], &re[j..j + w], &im[j..j + w]);
-            r[(0, j)] += Complex64::new(sr, si);
+            row_re[j] += sr;
+            row_im[j] += si;
         }
         count += w;
     }
     for i in 0..l - 1 {
-        for j in i..l - 1 {
-            let mut next = r[(i, j)];
-            for seq in &used {
-                let w = seq.len() - l + 1;
-                next += seq[i + w] * seq[j + w].conj() - seq[i] * seq[j].conj();
-            }
-            r[(i + 1, j + 1)] = next;
+        // Row i + 1 from row i: R(i+1, j+1) = R(i, j) + Σ x[i+W]x*[j+W] − x[i]x*[j], j ≥ i.
+        let (done_re, next_re) = row_re.split_at_mut((i + 1) * l);
+        let (done_im, next_im) = row_im.split_at_mut((i + 1) * l);
+        let (acc_re, acc_im) = (&mut next_re[i + 1..l], &mut next_im[i + 1..l]);
+        acc_re.copy_from_slice(&done_re[i * l + i..i * l + l - 1]);
+        acc_im.copy_from_slice(&done_im[i * l + i..i * l + l - 1]);
+        for (re, im) in &used {
+            let w = re.len() - l + 1;
+            let a = (re[i + w], im[i + w]);
+            let b = (re[i], im[i]);
+            kernels::conj_rank2_update(acc_re, acc_im, a, b, &re[i..], &im[i..], w);
         }
     }
     for i in 0..l {
-        for j in 0..i {
-            r[(i, j)] = r[(j, i)].conj();
+        for j in i..l {
+            r[(i, j)] = Complex64::new(row_re[i * l + j], row_im[i * l + j]);
+            r[(j, i)] = r[(i, j)].conj();
         }
         r[(i, i)].im = 0.0;
     }
@@ -71,14 +86,18 @@ pub fn forward_backward(r: &mut DMatrix<Complex64>) {
 #[derive(Debug, Clone)]
 pub struct NoiseSubspace {
     coeffs: Vec<Complex64>,
-    /// Eigenvalues in descending order.
+    /// Eigenvalues in descending order: every one when the dimension is chosen from them
+    /// ([`with_mdl_order`](Self::with_mdl_order)); from [`new`](Self::new) of a forward–backward
+    /// averaged matrix, possibly only the `signal_dim` largest.
     pub eigenvalues: Vec<f64>,
 }
 
 impl NoiseSubspace {
-    /// Eigen-decomposes `r` and keeps the eigenvectors beyond the `signal_dim` largest.
+    /// Eigen-decomposes `r` and keeps the eigenvectors beyond the `signal_dim` largest. A
+    /// forward–backward averaged `r` gets its signal vectors by Lanczos where they converge
+    /// (see [`eigen::largest`]), and the full decomposition otherwise.
     pub fn new(r: DMatrix<Complex64>, signal_dim: usize) -> Option<NoiseSubspace> {
-        Self::with_order(r, |_| signal_dim).map(|(ns, _)| ns)
+        Self::with_order(r, Some(signal_dim), |_| signal_dim).map(|(ns, _)| ns)
     }
 
     /// As [`new`](Self::new) with the signal dimension chosen by MDL (at least 1, at most
@@ -88,7 +107,7 @@ impl NoiseSubspace {
         snapshots: usize,
         max_dim: usize,
     ) -> Option<(NoiseSubspace, usize)> {
-        Self::with_order(r, |ev| mdl_order(ev, snapshots, max_dim).max(1))
+        Self::with_order(r, None, |ev| mdl_order(ev, snapshots, max_dim).max(1))
     }
 
     /// Decomposes once; `signal_dim` picks the dimension from the descending eigenvalues.
@@ -97,6 +116,7 @@ impl NoiseSubspace {
     /// eigenproblem of the same size, about a quarter of the complex one's work.
     fn with_order(
         r: DMatrix<Complex64>,
+        fixed: Option<usize>,
         signal_dim: impl FnOnce(&[f64]) -> usize,
     ) -> Option<(NoiseSubspace, usize)> {
         let l = r.nrows();
@@ -104,7 +124,7 @@ impl NoiseSubspace {
             return None;
         }
         let (eigenvalues, vectors, dim) = if is_centro_hermitian(&r) {
-            real_eigen(&r, signal_dim)?
+            real_eigen(&r, fixed, signal_dim)?
         } else {
             let eig = SymmetricEigen::new(r);
             let (values, vectors) = descending(eig.eigenvalues.as_slice(), |c| {
@@ -249,12 +269,14 @@ fn unitary_columns(l: usize) -> Vec<[(usize, Complex64); 2]> {
 
 /// Eigenvalues (descending) of a centro-Hermitian R through the real symmetric Re(Qᴴ R Q),
 /// the signal dimension `signal_dim` picks from them, and the eigenvectors of the signal
-/// subspace only (all that the noise projector needs), mapped back, u = Q v. None if a value
-/// is non-finite or the dimension is not below R's size.
+/// subspace only (all that the noise projector needs), mapped back, u = Q v; with a `fixed`
+/// dimension, by Lanczos where it converges (then only the signal eigenvalues). None if a
+/// value is non-finite or the dimension is not below R's size.
 type Decomposition = (Vec<f64>, Vec<Vec<Complex64>>, usize);
 
 fn real_eigen(
     r: &DMatrix<Complex64>,
+    fixed: Option<usize>,
     signal_dim: impl FnOnce(&[f64]) -> usize,
 ) -> Option<Decomposition> {
     let l = r.nrows();
@@ -283,6 +305,11 @@ fn real_eigen(
         }
         u
     };
+    if let Some(dim) = fixed
+        && let Some((values, vectors)) = eigen::largest(&t, dim)
+    {
+        return Some((values, vectors.iter().map(|v| to_complex(v)).collect(), dim));
+    }
     let tri = Tridiagonal::new(t.clone());
     let (values, vectors) = match tri.eigenvalues() {
         Some(values) => {
@@ -387,20 +414,49 @@ impl ToneFit {
         if k == 0 || n < k {
             return None;
         }
-        let v = DMatrix::from_fn(n, k, |r, c| {
-            let (s, co) = (omegas[c] * r as f64).sin_cos();
-            Complex64::new(co, s)
+        // Columns e^{jωr} by recurrence (rounding grows as r·ε, 1e-13 at the lengths MUSIC
+        // hands here), re-anchored every 64 samples.
+        let v: Vec<Vec<Complex64>> = omegas
+            .iter()
+            .map(|&w| {
+                let step = Complex64::from_polar(1.0, w);
+                let mut z = Complex64::new(1.0, 0.0);
+                (0..n)
+                    .map(|r| {
+                        if r % 64 == 0 {
+                            z = Complex64::from_polar(1.0, w * r as f64);
+                        }
+                        let out = z;
+                        z *= step;
+                        out
+                    })
+                    .collect()
+            })
+            .collect();
+        let gram = DMatrix::from_fn(k, k, |i, j| {
+            v[i].iter()
+                .zip(&v[j])
+                .map(|(a, b)| a.conj() * b)
+                .sum::<Complex64>()
         });
-        let vh = v.adjoint();
-        let gram = &vh * &v;
-        let pinv = gram.lu().solve(&vh)?;
-        if pinv.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
+        let inv = gram.try_inverse()?;
+        if inv.iter().any(|z| !(z.re.is_finite() && z.im.is_finite())) {
             return None;
         }
+        // (VᴴV)⁻¹Vᴴ: row i is Σ_j inv[i, j]·conj(v_j).
         let rows = (0..k)
-            .map(|i| pinv.row(i).iter().copied().collect())
+            .map(|i| {
+                (0..n)
+                    .map(|r| (0..k).map(|j| inv[(i, j)] * v[j][r].conj()).sum())
+                    .collect()
+            })
             .collect();
         Some(ToneFit { rows })
+    }
+
+    /// Tone `i`'s row of the pseudo-inverse: its amplitude is Σ_n row[n]·x[n].
+    pub fn row(&self, i: usize) -> &[Complex64] {
+        &self.rows[i]
     }
 
     pub fn fit(&self, x: &[Complex64]) -> Option<Vec<Complex64>> {
@@ -450,6 +506,39 @@ mod tests {
         }
     }
 
+    /// The recurrence against the definition: every window's outer product, averaged, then
+    /// forward–backward; sequences of two lengths and one too short to count.
+    #[test]
+    fn smoothed_covariance_is_the_windows_average() {
+        let seqs = [
+            tones(37, &[0.4], 0.5, 12),
+            tones(50, &[0.4, -1.0], 0.5, 13),
+            tones(5, &[0.1], 0.5, 14),
+        ];
+        let l = 9;
+        let refs: Vec<&[Complex64]> = seqs.iter().map(|s| s.as_slice()).collect();
+        let got = smoothed_covariance(&refs, l);
+        let mut want = DMatrix::<Complex64>::zeros(l, l);
+        let mut count = 0.0;
+        for s in seqs.iter().filter(|s| s.len() >= l) {
+            for start in 0..=s.len() - l {
+                let x = &s[start..start + l];
+                for i in 0..l {
+                    for j in 0..l {
+                        want[(i, j)] += x[i] * x[j].conj();
+                    }
+                }
+                count += 1.0;
+            }
+        }
+        want /= Complex64::new(count, 0.0);
+        forward_backward(&mut want);
+        let scale = want.iter().map(|z| z.norm()).fold(0.0, f64::max);
+        for (g, w) in got.iter().zip(want.iter()) {
+            assert!((g - w).norm() < 1e-12 * scale, "{g} vs {w}");
+        }
+    }
+
     #[test]
     fn coherent_tones_need_forward_backward_only() {
         // Two equal-power tones with a fixed phase relation in one snapshot sequence.
@@ -462,12 +551,33 @@ mod tests {
         }
     }
 
+    /// The Lanczos signal vectors give the dense decomposition's noise projector: the same
+    /// peaks to 1e-8 rad, noiseless and at 30, 10 and 0 dB per sample (a noiseless minimum is
+    /// flat to rounding over ~1e-9 rad, so the golden-section search ends anywhere in that).
+    #[test]
+    fn lanczos_and_dense_signal_subspaces_give_the_same_peaks() {
+        let truth = [0.3, 0.9];
+        for (noise, seed) in [(0.0, 7), (0.03, 8), (0.3, 9), (1.0, 10)] {
+            let x = tones(120, &truth, noise, seed);
+            let r = smoothed_covariance(&[&x], 30);
+            let fast = NoiseSubspace::new(r.clone(), 2).unwrap();
+            let (dense, _) = NoiseSubspace::with_order(r, None, |_| 2).unwrap();
+            assert_eq!((fast.eigenvalues.len(), dense.eigenvalues.len()), (2, 30));
+            for w in truth {
+                let (a, _) = fast.peak(w - 0.05, w + 0.05, 0.005, true).unwrap();
+                let (b, _) = dense.peak(w - 0.05, w + 0.05, 0.005, true).unwrap();
+                assert!((a - b).abs() < 1e-8, "noise {noise}: {a} vs {b}");
+            }
+        }
+    }
+
     #[test]
     fn mdl_counts_sources() {
         let x = tones(200, &[0.2, 1.1, -2.0], 0.05, 3);
         let r = smoothed_covariance(&[&x], 20);
-        let ns = NoiseSubspace::new(r, 1).unwrap();
-        assert_eq!(mdl_order(&ns.eigenvalues, 181, 6), 3);
+        let (ns, order) = NoiseSubspace::with_mdl_order(r, 181, 6).unwrap();
+        assert_eq!(ns.eigenvalues.len(), 20);
+        assert_eq!((mdl_order(&ns.eigenvalues, 181, 6), order), (3, 3));
     }
 
     #[test]

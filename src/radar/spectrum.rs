@@ -457,6 +457,23 @@ impl SlowTime {
         }
     }
 
+    /// The whole frame's slow-time DFT (one group) as the sum of this one's groups.
+    pub fn sum_groups_into(&self, out: &mut SlowTime) {
+        out.groups = 1;
+        out.antennas = self.antennas;
+        out.samples = self.samples;
+        out.stride = self.stride;
+        let row = self.antennas * self.stride;
+        out.re.clear();
+        out.im.clear();
+        out.re.extend_from_slice(&self.re[..row]);
+        out.im.extend_from_slice(&self.im[..row]);
+        for g in 1..self.groups {
+            kernels::add_into(&mut out.re, &self.re[g * row..(g + 1) * row]);
+            kernels::add_into(&mut out.im, &self.im[g * row..(g + 1) * row]);
+        }
+    }
+
     /// (re, im) of one group's antenna, padding included.
     pub fn row(&self, group: usize, antenna: usize) -> (&[f32], &[f32]) {
         let row = (group * self.antennas + antenna) * self.stride;
@@ -648,6 +665,35 @@ impl Decimator {
         );
     }
 
+    /// Σ_k c_k·y[k] over the outputs y that [`run_mixed`](Self::run_mixed) gives with `taps`,
+    /// folded into one set of weights on its input row: h[n] = Σ_k c_k e^{−jω₀kF} g[n − kF].
+    /// A least-squares tone fit of the decimated samples is such a sum, so each row's fit costs
+    /// one pass over the row instead of a filter run and a fit.
+    pub fn fold(&self, taps: &MixedTaps, weights: &[Complex64]) -> Folded {
+        let ntaps = self.taps.len();
+        let count = weights.len().min(taps.phase.len());
+        let len = count.checked_sub(1).map_or(0, |k| k * self.factor + ntaps);
+        // The taps are padded with zeros to a multiple of LANES, so every k adds the padded
+        // length; the last window needs that much room.
+        let padded = taps.re.len();
+        let room = count.checked_sub(1).map_or(0, |k| k * self.factor + padded);
+        let (mut re, mut im) = (vec![0.0f32; room], vec![0.0f32; room]);
+        for (k, (c, ph)) in weights.iter().zip(&taps.phase).enumerate() {
+            let c = c * ph;
+            let at = k * self.factor;
+            kernels::complex_axpy(
+                &mut re[at..at + padded],
+                &mut im[at..at + padded],
+                (c.re as f32, c.im as f32),
+                &taps.re,
+                &taps.im,
+            );
+        }
+        re.resize(len.div_ceil(LANES) * LANES, 0.0);
+        im.resize(len.div_ceil(LANES) * LANES, 0.0);
+        Folded { re, im }
+    }
+
     pub fn run(&self, input: &[Complex64], centre_hz: f64, out: &mut Vec<Complex64>) {
         out.clear();
         let count = self.output_len(input.len());
@@ -661,6 +707,23 @@ impl Decimator {
             let seg = &mixed[k * self.factor..k * self.factor + self.taps.len()];
             out.push(seg.iter().zip(&self.taps).map(|(x, h)| x * *h).sum());
         }
+    }
+}
+
+/// Weights on a [`SlowTime`] row, from [`Decimator::fold`].
+#[derive(Debug, Clone)]
+pub struct Folded {
+    /// Zero-padded to a multiple of [`LANES`].
+    re: Vec<f32>,
+    im: Vec<f32>,
+}
+
+impl Folded {
+    /// Σ_n h[n]·x[n] over one [`SlowTime::row`] (padding included).
+    pub fn apply(&self, row: (&[f32], &[f32])) -> Complex64 {
+        let mut out = [(0.0f32, 0.0f32)];
+        kernels::strided_dots((&self.re, &self.im), row, 1, &mut out);
+        Complex64::new(out[0].0 as f64, out[0].1 as f64)
     }
 }
 
@@ -786,6 +849,47 @@ mod tests {
         d.run(&tone(alias), 500e3, &mut out);
         let stop = out.iter().map(|z| z.norm()).fold(0.0, f64::max);
         assert!(stop < 1e-3, "alias leaks {stop}");
+    }
+
+    /// The folded weights give what filtering, decimating and weighting each row gives, and the
+    /// summed groups decimate to the sum of the groups' decimations (both are linear maps).
+    #[test]
+    fn folded_weights_and_summed_groups_match_the_decimated_rows() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(21);
+        let data: Vec<i16> = (0..2 * 8 * 992)
+            .map(|_| rng.random_range(-2000..2000))
+            .collect();
+        let cube = Cube::new([2, 8, 992], Samples::Int16(data)).unwrap();
+        let window = Window::Hann.coefficients(8);
+        let mut slow = SlowTime::default();
+        slow.compute(&cube, &window, 3.1e3, 60e-6, 2);
+        let d = Decimator::design_within(2e6, 60e3, 80.0, 992, 50);
+        assert!(d.factor > 1);
+        let taps = d.mixed(510e3, 992);
+        let mut sum = SlowTime::default();
+        slow.sum_groups_into(&mut sum);
+        assert_eq!((sum.groups, sum.antennas, sum.samples), (1, 2, 992));
+        let (mut y, mut y1, mut total) = (Vec::new(), Vec::new(), Vec::new());
+        for m in 0..2 {
+            d.run_mixed(&taps, slow.row(0, m), 992, &mut y);
+            d.run_mixed(&taps, slow.row(1, m), 992, &mut y1);
+            d.run_mixed(&taps, sum.row(0, m), 992, &mut total);
+            let scale = y.iter().map(|z| z.norm()).fold(0.0, f64::max);
+            for ((a, b), t) in y.iter().zip(&y1).zip(&total) {
+                assert!((a + b - t).norm() < 1e-5 * scale);
+            }
+            let weights: Vec<Complex64> = (0..y.len())
+                .map(|_| Complex64::new(rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)))
+                .collect();
+            let want: Complex64 = weights.iter().zip(&y).map(|(c, v)| c * v).sum();
+            let bound: f64 = weights
+                .iter()
+                .zip(&y)
+                .map(|(c, v)| c.norm() * v.norm())
+                .sum();
+            let got = d.fold(&taps, &weights).apply(slow.row(0, m));
+            assert!((got - want).norm() < 1e-5 * bound, "{got} vs {want}");
+        }
     }
 
     #[test]

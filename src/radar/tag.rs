@@ -158,6 +158,13 @@ const SUBARRAY_FRACTION: f64 = 0.25;
 /// frame on the paper's radar).
 const STAGED_CHIRPS: usize = 8;
 
+/// (fine Doppler bin, Doppler FFT size, chirps) of a cached twiddle row.
+type TwiddleKey = (usize, usize, usize);
+
+/// Fine Doppler bins whose twiddles a workspace keeps: the peak's refinement reads up to
+/// 2(q − 1) bins around a coarse one, q = 8 for the paper's radar.
+const TWIDDLE_CACHE: usize = 16;
+
 /// Highest odd harmonic of a found tag whose folded cells are taken out of other tags' searches.
 const GHOST_HARMONICS: u32 = 15;
 
@@ -265,19 +272,24 @@ pub struct TagWorkspace {
     spec: Vec<Complex32>,
     /// [`STAGED_CHIRPS`] chirps' region bins, [chirp][bin].
     stage: Vec<Complex32>,
-    /// One fine Doppler bin's twiddles for [`kernels::complex_dot_dup`], (re, re, …) then
-    /// (im, im, …); a cell so the search's read-only borrow of the workspace can use it.
-    fine_tw: RefCell<Vec<f32>>,
+    /// The last [`TWIDDLE_CACHE`] fine Doppler bins' twiddles for [`kernels::complex_dot_dup`],
+    /// (re, re, …) then (im, im, …), keyed by the bin, the Doppler size and the chirps (a
+    /// workspace may meet another detector); a cell so the search's read-only borrow of
+    /// the workspace can use it. The search reads a few bins over many range bins.
+    fine_tw: RefCell<Vec<(TwiddleKey, Vec<f32>)>>,
     clutter_power: f64,
     zero_power: Vec<f64>,
     dop_buf: Vec<Complex32>,
     dop_scratch: Vec<Complex32>,
     /// Coarse map over the upper bins, [upper index][coarse bin], summed over antennas.
     coarse: Vec<f32>,
+    /// Slow-time DFT per chirp group (the angle snapshots), and its sum over the groups.
     slow: SlowTime,
     slow_lower: SlowTime,
-    dec: Vec<Vec<Vec<Complex64>>>,
-    dec_lower: Vec<Vec<Vec<Complex64>>>,
+    slow_sum: SlowTime,
+    /// The whole frame's decimated samples around each harmonic, [antenna][sample].
+    dec: Vec<Vec<Complex64>>,
+    dec_lower: Vec<Vec<Complex64>>,
     median_buf: Vec<f32>,
 }
 
@@ -421,6 +433,7 @@ impl TagDetector {
             coarse: vec![0.0; coarse_rows * nc],
             slow: SlowTime::default(),
             slow_lower: SlowTime::default(),
+            slow_sum: SlowTime::default(),
             dec: Vec::new(),
             dec_lower: Vec::new(),
             median_buf: Vec::new(),
@@ -640,19 +653,34 @@ impl TagDetector {
         let (na, nl) = (c.rx_antennas, c.chirps_per_frame);
         let nb = self.bins.len();
         let nd = self.fine_twiddles.len();
-        let mut tw = ws.fine_tw.borrow_mut();
-        tw.resize(4 * nl, 0.0);
-        let (t_re, t_im) = tw.split_at_mut(2 * nl);
-        let mut k = 0usize;
-        for l in 0..nl {
-            let t = self.fine_twiddles[k];
-            (t_re[2 * l], t_re[2 * l + 1]) = (t.re, t.re);
-            (t_im[2 * l], t_im[2 * l + 1]) = (t.im, t.im);
-            k += j;
-            if k >= nd {
-                k -= nd;
+        let mut cache = ws.fine_tw.borrow_mut();
+        let key = (j, nd, nl);
+        let slot = match cache.iter().position(|(k, _)| *k == key) {
+            Some(i) => i,
+            None => {
+                if cache.len() < TWIDDLE_CACHE {
+                    cache.push((key, vec![0.0; 4 * nl]));
+                } else {
+                    cache.rotate_left(1);
+                    cache[TWIDDLE_CACHE - 1].0 = key;
+                }
+                let tw = &mut cache.last_mut().expect("just filled").1;
+                tw.resize(4 * nl, 0.0);
+                let (t_re, t_im) = tw.split_at_mut(2 * nl);
+                let mut k = 0usize;
+                for l in 0..nl {
+                    let t = self.fine_twiddles[k];
+                    (t_re[2 * l], t_re[2 * l + 1]) = (t.re, t.re);
+                    (t_im[2 * l], t_im[2 * l + 1]) = (t.im, t.im);
+                    k += j;
+                    if k >= nd {
+                        k -= nd;
+                    }
+                }
+                cache.len() - 1
             }
-        }
+        };
+        let (t_re, t_im) = cache[slot].1.split_at(2 * nl);
         let mut total = 0.0;
         for m in 0..na {
             let row = &ws.spec[(m * nb + bi) * nl..(m * nb + bi + 1) * nl];
@@ -1033,15 +1061,16 @@ impl TagDetector {
         upper: &Cell,
         lower: Option<&Cell>,
     ) -> Result<Refined, NotFound> {
-        let dec = self.decimate_harmonics(cube, ws, f_m, (doppler_hz, split), upper, lower);
+        let bands = self.decimate_harmonics(cube, ws, f_m, (doppler_hz, split), upper, lower);
         let split = split.is_some();
-        let (upper_hz, lower_hz) = self.range_music(ws, &dec, f_m, upper, lower, split)?;
-        let snapshots = self.angle_snapshots(ws, &dec, f_m, upper_hz, lower_hz, split)?;
+        let (upper_hz, lower_hz) = self.range_music(ws, &bands.dec, f_m, upper, lower, split)?;
+        let snapshots = self.angle_snapshots(ws, &bands, f_m, upper_hz, lower_hz, split)?;
+        let dec = &bands.dec;
         let c = &self.config;
         let p = &c.processing;
         // The amplitudes are the tone's phase at the middle of the decimated samples, where the
         // sweep has reached f_c + S·t̄ (see RadarConfig::steering_spacing_wavelengths).
-        let t_mid = dec.output_centre(ws.dec[0][0].len()) / c.sample_rate_hz;
+        let t_mid = dec.output_centre(ws.dec[0].len()) / c.sample_rate_hz;
         let spacing = c.spacing_at_wavelengths(t_mid);
         let azimuth_rad = angle_music(
             &snapshots,
@@ -1058,9 +1087,10 @@ impl TagDetector {
         })
     }
 
-    /// Slow-time samples at the tag's Doppler, mixed down and decimated around each harmonic
-    /// into `ws.dec` (and `ws.dec_lower` for complex sampling's lower harmonic, or a moving
-    /// tag's at its own Doppler `split`).
+    /// Slow-time samples at the tag's Doppler per chirp group (`ws.slow`; `ws.slow_lower` for
+    /// complex sampling's lower harmonic, or a moving tag's at its own Doppler `split`), and
+    /// their sum over the groups mixed down and decimated around each harmonic into `ws.dec`
+    /// (`ws.dec_lower`).
     fn decimate_harmonics(
         &self,
         cube: &Cube,
@@ -1069,7 +1099,7 @@ impl TagDetector {
         (doppler_hz, split): (f64, Option<f64>),
         upper: &Cell,
         lower: Option<&Cell>,
-    ) -> Decimator {
+    ) -> Bands {
         let c = &self.config;
         let fs = c.sample_rate_hz;
         let df = fs / self.range_fft.nfft() as f64;
@@ -1094,23 +1124,30 @@ impl TagDetector {
         let max_taps = (n as f64 * MAX_FILTER_FRACTION).round() as usize;
         let dec = Decimator::design_within(fs, need, 80.0, n, max_taps);
         let upper_taps = dec.mixed(f_m, n);
-        decimate_all(&dec, &upper_taps, &ws.slow, &mut ws.dec);
+        ws.slow.sum_groups_into(&mut ws.slow_sum);
+        decimate_all(&dec, &upper_taps, &ws.slow_sum, &mut ws.dec);
         let lower_band = match (c.sampling, lower) {
             (Sampling::Complex, Some(_)) => Some((split.unwrap_or(-doppler_hz), -f_m)),
             (Sampling::Real, Some(_)) => split.map(|nu| (nu, f_m)),
             (_, None) => None,
         };
-        if let Some((nu, centre)) = lower_band {
+        let lower_taps = lower_band.map(|(nu, centre)| {
             ws.slow_lower
                 .compute(cube, &self.slow_window, nu, c.chirp_interval_s, groups);
+            ws.slow_lower.sum_groups_into(&mut ws.slow_sum);
             let taps = if centre == f_m {
-                upper_taps
+                upper_taps.clone()
             } else {
                 dec.mixed(centre, n)
             };
-            decimate_all(&dec, &taps, &ws.slow_lower, &mut ws.dec_lower);
+            decimate_all(&dec, &taps, &ws.slow_sum, &mut ws.dec_lower);
+            taps
+        });
+        Bands {
+            dec,
+            upper_taps,
+            lower_taps,
         }
-        dec
     }
 
     /// Both harmonics sampled in one band: real sampling puts the lower one at −f_m's mirror,
@@ -1136,23 +1173,21 @@ impl TagDetector {
         let grid_hz = p.music_range_grid_m / c.metres_per_hz();
         let step = dec.omega(f_m + grid_hz, f_m);
         let refine = p.off_grid_refinement;
-        let subspace =
-            |bands: &[Vec<Vec<Complex64>>], dim: usize| -> Result<NoiseSubspace, NotFound> {
-                let summed = sum_groups(bands);
-                let k = summed.first().map_or(0, |s| s.len());
-                let l = p
-                    .subarray_len
-                    .unwrap_or(((k as f64) * SUBARRAY_FRACTION).round() as usize)
-                    .clamp(dim + 2, k.max(dim + 2));
-                if l > k {
-                    return Err(music_failed(
-                        "decimated sequence shorter than the MUSIC subarray",
-                    ));
-                }
-                let refs: Vec<&[Complex64]> = summed.iter().map(|s| s.as_slice()).collect();
-                NoiseSubspace::new(music::smoothed_covariance(&refs, l), dim)
-                    .ok_or_else(|| music_failed("covariance eigen-decomposition"))
-            };
+        let subspace = |summed: &[Vec<Complex64>], dim: usize| -> Result<NoiseSubspace, NotFound> {
+            let k = summed.first().map_or(0, |s| s.len());
+            let l = p
+                .subarray_len
+                .unwrap_or(((k as f64) * SUBARRAY_FRACTION).round() as usize)
+                .clamp(dim + 2, k.max(dim + 2));
+            if l > k {
+                return Err(music_failed(
+                    "decimated sequence shorter than the MUSIC subarray",
+                ));
+            }
+            let refs: Vec<&[Complex64]> = summed.iter().map(|s| s.as_slice()).collect();
+            NoiseSubspace::new(music::smoothed_covariance(&refs, l), dim)
+                .ok_or_else(|| music_failed("covariance eigen-decomposition"))
+        };
         let peak = |ns: &NoiseSubspace, from_hz: f64, to_hz: f64, centre: f64, what: &str| {
             ns.peak(
                 dec.omega(from_hz, centre),
@@ -1214,11 +1249,12 @@ impl TagDetector {
 
     /// Angle snapshots: each chirp group's amplitude of the upper harmonic and, where found,
     /// the lower one (conjugated for real sampling: it carries the conjugate steering), each
-    /// antenna's calibration divided out.
+    /// antenna's calibration divided out. The least-squares fit of the decimated samples is
+    /// folded into weights on the group's slow-time row (see [`Decimator::fold`]).
     fn angle_snapshots(
         &self,
         ws: &TagWorkspace,
-        dec: &Decimator,
+        bands: &Bands,
         f_m: f64,
         upper_hz: f64,
         lower_hz: Option<f64>,
@@ -1230,8 +1266,9 @@ impl TagDetector {
         // its own Doppler's and the lower from its.
         let real_split = c.sampling == Sampling::Real && split && lower_hz.is_some();
         let fail = || music_failed("amplitudes");
+        let dec = &bands.dec;
         let wu = dec.omega(upper_hz, f_m);
-        let k = ws.dec[0][0].len();
+        let k = ws.dec[0].len();
         let fit_upper = if two_in_one_band || real_split {
             let wl = dec.omega(lower_hz.expect("checked"), f_m);
             ToneFit::new(&[wu, wl], k)
@@ -1239,28 +1276,36 @@ impl TagDetector {
             ToneFit::new(&[wu], k)
         }
         .ok_or_else(fail)?;
-        let fit_lower = match lower_hz {
-            Some(lhz) if !two_in_one_band && !real_split => Some(
-                ToneFit::new(&[dec.omega(lhz, -f_m)], ws.dec_lower[0][0].len()).ok_or_else(fail)?,
-            ),
+        let upper = dec.fold(&bands.upper_taps, fit_upper.row(0));
+        // The lower harmonic's weights and the rows they read: the upper band's second tone
+        // (in its own Doppler's rows when split), or complex sampling's own band.
+        let lower = match (lower_hz, &bands.lower_taps) {
+            (Some(_), _) if two_in_one_band => Some((
+                dec.fold(&bands.upper_taps, fit_upper.row(1)),
+                &ws.slow,
+                true,
+            )),
+            (Some(_), Some(taps)) if real_split => {
+                Some((dec.fold(taps, fit_upper.row(1)), &ws.slow_lower, true))
+            }
+            (Some(lhz), Some(taps)) => {
+                let fit = ToneFit::new(&[dec.omega(lhz, -f_m)], ws.dec_lower[0].len())
+                    .ok_or_else(fail)?;
+                Some((dec.fold(taps, fit.row(0)), &ws.slow_lower, false))
+            }
             _ => None,
         };
+        let finite = |z: Complex64| (z.re.is_finite() && z.im.is_finite()).then_some(z);
         let mut snapshots: Vec<Vec<Complex64>> = Vec::new();
         for g in 0..c.processing.angle_snapshot_groups {
             let mut up = Vec::with_capacity(c.rx_antennas);
             let mut lo = Vec::with_capacity(c.rx_antennas);
             for m in 0..c.rx_antennas {
                 let cal = self.calibration[m];
-                let a = fit_upper.fit(&ws.dec[g][m]).ok_or_else(fail)?;
-                up.push(a[0] / cal);
-                if two_in_one_band {
-                    lo.push(a[1].conj() / cal);
-                } else if real_split {
-                    let b = fit_upper.fit(&ws.dec_lower[g][m]).ok_or_else(fail)?;
-                    lo.push(b[1].conj() / cal);
-                } else if let Some(fit) = &fit_lower {
-                    let b = fit.fit(&ws.dec_lower[g][m]).ok_or_else(fail)?;
-                    lo.push(b[0] / cal);
+                up.push(finite(upper.apply(ws.slow.row(g, m))).ok_or_else(fail)? / cal);
+                if let Some((weights, rows, conjugate)) = &lower {
+                    let b = finite(weights.apply(rows.row(g, m))).ok_or_else(fail)?;
+                    lo.push(if *conjugate { b.conj() } else { b } / cal);
                 }
             }
             snapshots.push(up);
@@ -1278,6 +1323,13 @@ fn music_failed(detail: &str) -> NotFound {
     }
 }
 
+/// The decimator of one detection's harmonics and the mixed taps of each band.
+struct Bands {
+    dec: Decimator,
+    upper_taps: MixedTaps,
+    lower_taps: Option<MixedTaps>,
+}
+
 struct Refined {
     upper_hz: f64,
     lower_hz: Option<f64>,
@@ -1285,31 +1337,17 @@ struct Refined {
     array_response: Option<Box<ArrayResponse>>,
 }
 
+/// Decimates every antenna's row of a one-group `input`.
 fn decimate_all(
     dec: &Decimator,
     taps: &MixedTaps,
     input: &SlowTime,
-    out: &mut Vec<Vec<Vec<Complex64>>>,
+    out: &mut Vec<Vec<Complex64>>,
 ) {
-    out.resize_with(input.groups, Vec::new);
-    for (g, og) in out.iter_mut().enumerate() {
-        og.resize_with(input.antennas, Vec::new);
-        for (m, o) in og.iter_mut().enumerate() {
-            dec.run_mixed(taps, input.row(g, m), input.samples, o);
-        }
+    out.resize_with(input.antennas, Vec::new);
+    for (m, o) in out.iter_mut().enumerate() {
+        dec.run_mixed(taps, input.row(0, m), input.samples, o);
     }
-}
-
-fn sum_groups(groups: &[Vec<Vec<Complex64>>]) -> Vec<Vec<Complex64>> {
-    let mut total = groups[0].clone();
-    for g in &groups[1..] {
-        for (t, s) in total.iter_mut().zip(g) {
-            for (a, b) in t.iter_mut().zip(s) {
-                *a += b;
-            }
-        }
-    }
-    total
 }
 
 /// Azimuth by MUSIC across the array (one source), grid uniform in angle over ±90°.
@@ -1342,7 +1380,20 @@ pub fn angle_music_within(
     }
     music::forward_backward(&mut r);
     let ns = NoiseSubspace::new(r, 1)?;
-    let (theta, _) = ns.peak_mapped(lo, hi, grid_rad, refine, |t| 2.0 * PI * spacing * t.sin())?;
+    let omega = |t: f64| 2.0 * PI * spacing * t.sin();
+    // The one-source null spectrum is 1 − |uᴴa(θ)|²/m: its main lobe spans ±1/(m·d) in sin θ
+    // and its sidelobes stay near 1, so a grid at an eighth of that (in θ, never coarser in
+    // sin θ) has points deep in the main lobe; the asked-for grid is then searched around the
+    // best of them only.
+    let coarse = (1.0 / (m as f64 * spacing.abs().max(1e-9)) / 8.0).max(grid_rad);
+    let (rough, _) = ns.peak_mapped(lo, hi, coarse, false, omega)?;
+    let (theta, _) = ns.peak_mapped(
+        (rough - coarse).max(lo),
+        (rough + coarse).min(hi),
+        grid_rad,
+        refine,
+        omega,
+    )?;
     Some(theta)
 }
 

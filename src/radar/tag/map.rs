@@ -123,8 +123,8 @@ impl TagDetector {
             (lo.min(b), hi.max(b))
         });
         let harmonics = match outcome {
-            TagOutcome::Found(d) => std::iter::once(("upper", Some(d.upper_cell)))
-                .chain(std::iter::once(("lower", d.lower_cell)))
+            TagOutcome::Found(d) => [("upper", Some(d.upper_cell)), ("lower", d.lower_cell)]
+                .into_iter()
                 .filter_map(|(h, cell)| {
                     cell.map(|cell| MapMark {
                         harmonic: h.into(),
