@@ -525,6 +525,63 @@ mod tests {
         );
     }
 
+    /// Levenberg–Marquardt from a start 1.8 m and 0.6 rad off (where an undamped step
+    /// overshoots) reaches the minimum it reaches from the Kabsch start, in a counted number of
+    /// iterations under its cap of 100.
+    #[test]
+    fn refinement_converges_from_a_poor_start() {
+        let truth = Extrinsic {
+            x_m: 0.5,
+            y_m: 0.1,
+            yaw_rad: -0.2,
+        };
+        let noise = NoiseModel {
+            sigma_range_m: 0.01,
+            sigma_azimuth_rad: 0.5f64.to_radians(),
+            sigma_lidar_m: 0.0,
+        };
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(17);
+        let pairs: Vec<Pair> = positions()
+            .iter()
+            .map(|&q| {
+                let (r, a) = (q[0].hypot(q[1]), q[1].atan2(q[0]));
+                let rn = r + noise.sigma_range_m * rng.sample::<f64, _>(StandardNormal);
+                let an = a + noise.sigma_azimuth_rad * rng.sample::<f64, _>(StandardNormal);
+                Pair {
+                    radar: [rn * an.cos(), rn * an.sin()],
+                    lidar: truth.apply(q),
+                }
+            })
+            .collect();
+        let near = refine_weighted(&pairs, &kabsch(&pairs).unwrap(), &noise, false).unwrap();
+        let poor = Extrinsic {
+            x_m: truth.x_m + 1.5,
+            y_m: truth.y_m - 1.0,
+            yaw_rad: truth.yaw_rad + 0.6,
+        };
+        let far = refine_weighted(&pairs, &poor, &noise, false).unwrap();
+        for (a, b) in [
+            (far.extrinsic.x_m, near.extrinsic.x_m),
+            (far.extrinsic.y_m, near.extrinsic.y_m),
+            (far.extrinsic.yaw_rad, near.extrinsic.yaw_rad),
+        ] {
+            assert!(
+                (a - b).abs() < 1e-7,
+                "{:?} vs {:?}",
+                far.extrinsic,
+                near.extrinsic
+            );
+        }
+        for r in [&near, &far] {
+            assert!(
+                (1..100).contains(&r.iterations),
+                "{} iterations",
+                r.iterations
+            );
+        }
+        assert!(far.iterations > near.iterations);
+    }
+
     #[test]
     fn range_bias_is_estimated() {
         let truth = Extrinsic {
