@@ -462,6 +462,7 @@ mod tests {
         let trials = 400;
         let mut sols = Vec::new();
         let mut predicted = None;
+        let mut chi2 = 0.0;
         for _ in 0..trials {
             let pairs: Vec<Pair> = positions()
                 .iter()
@@ -484,8 +485,12 @@ mod tests {
             let start = kabsch(&pairs).unwrap();
             let r = refine_weighted(&pairs, &start, noise, false).unwrap();
             predicted = Some(r.covariance.clone());
+            chi2 += r.chi2_per_dof / trials as f64;
             sols.push([r.extrinsic.x_m, r.extrinsic.y_m, r.extrinsic.yaw_rad]);
         }
+        // With the noise model the data were drawn from, χ²/dof averages 1: 18 residuals, 3
+        // parameters, so its mean over 400 solutions has σ = √(2/15)/20 ≈ 0.018; ±0.1 is 5σ.
+        assert!((chi2 - 1.0).abs() < 0.1, "mean χ²/dof {chi2}");
         let cov = predicted.unwrap();
         for k in 0..3 {
             let mean = sols.iter().map(|s| s[k]).sum::<f64>() / trials as f64;
