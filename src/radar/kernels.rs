@@ -167,6 +167,35 @@ dispatched! {
 }
 
 dispatched! {
+    /// rotate_accumulate4 at two Dopplers in one pass: the chirps' samples are loaded and
+    /// converted once for both.
+    fn rotate_accumulate4_pair<T: RealSample>(
+        src: [&[T]; 4],
+        rot: [[(f32, f32); 4]; 2],
+        re: [&mut [f32]; 2],
+        im: [&mut [f32]; 2],
+        overwrite: bool,
+    ) {
+        let [re0, re1] = re;
+        let [im0, im1] = im;
+        let n = re0.len().min(im0.len()).min(re1.len()).min(im1.len());
+        let (re0, im0, re1, im1) = (&mut re0[..n], &mut im0[..n], &mut re1[..n], &mut im1[..n]);
+        let [a, b, c, d] = src.map(|x| &x[..n]);
+        let term = |x: [f32; 4], r: [(f32, f32); 4], (r0, m0): (f32, f32)| {
+            let re = M::mul_add(r[0].0, x[0], M::mul_add(r[1].0, x[1], M::mul_add(r[2].0, x[2], M::mul_add(r[3].0, x[3], r0))));
+            let im = M::mul_add(r[0].1, x[0], M::mul_add(r[1].1, x[1], M::mul_add(r[2].1, x[2], M::mul_add(r[3].1, x[3], m0))));
+            (re, im)
+        };
+        for i in 0..n {
+            let x = [a[i].to_f32(), b[i].to_f32(), c[i].to_f32(), d[i].to_f32()];
+            let (p0, p1) = if overwrite { ((0.0, 0.0), (0.0, 0.0)) } else { ((re0[i], im0[i]), (re1[i], im1[i])) };
+            (re0[i], im0[i]) = term(x, rot[0], p0);
+            (re1[i], im1[i]) = term(x, rot[1], p1);
+        }
+    } with M
+}
+
+dispatched! {
     /// Σ_s a[s]·conj(b[s]) over split f64 slices (b at least as long as a), as (re, im); in
     /// eight lanes, so the loop vectorises.
     fn correlate<>(a_re: &[f64], a_im: &[f64], b_re: &[f64], b_im: &[f64]) -> (f64, f64) {
@@ -524,6 +553,53 @@ mod tests {
             (r - wr).abs() < 1e-4 && (i - wi).abs() < 1e-4,
             "{r} {i} vs {wr} {wi}"
         );
+        // Two Dopplers at once equal each alone, over the first 37 samples of four chirps.
+        let chirps: Vec<Vec<i16>> = (0..4)
+            .map(|c| src.iter().map(|&x| x.wrapping_mul(c + 1)).collect())
+            .collect();
+        let quads = [
+            [(0.6, -0.8), (0.1, 0.2), (-0.5, 0.5), (1.0, 0.0)],
+            [(0.0, 1.0), (-0.3, 0.9), (0.7, 0.7), (-1.0, 0.25)],
+        ];
+        let srcs = [0, 1, 2, 3].map(|c| chirps[c].as_slice());
+        let (mut pr, mut pi) = (vec![vec![0.5f32; 37]; 2], vec![vec![-0.5f32; 37]; 2]);
+        let [pr0, pr1] = &mut pr[..] else {
+            unreachable!()
+        };
+        let [pi0, pi1] = &mut pi[..] else {
+            unreachable!()
+        };
+        rotate_accumulate4_pair(srcs, quads, [pr0, pr1], [pi0, pi1], false);
+        for (k, quad) in quads.iter().enumerate() {
+            let (mut sr, mut si) = (vec![0.5f32; 37], vec![-0.5f32; 37]);
+            rotate_accumulate4(srcs, *quad, &mut sr, &mut si, false);
+            assert_eq!((&pr[k], &pi[k]), (&sr, &si));
+            let want: f32 = (0..4).map(|c| quad[c].0 * chirps[c][9] as f32).sum::<f32>() + 0.5;
+            assert!((sr[9] - want).abs() < 1e-2 * want.abs().max(1.0));
+        }
+        // dst += c·x, and dst += x.
+        let (xr, xi): (Vec<f32>, Vec<f32>) = (0..19).map(|i| (i as f32, 1.0 - i as f32)).unzip();
+        let (mut dr, mut di) = (vec![1.0f32; 19], vec![2.0f32; 19]);
+        complex_axpy(&mut dr, &mut di, (0.5, -2.0), &xr, &xi);
+        for i in 0..19 {
+            let z = Complex32::new(0.5, -2.0) * Complex32::new(xr[i], xi[i]);
+            assert!((dr[i] - 1.0 - z.re).abs() < 1e-4 && (di[i] - 2.0 - z.im).abs() < 1e-4);
+        }
+        add_into(&mut dr, &xr);
+        assert!((dr[7] - 1.0 - (0.5 * 7.0 + 2.0 * (1.0 - 7.0)) - 7.0).abs() < 1e-4);
+        // acc[j] += a·x*[w + j] − b·x*[j].
+        let (x_re, x_im): (Vec<f64>, Vec<f64>) = (0..15)
+            .map(|i| ((i as f64 * 0.4).cos(), (i as f64 * 0.9).sin()))
+            .unzip();
+        let (mut ar, mut ai) = (vec![0.25f64; 9], vec![-0.75f64; 9]);
+        let (a, b) = ((0.3, -1.1), (-0.6, 0.2));
+        conj_rank2_update(&mut ar, &mut ai, a, b, &x_re, &x_im, 6);
+        for j in 0..9 {
+            let c = |re: f64, im: f64| rustfft::num_complex::Complex64::new(re, im);
+            let want = c(0.25, -0.75) + c(a.0, a.1) * c(x_re[6 + j], x_im[6 + j]).conj()
+                - c(b.0, b.1) * c(x_re[j], x_im[j]).conj();
+            assert!((ar[j] - want.re).abs() < 1e-12 && (ai[j] - want.im).abs() < 1e-12);
+        }
         let (mut re2, mut im2) = (vec![f32::NAN; 37], vec![f32::NAN; 37]);
         rotate_accumulate(&src, (0.6, -0.8), &mut re2, &mut im2, true);
         assert_eq!(

@@ -405,50 +405,85 @@ impl SlowTime {
         chirp_interval_s: f64,
         groups: usize,
     ) {
+        Self::compute_many(
+            cube,
+            window,
+            &mut [(doppler_hz, self)],
+            chirp_interval_s,
+            groups,
+        );
+    }
+
+    /// As [`compute`](Self::compute) at several Dopplers, each into its own `SlowTime`, in one
+    /// pass over the cube: each four chirps are read from memory once for all of them and stay
+    /// in L1 between them.
+    pub fn compute_many(
+        cube: &Cube,
+        window: &[f64],
+        targets: &mut [(f64, &mut SlowTime)],
+        chirp_interval_s: f64,
+        groups: usize,
+    ) {
         let (na, nl, nn) = (cube.antennas, cube.chirps, cube.samples);
-        self.groups = groups;
-        self.antennas = na;
-        self.samples = nn;
-        // Room for the longest padded filter read past the last sample.
-        self.stride = nn.div_ceil(LANES) * LANES + 2 * LANES;
-        // Only the padding is zeroed here: every row's samples are overwritten by its group's
-        // first chirp (zeroing all of it cost a quarter of this pass).
-        let len = groups * na * self.stride;
-        self.re.resize(len, 0.0);
-        self.im.resize(len, 0.0);
-        for row in 0..groups * na {
-            let pad = row * self.stride + nn..(row + 1) * self.stride;
-            self.re[pad.clone()].fill(0.0);
-            self.im[pad].fill(0.0);
+        let mut rots = Vec::with_capacity(targets.len());
+        for (doppler_hz, st) in targets.iter_mut() {
+            st.groups = groups;
+            st.antennas = na;
+            st.samples = nn;
+            // Room for the longest padded filter read past the last sample.
+            st.stride = nn.div_ceil(LANES) * LANES + 2 * LANES;
+            // Only the padding is zeroed here: every row's samples are overwritten by its
+            // group's first chirp (zeroing all of it cost a quarter of this pass).
+            let len = groups * na * st.stride;
+            st.re.resize(len, 0.0);
+            st.im.resize(len, 0.0);
+            for row in 0..groups * na {
+                let pad = row * st.stride + nn..(row + 1) * st.stride;
+                st.re[pad.clone()].fill(0.0);
+                st.im[pad].fill(0.0);
+            }
+            let rot: Vec<(f32, f32)> = (0..nl)
+                .map(|l| {
+                    let ph = -2.0 * PI * *doppler_hz * l as f64 * chirp_interval_s;
+                    let z = Complex64::from_polar(window[l], ph);
+                    (z.re as f32, z.im as f32)
+                })
+                .collect();
+            rots.push(rot);
         }
-        let rot: Vec<(f32, f32)> = (0..nl)
-            .map(|l| {
-                let ph = -2.0 * PI * doppler_hz * l as f64 * chirp_interval_s;
-                let z = Complex64::from_polar(window[l], ph);
-                (z.re as f32, z.im as f32)
-            })
-            .collect();
-        // Group by group and antenna, so the accumulated row stays in L1 while the chirps
+        // Group by group and antenna, so the accumulated rows stay in cache while the chirps
         // stream past.
         for g in 0..groups {
             let chirps = (g * nl).div_ceil(groups)..((g + 1) * nl).div_ceil(groups);
             for m in 0..na {
-                let row = (g * na + m) * self.stride;
-                let re = &mut self.re[row..row + nn];
-                let im = &mut self.im[row..row + nn];
+                let mut outs: Vec<Accumulator> = targets
+                    .iter_mut()
+                    .zip(&rots)
+                    .map(|((_, st), rot)| {
+                        let row = (g * na + m) * st.stride;
+                        let SlowTime { re, im, .. } = &mut **st;
+                        (
+                            rot.as_slice(),
+                            &mut re[row..row + nn],
+                            &mut im[row..row + nn],
+                        )
+                    })
+                    .collect();
                 let at = |l: usize| cube.offset(m, l);
                 match &cube.data {
-                    Samples::Int16(v) => accumulate_real(v, chirps.clone(), at, &rot, re, im),
-                    Samples::Real(v) => accumulate_real(v, chirps.clone(), at, &rot, re, im),
+                    Samples::Int16(v) => accumulate_real(v, chirps.clone(), at, &mut outs),
+                    Samples::Real(v) => accumulate_real(v, chirps.clone(), at, &mut outs),
                     Samples::Complex(v) => {
-                        re.fill(0.0);
-                        im.fill(0.0);
-                        for l in chirps.clone() {
-                            let x = &v[at(l)..at(l) + nn];
-                            let (cr, ci) = rot[l];
-                            for i in 0..nn {
-                                re[i] += cr * x[i].re - ci * x[i].im;
-                                im[i] += cr * x[i].im + ci * x[i].re;
+                        for (rot, re, im) in outs.iter_mut() {
+                            re.fill(0.0);
+                            im.fill(0.0);
+                            for l in chirps.clone() {
+                                let x = &v[at(l)..at(l) + nn];
+                                let (cr, ci) = rot[l];
+                                for i in 0..nn {
+                                    re[i] += cr * x[i].re - ci * x[i].im;
+                                    im[i] += cr * x[i].im + ci * x[i].re;
+                                }
                             }
                         }
                     }
@@ -484,31 +519,54 @@ impl SlowTime {
     }
 }
 
+/// One Doppler's rotations per chirp and the (re, im) row it accumulates into.
+type Accumulator<'a> = (&'a [(f32, f32)], &'a mut [f32], &'a mut [f32]);
+
 /// re + j·im += Σ_{l ∈ chirps} rot[l]·x_l for real chirps starting at `at(l)` in `v`, four
-/// chirps per pass.
+/// chirps per pass, for every accumulator (two at a time) before the next four.
 fn accumulate_real<T: RealSample>(
     v: &[T],
     chirps: std::ops::Range<usize>,
     at: impl Fn(usize) -> usize,
-    rot: &[(f32, f32)],
-    re: &mut [f32],
-    im: &mut [f32],
+    outs: &mut [Accumulator],
 ) {
-    let nn = re.len();
+    let Some(nn) = outs.first().map(|o| o.1.len()) else {
+        return;
+    };
     let chirp = |l: usize| &v[at(l)..at(l) + nn];
     if chirps.is_empty() {
-        re.fill(0.0);
-        im.fill(0.0);
+        for (_, re, im) in outs.iter_mut() {
+            re.fill(0.0);
+            im.fill(0.0);
+        }
     }
     let mut l = chirps.start;
+    let quad = |rot: &[(f32, f32)], l: usize| [rot[l], rot[l + 1], rot[l + 2], rot[l + 3]];
     while l + 4 <= chirps.end {
-        let r = [rot[l], rot[l + 1], rot[l + 2], rot[l + 3]];
+        let src = [0, 1, 2, 3].map(|k| chirp(l + k));
         let first = l == chirps.start;
-        kernels::rotate_accumulate4([0, 1, 2, 3].map(|k| chirp(l + k)), r, re, im, first);
+        let mut pairs = outs.chunks_exact_mut(2);
+        for pair in &mut pairs {
+            let [(r0, re0, im0), (r1, re1, im1)] = pair else {
+                unreachable!("chunks of two")
+            };
+            kernels::rotate_accumulate4_pair(
+                src,
+                [quad(r0, l), quad(r1, l)],
+                [&mut **re0, &mut **re1],
+                [&mut **im0, &mut **im1],
+                first,
+            );
+        }
+        for (rot, re, im) in pairs.into_remainder() {
+            kernels::rotate_accumulate4(src, quad(rot, l), re, im, first);
+        }
         l += 4;
     }
     for l in l..chirps.end {
-        kernels::rotate_accumulate(chirp(l), rot[l], re, im, l == chirps.start);
+        for (rot, re, im) in outs.iter_mut() {
+            kernels::rotate_accumulate(chirp(l), rot[l], re, im, l == chirps.start);
+        }
     }
 }
 
@@ -849,6 +907,50 @@ mod tests {
         d.run(&tone(alias), 500e3, &mut out);
         let stop = out.iter().map(|z| z.norm()).fold(0.0, f64::max);
         assert!(stop < 1e-3, "alias leaks {stop}");
+    }
+
+    /// One pass at three Dopplers (a pair and a single per four chirps, then the chirps left
+    /// over) gives each Doppler's own pass, to the bit; and the rows are the definition's sum.
+    #[test]
+    fn slow_time_at_several_dopplers_matches_one_at_a_time() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(23);
+        let (na, nl, nn) = (2, 10, 37);
+        let data: Vec<i16> = (0..na * nl * nn)
+            .map(|_| rng.random_range(-2000..2000))
+            .collect();
+        let cube = Cube::new([na, nl, nn], Samples::Int16(data.clone())).unwrap();
+        let window = Window::Hann.coefficients(nl);
+        let (tr, groups) = (60e-6, 2);
+        let dopplers = [3.1e3, -1.7e3, 450.0];
+        let mut many = vec![SlowTime::default(); 3];
+        let mut targets: Vec<(f64, &mut SlowTime)> =
+            dopplers.iter().copied().zip(many.iter_mut()).collect();
+        SlowTime::compute_many(&cube, &window, &mut targets, tr, groups);
+        for (nu, got) in dopplers.iter().zip(&many) {
+            let mut one = SlowTime::default();
+            one.compute(&cube, &window, *nu, tr, groups);
+            for g in 0..groups {
+                for m in 0..na {
+                    assert_eq!(got.row(g, m), one.row(g, m));
+                    let chirps = (g * nl).div_ceil(groups)..((g + 1) * nl).div_ceil(groups);
+                    for n in [0, 17, nn - 1] {
+                        let want: Complex64 = chirps
+                            .clone()
+                            .map(|l| {
+                                let x = data[(m * nl + l) * nn + n] as f64;
+                                Complex64::from_polar(window[l] * x, -2.0 * PI * nu * l as f64 * tr)
+                            })
+                            .sum();
+                        let (re, im) = got.row(g, m);
+                        let z = Complex64::new(re[n] as f64, im[n] as f64);
+                        assert!(
+                            (z - want).norm() < 1e-3 * (1.0 + want.norm()),
+                            "{z} vs {want}"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     /// The folded weights give what filtering, decimating and weighting each row gives, and the

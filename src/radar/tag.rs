@@ -283,9 +283,10 @@ pub struct TagWorkspace {
     dop_scratch: Vec<Complex32>,
     /// Coarse map over the upper bins, [upper index][coarse bin], summed over antennas.
     coarse: Vec<f32>,
-    /// Slow-time DFT per chirp group (the angle snapshots), and its sum over the groups.
-    slow: SlowTime,
-    slow_lower: SlowTime,
+    /// Each tag's slow-time DFT per chirp group (the angle snapshots) at its upper harmonic's
+    /// Doppler and, where it has its own, its lower one's; a sum over the groups.
+    slow: Vec<SlowTime>,
+    slow_lower: Vec<SlowTime>,
     slow_sum: SlowTime,
     /// The whole frame's decimated samples around each harmonic, [antenna][sample].
     dec: Vec<Vec<Complex64>>,
@@ -431,8 +432,8 @@ impl TagDetector {
             dop_buf: vec![Complex32::default(); nc],
             dop_scratch: vec![Complex32::default(); self.coarse_fft.get_inplace_scratch_len()],
             coarse: vec![0.0; coarse_rows * nc],
-            slow: SlowTime::default(),
-            slow_lower: SlowTime::default(),
+            slow: vec![SlowTime::default(); self.regions.len()],
+            slow_lower: vec![SlowTime::default(); self.regions.len()],
             slow_sum: SlowTime::default(),
             dec: Vec::new(),
             dec_lower: Vec::new(),
@@ -457,8 +458,22 @@ impl TagDetector {
     ) -> Result<Vec<TagOutcome>, CubeError> {
         cube.check(&self.config)?;
         self.range_doppler(cube, ws);
-        let mut outcomes: Vec<TagOutcome> = (0..self.regions.len())
-            .map(|t| self.outcome(cube, ws, t))
+        let searches: Vec<Result<Search, NotFound>> = (0..self.regions.len())
+            .map(|t| self.search(ws, t))
+            .collect();
+        let found: Vec<(usize, &Search)> = searches
+            .iter()
+            .enumerate()
+            .filter_map(|(t, s)| s.as_ref().ok().map(|s| (t, s)))
+            .collect();
+        self.slow_times(cube, ws, &found);
+        let mut outcomes: Vec<TagOutcome> = searches
+            .into_iter()
+            .enumerate()
+            .map(|(t, s)| match s.and_then(|s| self.finish(ws, t, s)) {
+                Ok(d) => TagOutcome::Found(d),
+                Err(nf) => TagOutcome::NotFound(nf),
+            })
             .collect();
         if outcomes.len() > 1 {
             self.drop_folded_harmonics(cube, ws, &mut outcomes);
@@ -751,10 +766,17 @@ impl TagDetector {
         ws: &mut TagWorkspace,
         t: usize,
     ) -> Result<Detection, NotFound> {
+        let found = self.search(ws, t)?;
+        self.slow_times(cube, ws, &[(t, &found)]);
+        self.finish(ws, t, found)
+    }
+
+    /// Tag `t`'s cells in the map: the upper harmonic's peak, the lower one, their Doppler and
+    /// the motion between them.
+    fn search(&self, ws: &mut TagWorkspace, t: usize) -> Result<Search, NotFound> {
         let c = &self.config;
         let p = &c.processing;
         let tag = &c.tags[t];
-        let f_m = tag.modulation_hz;
         let (median, best_coarse) = self.region_median(ws, t);
         let (bi, j, best_p) = self.fine_peak(ws, t, best_coarse);
         let snr_db = 10.0 * ((best_p as f64) / (median as f64).max(1e-30)).log10();
@@ -831,11 +853,86 @@ impl TagDetector {
         let lobe = 1.0 / (c.chirps_per_frame as f64 * c.chirp_interval_s);
         let split =
             motion_hz.and_then(|(f_d, nu_l)| (2.0 * f_d.abs() > 0.25 * lobe).then_some(nu_l));
-        let refined = self.refine(
+        Ok(Search {
+            snr_db,
+            best_p,
+            upper_cell,
+            lower_cell,
+            doppler_hz,
+            motion_hz,
+            split,
+            notes,
+        })
+    }
+
+    /// The Dopplers at which tag `t`'s refinement needs the slow-time DFT: its upper harmonic's,
+    /// and the lower one's where it has a band of its own (complex sampling's mirror, or a
+    /// moving tag's split).
+    fn slow_dopplers(&self, s: &Search) -> (f64, Option<f64>) {
+        let lower = match (self.config.sampling, &s.lower_cell) {
+            (Sampling::Complex, Some(_)) => Some(s.split.unwrap_or(-s.doppler_hz)),
+            (Sampling::Real, Some(_)) => s.split,
+            (_, None) => None,
+        };
+        (s.doppler_hz, lower)
+    }
+
+    /// The slow-time DFTs every search in `found` needs, into each tag's rows of the workspace,
+    /// in one pass over the cube: each four chirps are read once for all of them.
+    fn slow_times(&self, cube: &Cube, ws: &mut TagWorkspace, found: &[(usize, &Search)]) {
+        let c = &self.config;
+        let mut wanted = vec![(None, None); self.regions.len()];
+        for &(t, s) in found {
+            let (upper, lower) = self.slow_dopplers(s);
+            wanted[t] = (Some(upper), lower);
+        }
+        let mut targets: Vec<(f64, &mut SlowTime)> = Vec::new();
+        for (slow, (upper, _)) in ws.slow.iter_mut().zip(&wanted) {
+            if let Some(nu) = upper {
+                targets.push((*nu, slow));
+            }
+        }
+        for (slow, (_, lower)) in ws.slow_lower.iter_mut().zip(&wanted) {
+            if let Some(nu) = lower {
+                targets.push((*nu, slow));
+            }
+        }
+        SlowTime::compute_many(
             cube,
+            &self.slow_window,
+            &mut targets,
+            c.chirp_interval_s,
+            c.processing.angle_snapshot_groups,
+        );
+    }
+
+    /// Tag `t`'s refinement from its search, the slow-time rows [`slow_times`](Self::slow_times)
+    /// left in `ws`: MUSIC in range and angle, and the detection.
+    fn finish(
+        &self,
+        ws: &mut TagWorkspace,
+        t: usize,
+        found: Search,
+    ) -> Result<Detection, NotFound> {
+        let c = &self.config;
+        let p = &c.processing;
+        let f_m = c.tags[t].modulation_hz;
+        let own_lower = self.slow_dopplers(&found).1.is_some();
+        let Search {
+            snr_db,
+            best_p,
+            upper_cell,
+            lower_cell,
+            doppler_hz,
+            motion_hz,
+            split,
+            mut notes,
+        } = found;
+        let refined = self.refine(
             ws,
+            t,
             f_m,
-            (doppler_hz, split),
+            (split.is_some(), own_lower),
             &upper_cell,
             lower_cell.as_ref(),
         )?;
@@ -1050,21 +1147,21 @@ impl TagDetector {
         (lower, expected_lower)
     }
 
-    /// `split`: the lower harmonic's own Doppler, when a moving tag puts it too far from the
-    /// upper's mirror to share its slow-time DFT.
+    /// `split`: whether a moving tag put the lower harmonic too far from the upper's mirror to
+    /// share its slow-time DFT; `own_lower`: whether the lower harmonic has slow-time rows of
+    /// its own (split, or complex sampling's mirror band).
     fn refine(
         &self,
-        cube: &Cube,
         ws: &mut TagWorkspace,
+        t: usize,
         f_m: f64,
-        (doppler_hz, split): (f64, Option<f64>),
+        (split, own_lower): (bool, bool),
         upper: &Cell,
         lower: Option<&Cell>,
     ) -> Result<Refined, NotFound> {
-        let bands = self.decimate_harmonics(cube, ws, f_m, (doppler_hz, split), upper, lower);
-        let split = split.is_some();
+        let bands = self.decimate_harmonics(ws, t, f_m, (upper, lower), own_lower);
         let (upper_hz, lower_hz) = self.range_music(ws, &bands.dec, f_m, upper, lower, split)?;
-        let snapshots = self.angle_snapshots(ws, &bands, f_m, upper_hz, lower_hz, split)?;
+        let snapshots = self.angle_snapshots(ws, t, &bands, f_m, (upper_hz, lower_hz), split)?;
         let dec = &bands.dec;
         let c = &self.config;
         let p = &c.processing;
@@ -1087,30 +1184,20 @@ impl TagDetector {
         })
     }
 
-    /// Slow-time samples at the tag's Doppler per chirp group (`ws.slow`; `ws.slow_lower` for
-    /// complex sampling's lower harmonic, or a moving tag's at its own Doppler `split`), and
-    /// their sum over the groups mixed down and decimated around each harmonic into `ws.dec`
-    /// (`ws.dec_lower`).
+    /// Tag `t`'s slow-time rows (`ws.slow[t]`; with `own_lower`, `ws.slow_lower[t]`: complex
+    /// sampling's lower harmonic, or a moving tag's at its own Doppler) summed over the groups,
+    /// mixed down and decimated around each harmonic into `ws.dec` (`ws.dec_lower`).
     fn decimate_harmonics(
         &self,
-        cube: &Cube,
         ws: &mut TagWorkspace,
+        t: usize,
         f_m: f64,
-        (doppler_hz, split): (f64, Option<f64>),
-        upper: &Cell,
-        lower: Option<&Cell>,
+        (upper, lower): (&Cell, Option<&Cell>),
+        own_lower: bool,
     ) -> Bands {
         let c = &self.config;
         let fs = c.sample_rate_hz;
         let df = fs / self.range_fft.nfft() as f64;
-        let groups = c.processing.angle_snapshot_groups;
-        ws.slow.compute(
-            cube,
-            &self.slow_window,
-            doppler_hz,
-            c.chirp_interval_s,
-            groups,
-        );
         // The narrowest pass band that holds both search windows (±1.5 bins around each
         // harmonic's cell) with a bin to spare: fewer decimated samples, same tones.
         let half = 1.5 * df;
@@ -1124,21 +1211,13 @@ impl TagDetector {
         let max_taps = (n as f64 * MAX_FILTER_FRACTION).round() as usize;
         let dec = Decimator::design_within(fs, need, 80.0, n, max_taps);
         let upper_taps = dec.mixed(f_m, n);
-        ws.slow.sum_groups_into(&mut ws.slow_sum);
+        ws.slow[t].sum_groups_into(&mut ws.slow_sum);
         decimate_all(&dec, &upper_taps, &ws.slow_sum, &mut ws.dec);
-        let lower_band = match (c.sampling, lower) {
-            (Sampling::Complex, Some(_)) => Some((split.unwrap_or(-doppler_hz), -f_m)),
-            (Sampling::Real, Some(_)) => split.map(|nu| (nu, f_m)),
-            (_, None) => None,
-        };
-        let lower_taps = lower_band.map(|(nu, centre)| {
-            ws.slow_lower
-                .compute(cube, &self.slow_window, nu, c.chirp_interval_s, groups);
-            ws.slow_lower.sum_groups_into(&mut ws.slow_sum);
-            let taps = if centre == f_m {
-                upper_taps.clone()
-            } else {
-                dec.mixed(centre, n)
+        let lower_taps = own_lower.then(|| {
+            ws.slow_lower[t].sum_groups_into(&mut ws.slow_sum);
+            let taps = match c.sampling {
+                Sampling::Real => upper_taps.clone(),
+                Sampling::Complex => dec.mixed(-f_m, n),
             };
             decimate_all(&dec, &taps, &ws.slow_sum, &mut ws.dec_lower);
             taps
@@ -1254,10 +1333,10 @@ impl TagDetector {
     fn angle_snapshots(
         &self,
         ws: &TagWorkspace,
+        t: usize,
         bands: &Bands,
         f_m: f64,
-        upper_hz: f64,
-        lower_hz: Option<f64>,
+        (upper_hz, lower_hz): (f64, Option<f64>),
         split: bool,
     ) -> Result<Vec<Vec<Complex64>>, NotFound> {
         let c = &self.config;
@@ -1282,16 +1361,16 @@ impl TagDetector {
         let lower = match (lower_hz, &bands.lower_taps) {
             (Some(_), _) if two_in_one_band => Some((
                 dec.fold(&bands.upper_taps, fit_upper.row(1)),
-                &ws.slow,
+                &ws.slow[t],
                 true,
             )),
             (Some(_), Some(taps)) if real_split => {
-                Some((dec.fold(taps, fit_upper.row(1)), &ws.slow_lower, true))
+                Some((dec.fold(taps, fit_upper.row(1)), &ws.slow_lower[t], true))
             }
             (Some(lhz), Some(taps)) => {
                 let fit = ToneFit::new(&[dec.omega(lhz, -f_m)], ws.dec_lower[0].len())
                     .ok_or_else(fail)?;
-                Some((dec.fold(taps, fit.row(0)), &ws.slow_lower, false))
+                Some((dec.fold(taps, fit.row(0)), &ws.slow_lower[t], false))
             }
             _ => None,
         };
@@ -1302,7 +1381,7 @@ impl TagDetector {
             let mut lo = Vec::with_capacity(c.rx_antennas);
             for m in 0..c.rx_antennas {
                 let cal = self.calibration[m];
-                up.push(finite(upper.apply(ws.slow.row(g, m))).ok_or_else(fail)? / cal);
+                up.push(finite(upper.apply(ws.slow[t].row(g, m))).ok_or_else(fail)? / cal);
                 if let Some((weights, rows, conjugate)) = &lower {
                     let b = finite(weights.apply(rows.row(g, m))).ok_or_else(fail)?;
                     lo.push(if *conjugate { b.conj() } else { b } / cal);
@@ -1321,6 +1400,20 @@ fn music_failed(detail: &str) -> NotFound {
     NotFound::MusicFailed {
         detail: detail.to_string(),
     }
+}
+
+/// What a tag's search in the map found, for its refinement.
+struct Search {
+    snr_db: f64,
+    best_p: f32,
+    upper_cell: Cell,
+    lower_cell: Option<Cell>,
+    doppler_hz: f64,
+    /// (f_D, the lower harmonic's Doppler) of a moving tag.
+    motion_hz: Option<(f64, f64)>,
+    /// The lower harmonic's own Doppler, when motion split the two.
+    split: Option<f64>,
+    notes: Vec<String>,
 }
 
 /// The decimator of one detection's harmonics and the mixed taps of each band.
