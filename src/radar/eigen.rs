@@ -471,6 +471,16 @@ mod tests {
             (values[0] - want[0]).abs() < 1e-12 * want[0]
                 && (values[1] - want[1]).abs() < 1e-12 * want[0]
         );
+        // The stopping rule is relative to ‖A‖: a covariance 1e-9 as large gives the same
+        // vectors and its values scaled.
+        let s = DMatrix::<f64>::from_fn(30, 1, |_, _| rng.random_range(-1.0..1.0));
+        let b = DMatrix::<f64>::from_fn(30, 90, |_, _| rng.random_range(-1.0..1.0));
+        let a = &s * s.transpose() * 20.0 + &b * b.transpose() / 90.0;
+        let (big_values, big) = largest(&a, 1).expect("converges");
+        let (small_values, small) = largest(&(&a * 1e-9), 1).expect("converges");
+        let dot: f64 = big[0].iter().zip(&small[0]).map(|(x, y)| x * y).sum();
+        assert!((dot.abs() - 1.0).abs() < 1e-10, "scaled: {dot}");
+        assert!((small_values[0] / big_values[0] - 1e-9).abs() < 1e-20);
         let (values, vectors) = largest(&DMatrix::identity(5, 5), 1).expect("one step");
         assert!(
             (values[0] - 1.0).abs() < 1e-15
