@@ -486,6 +486,11 @@ mod tests {
             (values[0] - 1.0).abs() < 1e-15
                 && (vectors[0].iter().map(|x| x * x).sum::<f64>() - 1.0).abs() < 1e-12
         );
+        // The space closes after one step, short of two pairs: a fresh direction gives the
+        // second, orthogonal to the first.
+        let (values, vectors) = largest(&DMatrix::identity(5, 5), 2).expect("two steps");
+        let dot: f64 = vectors[0].iter().zip(&vectors[1]).map(|(x, y)| x * y).sum();
+        assert!(values.iter().all(|v| (v - 1.0).abs() < 1e-15) && dot.abs() < 1e-12);
         assert!(largest(&DMatrix::zeros(5, 5), 1).is_none());
         assert!(largest(&DMatrix::identity(5, 5), 5).is_none());
         let mut bad = DMatrix::identity(5, 5);
