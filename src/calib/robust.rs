@@ -452,6 +452,29 @@ mod tests {
     /// Refines 400 seeded noisy sets of `positions()` (radar noise in range and azimuth, LiDAR
     /// noise isotropic where `noise` has any) and asserts each parameter's spread is within
     /// 30 % of the predicted standard deviation.
+    /// The nine positions seen by the radar with `noise`'s range and azimuth errors (polar) and
+    /// by a LiDAR at `truth` with its isotropic error, drawn from `rng` in that order.
+    fn noisy_pairs(truth: &Extrinsic, noise: &NoiseModel, rng: &mut rand_pcg::Pcg64) -> Vec<Pair> {
+        positions()
+            .iter()
+            .map(|&q| {
+                let (r, a) = (q[0].hypot(q[1]), q[1].atan2(q[0]));
+                let rn = r + noise.sigma_range_m * rng.sample::<f64, _>(StandardNormal);
+                let an = a + noise.sigma_azimuth_rad * rng.sample::<f64, _>(StandardNormal);
+                let mut lidar = truth.apply(q);
+                if noise.sigma_lidar_m > 0.0 {
+                    for v in &mut lidar {
+                        *v += noise.sigma_lidar_m * rng.sample::<f64, _>(StandardNormal);
+                    }
+                }
+                Pair {
+                    radar: [rn * an.cos(), rn * an.sin()],
+                    lidar,
+                }
+            })
+            .collect()
+    }
+
     fn assert_covariance_matches_spread(noise: &NoiseModel, seed: u64) {
         let truth = Extrinsic {
             x_m: 0.5,
@@ -464,24 +487,7 @@ mod tests {
         let mut predicted = None;
         let mut chi2 = 0.0;
         for _ in 0..trials {
-            let pairs: Vec<Pair> = positions()
-                .iter()
-                .map(|&q| {
-                    let (r, a) = (q[0].hypot(q[1]), q[1].atan2(q[0]));
-                    let rn = r + noise.sigma_range_m * rng.sample::<f64, _>(StandardNormal);
-                    let an = a + noise.sigma_azimuth_rad * rng.sample::<f64, _>(StandardNormal);
-                    let mut lidar = truth.apply(q);
-                    if noise.sigma_lidar_m > 0.0 {
-                        for v in &mut lidar {
-                            *v += noise.sigma_lidar_m * rng.sample::<f64, _>(StandardNormal);
-                        }
-                    }
-                    Pair {
-                        radar: [rn * an.cos(), rn * an.sin()],
-                        lidar,
-                    }
-                })
-                .collect();
+            let pairs = noisy_pairs(&truth, noise, &mut rng);
             let start = kabsch(&pairs).unwrap();
             let r = refine_weighted(&pairs, &start, noise, false).unwrap();
             predicted = Some(r.covariance.clone());
@@ -546,18 +552,7 @@ mod tests {
             sigma_lidar_m: 0.0,
         };
         let mut rng = rand_pcg::Pcg64::seed_from_u64(17);
-        let pairs: Vec<Pair> = positions()
-            .iter()
-            .map(|&q| {
-                let (r, a) = (q[0].hypot(q[1]), q[1].atan2(q[0]));
-                let rn = r + noise.sigma_range_m * rng.sample::<f64, _>(StandardNormal);
-                let an = a + noise.sigma_azimuth_rad * rng.sample::<f64, _>(StandardNormal);
-                Pair {
-                    radar: [rn * an.cos(), rn * an.sin()],
-                    lidar: truth.apply(q),
-                }
-            })
-            .collect();
+        let pairs = noisy_pairs(&truth, &noise, &mut rng);
         let near = refine_weighted(&pairs, &kabsch(&pairs).unwrap(), &noise, false).unwrap();
         let poor = Extrinsic {
             x_m: truth.x_m + 1.5,

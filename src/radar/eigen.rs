@@ -167,13 +167,7 @@ impl Tridiagonal {
         // Fixed pseudo-random starts, a fresh one per vector: no eigenvector of an unreduced
         // tridiagonal is orthogonal to one except by accident, and within a cluster a start
         // shared with the previous vector would have nothing left once that is removed.
-        let mut state = 0x9E37_79B9_7F4A_7C15u64;
-        let mut random = move || {
-            state = state
-                .wrapping_mul(6_364_136_223_846_793_005)
-                .wrapping_add(1_442_695_040_888_963_407);
-            (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-        };
+        let mut random = uniform(0x9E37_79B9_7F4A_7C15);
         let mut solver = Solver::new(n);
         let mut found: Vec<Vec<f64>> = Vec::with_capacity(values.len());
         for &mu in values {
@@ -226,13 +220,7 @@ pub fn largest(a: &DMatrix<f64>, k: usize) -> Option<(Vec<f64>, Vec<Vec<f64>>)> 
         return None;
     }
     let tol = LANCZOS_TOLERANCE * norm;
-    let mut state = 0x2545_F491_4F6C_DD1Du64;
-    let mut random = move || {
-        state = state
-            .wrapping_mul(6_364_136_223_846_793_005)
-            .wrapping_add(1_442_695_040_888_963_407);
-        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
-    };
+    let mut random = uniform(0x2545_F491_4F6C_DD1D);
     let s = a.as_slice();
     let mut basis: Vec<Vec<f64>> = Vec::new();
     let (mut alpha, mut beta) = (Vec::new(), Vec::new());
@@ -298,6 +286,18 @@ pub fn largest(a: &DMatrix<f64>, k: usize) -> Option<(Vec<f64>, Vec<Vec<f64>>)> 
         }
     }
     None
+}
+
+/// A fixed pseudo-random sequence, uniform on [−0.5, 0.5) (Knuth's 64-bit LCG, top 53 bits):
+/// the starts of the iterations, the same on every run.
+fn uniform(seed: u64) -> impl FnMut() -> f64 {
+    let mut state = seed;
+    move || {
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (state >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+    }
 }
 
 /// Removes from `v` its components along the orthonormal `basis` and scales it to unit
