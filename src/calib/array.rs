@@ -876,6 +876,426 @@ fn invert_spd(a: &DMatrix<f64>) -> Option<DMatrix<f64>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_distr::StandardNormal;
+
+    const M: usize = 6;
+    const SPACING: f64 = 0.5;
+    const SIGMA_LIDAR: f64 = 0.002;
+    const SIGMA_RANGE: f64 = 0.0003;
+
+    fn truth() -> Extrinsic {
+        Extrinsic {
+            x_m: 0.8,
+            y_m: -0.3,
+            yaw_rad: 0.04,
+        }
+    }
+
+    /// Receiver errors: phases up to ±25°, gains within ±1.5 dB, receiver 0 the reference.
+    fn receivers(rng: &mut rand_pcg::Pcg64) -> Vec<Complex64> {
+        (0..M)
+            .map(|k| {
+                if k == 0 {
+                    Complex64::new(1.0, 0.0)
+                } else {
+                    let db: f64 = rng.random_range(-1.5..1.5);
+                    let ph: f64 = rng.random_range(-25.0f64..25.0).to_radians();
+                    Complex64::from_polar(10f64.powf(db / 20.0), ph)
+                }
+            })
+            .collect()
+    }
+
+    /// Positions at 3–12 m over ±`span` of azimuth, observed by the measurement model written
+    /// out here: LiDAR centroids with noise growing as [`lidar_scale`], ranges with
+    /// `SIGMA_RANGE`, responses β c_m e^{j2πd m sin θ} with complex noise of `sigma` per real
+    /// component, normalised to receiver 0's true value (β = 1 / c_0).
+    fn observe(
+        rx: &[Complex64],
+        n: usize,
+        span: f64,
+        sigma: f64,
+        rng: &mut rand_pcg::Pcg64,
+    ) -> (Vec<ArrayPair>, Vec<[f64; 2]>) {
+        let t = truth();
+        let mut out = Vec::new();
+        let mut places = Vec::new();
+        for i in 0..n {
+            let theta = -span + 2.0 * span * i as f64 / (n - 1) as f64;
+            let r = 3.0 + 9.0 * ((i * 7) % n) as f64 / (n - 1) as f64;
+            let q = [r * theta.cos(), r * theta.sin()];
+            let mut lidar = t.apply(q);
+            for v in &mut lidar {
+                *v += SIGMA_LIDAR * lidar_scale(r) * rng.sample::<f64, _>(StandardNormal);
+            }
+            let h: Vec<Complex64> = rx
+                .iter()
+                .enumerate()
+                .map(|(k, c)| {
+                    let a = Complex64::from_polar(1.0, 2.0 * PI * SPACING * k as f64 * theta.sin());
+                    let e = Complex64::new(
+                        rng.sample::<f64, _>(StandardNormal),
+                        rng.sample::<f64, _>(StandardNormal),
+                    );
+                    c * a + e * sigma
+                })
+                .collect();
+            let response = ArrayResponse {
+                re: h.iter().map(|z| z.re).collect(),
+                im: h.iter().map(|z| z.im).collect(),
+                sigma,
+                spacing_wavelengths: SPACING,
+            };
+            // The radar's own point: its range, and the azimuth of the uncorrected response.
+            let rr = r + SIGMA_RANGE * rng.sample::<f64, _>(StandardNormal);
+            let a = response.azimuth(&[Complex64::new(1.0, 0.0); M]).unwrap();
+            out.push(ArrayPair {
+                pair: Pair {
+                    radar: [rr * a.cos(), rr * a.sin()],
+                    lidar,
+                },
+                response,
+            });
+            places.push(q);
+        }
+        (out, places)
+    }
+
+    fn noise() -> GeometryNoise {
+        GeometryNoise {
+            sigma_lidar_m: SIGMA_LIDAR,
+            sigma_range_m: SIGMA_RANGE,
+        }
+    }
+
+    fn calibrate(pairs: &[ArrayPair], factory: Option<&[RxCalibration]>) -> ArrayCalibration {
+        let plain: Vec<Pair> = pairs.iter().map(|p| p.pair).collect();
+        let start = super::super::kabsch::kabsch(&plain).unwrap();
+        self_calibrate(pairs, &start, noise(), factory, &ArrayPrior::default()).unwrap()
+    }
+
+    fn wrap(a: f64) -> f64 {
+        (a + PI).rem_euclid(2.0 * PI) - PI
+    }
+
+    /// Over wide azimuths the full fit is chosen, and its errors are as large as it says:
+    /// the yaw's, the receivers' and the re-derived azimuths' normalised errors have an RMS
+    /// near 1 over 12 seeds (the RMS of 12 unit normals lies in [0.55, 1.45] with probability
+    /// 0.97; of 60, the receivers', in [0.75, 1.25] with 0.99), the variance components bring
+    /// χ²/dof to 1, and the jackknife agrees with the covariance. Measured here: yaw 1.04,
+    /// x 0.86, phases 1.01, gains 1.17, azimuths 0.98, jackknife/σ 1.14.
+    #[test]
+    fn wide_azimuths_recover_the_receivers_and_the_yaw_as_precisely_as_predicted() {
+        let (mut zy, mut zx, mut zp, mut zg, mut za) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let mut jack = Vec::new();
+        for seed in 0..12 {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+            let rx = receivers(&mut rng);
+            let (pairs, places) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
+            let theta: Vec<f64> = places.iter().map(|q| q[1].atan2(q[0])).collect();
+            let cal = calibrate(&pairs, None);
+            assert_eq!(
+                cal.chosen,
+                ArrayModel::Full,
+                "seed {seed}: {:?}",
+                cal.warnings
+            );
+            assert!(cal.warnings.is_empty(), "seed {seed}: {:?}", cal.warnings);
+            let f = cal.chosen_fit();
+            let t = truth();
+            zy.push((f.yaw_rad - t.yaw_rad) / f.sigma_yaw_rad);
+            zx.push((f.x_m - t.x_m) / f.sigma_x_m);
+            assert!(
+                (f.covariance[2][2] - f.sigma_yaw_rad.powi(2)).abs() < 1e-12 * f.covariance[2][2]
+            );
+            assert!(
+                (f.chi2_per_dof - 1.0).abs() < 0.05,
+                "seed {seed}: {}",
+                f.chi2_per_dof
+            );
+            jack.push(f.jackknife_sigma_yaw_rad.unwrap() / f.sigma_yaw_rad);
+            for k in 1..M {
+                let got = Complex64::from_polar(
+                    cal.rx_calibration[k].gain,
+                    cal.rx_calibration[k].phase_rad,
+                );
+                assert!((got - cal.correction()[k]).norm() < 1e-12);
+                zp.push(wrap((got / rx[k]).arg()) / cal.rx_calibration_sigma[k].phase_rad);
+                zg.push((got.norm() - rx[k].norm()) / cal.rx_calibration_sigma[k].gain);
+            }
+            assert_eq!(cal.rx_calibration_sigma[0].phase_rad, 0.0);
+            // The re-derived azimuths against their CRB: the phase slope w = 2πd sin θ of
+            // responses g_k e^{jwk} with noise σ per real component has var σ² / Σ g_k² (k − k̄)²
+            // (k̄ the g²-weighted mean), so var θ = var w / (2πd cos θ)².
+            let g2: Vec<f64> = rx.iter().map(|c| c.norm_sqr()).collect();
+            let kbar = g2
+                .iter()
+                .enumerate()
+                .map(|(k, g)| g * k as f64)
+                .sum::<f64>()
+                / g2.iter().sum::<f64>();
+            let info: f64 = g2
+                .iter()
+                .enumerate()
+                .map(|(k, g)| g * (k as f64 - kbar).powi(2))
+                .sum();
+            // A linear phase left in the correction turns every azimuth as the fitted yaw
+            // does, so each is compared with the true place seen through the fitted extrinsic.
+            let fitted = Extrinsic {
+                x_m: f.x_m,
+                y_m: f.y_m,
+                yaw_rad: f.yaw_rad,
+            };
+            for (a, q) in cal.azimuths_rad.iter().zip(&places) {
+                let seen = fitted.apply_inverse(t.apply(*q));
+                let model = seen[1].atan2(seen[0]);
+                let crb = 0.02 / info.sqrt() / (2.0 * PI * SPACING * model.cos());
+                za.push((a - model) / crb);
+            }
+            // The span is the positions' true one: ±60° to within the LiDAR's noise.
+            assert!(
+                (cal.azimuth_min_rad - theta[0]).abs() < 0.005,
+                "seed {seed}: {}",
+                cal.azimuth_min_rad
+            );
+            assert!(
+                (cal.azimuth_max_rad - theta[11]).abs() < 0.005,
+                "seed {seed}: {}",
+                cal.azimuth_max_rad
+            );
+        }
+        let rms = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+        for (what, v, lo, hi) in [
+            ("yaw", &zy, 0.55, 1.45),
+            ("x", &zx, 0.55, 1.45),
+            ("phases", &zp, 0.75, 1.25),
+            ("gains", &zg, 0.75, 1.25),
+        ] {
+            let r = rms(v);
+            assert!(
+                (lo..=hi).contains(&r),
+                "{what}: normalised RMS {r:.3} ({v:.2?})"
+            );
+        }
+        let mean_jack = jack.iter().sum::<f64>() / jack.len() as f64;
+        assert!(
+            (0.7..1.4).contains(&mean_jack),
+            "jackknife/σ {mean_jack:.3}"
+        );
+        // The correction's own error, common to all positions, adds about 1/12 of their
+        // variance each (it is fitted from 12): the RMS sits slightly above 1.
+        let r = rms(&za);
+        assert!((0.85..1.25).contains(&r), "azimuths: normalised RMS {r:.3}");
+    }
+
+    /// Over ±4° a linear phase and the yaw are one: the non-linear fit is chosen, with the
+    /// warning, and the bias it expects is the yaw a linear phase of the non-linear scatter's
+    /// size would leave (k·σ_b ≈ σ_b / (2πd cos θ) rad of yaw per rad/element, about 1° for
+    /// ±25° phases over 6 receivers; within 10 %: 0.98–1.00 measured). The receivers' non-linear phases are
+    /// still recovered: the residual about their line is within 4σ of the truth's.
+    #[test]
+    fn narrow_azimuths_keep_the_linear_phase_in_the_yaw_and_say_so() {
+        for seed in 0..4 {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(100 + seed);
+            let rx = receivers(&mut rng);
+            let (pairs, _) = observe(&rx, 12, 4f64.to_radians(), 0.02, &mut rng);
+            let cal = calibrate(&pairs, None);
+            assert_eq!(cal.chosen, ArrayModel::Nonlinear, "seed {seed}");
+            assert!(
+                cal.warnings
+                    .iter()
+                    .any(|w| w.contains("cannot separate") || w.contains("do not determine")),
+                "seed {seed}: {:?}",
+                cal.warnings
+            );
+            let phases: Vec<f64> = rx.iter().map(|c| c.arg()).collect();
+            let sigma_b = linear_phase_sigma(&phases, &[0.0; M]);
+            let expected = sigma_b / (2.0 * PI * SPACING);
+            let tau = cal.expected_linear_bias_rad;
+            assert!(
+                (0.9 * expected..1.1 * expected).contains(&tau),
+                "seed {seed}: τ {:.4}° against {:.4}°",
+                tau.to_degrees(),
+                expected.to_degrees()
+            );
+            assert!(cal.rms_yaw_error_nonlinear_rad >= tau);
+            assert!(cal.rms_yaw_error_nonlinear_rad >= cal.nonlinear.sigma_yaw_rad);
+            let line_free = |ph: &[f64]| -> Vec<f64> {
+                let mean_m = (M as f64 - 1.0) / 2.0;
+                let mean_p = ph.iter().sum::<f64>() / M as f64;
+                let sxx: f64 = (0..M).map(|m| (m as f64 - mean_m).powi(2)).sum();
+                let b = ph
+                    .iter()
+                    .enumerate()
+                    .map(|(m, p)| (m as f64 - mean_m) * (p - mean_p))
+                    .sum::<f64>()
+                    / sxx;
+                ph.iter()
+                    .enumerate()
+                    .map(|(m, p)| p - mean_p - b * (m as f64 - mean_m))
+                    .collect()
+            };
+            let got: Vec<f64> = cal.rx_calibration.iter().map(|r| r.phase_rad).collect();
+            for (k, (g, t)) in line_free(&got)
+                .iter()
+                .zip(line_free(&phases))
+                .enumerate()
+                .skip(1)
+            {
+                let s = cal.rx_calibration_sigma[k].phase_rad;
+                assert!(
+                    (g - t).abs() < 4.0 * s + 1e-3,
+                    "seed {seed}, receiver {k}: {g} vs {t} (σ {s})"
+                );
+            }
+        }
+    }
+
+    /// A factory calibration the responses already had divided out, drifted by up to ±10° and
+    /// ±0.5 dB per receiver: the result is the factory one times the correction, so it names
+    /// the receivers' whole error, and its σ scales with the factory gain. A prior far tighter
+    /// than the drift holds the correction at 1.
+    #[test]
+    fn a_factory_calibration_is_composed_with_the_correction_under_its_prior() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let rx = receivers(&mut rng);
+        let drift: Vec<Complex64> = (0..M)
+            .map(|k| {
+                if k == 0 {
+                    Complex64::new(1.0, 0.0)
+                } else {
+                    let db: f64 = rng.random_range(-0.5..0.5);
+                    let ph: f64 = rng.random_range(-10.0f64..10.0).to_radians();
+                    Complex64::from_polar(10f64.powf(db / 20.0), ph)
+                }
+            })
+            .collect();
+        let factory: Vec<RxCalibration> = rx
+            .iter()
+            .zip(&drift)
+            .map(|(c, d)| {
+                let f = c / d;
+                RxCalibration {
+                    gain: f.norm(),
+                    phase_rad: f.arg(),
+                }
+            })
+            .collect();
+        let (pairs, _) = observe(&drift, 12, 60f64.to_radians(), 0.02, &mut rng);
+        let plain: Vec<Pair> = pairs.iter().map(|p| p.pair).collect();
+        let start = super::super::kabsch::kabsch(&plain).unwrap();
+        let with = |prior: ArrayPrior, factory: &[RxCalibration]| {
+            self_calibrate(&pairs, &start, noise(), Some(factory), &prior)
+        };
+        let loose = ArrayPrior {
+            phase_rad: 15f64.to_radians(),
+            gain_db: 1.0,
+        };
+        let cal = with(loose, &factory).unwrap();
+        assert_eq!(cal.chosen, ArrayModel::Full, "{:?}", cal.warnings);
+        let fg = crate::radar::array::gains_of(&factory);
+        for k in 1..M {
+            let got =
+                Complex64::from_polar(cal.rx_calibration[k].gain, cal.rx_calibration[k].phase_rad);
+            assert!((got - fg[k] * cal.correction()[k]).norm() < 1e-12);
+            let s = cal.rx_calibration_sigma[k];
+            assert!(
+                wrap((got / rx[k]).arg()).abs() < 4.0 * s.phase_rad,
+                "receiver {k}: {got} vs {}",
+                rx[k]
+            );
+            assert!(
+                (got.norm() - rx[k].norm()).abs() < 4.0 * s.gain,
+                "receiver {k}: {got} vs {}",
+                rx[k]
+            );
+            let own = cal.chosen_fit().receivers_sigma[k];
+            assert!((s.gain - own.gain * factory[k].gain).abs() < 1e-12 * s.gain);
+            assert_eq!(s.phase_rad, own.phase_rad);
+        }
+        let tight = ArrayPrior {
+            phase_rad: 1e-5,
+            gain_db: 1e-4,
+        };
+        let held = with(tight, &factory).unwrap();
+        for (k, c) in held.correction().iter().enumerate() {
+            assert!((c - 1.0).norm() < 1e-4, "receiver {k}: {c}");
+        }
+        let e = with(loose, &factory[..M - 1]).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("factory calibration has 5 receivers, the responses 6"),
+            "{e}"
+        );
+    }
+
+    /// Too few or too many positions, a non-finite value and responses of different arrays
+    /// are each refused by name.
+    #[test]
+    fn inputs_that_cannot_be_fitted_are_refused() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(9);
+        let rx = receivers(&mut rng);
+        let (pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
+        let start = truth();
+        let run =
+            |p: &[ArrayPair]| self_calibrate(p, &start, noise(), None, &ArrayPrior::default());
+        assert!(matches!(
+            run(&pairs[..3]),
+            Err(CalibError::TooFewPairs { got: 3 })
+        ));
+        assert!(run(&pairs[..4]).is_ok());
+        let many: Vec<ArrayPair> = pairs
+            .iter()
+            .cycle()
+            .take(MAX_POSITIONS + 1)
+            .cloned()
+            .collect();
+        let e = run(&many).unwrap_err();
+        assert!(
+            e.to_string().contains("at most 400 positions, not 401"),
+            "{e}"
+        );
+        let mut bad = pairs.clone();
+        bad[5].pair.lidar[1] = f64::NAN;
+        assert!(matches!(run(&bad), Err(CalibError::NonFinite { index: 5 })));
+        let mut bad = pairs.clone();
+        bad[2].pair.radar[0] = f64::INFINITY;
+        assert!(matches!(run(&bad), Err(CalibError::NonFinite { index: 2 })));
+        let mut bad = pairs.clone();
+        bad[3].response.sigma = 0.0;
+        assert!(matches!(run(&bad), Err(CalibError::NonFinite { index: 3 })));
+        let mut bad = pairs.clone();
+        bad[4].response.re.pop();
+        bad[4].response.im.pop();
+        let e = run(&bad).unwrap_err();
+        assert!(
+            e.to_string()
+                .contains("position 4's array response has 5 receivers, position 0's 6"),
+            "{e}"
+        );
+    }
+
+    /// `rederived` keeps each pair's range and LiDAR point and turns the radar point to the
+    /// given azimuth.
+    #[test]
+    fn rederived_pairs_keep_the_range_at_the_new_azimuth() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(3);
+        let rx = receivers(&mut rng);
+        let (pairs, places) = observe(&rx, 5, 0.5, 0.02, &mut rng);
+        let theta: Vec<f64> = places.iter().map(|q| q[1].atan2(q[0])).collect();
+        let out = rederived(&pairs, &theta);
+        assert_eq!(out.len(), 5);
+        for ((o, p), t) in out.iter().zip(&pairs).zip(&theta) {
+            let r = p.pair.radar[0].hypot(p.pair.radar[1]);
+            assert!(
+                (o.radar[0] - r * t.cos()).abs() < 1e-12
+                    && (o.radar[1] - r * t.sin()).abs() < 1e-12
+            );
+            assert_eq!(o.lidar, p.pair.lidar);
+        }
+    }
 
     #[test]
     fn the_nonlinear_basis_has_no_slope_and_is_orthonormal() {
