@@ -164,10 +164,13 @@ pub fn self_calibrate(
             prior.phase_rad,
         )
     });
+    // The non-linear fit first: identifiable whatever the geometry, it rescales the noise
+    // when the full fit cannot (too narrow to separate the yaw).
+    let nonlinear_basis = nonlinear_basis(m);
     let mut problem = Problem {
         obs: obs.clone(),
         m,
-        basis: DMatrix::identity(m - 1, m - 1),
+        basis: nonlinear_basis.clone(),
         lidar_sigma: noise.sigma_lidar_m,
         lidar_prior: noise.sigma_lidar_m,
         range_sigma: noise.sigma_range_m,
@@ -175,10 +178,6 @@ pub fn self_calibrate(
         prior,
     };
     let init = problem.initial(start);
-    // The non-linear fit first: identifiable whatever the geometry, it rescales the noise
-    // when the full fit cannot (too narrow to separate the yaw).
-    let nonlinear_basis = nonlinear_basis(m);
-    problem.basis = nonlinear_basis.clone();
     let mut p_n = problem.reduce(&init, &DMatrix::identity(m - 1, m - 1));
     let (fit_n, cov_n) = problem
         .fit_with_variance_components(&mut p_n)
@@ -894,13 +893,17 @@ mod tests {
 
     /// Receiver errors: phases up to ±25°, gains within ±1.5 dB, receiver 0 the reference.
     fn receivers(rng: &mut rand_pcg::Pcg64) -> Vec<Complex64> {
+        receivers_within(rng, 25.0, 1.5)
+    }
+
+    fn receivers_within(rng: &mut rand_pcg::Pcg64, phase_deg: f64, gain_db: f64) -> Vec<Complex64> {
         (0..M)
             .map(|k| {
                 if k == 0 {
                     Complex64::new(1.0, 0.0)
                 } else {
-                    let db: f64 = rng.random_range(-1.5..1.5);
-                    let ph: f64 = rng.random_range(-25.0f64..25.0).to_radians();
+                    let db: f64 = rng.random_range(-gain_db..gain_db);
+                    let ph: f64 = rng.random_range(-phase_deg..phase_deg).to_radians();
                     Complex64::from_polar(10f64.powf(db / 20.0), ph)
                 }
             })
@@ -927,7 +930,9 @@ mod tests {
             let q = [r * theta.cos(), r * theta.sin()];
             let mut lidar = t.apply(q);
             for v in &mut lidar {
-                *v += SIGMA_LIDAR * lidar_scale(r) * rng.sample::<f64, _>(StandardNormal);
+                // A fifth of the 5 m value as a floor, growing as r beyond.
+                let scale = (0.04 + (r / 5.0).powi(2)).sqrt();
+                *v += SIGMA_LIDAR * scale * rng.sample::<f64, _>(StandardNormal);
             }
             let h: Vec<Complex64> = rx
                 .iter()
@@ -1277,6 +1282,90 @@ mod tests {
         );
     }
 
+    /// An array that was never calibrated: phases anywhere on the circle, gains within ±3 dB.
+    /// Nothing in the fit may assume small errors (the start unwraps the phases along the
+    /// array, the non-linear fit removes their line).
+    #[test]
+    fn phases_anywhere_on_the_circle_are_recovered() {
+        for seed in 0..6 {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(200 + seed);
+            let rx = receivers_within(&mut rng, 90.0, 3.0);
+            let (pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
+            let cal = calibrate(&pairs, None);
+            assert_eq!(
+                cal.chosen,
+                ArrayModel::Full,
+                "seed {seed}: {:?}",
+                cal.warnings
+            );
+            let f = cal.chosen_fit();
+            assert!(
+                (f.yaw_rad - truth().yaw_rad).abs() < 4.0 * f.sigma_yaw_rad,
+                "seed {seed}: yaw {} against {} (σ {})",
+                f.yaw_rad,
+                truth().yaw_rad,
+                f.sigma_yaw_rad
+            );
+            for k in 1..M {
+                let got = cal.correction()[k];
+                let s = cal.rx_calibration_sigma[k].phase_rad;
+                assert!(
+                    wrap((got / rx[k]).arg()).abs() < 4.0 * s,
+                    "seed {seed}, receiver {k}: {got} against {} (σ {s})",
+                    rx[k]
+                );
+            }
+        }
+    }
+
+    /// Phases along a steep line (a feed-length gradient: 0.6 rad more per receiver, 3 rad at
+    /// the last) with ±10° on top: wrapped to ±π they jump by 2π, and the start must unwrap
+    /// them along the array for their line to be the one the yaw and the fit see.
+    #[test]
+    fn a_steep_linear_phase_across_the_array_is_recovered() {
+        for seed in 0..4 {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(300 + seed);
+            let rx: Vec<Complex64> = receivers_within(&mut rng, 10.0, 1.0)
+                .iter()
+                .enumerate()
+                .map(|(k, c)| c * Complex64::from_polar(1.0, 0.6 * k as f64))
+                .collect();
+            let (pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
+            let cal = calibrate(&pairs, None);
+            assert_eq!(
+                cal.chosen,
+                ArrayModel::Full,
+                "seed {seed}: {:?}",
+                cal.warnings
+            );
+            let f = cal.chosen_fit();
+            assert!(
+                (f.yaw_rad - truth().yaw_rad).abs() < 4.0 * f.sigma_yaw_rad,
+                "seed {seed}: yaw {} against {} (σ {})",
+                f.yaw_rad,
+                truth().yaw_rad,
+                f.sigma_yaw_rad
+            );
+            for k in 1..M {
+                let got = cal.correction()[k];
+                let s = cal.rx_calibration_sigma[k].phase_rad;
+                assert!(
+                    wrap((got / rx[k]).arg()).abs() < 4.0 * s,
+                    "seed {seed}, receiver {k}: {got} against {} (σ {s})",
+                    rx[k]
+                );
+            }
+        }
+    }
+
+    /// The LiDAR centroid's noise relative to 5 m: a fifth of it as the floor, then ∝ r.
+    #[test]
+    fn lidar_noise_grows_with_range_above_a_floor() {
+        assert!((lidar_scale(0.0) - 0.2).abs() < 1e-15);
+        assert!((lidar_scale(5.0) - 1.04f64.sqrt()).abs() < 1e-15);
+        assert!((lidar_scale(50.0) - 100.04f64.sqrt()).abs() < 1e-12);
+    }
+
     /// `rederived` keeps each pair's range and LiDAR point and turns the radar point to the
     /// given azimuth.
     #[test]
@@ -1318,6 +1407,24 @@ mod tests {
 
     /// For i.i.d. phases the slope's standard deviation is s/√Σ(m − m̄)²; a pure line has
     /// no non-linear scatter and implies no linear part.
+    /// The phases' estimation variance is taken out of their scatter: var(b) = (s² − v̄)/Σ(m−m̄)²
+    /// for a per-receiver variance v (receiver 0's, the reference, 0), never below 0.
+    #[test]
+    fn linear_phase_sigma_discounts_the_phases_own_noise() {
+        let s = 0.05;
+        let zig: Vec<f64> = (0..8).map(|m| if m % 2 == 0 { s } else { -s }).collect();
+        let s0 = linear_phase_sigma(&zig, &[0.0; 8]);
+        let v = 1e-4;
+        let mut var = [v; 8];
+        var[0] = 0.0;
+        let got = linear_phase_sigma(&zig, &var);
+        // Σ variances · (n − 2)/n over n − 2 degrees of freedom: 7v/8 off s².
+        let want = (s0 * s0 - 7.0 * v / 8.0 / 42.0).sqrt();
+        assert!((got - want).abs() < 1e-12, "{got} against {want}");
+        assert_eq!(linear_phase_sigma(&zig, &[1.0; 8]), 0.0);
+        assert_eq!(linear_phase_sigma(&zig[..2], &[0.0; 2]), 0.0);
+    }
+
     #[test]
     fn linear_phase_sigma_follows_the_scatter() {
         let line: Vec<f64> = (0..8).map(|m| 0.01 * m as f64).collect();
