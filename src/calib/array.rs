@@ -921,6 +921,17 @@ mod tests {
         sigma: f64,
         rng: &mut rand_pcg::Pcg64,
     ) -> (Vec<ArrayPair>, Vec<[f64; 2]>) {
+        observe_with(rx, n, span, sigma, SIGMA_RANGE, rng)
+    }
+
+    fn observe_with(
+        rx: &[Complex64],
+        n: usize,
+        span: f64,
+        sigma: f64,
+        sigma_range: f64,
+        rng: &mut rand_pcg::Pcg64,
+    ) -> (Vec<ArrayPair>, Vec<[f64; 2]>) {
         let t = truth();
         let mut out = Vec::new();
         let mut places = Vec::new();
@@ -953,7 +964,7 @@ mod tests {
                 spacing_wavelengths: SPACING,
             };
             // The radar's own point: its range, and the azimuth of the uncorrected response.
-            let rr = r + SIGMA_RANGE * rng.sample::<f64, _>(StandardNormal);
+            let rr = r + sigma_range * rng.sample::<f64, _>(StandardNormal);
             let a = response.azimuth(&[Complex64::new(1.0, 0.0); M]).unwrap();
             out.push(ArrayPair {
                 pair: Pair {
@@ -1355,6 +1366,53 @@ mod tests {
                     rx[k]
                 );
             }
+        }
+    }
+
+    /// Ranges three times noisier than configured (6 mm against 2 mm, as noisy as the LiDAR's
+    /// centroids, so their residuals carry redundancy) and responses twice as noisy as their
+    /// stated σ: the variance components find both, within what 24 positions allow (a
+    /// variance from ≈ 12 degrees of freedom is within ×/÷ 1.6 of its value at 2σ).
+    #[test]
+    fn variance_components_find_noise_that_was_stated_wrong() {
+        for seed in 0..3 {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(400 + seed);
+            let rx = receivers(&mut rng);
+            let (mut pairs, _) = observe_with(&rx, 24, 60f64.to_radians(), 0.02, 0.006, &mut rng);
+            for p in &mut pairs {
+                p.response.sigma = 0.01;
+            }
+            let mut problem = Problem {
+                obs: observations(&pairs).unwrap(),
+                m: M,
+                basis: DMatrix::identity(M - 1, M - 1),
+                lidar_sigma: SIGMA_LIDAR,
+                lidar_prior: SIGMA_LIDAR,
+                range_sigma: 0.002,
+                response_factor: 1.0,
+                prior: None,
+            };
+            let mut p = problem.initial(&truth());
+            problem.fit_with_variance_components(&mut p).unwrap();
+            let r = problem.range_sigma / 0.006;
+            assert!(
+                (0.6..1.6).contains(&r),
+                "seed {seed}: range σ {:.4} m",
+                problem.range_sigma
+            );
+            // The responses' variance: 2n(M − 1) rows against ~5 M parameters, far tighter.
+            let f = problem.response_factor / 4.0;
+            assert!(
+                (0.85..1.15).contains(&f),
+                "seed {seed}: response factor {}",
+                problem.response_factor
+            );
+            let l = problem.lidar_sigma / SIGMA_LIDAR;
+            assert!(
+                (0.6..1.6).contains(&l),
+                "seed {seed}: LiDAR σ {}",
+                problem.lidar_sigma
+            );
         }
     }
 
