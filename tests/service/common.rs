@@ -411,6 +411,19 @@ impl InProcess {
         InProcess { http, stop, server }
     }
 
+    /// A server on `data_dir` serving HTTP alone: no Zenoh peer to start or wait for.
+    pub async fn http_only(data_dir: &Path) -> InProcess {
+        InProcess::start(caltag::config::ServiceConfig {
+            data_dir: data_dir.to_path_buf(),
+            zenoh: caltag::config::ZenohConfig {
+                enabled: false,
+                ..Default::default()
+            },
+            ..Default::default()
+        })
+        .await
+    }
+
     /// Graceful shutdown; panics if the server had already stopped or `run` failed.
     /// Tells the server to stop and returns its task, for a test that watches what happens
     /// meanwhile.

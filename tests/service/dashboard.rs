@@ -621,15 +621,7 @@ async fn an_open_event_stream_ends_when_the_service_stops() {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let dir = std::env::temp_dir().join(format!("caltag-dashboard-stop-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let server = InProcess::start(caltag::config::ServiceConfig {
-        data_dir: dir.clone(),
-        zenoh: caltag::config::ZenohConfig {
-            enabled: false,
-            ..Default::default()
-        },
-        ..Default::default()
-    })
-    .await;
+    let server = InProcess::http_only(&dir).await;
     let addr = server.http;
     let body = json!({"station": "eol-1", "radar": caltag::radar::RadarConfig::paper()});
     let (s, v) = tokio::task::spawn_blocking(move || {

@@ -2188,15 +2188,7 @@ async fn graceful_shutdown_finishes_the_request_in_flight() {
     use tokio::io::{AsyncReadExt, AsyncWriteExt};
     let dir = std::env::temp_dir().join(format!("caltag-http-drain-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let server = common::InProcess::start(caltag::config::ServiceConfig {
-        data_dir: dir.clone(),
-        zenoh: caltag::config::ZenohConfig {
-            enabled: false,
-            ..Default::default()
-        },
-        ..Default::default()
-    })
-    .await;
+    let server = common::InProcess::http_only(&dir).await;
     let addr = server.http;
     let (s, v) = tokio::task::spawn_blocking(move || {
         common::http(
