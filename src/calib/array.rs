@@ -1293,45 +1293,50 @@ mod tests {
         );
     }
 
-    /// An array that was never calibrated: phases anywhere on the circle, gains within ±3 dB.
-    /// Nothing in the fit may assume small errors (the start unwraps the phases along the
-    /// array, the non-linear fit removes their line).
+    /// Over wide azimuths the full fit recovers receivers `rx` and the yaw within 4σ.
+    fn assert_recovered(seed: u64, rx: &[Complex64], rng: &mut rand_pcg::Pcg64) {
+        let (pairs, _) = observe(rx, 12, 60f64.to_radians(), 0.02, rng);
+        let cal = calibrate(&pairs, None);
+        assert_eq!(
+            cal.chosen,
+            ArrayModel::Full,
+            "seed {seed}: {:?}",
+            cal.warnings
+        );
+        let f = cal.chosen_fit();
+        assert!(
+            (f.yaw_rad - truth().yaw_rad).abs() < 4.0 * f.sigma_yaw_rad,
+            "seed {seed}: yaw {} against {} (σ {})",
+            f.yaw_rad,
+            truth().yaw_rad,
+            f.sigma_yaw_rad
+        );
+        for k in 1..M {
+            let got = cal.correction()[k];
+            let s = cal.rx_calibration_sigma[k].phase_rad;
+            assert!(
+                wrap((got / rx[k]).arg()).abs() < 4.0 * s,
+                "seed {seed}, receiver {k}: {got} against {} (σ {s})",
+                rx[k]
+            );
+        }
+    }
+
+    /// Receivers off by up to a quarter turn of phase and ±3 dB: nothing in the fit may
+    /// assume small errors. (Uniform over ±120° to ±180°, 3 of 12 seeds fail: the README's
+    /// limits.)
     #[test]
-    fn phases_anywhere_on_the_circle_are_recovered() {
+    fn phases_within_a_quarter_turn_are_recovered() {
         for seed in 0..6 {
             let mut rng = rand_pcg::Pcg64::seed_from_u64(200 + seed);
             let rx = receivers_within(&mut rng, 90.0, 3.0);
-            let (pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
-            let cal = calibrate(&pairs, None);
-            assert_eq!(
-                cal.chosen,
-                ArrayModel::Full,
-                "seed {seed}: {:?}",
-                cal.warnings
-            );
-            let f = cal.chosen_fit();
-            assert!(
-                (f.yaw_rad - truth().yaw_rad).abs() < 4.0 * f.sigma_yaw_rad,
-                "seed {seed}: yaw {} against {} (σ {})",
-                f.yaw_rad,
-                truth().yaw_rad,
-                f.sigma_yaw_rad
-            );
-            for k in 1..M {
-                let got = cal.correction()[k];
-                let s = cal.rx_calibration_sigma[k].phase_rad;
-                assert!(
-                    wrap((got / rx[k]).arg()).abs() < 4.0 * s,
-                    "seed {seed}, receiver {k}: {got} against {} (σ {s})",
-                    rx[k]
-                );
-            }
+            assert_recovered(seed, &rx, &mut rng);
         }
     }
 
     /// Phases along a steep line (a feed-length gradient: 0.6 rad more per receiver, 3 rad at
-    /// the last) with ±10° on top: wrapped to ±π they jump by 2π, and the start must unwrap
-    /// them along the array for their line to be the one the yaw and the fit see.
+    /// the last) with ±10° on top: wrapped to ±π they jump by 2π, and the line the yaw and
+    /// the fit see must still be the unwrapped one.
     #[test]
     fn a_steep_linear_phase_across_the_array_is_recovered() {
         for seed in 0..4 {
@@ -1341,31 +1346,7 @@ mod tests {
                 .enumerate()
                 .map(|(k, c)| c * Complex64::from_polar(1.0, 0.6 * k as f64))
                 .collect();
-            let (pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
-            let cal = calibrate(&pairs, None);
-            assert_eq!(
-                cal.chosen,
-                ArrayModel::Full,
-                "seed {seed}: {:?}",
-                cal.warnings
-            );
-            let f = cal.chosen_fit();
-            assert!(
-                (f.yaw_rad - truth().yaw_rad).abs() < 4.0 * f.sigma_yaw_rad,
-                "seed {seed}: yaw {} against {} (σ {})",
-                f.yaw_rad,
-                truth().yaw_rad,
-                f.sigma_yaw_rad
-            );
-            for k in 1..M {
-                let got = cal.correction()[k];
-                let s = cal.rx_calibration_sigma[k].phase_rad;
-                assert!(
-                    wrap((got / rx[k]).arg()).abs() < 4.0 * s,
-                    "seed {seed}, receiver {k}: {got} against {} (σ {s})",
-                    rx[k]
-                );
-            }
+            assert_recovered(seed, &rx, &mut rng);
         }
     }
 
