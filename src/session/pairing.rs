@@ -1099,4 +1099,35 @@ pub(crate) mod tests {
         assert_eq!((l.x_m, l.scans), (5.0, 1));
         assert!(l.spread_m[0] > 0.5);
     }
+
+    /// A position's side: median and population standard deviation of the sightings on the
+    /// most scans; the others count as found but do not move it.
+    #[test]
+    fn an_aggregate_is_the_median_and_spread_of_the_sightings_on_the_most_scans() {
+        let at = |x: f64, y: f64, scans: usize| crate::store::model::Sighting {
+            tag: None,
+            xy_m: [x, y],
+            scans,
+            array_response: None,
+        };
+        let found = [
+            at(1.0, 0.0, 2),
+            at(2.0, 0.5, 2),
+            at(100.0, 9.0, 1),
+            at(3.0, 0.0, 2),
+            at(4.0, 0.5, 2),
+        ];
+        let a = aggregate_sightings(7, &found).unwrap();
+        assert_eq!((a.x_m, a.y_m), (2.5, 0.25));
+        assert_eq!((a.found, a.frames, a.scans), (5, 7, 2));
+        // x: 1..4 about 2.5, variance 1.25; y: ±0.25 about 0.25.
+        assert!(
+            (a.spread_m[0] - 1.25f64.sqrt()).abs() < 1e-12,
+            "{:?}",
+            a.spread_m
+        );
+        assert!((a.spread_m[1] - 0.25).abs() < 1e-12, "{:?}", a.spread_m);
+        assert!(a.array_response.is_none());
+        assert!(aggregate_sightings(3, &[]).is_none());
+    }
 }
