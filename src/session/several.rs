@@ -965,6 +965,38 @@ mod tests {
         check_boards(&c);
     }
 
+    /// A placement whose board for one tag the LiDAR never saw: once the other placements
+    /// give the extrinsic, the gate finds no board where that tag maps, and the reason names
+    /// the tag by its index in the config (2), not by its place among the unmatched ones.
+    #[test]
+    fn a_board_missing_where_the_extrinsic_maps_its_tag_is_named_by_the_tag() {
+        let mut w = Walk::new(4);
+        w.placement(1, &[0, 1, 2], Some(1), 2.0, None);
+        w.placement(2, &[0, 1, 2], Some(2), 2.0, None);
+        w.placement(3, &[0, 2], Some(3), 2.0, None);
+        let gone = E.apply(place(3, 2));
+        for r in w.out.iter_mut().filter(|r| r.position == Some(3)) {
+            if let DetectionDetail::LidarBoards(b) = &mut r.detail {
+                b.boards.retain(|d| dist([d.x_m, d.y_m], gone) > 0.5);
+                assert_eq!(b.boards.len(), 1);
+            }
+        }
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        let x = c
+            .iter()
+            .find(|x| (x.position, x.tag) == (3, 2))
+            .unwrap_or_else(|| panic!("{c:#?}"));
+        assert!(x.lidar.is_none(), "{x:#?}");
+        let why = x.unmatched.as_deref().unwrap();
+        assert!(
+            why.contains(&format!(
+                "by the extrinsic of the other positions: tag 2: 0 unmatched boards within {} m of where it maps",
+                cfg().association_gate_m
+            )),
+            "{why}"
+        );
+    }
+
     #[test]
     fn a_walk_without_positions_pairs_every_tag_at_every_stop() {
         let mut w = Walk::new(3);
