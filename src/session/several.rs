@@ -1085,6 +1085,39 @@ mod tests {
         assert_eq!(t.members, 26);
     }
 
+    /// A LiDAR publishing at 1 Hz sees each board still on 5 scans over 4 s (a stable track),
+    /// but the radar found the tags only for 1.5 s of it: the 1.4 s both were still hold one
+    /// scan of each board, under `pairing.min_frames` (3), against 15 radar frames. No pair,
+    /// and the reason gives both counts.
+    #[test]
+    fn a_stop_with_too_few_scans_of_its_board_pairs_nothing_and_says_why() {
+        let mut w = Walk::new(7);
+        w.placement(0, &[0, 1, 2], None, 5.0, None);
+        let (mut scan, mut frame) = (0, 0);
+        w.out.retain(|d| {
+            if d.sensor == Sensor::Lidar {
+                scan += 1;
+                (scan - 1) % 10 == 0
+            } else {
+                frame += 1;
+                (13..=27).contains(&frame)
+            }
+        });
+        assert_eq!(lidar_stream(&w.out).len(), 5);
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        assert_eq!(c.len(), 3, "{c:#?}");
+        for x in &c {
+            assert!(x.lidar.is_none(), "{x:#?}");
+            let why = x.unmatched.as_deref().unwrap();
+            assert!(
+                why.contains(
+                    "with 15 and 1 found detections (pairing.dwell_s 1 s, pairing.min_frames 3)"
+                ),
+                "{why}"
+            );
+        }
+    }
+
     #[test]
     fn board_tracks_follow_each_board_and_end_when_it_leaves() {
         let mut w = Walk::new(5);
