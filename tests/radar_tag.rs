@@ -731,9 +731,11 @@ fn a_walked_tag_is_found_with_its_doppler_taken_out_of_the_range() {
                     er < 2e-4 && ea.to_degrees() < 0.005,
                     "{sampling:?} {r} m {what}: {er} m, {ea} rad"
                 );
-                // Half a fine Doppler bin (1.9 Hz) of f_D is 0.012 m/s.
+                // Half a fine Doppler bin (1.9 Hz) of f_D is 0.012 m/s, the error without the
+                // parabolic interpolation; noiseless, only its bias is left (under 5e-5 m/s
+                // measured, printed to 4 digits): bounded at a fiftieth of a bin.
                 assert!(
-                    (measured - speed).abs() < 0.012,
+                    (measured - speed).abs() < 5e-4,
                     "{what}: {measured} vs {speed}"
                 );
                 assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
@@ -802,8 +804,10 @@ fn a_walked_tag_in_noise_stays_near_the_cramer_rao_bound() {
         "azimuth RMSE {rmse_a} vs CRB {}",
         b.azimuth_rad
     );
-    // Half a fine Doppler bin (1.9 Hz, 0.012 m/s) is the interpolation's worst case.
-    assert!(rmse_v < 0.012, "speed RMSE {rmse_v} m/s");
+    // Without the parabolic interpolation the error would reach half a fine Doppler bin
+    // (1.9 Hz, 0.012 m/s); with it, the log-parabola's bias on a Hann peak (hundredths of a
+    // bin) and the noise's share leave 0.0007 m/s measured: bounded at about twice that.
+    assert!(rmse_v < 0.0015, "speed RMSE {rmse_v} m/s");
 }
 
 /// A strong tag's folded harmonic in an absent tag's region: the 380.1 kHz tag's 7th harmonic
