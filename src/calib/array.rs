@@ -1177,17 +1177,7 @@ mod tests {
     fn a_factory_calibration_is_composed_with_the_correction_under_its_prior() {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
         let rx = receivers(&mut rng);
-        let drift: Vec<Complex64> = (0..M)
-            .map(|k| {
-                if k == 0 {
-                    Complex64::new(1.0, 0.0)
-                } else {
-                    let db: f64 = rng.random_range(-0.5..0.5);
-                    let ph: f64 = rng.random_range(-10.0f64..10.0).to_radians();
-                    Complex64::from_polar(10f64.powf(db / 20.0), ph)
-                }
-            })
-            .collect();
+        let drift = receivers_within(&mut rng, 10.0, 0.5);
         let factory: Vec<RxCalibration> = rx
             .iter()
             .zip(&drift)
