@@ -352,3 +352,68 @@ fn an_ideal_array_is_left_alone() {
         phase_rad: 0.0,
     };
 }
+
+/// A radar never calibrated: receiver phases drawn with a 180° standard deviation (wrapped,
+/// nearly uniform over the circle) and 2 dB of gain, through the default robust solve. The
+/// uncorrected azimuths are off by tens of degrees, so the plain solve's RANSAC finds no
+/// consensus or a partial one (6–11 of 18 places here, its yaw 8–31° off); the array solve
+/// picks its positions by range, fits the full model from a start that needs no azimuth, and
+/// recovers the yaw within 3σ and every receiver's phase within 4σ of the truth (4 seeds × 6
+/// receivers all within 4σ: P ≈ 0.998).
+#[test]
+fn a_radar_never_calibrated_is_calibrated_through_the_robust_solve() {
+    let seeds = [31u64, 32, 33, 34];
+    let mut opt = options();
+    opt.method = Method::Robust;
+    for &seed in &seeds {
+        let sim = uncalibrated(seed, 180.0, 2.0);
+        let pairs = capture(&sim, &sim.config, 18, 55.0, seed);
+        assert!(pairs.len() >= 16, "seed {seed}: LiDAR kept {}", pairs.len());
+        let plain: Vec<Pair> = pairs.iter().map(|p| p.pair).collect();
+        let plain = solve(&plain, &opt).map(|s| {
+            format!(
+                "{:+.2}° over {} inliers",
+                (s.yaw_rad - truth().yaw_rad).to_degrees(),
+                s.inliers.len()
+            )
+        });
+        let s = solve_with_array(&pairs, None, &opt).unwrap();
+        let cal = s.array.as_ref().unwrap();
+        assert_eq!(
+            cal.chosen,
+            ArrayModel::Full,
+            "seed {seed}: {:?}",
+            cal.warnings
+        );
+        assert_eq!(s.inliers.len(), pairs.len(), "seed {seed}");
+        let f = cal.chosen_fit();
+        let z = (s.yaw_rad - truth().yaw_rad) / f.sigma_yaw_rad;
+        eprintln!(
+            "seed {seed}: plain {plain:?}, self-calibrated {:+.4}° (σ {:.4}°, z {z:+.2}), {:.1} mm",
+            (s.yaw_rad - truth().yaw_rad).to_degrees(),
+            f.sigma_yaw_rad.to_degrees(),
+            (s.x_m - truth().x_m).hypot(s.y_m - truth().y_m) * 1e3
+        );
+        assert!(z.abs() < 3.0, "seed {seed}: yaw {z:+.2}σ off");
+        // All 18 places over ±55° give σ ≈ 0.02–0.05° (the wide test); a fit over the plain
+        // solve's partial consensus (6–11 places here) gives 0.2–2°.
+        assert!(
+            f.sigma_yaw_rad < 0.1f64.to_radians(),
+            "seed {seed}: σ_yaw {:.3}°",
+            f.sigma_yaw_rad.to_degrees()
+        );
+        let g = sim.rx_gains();
+        for k in 1..g.len() {
+            let truth = g[k] / g[0];
+            let got = cal.correction()[k];
+            let err = (got / truth).arg();
+            let sigma = cal.rx_calibration_sigma[k].phase_rad;
+            assert!(
+                err.abs() < 4.0 * sigma,
+                "seed {seed}, receiver {k}: {:.2}° off (σ {:.3}°)",
+                err.to_degrees(),
+                sigma.to_degrees()
+            );
+        }
+    }
+}

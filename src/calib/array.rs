@@ -23,6 +23,13 @@
 //! independent from receiver to receiver, so the linear part of M of them has a slope of
 //! variance s²/Σ(m − m̄)²). The fits' difference is not used: over narrow angles it is mostly
 //! the full fit's own noise.
+//!
+//! # Starts
+//! Large receiver errors (an array never calibrated) make the radar's own azimuths, and so the
+//! ordinary solve's yaw, meaningless, and leave the non-linear model far from the data. The
+//! full fit therefore also starts from what needs no azimuth: the radar's place trilaterated
+//! from the ranges, and the yaw at which the responses, steering removed, are closest to one
+//! receiver pattern shared by all positions.
 
 use super::kabsch::{CalibError, Extrinsic, Pair};
 use crate::radar::array::ArrayResponse;
@@ -137,8 +144,8 @@ pub const MAX_POSITIONS: usize = 400;
 pub const MAX_RECEIVERS: usize = 64;
 
 /// Estimates both fits, chooses by mean square yaw error, and re-derives every position's
-/// azimuth with the chosen calibration. `start` is the ordinary solve's extrinsic on the same
-/// pairs; `factory` the calibration the responses already had divided out.
+/// azimuth with the chosen calibration. `start` is an extrinsic from the radar's own azimuths
+/// (one start of several); `factory` the calibration the responses already had divided out.
 pub fn self_calibrate(
     pairs: &[ArrayPair],
     start: &Extrinsic,
@@ -164,9 +171,10 @@ pub fn self_calibrate(
             prior.phase_rad,
         )
     });
-    // The non-linear fit first: identifiable whatever the geometry, it rescales the noise
-    // when the full fit cannot (too narrow to separate the yaw).
+    // The non-linear fit first, from the ordinary solve: identifiable whatever the geometry,
+    // it rescales the noise when the full fit cannot (too narrow to separate the yaw).
     let nonlinear_basis = nonlinear_basis(m);
+    let full_basis = DMatrix::identity(m - 1, m - 1);
     let mut problem = Problem {
         obs: obs.clone(),
         m,
@@ -178,31 +186,58 @@ pub fn self_calibrate(
         prior,
     };
     let init = problem.initial(start);
-    let mut p_n = problem.reduce(&init, &DMatrix::identity(m - 1, m - 1));
-    let (fit_n, cov_n) = problem
-        .fit_with_variance_components(&mut p_n)
-        .ok_or_else(|| CalibError::Degenerate {
-            detail: "array self-calibration: the responses do not determine the receivers (too few positions or receivers)".into(),
-        })?;
-    let mut full_problem = Problem {
-        basis: DMatrix::identity(m - 1, m - 1),
+    let mut p_n = problem.reduce(&init, &full_basis);
+    let first_n = problem.fit_with_variance_components(&mut p_n);
+    // The full fit from the non-linear one and from a start that needs no azimuth: the
+    // ordinary solve's azimuths are the uncorrected array's, meaningless when its errors are
+    // large, and a linear phase the non-linear fit's yaw cannot absorb leaves it far off.
+    let full_problem = Problem {
+        basis: full_basis,
+        lidar_sigma: noise.sigma_lidar_m,
+        range_sigma: noise.sigma_range_m,
+        response_factor: 1.0,
         ..problem.clone()
     };
-    let mut p_f = full_problem.expand(&p_n, &nonlinear_basis);
-    let full = full_problem.fit_with_variance_components(&mut p_f);
-    // Both fits under the same noise: the full fit's, when it has one.
-    let (fit_n, cov_n, p_n) = match &full {
-        Some(_) => {
+    let mut starts = Vec::new();
+    if first_n.is_some() {
+        starts.push(full_problem.expand(&p_n, &nonlinear_basis));
+    }
+    starts.extend(full_problem.azimuth_free_start());
+    let full = full_problem.best_of(starts, true);
+    let (full_problem, p_f, full) = match full {
+        Some(s) => (s.problem, s.p, Some((s.fitted, s.cov))),
+        None => (full_problem, Vec::new(), None),
+    };
+    // Both fits under the same noise: the full fit's, when it has one; the non-linear one
+    // also from the full one's receivers, their linear phase left to the yaw.
+    let (fit_n, cov_n, p_n) = match (&full, first_n) {
+        (Some(_), first) => {
             problem.lidar_sigma = full_problem.lidar_sigma;
             problem.range_sigma = full_problem.range_sigma;
             problem.response_factor = full_problem.response_factor;
-            let mut p = p_n.clone();
-            match problem.fit(&mut p) {
-                Some((f, c)) => (f, c, p),
-                None => (fit_n, cov_n, p_n),
+            let mut starts = Vec::new();
+            if first.is_some() {
+                starts.push(p_n.clone());
+            }
+            starts.push(problem.nonlinear_start(&full_problem, &p_f));
+            match (problem.best_of(starts, false), first) {
+                (Some(s), _) => (s.fitted, s.cov, s.p),
+                (None, Some((f, c))) => (f, c, p_n),
+                (None, None) => {
+                    return Err(CalibError::Degenerate {
+                        detail: "array self-calibration: the non-linear fit does not converge \
+                                 from the full fit's receivers"
+                            .into(),
+                    });
+                }
             }
         }
-        None => (fit_n, cov_n, p_n),
+        (None, Some((f, c))) => (f, c, p_n),
+        (None, None) => {
+            return Err(CalibError::Degenerate {
+                detail: "array self-calibration: the responses do not determine the receivers (too few positions or receivers)".into(),
+            });
+        }
     };
     let report_n = problem.report(&p_n, &fit_n, &cov_n);
 
@@ -397,6 +432,174 @@ fn linear_phase_sigma(phases: &[f64], variances: &[f64]) -> f64 {
     (s2 / sxx).sqrt()
 }
 
+/// The positions whose radar range agrees within `threshold_m` with their LiDAR centroid's
+/// distance from one radar place: the place trilaterated from every triple of positions (3000
+/// seeded random ones beyond 20 positions), the largest agreeing set kept, then refitted on
+/// it until it is stable. No azimuth is used.
+pub fn range_consensus(
+    pairs: &[ArrayPair],
+    threshold_m: f64,
+    seed: u64,
+) -> Result<Vec<usize>, CalibError> {
+    use rand::{Rng, SeedableRng};
+    let n = pairs.len();
+    let points: Vec<[f64; 2]> = pairs.iter().map(|p| p.pair.lidar).collect();
+    let ranges: Vec<f64> = pairs
+        .iter()
+        .map(|p| p.pair.radar[0].hypot(p.pair.radar[1]))
+        .collect();
+    let agreeing = |t: [f64; 2]| -> (Vec<usize>, f64) {
+        let mut err = 0.0;
+        let inl = (0..n)
+            .filter(|&i| {
+                let e = ((points[i][0] - t[0]).hypot(points[i][1] - t[1]) - ranges[i]).abs();
+                let ok = e <= threshold_m;
+                if ok {
+                    err += e * e;
+                }
+                ok
+            })
+            .collect();
+        (inl, err)
+    };
+    let mut triples = Vec::new();
+    if n <= 20 {
+        for i in 0..n {
+            for j in i + 1..n {
+                for k in j + 1..n {
+                    triples.push([i, j, k]);
+                }
+            }
+        }
+    } else {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+        for _ in 0..3000 {
+            let t = [
+                rng.random_range(0..n),
+                rng.random_range(0..n),
+                rng.random_range(0..n),
+            ];
+            if t[0] != t[1] && t[1] != t[2] && t[0] != t[2] {
+                triples.push(t);
+            }
+        }
+    }
+    let mut best: Option<(Vec<usize>, f64)> = None;
+    for tr in triples {
+        let p: Vec<[f64; 2]> = tr.iter().map(|&i| points[i]).collect();
+        let r: Vec<f64> = tr.iter().map(|&i| ranges[i]).collect();
+        let Some(t) = trilaterate(&p, &r) else {
+            continue;
+        };
+        let (inl, err) = agreeing(t);
+        let better = match &best {
+            None => true,
+            Some((b, be)) => inl.len() > b.len() || (inl.len() == b.len() && err < *be),
+        };
+        if better {
+            best = Some((inl, err));
+        }
+    }
+    let mut inliers = best.map(|b| b.0).unwrap_or_default();
+    for _ in 0..10 {
+        if inliers.len() < MIN_POSITIONS {
+            return Err(CalibError::NoConsensus {
+                needed: MIN_POSITIONS,
+                threshold_m,
+            });
+        }
+        let p: Vec<[f64; 2]> = inliers.iter().map(|&i| points[i]).collect();
+        let r: Vec<f64> = inliers.iter().map(|&i| ranges[i]).collect();
+        let Some(t) = trilaterate(&p, &r) else {
+            break;
+        };
+        let (next, _) = agreeing(t);
+        if next == inliers {
+            break;
+        }
+        inliers = next;
+    }
+    Ok(inliers)
+}
+
+/// The point whose distances to `points` are `ranges`, by least squares: the linear solution
+/// of their squares' differences, then Gauss–Newton. `None` when the points are collinear.
+fn trilaterate(points: &[[f64; 2]], ranges: &[f64]) -> Option<[f64; 2]> {
+    let n = points.len();
+    let mean = [
+        points.iter().map(|p| p[0]).sum::<f64>() / n as f64,
+        points.iter().map(|p| p[1]).sum::<f64>() / n as f64,
+    ];
+    let rel: Vec<[f64; 2]> = points
+        .iter()
+        .map(|p| [p[0] - mean[0], p[1] - mean[1]])
+        .collect();
+    // r² = |P|² − 2P·t + |t|²: linear in (t, |t|²).
+    let a = DMatrix::from_fn(n, 3, |i, j| match j {
+        0 => -2.0 * rel[i][0],
+        1 => -2.0 * rel[i][1],
+        _ => 1.0,
+    });
+    let b = DVector::from_fn(n, |i, _| {
+        ranges[i].powi(2) - rel[i][0].powi(2) - rel[i][1].powi(2)
+    });
+    let svd = a.svd(true, true);
+    if svd.singular_values.min() <= 1e-9 * svd.singular_values.max() {
+        return None;
+    }
+    let x = svd.solve(&b, 1e-12).ok()?;
+    let mut t = [x[0], x[1]];
+    for _ in 0..50 {
+        let (mut a11, mut a12, mut a22, mut g1, mut g2) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (p, r) in rel.iter().zip(ranges) {
+            let d = [t[0] - p[0], t[1] - p[1]];
+            let len = d[0].hypot(d[1]).max(1e-12);
+            let (j1, j2) = (d[0] / len, d[1] / len);
+            let e = len - r;
+            a11 += j1 * j1;
+            a12 += j1 * j2;
+            a22 += j2 * j2;
+            g1 += j1 * e;
+            g2 += j2 * e;
+        }
+        let det = a11 * a22 - a12 * a12;
+        if det.abs() <= 1e-12 * (a11 * a22).max(1e-300) {
+            return None;
+        }
+        let step = [(a22 * g1 - a12 * g2) / det, (a11 * g2 - a12 * g1) / det];
+        t = [t[0] - step[0], t[1] - step[1]];
+        if step[0].hypot(step[1]) < 1e-12 {
+            break;
+        }
+    }
+    (t[0].is_finite() && t[1].is_finite()).then_some([t[0] + mean[0], t[1] + mean[1]])
+}
+
+/// Phases (φ_0 = 0) moved by whole turns onto the line they lie closest to: its slope the
+/// peak of Σ_m e^{j(φ_m − b·m)} over b, so a non-linear part of any size keeps its branch.
+fn unwrap_along(phases: &mut [f64]) {
+    let fit = |b: f64| -> f64 {
+        phases
+            .iter()
+            .enumerate()
+            .map(|(m, p)| Complex64::from_polar(1.0, p - b * m as f64))
+            .sum::<Complex64>()
+            .norm()
+    };
+    let steps = 64 * phases.len().max(1);
+    let slope = (0..steps)
+        .map(|s| -PI + 2.0 * PI * s as f64 / steps as f64)
+        .fold((f64::NEG_INFINITY, 0.0), |(bv, bb), b| {
+            let v = fit(b);
+            if v > bv { (v, b) } else { (bv, bb) }
+        })
+        .1;
+    for (m, p) in phases.iter_mut().enumerate() {
+        let line = slope * m as f64;
+        *p = line + (*p - line + PI).rem_euclid(2.0 * PI) - PI;
+    }
+}
+
 /// An orthonormal basis (columns) of the phases φ_1..φ_{M−1} (φ_0 = 0) whose least-squares
 /// slope across the array is 0: Σ_m (m − m̄) φ_m = 0.
 fn nonlinear_basis(m: usize) -> DMatrix<f64> {
@@ -545,14 +748,10 @@ impl Problem {
     }
 
     /// Start: the given extrinsic, P at the LiDAR centroids, each receiver's error as the
-    /// inverse-variance mean of h / a(θ) over the positions (its phase unwrapped along the
-    /// array), with the full basis.
+    /// inverse-variance mean of h / a(θ) over the positions (the phases unwrapped onto their
+    /// line), with the full basis.
     fn initial(&self, start: &Extrinsic) -> Vec<f64> {
         let m = self.m;
-        let mut p = vec![0.0; 3 + 2 * (m - 1) + 2 * self.obs.len()];
-        p[0] = start.x_m;
-        p[1] = start.y_m;
-        p[2] = start.yaw_rad;
         let mut sums = vec![Complex64::default(); m];
         for o in &self.obs {
             let q = start.apply_inverse(o.lidar);
@@ -564,14 +763,22 @@ impl Problem {
                 *sum += o.h[k] / (a * scale) * w;
             }
         }
-        let mut prev = 0.0;
+        self.full_start(start, &sums)
+    }
+
+    /// Full-basis parameters: extrinsic `ext`, receivers `c` relative to `c[0]` (phases
+    /// unwrapped onto their line), P at the LiDAR centroids.
+    fn full_start(&self, ext: &Extrinsic, c: &[Complex64]) -> Vec<f64> {
+        let m = self.m;
+        let mut p = vec![0.0; 3 + 2 * (m - 1) + 2 * self.obs.len()];
+        p[0] = ext.x_m;
+        p[1] = ext.y_m;
+        p[2] = ext.yaw_rad;
+        let mut phases: Vec<f64> = c.iter().map(|z| (z / c[0]).arg()).collect();
+        unwrap_along(&mut phases);
         for k in 1..m {
-            let c = sums[k] / sums[0];
-            let mut ph = c.arg();
-            ph -= 2.0 * PI * ((ph - prev) / (2.0 * PI)).round();
-            prev = ph;
-            p[3 + k - 1] = c.norm().max(1e-6).ln();
-            p[3 + (m - 1) + k - 1] = ph;
+            p[3 + k - 1] = (c[k] / c[0]).norm().max(1e-6).ln();
+            p[3 + (m - 1) + k - 1] = phases[k];
         }
         for (i, o) in self.obs.iter().enumerate() {
             let at = 3 + 2 * (m - 1) + 2 * i;
@@ -579,6 +786,163 @@ impl Problem {
             p[at + 1] = o.lidar[1];
         }
         p
+    }
+
+    /// A start that needs no azimuth (full basis): the radar's place trilaterated from the
+    /// ranges to the LiDAR centroids; the yaw, over a grid of the whole turn, at which the
+    /// responses with their steering removed come closest to one receiver pattern common to
+    /// every position (β_i c, a rank-1 fit); the receivers that pattern. `None` when the
+    /// ranges do not fix the place.
+    fn azimuth_free_start(&self) -> Option<Vec<f64>> {
+        let m = self.m;
+        let points: Vec<[f64; 2]> = self.obs.iter().map(|o| o.lidar).collect();
+        let ranges: Vec<f64> = self.obs.iter().map(|o| o.range).collect();
+        let t = trilaterate(&points, &ranges)?;
+        // The grid on the first few receivers: their misfit's basin around the true yaw is
+        // wider than the step (a yaw error δ moves receiver k's phase by about 2πd·k·cos θ·δ,
+        // and only its spread over positions is not absorbed by c).
+        let k = m.min(8);
+        let d = self.obs.iter().map(|o| o.spacing).fold(0.0, f64::max);
+        let step = (0.2 / (2.0 * PI * d * (k - 1) as f64)).min(0.25f64.to_radians());
+        let steps = (2.0 * PI / step).ceil() as usize;
+        let (mut best, mut best_yaw) = (f64::INFINITY, 0.0);
+        for s in 0..steps {
+            let yaw = -PI + 2.0 * PI * s as f64 / steps as f64;
+            let (misfit, _) = self.rank_one(t, yaw, k, 30);
+            if misfit < best {
+                best = misfit;
+                best_yaw = yaw;
+            }
+        }
+        let (_, c) = self.rank_one(t, best_yaw, m, 200);
+        let ext = Extrinsic {
+            x_m: t[0],
+            y_m: t[1],
+            yaw_rad: best_yaw,
+        };
+        Some(self.full_start(&ext, &c))
+    }
+
+    /// Over receivers `0..k`, with the steering at yaw `yaw` from place `t` removed from every
+    /// response: the whitened energy the best rank-1 pattern β_i c leaves, and c (the leading
+    /// eigenvector of Σ_i g_i g_iᴴ / σ_i², by `iters` power iterations).
+    fn rank_one(&self, t: [f64; 2], yaw: f64, k: usize, iters: usize) -> (f64, Vec<Complex64>) {
+        let ext = Extrinsic {
+            x_m: t[0],
+            y_m: t[1],
+            yaw_rad: yaw,
+        };
+        let mut c = DMatrix::<Complex64>::zeros(k, k);
+        let mut g = vec![Complex64::default(); k];
+        for o in &self.obs {
+            let q = ext.apply_inverse(o.lidar);
+            let s = q[1] / q[0].hypot(q[1]).max(1e-12);
+            let w = 1.0 / o.sigma;
+            for (kk, v) in g.iter_mut().enumerate() {
+                *v = o.h[kk] * Complex64::from_polar(w, -2.0 * PI * o.spacing * kk as f64 * s);
+            }
+            for r in 0..k {
+                for col in 0..k {
+                    c[(r, col)] += g[r] * g[col].conj();
+                }
+            }
+        }
+        let trace: f64 = (0..k).map(|i| c[(i, i)].re).sum();
+        let mut v = DVector::from_element(k, Complex64::new(1.0, 0.0));
+        for _ in 0..iters {
+            let next = &c * &v;
+            let n = next.norm();
+            if n == 0.0 || !n.is_finite() {
+                break;
+            }
+            v = next / Complex64::new(n, 0.0);
+        }
+        let lambda = (v.adjoint() * &c * &v)[(0, 0)].re;
+        (trace - lambda, v.iter().copied().collect())
+    }
+
+    /// Non-linear-basis parameters from a full fit's (`other`, `p`): the full fit's gains, its
+    /// phases' non-linear part, and the yaw, over a grid of the whole turn, at which those
+    /// receivers fit the responses best (each position's scale eliminated).
+    fn nonlinear_start(&self, other: &Problem, p: &[f64]) -> Vec<f64> {
+        let m = self.m;
+        let mut full = p.to_vec();
+        let mut phases: Vec<f64> = std::iter::once(0.0)
+            .chain(full[3 + m - 1..3 + 2 * (m - 1)].iter().copied())
+            .collect();
+        unwrap_along(&mut phases);
+        full[3 + m - 1..3 + 2 * (m - 1)].copy_from_slice(&phases[1..]);
+        let mut out = self.reduce(&full, &other.basis);
+        let c = self.gains(&out);
+        let t = [out[0], out[1]];
+        let d = self.obs.iter().map(|o| o.spacing).fold(0.0, f64::max);
+        let step = (0.2 / (2.0 * PI * d * (m - 1) as f64)).min(0.25f64.to_radians());
+        let steps = (2.0 * PI / step).ceil() as usize;
+        let (mut best, mut best_yaw) = (f64::INFINITY, out[2]);
+        for s in 0..steps {
+            let yaw = -PI + 2.0 * PI * s as f64 / steps as f64;
+            let ext = Extrinsic {
+                x_m: t[0],
+                y_m: t[1],
+                yaw_rad: yaw,
+            };
+            let mut misfit = 0.0;
+            for o in &self.obs {
+                let q = ext.apply_inverse(o.lidar);
+                let sn = q[1] / q[0].hypot(q[1]).max(1e-12);
+                let mut dot = Complex64::default();
+                let (mut hh, mut aa) = (0.0, 0.0);
+                for (kk, ck) in c.iter().enumerate() {
+                    let a = ck * Complex64::from_polar(1.0, 2.0 * PI * o.spacing * kk as f64 * sn);
+                    dot += a.conj() * o.h[kk];
+                    hh += o.h[kk].norm_sqr();
+                    aa += a.norm_sqr();
+                }
+                misfit += (hh - dot.norm_sqr() / aa) / (o.sigma * o.sigma);
+            }
+            if misfit < best {
+                best = misfit;
+                best_yaw = yaw;
+            }
+        }
+        out[2] = best_yaw;
+        out
+    }
+
+    /// The fit from each start (its noise rescaled by variance components when `components`)
+    /// with the lowest cost under this problem's noise.
+    fn best_of(&self, starts: Vec<Vec<f64>>, components: bool) -> Option<Solved> {
+        let mut best: Option<(f64, Solved)> = None;
+        for mut p in starts {
+            let mut problem = self.clone();
+            let fitted = if components {
+                problem.fit_with_variance_components(&mut p)
+            } else {
+                problem.fit(&mut p)
+            };
+            let Some((fitted, cov)) = fitted else {
+                continue;
+            };
+            let cost = self.cost(&p);
+            if best.as_ref().is_none_or(|b| cost < b.0) {
+                best = Some((
+                    cost,
+                    Solved {
+                        problem,
+                        p,
+                        fitted,
+                        cov,
+                    },
+                ));
+            }
+        }
+        best.map(|b| b.1)
+    }
+
+    fn cost(&self, p: &[f64]) -> f64 {
+        let mut r = Vec::new();
+        self.residuals(p, &mut r, None);
+        r.iter().map(|v| v * v).sum()
     }
 
     /// Full-basis parameters (phases φ) into this problem's basis: u = Bᵀ (φ − its linear
@@ -850,6 +1214,14 @@ impl Problem {
 struct Fitted {
     chi2_per_dof: f64,
     jacobian: DMatrix<f64>,
+}
+
+/// A converged fit: its problem (with the noise it ended under), parameters and covariance.
+struct Solved {
+    problem: Problem,
+    p: Vec<f64>,
+    fitted: Fitted,
+    cov: DMatrix<f64>,
 }
 
 /// The inverse of a symmetric positive-definite matrix, or `None` when it is (numerically)
@@ -1294,6 +1666,13 @@ mod tests {
             cal.warnings
         );
         let f = cal.chosen_fit();
+        // Variance components bring χ²/dof to 1: a fit left under another fit's noise would
+        // state σ from that noise.
+        assert!(
+            (f.chi2_per_dof - 1.0).abs() < 0.1,
+            "seed {seed}: χ²/dof {}",
+            f.chi2_per_dof
+        );
         assert!(
             (f.yaw_rad - truth().yaw_rad).abs() < 4.0 * f.sigma_yaw_rad,
             "seed {seed}: yaw {} against {} (σ {})",
@@ -1312,14 +1691,15 @@ mod tests {
         }
     }
 
-    /// Receivers off by up to a quarter turn of phase and ±3 dB: nothing in the fit may
-    /// assume small errors. (Uniform over ±120° to ±180°, 3 of 12 seeds fail: the README's
-    /// limits.)
+    /// An array never calibrated: every receiver's phase anywhere on the circle, its gain
+    /// within ±3 dB. The ordinary solve's azimuths are then off by up to 170° here (its start
+    /// yaw), and the non-linear fit's yaw cannot absorb the phases' line: only the start that
+    /// needs no azimuth finds the full fit.
     #[test]
-    fn phases_within_a_quarter_turn_are_recovered() {
-        for seed in 0..6 {
+    fn an_array_never_calibrated_is_recovered() {
+        for seed in 0..12 {
             let mut rng = rand_pcg::Pcg64::seed_from_u64(200 + seed);
-            let rx = receivers_within(&mut rng, 90.0, 3.0);
+            let rx = receivers_within(&mut rng, 180.0, 3.0);
             assert_recovered(seed, &rx, &mut rng);
         }
     }
@@ -1468,5 +1848,63 @@ mod tests {
             (got - (8.0 * s * s / 6.0 / sxx).sqrt()).abs() < 0.1 * got,
             "{got}"
         );
+    }
+    #[test]
+    fn trilateration_finds_the_place_the_ranges_agree_on() {
+        let t = [0.7f64, -1.9];
+        let points = [[4.0, 1.0], [6.5, -3.0], [9.0, 2.5], [3.0, -4.0], [7.0, 0.2]];
+        let ranges: Vec<f64> = points
+            .iter()
+            .map(|p| (p[0] - t[0]).hypot(p[1] - t[1]))
+            .collect();
+        let got = trilaterate(&points, &ranges).unwrap();
+        assert!(
+            (got[0] - t[0]).abs() < 1e-9 && (got[1] - t[1]).abs() < 1e-9,
+            "{got:?}"
+        );
+        let line = [[1.0, 1.0], [2.0, 2.0], [3.0, 3.0], [5.0, 5.0]];
+        assert_eq!(trilaterate(&line, &[1.0, 2.0, 3.0, 4.0]), None);
+    }
+
+    /// A line of 2.5 rad per receiver with ±0.4 rad off it: neighbours differ by up to 3.3
+    /// rad, beyond π, so unwrapping neighbour by neighbour would take the wrong branch.
+    #[test]
+    fn phases_are_unwrapped_onto_their_line_whatever_its_slope() {
+        let off = [0.0, 0.4, -0.3, 0.35, -0.4, 0.1, 0.25, -0.2];
+        for slope in [2.5, -2.9, 0.3] {
+            let truth: Vec<f64> = off
+                .iter()
+                .enumerate()
+                .map(|(m, e)| slope * m as f64 + e - off[0])
+                .collect();
+            let mut phases: Vec<f64> = truth.iter().map(|&p| wrap(p)).collect();
+            unwrap_along(&mut phases);
+            for (got, want) in phases.iter().zip(&truth) {
+                assert!(
+                    (got - want).abs() < 1e-9,
+                    "slope {slope}: {phases:?} vs {truth:?}"
+                );
+            }
+        }
+    }
+
+    /// A LiDAR centroid paired with the wrong radar detection (another place's range) is left
+    /// out by range alone, whatever the azimuths say; too few agreeing is no consensus.
+    #[test]
+    fn positions_are_picked_by_range_alone() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(7);
+        let rx = receivers_within(&mut rng, 180.0, 3.0);
+        let (mut pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
+        let far = pairs[9].pair.radar;
+        pairs[4].pair.radar = far;
+        let got = range_consensus(&pairs, 0.05, 1).unwrap();
+        assert_eq!(got, [0, 1, 2, 3, 5, 6, 7, 8, 9, 10, 11]);
+        for p in &mut pairs[3..] {
+            p.pair.radar = [p.pair.radar[0] * 1.3, p.pair.radar[1] * 1.3];
+        }
+        assert!(matches!(
+            range_consensus(&pairs[..6], 0.05, 1),
+            Err(CalibError::NoConsensus { needed: 4, .. })
+        ));
     }
 }

@@ -181,15 +181,7 @@ pub struct Solution {
 /// judge it.
 pub fn solve(pairs: &[Pair], opt: &SolveOptions) -> Result<Solution, CalibError> {
     kabsch::check_pairs(pairs)?;
-    let geometry = evaluate::geometry(pairs, opt.max_range_m);
-    if geometry.spread_ratio < evaluate::COLLINEAR_ERROR {
-        return Err(CalibError::Degenerate {
-            detail: format!(
-                "positions are collinear (spread ratio {:.4}); place the fiducial off the line",
-                geometry.spread_ratio
-            ),
-        });
-    }
+    let geometry = check_spread(pairs, opt)?;
     let (start, inliers) = match opt.method {
         Method::Kabsch => (kabsch(pairs)?, (0..pairs.len()).collect::<Vec<_>>()),
         Method::Robust | Method::Weighted => {
@@ -249,41 +241,71 @@ pub fn solve(pairs: &[Pair], opt: &SolveOptions) -> Result<Solution, CalibError>
     })
 }
 
-/// [`solve`] with array self-calibration: the ordinary solve picks the inliers and the start;
-/// the joint fit over the inliers estimates the receivers (a correction to `factory`, the
-/// calibration the responses already had divided out, when given); every azimuth is
-/// re-derived with the chosen fit's calibration and the solve reruns on the re-derived pairs
-/// for its protocol and residuals, its extrinsic and covariance the chosen fit's.
+/// The positions' geometry, refused when they lie on a line.
+fn check_spread(pairs: &[Pair], opt: &SolveOptions) -> Result<evaluate::Geometry, CalibError> {
+    let geometry = evaluate::geometry(pairs, opt.max_range_m);
+    if geometry.spread_ratio < evaluate::COLLINEAR_ERROR {
+        return Err(CalibError::Degenerate {
+            detail: format!(
+                "positions are collinear (spread ratio {:.4}); place the fiducial off the line",
+                geometry.spread_ratio
+            ),
+        });
+    }
+    Ok(geometry)
+}
+
+/// [`solve`] with array self-calibration: the joint fit over the positions whose ranges agree
+/// with one radar place (a correction to `factory`, the calibration the responses already had
+/// divided out, when given); every azimuth is re-derived with the chosen fit's calibration
+/// and the solve reruns on the re-derived pairs for its inliers, protocol and residuals, its
+/// extrinsic and covariance the chosen fit's (refitted once over those inliers when they
+/// differ).
 pub fn solve_with_array(
     pairs: &[array::ArrayPair],
     factory: Option<&[crate::radar::config::RxCalibration]>,
     opt: &SolveOptions,
 ) -> Result<Solution, CalibError> {
     let plain: Vec<Pair> = pairs.iter().map(|p| p.pair).collect();
-    let first = solve(&plain, opt)?;
-    let inliers: Vec<array::ArrayPair> = first.inliers.iter().map(|&i| pairs[i].clone()).collect();
-    let start = Extrinsic {
-        x_m: first.x_m,
-        y_m: first.y_m,
-        yaw_rad: first.yaw_rad,
+    kabsch::check_pairs(&plain)?;
+    check_spread(&plain, opt)?;
+    // Inliers by range alone at first: an uncalibrated array's azimuths can be off by tens of
+    // degrees, which the fit corrects, its ranges not; then those of the solve on the
+    // re-derived azimuths, refitted when they differ.
+    let mut members: Vec<usize> = match opt.method {
+        Method::Kabsch => (0..pairs.len()).collect(),
+        Method::Robust | Method::Weighted => {
+            array::range_consensus(pairs, opt.inlier_threshold_m, opt.seed)?
+        }
     };
     let noise = array::GeometryNoise {
         sigma_lidar_m: opt.noise.sigma_lidar_m,
         sigma_range_m: opt.noise.sigma_range_m,
     };
-    let mut cal = array::self_calibrate(&inliers, &start, noise, factory, &opt.array_prior)?;
-    let correction = cal.correction();
-    let mut azimuths = Vec::with_capacity(pairs.len());
-    for (i, p) in pairs.iter().enumerate() {
-        azimuths.push(
-            p.response
-                .azimuth(&correction)
-                .ok_or(CalibError::NonFinite { index: i })?,
-        );
-    }
-    let corrected = array::rederived(pairs, &azimuths);
+    let mut rounds = 0;
+    let (mut cal, azimuths, corrected, mut sol) = loop {
+        rounds += 1;
+        let inliers: Vec<array::ArrayPair> = members.iter().map(|&i| pairs[i].clone()).collect();
+        let subset: Vec<Pair> = inliers.iter().map(|p| p.pair).collect();
+        let start = kabsch(&subset)?;
+        let cal = array::self_calibrate(&inliers, &start, noise, factory, &opt.array_prior)?;
+        let correction = cal.correction();
+        let mut azimuths = Vec::with_capacity(pairs.len());
+        for (i, p) in pairs.iter().enumerate() {
+            azimuths.push(
+                p.response
+                    .azimuth(&correction)
+                    .ok_or(CalibError::NonFinite { index: i })?,
+            );
+        }
+        let corrected = array::rederived(pairs, &azimuths);
+        let sol = solve(&corrected, opt)?;
+        if sol.inliers == members || rounds == 2 {
+            break (cal, azimuths, corrected, sol);
+        }
+        members = sol.inliers.clone();
+    };
     cal.azimuths_rad = azimuths;
-    let mut sol = solve(&corrected, opt)?;
     let fit = cal.chosen_fit();
     let ext = Extrinsic {
         x_m: fit.x_m,
