@@ -415,6 +415,17 @@ fn linear_phase_sigma(phases: &[f64], variances: &[f64]) -> f64 {
     }
     let mean_m = (n - 1.0) / 2.0;
     let sxx: f64 = (0..phases.len()).map(|m| (m as f64 - mean_m).powi(2)).sum();
+    let ss: f64 = off_line(phases).iter().map(|v| v * v).sum();
+    let noise: f64 = variances.iter().sum::<f64>() * (n - 2.0) / n;
+    let s2 = ((ss - noise) / (n - 2.0)).max(0.0);
+    (s2 / sxx).sqrt()
+}
+
+/// The phases less their least-squares line across the array.
+fn off_line(phases: &[f64]) -> Vec<f64> {
+    let n = phases.len() as f64;
+    let mean_m = (n - 1.0) / 2.0;
+    let sxx: f64 = (0..phases.len()).map(|m| (m as f64 - mean_m).powi(2)).sum();
     let mean_p = phases.iter().sum::<f64>() / n;
     let slope = phases
         .iter()
@@ -422,14 +433,11 @@ fn linear_phase_sigma(phases: &[f64], variances: &[f64]) -> f64 {
         .map(|(m, p)| (m as f64 - mean_m) * (p - mean_p))
         .sum::<f64>()
         / sxx;
-    let ss: f64 = phases
+    phases
         .iter()
         .enumerate()
-        .map(|(m, p)| (p - mean_p - slope * (m as f64 - mean_m)).powi(2))
-        .sum();
-    let noise: f64 = variances.iter().sum::<f64>() * (n - 2.0) / n;
-    let s2 = ((ss - noise) / (n - 2.0)).max(0.0);
-    (s2 / sxx).sqrt()
+        .map(|(m, p)| p - mean_p - slope * (m as f64 - mean_m))
+        .collect()
 }
 
 /// The positions whose radar range agrees within `threshold_m` with their LiDAR centroid's
@@ -1510,25 +1518,10 @@ mod tests {
             );
             assert!(cal.rms_yaw_error_nonlinear_rad >= tau);
             assert!(cal.rms_yaw_error_nonlinear_rad >= cal.nonlinear.sigma_yaw_rad);
-            let line_free = |ph: &[f64]| -> Vec<f64> {
-                let mean_m = (M as f64 - 1.0) / 2.0;
-                let mean_p = ph.iter().sum::<f64>() / M as f64;
-                let sxx: f64 = (0..M).map(|m| (m as f64 - mean_m).powi(2)).sum();
-                let b = ph
-                    .iter()
-                    .enumerate()
-                    .map(|(m, p)| (m as f64 - mean_m) * (p - mean_p))
-                    .sum::<f64>()
-                    / sxx;
-                ph.iter()
-                    .enumerate()
-                    .map(|(m, p)| p - mean_p - b * (m as f64 - mean_m))
-                    .collect()
-            };
             let got: Vec<f64> = cal.rx_calibration.iter().map(|r| r.phase_rad).collect();
-            for (k, (g, t)) in line_free(&got)
+            for (k, (g, t)) in off_line(&got)
                 .iter()
-                .zip(line_free(&phases))
+                .zip(off_line(&phases))
                 .enumerate()
                 .skip(1)
             {
