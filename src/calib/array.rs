@@ -1845,18 +1845,52 @@ mod tests {
     #[test]
     fn trilateration_finds_the_place_the_ranges_agree_on() {
         let t = [0.7f64, -1.9];
+        let distances = |points: &[[f64; 2]]| -> Vec<f64> {
+            points
+                .iter()
+                .map(|p| (p[0] - t[0]).hypot(p[1] - t[1]))
+                .collect()
+        };
+        let near = |got: [f64; 2]| (got[0] - t[0]).abs() < 1e-9 && (got[1] - t[1]).abs() < 1e-9;
         let points = [[4.0, 1.0], [6.5, -3.0], [9.0, 2.5], [3.0, -4.0], [7.0, 0.2]];
-        let ranges: Vec<f64> = points
-            .iter()
-            .map(|p| (p[0] - t[0]).hypot(p[1] - t[1]))
-            .collect();
-        let got = trilaterate(&points, &ranges).unwrap();
-        assert!(
-            (got[0] - t[0]).abs() < 1e-9 && (got[1] - t[1]).abs() < 1e-9,
-            "{got:?}"
-        );
+        let got = trilaterate(&points, &distances(&points)).unwrap();
+        assert!(near(got), "{got:?}");
         let line = [[1.0, 1.0], [2.0, 2.0], [3.0, 3.0], [5.0, 5.0]];
         assert_eq!(trilaterate(&line, &[1.0, 2.0, 3.0, 4.0]), None);
+        // A radar sees its positions over a narrow arc, nearly on one side of a line: the
+        // ranges' misfit has a second minimum on the line's other side, so the start matters.
+        let arc: Vec<[f64; 2]> = (0..5)
+            .map(|i| {
+                let (a, r) = (-0.06 + 0.03 * i as f64, 6.0 + 0.5 * (i % 2) as f64);
+                [t[0] + r * a.cos(), t[1] + r * a.sin()]
+            })
+            .collect();
+        let got = trilaterate(&arc, &distances(&arc)).unwrap();
+        assert!(near(got), "{got:?}");
+        // With noisy ranges the squares' linear solution is not the least-squares place: the
+        // result must be where the ranges' misfit Σ(|P − t| − r)² is stationary, a minimum.
+        let noisy: Vec<f64> = distances(&points)
+            .iter()
+            .zip([0.05, -0.04, 0.03, 0.06, -0.05])
+            .map(|(r, e)| r + e)
+            .collect();
+        let got = trilaterate(&points, &noisy).unwrap();
+        let misfit = |q: [f64; 2]| -> f64 {
+            points
+                .iter()
+                .zip(&noisy)
+                .map(|(p, r)| ((p[0] - q[0]).hypot(p[1] - q[1]) - r).powi(2))
+                .sum()
+        };
+        let h = 1e-5;
+        let grad = [
+            (misfit([got[0] + h, got[1]]) - misfit([got[0] - h, got[1]])) / (2.0 * h),
+            (misfit([got[0], got[1] + h]) - misfit([got[0], got[1] - h])) / (2.0 * h),
+        ];
+        assert!(grad[0].hypot(grad[1]) < 1e-7, "{got:?}: gradient {grad:?}");
+        for d in [[1e-3, 0.0], [-1e-3, 0.0], [0.0, 1e-3], [0.0, -1e-3]] {
+            assert!(misfit([got[0] + d[0], got[1] + d[1]]) > misfit(got));
+        }
     }
 
     /// A line of 2.5 rad per receiver with ±0.4 rad off it: neighbours differ by up to 3.3
@@ -1899,5 +1933,17 @@ mod tests {
             range_consensus(&pairs[..6], 0.05, 1),
             Err(CalibError::NoConsensus { needed: 4, .. })
         ));
+        // Exactly as many agreeing as are needed: position 3's range restored.
+        let mut four = pairs[..7].to_vec();
+        four[3].pair.radar = pairs[3].pair.radar.map(|v| v / 1.3);
+        assert_eq!(range_consensus(&four, 0.05, 1).unwrap(), [0, 1, 2, 3]);
+        // Beyond 20 positions the triples are drawn at random.
+        let (mut many, _) = observe(&rx, 30, 60f64.to_radians(), 0.02, &mut rng);
+        let (a, b) = (many[7].pair.radar, many[21].pair.radar);
+        many[7].pair.radar = b;
+        many[21].pair.radar = a;
+        let got = range_consensus(&many, 0.05, 1).unwrap();
+        let want: Vec<usize> = (0..30).filter(|&i| i != 7 && i != 21).collect();
+        assert_eq!(got, want);
     }
 }
