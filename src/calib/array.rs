@@ -1788,6 +1788,37 @@ mod tests {
         }
     }
 
+    /// A start's parameters hold what it was given: the extrinsic, the receivers relative to
+    /// receiver 0 (read back through the model's own `gains`), P at the LiDAR centroids.
+    #[test]
+    fn a_start_holds_the_receivers_and_the_extrinsic_it_was_given() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(5);
+        let rx: Vec<Complex64> = receivers_within(&mut rng, 180.0, 3.0)
+            .iter()
+            .map(|c| c * Complex64::from_polar(1.7, 0.4))
+            .collect();
+        let (pairs, _) = observe(&rx, 6, 0.5, 0.02, &mut rng);
+        let problem = Problem {
+            obs: observations(&pairs).unwrap(),
+            m: M,
+            basis: DMatrix::identity(M - 1, M - 1),
+            lidar_sigma: SIGMA_LIDAR,
+            lidar_prior: SIGMA_LIDAR,
+            range_sigma: SIGMA_RANGE,
+            response_factor: 1.0,
+            prior: None,
+        };
+        let p = problem.full_start(&truth(), &rx);
+        assert_eq!(p.len(), 3 + 2 * (M - 1) + 2 * 6);
+        assert_eq!(&p[..3], &[truth().x_m, truth().y_m, truth().yaw_rad]);
+        for (k, g) in problem.gains(&p).iter().enumerate() {
+            assert!((g - rx[k] / rx[0]).norm() < 1e-12, "receiver {k}: {g}");
+        }
+        for (i, pr) in pairs.iter().enumerate() {
+            assert_eq!(problem.position(&p, i), pr.pair.lidar);
+        }
+    }
+
     #[test]
     fn the_nonlinear_basis_has_no_slope_and_is_orthonormal() {
         for m in [3, 4, 8, 12] {
