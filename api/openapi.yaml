@@ -2634,6 +2634,34 @@ components:
             type: string
             enum:
             - music_failed
+      - type: object
+        required:
+        - harmonic
+        - of_modulation_hz
+        - beat_hz
+        - peak_db
+        - threshold_db
+        - reason
+        properties:
+          harmonic:
+            type: integer
+            format: int32
+          of_modulation_hz:
+            type: number
+            format: double
+          beat_hz:
+            type: number
+            format: double
+          peak_db:
+            type: number
+            format: double
+          threshold_db:
+            type: number
+            format: double
+          reason:
+            type: string
+            enum:
+            - hidden_by_harmonic
       description: Why no tag was reported.
     PairingConfig:
       type: object
@@ -3577,6 +3605,40 @@ components:
           type: string
           enum:
           - found
+    TagNotFoundHiddenByHarmonic:
+      type: object
+      required:
+      - harmonic
+      - of_modulation_hz
+      - beat_hz
+      - peak_db
+      - threshold_db
+      - reason
+      - status
+      properties:
+        harmonic:
+          type: integer
+          format: int32
+        of_modulation_hz:
+          type: number
+          format: double
+        beat_hz:
+          type: number
+          format: double
+        peak_db:
+          type: number
+          format: double
+        threshold_db:
+          type: number
+          format: double
+        reason:
+          type: string
+          enum:
+          - hidden_by_harmonic
+        status:
+          type: string
+          enum:
+          - not_found
     TagNotFoundLowerHarmonicMissing:
       type: object
       required:
@@ -3666,6 +3728,7 @@ components:
       - $ref: '#/components/schemas/TagNotFoundPeakOnRegionEdge'
       - $ref: '#/components/schemas/TagNotFoundLowerHarmonicMissing'
       - $ref: '#/components/schemas/TagNotFoundMusicFailed'
+      - $ref: '#/components/schemas/TagNotFoundHiddenByHarmonic'
     TagVerdict:
       type: string
       description: Named `TagVerdict` in the OpenAPI document, apart from a solve's verdict object.

@@ -814,7 +814,7 @@ fn a_walked_tag_in_noise_stays_near_the_cramer_rao_bound() {
 /// image, 7 f_m − f_b = 2652.3 kHz for a tag at 2.5 m, folds about the 2 MHz sample rate to
 /// 652.3 kHz, 32 kHz (9.4 m) into 620.3 kHz's region. Searched alone (one tag's config, no other
 /// tag to blame), the ghost is taken for a tag there; searched with both, the ghost check leaves
-/// 620.3 kHz not found and keeps 380.1 kHz.
+/// 620.3 kHz not found, naming the harmonic that hides its region, and keeps 380.1 kHz.
 #[test]
 fn a_folded_harmonic_of_a_strong_tag_is_not_taken_for_an_absent_one() {
     let mut sim = RadarSim::paper();
@@ -838,7 +838,67 @@ fn a_folded_harmonic_of_a_strong_tag_is_not_taken_for_an_absent_one() {
         (real.range_m - frame.truth.range_m.unwrap()).abs() < 0.005,
         "{real:?}"
     );
-    assert!(matches!(all[1], TagOutcome::NotFound(_)), "{:?}", all[1]);
+    match &all[1] {
+        TagOutcome::NotFound(
+            n @ NotFound::HiddenByHarmonic {
+                harmonic,
+                of_modulation_hz,
+                beat_hz,
+                ..
+            },
+        ) => {
+            assert_eq!((harmonic.abs(), *of_modulation_hz), (7, 380.1e3), "{n}");
+            // 7 f_m − f_b less the 2 MHz sample rate, f_b the real tag's range beat.
+            let f_b = real.range_m / det.config().metres_per_hz();
+            let want = 7.0 * 380.1e3 - f_b - 2e6;
+            assert!((beat_hz - want).abs() < 1e3, "{beat_hz} Hz against {want}");
+            println!("{n}");
+        }
+        other => panic!("{other:?}"),
+    }
+    // A real 620.3 kHz tag on the ghost's range, 23 dB weaker than the 380.1 kHz tag by the
+    // radar equation ((9.4 / 2.5)⁴) against its 7th harmonic's 17 dB: where its cells stay
+    // clear of the harmonic's it is found, with a note, else named as hidden by it; never the
+    // harmonic taken for it, never "nothing above threshold".
+    let mut hidden = 0;
+    for az in [0.3f64.atan2(2.5), -0.13, 0.25] {
+        let scene = scene
+            .clone()
+            .with_more_tags(vec![caltag::sim::SceneTag::new(
+                ghost.range_m * az.cos(),
+                ghost.range_m * az.sin(),
+                620.3e3,
+            )]);
+        let frame = sim.simulate(&scene, 9);
+        let all = det
+            .detect_all(&cube_from_frame(&frame), &mut det.workspace())
+            .unwrap();
+        let truth = frame.truth.more_tags[0].unwrap().xy_m;
+        match &all[1] {
+            TagOutcome::Found(d) => {
+                let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
+                println!("az {:.1}°: found {e:.4} m off", az.to_degrees());
+                // The three-tag bound (one tag in the cluttered hall: worst of 200 6.7 mm).
+                assert!(e < 0.01, "az {az}: {e} m off");
+                assert_eq!(d.quality.verdict, Verdict::Degraded);
+                assert!(
+                    d.quality.notes[0].contains("harmonic -7"),
+                    "{:?}",
+                    d.quality
+                );
+            }
+            TagOutcome::NotFound(n) => {
+                println!("az {:.1}°: {n}", az.to_degrees());
+                assert!(
+                    matches!(n, NotFound::HiddenByHarmonic { harmonic: -7, .. }),
+                    "{n:?}"
+                );
+                hidden += 1;
+            }
+        }
+    }
+    // Measured: found at 6.8° (1.7 mm) and 14.3° (5.8 mm), hidden at −7.4°.
+    assert!(hidden >= 1, "no placement exercised the hidden case");
 }
 
 /// The dashboard's picture of a frame: the brightest searched cell is where the detector put

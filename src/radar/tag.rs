@@ -111,6 +111,16 @@ pub enum NotFound {
     LowerHarmonicMissing { expected_hz: f64 },
     #[error("super-resolution failed: {detail}")]
     MusicFailed { detail: String },
+    #[error(
+        "the region's strongest cell was harmonic {harmonic:+} of the {of_modulation_hz:.0} Hz tag, folded to beat {beat_hz:.0} Hz; without its cells nothing is above threshold (peak {peak_db:.1} dB over the region's median, {threshold_db:.1} dB needed): a tag here lies under that harmonic or is too weak: move it, or give it another modulation frequency"
+    )]
+    HiddenByHarmonic {
+        harmonic: i32,
+        of_modulation_hz: f64,
+        beat_hz: f64,
+        peak_db: f64,
+        threshold_db: f64,
+    },
 }
 
 impl NotFound {
@@ -121,6 +131,7 @@ impl NotFound {
             NotFound::PeakOnRegionEdge { .. } => "peak_on_region_edge",
             NotFound::LowerHarmonicMissing { .. } => "lower_harmonic_missing",
             NotFound::MusicFailed { .. } => "music_failed",
+            NotFound::HiddenByHarmonic { .. } => "hidden_by_harmonic",
         }
     }
 }
@@ -510,14 +521,29 @@ impl TagDetector {
             };
             let masked = self.mask_ghosts(ws, i, ghosts.iter().map(|(_, g)| *g));
             let mut redo = self.outcome(cube, ws, i);
-            if let TagOutcome::Found(d) = &mut redo {
-                d.quality.verdict = Verdict::Degraded;
-                d.quality.notes.push(format!(
-                    "the strongest cell was harmonic {k:+} of {} folded to {:.1} kHz; {masked} \
-                     cells of other tags' folded harmonics left out of the search",
-                    self.config.tag_field(j, "modulation_hz"),
-                    beat / 1e3
-                ));
+            match &mut redo {
+                TagOutcome::Found(d) => {
+                    d.quality.verdict = Verdict::Degraded;
+                    d.quality.notes.push(format!(
+                        "the strongest cell was harmonic {k:+} of {} folded to {:.1} kHz; \
+                         {masked} cells of other tags' folded harmonics left out of the search",
+                        self.config.tag_field(j, "modulation_hz"),
+                        beat / 1e3
+                    ));
+                }
+                TagOutcome::NotFound(NotFound::NothingAboveThreshold {
+                    peak_db,
+                    threshold_db,
+                }) => {
+                    redo = TagOutcome::NotFound(NotFound::HiddenByHarmonic {
+                        harmonic: k,
+                        of_modulation_hz: self.config.tags[j].modulation_hz,
+                        beat_hz: beat,
+                        peak_db: *peak_db,
+                        threshold_db: *threshold_db,
+                    });
+                }
+                TagOutcome::NotFound(_) => {}
             }
             out[i] = redo;
         }
@@ -1508,6 +1534,13 @@ mod tests {
             },
             NotFound::LowerHarmonicMissing { expected_hz: 1.0 },
             NotFound::MusicFailed { detail: "x".into() },
+            NotFound::HiddenByHarmonic {
+                harmonic: 7,
+                of_modulation_hz: 1.0,
+                beat_hz: 2.0,
+                peak_db: 3.0,
+                threshold_db: 4.0,
+            },
         ] {
             assert_eq!(serde_json::to_value(&n).unwrap()["reason"], n.reason());
         }
