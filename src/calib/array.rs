@@ -1819,6 +1819,52 @@ mod tests {
         }
     }
 
+    /// The start that needs no azimuth finds the yaw over the whole turn: the LiDAR frame
+    /// turned by α about its origin turns the extrinsic by α, and the start follows it to
+    /// within 1° (inside the fit's basin: a yaw error δ moves receiver k's phase by about
+    /// 2πd·k·cos θ·δ, 0.27 rad at the last receiver for 1°), the place to millimetres.
+    #[test]
+    fn the_azimuth_free_start_finds_the_yaw_anywhere_on_the_turn() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(11);
+        let rx = receivers_within(&mut rng, 180.0, 3.0);
+        let (pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
+        for alpha in [2.0f64, -2.6, 0.9] {
+            let (s, c) = alpha.sin_cos();
+            let turned: Vec<ArrayPair> = pairs
+                .iter()
+                .map(|p| {
+                    let [x, y] = p.pair.lidar;
+                    let mut q = p.clone();
+                    q.pair.lidar = [c * x - s * y, s * x + c * y];
+                    q
+                })
+                .collect();
+            let problem = Problem {
+                obs: observations(&turned).unwrap(),
+                m: M,
+                basis: DMatrix::identity(M - 1, M - 1),
+                lidar_sigma: SIGMA_LIDAR,
+                lidar_prior: SIGMA_LIDAR,
+                range_sigma: SIGMA_RANGE,
+                response_factor: 1.0,
+                prior: None,
+            };
+            let p = problem.azimuth_free_start().unwrap();
+            let t = truth();
+            let want = [c * t.x_m - s * t.y_m, s * t.x_m + c * t.y_m];
+            let yaw_err = wrap(p[2] - (t.yaw_rad + alpha));
+            assert!(
+                yaw_err.abs() < 1f64.to_radians(),
+                "α {alpha}: yaw {yaw_err} off"
+            );
+            assert!(
+                (p[0] - want[0]).hypot(p[1] - want[1]) < 0.005,
+                "α {alpha}: place {:?} against {want:?}",
+                &p[..2]
+            );
+        }
+    }
+
     #[test]
     fn the_nonlinear_basis_has_no_slope_and_is_orthonormal() {
         for m in [3, 4, 8, 12] {
