@@ -127,8 +127,14 @@ pub fn pairs_at(
     offset_s: f64,
     opt: &WalkOptions,
 ) -> (Vec<Pair>, Vec<f64>) {
-    let mut track: Vec<Timed> = lidar.to_vec();
-    track.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+    // The offset search calls this once per trial offset on the same track: sorted already.
+    let track: std::borrow::Cow<[Timed]> = if lidar.is_sorted_by(|a, b| a.t_s <= b.t_s) {
+        std::borrow::Cow::Borrowed(lidar)
+    } else {
+        let mut t = lidar.to_vec();
+        t.sort_by(|a, b| a.t_s.total_cmp(&b.t_s));
+        std::borrow::Cow::Owned(t)
+    };
     let (mut pairs, mut weights) = (Vec::new(), Vec::new());
     for r in radar {
         let t = r.t_s + offset_s;
@@ -395,6 +401,19 @@ mod tests {
             wrong.rmse_m,
             s.rmse_m
         );
+    }
+
+    /// A track out of time order (scans delivered late) pairs as the sorted one does.
+    #[test]
+    fn a_track_out_of_order_pairs_as_the_sorted_one() {
+        let (radar, lidar) = walk(0.0);
+        let opt = WalkOptions::default();
+        let mut shuffled = lidar.clone();
+        shuffled.reverse();
+        shuffled.swap(3, 40);
+        let sorted = pairs_at(&radar, &lidar, 0.01, &opt);
+        assert!(!sorted.0.is_empty());
+        assert_eq!(pairs_at(&radar, &shuffled, 0.01, &opt), sorted);
     }
 
     #[test]
