@@ -272,10 +272,7 @@ impl Placed {
 
     fn note(&mut self, what: &str) {
         if self.unresolved() {
-            self.problem = Some(match self.problem.take() {
-                Some(p) => format!("{p}; {what}"),
-                None => what.to_string(),
-            });
+            append_problem(&mut self.problem, what);
         }
     }
 
@@ -605,10 +602,10 @@ impl<'d> Automatic<'d> {
                 Err(err) => {
                     let s = &mut self.segments[i];
                     let why = gate_reason(&err, &[(s.tag, seg.centre_m)]);
-                    s.problem = Some(match s.problem.take() {
-                        Some(p) => format!("{p}; by the extrinsic of the other positions: {why}"),
-                        None => format!("by the extrinsic of the other positions: {why}"),
-                    });
+                    append_problem(
+                        &mut s.problem,
+                        &format!("by the extrinsic of the other positions: {why}"),
+                    );
                 }
             }
         }
@@ -739,6 +736,14 @@ impl<'d> Automatic<'d> {
         }
         out
     }
+}
+
+/// `what` after a problem already stated ("first; then").
+fn append_problem(problem: &mut Option<String>, what: &str) {
+    *problem = Some(match problem.take() {
+        Some(p) => format!("{p}; {what}"),
+        None => what.to_string(),
+    });
 }
 
 #[cfg(test)]
