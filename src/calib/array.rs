@@ -1865,6 +1865,67 @@ mod tests {
         }
     }
 
+    /// The non-linear start from a full fit's receivers whose phases (within ±40°, so that
+    /// their line is unambiguous) have no line: the non-linear model is then exact, and its
+    /// yaw grid over the whole turn finds the yaw of a LiDAR frame turned by α to within 1°
+    /// (the azimuth-free start's bound). Phases spread over the whole circle have no one line:
+    /// each branch gives another, and the non-linear fit is then only the comparison.
+    #[test]
+    fn the_nonlinear_start_finds_the_yaw_of_receivers_without_a_line() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(12);
+        let raw: Vec<f64> = receivers_within(&mut rng, 40.0, 1e-9)
+            .iter()
+            .map(|c| c.arg())
+            .collect();
+        let off = off_line(&raw);
+        let rx: Vec<Complex64> = off
+            .iter()
+            .map(|p| Complex64::from_polar(1.0, p - off[0]))
+            .collect();
+        let (pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
+        for alpha in [0.0f64, 2.0, -2.6] {
+            let (s, c) = alpha.sin_cos();
+            let turned: Vec<ArrayPair> = pairs
+                .iter()
+                .map(|p| {
+                    let [x, y] = p.pair.lidar;
+                    let mut q = p.clone();
+                    q.pair.lidar = [c * x - s * y, s * x + c * y];
+                    q
+                })
+                .collect();
+            let full = Problem {
+                obs: observations(&turned).unwrap(),
+                m: M,
+                basis: DMatrix::identity(M - 1, M - 1),
+                lidar_sigma: SIGMA_LIDAR,
+                lidar_prior: SIGMA_LIDAR,
+                range_sigma: SIGMA_RANGE,
+                response_factor: 1.0,
+                prior: None,
+            };
+            let nonlinear = Problem {
+                basis: nonlinear_basis(M),
+                ..full.clone()
+            };
+            let t = truth();
+            let place = Extrinsic {
+                x_m: c * t.x_m - s * t.y_m,
+                y_m: s * t.x_m + c * t.y_m,
+                yaw_rad: 0.0,
+            };
+            let p = nonlinear.nonlinear_start(&full, &full.full_start(&place, &rx));
+            let yaw_err = wrap(p[2] - (t.yaw_rad + alpha));
+            assert!(
+                yaw_err.abs() < 1f64.to_radians(),
+                "α {alpha}: yaw {yaw_err} off"
+            );
+            for (k, g) in nonlinear.gains(&p).iter().enumerate() {
+                assert!(wrap((g / rx[k]).arg()).abs() < 1e-9, "receiver {k}: {g}");
+            }
+        }
+    }
+
     #[test]
     fn the_nonlinear_basis_has_no_slope_and_is_orthonormal() {
         for m in [3, 4, 8, 12] {
