@@ -1926,6 +1926,46 @@ mod tests {
         }
     }
 
+    /// Of several starts, the fit with the lowest cost wins whichever comes first: a start
+    /// 3 rad off in yaw (the array seen from nearly behind) ends in another minimum of the
+    /// full model, the true one in the right one. (From 1 rad off and 0.5 it finds the truth.)
+    #[test]
+    fn the_lowest_cost_of_the_starts_wins() {
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(13);
+        let rx = receivers_within(&mut rng, 180.0, 3.0);
+        let (pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
+        let problem = Problem {
+            obs: observations(&pairs).unwrap(),
+            m: M,
+            basis: DMatrix::identity(M - 1, M - 1),
+            lidar_sigma: SIGMA_LIDAR,
+            lidar_prior: SIGMA_LIDAR,
+            range_sigma: SIGMA_RANGE,
+            response_factor: 1.0,
+            prior: None,
+        };
+        let good = problem.full_start(&truth(), &rx);
+        let mut bad = good.clone();
+        bad[2] += 3.0;
+        let alone = problem.best_of(vec![bad.clone()], true).unwrap();
+        assert!(
+            wrap(alone.p[2] - truth().yaw_rad).abs() > 0.1,
+            "the bad start found the truth: {}",
+            alone.p[2]
+        );
+        for starts in [
+            vec![bad.clone(), good.clone()],
+            vec![good.clone(), bad.clone()],
+        ] {
+            let won = problem.best_of(starts, true).unwrap();
+            assert!(
+                wrap(won.p[2] - truth().yaw_rad).abs() < 0.01,
+                "yaw {}",
+                won.p[2]
+            );
+        }
+    }
+
     #[test]
     fn the_nonlinear_basis_has_no_slope_and_is_orthonormal() {
         for m in [3, 4, 8, 12] {
