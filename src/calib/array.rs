@@ -2104,6 +2104,11 @@ mod tests {
         pairs[4].pair.radar = far;
         let got = range_consensus(&pairs, 0.05, 1).unwrap();
         assert_eq!(got, [0, 1, 2, 3, 5, 6, 7, 8, 9, 10, 11]);
+        // The wrong pairing in the first triples tried: a later, larger set must replace it.
+        let mut first = pairs.clone();
+        first.swap(0, 4);
+        let got = range_consensus(&first, 0.05, 1).unwrap();
+        assert_eq!(got, (1..12).collect::<Vec<_>>());
         for p in &mut pairs[3..] {
             p.pair.radar = [p.pair.radar[0] * 1.3, p.pair.radar[1] * 1.3];
         }
