@@ -806,22 +806,9 @@ impl Problem {
         let points: Vec<[f64; 2]> = self.obs.iter().map(|o| o.lidar).collect();
         let ranges: Vec<f64> = self.obs.iter().map(|o| o.range).collect();
         let t = trilaterate(&points, &ranges)?;
-        // The grid on the first few receivers: their misfit's basin around the true yaw is
-        // wider than the step (a yaw error δ moves receiver k's phase by about 2πd·k·cos θ·δ,
-        // and only its spread over positions is not absorbed by c).
+        // The grid on the first few receivers: cheaper, and a wider basin for the step.
         let k = m.min(8);
-        let d = self.obs.iter().map(|o| o.spacing).fold(0.0, f64::max);
-        let step = (0.2 / (2.0 * PI * d * (k - 1) as f64)).min(0.25f64.to_radians());
-        let steps = (2.0 * PI / step).ceil() as usize;
-        let (mut best, mut best_yaw) = (f64::INFINITY, 0.0);
-        for s in 0..steps {
-            let yaw = -PI + 2.0 * PI * s as f64 / steps as f64;
-            let (misfit, _) = self.rank_one(t, yaw, k, 30);
-            if misfit < best {
-                best = misfit;
-                best_yaw = yaw;
-            }
-        }
+        let best_yaw = self.yaw_grid(k, |yaw| self.rank_one(t, yaw, k, 30).0);
         let (_, c) = self.rank_one(t, best_yaw, m, 200);
         let ext = Extrinsic {
             x_m: t[0],
@@ -883,12 +870,7 @@ impl Problem {
         let mut out = self.reduce(&full, &other.basis);
         let c = self.gains(&out);
         let t = [out[0], out[1]];
-        let d = self.obs.iter().map(|o| o.spacing).fold(0.0, f64::max);
-        let step = (0.2 / (2.0 * PI * d * (m - 1) as f64)).min(0.25f64.to_radians());
-        let steps = (2.0 * PI / step).ceil() as usize;
-        let (mut best, mut best_yaw) = (f64::INFINITY, out[2]);
-        for s in 0..steps {
-            let yaw = -PI + 2.0 * PI * s as f64 / steps as f64;
+        out[2] = self.yaw_grid(m, |yaw| {
             let ext = Extrinsic {
                 x_m: t[0],
                 y_m: t[1],
@@ -908,13 +890,28 @@ impl Problem {
                 }
                 misfit += (hh - dot.norm_sqr() / aa) / (o.sigma * o.sigma);
             }
-            if misfit < best {
-                best = misfit;
+            misfit
+        });
+        out
+    }
+
+    /// The yaw of the lowest `misfit` over a grid of the whole turn, its step within the
+    /// basin of the misfit of `k` receivers (a yaw error δ moves receiver k's phase by about
+    /// 2πd·k·cos θ·δ), at most 0.25°.
+    fn yaw_grid(&self, k: usize, misfit: impl Fn(f64) -> f64) -> f64 {
+        let d = self.obs.iter().map(|o| o.spacing).fold(0.0, f64::max);
+        let step = (0.2 / (2.0 * PI * d * (k - 1) as f64)).min(0.25f64.to_radians());
+        let steps = (2.0 * PI / step).ceil() as usize;
+        let (mut best, mut best_yaw) = (f64::INFINITY, 0.0);
+        for s in 0..steps {
+            let yaw = -PI + 2.0 * PI * s as f64 / steps as f64;
+            let v = misfit(yaw);
+            if v < best {
+                best = v;
                 best_yaw = yaw;
             }
         }
-        out[2] = best_yaw;
-        out
+        best_yaw
     }
 
     /// The fit from each start (its noise rescaled by variance components when `components`)
