@@ -622,7 +622,9 @@ fn three_tags_in_a_cluttered_frame_are_each_found_in_one_pass() {
     );
 }
 
-/// A tag missing from the frame is a not-found of its own; the others are still found.
+/// A tag missing from the frame is a not-found of its own; the others are still found. The
+/// strongest cell of the missing 620.3 kHz tag's region is the 380.1 kHz tag's 7th harmonic
+/// (from 9 m, folded to 629.7 kHz): the reason names it.
 #[test]
 fn a_missing_tag_is_not_found_and_the_others_are() {
     use caltag::sim::SceneTag;
@@ -639,7 +641,11 @@ fn a_missing_tag_is_not_found_and_the_others_are() {
     assert!(
         matches!(
             all[1],
-            TagOutcome::NotFound(NotFound::NothingAboveThreshold { .. })
+            TagOutcome::NotFound(NotFound::HiddenByHarmonic {
+                harmonic: -7,
+                of_modulation_hz: 380.1e3,
+                ..
+            })
         ),
         "{:?}",
         all[1]
