@@ -1355,6 +1355,34 @@ mod tests {
         (out, places)
     }
 
+    /// The full-basis problem of `pairs` under the tests' noise.
+    fn full_problem(pairs: &[ArrayPair]) -> Problem {
+        Problem {
+            obs: observations(pairs).unwrap(),
+            m: M,
+            basis: DMatrix::identity(M - 1, M - 1),
+            lidar_sigma: SIGMA_LIDAR,
+            lidar_prior: SIGMA_LIDAR,
+            range_sigma: SIGMA_RANGE,
+            response_factor: 1.0,
+            prior: None,
+        }
+    }
+
+    /// `pairs` with the LiDAR frame turned by `alpha` about its origin.
+    fn turned(pairs: &[ArrayPair], alpha: f64) -> Vec<ArrayPair> {
+        let (s, c) = alpha.sin_cos();
+        pairs
+            .iter()
+            .map(|p| {
+                let [x, y] = p.pair.lidar;
+                let mut q = p.clone();
+                q.pair.lidar = [c * x - s * y, s * x + c * y];
+                q
+            })
+            .collect()
+    }
+
     fn noise() -> GeometryNoise {
         GeometryNoise {
             sigma_lidar_m: SIGMA_LIDAR,
@@ -1795,16 +1823,7 @@ mod tests {
             .map(|c| c * Complex64::from_polar(1.7, 0.4))
             .collect();
         let (pairs, _) = observe(&rx, 6, 0.5, 0.02, &mut rng);
-        let problem = Problem {
-            obs: observations(&pairs).unwrap(),
-            m: M,
-            basis: DMatrix::identity(M - 1, M - 1),
-            lidar_sigma: SIGMA_LIDAR,
-            lidar_prior: SIGMA_LIDAR,
-            range_sigma: SIGMA_RANGE,
-            response_factor: 1.0,
-            prior: None,
-        };
+        let problem = full_problem(&pairs);
         let p = problem.full_start(&truth(), &rx);
         assert_eq!(p.len(), 3 + 2 * (M - 1) + 2 * 6);
         assert_eq!(&p[..3], &[truth().x_m, truth().y_m, truth().yaw_rad]);
@@ -1827,25 +1846,8 @@ mod tests {
         let (pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
         for alpha in [2.0f64, -2.6, 0.9] {
             let (s, c) = alpha.sin_cos();
-            let turned: Vec<ArrayPair> = pairs
-                .iter()
-                .map(|p| {
-                    let [x, y] = p.pair.lidar;
-                    let mut q = p.clone();
-                    q.pair.lidar = [c * x - s * y, s * x + c * y];
-                    q
-                })
-                .collect();
-            let problem = Problem {
-                obs: observations(&turned).unwrap(),
-                m: M,
-                basis: DMatrix::identity(M - 1, M - 1),
-                lidar_sigma: SIGMA_LIDAR,
-                lidar_prior: SIGMA_LIDAR,
-                range_sigma: SIGMA_RANGE,
-                response_factor: 1.0,
-                prior: None,
-            };
+            let turned = turned(&pairs, alpha);
+            let problem = full_problem(&turned);
             let p = problem.azimuth_free_start().unwrap();
             let t = truth();
             let want = [c * t.x_m - s * t.y_m, s * t.x_m + c * t.y_m];
@@ -1882,25 +1884,8 @@ mod tests {
         let (pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
         for alpha in [0.0f64, 2.0, -2.6] {
             let (s, c) = alpha.sin_cos();
-            let turned: Vec<ArrayPair> = pairs
-                .iter()
-                .map(|p| {
-                    let [x, y] = p.pair.lidar;
-                    let mut q = p.clone();
-                    q.pair.lidar = [c * x - s * y, s * x + c * y];
-                    q
-                })
-                .collect();
-            let full = Problem {
-                obs: observations(&turned).unwrap(),
-                m: M,
-                basis: DMatrix::identity(M - 1, M - 1),
-                lidar_sigma: SIGMA_LIDAR,
-                lidar_prior: SIGMA_LIDAR,
-                range_sigma: SIGMA_RANGE,
-                response_factor: 1.0,
-                prior: None,
-            };
+            let turned = turned(&pairs, alpha);
+            let full = full_problem(&turned);
             let nonlinear = Problem {
                 basis: nonlinear_basis(M),
                 ..full.clone()
@@ -1931,16 +1916,7 @@ mod tests {
         let mut rng = rand_pcg::Pcg64::seed_from_u64(13);
         let rx = receivers_within(&mut rng, 180.0, 3.0);
         let (pairs, _) = observe(&rx, 12, 60f64.to_radians(), 0.02, &mut rng);
-        let problem = Problem {
-            obs: observations(&pairs).unwrap(),
-            m: M,
-            basis: DMatrix::identity(M - 1, M - 1),
-            lidar_sigma: SIGMA_LIDAR,
-            lidar_prior: SIGMA_LIDAR,
-            range_sigma: SIGMA_RANGE,
-            response_factor: 1.0,
-            prior: None,
-        };
+        let problem = full_problem(&pairs);
         let good = problem.full_start(&truth(), &rx);
         let mut bad = good.clone();
         bad[2] += 3.0;
