@@ -55,6 +55,7 @@ mod counting {
 
     /// `f`'s result and the most bytes this thread held at once while it ran, above what it
     /// held before.
+    #[cfg(feature = "service")]
     pub fn peak_during<T>(f: impl FnOnce() -> T) -> (T, usize) {
         let base = NOW.with(Cell::get);
         PEAK.with(|p| p.set(base));

@@ -32,6 +32,7 @@
 //! receiver pattern shared by all positions.
 
 use super::kabsch::{CalibError, Extrinsic, Pair};
+use super::robust;
 use crate::radar::array::ArrayResponse;
 use crate::radar::config::RxCalibration;
 use nalgebra::{DMatrix, DVector};
@@ -449,85 +450,33 @@ pub fn range_consensus(
     threshold_m: f64,
     seed: u64,
 ) -> Result<Vec<usize>, CalibError> {
-    use rand::{Rng, SeedableRng};
-    let n = pairs.len();
     let points: Vec<[f64; 2]> = pairs.iter().map(|p| p.pair.lidar).collect();
     let ranges: Vec<f64> = pairs
         .iter()
         .map(|p| p.pair.radar[0].hypot(p.pair.radar[1]))
         .collect();
-    let agreeing = |t: [f64; 2]| -> (Vec<usize>, f64) {
-        let mut err = 0.0;
-        let inl = (0..n)
-            .filter(|&i| {
-                let e = ((points[i][0] - t[0]).hypot(points[i][1] - t[1]) - ranges[i]).abs();
-                let ok = e <= threshold_m;
-                if ok {
-                    err += e * e;
-                }
-                ok
-            })
-            .collect();
-        (inl, err)
+    let place = |idx: &[usize]| {
+        let p: Vec<[f64; 2]> = idx.iter().map(|&i| points[i]).collect();
+        let r: Vec<f64> = idx.iter().map(|&i| ranges[i]).collect();
+        trilaterate(&p, &r)
     };
-    let mut triples = Vec::new();
-    if n <= 20 {
-        for i in 0..n {
-            for j in i + 1..n {
-                for k in j + 1..n {
-                    triples.push([i, j, k]);
-                }
-            }
-        }
-    } else {
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
-        for _ in 0..3000 {
-            let t = [
-                rng.random_range(0..n),
-                rng.random_range(0..n),
-                rng.random_range(0..n),
-            ];
-            if t[0] != t[1] && t[1] != t[2] && t[0] != t[2] {
-                triples.push(t);
-            }
-        }
-    }
-    let mut best: Option<(Vec<usize>, f64)> = None;
-    for tr in triples {
-        let p: Vec<[f64; 2]> = tr.iter().map(|&i| points[i]).collect();
-        let r: Vec<f64> = tr.iter().map(|&i| ranges[i]).collect();
-        let Some(t) = trilaterate(&p, &r) else {
-            continue;
-        };
-        let (inl, err) = agreeing(t);
-        let better = match &best {
-            None => true,
-            Some((b, be)) => inl.len() > b.len() || (inl.len() == b.len() && err < *be),
-        };
-        if better {
-            best = Some((inl, err));
-        }
-    }
-    let mut inliers = best.map(|b| b.0).unwrap_or_default();
-    for _ in 0..10 {
-        if inliers.len() < MIN_POSITIONS {
-            return Err(CalibError::NoConsensus {
-                needed: MIN_POSITIONS,
-                threshold_m,
-            });
-        }
-        let p: Vec<[f64; 2]> = inliers.iter().map(|&i| points[i]).collect();
-        let r: Vec<f64> = inliers.iter().map(|&i| ranges[i]).collect();
-        let Some(t) = trilaterate(&p, &r) else {
-            break;
-        };
-        let (next, _) = agreeing(t);
-        if next == inliers {
-            break;
-        }
-        inliers = next;
-    }
-    Ok(inliers)
+    robust::consensus::<3, _>(
+        pairs.len(),
+        robust::Hypotheses {
+            enumerate_up_to: 20,
+            seed,
+        },
+        (threshold_m, MIN_POSITIONS),
+        |triple| place(&triple),
+        |inl| Ok(place(inl)),
+        |t| {
+            points
+                .iter()
+                .zip(&ranges)
+                .map(|(p, r)| ((p[0] - t[0]).hypot(p[1] - t[1]) - r).abs())
+                .collect()
+        },
+    )
 }
 
 /// The point whose distances to `points` are `ranges`, by least squares: the linear solution

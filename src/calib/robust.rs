@@ -42,36 +42,89 @@ fn from_two(a: &Pair, b: &Pair) -> Option<Extrinsic> {
 /// largest consensus (ties: smaller inlier error) is refitted by Kabsch until it is stable.
 pub fn ransac(pairs: &[Pair], threshold_m: f64, seed: u64) -> Result<Consensus, CalibError> {
     check_pairs(pairs)?;
-    let n = pairs.len();
-    let mut hypotheses: Vec<(usize, usize)> = Vec::new();
-    if n <= 60 {
-        for i in 0..n {
-            for j in i + 1..n {
-                hypotheses.push((i, j));
+    let inliers = consensus::<2, _>(
+        pairs.len(),
+        Hypotheses {
+            enumerate_up_to: 60,
+            seed,
+        },
+        (threshold_m, 3),
+        |[i, j]| from_two(&pairs[i], &pairs[j]),
+        |inl| kabsch(&subset(pairs, inl)).map(Some),
+        |e| residuals(e, pairs),
+    )?;
+    Ok(Consensus {
+        extrinsic: kabsch(&subset(pairs, &inliers))?,
+        inliers,
+    })
+}
+
+fn subset(pairs: &[Pair], idx: &[usize]) -> Vec<Pair> {
+    idx.iter().map(|&k| pairs[k]).collect()
+}
+
+/// How [`consensus`] draws its minimal samples of `K` items out of n: every one of them up to
+/// `enumerate_up_to` items, else 3000 seeded draws (those that repeat an item dropped).
+pub(crate) struct Hypotheses {
+    pub enumerate_up_to: usize,
+    pub seed: u64,
+}
+
+impl Hypotheses {
+    fn draw<const K: usize>(&self, n: usize) -> Vec<[usize; K]> {
+        let mut out = Vec::new();
+        if n <= self.enumerate_up_to {
+            if n < K {
+                return out;
+            }
+            let mut c: [usize; K] = std::array::from_fn(|i| i);
+            loop {
+                out.push(c);
+                let Some(i) = (0..K).rev().find(|&i| c[i] < n - K + i) else {
+                    return out;
+                };
+                c[i] += 1;
+                for k in i + 1..K {
+                    c[k] = c[k - 1] + 1;
+                }
             }
         }
-    } else {
-        let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+        let mut rng = rand_pcg::Pcg64::seed_from_u64(self.seed);
         for _ in 0..3000 {
-            let i = rng.random_range(0..n);
-            let j = rng.random_range(0..n);
-            if i != j {
-                hypotheses.push((i, j));
+            let c: [usize; K] = std::array::from_fn(|_| rng.random_range(0..n));
+            if (0..K).all(|a| (a + 1..K).all(|b| c[a] != c[b])) {
+                out.push(c);
             }
         }
+        out
     }
-    let score = |e: &Extrinsic| {
-        let r = residuals(e, pairs);
-        let inl: Vec<usize> = (0..n).filter(|&k| r[k] <= threshold_m).collect();
+}
+
+/// Hypothesise and verify, shared by RANSAC over pairs and the array calibration's consensus
+/// by range: each sample's model (`hypothesis`; `None`: degenerate) keeps the items whose
+/// `residuals` are within `threshold`; the largest set wins (ties: the smaller sum of squared
+/// residuals); it is refitted (`refit`; `Ok(None)`: cannot be, the set is kept) and re-derived
+/// until it is stable, for at most 10 rounds. Fewer than `needed` items is `NoConsensus`.
+pub(crate) fn consensus<const K: usize, M>(
+    n: usize,
+    draw: Hypotheses,
+    (threshold, needed): (f64, usize),
+    hypothesis: impl Fn([usize; K]) -> Option<M>,
+    refit: impl Fn(&[usize]) -> Result<Option<M>, CalibError>,
+    residuals: impl Fn(&M) -> Vec<f64>,
+) -> Result<Vec<usize>, CalibError> {
+    let score = |m: &M| {
+        let r = residuals(m);
+        let inl: Vec<usize> = (0..n).filter(|&k| r[k] <= threshold).collect();
         let err: f64 = inl.iter().map(|&k| r[k] * r[k]).sum();
         (inl, err)
     };
     let mut best: Option<(Vec<usize>, f64)> = None;
-    for (i, j) in hypotheses {
-        let Some(e) = from_two(&pairs[i], &pairs[j]) else {
+    for sample in draw.draw::<K>(n) {
+        let Some(m) = hypothesis(sample) else {
             continue;
         };
-        let (inl, err) = score(&e);
+        let (inl, err) = score(&m);
         let better = match &best {
             None => true,
             Some((b, be)) => inl.len() > b.len() || (inl.len() == b.len() && err < *be),
@@ -80,37 +133,28 @@ pub fn ransac(pairs: &[Pair], threshold_m: f64, seed: u64) -> Result<Consensus, 
             best = Some((inl, err));
         }
     }
-    let needed = 3;
+    let no_consensus = CalibError::NoConsensus {
+        needed,
+        threshold_m: threshold,
+    };
     let mut inliers = best.map(|b| b.0).unwrap_or_default();
     for _ in 0..10 {
         if inliers.len() < needed {
-            return Err(CalibError::NoConsensus {
-                needed,
-                threshold_m,
-            });
+            return Err(no_consensus);
         }
-        let subset: Vec<Pair> = inliers.iter().map(|&k| pairs[k]).collect();
-        let e = kabsch(&subset)?;
-        let (next, _) = score(&e);
+        let Some(m) = refit(&inliers)? else {
+            return Ok(inliers);
+        };
+        let (next, _) = score(&m);
         if next == inliers {
-            return Ok(Consensus {
-                extrinsic: e,
-                inliers,
-            });
+            return Ok(inliers);
         }
         inliers = next;
     }
-    let subset: Vec<Pair> = inliers.iter().map(|&k| pairs[k]).collect();
-    if subset.len() < needed {
-        return Err(CalibError::NoConsensus {
-            needed,
-            threshold_m,
-        });
+    if inliers.len() < needed {
+        return Err(no_consensus);
     }
-    Ok(Consensus {
-        extrinsic: kabsch(&subset)?,
-        inliers,
-    })
+    Ok(inliers)
 }
 
 /// Measurement noise for the weighted refinement.
@@ -284,6 +328,46 @@ pub fn refine_weighted(
 mod tests {
     use super::*;
     use rand_distr::StandardNormal;
+
+    #[test]
+    fn hypotheses_are_every_sample_once_or_seeded_draws_of_distinct_items() {
+        let all = |n| {
+            Hypotheses {
+                enumerate_up_to: 20,
+                seed: 1,
+            }
+            .draw::<3>(n)
+        };
+        let six = all(6);
+        let mut want = Vec::new();
+        for i in 0..6 {
+            for j in i + 1..6 {
+                for k in j + 1..6 {
+                    want.push([i, j, k]);
+                }
+            }
+        }
+        assert_eq!(six, want);
+        assert_eq!(all(3), [[0, 1, 2]]);
+        assert!(all(2).is_empty());
+        assert_eq!(all(20).len(), 1140);
+        let drawn = all(21);
+        assert!(drawn.len() > 2500 && drawn.len() < 3000, "{}", drawn.len());
+        assert!(
+            drawn
+                .iter()
+                .all(|t| t[0] != t[1] && t[1] != t[2] && t[0] != t[2])
+        );
+        assert!(drawn.iter().flatten().all(|&i| i < 21));
+        assert!((0..21).all(|i| drawn.iter().flatten().any(|&k| k == i)));
+        assert_eq!(drawn, all(21), "seeded");
+        let other = Hypotheses {
+            enumerate_up_to: 20,
+            seed: 2,
+        }
+        .draw::<3>(21);
+        assert_ne!(drawn, other);
+    }
 
     fn positions() -> Vec<[f64; 2]> {
         let mut v = Vec::new();
