@@ -403,6 +403,63 @@ mod tests {
         );
     }
 
+    /// The offset is found wherever it lies in the search range, and one beyond the range is
+    /// reported at its edge, not followed out of it.
+    #[test]
+    fn the_offset_is_searched_over_its_range_only() {
+        for truth in [-0.13, 0.0413, 0.2107] {
+            let (radar, lidar) = walk(truth);
+            let est = solve_walk(&radar, &lidar, &WalkOptions::default()).unwrap();
+            // The 2 ms scan alone leaves up to 1 ms; the golden section ends at the fit's
+            // minimum, 0.06 ms from the truth here (the corners' chords move it).
+            assert!(
+                (est.clock_offset_s - truth).abs() < 2e-4,
+                "{truth}: {est:?}"
+            );
+        }
+        let (radar, lidar) = walk(0.3);
+        let est = solve_walk(&radar, &lidar, &WalkOptions::default()).unwrap();
+        // The scan's step (sigma_time_s, 2 ms) is how far the golden section may reach past it.
+        assert!(
+            (est.clock_offset_s - 0.25).abs() <= 2e-3 + 1e-9,
+            "{}",
+            est.clock_offset_s
+        );
+    }
+
+    /// The reported residual is the weighted root-mean-square over the pairs the fit kept.
+    #[test]
+    fn the_rmse_is_the_weighted_rms_of_the_pairs_kept() {
+        let (radar, mut lidar) = walk(0.0);
+        let opt = WalkOptions {
+            clock_offset_s: Some(0.0),
+            ..WalkOptions::default()
+        };
+        // A 3 cm wobble no rigid motion takes out, and a sample 5 cm off: kept, and weighed in.
+        for (k, p) in lidar.iter_mut().enumerate() {
+            p.xy_m[1] += 0.03 * (k as f64 * 0.7).sin();
+        }
+        lidar[30].xy_m[0] += 0.05;
+        let (s, kept) = walk_pairs(&radar, &lidar, &opt).unwrap();
+        let (pairs, w) = pairs_at(&radar, &clean_track(&lidar, &opt), 0.0, &opt);
+        assert_eq!((s.pairs, s.paired), (kept.len(), pairs.len()));
+        let r = super::super::kabsch::residuals(&s.extrinsic, &pairs);
+        let (mut ss, mut wsum) = (0.0, 0.0);
+        for ((p, r), w) in pairs.iter().zip(&r).zip(&w) {
+            if kept.contains(p) {
+                ss += w * r * r;
+                wsum += w;
+            }
+        }
+        let want = (ss / wsum).sqrt();
+        assert!(want > 0.01, "{want}");
+        assert!(
+            (s.rmse_m - want).abs() < 1e-12 * want,
+            "{} vs {want}",
+            s.rmse_m
+        );
+    }
+
     /// A track out of time order (scans delivered late) pairs as the sorted one does.
     #[test]
     fn a_track_out_of_order_pairs_as_the_sorted_one() {
@@ -414,6 +471,68 @@ mod tests {
         let sorted = pairs_at(&radar, &lidar, 0.01, &opt);
         assert!(!sorted.0.is_empty());
         assert_eq!(pairs_at(&radar, &shuffled, 0.01, &opt), sorted);
+    }
+
+    /// A track in reverse time order is as unsorted as any other.
+    #[test]
+    fn a_reversed_track_pairs_as_the_sorted_one() {
+        let (radar, lidar) = walk(0.0);
+        let opt = WalkOptions::default();
+        let mut reversed = lidar.clone();
+        reversed.reverse();
+        let sorted = pairs_at(&radar, &lidar, 0.01, &opt);
+        assert_eq!(sorted.0.len(), radar.len());
+        assert_eq!(pairs_at(&radar, &reversed, 0.01, &opt), sorted);
+    }
+
+    /// Radar frames before the track's first sample or after its last have nothing to be
+    /// interpolated between.
+    #[test]
+    fn frames_outside_the_track_pair_nothing() {
+        let (radar, lidar) = walk(0.0);
+        let opt = WalkOptions::default();
+        let (t0, t1) = (lidar[0].t_s, lidar[lidar.len() - 1].t_s);
+        let mut wider = vec![
+            Timed {
+                t_s: t0 - 0.01,
+                xy_m: path(0.0),
+            },
+            Timed {
+                t_s: t1 + 0.01,
+                xy_m: path(30.0),
+            },
+        ];
+        wider.extend_from_slice(&radar);
+        let (pairs, w) = pairs_at(&wider, &lidar, 0.0, &opt);
+        assert_eq!((pairs.len(), w.len()), (radar.len(), radar.len()));
+        assert_eq!(pairs, pairs_at(&radar, &lidar, 0.0, &opt).0);
+    }
+
+    /// A pair's weight is its variance's inverse: both sensors' errors, the interpolation's
+    /// average of two LiDAR samples and the speed times the stamps' error.
+    #[test]
+    fn a_pair_is_weighted_by_its_variance() {
+        let opt = WalkOptions::default();
+        // 1.5 m/s along x; the radar frame halfway between the samples.
+        let lidar = [
+            Timed {
+                t_s: 2.0,
+                xy_m: [5.0, 1.0],
+            },
+            Timed {
+                t_s: 2.1,
+                xy_m: [5.15, 1.0],
+            },
+        ];
+        let radar = [Timed {
+            t_s: 2.05,
+            xy_m: [3.0, 0.5],
+        }];
+        let (pairs, w) = pairs_at(&radar, &lidar, 0.0, &opt);
+        assert_eq!(pairs.len(), 1);
+        assert!((pairs[0].lidar[0] - 5.075).abs() < 1e-12 && pairs[0].lidar[1] == 1.0);
+        let var = 0.003f64.powi(2) + 0.01f64.powi(2) * 0.5 + (1.5f64 * 0.002).powi(2);
+        assert!((w[0] * var - 1.0).abs() < 1e-9, "{} vs {}", w[0], 1.0 / var);
     }
 
     #[test]
@@ -456,6 +575,78 @@ mod tests {
         let s = solve_walk(&radar, &lidar, &opt).unwrap();
         let (dt, moved) = s.extrinsic.error_to(&E, 10.0);
         assert!(dt < 1e-3 && moved < 2e-3, "{dt} {moved}");
+    }
+
+    /// Every option's edge: the positive ones refuse 0, negatives, NaN and ∞, each naming
+    /// itself; the offset ranges are closed.
+    #[test]
+    fn walk_options_out_of_range_are_named() {
+        let base = WalkOptions::default();
+        assert_eq!(base.validate(), Ok(()));
+        type Set = fn(&mut WalkOptions, f64);
+        let positive: [(&str, Set); 6] = [
+            ("max_gap_s", |o, v| o.max_gap_s = v),
+            ("sigma_radar_m", |o, v| o.sigma_radar_m = v),
+            ("sigma_lidar_m", |o, v| o.sigma_lidar_m = v),
+            ("sigma_time_s", |o, v| o.sigma_time_s = v),
+            ("max_speed_mps", |o, v| o.max_speed_mps = v),
+            ("outlier_m", |o, v| o.outlier_m = v),
+        ];
+        for (name, set) in positive {
+            for bad in [0.0, -1e-3, f64::NAN, f64::INFINITY] {
+                let mut o = base.clone();
+                set(&mut o, bad);
+                let err = o.validate().unwrap_err();
+                assert!(err.contains(name), "{name} = {bad}: {err}");
+            }
+            let mut o = base.clone();
+            set(&mut o, 1e-9);
+            assert_eq!(o.validate(), Ok(()), "{name} tiny");
+        }
+        let offset = |v| WalkOptions {
+            max_offset_s: v,
+            ..base.clone()
+        };
+        for ok in [0.0, 5.0] {
+            assert_eq!(offset(ok).validate(), Ok(()), "max_offset_s {ok}");
+        }
+        for bad in [-1e-9, 5.0 + 1e-9, f64::NAN, f64::INFINITY] {
+            let err = offset(bad).validate().unwrap_err();
+            assert!(err.contains("max_offset_s"), "{bad}: {err}");
+        }
+        let clock = |v| WalkOptions {
+            clock_offset_s: Some(v),
+            ..base.clone()
+        };
+        for ok in [-60.0, 0.0, 60.0] {
+            assert_eq!(clock(ok).validate(), Ok(()), "clock_offset_s {ok}");
+        }
+        for bad in [-60.001, 60.001, f64::NAN, f64::NEG_INFINITY] {
+            let err = clock(bad).validate().unwrap_err();
+            assert!(err.contains("clock_offset_s"), "{bad}: {err}");
+        }
+    }
+
+    /// A board half a metre off the walk in one scan is more than the walk could have moved in
+    /// 0.1 s (0.2 m at 2 m/s, plus 0.1 m); a sample without a position is not a neighbour.
+    #[test]
+    fn a_board_off_the_walk_by_more_than_a_scan_allows_is_left_out() {
+        let (_, mut lidar) = walk(0.0);
+        let opt = WalkOptions::default();
+        let near = lidar[60].xy_m;
+        lidar[60].xy_m = [near[0], near[1] + 0.5];
+        let clean = clean_track(&lidar, &opt);
+        assert_eq!(clean.len(), lidar.len() - 1);
+        assert!(clean.iter().all(|p| p.t_s != lidar[60].t_s));
+        lidar[60].xy_m = near;
+        lidar[1].xy_m = [f64::NAN, 1.0];
+        lidar[100].t_s = f64::NAN;
+        let clean = clean_track(&lidar, &opt);
+        assert_eq!(clean.len(), lidar.len() - 2);
+        assert_eq!(
+            clean[0], lidar[0],
+            "judged against the next sample with a position"
+        );
     }
 
     #[test]
