@@ -98,16 +98,8 @@ pub fn protocol_exhaustive(pairs: &[Pair], train_size: usize) -> Result<Protocol
             train.push(rmse(&e, &tr));
             test.push(rmse(&e, &te));
         }
-        // Next combination in lexicographic order.
-        let Some(i) = (0..train_size)
-            .rev()
-            .find(|&i| chosen[i] < n - train_size + i)
-        else {
+        if !next_combination(&mut chosen, n) {
             break;
-        };
-        chosen[i] += 1;
-        for j in i + 1..train_size {
-            chosen[j] = chosen[j - 1] + 1;
         }
     }
     if train.is_empty() {
@@ -121,6 +113,20 @@ pub fn protocol_exhaustive(pairs: &[Pair], train_size: usize) -> Result<Protocol
         train_rmse: MeanStd::of(&train),
         test_rmse: MeanStd::of(&test),
     })
+}
+
+/// Steps `chosen` (ascending indices below `n`) to the next combination of its size in
+/// lexicographic order; `false` after the last.
+pub(crate) fn next_combination(chosen: &mut [usize], n: usize) -> bool {
+    let k = chosen.len();
+    let Some(i) = (0..k).rev().find(|&i| chosen[i] < n - k + i) else {
+        return false;
+    };
+    chosen[i] += 1;
+    for j in i + 1..k {
+        chosen[j] = chosen[j - 1] + 1;
+    }
+    true
 }
 
 fn split(pairs: &[Pair], chosen: &[usize]) -> (Vec<Pair>, Vec<Pair>) {

@@ -80,12 +80,8 @@ impl Hypotheses {
             let mut c: [usize; K] = std::array::from_fn(|i| i);
             loop {
                 out.push(c);
-                let Some(i) = (0..K).rev().find(|&i| c[i] < n - K + i) else {
+                if !super::evaluate::next_combination(&mut c, n) {
                     return out;
-                };
-                c[i] += 1;
-                for k in i + 1..K {
-                    c[k] = c[k - 1] + 1;
                 }
             }
         }
