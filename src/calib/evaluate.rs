@@ -375,6 +375,50 @@ mod tests {
         assert!((loo[3] - h).abs() < 1e-12 && (loo[0] - h / 3.0).abs() < 1e-12);
     }
 
+    /// Thirds of 15 m by ±20°: each sector counts the points inside it, edges to the far
+    /// and left side, and its centre lies halfway into it (±55° on the open sides).
+    #[test]
+    fn sectors_are_thirds_of_the_range_by_twenty_degrees_each_side() {
+        let polar = |r: f64, deg: f64| {
+            let a = deg.to_radians();
+            [r * a.cos(), r * a.sin()]
+        };
+        // (range, azimuth°, the sector's index: near right, centre, left, mid …, far …)
+        let cases = [
+            (2.0, -40.0, 0),
+            (4.9, 0.0, 1),
+            (1.0, 19.9, 1),
+            (3.0, 20.0, 2),
+            (5.0, -20.0, 4),
+            (7.0, -20.1, 3),
+            (9.9, 45.0, 5),
+            (10.0, 0.0, 7),
+            (14.0, -30.0, 6),
+            (40.0, 60.0, 8),
+        ];
+        let points: Vec<[f64; 2]> = cases.iter().map(|&(r, a, _)| polar(r, a)).collect();
+        let got = sectors(points.iter().copied(), 15.0);
+        let mut want = [0; 9];
+        for &(_, _, i) in &cases {
+            want[i] += 1;
+        }
+        let counts: Vec<usize> = got.iter().map(|s| s.count).collect();
+        assert_eq!(counts, want);
+        let bands = [[0.0, 5.0], [5.0, 10.0], [10.0, 15.0]];
+        let side = 20f64.to_radians();
+        let sides = [[-FRAC_PI_2, -side], [-side, side], [side, FRAC_PI_2]];
+        for (i, s) in got.iter().enumerate() {
+            assert_eq!(s.range_m, bands[i / 3], "{}", s.label);
+            assert_eq!(s.azimuth_rad, sides[i % 3], "{}", s.label);
+        }
+        assert_eq!(got[8].label, "far left (10–15+ m, azimuth > 20°)");
+        assert_eq!(got[0].label, "near right (0–5 m, azimuth < −20°)");
+        let c = polar(12.5, -55.0);
+        assert!((got[6].centre_xy_m[0] - c[0]).abs() < 1e-12);
+        assert!((got[6].centre_xy_m[1] - c[1]).abs() < 1e-12);
+        assert_eq!(got[4].centre_xy_m, [7.5, 0.0]);
+    }
+
     #[test]
     fn geometry_flags_collinear_and_empty_sectors() {
         let pairs: Vec<Pair> = (1..8)
