@@ -419,6 +419,43 @@ mod tests {
         assert_eq!(got[4].centre_xy_m, [7.5, 0.0]);
     }
 
+    /// The spread ratio is the placements' minor over major standard deviation: a rectangle's
+    /// corners, b / a however it is turned or placed; under 0.15 it warns (from 3 positions).
+    #[test]
+    fn the_spread_ratio_is_the_minor_over_the_major_axis() {
+        let rect = |a: f64, b: f64, turn: f64| -> Vec<Pair> {
+            let (s, c) = turn.sin_cos();
+            [[a, b], [-a, b], [-a, -b], [a, -b]]
+                .iter()
+                .map(|q| Pair {
+                    radar: [8.0 + c * q[0] - s * q[1], 3.0 + s * q[0] + c * q[1]],
+                    lidar: [0.0, 0.0],
+                })
+                .collect()
+        };
+        for turn in [0.0, 0.5, 2.0] {
+            let g = geometry(&rect(2.0, 0.5, turn), 15.0);
+            assert!(
+                (g.spread_ratio - 0.25).abs() < 1e-12,
+                "{turn}: {}",
+                g.spread_ratio
+            );
+            assert!(g.warnings.is_empty());
+            let g = geometry(&rect(2.0, 0.2, turn), 15.0);
+            assert!(
+                (g.spread_ratio - 0.1).abs() < 1e-12,
+                "{turn}: {}",
+                g.spread_ratio
+            );
+            assert_eq!(g.warnings.len(), 1);
+        }
+        let two = &rect(2.0, 0.2, 0.3)[..2];
+        assert!(
+            geometry(two, 15.0).warnings.is_empty(),
+            "two positions: no line to judge"
+        );
+    }
+
     #[test]
     fn geometry_flags_collinear_and_empty_sectors() {
         let pairs: Vec<Pair> = (1..8)
