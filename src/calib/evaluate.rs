@@ -413,6 +413,7 @@ mod tests {
         }
         assert_eq!(got[8].label, "far left (10–15+ m, azimuth > 20°)");
         assert_eq!(got[0].label, "near right (0–5 m, azimuth < −20°)");
+        assert_eq!(got[4].label, "mid centre (5–10 m, azimuth ±20°)");
         let c = polar(12.5, -55.0);
         assert!((got[6].centre_xy_m[0] - c[0]).abs() < 1e-12);
         assert!((got[6].centre_xy_m[1] - c[1]).abs() < 1e-12);
