@@ -450,6 +450,17 @@ mod tests {
             );
             assert_eq!(g.warnings.len(), 1);
         }
+        let at = Pair {
+            radar: [8.0, 3.0],
+            lidar: [0.0, 0.0],
+        };
+        let same = vec![at; 3];
+        let g = geometry(&same, 15.0);
+        assert_eq!(
+            (g.spread_ratio, g.warnings.len()),
+            (0.0, 1),
+            "one place thrice"
+        );
         let two = &rect(2.0, 0.2, 0.3)[..2];
         assert!(
             geometry(two, 15.0).warnings.is_empty(),
