@@ -460,29 +460,20 @@ mod tests {
         );
     }
 
-    /// A track out of time order (scans delivered late) pairs as the sorted one does.
+    /// A track out of time order (scans delivered late), or in reverse order, pairs as the
+    /// sorted one does.
     #[test]
     fn a_track_out_of_order_pairs_as_the_sorted_one() {
         let (radar, lidar) = walk(0.0);
         let opt = WalkOptions::default();
-        let mut shuffled = lidar.clone();
-        shuffled.reverse();
-        shuffled.swap(3, 40);
-        let sorted = pairs_at(&radar, &lidar, 0.01, &opt);
-        assert!(!sorted.0.is_empty());
-        assert_eq!(pairs_at(&radar, &shuffled, 0.01, &opt), sorted);
-    }
-
-    /// A track in reverse time order is as unsorted as any other.
-    #[test]
-    fn a_reversed_track_pairs_as_the_sorted_one() {
-        let (radar, lidar) = walk(0.0);
-        let opt = WalkOptions::default();
-        let mut reversed = lidar.clone();
-        reversed.reverse();
         let sorted = pairs_at(&radar, &lidar, 0.01, &opt);
         assert_eq!(sorted.0.len(), radar.len());
+        let mut reversed = lidar.clone();
+        reversed.reverse();
         assert_eq!(pairs_at(&radar, &reversed, 0.01, &opt), sorted);
+        let mut shuffled = reversed;
+        shuffled.swap(3, 40);
+        assert_eq!(pairs_at(&radar, &shuffled, 0.01, &opt), sorted);
     }
 
     /// Radar frames before the track's first sample or after its last have nothing to be
