@@ -493,6 +493,34 @@ fn a_tag_beyond_the_region_is_reported_on_the_edge() {
     );
 }
 
+/// A tag whose oscillator is further off than `max_oscillator_offset_ppm` allows leaves its
+/// Doppler lane: the edge reported is the side it left by (towards zero Doppler or away), for a
+/// tag of positive and of negative Doppler alike, so the user knows which setting to widen.
+#[test]
+fn a_tag_beyond_its_doppler_lane_names_the_side_it_left_by() {
+    // 500.2 kHz folds to +200 Hz on the paper's 520 µs chirps; 501.73 kHz to −193 Hz.
+    for modulation_hz in [500.2e3, 501.73e3] {
+        let mut sim = RadarSim::paper();
+        sim.config.tags[0].modulation_hz = modulation_hz;
+        sim.config.processing.max_oscillator_offset_ppm = 100.0;
+        let det = TagDetector::new(&sim.config).unwrap();
+        let (centre, half) = sim.config.tag_lane_hz(sim.config.tag());
+        for (away, edge) in [(1.0, "Doppler-lane"), (-1.0, "minimum-Doppler")] {
+            // An offset δ moves the harmonic's Doppler by δ. 3 Hz (1.6 fine bins) past the
+            // lane's edge, the edge cell is on the peak's main lobe (±2 bins, 30 Hz).
+            let shift_hz = away * centre.signum() * (half + 3.0);
+            sim.tag.oscillator_ppm = shift_hz / modulation_hz * 1e6;
+            let scene = Scene::preset(SceneKind::Open, Target::tag(6.0, 0.5));
+            match detect(&det, &sim, &scene, 5).0 {
+                TagOutcome::NotFound(NotFound::PeakOnRegionEdge { edge: e, .. }) => {
+                    assert_eq!(e, edge, "{modulation_hz} Hz moved {shift_hz:+.1} Hz")
+                }
+                o => panic!("{modulation_hz} Hz moved {shift_hz:+.1} Hz: {o:?}"),
+            }
+        }
+    }
+}
+
 #[test]
 fn mis_shaped_and_mis_typed_cubes_are_typed_errors() {
     let sim = RadarSim::paper();
