@@ -865,31 +865,42 @@ fn a_folded_harmonic_of_a_strong_tag_is_not_taken_for_an_absent_one() {
         ghost.azimuth_rad.to_degrees()
     );
     assert!((ghost.range_m - 9.4).abs() < 0.3, "{ghost:?}");
-    let det = TagDetector::new(&sim.config).unwrap();
-    let all = det.detect_all(&cube, &mut det.workspace()).unwrap();
-    let real = found(all[0].clone());
-    assert!(
-        (real.range_m - frame.truth.range_m.unwrap()).abs() < 0.005,
-        "{real:?}"
-    );
-    match &all[1] {
-        TagOutcome::NotFound(
-            n @ NotFound::HiddenByHarmonic {
-                harmonic,
-                of_modulation_hz,
-                beat_hz,
-                ..
-            },
-        ) => {
-            assert_eq!((harmonic.abs(), *of_modulation_hz), (7, 380.1e3), "{n}");
-            // 7 f_m − f_b less the 2 MHz sample rate, f_b the real tag's range beat.
-            let f_b = real.range_m / det.config().metres_per_hz();
-            let want = 7.0 * 380.1e3 - f_b - 2e6;
-            assert!((beat_hz - want).abs() < 1e3, "{beat_hz} Hz against {want}");
-            println!("{n}");
+    // Also with a range bias (cable and IF delay, here 1 m, the config correcting it): the
+    // ghost lies where the beat is, which the bias moves by 3.4 range bins.
+    for bias_m in [0.0, 1.0] {
+        let mut sim = sim.clone();
+        sim.range_bias_m = bias_m;
+        sim.config.range_bias_m = bias_m;
+        let frame = sim.simulate(&scene, 9);
+        let det = TagDetector::new(&sim.config).unwrap();
+        let all = det
+            .detect_all(&cube_from_frame(&frame), &mut det.workspace())
+            .unwrap();
+        let real = found(all[0].clone());
+        assert!(
+            (real.range_m - frame.truth.range_m.unwrap()).abs() < 0.005,
+            "bias {bias_m} m: {real:?}"
+        );
+        match &all[1] {
+            TagOutcome::NotFound(
+                n @ NotFound::HiddenByHarmonic {
+                    harmonic,
+                    of_modulation_hz,
+                    beat_hz,
+                    ..
+                },
+            ) => {
+                assert_eq!((harmonic.abs(), *of_modulation_hz), (7, 380.1e3), "{n}");
+                // 7 f_m − f_b less the 2 MHz sample rate, f_b the real tag's beat.
+                let f_b = (real.range_m + bias_m) / det.config().metres_per_hz();
+                let want = 7.0 * 380.1e3 - f_b - 2e6;
+                assert!((beat_hz - want).abs() < 1e3, "{beat_hz} Hz against {want}");
+                println!("bias {bias_m} m: {n}");
+            }
+            other => panic!("bias {bias_m} m: {other:?}"),
         }
-        other => panic!("{other:?}"),
     }
+    let det = TagDetector::new(&sim.config).unwrap();
     // A real 620.3 kHz tag on the ghost's range, 23 dB weaker than the 380.1 kHz tag by the
     // radar equation ((9.4 / 2.5)⁴) against its 7th harmonic's 17 dB: where its cells stay
     // clear of the harmonic's it is found, with a note, else named as hidden by it; never the
