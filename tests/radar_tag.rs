@@ -89,6 +89,43 @@ fn noiseless_frames_are_accurate_over_range_and_azimuth() {
     }
 }
 
+/// A tag at its configured `max_range_m` whose oscillator is off by as much as
+/// `processing.max_oscillator_offset_ppm` allows, either way, is found with both harmonics:
+/// the region holds every cell its harmonics can reach, the lower harmonic's window too.
+#[test]
+fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        for limit_ppm in [2000.0, 10_000.0] {
+            let mut sim = noiseless(sampling);
+            sim.config.processing.max_oscillator_offset_ppm = limit_ppm;
+            // Offsets this large move the Doppler (+200 Hz nominal) across zero, which the
+            // default side (`expected`) leaves out by design.
+            sim.config.processing.doppler_side = DopplerSide::Both;
+            let det = TagDetector::new(&sim.config).unwrap();
+            let r = sim.config.tag().max_range_m;
+            for ppm in [limit_ppm, -limit_ppm] {
+                sim.tag.oscillator_ppm = ppm;
+                let scene = Scene::preset(
+                    SceneKind::Open,
+                    Target::tag(r * 0.3f64.cos(), r * 0.3f64.sin()),
+                );
+                let (o, t) = detect(&det, &sim, &scene, 3);
+                let what = format!("{sampling:?}, limit {limit_ppm} ppm, at {ppm} ppm");
+                let d = match o {
+                    TagOutcome::Found(d) => d,
+                    TagOutcome::NotFound(n) => panic!("{what}: {n}"),
+                };
+                assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
+                let e = (d.range_m - t.range_m.unwrap()).abs();
+                println!("{what}: range error {:.4} mm", e * 1e3);
+                // The noiseless bound (see noiseless_frames_are_accurate_over_range_and_azimuth):
+                // the half-difference takes the offset out.
+                assert!(e < 3e-4, "{what}: range error {e} m");
+            }
+        }
+    }
+}
+
 /// Radars whose chirp count is no multiple of the detector's staging (8 chirps per pass) and
 /// whose array is not the paper's 8: 100 chirps and 6 receivers (4 for complex sampling), the
 /// same accuracy as the paper's radar at the same places.
@@ -165,6 +202,46 @@ fn noisy_rmse_is_near_the_cramer_rao_bound() {
             b.azimuth_rad
         );
     }
+}
+
+/// Near breakdown (−33 dB per sample, 1 dB above it) a found tag peaks within 6 dB of the
+/// detection threshold, 8 dB higher it does not: those within, and only those, are found
+/// `degraded` with a note saying so.
+#[test]
+fn a_detection_near_the_threshold_is_degraded_and_says_why() {
+    let mut sim = RadarSim::paper();
+    let det = TagDetector::new(&sim.config).unwrap();
+    let near = det.config().processing.detection_threshold_db + 6.0;
+    let scene = Scene::preset(SceneKind::Open, Target::tag(6.5, 2.5));
+    let (mut weak, mut strong) = (0, 0);
+    for (snr_db, seed) in [-33.0, -25.0]
+        .into_iter()
+        .flat_map(|s| (0..20).map(move |k| (s, k)))
+    {
+        sim.noise = Noise::SnrDb(snr_db);
+        let TagOutcome::Found(d) = detect(&det, &sim, &scene, seed).0 else {
+            continue;
+        };
+        let noted = d.quality.notes.iter().any(|n| n.contains("within 6 dB"));
+        assert_eq!(
+            noted,
+            d.snr_db < near,
+            "SNR {} dB: {:?}",
+            d.snr_db,
+            d.quality
+        );
+        if noted {
+            assert_eq!(d.quality.verdict, Verdict::Degraded);
+            weak += 1;
+        } else {
+            strong += 1;
+        }
+    }
+    println!("{weak} found within 6 dB of the threshold, {strong} above");
+    assert!(
+        weak > 0 && strong > 0,
+        "{weak} near the threshold, {strong} above"
+    );
 }
 
 #[test]

@@ -251,7 +251,9 @@ fn region_bins(
     let bin_lo = |f: f64| (f / df).floor() as i64;
     let bin_hi = |f: f64| (f / df).ceil() as i64;
     let wrap = |k: i64| k.rem_euclid(nfft as i64) as usize;
-    let (upper_lo, upper_hi) = (bin_lo(f_m), bin_hi(f_m + band));
+    // The upper harmonic of a tag at the far end of its band reaches beyond it by the oscillator's
+    // drift.
+    let (upper_lo, upper_hi) = (bin_lo(f_m), bin_hi(f_m + band + drift));
     let (proc_lo, proc_hi) = match config.sampling {
         Sampling::Real => (bin_lo(f_m - band - 2.0 * drift) - guard, upper_hi + guard),
         Sampling::Complex => (upper_lo - guard, upper_hi + guard),
