@@ -126,6 +126,28 @@ fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics()
     }
 }
 
+/// Complex sampling puts the lower harmonic at f_upper − 2 f_m. The paper's 500.2 kHz is near
+/// f_s/4, where f_upper + 2 f_m wraps onto nearly the same bin; tags away from it must find
+/// their lower harmonic too.
+#[test]
+fn complex_sampling_finds_the_lower_harmonic_of_tags_away_from_a_quarter_of_the_sample_rate() {
+    for modulation_hz in [380.1e3, 620.3e3] {
+        let mut sim = noiseless(Sampling::Complex);
+        sim.config.tags[0].modulation_hz = modulation_hz;
+        let det = TagDetector::new(&sim.config).unwrap();
+        for (r, az) in [(3.0f64, -0.4f64), (9.5, 0.2)] {
+            let scene = Scene::preset(SceneKind::Open, Target::tag(r * az.cos(), r * az.sin()));
+            let (o, t) = detect(&det, &sim, &scene, 11);
+            let d = found(o);
+            let what = format!("{modulation_hz} Hz at {r} m");
+            assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
+            let e = (d.range_m - t.range_m.unwrap()).abs();
+            // The noiseless bound (see noiseless_frames_are_accurate_over_range_and_azimuth).
+            assert!(e < 3e-4, "{what}: range error {e} m");
+        }
+    }
+}
+
 /// Radars whose chirp count is no multiple of the detector's staging (8 chirps per pass) and
 /// whose array is not the paper's 8: 100 chirps and 6 receivers (4 for complex sampling), the
 /// same accuracy as the paper's radar at the same places.
