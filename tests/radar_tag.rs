@@ -128,7 +128,7 @@ fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics()
 
 /// Complex sampling puts the lower harmonic at f_upper − 2 f_m. The paper's 500.2 kHz is near
 /// f_s/4, where f_upper + 2 f_m wraps onto nearly the same bin; tags away from it must find
-/// their lower harmonic too.
+/// their lower harmonic too, at the noiseless accuracy in range and angle.
 #[test]
 fn complex_sampling_finds_the_lower_harmonic_of_tags_away_from_a_quarter_of_the_sample_rate() {
     for modulation_hz in [380.1e3, 620.3e3] {
@@ -142,8 +142,10 @@ fn complex_sampling_finds_the_lower_harmonic_of_tags_away_from_a_quarter_of_the_
             let what = format!("{modulation_hz} Hz at {r} m");
             assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
             let e = (d.range_m - t.range_m.unwrap()).abs();
-            // The noiseless bound (see noiseless_frames_are_accurate_over_range_and_azimuth).
+            let ea = (d.azimuth_rad - t.azimuth_rad.unwrap()).abs();
+            // The noiseless bounds (see noiseless_frames_are_accurate_over_range_and_azimuth).
             assert!(e < 3e-4, "{what}: range error {e} m");
+            assert!(ea < 0.02f64.to_radians(), "{what}: azimuth error {ea} rad");
         }
     }
 }
