@@ -508,6 +508,15 @@ mod tests {
             c.merge(s, scan(1_000, 1.0), Some(0), k as f64, None, TEN);
         }
         assert_eq!(c.held_points(), 2_000, "the least recently used dwell went");
+        let exact = DwellCache::new(2_000);
+        for (k, s) in ["a", "b"].into_iter().enumerate() {
+            exact.merge(s, scan(1_000, 1.0), Some(0), k as f64, None, TEN);
+        }
+        assert_eq!(
+            exact.held_points(),
+            2_000,
+            "a budget met exactly keeps both"
+        );
         let a = c.merge("a", scan(10, 1.0), Some(0), 5.0, None, TEN).cloud;
         assert_eq!(a.scans, 1, "session a's scans were dropped for the budget");
         c.forget("b");

@@ -781,6 +781,27 @@ pub(crate) mod tests {
         v
     }
 
+    /// A stop's run cut by a brief excursion (someone stepping past: `break_frames` detections
+    /// 1.4 tolerances off) restarts there; once the place's own detections pull the new run's
+    /// centre back, the two are one segment.
+    #[test]
+    fn runs_cut_by_a_brief_excursion_around_one_place_are_one_segment() {
+        let cfg = PairingConfig::default();
+        let tol = cfg.still_tolerance_m;
+        let xs: Vec<f64> = std::iter::repeat_n(0.0, 10)
+            .chain(std::iter::repeat_n(1.4 * tol, cfg.break_frames))
+            .chain(std::iter::repeat_n(0.5 * tol, 20))
+            .collect();
+        let pts: Vec<(f64, [f64; 2])> = xs
+            .iter()
+            .enumerate()
+            .map(|(k, x)| (0.1 * k as f64, [5.0 + x, 1.0]))
+            .collect();
+        let s = segments(&pts, &cfg);
+        assert_eq!(s.len(), 1, "{s:?}");
+        assert_eq!(s[0].members, pts.len());
+        assert_eq!((s[0].t_start_s, s[0].t_end_s), (0.0, pts[pts.len() - 1].0));
+    }
     #[test]
     fn a_walk_over_nine_places_gives_nine_positions_at_the_places() {
         let places = grid();
@@ -856,6 +877,12 @@ pub(crate) mod tests {
             }
         );
         assert!(c[2].lost_a_side() && c[2].usable().is_none());
+        // A side missing where nothing of its sensor was lost is not a lost side.
+        let mut only_lidar = c[0].clone();
+        only_lidar.radar = None;
+        assert!(!only_lidar.lost_a_side());
+        only_lidar.lost.radar = 1;
+        assert!(only_lidar.lost_a_side());
         assert!(
             c.iter()
                 .enumerate()
