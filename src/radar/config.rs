@@ -658,12 +658,12 @@ impl RadarConfig {
         let (nu, w) = self.tag_lane_hz(t);
         match self.sampling {
             Sampling::Real => vec![SearchCells {
-                beat_hz: (f_m - band - 2.0 * drift - guard, f_m + band + guard),
+                beat_hz: (f_m - band - 2.0 * drift - guard, f_m + band + drift + guard),
                 doppler_hz: (nu, w),
             }],
             Sampling::Complex => vec![
                 SearchCells {
-                    beat_hz: (f_m - guard, f_m + band + guard),
+                    beat_hz: (f_m - guard, f_m + band + drift + guard),
                     doppler_hz: (nu, w),
                 },
                 SearchCells {
