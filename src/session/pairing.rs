@@ -802,6 +802,7 @@ pub(crate) mod tests {
         assert_eq!(s[0].members, pts.len());
         assert_eq!((s[0].t_start_s, s[0].t_end_s), (0.0, pts[pts.len() - 1].0));
     }
+
     #[test]
     fn a_walk_over_nine_places_gives_nine_positions_at_the_places() {
         let places = grid();
