@@ -2811,7 +2811,7 @@ components:
           default: false
         doppler_side:
           $ref: '#/components/schemas/DopplerSide'
-          description: Which Doppler side(s) to search. Default `expected`.
+          description: Searches the tag's lane (`expected`) or the whole Doppler axis (`both`). Default `expected`.
           default: expected
         angle_snapshot_groups:
           type: integer

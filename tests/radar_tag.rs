@@ -98,9 +98,6 @@ fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics()
         for limit_ppm in [2000.0, 10_000.0] {
             let mut sim = noiseless(sampling);
             sim.config.processing.max_oscillator_offset_ppm = limit_ppm;
-            // Offsets this large move the Doppler (+200 Hz nominal) across zero, which the
-            // default side (`expected`) leaves out by design.
-            sim.config.processing.doppler_side = DopplerSide::Both;
             let det = TagDetector::new(&sim.config).unwrap();
             let r = sim.config.tag().max_range_m;
             for ppm in [limit_ppm, -limit_ppm] {
@@ -122,6 +119,50 @@ fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics()
                 // the half-difference takes the offset out.
                 assert!(e < 3e-4, "{what}: range error {e} m");
             }
+        }
+    }
+}
+
+/// An oscillator off by up to the default tolerance either way moves the first harmonic's
+/// Doppler by as many Hz (wrapped): from the paper's +200 Hz across zero below −400 ppm and
+/// across the wrap (±962 Hz) above +1524 ppm. The default search follows it there: the
+/// detection sits at the harmonic's own Doppler, not on a sidelobe, at the noiseless accuracy.
+/// (From −520 to −280 ppm the harmonic is in the 60 Hz clutter notch, where nothing can be.)
+#[test]
+fn the_default_search_follows_an_offset_oscillator_across_zero_doppler_and_the_wrap() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        let mut sim = noiseless(sampling);
+        let c = sim.config.clone();
+        let limit = c.processing.max_oscillator_offset_ppm;
+        let det = TagDetector::new(&c).unwrap();
+        let resolution = 1.0 / (c.chirps_per_frame as f64 * c.chirp_interval_s);
+        let scene = Scene::preset(SceneKind::Open, Target::tag(7.0, 1.5));
+        for ppm in [-limit, -1000.0, -700.0, 0.0, 1700.0, limit] {
+            sim.tag.oscillator_ppm = ppm;
+            let (o, t) = detect(&det, &sim, &scene, 21);
+            let what = format!("{sampling:?} at {ppm} ppm");
+            let d = match o {
+                TagOutcome::Found(d) => d,
+                TagOutcome::NotFound(n) => panic!("{what}: {n}"),
+            };
+            let truth_doppler = c.wrap_doppler_hz(t.modulation_hz.unwrap());
+            let gap = c.doppler_gap_hz(d.doppler_hz, truth_doppler);
+            let e = (d.range_m - t.range_m.unwrap()).abs();
+            println!(
+                "{what}: Doppler {:.1} Hz (truth {truth_doppler:.1}), range error {:.4} mm",
+                d.doppler_hz,
+                e * 1e3
+            );
+            // Off the harmonic's main lobe (half a resolution cell from its centre at most) the
+            // peak would be a sidelobe of the window, 13 dB down at the least.
+            assert!(
+                gap <= 0.5 * resolution,
+                "{what}: Doppler {} Hz",
+                d.doppler_hz
+            );
+            assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
+            // The noiseless bound (see noiseless_frames_are_accurate_over_range_and_azimuth).
+            assert!(e < 3e-4, "{what}: range error {e} m");
         }
     }
 }
@@ -786,16 +827,23 @@ fn a_missing_tag_is_not_found_and_the_others_are() {
 
 /// Two tags whose range regions overlap are told apart by their Doppler lanes once the
 /// oscillator tolerance is narrow enough (100 ppm: lanes 200 ± 80 Hz and −669 ± 83 Hz), and
-/// refused while it spans the whole Doppler axis (the default 2000 ppm).
+/// refused while it spans the whole Doppler axis (the default 2000 ppm, or any tolerance with
+/// `doppler_side: both`).
 #[test]
 fn overlapping_regions_are_separated_by_narrow_doppler_lanes() {
     use caltag::sim::SceneTag;
     let mut sim = RadarSim::paper();
     sim.config = with_tags(&sim.config, &[500.2e3, 530.1e3]);
-    let e = TagDetector::new(&sim.config).err().expect("refused");
-    assert_eq!(e.field, "tags[1].modulation_hz", "{e}");
-    assert!(e.message.contains("tags[0]"), "{e}");
+    let refused = |c: &RadarConfig| {
+        let e = TagDetector::new(c).err().expect("refused");
+        assert_eq!(e.field, "tags[1].modulation_hz", "{e}");
+        assert!(e.message.contains("tags[0]"), "{e}");
+    };
+    refused(&sim.config);
     sim.config.processing.max_oscillator_offset_ppm = 100.0;
+    let mut both = sim.config.clone();
+    both.processing.doppler_side = DopplerSide::Both;
+    refused(&both);
     let det = TagDetector::new(&sim.config).unwrap();
     // 6.0 and 6.3 m apart in range only: the second tag's upper harmonic sits in the first's
     // region, 869 Hz away in Doppler.

@@ -70,10 +70,12 @@ impl Window {
 #[cfg_attr(feature = "service", derive(utoipa::ToSchema))]
 #[serde(rename_all = "snake_case")]
 pub enum DopplerSide {
-    /// Only the side of zero Doppler where f_m · T_r puts the first harmonic.
+    /// The tag's lane: every Doppler the allowed oscillator offset and motion can move the first
+    /// harmonic to from wrap(f_m · T_r) / T_r, across zero and the wrap included.
     #[default]
     Expected,
-    /// Both sides: tolerates an oscillator far enough off to move the harmonic across zero.
+    /// The whole Doppler axis outside the clutter notch, for an oscillator whose offset is not
+    /// known; several tags with it must keep their regions apart.
     Both,
 }
 
@@ -108,7 +110,7 @@ pub struct Processing {
     pub lower_harmonic_max_drop_db: f64,
     /// Make a missing lower harmonic a not-found instead of falling back to upper − f_m.
     pub require_lower_harmonic: bool,
-    /// Which Doppler side(s) to search. Default `expected`.
+    /// Searches the tag's lane (`expected`) or the whole Doppler axis (`both`). Default `expected`.
     pub doppler_side: DopplerSide,
     /// Chirp groups that give the angle MUSIC its snapshots. Default 4.
     pub angle_snapshot_groups: usize,
@@ -552,13 +554,16 @@ impl RadarConfig {
     /// oscillator's offset δ moves the harmonic by δ in Doppler (wrapped), and motion by up to
     /// the largest f_D, so the lane is the allowed drift and motion plus two Doppler resolution
     /// cells of the window's main lobe; a half-width of half the Doppler span or more means the
-    /// whole axis.
+    /// whole axis, which `processing.doppler_side: both` asks for.
     pub fn tag_lane_hz(&self, tag: &TagConfig) -> (f64, f64) {
         let resolution = 1.0 / (self.chirps_per_frame as f64 * self.chirp_interval_s);
-        (
-            self.expected_tag_doppler_hz(tag.modulation_hz),
-            self.tag_drift_hz(tag) + self.max_motion_doppler_hz() + 2.0 * resolution,
-        )
+        let half = match self.processing.doppler_side {
+            DopplerSide::Expected => {
+                self.tag_drift_hz(tag) + self.max_motion_doppler_hz() + 2.0 * resolution
+            }
+            DopplerSide::Both => 0.5 / self.chirp_interval_s,
+        };
+        (self.expected_tag_doppler_hz(tag.modulation_hz), half)
     }
 
     /// The largest motion Doppler the search allows: 2 × `max_radial_speed_mps` / λ (Hz).

@@ -336,26 +336,27 @@ impl TagDetector {
         let mut regions = Vec::with_capacity(config.tags.len());
         let mut coarse_row = 0;
         for (i, (tag, (own, upper))) in config.tags.iter().zip(&per_tag).enumerate() {
-            let expected = config.expected_tag_doppler_hz(tag.modulation_hz);
             let (centre, half) = config.tag_lane_hz(tag);
+            // A walked tag's upper harmonic can sit in the zero-Doppler notch; the strongest cell
+            // of the whole lane is then the tag's own 3rd harmonic folded about the sample rate
+            // (f_m ≈ f_s/4 on the paper's radar puts it in the region at Doppler −3ν), which the
+            // notch fallback in `search` would take for the tag. That image lies across zero
+            // from ν, so with motion allowed `expected` keeps to ν's side.
+            let one_side = p.max_radial_speed_mps > 0.0 && p.doppler_side == DopplerSide::Expected;
             let doppler: Vec<bool> = (0..nd)
                 .map(|j| {
                     let f = bin_frequency(j, nd, 1.0 / tr);
-                    let side_ok = match p.doppler_side {
-                        DopplerSide::Both => true,
-                        DopplerSide::Expected => f * expected > 0.0,
-                    };
-                    let in_lane = config.doppler_gap_hz(f, centre) <= half;
-                    side_ok && in_lane && f.abs() >= tag.min_doppler_hz
+                    config.doppler_gap_hz(f, centre) <= half
+                        && f.abs() >= tag.min_doppler_hz
+                        && (!one_side || f * centre > 0.0)
                 })
                 .collect();
             let coarse_doppler: Vec<usize> = (0..nc).filter(|&jc| doppler[jc * q]).collect();
             if coarse_doppler.is_empty() || upper.is_empty() {
                 return Err(super::config::ConfigError {
                     field: config.tag_field(i, "modulation_hz"),
-                    message: "leaves no range–Doppler cell to search (the tag's Doppler falls \
-                              in the clutter band excluded around zero or on the side not \
-                              searched)"
+                    message: "leaves no range–Doppler cell to search (the tag's whole \
+                              Doppler lane falls in the clutter band excluded around zero)"
                         .into(),
                 });
             }
