@@ -235,6 +235,105 @@ pub struct TagDetector {
     calibration: Vec<Complex64>,
 }
 
+/// Every tag's kept range bins, once each, ascending.
+fn union_of_bins(per_tag: &[(Vec<usize>, Vec<usize>)]) -> Vec<usize> {
+    per_tag
+        .iter()
+        .flat_map(|(b, _)| b.iter().copied())
+        .collect::<std::collections::BTreeSet<usize>>()
+        .into_iter()
+        .collect()
+}
+
+/// The coarse Doppler FFT's length and its stride in fine bins: the shortest divisor of the
+/// fine size that holds every chirp, so each coarse bin is a fine one.
+fn coarse_doppler_size(chirps: usize, fine: usize) -> (usize, usize) {
+    let nc = (chirps..=fine)
+        .find(|&c| fine.is_multiple_of(c))
+        .unwrap_or(fine);
+    (nc, fine / nc)
+}
+
+/// Worst power gain of a tone between two coarse Doppler bins, relative to one on a bin.
+fn scallop_gain(window: &[f64], nc: usize) -> f32 {
+    let gain = |frac: f64| -> f64 {
+        window
+            .iter()
+            .enumerate()
+            .map(|(l, &w)| Complex64::from_polar(w, 2.0 * PI * frac * l as f64 / nc as f64))
+            .sum::<Complex64>()
+            .norm_sqr()
+    };
+    (0..=16)
+        .map(|i| gain(i as f64 / 32.0) / gain(0.0))
+        .fold(1.0, f64::min) as f32
+}
+
+/// The fine Doppler bins (of `nd`) the search for `tag` looks in: its lane, outside the
+/// clutter notch.
+fn lane_mask(config: &RadarConfig, tag: &TagConfig, nd: usize) -> Vec<bool> {
+    let p = &config.processing;
+    let (centre, half) = config.tag_lane_hz(tag);
+    // A walked tag's upper harmonic can sit in the zero-Doppler notch; the strongest cell of the
+    // whole lane is then the tag's own 3rd harmonic folded about the sample rate (f_m ≈ f_s/4 on
+    // the paper's radar puts it in the region at Doppler −3ν), which the notch fallback in
+    // `search` would take for the tag. That image lies across zero from ν, so with motion
+    // allowed `expected` keeps to ν's side.
+    let one_side = p.max_radial_speed_mps > 0.0 && p.doppler_side == DopplerSide::Expected;
+    (0..nd)
+        .map(|j| {
+            let f = bin_frequency(j, nd, 1.0 / config.chirp_interval_s);
+            config.doppler_gap_hz(f, centre) <= half
+                && f.abs() >= tag.min_doppler_hz
+                && (!one_side || f * centre > 0.0)
+        })
+        .collect()
+}
+
+/// Each tag's search region over the kept bins `bins` (`index_of` maps an FFT bin to its index
+/// there), its coarse rows stacked in tag order.
+fn regions(
+    config: &RadarConfig,
+    per_tag: &[(Vec<usize>, Vec<usize>)],
+    bins: &[usize],
+    index_of: &[usize],
+    nc: usize,
+    q: usize,
+) -> Result<Vec<Region>, super::config::ConfigError> {
+    let nfft = index_of.len();
+    let nd = nc * q;
+    let mut regions = Vec::with_capacity(config.tags.len());
+    let mut coarse_row = 0;
+    for (i, (tag, (own, upper))) in config.tags.iter().zip(per_tag).enumerate() {
+        let doppler = lane_mask(config, tag, nd);
+        let coarse_doppler: Vec<usize> = (0..nc).filter(|&jc| doppler[jc * q]).collect();
+        if coarse_doppler.is_empty() || upper.is_empty() {
+            return Err(super::config::ConfigError {
+                field: config.tag_field(i, "modulation_hz"),
+                message: "leaves no range–Doppler cell to search (the tag's whole Doppler lane \
+                          falls in the clutter band excluded around zero)"
+                    .into(),
+            });
+        }
+        let upper: Vec<usize> = upper.iter().map(|&k| index_of[k]).collect();
+        let rows = upper.len();
+        let mut own: Vec<usize> = own.iter().map(|&k| index_of[k]).collect();
+        own.sort_by(|&a, &b| {
+            bin_frequency(bins[a], nfft, 1.0).total_cmp(&bin_frequency(bins[b], nfft, 1.0))
+        });
+        own.dedup();
+        regions.push(Region {
+            coarse_row,
+            upper,
+            doppler,
+            coarse_doppler,
+            own,
+        });
+        coarse_row += rows;
+    }
+    Ok(regions)
+}
+
 /// FFT bins of tag `tag`'s region (both harmonics and guard bins), and which of them the upper
 /// harmonic is searched in.
 fn region_bins(
@@ -318,78 +417,18 @@ impl TagDetector {
             .iter()
             .map(|t| region_bins(config, t, nfft, range_fft.bins()))
             .collect();
-        let bins: Vec<usize> = per_tag
-            .iter()
-            .flat_map(|(b, _)| b.iter().copied())
-            .collect::<std::collections::BTreeSet<usize>>()
-            .into_iter()
-            .collect();
+        let bins = union_of_bins(&per_tag);
         let mut index_of = vec![usize::MAX; nfft];
         for (i, &b) in bins.iter().enumerate() {
             index_of[b] = i;
         }
         let nd = p.doppler_fft_size;
         let nl = config.chirps_per_frame;
-        let tr = config.chirp_interval_s;
-        let nc = (nl..=nd).find(|&c| nd.is_multiple_of(c)).unwrap_or(nd);
-        let q = nd / nc;
-        let mut regions = Vec::with_capacity(config.tags.len());
-        let mut coarse_row = 0;
-        for (i, (tag, (own, upper))) in config.tags.iter().zip(&per_tag).enumerate() {
-            let (centre, half) = config.tag_lane_hz(tag);
-            // A walked tag's upper harmonic can sit in the zero-Doppler notch; the strongest cell
-            // of the whole lane is then the tag's own 3rd harmonic folded about the sample rate
-            // (f_m ≈ f_s/4 on the paper's radar puts it in the region at Doppler −3ν), which the
-            // notch fallback in `search` would take for the tag. That image lies across zero
-            // from ν, so with motion allowed `expected` keeps to ν's side.
-            let one_side = p.max_radial_speed_mps > 0.0 && p.doppler_side == DopplerSide::Expected;
-            let doppler: Vec<bool> = (0..nd)
-                .map(|j| {
-                    let f = bin_frequency(j, nd, 1.0 / tr);
-                    config.doppler_gap_hz(f, centre) <= half
-                        && f.abs() >= tag.min_doppler_hz
-                        && (!one_side || f * centre > 0.0)
-                })
-                .collect();
-            let coarse_doppler: Vec<usize> = (0..nc).filter(|&jc| doppler[jc * q]).collect();
-            if coarse_doppler.is_empty() || upper.is_empty() {
-                return Err(super::config::ConfigError {
-                    field: config.tag_field(i, "modulation_hz"),
-                    message: "leaves no range–Doppler cell to search (the tag's whole \
-                              Doppler lane falls in the clutter band excluded around zero)"
-                        .into(),
-                });
-            }
-            let upper: Vec<usize> = upper.iter().map(|&k| index_of[k]).collect();
-            let rows = upper.len();
-            let mut own: Vec<usize> = own.iter().map(|&k| index_of[k]).collect();
-            own.sort_by(|&a, &b| {
-                bin_frequency(bins[a], nfft, 1.0).total_cmp(&bin_frequency(bins[b], nfft, 1.0))
-            });
-            own.dedup();
-            regions.push(Region {
-                coarse_row,
-                upper,
-                doppler,
-                coarse_doppler,
-                own,
-            });
-            coarse_row += rows;
-        }
+        let (nc, q) = coarse_doppler_size(nl, nd);
+        let regions = regions(config, &per_tag, &bins, &index_of, nc, q)?;
         let coarse_fft = FftPlanner::<f32>::new().plan_fft_forward(nc);
         let window64 = p.doppler_window.coefficients(nl);
-        // Worst gain between two coarse bins, relative to the gain on a bin.
-        let gain = |frac: f64| -> f64 {
-            window64
-                .iter()
-                .enumerate()
-                .map(|(l, &w)| Complex64::from_polar(w, 2.0 * PI * frac * l as f64 / nc as f64))
-                .sum::<Complex64>()
-                .norm_sqr()
-        };
-        let scallop = (0..=16)
-            .map(|i| gain(i as f64 / 32.0) / gain(0.0))
-            .fold(1.0, f64::min) as f32;
+        let scallop = scallop_gain(&window64, nc);
         let fine_twiddles = (0..nd)
             .map(|k| {
                 let z = Complex64::from_polar(1.0, -2.0 * PI * k as f64 / nd as f64);
