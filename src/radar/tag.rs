@@ -1562,6 +1562,33 @@ pub fn angle_music_within(
 mod tests {
     use super::*;
 
+    /// The worst loss between coarse bins is the window's scalloping loss: 3.92 dB
+    /// rectangular, 1.42 dB Hann (Harris 1978, Table 1), and a coarse FFT twice the chirps
+    /// long halves the gap, to under a quarter of it (Hann between bins ¼ apart: 0.35 dB).
+    #[test]
+    fn the_scallop_gain_is_the_window_s_scalloping_loss() {
+        use crate::radar::config::Window;
+        let loss_db = |w: Window, n: usize, nc: usize| {
+            -10.0 * f64::from(scallop_gain(&w.coefficients(n), nc)).log10()
+        };
+        for (w, harris) in [(Window::Rectangular, 3.92), (Window::Hann, 1.42)] {
+            let loss = loss_db(w, 128, 128);
+            assert!((loss - harris).abs() < 0.01, "{w:?}: {loss} dB");
+        }
+        let padded = loss_db(Window::Hann, 128, 256);
+        assert!((padded - 0.35).abs() < 0.01, "{padded} dB");
+    }
+
+    /// The coarse FFT is the shortest divisor of the fine size that holds every chirp.
+    #[test]
+    fn the_coarse_doppler_size_divides_the_fine_size_and_holds_every_chirp() {
+        assert_eq!(coarse_doppler_size(128, 1024), (128, 8));
+        assert_eq!(coarse_doppler_size(100, 1024), (128, 8));
+        assert_eq!(coarse_doppler_size(100, 1000), (100, 10));
+        assert_eq!(coarse_doppler_size(129, 1024), (256, 4));
+        assert_eq!(coarse_doppler_size(97, 97), (97, 1));
+    }
+
     #[test]
     fn each_reason_is_the_one_it_is_sent_under() {
         for n in [
