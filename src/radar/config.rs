@@ -1191,6 +1191,31 @@ mod tests {
         assert_eq!(bad.validate().unwrap_err().field, "tags[1].max_range_m");
     }
 
+    /// Tags whose ranges overlap are told apart by Doppler only where their lanes cannot
+    /// share a cell: each lane is the oscillator's allowed offset (100 ppm of 500 kHz: 50 Hz),
+    /// the allowed motion's Doppler, and the Hann window's main lobe, 2 Doppler resolution
+    /// cells (2/(128 × 520 µs) = 30 Hz). Lanes 150 Hz apart overlap (2 × 80 Hz), 170 Hz apart
+    /// do not, until a walk of 0.1 m/s (16 Hz of Doppler each) is allowed.
+    #[test]
+    fn doppler_lanes_hold_the_offset_the_main_lobe_and_the_motion() {
+        let pair = |gap_hz: f64, speed: f64| {
+            let mut c = RadarConfig::paper();
+            c.processing.max_oscillator_offset_ppm = 100.0;
+            c.processing.max_radial_speed_mps = speed;
+            let second = TagConfig {
+                modulation_hz: c.tags[0].modulation_hz + gap_hz,
+                ..c.tags[0].clone()
+            };
+            c.tags.push(second);
+            c.validate().map(|_| ())
+        };
+        let e = pair(150.0, 0.0).unwrap_err();
+        assert_eq!(e.field, "tags[1].modulation_hz", "{e}");
+        assert!(e.message.contains("Doppler lanes"), "{e}");
+        pair(170.0, 0.0).unwrap();
+        assert!(pair(170.0, 0.1).is_err());
+    }
+
     /// Fold arithmetic on the paper's radar (fs 2 MHz, T_r 520 µs): 380.1 kHz × 7 = 2660.7 kHz
     /// lands at 660.7 kHz, inside 620.3 kHz's region (565–674 kHz), and 620.3 kHz × 7 =
     /// 4342.1 kHz at 342.1 kHz, inside 380.1 kHz's (325–434 kHz); 380.1 kHz × −7 mirrors to
