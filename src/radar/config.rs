@@ -71,7 +71,9 @@ impl Window {
 #[serde(rename_all = "snake_case")]
 pub enum DopplerSide {
     /// The tag's lane: every Doppler the allowed oscillator offset and motion can move the first
-    /// harmonic to from wrap(f_m · T_r) / T_r, across zero and the wrap included.
+    /// harmonic to from ν = wrap(f_m · T_r) / T_r, across zero and the wrap included; with
+    /// motion allowed, only ν's side of zero (a walked tag's own folded 3rd harmonic lies
+    /// across it).
     #[default]
     Expected,
     /// The whole Doppler axis outside the clutter notch, for an oscillator whose offset is not

@@ -1563,8 +1563,9 @@ mod tests {
     use super::*;
 
     /// The worst loss between coarse bins is the window's scalloping loss: 3.92 dB
-    /// rectangular, 1.42 dB Hann (Harris 1978, Table 1), and a coarse FFT twice the chirps
-    /// long halves the gap, to under a quarter of it (Hann between bins ¼ apart: 0.35 dB).
+    /// rectangular, 1.42 dB Hann (Harris 1978, Table 1). A coarse FFT twice the chirps long
+    /// puts the worst tone a quarter of a resolution cell from a bin: Hann's |sinc f / (1 − f²)|
+    /// at f = ¼ is 0.35 dB down.
     #[test]
     fn the_scallop_gain_is_the_window_s_scalloping_loss() {
         use crate::radar::config::Window;
