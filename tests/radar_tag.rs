@@ -125,7 +125,7 @@ fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics()
 
 /// An oscillator off by up to the default tolerance either way moves the first harmonic's
 /// Doppler by as many Hz (wrapped): from the paper's +200 Hz across zero below −400 ppm and
-/// across the wrap (±962 Hz) above +1524 ppm. The default search follows it there: the
+/// across the wrap (±962 Hz) above +1523 ppm. The default search follows it there: the
 /// detection sits at the harmonic's own Doppler, not on a sidelobe, at the noiseless accuracy.
 /// (From −520 to −280 ppm the harmonic is in the 60 Hz clutter notch, where nothing can be.)
 #[test]
