@@ -123,6 +123,57 @@ fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics()
     }
 }
 
+/// A near tag whose oscillator is off by as much as `processing.max_oscillator_offset_ppm`
+/// allows: its upper harmonic f_m′ + f_b lies below f_m when the oscillator runs slow, and under
+/// real sampling its lower harmonic f_m′ − f_b lies above f_m when it runs fast, where the upper
+/// is searched. At 1 m both harmonics are found and the range holds the noiseless bound; at
+/// 0.5 m under real sampling the two are 2 f_b = 3.4 kHz apart, inside the Hann main lobe's
+/// half-width (4 kHz for 992 samples at 2 MHz) once the offset moves the lower one nearer: the
+/// tag is found as accurately or refused, never reported elsewhere.
+#[test]
+fn a_near_tag_with_the_largest_allowed_offset_is_found_or_refused_never_misplaced() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        for limit_ppm in [2000.0, 10_000.0] {
+            let mut sim = noiseless(sampling);
+            sim.config.processing.max_oscillator_offset_ppm = limit_ppm;
+            let det = TagDetector::new(&sim.config).unwrap();
+            for (r, ppm) in [1.0, 0.5]
+                .into_iter()
+                .flat_map(|r| [(r, limit_ppm), (r, -limit_ppm)])
+            {
+                sim.tag.oscillator_ppm = ppm;
+                let scene = Scene::preset(
+                    SceneKind::Open,
+                    Target::tag(r * 0.3f64.cos(), r * 0.3f64.sin()),
+                );
+                let (o, t) = detect(&det, &sim, &scene, 3);
+                let what = format!("{sampling:?}, limit {limit_ppm} ppm, at {ppm} ppm, {r} m");
+                let d = match o {
+                    TagOutcome::Found(d) => d,
+                    TagOutcome::NotFound(NotFound::LowerHarmonicMissing { .. })
+                        if sampling == Sampling::Real && r < 1.0 =>
+                    {
+                        println!("{what}: refused");
+                        continue;
+                    }
+                    TagOutcome::NotFound(n) => panic!("{what}: {n}"),
+                };
+                assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
+                let e = (d.range_m - t.range_m.unwrap()).abs();
+                let ea = (d.azimuth_rad - t.azimuth_rad.unwrap()).abs();
+                println!(
+                    "{what}: range error {:.4} mm, azimuth {:.5}°",
+                    e * 1e3,
+                    ea.to_degrees()
+                );
+                // The noiseless bounds (see noiseless_frames_are_accurate_over_range_and_azimuth).
+                assert!(e < 3e-4, "{what}: range error {e} m");
+                assert!(ea < 0.02f64.to_radians(), "{what}: azimuth error {ea} rad");
+            }
+        }
+    }
+}
+
 /// An oscillator off by up to the default tolerance either way moves the first harmonic's
 /// Doppler by as many Hz (wrapped): from the paper's +200 Hz across zero below −400 ppm and
 /// across the wrap (±962 Hz) above +1523 ppm. The default search follows it there: the

@@ -51,6 +51,15 @@ pub enum Window {
 }
 
 impl Window {
+    /// Half-width of the main lobe, to its first null, in bins of the unpadded transform.
+    pub fn main_lobe_bins(self) -> f64 {
+        match self {
+            Window::Rectangular => 1.0,
+            Window::Hann => 2.0,
+            Window::Blackman => 3.0,
+        }
+    }
+
     pub fn coefficients(self, n: usize) -> Vec<f64> {
         let denom = n.max(2) as f64;
         (0..n)
@@ -670,7 +679,7 @@ impl RadarConfig {
             }],
             Sampling::Complex => vec![
                 SearchCells {
-                    beat_hz: (f_m - guard, f_m + band + drift + guard),
+                    beat_hz: (f_m - drift - guard, f_m + band + drift + guard),
                     doppler_hz: (nu, w),
                 },
                 SearchCells {

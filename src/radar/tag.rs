@@ -106,7 +106,7 @@ pub enum NotFound {
         doppler_hz: f64,
     },
     #[error(
-        "lower harmonic missing near {expected_hz:.0} Hz (required by processing.require_lower_harmonic)"
+        "lower harmonic missing near {expected_hz:.0} Hz: required by processing.require_lower_harmonic, or it may lie within the upper harmonic's main lobe (a near tag under real sampling), where neither the range from upper − f_m nor the angle holds"
     )]
     LowerHarmonicMissing { expected_hz: f64 },
     #[error("super-resolution failed: {detail}")]
@@ -350,9 +350,9 @@ fn region_bins(
     let bin_lo = |f: f64| (f / df).floor() as i64;
     let bin_hi = |f: f64| (f / df).ceil() as i64;
     let wrap = |k: i64| k.rem_euclid(nfft as i64) as usize;
-    // The upper harmonic of a tag at the far end of its band reaches beyond it by the oscillator's
-    // drift.
-    let (upper_lo, upper_hi) = (bin_lo(f_m), bin_hi(f_m + band + drift));
+    // The upper harmonic f_m′ + f_b reaches past either end of f_m … f_m + band by the
+    // oscillator's drift: below f_m for a near tag whose oscillator runs slow.
+    let (upper_lo, upper_hi) = (bin_lo(f_m - drift), bin_hi(f_m + band + drift));
     let (proc_lo, proc_hi) = match config.sampling {
         Sampling::Real => (bin_lo(f_m - band - 2.0 * drift) - guard, upper_hi + guard),
         Sampling::Complex => (upper_lo - guard, upper_hi + guard),
@@ -864,7 +864,7 @@ impl TagDetector {
             &upper_cell,
             Mirror::Lower,
         );
-        let (mut bi, mut j) = (bi, j);
+        let (mut bi, mut j, mut upper_p) = (bi, j, best_p);
         // A moving tag's upper harmonic can sit in the zero-Doppler notch (f_D ≈ −ν) where the
         // search does not look: the peak found is then weaker than the lower harmonic it led
         // to by more than the harmonics can differ. The upper is searched again from the lower.
@@ -876,7 +876,7 @@ impl TagDetector {
             if let (Some((ui, uj, uv)), _) =
                 self.lower_harmonic(ws, tag, (li, jj), (lv, median), &lower_cell, Mirror::Upper)
             {
-                (bi, j) = (ui, uj);
+                (bi, j, upper_p) = (ui, uj, uv);
                 upper_cell = self.cell(ui, uj, uv);
                 (lower, expected_lower) = self.lower_harmonic(
                     ws,
@@ -888,10 +888,21 @@ impl TagDetector {
                 );
             }
         }
+        // Real sampling: a near tag's lower harmonic f_m′ − f_b can lie in the upper's band too
+        // (f_b under twice the drift), and be the peak found. The upper is the higher beat.
+        if c.sampling == Sampling::Real
+            && let Some((li, jj, lv)) = lower
+            && bin_frequency(self.bins[li], self.range_fft.nfft(), c.sample_rate_hz)
+                > upper_cell.beat_hz
+        {
+            lower = Some((bi, j, upper_p));
+            (bi, j) = (li, jj);
+            upper_cell = self.cell(li, jj, lv);
+        }
         let doppler_hz = self.refine_doppler(ws, bi, j, &upper_cell);
         let mut notes = Vec::new();
         if lower.is_none() {
-            if p.require_lower_harmonic {
+            if p.require_lower_harmonic || self.lower_may_hide_in_the_upper(tag, &upper_cell) {
                 return Err(NotFound::LowerHarmonicMissing {
                     expected_hz: expected_lower,
                 });
@@ -931,6 +942,18 @@ impl TagDetector {
             split,
             notes,
         })
+    }
+
+    /// Under real sampling the harmonics f_m′ ± f_b lie 2 f_b apart: with the upper found at
+    /// f_m + x and the oscillator up to a drift D off, as little as 2(x − D). Closer than the
+    /// range window's main-lobe half-width the lower shows no maximum of its own, and the
+    /// upper's cell holds both (their spatial phases conjugate): no fallback holds there.
+    fn lower_may_hide_in_the_upper(&self, tag: &TagConfig, upper: &Cell) -> bool {
+        let c = &self.config;
+        let lobe_hz = c.processing.range_window.main_lobe_bins() * c.sample_rate_hz
+            / c.samples_per_chirp as f64;
+        c.sampling == Sampling::Real
+            && 2.0 * (upper.beat_hz - tag.modulation_hz - c.tag_drift_hz(tag)) < lobe_hz
     }
 
     /// The Dopplers at which tag `t`'s refinement needs the slow-time DFT: its upper harmonic's,
