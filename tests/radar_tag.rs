@@ -57,6 +57,8 @@ fn noiseless_frames_are_accurate_over_range_and_azimuth() {
                     (d.azimuth_rad - t.azimuth_rad.unwrap()).abs(),
                 );
                 assert_eq!(d.quality.verdict, Verdict::Good, "{:?}", d.quality.notes);
+                // `max_radial_speed_mps` is 0: the tag is taken to stand still, no speed is read.
+                assert_eq!(d.radial_speed_mps, None, "at {r} m, {az_deg}°");
                 if er > worst_r {
                     worst_r = er;
                     at_r = (r, az_deg);
