@@ -125,6 +125,45 @@ fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics()
     }
 }
 
+/// The angle search spans the whole half-plane in front of the array (±90°), not only the
+/// ±60° of the other tests: tags at ±75° and ±85°, 5 m away, are found at their azimuth.
+#[test]
+fn a_tag_far_off_boresight_is_found_at_its_azimuth() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        let sim = noiseless(sampling);
+        let det = TagDetector::new(&sim.config).unwrap();
+        for az_deg in [-85.0f64, -75.0, 75.0, 85.0] {
+            let az = az_deg.to_radians();
+            let scene = Scene::preset(SceneKind::Open, Target::tag(5.0 * az.cos(), 5.0 * az.sin()));
+            let (o, t) = detect(&det, &sim, &scene, 7);
+            let d = found(o);
+            let ea = (d.azimuth_rad - t.azimuth_rad.unwrap()).abs();
+            let er = (d.range_m - t.range_m.unwrap()).abs();
+            println!(
+                "{sampling:?} at {az_deg}°: azimuth error {:.5}°, range {:.4} mm",
+                ea.to_degrees(),
+                er * 1e3
+            );
+            // Noiseless, only the estimator's bias is left. Real sampling's, from each
+            // receiver's own beat (its extra delay ∝ sin θ, read through a steering slope
+            // ∝ cos θ), grows off boresight: 0.0135° at 75°, 0.049° at 85°; complex sampling's
+            // is 0.0008° at most. Bounds 1.5× those.
+            let bound_deg = match sampling {
+                Sampling::Real if az_deg.abs() < 80.0 => 0.02,
+                Sampling::Real => 0.075,
+                Sampling::Complex => 0.0012,
+            };
+            assert!(
+                ea.to_degrees() < bound_deg,
+                "{sampling:?} at {az_deg}°: azimuth error {}°",
+                ea.to_degrees()
+            );
+            // The range's noiseless bound (see noiseless_frames_are_accurate_over_range_and_azimuth).
+            assert!(er < 3e-4, "{sampling:?} at {az_deg}°: range error {er} m");
+        }
+    }
+}
+
 /// A near tag whose oscillator is off by as much as `processing.max_oscillator_offset_ppm`
 /// allows: its upper harmonic f_m′ + f_b lies below f_m when the oscillator runs slow, and under
 /// real sampling its lower harmonic f_m′ − f_b lies above f_m when it runs fast, where the upper
