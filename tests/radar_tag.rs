@@ -91,9 +91,10 @@ fn noiseless_frames_are_accurate_over_range_and_azimuth() {
     }
 }
 
-/// A tag at its configured `max_range_m` whose oscillator is off by as much as
-/// `processing.max_oscillator_offset_ppm` allows, either way, is found with both harmonics:
-/// the region holds every cell its harmonics can reach, the lower harmonic's window too.
+/// A tag at its configured `max_range_m`, and at the `range_margin_m` beyond it that the region
+/// also promises, whose oscillator is off by as much as `processing.max_oscillator_offset_ppm`
+/// allows, either way, is found with both harmonics: the region holds every cell its
+/// harmonics can reach, the lower harmonic's window too.
 #[test]
 fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics() {
     for sampling in [Sampling::Real, Sampling::Complex] {
@@ -101,15 +102,19 @@ fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics()
             let mut sim = noiseless(sampling);
             sim.config.processing.max_oscillator_offset_ppm = limit_ppm;
             let det = TagDetector::new(&sim.config).unwrap();
-            let r = sim.config.tag().max_range_m;
-            for ppm in [limit_ppm, -limit_ppm] {
+            let tag = sim.config.tag();
+            let (far, margin) = (tag.max_range_m, tag.range_margin_m);
+            for (r, ppm) in [far, far + 0.99 * margin]
+                .into_iter()
+                .flat_map(|r| [(r, limit_ppm), (r, -limit_ppm)])
+            {
                 sim.tag.oscillator_ppm = ppm;
                 let scene = Scene::preset(
                     SceneKind::Open,
                     Target::tag(r * 0.3f64.cos(), r * 0.3f64.sin()),
                 );
                 let (o, t) = detect(&det, &sim, &scene, 3);
-                let what = format!("{sampling:?}, limit {limit_ppm} ppm, at {ppm} ppm");
+                let what = format!("{sampling:?}, limit {limit_ppm} ppm, at {ppm} ppm, {r} m");
                 let d = match o {
                     TagOutcome::Found(d) => d,
                     TagOutcome::NotFound(n) => panic!("{what}: {n}"),
