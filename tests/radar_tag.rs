@@ -31,6 +31,33 @@ fn found(o: TagOutcome) -> Detection {
     }
 }
 
+/// The tag at each of `ranges` (0.3 rad off boresight), its oscillator off by +`limit_ppm` and by
+/// −`limit_ppm`, with `processing.max_oscillator_offset_ppm = limit_ppm`, noiseless: each
+/// outcome with its truth and a label naming the case.
+fn detect_at_offsets(
+    sampling: Sampling,
+    limit_ppm: f64,
+    ranges: impl Fn(&RadarConfig) -> Vec<f64>,
+) -> Vec<(String, TagOutcome, caltag::sim::RadarTruth)> {
+    let mut sim = noiseless(sampling);
+    sim.config.processing.max_oscillator_offset_ppm = limit_ppm;
+    let det = TagDetector::new(&sim.config).unwrap();
+    let mut out = Vec::new();
+    for r in ranges(&sim.config) {
+        for ppm in [limit_ppm, -limit_ppm] {
+            sim.tag.oscillator_ppm = ppm;
+            let scene = Scene::preset(
+                SceneKind::Open,
+                Target::tag(r * 0.3f64.cos(), r * 0.3f64.sin()),
+            );
+            let (o, t) = detect(&det, &sim, &scene, 3);
+            let what = format!("{sampling:?}, limit {limit_ppm} ppm, at {ppm} ppm, {r} m");
+            out.push((what, o, t));
+        }
+    }
+    out
+}
+
 fn noiseless(sampling: Sampling) -> RadarSim {
     let mut sim = RadarSim::paper();
     sim.config.sampling = sampling;
@@ -99,22 +126,11 @@ fn noiseless_frames_are_accurate_over_range_and_azimuth() {
 fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics() {
     for sampling in [Sampling::Real, Sampling::Complex] {
         for limit_ppm in [2000.0, 10_000.0] {
-            let mut sim = noiseless(sampling);
-            sim.config.processing.max_oscillator_offset_ppm = limit_ppm;
-            let det = TagDetector::new(&sim.config).unwrap();
-            let tag = sim.config.tag();
-            let (far, margin) = (tag.max_range_m, tag.range_margin_m);
-            for (r, ppm) in [far, far + 0.99 * margin]
-                .into_iter()
-                .flat_map(|r| [(r, limit_ppm), (r, -limit_ppm)])
-            {
-                sim.tag.oscillator_ppm = ppm;
-                let scene = Scene::preset(
-                    SceneKind::Open,
-                    Target::tag(r * 0.3f64.cos(), r * 0.3f64.sin()),
-                );
-                let (o, t) = detect(&det, &sim, &scene, 3);
-                let what = format!("{sampling:?}, limit {limit_ppm} ppm, at {ppm} ppm, {r} m");
+            let far = |c: &RadarConfig| {
+                let tag = c.tag();
+                vec![tag.max_range_m, tag.max_range_m + 0.99 * tag.range_margin_m]
+            };
+            for (what, o, t) in detect_at_offsets(sampling, limit_ppm, far) {
                 let d = match o {
                     TagOutcome::Found(d) => d,
                     TagOutcome::NotFound(n) => panic!("{what}: {n}"),
@@ -174,30 +190,19 @@ fn a_tag_far_off_boresight_is_found_at_its_azimuth() {
 /// real sampling its lower harmonic f_m′ − f_b lies above f_m when it runs fast, where the upper
 /// is searched. At 1 m both harmonics are found and the range holds the noiseless bound; at
 /// 0.5 m under real sampling the two are 2 f_b = 3.4 kHz apart, inside the Hann main lobe's
-/// half-width (4 kHz for 992 samples at 2 MHz) once the offset moves the lower one nearer: the
-/// tag is found as accurately or refused, never reported elsewhere.
+/// half-width (4 kHz for 992 samples at 2 MHz) once the offset moves the lower one nearer, and at
+/// 0.4 m (2.7 kHz) the lower one shows no maximum of its own: the tag is found as accurately or
+/// refused, never reported elsewhere (at 0.4 m only the main-lobe test refuses it, the default
+/// `require_lower_harmonic` being off).
 #[test]
 fn a_near_tag_with_the_largest_allowed_offset_is_found_or_refused_never_misplaced() {
     for sampling in [Sampling::Real, Sampling::Complex] {
         for limit_ppm in [2000.0, 10_000.0] {
-            let mut sim = noiseless(sampling);
-            sim.config.processing.max_oscillator_offset_ppm = limit_ppm;
-            let det = TagDetector::new(&sim.config).unwrap();
-            for (r, ppm) in [1.0, 0.5]
-                .into_iter()
-                .flat_map(|r| [(r, limit_ppm), (r, -limit_ppm)])
-            {
-                sim.tag.oscillator_ppm = ppm;
-                let scene = Scene::preset(
-                    SceneKind::Open,
-                    Target::tag(r * 0.3f64.cos(), r * 0.3f64.sin()),
-                );
-                let (o, t) = detect(&det, &sim, &scene, 3);
-                let what = format!("{sampling:?}, limit {limit_ppm} ppm, at {ppm} ppm, {r} m");
+            for (what, o, t) in detect_at_offsets(sampling, limit_ppm, |_| vec![1.0, 0.5, 0.4]) {
                 let d = match o {
                     TagOutcome::Found(d) => d,
                     TagOutcome::NotFound(NotFound::LowerHarmonicMissing { .. })
-                        if sampling == Sampling::Real && r < 1.0 =>
+                        if sampling == Sampling::Real && t.range_m.unwrap() < 0.75 =>
                     {
                         println!("{what}: refused");
                         continue;
