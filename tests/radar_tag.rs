@@ -1197,6 +1197,73 @@ fn a_folded_harmonic_of_a_strong_tag_is_not_taken_for_an_absent_one() {
     assert!(hidden >= 1, "no placement exercised the hidden case");
 }
 
+/// A tag stronger than another tag's folded harmonic that lands on its beat: the harmonic's main
+/// lobe spans ±2 coarse Doppler bins (Hann, 128 chirps: 15 Hz each) and the ghost check reaches
+/// ±3 (45 Hz). The 380.1 kHz tag at 2.5 m puts its −7th image (7 f_m − f_b folded about 2 MHz,
+/// conjugated) at 652.3 kHz and 7ν, ν its Doppler; a second tag, 5 dB above that image, is put
+/// on that beat at 7ν + δ by its modulation (a static tag's Doppler is f_m aliased by the chirp
+/// rate). 100 Hz and more away in Doppler it is found as a clean tag; 30 Hz away, inside the
+/// lobe, it is flagged (degraded, the harmonic named) or named hidden, never passed as clean.
+#[test]
+fn a_tag_on_a_folded_harmonic_s_beat_is_flagged_only_within_its_doppler_lobe() {
+    let base = RadarSim::paper().config;
+    let (t_c, fs) = (base.chirp_interval_s, base.sample_rate_hz);
+    let prf = 1.0 / t_c;
+    let wrap = |x: f64| x - prf * (x / prf).round();
+    let (f0, xy0) = (380.1e3, [2.5, 0.3]);
+    let r0 = f64::hypot(xy0[0], xy0[1]);
+    let ghost_beat = 7.0 * f0 - r0 / base.metres_per_hz() - fs;
+    let ghost_doppler = wrap(7.0 * wrap(f0));
+    for delta_hz in [-300.0, -100.0, -30.0, 30.0, 100.0, 300.0] {
+        let f_i = 636e3 + wrap(ghost_doppler + delta_hz - wrap(636e3));
+        let mut sim = RadarSim::paper();
+        sim.config = with_tags(&base, &[f0, f_i]);
+        let det = TagDetector::new(&sim.config).unwrap();
+        let r_i = (ghost_beat - f_i) * det.config().metres_per_hz();
+        let scene =
+            Scene::preset(SceneKind::Open, Target::tag(xy0[0], xy0[1])).with_more_tags(vec![
+                caltag::sim::SceneTag::new(r_i * 0.2f64.cos(), r_i * 0.2f64.sin(), f_i),
+            ]);
+        let frame = sim.simulate(&scene, 9);
+        let all = det
+            .detect_all(&cube_from_frame(&frame), &mut det.workspace())
+            .unwrap();
+        let truth = frame.truth.more_tags[0].unwrap().xy_m;
+        let what = format!("{f_i:.0} Hz at {r_i:.3} m, {delta_hz} Hz off the harmonic's Doppler");
+        let inside = delta_hz.abs() < 45.0;
+        match &all[1] {
+            TagOutcome::Found(d) => {
+                let e = (d.x_m - truth[0]).hypot(d.y_m - truth[1]);
+                println!(
+                    "{what}: {:?}, {e:.4} m off, {:?}",
+                    d.quality.verdict, d.quality.notes
+                );
+                // The three-tag bound (one tag in the cluttered hall: worst of 200 6.7 mm).
+                assert!(e < 0.01, "{what}: {e} m off");
+                if inside {
+                    assert_eq!(d.quality.verdict, Verdict::Degraded, "{what}");
+                    assert!(
+                        d.quality.notes[0].contains("harmonic -7"),
+                        "{what}: {:?}",
+                        d.quality
+                    );
+                } else {
+                    assert_eq!(d.quality.verdict, Verdict::Good, "{what}: {:?}", d.quality);
+                    assert!(d.quality.notes.is_empty(), "{what}: {:?}", d.quality);
+                }
+            }
+            TagOutcome::NotFound(n) => {
+                println!("{what}: {n}");
+                assert!(inside, "{what}: {n}");
+                assert!(
+                    matches!(n, NotFound::HiddenByHarmonic { harmonic: -7, .. }),
+                    "{n:?}"
+                );
+            }
+        }
+    }
+}
+
 /// The dashboard's picture of a frame: the brightest searched cell is where the detector put
 /// the upper harmonic, the lower one sits on its mirror, zero Doppler lies outside the search,
 /// and the whole stays under the 64 KB a stored detection may spend on it.
