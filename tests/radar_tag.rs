@@ -293,6 +293,38 @@ fn complex_sampling_finds_the_lower_harmonic_of_tags_away_from_a_quarter_of_the_
     }
 }
 
+/// Complex sampling away from f_s/4 (380.1 kHz): each chirp group's lower harmonic is fitted in
+/// its own band, mixed down by −f_m, and gives the angle MUSIC as many snapshots as the upper.
+/// Over 200 seeded trials at −20 dB per sample the azimuth RMSE stays near the CRB of both
+/// harmonics; a lower snapshot fitted at the wrong tone is noise, which would cost up to √2.
+#[test]
+fn complex_sampling_away_from_a_quarter_of_the_sample_rate_reaches_the_angle_bound() {
+    let mut sim = RadarSim::paper();
+    sim.config.sampling = Sampling::Complex;
+    sim.config.tags[0].modulation_hz = 380.1e3;
+    sim.noise = Noise::SnrDb(-20.0);
+    let det = TagDetector::new(&sim.config).unwrap();
+    let mut ws = det.workspace();
+    let scene = Scene::preset(SceneKind::Open, Target::tag(6.5, 2.5));
+    let (mut se_a, mut bound) = (0.0, None);
+    let trials = 200;
+    for seed in 0..trials {
+        let f = sim.simulate(&scene, 20_000 + seed);
+        bound = crb::tag_bounds(&sim.config, &f.truth);
+        let d = found(det.detect(&cube_from_frame(&f), &mut ws).unwrap());
+        assert!(d.lower_hz.is_some(), "seed {seed}: {:?}", d.quality.notes);
+        se_a += (d.azimuth_rad - f.truth.azimuth_rad.unwrap()).powi(2);
+    }
+    let b = bound.unwrap().azimuth_rad;
+    let ratio = (se_a / trials as f64).sqrt() / b;
+    println!("azimuth RMSE {ratio:.3}× the CRB ({:.4}°)", b.to_degrees());
+    // As in noisy_rmse_is_near_the_cramer_rao_bound: 200 trials estimate an RMSE to ±5 %.
+    assert!(
+        (0.8..=1.2).contains(&ratio),
+        "azimuth RMSE {ratio}× the CRB"
+    );
+}
+
 /// Radars whose chirp count is no multiple of the detector's staging (8 chirps per pass) and
 /// whose array is not the paper's 8: 100 chirps and 6 receivers (4 for complex sampling), the
 /// same accuracy as the paper's radar at the same places.
