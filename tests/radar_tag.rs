@@ -58,6 +58,18 @@ fn detect_at_offsets(
     out
 }
 
+/// The range error (m) of a detection that must be found with both harmonics.
+fn range_error_with_both_harmonics(what: &str, o: TagOutcome, t: &caltag::sim::RadarTruth) -> f64 {
+    let d = match o {
+        TagOutcome::Found(d) => d,
+        TagOutcome::NotFound(n) => panic!("{what}: {n}"),
+    };
+    assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
+    let e = (d.range_m - t.range_m.unwrap()).abs();
+    println!("{what}: range error {:.4} mm", e * 1e3);
+    e
+}
+
 fn noiseless(sampling: Sampling) -> RadarSim {
     let mut sim = RadarSim::paper();
     sim.config.sampling = sampling;
@@ -131,13 +143,7 @@ fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics()
                 vec![tag.max_range_m, tag.max_range_m + 0.99 * tag.range_margin_m]
             };
             for (what, o, t) in detect_at_offsets(sampling, limit_ppm, far) {
-                let d = match o {
-                    TagOutcome::Found(d) => d,
-                    TagOutcome::NotFound(n) => panic!("{what}: {n}"),
-                };
-                assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
-                let e = (d.range_m - t.range_m.unwrap()).abs();
-                println!("{what}: range error {:.4} mm", e * 1e3);
+                let e = range_error_with_both_harmonics(&what, o, &t);
                 // The noiseless bound (see noiseless_frames_are_accurate_over_range_and_azimuth):
                 // the half-difference takes the offset out.
                 assert!(e < 3e-4, "{what}: range error {e} m");
@@ -223,6 +229,24 @@ fn a_near_tag_with_the_largest_allowed_offset_is_found_or_refused_never_misplace
             }
         }
     }
+}
+
+/// The paper's f_m lies near f_s/4, so every odd harmonic of the tag folds back near the first:
+/// harmonic −7 to 8(f_m′ − f_s/4) ± f_b from f_m, inside the decimated band of a near tag. Where
+/// 8ν is near a multiple of the chirp rate (+2000 ppm: −7ν wraps to 12 Hz from ν) it shares the
+/// first harmonic's Doppler as well, a third tone in the band of the two. Real sampling, 0.55 to
+/// 0.9 m, ±2000 ppm: the range holds the noiseless bias of elsewhere, not the image's pull
+/// (0.28–0.47 mm before the detector projected the tag's own images out of its range MUSIC).
+#[test]
+fn a_near_tag_s_own_folded_harmonic_on_its_doppler_does_not_pull_its_range() {
+    let near = |_: &RadarConfig| (0..8).map(|k| 0.55 + 0.05 * k as f64).collect();
+    let mut worst = 0.0f64;
+    for (what, o, t) in detect_at_offsets(Sampling::Real, 2000.0, near) {
+        worst = worst.max(range_error_with_both_harmonics(&what, o, &t));
+    }
+    // The receivers' own beats leave up to 0.07 mm away from 60° (see
+    // noiseless_frames_are_accurate_over_range_and_azimuth); 0.036 mm measured; 1.5× the first.
+    assert!(worst < 1e-4, "range error {worst} m");
 }
 
 /// An oscillator off by up to the default tolerance either way moves the first harmonic's

@@ -86,6 +86,9 @@ pub fn forward_backward(r: &mut DMatrix<Complex64>) {
 #[derive(Debug, Clone)]
 pub struct NoiseSubspace {
     coeffs: Vec<Complex64>,
+    /// ‖Q a(ω)‖²'s coefficients where interferers were projected out by Q
+    /// ([`with_interferers`](Self::with_interferers)); ‖a‖² = l otherwise.
+    norm: Option<Vec<Complex64>>,
     /// Eigenvalues in descending order: every one when the dimension is chosen from them
     /// ([`with_mdl_order`](Self::with_mdl_order)); from [`new`](Self::new) of a forward–backward
     /// averaged matrix, possibly only the `signal_dim` largest.
@@ -108,6 +111,49 @@ impl NoiseSubspace {
         max_dim: usize,
     ) -> Option<(NoiseSubspace, usize)> {
         Self::with_order(r, None, |ev| mdl_order(ev, snapshots, max_dim).max(1))
+    }
+
+    /// As [`new`](Self::new) with tones at `interferers` (ω, radians per sample) taken out of
+    /// both the covariance and the steering vectors: with Q the projector onto their
+    /// complement, the subspace of Q R Q and the pseudo-spectrum 1/(‖E_nᴴ Q a‖² / ‖Q a‖²).
+    /// A tone there pulls no peak, and one predicted there but absent costs no bias, only the
+    /// dimensions it takes. Interferers closer together than the subarray resolves count once.
+    pub fn with_interferers(
+        r: DMatrix<Complex64>,
+        signal_dim: usize,
+        interferers: &[f64],
+    ) -> Option<NoiseSubspace> {
+        let l = r.nrows();
+        let basis = orthonormal_steering(l, interferers);
+        if basis.is_empty() {
+            return Self::new(r, signal_dim);
+        }
+        if basis.len() + signal_dim >= l {
+            return None;
+        }
+        let mut q = DMatrix::<Complex64>::identity(l, l);
+        for u in &basis {
+            for i in 0..l {
+                for j in 0..l {
+                    q[(i, j)] -= u[i] * u[j].conj();
+                }
+            }
+        }
+        let projected = &q * r * &q;
+        let mut ns = Self::new(projected, signal_dim)?;
+        // The signal vectors lie in Q's range: E_n Q = Q − U_s U_sᴴ, whose diagonal sums
+        // are Q's less what `new` took off the identity's.
+        let diagonal_sums: Vec<Complex64> = (0..l)
+            .map(|d| (0..l - d).map(|i| q[(i, i + d)]).sum())
+            .collect();
+        for (d, c) in ns.coeffs.iter_mut().enumerate() {
+            *c += diagonal_sums[d];
+            if d == 0 {
+                *c -= Complex64::new(l as f64, 0.0);
+            }
+        }
+        ns.norm = Some(diagonal_sums);
+        Some(ns)
     }
 
     /// Decomposes once; `signal_dim` picks the dimension from the descending eigenvalues.
@@ -152,6 +198,7 @@ impl NoiseSubspace {
         Some((
             NoiseSubspace {
                 coeffs,
+                norm: None,
                 eigenvalues,
             },
             dim,
@@ -166,16 +213,20 @@ impl NoiseSubspace {
         self.len() == 0
     }
 
-    /// ‖E_nᴴ a(ω)‖² / ‖a‖² with a_n = e^{jωn}; its reciprocal is the pseudo-spectrum.
+    /// ‖E_nᴴ a(ω)‖² / ‖a‖² with a_n = e^{jωn} (a projected as in
+    /// [`with_interferers`](Self::with_interferers)); its reciprocal is the pseudo-spectrum.
     pub fn null_power(&self, omega: f64) -> f64 {
         let l = self.coeffs.len();
         let z = Complex64::from_polar(1.0, omega);
-        let mut acc = Complex64::default();
-        for c in self.coeffs[1..].iter().rev() {
-            acc = acc * z + c;
-        }
-        acc *= z;
-        ((self.coeffs[0].re + 2.0 * acc.re) / l as f64).max(0.0)
+        let norm = match &self.norm {
+            // Where Q a vanishes (at an interferer) there is nothing left to peak.
+            Some(n) => match trig_poly(n, z) {
+                v if v > 1e-9 * l as f64 => v,
+                _ => return 1.0,
+            },
+            None => l as f64,
+        };
+        (trig_poly(&self.coeffs, z) / norm).max(0.0)
     }
 
     /// Pseudo-spectrum in dB: −10 log10 of the normalised null power.
@@ -229,6 +280,40 @@ impl NoiseSubspace {
         }
         Some((best, -10.0 * best_v.max(1e-300).log10()))
     }
+}
+
+/// c₀ + 2 Re Σ_{d≥1} c_d z^d, z on the unit circle: aᴴ M a from M's diagonal sums.
+fn trig_poly(c: &[Complex64], z: Complex64) -> f64 {
+    let mut acc = Complex64::default();
+    for c in c[1..].iter().rev() {
+        acc = acc * z + c;
+    }
+    acc *= z;
+    c[0].re + 2.0 * acc.re
+}
+
+/// An orthonormal basis (Gram–Schmidt) of the length-`l` steering vectors e^{jωn} of
+/// `omegas`, leaving out each one its predecessors already span to 1e-3.
+fn orthonormal_steering(l: usize, omegas: &[f64]) -> Vec<Vec<Complex64>> {
+    let mut basis: Vec<Vec<Complex64>> = Vec::new();
+    for &w in omegas {
+        if !w.is_finite() {
+            continue;
+        }
+        let mut v: Vec<Complex64> = (0..l)
+            .map(|n| Complex64::from_polar(1.0, w * n as f64))
+            .collect();
+        for u in &basis {
+            let p: Complex64 = u.iter().zip(&v).map(|(a, b)| a.conj() * b).sum();
+            v.iter_mut().zip(u).for_each(|(x, a)| *x -= p * a);
+        }
+        let norm = v.iter().map(|z| z.norm_sqr()).sum::<f64>().sqrt();
+        if norm > 1e-3 * (l as f64).sqrt() {
+            v.iter_mut().for_each(|x| *x /= norm);
+            basis.push(v);
+        }
+    }
+    basis
 }
 
 /// Whether J R* J = R to rounding (the forward–backward averaged form).
@@ -508,6 +593,45 @@ mod tests {
 
     /// The recurrence against the definition: every window's outer product, averaged, then
     /// forward–backward; sequences of two lengths and one too short to count.
+    #[test]
+    fn an_interferer_projected_out_pulls_no_peak_and_leaves_the_tone_exact() {
+        // The tone 0.3 rad, a stronger one at 0.5 (1.3 resolution cells of a 40-long subarray).
+        let (tone, interferer) = (0.3137, 0.5);
+        let x = tones(100, &[tone, interferer], 1e-3, 2);
+        let r = smoothed_covariance(&[&x], 40);
+        // Modelled as one tone, the stronger takes the signal subspace: no peak at the tone.
+        let alone = NoiseSubspace::new(r.clone(), 1).unwrap();
+        let (est, _) = alone.peak(0.25, 0.35, 0.005, true).unwrap();
+        assert!((est - tone).abs() > 1e-3, "{est}");
+        // Projected out (its frequency known to 1e-4 rad, as a prediction would be), the
+        // interferer leaves the tone exact, and a search over both finds the tone, not it.
+        for twice in [false, true] {
+            let known = if twice {
+                vec![interferer + 1e-4, interferer]
+            } else {
+                vec![interferer + 1e-4]
+            };
+            let ns = NoiseSubspace::with_interferers(r.clone(), 1, &known).unwrap();
+            let (est, db) = ns.peak(0.25, 0.55, 0.005, true).unwrap();
+            assert!((est - tone).abs() < 1e-4, "{est} vs {tone} ({known:?})");
+            assert!(db > 30.0, "{db}");
+        }
+    }
+
+    #[test]
+    fn an_interferer_projected_out_but_absent_costs_no_bias() {
+        let tone = 0.3137;
+        let x = tones(100, &[tone], 1e-3, 3);
+        let r = smoothed_covariance(&[&x], 40);
+        let ns = NoiseSubspace::with_interferers(r, 1, &[0.45, -1.0]).unwrap();
+        let (est, _) = ns.peak(0.25, 0.4, 0.005, true).unwrap();
+        assert!((est - tone).abs() < 1e-4, "{est} vs {tone}");
+        // More interferers than the subarray has room for beside the signal: refused.
+        let many: Vec<f64> = (0..39).map(|k| -3.0 + 0.15 * k as f64).collect();
+        let r = smoothed_covariance(&[&x], 40);
+        assert!(NoiseSubspace::with_interferers(r, 1, &many).is_none());
+    }
+
     #[test]
     fn smoothed_covariance_is_the_windows_average() {
         let seqs = [

@@ -1008,7 +1008,13 @@ impl TagDetector {
         let c = &self.config;
         let p = &c.processing;
         let f_m = c.tags[t].modulation_hz;
-        let own_lower = self.slow_dopplers(&found).1.is_some();
+        let (upper_doppler, lower_doppler) = self.slow_dopplers(&found);
+        let own_lower = lower_doppler.is_some();
+        let dopplers = Dopplers {
+            upper_hz: upper_doppler,
+            lower_hz: lower_doppler,
+            motion_hz: found.motion_hz.map_or(0.0, |m| m.0),
+        };
         let Search {
             snr_db,
             best_p,
@@ -1024,8 +1030,8 @@ impl TagDetector {
             t,
             f_m,
             (split.is_some(), own_lower),
-            &upper_cell,
-            lower_cell.as_ref(),
+            dopplers,
+            (&upper_cell, lower_cell.as_ref()),
         )?;
         let f_d = motion_hz.map_or(0.0, |m| m.0);
         let range_m = (match (c.sampling, refined.lower_hz) {
@@ -1247,11 +1253,19 @@ impl TagDetector {
         t: usize,
         f_m: f64,
         (split, own_lower): (bool, bool),
-        upper: &Cell,
-        lower: Option<&Cell>,
+        dopplers: Dopplers,
+        (upper, lower): (&Cell, Option<&Cell>),
     ) -> Result<Refined, NotFound> {
         let bands = self.decimate_harmonics(ws, t, f_m, (upper, lower), own_lower);
-        let (upper_hz, lower_hz) = self.range_music(ws, &bands.dec, f_m, upper, lower, split)?;
+        let music =
+            |images: &Images| self.range_music(ws, &bands.dec, f_m, (upper, lower), split, images);
+        let first = music(&Images::default())?;
+        let images = self.own_images(&bands, f_m, first, dopplers);
+        let (upper_hz, lower_hz) = if images.is_empty() {
+            first
+        } else {
+            music(&images)?
+        };
         let snapshots = self.angle_snapshots(ws, t, &bands, f_m, (upper_hz, lower_hz), split)?;
         let dec = &bands.dec;
         let c = &self.config;
@@ -1315,6 +1329,7 @@ impl TagDetector {
         });
         Bands {
             dec,
+            pass_hz: need,
             upper_taps,
             lower_taps,
         }
@@ -1326,6 +1341,62 @@ impl TagDetector {
         self.config.sampling == Sampling::Real && lower && !split
     }
 
+    /// Where the tag's own odd harmonics 3 … [`GHOST_HARMONICS`], folded by sampling, fall in
+    /// each band's decimated data near that band's Doppler: tones beside the first harmonics
+    /// that would pull the range MUSIC's estimates, so it projects them out. Near f_s/4,
+    /// harmonic ±7 lands 8(f_m′ − f_s/4) ± f_b from f_m, and wherever 8ν is near a multiple of
+    /// the chirp rate it shares the first harmonic's Doppler too (0.34 mm off at 0.7 m,
+    /// +2000 ppm, real sampling, unprojected). Placed from the first pass's frequencies
+    /// (`first`); one within a search window of a first harmonic is left in (inseparable).
+    fn own_images(
+        &self,
+        bands: &Bands,
+        f_m: f64,
+        (upper_hz, lower_hz): (f64, Option<f64>),
+        dopplers: Dopplers,
+    ) -> Images {
+        let c = &self.config;
+        let (beat, f_mod) = match (c.sampling, lower_hz) {
+            (Sampling::Real, Some(lo)) => ((upper_hz - lo) / 2.0, (upper_hz + lo) / 2.0),
+            (Sampling::Complex, Some(lo)) => ((upper_hz + lo) / 2.0, (upper_hz - lo) / 2.0),
+            (_, None) => (upper_hz - f_m, f_m),
+        };
+        // Everything within the stop band's edge is in the decimated data, aliased or not.
+        let reach_hz = bands.dec.output_rate_hz() - bands.pass_hz;
+        let half = 1.5 * c.sample_rate_hz / self.range_fft.nfft() as f64;
+        let frame_bin = 1.0 / (c.chirps_per_frame as f64 * c.chirp_interval_s);
+        // The slow-time window's main lobe and its first sidelobe.
+        let lobe_hz = (c.processing.refine_window.main_lobe_bins() + 1.0) * frame_bin;
+        let nu_mod = dopplers.upper_hz - dopplers.motion_hz;
+        let firsts: Vec<f64> = [Some(upper_hz), lower_hz].into_iter().flatten().collect();
+        let find = |centre: f64, band_doppler: f64| {
+            let mut out = Vec::new();
+            for k in (3..=GHOST_HARMONICS as i32).step_by(2) {
+                for k in [k, -k] {
+                    let (f, conj) =
+                        fold_tone(beat + k as f64 * f_mod, c.sample_rate_hz, c.sampling);
+                    let nu = k as f64 * nu_mod + dopplers.motion_hz;
+                    let nu = if conj { -nu } else { nu };
+                    if (f - centre).abs() < reach_hz
+                        && c.doppler_gap_hz(nu, band_doppler) <= lobe_hz
+                        && firsts.iter().all(|&h| (f - h).abs() > half)
+                    {
+                        out.push(f);
+                    }
+                }
+            }
+            out
+        };
+        Images {
+            upper: find(f_m, dopplers.upper_hz),
+            lower: match (c.sampling, dopplers.lower_hz) {
+                (Sampling::Complex, Some(d)) => find(-f_m, d),
+                (Sampling::Real, Some(d)) => find(f_m, d),
+                (_, None) => Vec::new(),
+            },
+        }
+    }
+
     /// 1D MUSIC along range: each harmonic's frequency within ±1.5 coarse bins of its cell
     /// (split at their midpoint when both share a band).
     fn range_music(
@@ -1333,9 +1404,9 @@ impl TagDetector {
         ws: &TagWorkspace,
         dec: &Decimator,
         f_m: f64,
-        upper: &Cell,
-        lower: Option<&Cell>,
+        (upper, lower): (&Cell, Option<&Cell>),
         split: bool,
+        images: &Images,
     ) -> Result<(f64, Option<f64>), NotFound> {
         let c = &self.config;
         let p = &c.processing;
@@ -1343,7 +1414,11 @@ impl TagDetector {
         let grid_hz = p.music_range_grid_m / c.metres_per_hz();
         let step = dec.omega(f_m + grid_hz, f_m);
         let refine = p.off_grid_refinement;
-        let subspace = |summed: &[Vec<Complex64>], dim: usize| -> Result<NoiseSubspace, NotFound> {
+        let subspace = |summed: &[Vec<Complex64>],
+                        dim: usize,
+                        images: &[f64],
+                        centre: f64|
+         -> Result<NoiseSubspace, NotFound> {
             let k = summed.first().map_or(0, |s| s.len());
             let l = p
                 .subarray_len
@@ -1355,8 +1430,16 @@ impl TagDetector {
                 ));
             }
             let refs: Vec<&[Complex64]> = summed.iter().map(|s| s.as_slice()).collect();
-            NoiseSubspace::new(music::smoothed_covariance(&refs, l), dim)
-                .ok_or_else(|| music_failed("covariance eigen-decomposition"))
+            let r = music::smoothed_covariance(&refs, l);
+            let omegas: Vec<f64> = images.iter().map(|&f| dec.omega(f, centre)).collect();
+            let ns = if omegas.is_empty() {
+                NoiseSubspace::new(r, dim)
+            } else {
+                // Too many to project out of this subarray: the first harmonics alone.
+                NoiseSubspace::with_interferers(r.clone(), dim, &omegas)
+                    .or_else(|| NoiseSubspace::new(r, dim))
+            };
+            ns.ok_or_else(|| music_failed("covariance eigen-decomposition"))
         };
         let peak = |ns: &NoiseSubspace, from_hz: f64, to_hz: f64, centre: f64, what: &str| {
             ns.peak(
@@ -1374,7 +1457,7 @@ impl TagDetector {
             // Both harmonics in one band of mixing centre f_m: in one slow-time DFT, or, split
             // by motion, each stronger in its own Doppler's.
             let midpoint = (upper.beat_hz + lo_cell.beat_hz) / 2.0;
-            let ns = subspace(&ws.dec, 2)?;
+            let ns = subspace(&ws.dec, 2, &images.upper, f_m)?;
             let upper_hz = peak(
                 &ns,
                 (upper.beat_hz - half).max(midpoint),
@@ -1383,7 +1466,7 @@ impl TagDetector {
                 "upper window",
             )?;
             let ns_lower = if split {
-                subspace(&ws.dec_lower, 2)?
+                subspace(&ws.dec_lower, 2, &images.lower, f_m)?
             } else {
                 ns
             };
@@ -1396,7 +1479,7 @@ impl TagDetector {
             )?;
             return Ok((upper_hz, Some(lower_hz)));
         }
-        let ns = subspace(&ws.dec, 1)?;
+        let ns = subspace(&ws.dec, 1, &images.upper, f_m)?;
         let upper_hz = peak(
             &ns,
             upper.beat_hz - half,
@@ -1406,7 +1489,7 @@ impl TagDetector {
         )?;
         let lower_hz = match lower {
             Some(lo_cell) => Some(peak(
-                &subspace(&ws.dec_lower, 1)?,
+                &subspace(&ws.dec_lower, 1, &images.lower, -f_m)?,
                 lo_cell.beat_hz - half,
                 lo_cell.beat_hz + half,
                 -f_m,
@@ -1507,9 +1590,33 @@ struct Search {
     notes: Vec<String>,
 }
 
+/// The tag's own folded harmonics in each band (Hz), for the range MUSIC to project out.
+#[derive(Debug, Default)]
+struct Images {
+    upper: Vec<f64>,
+    lower: Vec<f64>,
+}
+
+impl Images {
+    fn is_empty(&self) -> bool {
+        self.upper.is_empty() && self.lower.is_empty()
+    }
+}
+
+/// The Dopplers a detection's bands were taken at (Hz): the upper harmonic's, the lower one's
+/// where it has a band of its own, and the motion's share f_D of them.
+#[derive(Debug, Clone, Copy)]
+struct Dopplers {
+    upper_hz: f64,
+    lower_hz: Option<f64>,
+    motion_hz: f64,
+}
+
 /// The decimator of one detection's harmonics and the mixed taps of each band.
 struct Bands {
     dec: Decimator,
+    /// Half-width of the pass band the decimator was designed for (Hz).
+    pass_hz: f64,
     upper_taps: MixedTaps,
     lower_taps: Option<MixedTaps>,
 }
