@@ -1692,6 +1692,38 @@ pub fn angle_music_within(
 mod tests {
     use super::*;
 
+    /// Under real sampling a missing lower harmonic is refused when the pair may be closer than
+    /// the range window's main-lobe half-width: 2(f_upper − f_m − D) < 2·f_s/N for Hann (4032 Hz
+    /// for 992 samples at 2 MHz), D the allowed drift. Complex sampling puts the lower harmonic
+    /// in a band of its own: never.
+    #[test]
+    fn a_missing_lower_harmonic_may_hide_in_the_upper_only_within_the_main_lobe() {
+        let mut config = RadarConfig::paper();
+        for sampling in [Sampling::Real, Sampling::Complex] {
+            config.sampling = sampling;
+            let det = TagDetector::new(&config).unwrap();
+            let tag = config.tag().clone();
+            let lobe = 2.0 * config.sample_rate_hz / config.samples_per_chirp as f64;
+            assert!((lobe - 4032.3).abs() < 0.1, "{lobe}");
+            let drift = config.tag_drift_hz(&tag);
+            for (y, hides) in [(0.0, true), (0.49 * lobe, true), (0.51 * lobe, false)] {
+                let cell = Cell {
+                    range_bin: 0,
+                    doppler_bin: 0,
+                    beat_hz: tag.modulation_hz + drift + y,
+                    doppler_hz: 200.0,
+                    power_db: 0.0,
+                };
+                let want = hides && sampling == Sampling::Real;
+                assert_eq!(
+                    det.lower_may_hide_in_the_upper(&tag, &cell),
+                    want,
+                    "{sampling:?}, {y} Hz"
+                );
+            }
+        }
+    }
+
     /// The worst loss between coarse bins is the window's scalloping loss: 3.92 dB
     /// rectangular, 1.42 dB Hann (Harris 1978, Table 1). A coarse FFT twice the chirps long
     /// puts the worst tone a quarter of a resolution cell from a bin: Hann's |sinc f / (1 − f²)|
