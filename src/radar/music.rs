@@ -591,8 +591,6 @@ mod tests {
         }
     }
 
-    /// The recurrence against the definition: every window's outer product, averaged, then
-    /// forward–backward; sequences of two lengths and one too short to count.
     #[test]
     fn an_interferer_projected_out_pulls_no_peak_and_leaves_the_tone_exact() {
         // The tone 0.3 rad, a stronger one at 0.5 (1.3 resolution cells of a 40-long subarray).
@@ -632,6 +630,8 @@ mod tests {
         assert!(NoiseSubspace::with_interferers(r, 1, &many).is_none());
     }
 
+    /// The recurrence against the definition: every window's outer product, averaged, then
+    /// forward–backward; sequences of two lengths and one too short to count.
     #[test]
     fn smoothed_covariance_is_the_windows_average() {
         let seqs = [

@@ -596,19 +596,31 @@ impl TagDetector {
     fn ghosts_of(&self, d: &Detection) -> Vec<(f64, f64, i32)> {
         let c = &self.config;
         let beat = (d.range_m + c.range_bias_m) / c.metres_per_hz();
-        let mut out = Vec::new();
-        for k in (3..=GHOST_HARMONICS as i32).step_by(2) {
-            for k in [k, -k] {
-                let nu = k as f64 * d.doppler_hz;
-                let (f, conj) = fold_tone(
-                    beat + k as f64 * d.modulation_hz,
-                    c.sample_rate_hz,
-                    c.sampling,
-                );
-                out.push((f, c.wrap_doppler_hz(if conj { -nu } else { nu }), k));
-            }
-        }
-        out
+        self.folded_harmonics(beat, d.modulation_hz, d.doppler_hz, 0.0)
+            .map(|(k, f, nu)| (f, c.wrap_doppler_hz(nu), k))
+            .collect()
+    }
+
+    /// Odd harmonics ±3 … ±[`GHOST_HARMONICS`] of a tag whose first harmonic beats at `beat`
+    /// with modulation `f_mod`, after sampling: (k, beat, Doppler, unwrapped), both Hz. The
+    /// modulation's Doppler `nu_mod` scales with k, the motion's `f_d` does not; a tone folded
+    /// from the negative side carries the conjugate, so its Doppler flips.
+    fn folded_harmonics(
+        &self,
+        beat: f64,
+        f_mod: f64,
+        nu_mod: f64,
+        f_d: f64,
+    ) -> impl Iterator<Item = (i32, f64, f64)> + '_ {
+        let c = &self.config;
+        (3..=GHOST_HARMONICS as i32)
+            .step_by(2)
+            .flat_map(|k| [k, -k])
+            .map(move |k| {
+                let (f, conj) = fold_tone(beat + k as f64 * f_mod, c.sample_rate_hz, c.sampling);
+                let nu = k as f64 * nu_mod + f_d;
+                (k, f, if conj { -nu } else { nu })
+            })
     }
 
     /// A cell within the main lobes (±[`GHOST_REACH`] range and coarse Doppler bins) of a ghost.
@@ -1369,23 +1381,15 @@ impl TagDetector {
         let lobe_hz = (c.processing.refine_window.main_lobe_bins() + 1.0) * frame_bin;
         let nu_mod = dopplers.upper_hz - dopplers.motion_hz;
         let firsts: Vec<f64> = [Some(upper_hz), lower_hz].into_iter().flatten().collect();
-        let find = |centre: f64, band_doppler: f64| {
-            let mut out = Vec::new();
-            for k in (3..=GHOST_HARMONICS as i32).step_by(2) {
-                for k in [k, -k] {
-                    let (f, conj) =
-                        fold_tone(beat + k as f64 * f_mod, c.sample_rate_hz, c.sampling);
-                    let nu = k as f64 * nu_mod + dopplers.motion_hz;
-                    let nu = if conj { -nu } else { nu };
-                    if (f - centre).abs() < reach_hz
+        let find = |centre: f64, band_doppler: f64| -> Vec<f64> {
+            self.folded_harmonics(beat, f_mod, nu_mod, dopplers.motion_hz)
+                .filter(|&(_, f, nu)| {
+                    (f - centre).abs() < reach_hz
                         && c.doppler_gap_hz(nu, band_doppler) <= lobe_hz
                         && firsts.iter().all(|&h| (f - h).abs() > half)
-                    {
-                        out.push(f);
-                    }
-                }
-            }
-            out
+                })
+                .map(|(_, f, _)| f)
+                .collect()
         };
         Images {
             upper: find(f_m, dopplers.upper_hz),
