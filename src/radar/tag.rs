@@ -1301,6 +1301,25 @@ impl TagDetector {
         })
     }
 
+    /// The decimator around f_m (and −f_m) whose pass band holds both harmonics' search
+    /// windows (±1.5 bins around each cell) with a bin to spare: fewer decimated samples, same
+    /// tones. Returns it with the pass band's half-width (Hz).
+    fn band_decimator(&self, f_m: f64, (upper, lower): (&Cell, Option<&Cell>)) -> (Decimator, f64) {
+        let c = &self.config;
+        let fs = c.sample_rate_hz;
+        let df = fs / self.range_fft.nfft() as f64;
+        let half = 1.5 * df;
+        let reach = |cell: &Cell, centre: f64| (cell.beat_hz - centre).abs() + half + df;
+        let need = match (c.sampling, lower) {
+            (Sampling::Real, Some(lo)) => reach(upper, f_m).max(reach(lo, f_m)),
+            (Sampling::Complex, Some(lo)) => reach(upper, f_m).max(reach(lo, -f_m)),
+            (_, None) => reach(upper, f_m),
+        };
+        let n = c.samples_per_chirp;
+        let max_taps = (n as f64 * MAX_FILTER_FRACTION).round() as usize;
+        (Decimator::design_within(fs, need, 80.0, n, max_taps), need)
+    }
+
     /// Tag `t`'s slow-time rows (`ws.slow[t]`; with `own_lower`, `ws.slow_lower[t]`: complex
     /// sampling's lower harmonic, or a moving tag's at its own Doppler) summed over the groups,
     /// mixed down and decimated around each harmonic into `ws.dec` (`ws.dec_lower`).
@@ -1313,20 +1332,8 @@ impl TagDetector {
         own_lower: bool,
     ) -> Bands {
         let c = &self.config;
-        let fs = c.sample_rate_hz;
-        let df = fs / self.range_fft.nfft() as f64;
-        // The narrowest pass band that holds both search windows (±1.5 bins around each
-        // harmonic's cell) with a bin to spare: fewer decimated samples, same tones.
-        let half = 1.5 * df;
-        let reach = |cell: &Cell, centre: f64| (cell.beat_hz - centre).abs() + half + df;
-        let need = match (c.sampling, lower) {
-            (Sampling::Real, Some(lo)) => reach(upper, f_m).max(reach(lo, f_m)),
-            (Sampling::Complex, Some(lo)) => reach(upper, f_m).max(reach(lo, -f_m)),
-            (_, None) => reach(upper, f_m),
-        };
         let n = c.samples_per_chirp;
-        let max_taps = (n as f64 * MAX_FILTER_FRACTION).round() as usize;
-        let dec = Decimator::design_within(fs, need, 80.0, n, max_taps);
+        let (dec, need) = self.band_decimator(f_m, (upper, lower));
         let upper_taps = dec.mixed(f_m, n);
         ws.slow[t].sum_groups_into(&mut ws.slow_sum);
         decimate_all(&dec, &upper_taps, &ws.slow_sum, &mut ws.dec);
@@ -1725,6 +1732,153 @@ mod tests {
                     "{sampling:?}, {y} Hz"
                 );
             }
+        }
+    }
+
+    /// A tag 2000 ppm fast (f_m′ = 501 200.4 Hz) on the paper's radar (f_s 2 MHz, chirp rate
+    /// 1/520 µs = 1923.08 Hz: ν = f_m′ − 261/T_c = −722.68 Hz), beating at f_b = 2.5 kHz with a
+    /// Doppler f_D from motion. Sampling moves harmonic k to g = f_b + k·f_m′ − M·f_s (M the
+    /// nearest whole number) at Doppler kν + f_D; real sampling mirrors a negative g to −g,
+    /// conjugated, so its Doppler flips. 8ν = −5781.4 Hz is 12.21 Hz short of −3/T_c, so −7ν and
+    /// 9ν wrap to ν ± 12.21 Hz, and −15ν to ν + 24.42 Hz: all within the Hann slow-time window's
+    /// main lobe and first sidelobe (3 frame bins, 45.07 Hz); ±3, ±5, ±11, ±13 land ≥ 943 Hz off.
+    /// −7, +9, −15 give g = f_b + {491 597.2, 510 803.6, 481 994} Hz; +7, −9, +15 give
+    /// g = f_b − the same. The decimated band (250 kHz out) reaches 241.6 kHz from f_m (more
+    /// than 200 kHz in every case), past every one of them, and not to complex sampling's other
+    /// band, 1 MHz away.
+    #[test]
+    fn a_tag_s_own_folded_harmonics_are_placed_where_sampling_folds_them() {
+        let f_mod: f64 = 500.2e3 * (1.0 + 2000e-6);
+        let f_b = 2500.0;
+        let nu = f_mod - 261.0 / 520e-6;
+        assert!((nu + 722.68).abs() < 0.01, "{nu}");
+        let images_at = [
+            2.0 * 2e6 - 7.0 * f_mod,
+            9.0 * f_mod - 2.0 * 2e6,
+            4.0 * 2e6 - 15.0 * f_mod,
+        ];
+        for (g, want) in images_at.iter().zip([491_597.2, 510_803.6, 481_994.0]) {
+            assert!((g - want).abs() < 1e-6, "{g}");
+        }
+        let above: Vec<f64> = images_at.iter().map(|g| f_b + g).collect();
+        let below: Vec<f64> = images_at.iter().map(|g| f_b - g).collect();
+        let mirrored: Vec<f64> = below.iter().map(|g| -g).collect();
+        let cell = |beat_hz: f64, doppler_hz: f64| Cell {
+            range_bin: 0,
+            doppler_bin: 0,
+            beat_hz,
+            doppler_hz,
+            power_db: 0.0,
+        };
+        let sorted = |v: &[f64]| {
+            let mut v = v.to_vec();
+            v.sort_by(f64::total_cmp);
+            v
+        };
+        let mut config = RadarConfig::paper();
+        // (sampling, the configured f_m, f_b, f_D, the lower harmonic's frequency and Doppler,
+        // the images each band holds: the upper's; the lower's, None where it shares the
+        // upper's band).
+        type Case = (
+            Sampling,
+            f64,
+            f64,
+            f64,
+            Option<(f64, f64)>,
+            Vec<f64>,
+            Option<Vec<f64>>,
+        );
+        let both = [above.clone(), mirrored.clone()].concat();
+        // At f_b = 4 kHz image −7 (495 597.2 Hz) lies 1603.2 Hz below the lower harmonic
+        // (497 200.4 Hz) and −9's mirror (506 803.6 Hz) as far above the upper: within 1.5 range
+        // bins (2930 Hz) of a first harmonic, inseparable from it, so left in.
+        let near = [514_803.6, 485_994.0, 487_597.2, 477_994.0].to_vec();
+        let cases: [Case; 6] = [
+            // Static, real: both first harmonics at Doppler ν in one band around f_m.
+            (
+                Sampling::Real,
+                500.2e3,
+                f_b,
+                0.0,
+                Some((f_mod - f_b, nu)),
+                both.clone(),
+                None,
+            ),
+            (
+                Sampling::Real,
+                500.2e3,
+                4e3,
+                0.0,
+                Some((f_mod - 4e3, nu)),
+                near,
+                None,
+            ),
+            // No lower harmonic: placed from the configured f_m, here the tag's own.
+            (Sampling::Real, f_mod, f_b, 0.0, None, both.clone(), None),
+            // The configured f_m off the tag's: then the beat and f_m′ come from the pair.
+            (
+                Sampling::Real,
+                500.3e3,
+                f_b,
+                0.0,
+                Some((f_mod - f_b, nu)),
+                both,
+                None,
+            ),
+            // Moving, real: the upper band at ν + f_D holds the unmirrored images (Doppler
+            // kν + f_D), the lower at ν − f_D the mirrored ones (−(kν + f_D)).
+            (
+                Sampling::Real,
+                500.2e3,
+                f_b,
+                100.0,
+                Some((f_mod - f_b, nu - 100.0)),
+                above.clone(),
+                Some(mirrored),
+            ),
+            // Static, complex: the lower harmonic at −f_m′ + f_b, Doppler −ν, in a band of its
+            // own around −f_m, holding the negative images unmirrored (Doppler kν).
+            (
+                Sampling::Complex,
+                500.2e3,
+                f_b,
+                0.0,
+                Some((-f_mod + f_b, -nu)),
+                above,
+                Some(below),
+            ),
+        ];
+        for (sampling, f_m, f_b, f_d, lower, want_upper, want_lower) in cases {
+            config.sampling = sampling;
+            config.tags[0].modulation_hz = f_m;
+            let det = TagDetector::new(&config).unwrap();
+            let upper_hz = f_mod + f_b;
+            let upper = cell(upper_hz, nu + f_d);
+            let lower_cell = lower.map(|(hz, d)| cell(hz, d));
+            let (dec, pass_hz) = det.band_decimator(f_m, (&upper, lower_cell.as_ref()));
+            let reach = dec.output_rate_hz() - pass_hz;
+            assert!(reach > 200e3, "{reach}");
+            let bands = Bands {
+                upper_taps: dec.mixed(f_m, config.samples_per_chirp),
+                lower_taps: None,
+                dec,
+                pass_hz,
+            };
+            let dopplers = Dopplers {
+                upper_hz: nu + f_d,
+                lower_hz: want_lower.as_ref().and(lower).map(|(_, d)| d),
+                motion_hz: f_d,
+            };
+            let images = det.own_images(&bands, f_m, (upper_hz, lower.map(|l| l.0)), dopplers);
+            let want_lower = want_lower.unwrap_or_default();
+            let close = |a: &[f64], b: &[f64]| {
+                let (a, b) = (sorted(a), sorted(b));
+                a.len() == b.len() && a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-6)
+            };
+            assert!(
+                close(&images.upper, &want_upper) && close(&images.lower, &want_lower),
+                "{sampling:?}, f_m {f_m}, f_b {f_b}, f_D {f_d} Hz: {images:?}, want {want_upper:?} / {want_lower:?}"
+            );
         }
     }
 
