@@ -1789,10 +1789,10 @@ mod tests {
             Option<Vec<f64>>,
         );
         let both = [above.clone(), mirrored.clone()].concat();
-        // At f_b = 4 kHz image −7 (495 597.2 Hz) lies 1603.2 Hz below the lower harmonic
-        // (497 200.4 Hz) and −9's mirror (506 803.6 Hz) as far above the upper: within 1.5 range
-        // bins (2930 Hz) of a first harmonic, inseparable from it, so left in.
-        let near = [514_803.6, 485_994.0, 487_597.2, 477_994.0].to_vec();
+        // At f_b = 3.55 kHz image −7 (495 147.2 Hz) lies 2503.2 Hz below the lower harmonic
+        // (497 650.4 Hz) and −9's mirror (507 253.6 Hz) as far above the upper: within 1.5
+        // range bins (2930 Hz; a bin is 1953 Hz) of a first harmonic, inseparable, so left in.
+        let near = [514_353.6, 485_544.0, 488_047.2, 478_444.0].to_vec();
         let cases: [Case; 6] = [
             // Static, real: both first harmonics at Doppler ν in one band around f_m.
             (
@@ -1807,9 +1807,9 @@ mod tests {
             (
                 Sampling::Real,
                 500.2e3,
-                4e3,
+                3.55e3,
                 0.0,
-                Some((f_mod - 4e3, nu)),
+                Some((f_mod - 3.55e3, nu)),
                 near,
                 None,
             ),
