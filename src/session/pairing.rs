@@ -627,12 +627,13 @@ pub(crate) fn attribute_losses(
             }
         }
     }
-    // Runs of consecutive lost samples outside every position, long enough to be a stop.
+    // Runs of consecutive lost samples outside every position, enough to be a stop (that
+    // they last a dwell is the overlap's test below: an overlap is no longer than its runs).
     let runs = |s: &[(f64, &DetectionRecord)]| {
         let mut out: Vec<[f64; 2]> = Vec::new();
         let mut run: Vec<f64> = Vec::new();
         let mut close = |run: &mut Vec<f64>| {
-            if run.len() >= cfg.min_frames && run[run.len() - 1] - run[0] >= cfg.dwell_s {
+            if run.len() >= cfg.min_frames {
                 out.push([run[0], run[run.len() - 1]]);
             }
             run.clear();
@@ -998,6 +999,60 @@ pub(crate) mod tests {
         assert!((r[0] - places[8][0]).hypot(r[1] - places[8][1]) < 0.004);
     }
 
+    /// Each sensor still for 3 s at each of three places, 2 s walks between, the last stop
+    /// lasting to the end; the LiDAR's clock runs `offset` behind. At 2.5 s each stop's two
+    /// sensors share 0.5 s, less than a dwell (1 s), and the LiDAR's stop at one place shares
+    /// 0.5 s with the radar's at the next: only the last stop (2.5 s shared) is a position. At
+    /// 1.5 s every stop shares 1.5 s and no two places overlap: three positions.
+    #[test]
+    fn a_position_needs_both_sensors_still_together_for_a_dwell() {
+        let places = grid();
+        for (offset, want) in [(2.5, vec![2]), (1.5, vec![0, 1, 2])] {
+            let mut d = walk(&places[..3], 3.0, 2.0, 21);
+            for r in d.iter_mut().filter(|r| r.sensor == Sensor::Lidar) {
+                r.timestamp_s = r.timestamp_s.map(|t| t + offset);
+            }
+            let c = correspondences(&d, &[], &PairingConfig::default(), 1);
+            assert_eq!(c.len(), want.len(), "offset {offset} s: {c:#?}");
+            for (c, &k) in c.iter().zip(&want) {
+                let (r, l) = c.usable().expect("both sides");
+                let p = places[k];
+                assert!(
+                    (r[0] - p[0]).hypot(r[1] - p[1]) < 0.004,
+                    "offset {offset} s"
+                );
+                assert!(
+                    (l[0] - p[0]).hypot(l[1] - p[1]) < 0.012,
+                    "offset {offset} s"
+                );
+            }
+        }
+    }
+
+    /// One sensor sees the stop only at its ends (three detections at each, none between:
+    /// the board or tag hidden meanwhile), the other only between 0.5 and 2.5 s (its frames of
+    /// the ends lost): both are still for over a dwell at the same place, but within their
+    /// shared span one of them has found nothing. No position, whichever sensor it is.
+    #[test]
+    fn a_position_needs_enough_of_each_sensor_within_the_shared_span() {
+        for (ends, middle) in [
+            (Sensor::Lidar, Sensor::Radar),
+            (Sensor::Radar, Sensor::Lidar),
+        ] {
+            let mut d = Vec::new();
+            for i in 0..=30 {
+                let t = i as f64 * 0.1;
+                let seen = !(3..=27).contains(&i);
+                d.push(det(i, ends, t, seen.then_some([5.0, 0.0])));
+            }
+            for i in 5..=25 {
+                d.push(det(100 + i, middle, i as f64 * 0.1, Some([5.0, 0.0])));
+            }
+            let c = correspondences(&d, &[], &PairingConfig::default(), 1);
+            assert!(c.is_empty(), "{ends:?} at the ends: {c:#?}");
+        }
+    }
+
     #[test]
     fn a_position_needs_both_sensors_still_at_once() {
         // The radar sees the tag still at one place while the LiDAR is down; then only the
@@ -1157,5 +1212,47 @@ pub(crate) mod tests {
         assert!((a.spread_m[1] - 0.25).abs() < 1e-12, "{:?}", a.spread_m);
         assert!(a.array_response.is_none());
         assert!(aggregate_sightings(3, &[]).is_none());
+    }
+
+    /// A solve takes a position's two sides unless the operator excluded it; one side alone
+    /// is nothing to solve with.
+    #[test]
+    fn only_a_two_sided_position_not_excluded_is_usable() {
+        let side = |x_m: f64, y_m: f64| SideAggregate {
+            x_m,
+            y_m,
+            found: 3,
+            frames: 3,
+            spread_m: [0.001, 0.001],
+            scans: 1,
+            array_response: None,
+        };
+        let c = Correspondence {
+            position: 0,
+            tag: 0,
+            source: PairingSource::Explicit,
+            radar: Some(side(2.0, 0.5)),
+            lidar: Some(side(2.1, 0.4)),
+            lost: LostCounts::default(),
+            excluded: false,
+            matched: None,
+            unmatched: None,
+            t_start_s: None,
+            t_end_s: None,
+            stop_id: None,
+        };
+        assert_eq!(c.usable(), Some(([2.0, 0.5], [2.1, 0.4])));
+        let excluded = Correspondence {
+            excluded: true,
+            ..c.clone()
+        };
+        assert_eq!(excluded.usable(), None);
+        let radar_only = Correspondence {
+            lidar: None,
+            ..c.clone()
+        };
+        assert_eq!(radar_only.usable(), None);
+        let lidar_only = Correspondence { radar: None, ..c };
+        assert_eq!(lidar_only.usable(), None);
     }
 }

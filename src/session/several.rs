@@ -1090,6 +1090,82 @@ mod tests {
         assert_eq!(t.members, 26);
     }
 
+    /// Without positions: a stop of two tags (their one distance fits either assignment), then
+    /// two stops of three. The extrinsic of the three-tag stops tells the two apart.
+    #[test]
+    fn a_walk_s_two_tag_stop_is_resolved_by_the_extrinsic_of_its_three_tag_stops() {
+        let mut w = Walk::new(8);
+        w.placement(0, &[0, 2], None, 3.0, None);
+        w.carry(2.0);
+        for p in 1..3 {
+            w.placement(p, &[0, 1, 2], None, 3.0, None);
+            w.carry(2.0);
+        }
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        assert_eq!(c.len(), 8, "{c:#?}");
+        let first: Vec<&Correspondence> = c.iter().filter(|x| x.position == 0).collect();
+        assert_eq!(first.len(), 2, "{c:#?}");
+        for x in first {
+            let m = x.matched.as_ref().unwrap_or_else(|| panic!("{x:#?}"));
+            assert_eq!(m.by, MatchedBy::Extrinsic);
+            // 8 mm LiDAR, 3 mm radar noise over 30 uploads: a medians' error of a few mm.
+            assert!(m.worst_m < 0.02, "{x:#?}");
+        }
+        check_boards(&c);
+    }
+
+    /// The LiDAR saw scans but no board at the only stop: nothing to associate with, which is
+    /// what the reason says (not the association's complaint about 3 tags and 0 boards).
+    #[test]
+    fn a_stop_without_boards_says_none_stood_still() {
+        let mut w = Walk::new(9);
+        w.placement(0, &[0, 1, 2], None, 3.0, None);
+        for r in w.out.iter_mut() {
+            if let DetectionDetail::LidarBoards(b) = &mut r.detail {
+                b.boards.clear();
+            }
+        }
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        assert_eq!(c.len(), 3, "{c:#?}");
+        for x in &c {
+            assert!(x.lidar.is_none(), "{x:#?}");
+            assert_eq!(
+                x.unmatched.as_deref(),
+                Some("no board stood still at the same time")
+            );
+        }
+    }
+
+    /// The LiDAR's clock 2.5 s behind the radar's, stops of 3 s: each stop's boards and tags
+    /// share 0.37 s (4 uploads of each, enough frames), under the 1 s dwell: no pair, and the
+    /// reason says so. At 1.5 s behind they share 1.37 s: every tag paired with its board.
+    #[test]
+    fn a_board_still_with_its_tag_for_less_than_a_dwell_pairs_nothing() {
+        for (offset, paired) in [(2.5, false), (1.5, true)] {
+            let mut w = Walk::new(10);
+            for p in 0..2 {
+                w.placement(p, &[0, 1, 2], None, 3.0, None);
+                w.carry(2.0);
+            }
+            for r in w.out.iter_mut().filter(|r| r.sensor == Sensor::Lidar) {
+                r.timestamp_s = r.timestamp_s.map(|t| t + offset);
+            }
+            let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+            assert_eq!(c.len(), 6, "offset {offset} s: {c:#?}");
+            for x in &c {
+                assert_eq!(x.lidar.is_some(), paired, "offset {offset} s: {x:#?}");
+                if !paired {
+                    let why = x.unmatched.as_deref().unwrap();
+                    assert!(
+                        why.starts_with("its board was still with it for 0.37 s with 4 and 4"),
+                        "{why}"
+                    );
+                }
+            }
+            check_boards(&c);
+        }
+    }
+
     /// A LiDAR publishing at 1 Hz sees each board still on 5 scans over 4 s (a stable track),
     /// but the radar found the tags only for 1.5 s of it: the 1.4 s both were still hold one
     /// scan of each board, under `pairing.min_frames` (3), against 15 radar frames. No pair,
