@@ -504,6 +504,17 @@ mod tests {
             assert!(m.points.len() <= MAX_DWELL_POINTS, "{}", m.points.len());
         }
         assert_eq!(cache.held_points(), 2 * big);
+        // A scan of the dwell's whole budget is held; one point more is detected alone.
+        for (n, held) in [
+            (MAX_DWELL_POINTS, MAX_DWELL_POINTS),
+            (MAX_DWELL_POINTS + 1, 0),
+        ] {
+            let alone = DwellCache::default();
+            let m = alone
+                .merge("s", scan(n, 1.0), Some(0), 0.0, None, TEN)
+                .cloud;
+            assert_eq!((m.points.len(), alone.held_points()), (n, held));
+        }
         for (k, s) in ["a", "b", "c"].into_iter().enumerate() {
             c.merge(s, scan(1_000, 1.0), Some(0), k as f64, None, TEN);
         }
@@ -622,27 +633,31 @@ mod tests {
         let pole = |z0: f64| -> Vec<[f64; 3]> {
             (0..3).map(|k| [11.0, 1.0, z0 + 0.4 * k as f64]).collect()
         };
-        let mast = |x: f64| -> Vec<[f64; 3]> {
-            (0..20).map(|k| [x, -1.0, -1.0 + 0.05 * k as f64]).collect()
+        let mast = |[x, y]: [f64; 2]| -> Vec<[f64; 3]> {
+            (0..20).map(|k| [x, y, -1.0 + 0.05 * k as f64]).collect()
         };
-        let scene = |phase: f64, z0: f64, at: f64| {
+        let scene = |phase: f64, z0: f64, at: [f64; 2]| {
             let mut p = floor(phase);
             p.extend(pole(z0));
             p.extend(mast(at));
             cells(&p)
         };
-        let a = scene(0.0, -0.5, 5.0);
+        let a = scene(0.0, -0.5, [5.0, -1.1]);
         assert!(
-            !scene_changed(&a, &scene(0.013, -0.5, 5.0)),
+            !scene_changed(&a, &scene(0.013, -0.5, [5.0, -1.1])),
             "other azimuths, same scene"
         );
         assert!(
-            !scene_changed(&a, &scene(0.0, -0.3, 5.0)),
+            !scene_changed(&a, &scene(0.0, -0.3, [5.0, -1.1])),
             "the pole's hits flickered"
         );
         assert!(
-            scene_changed(&a, &scene(0.0, -0.5, 6.0)),
+            scene_changed(&a, &scene(0.0, -0.5, [6.0, -1.1])),
             "the mast was carried 1 m on"
+        );
+        assert!(
+            scene_changed(&a, &scene(0.0, -0.5, [5.0, 0.9])),
+            "the mast was carried 2 m to the side"
         );
     }
 }
