@@ -1166,6 +1166,49 @@ mod tests {
         }
     }
 
+    /// Automatic correspondences are numbered by placement: one joins the placement before it
+    /// only when their spans overlap and it brings a tag the placement lacks.
+    #[test]
+    fn a_placement_gathers_its_tags_overlapping_in_time_and_no_others() {
+        let at = |tag: usize, span: [f64; 2]| {
+            (
+                Correspondence {
+                    position: -1,
+                    tag,
+                    source: PairingSource::Automatic,
+                    radar: None,
+                    lidar: None,
+                    lost: Default::default(),
+                    excluded: false,
+                    matched: None,
+                    unmatched: None,
+                    t_start_s: Some(span[0]),
+                    t_end_s: Some(span[1]),
+                    stop_id: None,
+                },
+                span,
+            )
+        };
+        type Found = Vec<(Correspondence, [f64; 2])>;
+        let cases: [(Found, Vec<i64>); 4] = [
+            // Tags 0 and 1 still together: one placement.
+            (vec![at(0, [0.0, 3.0]), at(1, [0.2, 3.1])], vec![4, 4]),
+            // Tag 1 alone after tag 0 left: two placements.
+            (vec![at(0, [0.0, 3.0]), at(1, [5.0, 8.0])], vec![4, 5]),
+            // Tag 0 twice, overlapping (a stop cut in two): two placements.
+            (vec![at(0, [0.0, 3.0]), at(0, [2.0, 5.0])], vec![4, 5]),
+            // Three tags, the third overlapping the placement's growing end only.
+            (
+                vec![at(0, [0.0, 3.0]), at(1, [2.0, 6.0]), at(2, [5.0, 8.0])],
+                vec![4, 4, 4],
+            ),
+        ];
+        for (found, want) in cases {
+            let got: Vec<i64> = number(found, 4).iter().map(|c| c.position).collect();
+            assert_eq!(got, want);
+        }
+    }
+
     /// A LiDAR publishing at 1 Hz sees each board still on 5 scans over 4 s (a stable track),
     /// but the radar found the tags only for 1.5 s of it: the 1.4 s both were still hold one
     /// scan of each board, under `pairing.min_frames` (3), against 15 radar frames. No pair,
