@@ -1209,6 +1209,39 @@ mod tests {
         }
     }
 
+    /// Tag 1's board hidden from the LiDAR for a second in a 6 s stop (someone walked past):
+    /// its board has two tracks at one place, 30 and 20 scans long. The tag pairs with the one
+    /// it shared more time with.
+    #[test]
+    fn a_board_hidden_mid_stop_pairs_its_tag_with_the_longer_track() {
+        let mut w = Walk::new(11);
+        w.placement(0, &[0, 1, 2], None, 6.0, None);
+        let hidden = E.apply(place(0, 1));
+        for (scan, d) in w
+            .out
+            .iter_mut()
+            .filter(|d| d.sensor == Sensor::Lidar)
+            .enumerate()
+        {
+            if (30..40).contains(&scan)
+                && let DetectionDetail::LidarBoards(b) = &mut d.detail
+            {
+                b.boards.retain(|q| dist([q.x_m, q.y_m], hidden) > 0.1);
+            }
+        }
+        let tracks = board_tracks(&lidar_stream(&w.out), &cfg());
+        let at_hidden: Vec<usize> = tracks
+            .iter()
+            .filter(|t| dist(t.centre_m, hidden) < 0.02)
+            .map(|t| t.members)
+            .collect();
+        assert_eq!(at_hidden, [30, 20], "{tracks:#?}");
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        let x = c.iter().find(|x| x.tag == 1).unwrap();
+        assert_eq!(x.lidar.as_ref().map(|l| l.found), Some(30), "{x:#?}");
+        check_boards(&c);
+    }
+
     /// A LiDAR publishing at 1 Hz sees each board still on 5 scans over 4 s (a stable track),
     /// but the radar found the tags only for 1.5 s of it: the 1.4 s both were still hold one
     /// scan of each board, under `pairing.min_frames` (3), against 15 radar frames. No pair,
