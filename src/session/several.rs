@@ -1210,8 +1210,8 @@ mod tests {
     }
 
     /// Tag 1's board hidden from the LiDAR for a second in a 6 s stop (someone walked past):
-    /// its board has two tracks at one place, 30 and 20 scans long. The tag pairs with the one
-    /// it shared more time with.
+    /// its board has two tracks at one place, 20 and 30 scans long. The tag pairs with the one
+    /// it shared more time with, the later one (so not by the tracks' order).
     #[test]
     fn a_board_hidden_mid_stop_pairs_its_tag_with_the_longer_track() {
         let mut w = Walk::new(11);
@@ -1223,7 +1223,7 @@ mod tests {
             .filter(|d| d.sensor == Sensor::Lidar)
             .enumerate()
         {
-            if (30..40).contains(&scan)
+            if (20..30).contains(&scan)
                 && let DetectionDetail::LidarBoards(b) = &mut d.detail
             {
                 b.boards.retain(|q| dist([q.x_m, q.y_m], hidden) > 0.1);
@@ -1235,10 +1235,11 @@ mod tests {
             .filter(|t| dist(t.centre_m, hidden) < 0.02)
             .map(|t| t.members)
             .collect();
-        assert_eq!(at_hidden, [30, 20], "{tracks:#?}");
+        assert_eq!(at_hidden, [20, 30], "{tracks:#?}");
         let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
         let x = c.iter().find(|x| x.tag == 1).unwrap();
-        assert_eq!(x.lidar.as_ref().map(|l| l.found), Some(30), "{x:#?}");
+        // The later track's last scan (5.93 s) falls past the radar's last frame (5.9 s): 29.
+        assert_eq!(x.lidar.as_ref().map(|l| l.found), Some(29), "{x:#?}");
         check_boards(&c);
     }
 
