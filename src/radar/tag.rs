@@ -1301,6 +1301,12 @@ impl TagDetector {
         })
     }
 
+    /// Half-width of the refinement's search window around a harmonic's cell: 1.5 coarse range
+    /// bins (Hz).
+    fn search_half_hz(&self) -> f64 {
+        1.5 * self.config.sample_rate_hz / self.range_fft.nfft() as f64
+    }
+
     /// The decimator around f_m (and −f_m) whose pass band holds both harmonics' search
     /// windows (±1.5 bins around each cell) with a bin to spare: fewer decimated samples, same
     /// tones. Returns it with the pass band's half-width (Hz).
@@ -1308,7 +1314,7 @@ impl TagDetector {
         let c = &self.config;
         let fs = c.sample_rate_hz;
         let df = fs / self.range_fft.nfft() as f64;
-        let half = 1.5 * df;
+        let half = self.search_half_hz();
         let reach = |cell: &Cell, centre: f64| (cell.beat_hz - centre).abs() + half + df;
         let need = match (c.sampling, lower) {
             (Sampling::Real, Some(lo)) => reach(upper, f_m).max(reach(lo, f_m)),
@@ -1382,7 +1388,7 @@ impl TagDetector {
         };
         // Everything within the stop band's edge is in the decimated data, aliased or not.
         let reach_hz = bands.dec.output_rate_hz() - bands.pass_hz;
-        let half = 1.5 * c.sample_rate_hz / self.range_fft.nfft() as f64;
+        let half = self.search_half_hz();
         let frame_bin = 1.0 / (c.chirps_per_frame as f64 * c.chirp_interval_s);
         // The slow-time window's main lobe and its first sidelobe.
         let lobe_hz = (c.processing.refine_window.main_lobe_bins() + 1.0) * frame_bin;
@@ -1421,7 +1427,7 @@ impl TagDetector {
     ) -> Result<(f64, Option<f64>), NotFound> {
         let c = &self.config;
         let p = &c.processing;
-        let half = 1.5 * c.sample_rate_hz / self.range_fft.nfft() as f64;
+        let half = self.search_half_hz();
         let grid_hz = p.music_range_grid_m / c.metres_per_hz();
         let step = dec.omega(f_m + grid_hz, f_m);
         let refine = p.off_grid_refinement;
