@@ -804,6 +804,15 @@ pub(crate) mod tests {
         assert_eq!((s[0].t_start_s, s[0].t_end_s), (0.0, pts[pts.len() - 1].0));
     }
 
+    /// Both sides of `c` at the walk's place `p`. Medians of ≥ 20 radar (σ 3 mm) and ≥ 10
+    /// LiDAR (σ 1 cm) detections: a few millimetres; 1.2 cm leaves room for the ≈1.25σ/√n
+    /// median inefficiency at 5σ.
+    fn assert_at_place(c: &Correspondence, p: [f64; 2], what: &str) {
+        let (r, l) = c.usable().expect("both sides");
+        assert!((r[0] - p[0]).hypot(r[1] - p[1]) < 0.004, "{what}: radar");
+        assert!((l[0] - p[0]).hypot(l[1] - p[1]) < 0.012, "{what}: lidar");
+    }
+
     #[test]
     fn a_walk_over_nine_places_gives_nine_positions_at_the_places() {
         let places = grid();
@@ -814,17 +823,7 @@ pub(crate) mod tests {
             for (k, (c, p)) in c.iter().zip(&places).enumerate() {
                 assert_eq!(c.position, k as i64);
                 assert_eq!(c.source, PairingSource::Automatic);
-                let (r, l) = c.usable().expect("both sides");
-                // Medians of ≥ 20 radar (σ 3 mm) and ≥ 10 LiDAR (σ 1 cm) detections: a few
-                // millimetres; 1 cm leaves room for the ≈1.25σ/√n median inefficiency at 5σ.
-                assert!(
-                    (r[0] - p[0]).hypot(r[1] - p[1]) < 0.004,
-                    "seed {seed} radar {k}"
-                );
-                assert!(
-                    (l[0] - p[0]).hypot(l[1] - p[1]) < 0.012,
-                    "seed {seed} lidar {k}"
-                );
+                assert_at_place(c, *p, &format!("seed {seed} position {k}"));
                 let (t0, t1) = (c.t_start_s.unwrap(), c.t_end_s.unwrap());
                 // Within the stop (the walk ends at the last place, still to the end).
                 let leg_start = k as f64 * 5.0;
@@ -1015,16 +1014,7 @@ pub(crate) mod tests {
             let c = correspondences(&d, &[], &PairingConfig::default(), 1);
             assert_eq!(c.len(), want.len(), "offset {offset} s: {c:#?}");
             for (c, &k) in c.iter().zip(&want) {
-                let (r, l) = c.usable().expect("both sides");
-                let p = places[k];
-                assert!(
-                    (r[0] - p[0]).hypot(r[1] - p[1]) < 0.004,
-                    "offset {offset} s"
-                );
-                assert!(
-                    (l[0] - p[0]).hypot(l[1] - p[1]) < 0.012,
-                    "offset {offset} s"
-                );
+                assert_at_place(c, places[k], &format!("offset {offset} s"));
             }
         }
     }

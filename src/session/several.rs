@@ -1064,23 +1064,27 @@ mod tests {
             .collect()
     }
 
+    /// Takes the board at `at` out of the LiDAR scans numbered `scans` (someone in front of it).
+    fn hide_board(out: &mut [DetectionRecord], at: [f64; 2], scans: std::ops::Range<usize>) {
+        for (scan, d) in out
+            .iter_mut()
+            .filter(|d| d.sensor == Sensor::Lidar)
+            .enumerate()
+        {
+            if scans.contains(&scan)
+                && let DetectionDetail::LidarBoards(b) = &mut d.detail
+            {
+                b.boards.retain(|q| dist([q.x_m, q.y_m], at) > 0.1);
+            }
+        }
+    }
+
     #[test]
     fn a_board_missed_by_a_few_scans_keeps_its_track() {
         let mut w = Walk::new(6);
         w.placement(0, &[0, 1, 2], None, 3.0, None);
         let hidden = E.apply(place(0, 1));
-        for (scan, d) in w
-            .out
-            .iter_mut()
-            .filter(|d| d.sensor == Sensor::Lidar)
-            .enumerate()
-        {
-            if (10..14).contains(&scan)
-                && let DetectionDetail::LidarBoards(b) = &mut d.detail
-            {
-                b.boards.retain(|q| dist([q.x_m, q.y_m], hidden) > 0.1);
-            }
-        }
+        hide_board(&mut w.out, hidden, 10..14);
         let tracks = board_tracks(&lidar_stream(&w.out), &cfg());
         assert_eq!(tracks.len(), 3, "{tracks:#?}");
         let t = tracks
@@ -1217,18 +1221,7 @@ mod tests {
         let mut w = Walk::new(11);
         w.placement(0, &[0, 1, 2], None, 6.0, None);
         let hidden = E.apply(place(0, 1));
-        for (scan, d) in w
-            .out
-            .iter_mut()
-            .filter(|d| d.sensor == Sensor::Lidar)
-            .enumerate()
-        {
-            if (20..30).contains(&scan)
-                && let DetectionDetail::LidarBoards(b) = &mut d.detail
-            {
-                b.boards.retain(|q| dist([q.x_m, q.y_m], hidden) > 0.1);
-            }
-        }
+        hide_board(&mut w.out, hidden, 20..30);
         let tracks = board_tracks(&lidar_stream(&w.out), &cfg());
         let at_hidden: Vec<usize> = tracks
             .iter()
