@@ -565,6 +565,33 @@ mod tests {
     }
 
     #[test]
+    fn a_board_left_of_the_sensor_and_below_it_is_still_there_and_not_at_its_mirror_place() {
+        // A 0.5 m board on a 1.3 m tripod 6 m out and 2 m left, seen from a LiDAR 1.9 m up.
+        let board = Board {
+            centre_m: [6.0, 2.0, -0.6],
+            points_per_scan: 40.0,
+            size_m: 0.5,
+        };
+        let face = |y: f64, z: f64| -> Vec<[f64; 3]> {
+            (0..40)
+                .map(|i| {
+                    let (u, v) = ((i % 8) as f64 / 7.0 - 0.5, (i / 8) as f64 / 4.0 - 0.5);
+                    [6.0, y + 0.5 * u, z + 0.5 * v]
+                })
+                .collect()
+        };
+        assert!(board.still_there(&face(2.0, -0.6)));
+        assert!(
+            !board.still_there(&face(-2.0, -0.6)),
+            "a board 2 m right of the sensor is another place"
+        );
+        assert!(
+            !board.still_there(&face(2.0, 0.6)),
+            "a face 1.2 m higher is another object"
+        );
+    }
+
+    #[test]
     fn a_finished_dwell_with_its_board_found_becomes_the_scenery() {
         let c = DwellCache::default();
         // A backpack 6 m out; the board 4 m out at position 0.
