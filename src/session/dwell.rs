@@ -687,4 +687,42 @@ mod tests {
             "the mast was carried 2 m to the side"
         );
     }
+
+    #[test]
+    fn a_board_one_ring_tall_carried_aside_changes_the_scene_and_range_noise_does_not() {
+        // A 16-ring LiDAR 1 m above a hall floor seen out to 10 m: 2° between rings is 0.49 m
+        // at 14 m, so a 0.5 m board there is one ring of points (0.05 m apart) and its mast two
+        // single hits.
+        let floor = |z: f64| -> Vec<[f64; 3]> {
+            (0..80)
+                .flat_map(|i| {
+                    (0..40).map(move |j| [2.0 + 0.1 * i as f64, -2.0 + 0.1 * j as f64, z])
+                })
+                .collect()
+        };
+        let board = |y: f64| -> Vec<[f64; 3]> {
+            let mut p: Vec<[f64; 3]> = (0..10)
+                .map(|k| [14.0, y - 0.25 + 0.05 * k as f64, 0.3])
+                .collect();
+            p.extend([[14.0, y, -0.2], [14.0, y, -0.7]]);
+            p
+        };
+        let scene = |z_floor: f64, y_board: f64| {
+            let mut p = floor(z_floor);
+            p.extend(board(y_board));
+            cells(&p)
+        };
+        let a = scene(-1.0, 1.2);
+        assert!(
+            scene_changed(&a, &scene(-1.0, 2.2)),
+            "the board was carried 1 m to the side"
+        );
+        // The floor lies on a cell boundary (z = −1.0 m): 1 cm of range noise moves every hit
+        // into the cell below, or the one above.
+        assert!(
+            !scene_changed(&cells(&floor(-1.01)), &cells(&floor(-0.99))),
+            "the floor read 2 cm apart"
+        );
+        assert!(!scene_changed(&a, &scene(-0.99, 1.2)), "the same scene");
+    }
 }
