@@ -647,7 +647,8 @@ mod tests {
     #[test]
     fn a_carried_mast_changes_the_scene_and_flickering_sparse_hits_do_not() {
         // A hall floor sampled at other azimuths in each scan, and a thin pole 11 m away whose
-        // rings (0.4 m apart) hit it in alternate scans.
+        // three rings (0.4 m apart) hit it in one scan and pass beside it in the next, or hit
+        // it 0.2 m higher up.
         let floor = |phase: f64| -> Vec<[f64; 3]> {
             (0..400)
                 .flat_map(|i| {
@@ -657,33 +658,39 @@ mod tests {
                 .filter(|p| p[0] < 14.0)
                 .collect()
         };
-        let pole = |z0: f64| -> Vec<[f64; 3]> {
-            (0..3).map(|k| [11.0, 1.0, z0 + 0.4 * k as f64]).collect()
+        let pole = |z0: Option<f64>| -> Vec<[f64; 3]> {
+            z0.map_or(Vec::new(), |z0| {
+                (0..3).map(|k| [11.0, 1.0, z0 + 0.4 * k as f64]).collect()
+            })
         };
         let mast = |[x, y]: [f64; 2]| -> Vec<[f64; 3]> {
             (0..20).map(|k| [x, y, -1.0 + 0.05 * k as f64]).collect()
         };
-        let scene = |phase: f64, z0: f64, at: [f64; 2]| {
+        let scene = |phase: f64, z0: Option<f64>, at: [f64; 2]| {
             let mut p = floor(phase);
             p.extend(pole(z0));
             p.extend(mast(at));
             cells(&p)
         };
-        let a = scene(0.0, -0.5, [5.0, -1.1]);
+        let a = scene(0.0, Some(-0.5), [5.0, -1.1]);
         assert!(
-            !scene_changed(&a, &scene(0.013, -0.5, [5.0, -1.1])),
+            !scene_changed(&a, &scene(0.013, Some(-0.5), [5.0, -1.1])),
             "other azimuths, same scene"
         );
         assert!(
-            !scene_changed(&a, &scene(0.0, -0.3, [5.0, -1.1])),
-            "the pole's hits flickered"
+            !scene_changed(&a, &scene(0.0, Some(-0.3), [5.0, -1.1])),
+            "the pole's hits moved up"
         );
         assert!(
-            scene_changed(&a, &scene(0.0, -0.5, [6.0, -1.1])),
+            !scene_changed(&a, &scene(0.0, None, [5.0, -1.1])),
+            "the pole was missed"
+        );
+        assert!(
+            scene_changed(&a, &scene(0.0, Some(-0.5), [6.0, -1.1])),
             "the mast was carried 1 m on"
         );
         assert!(
-            scene_changed(&a, &scene(0.0, -0.5, [5.0, 0.9])),
+            scene_changed(&a, &scene(0.0, Some(-0.5), [5.0, 0.9])),
             "the mast was carried 2 m to the side"
         );
     }
