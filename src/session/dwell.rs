@@ -536,6 +536,23 @@ mod tests {
     }
 
     #[test]
+    fn the_dwells_used_longest_ago_go_first() {
+        // Sixteen bays of a depot in turn; the budget holds eight dwells of 1000 points.
+        let c = DwellCache::new(8_500);
+        let bays: Vec<String> = (0..16).map(|k| format!("bay-{k}")).collect();
+        for (k, s) in bays.iter().enumerate() {
+            c.merge(s, scan(1_000, 1.0), Some(0), k as f64, None, TEN);
+        }
+        assert_eq!(c.held_points(), 8_000);
+        for s in &bays[8..] {
+            let before = c.held_points();
+            c.forget(s);
+            assert_eq!(before - c.held_points(), 1_000, "{s} was used last");
+        }
+        assert_eq!(c.held_points(), 0);
+    }
+
+    #[test]
     fn a_restart_keeps_the_newest_scan_and_a_moved_board_is_not_still_there() {
         let c = DwellCache::default();
         for k in 0..4 {
