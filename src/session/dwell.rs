@@ -504,6 +504,22 @@ mod tests {
             assert!(m.points.len() <= MAX_DWELL_POINTS, "{}", m.points.len());
         }
         assert_eq!(cache.held_points(), 2 * big);
+        // Three scans of a third of the budget each fill it exactly, and all three merge.
+        let thirds = DwellCache::default();
+        for k in 0..3 {
+            let m = thirds
+                .merge(
+                    "s",
+                    scan(MAX_DWELL_POINTS / 3, 1.0),
+                    Some(0),
+                    k as f64,
+                    None,
+                    TEN,
+                )
+                .cloud;
+            assert_eq!(m.scans, k + 1);
+        }
+        assert_eq!(thirds.held_points(), MAX_DWELL_POINTS);
         // A scan of the dwell's whole budget is held; one point more is detected alone.
         for (n, held) in [
             (MAX_DWELL_POINTS, MAX_DWELL_POINTS),
@@ -533,6 +549,34 @@ mod tests {
         c.forget("b");
         c.forget("c");
         assert_eq!(c.held_points(), 10);
+    }
+
+    #[test]
+    fn an_unplaced_dwell_goes_on_while_its_board_stays_and_ends_when_it_is_carried_off() {
+        let c = DwellCache::default();
+        // A board 4 m out on its mast, scanned at 10 Hz without a position.
+        let scene = |board_x: f64| -> PointCloud {
+            let p = (0..20)
+                .map(|i| [board_x, 1.0 + 0.01 * i as f64, -1.0 + 0.05 * i as f64])
+                .collect();
+            PointCloud::new(p, None).unwrap()
+        };
+        for k in 0..3 {
+            c.merge("s", scene(4.0), None, 0.1 * k as f64, None, TEN);
+        }
+        c.found(
+            "s",
+            Some(Board {
+                centre_m: [4.0, 1.1, -0.5],
+                points_per_scan: 20.0,
+                size_m: 0.6,
+            }),
+        );
+        let m = c.merge("s", scene(4.0), None, 0.3, None, TEN);
+        assert_eq!(m.cloud.scans, 4, "the board is still there");
+        let m = c.merge("s", scene(7.0), None, 0.4, None, TEN);
+        assert_eq!(m.cloud.scans, 1, "the board was carried 3 m on");
+        assert_eq!(m.scenery.dwells(), 1);
     }
 
     #[test]
