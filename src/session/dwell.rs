@@ -580,6 +580,23 @@ mod tests {
     }
 
     #[test]
+    fn a_merged_cloud_holds_every_scan_s_points_and_counts_every_scan_s_no_returns() {
+        // An organised scan keeps a NaN point for each beam with no return: fewer when the
+        // hall's far door closes between two scans.
+        let with_gaps = |n: usize, gaps: usize| {
+            let mut p = vec![[3.0, 0.5, -0.2]; n];
+            p.extend(vec![[f64::NAN; 3]; gaps]);
+            PointCloud::new(p, None).unwrap()
+        };
+        let c = DwellCache::default();
+        c.merge("s", with_gaps(50, 2), Some(0), 0.0, None, TEN);
+        let m = c
+            .merge("s", with_gaps(200, 1), Some(0), 0.1, None, TEN)
+            .cloud;
+        assert_eq!((m.scans, m.points.len(), m.dropped_non_finite), (2, 250, 3));
+    }
+
+    #[test]
     fn the_dwells_used_longest_ago_go_first() {
         // Sixteen bays of a depot in turn; the budget holds eight dwells of 1000 points.
         let c = DwellCache::new(8_500);
