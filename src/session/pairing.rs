@@ -1124,6 +1124,48 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn an_explicit_position_s_exclusion_stays_with_it_whatever_its_number() {
+        // A station numbers its spare position −k; an automatic stop's first detection may
+        // have id k: the exclusion of one must not reach the other.
+        let mut d = walk(&grid()[..3], 3.0, 2.0, 5);
+        let auto = correspondences(&d, &[], &PairingConfig::default(), 1);
+        let id = auto[1].stop_id.expect("an automatic stop");
+        assert!(id > 0, "a stop after the first detection");
+        for (i, sensor) in [Sensor::Radar, Sensor::Lidar].into_iter().enumerate() {
+            let mut e = det(20_000 + i as i64, sensor, 0.0, Some([4.0, 1.0]));
+            e.position = Some(-id);
+            d.push(e);
+        }
+        let out = correspondences(
+            &d,
+            &[(-id, 0, Override::Excluded)],
+            &PairingConfig::default(),
+            1,
+        );
+        let excluded: Vec<(PairingSource, bool)> =
+            out.iter().map(|c| (c.source, c.excluded)).collect();
+        use PairingSource::{Automatic, Explicit};
+        assert_eq!(
+            excluded,
+            [
+                (Explicit, true),
+                (Automatic, false),
+                (Automatic, false),
+                (Automatic, false)
+            ],
+            "{out:?}"
+        );
+    }
+
+    #[test]
+    fn a_side_stored_before_scans_were_merged_reads_as_one_scan_a_detection() {
+        let stored =
+            r#"{"x_m": 4.0, "y_m": 1.0, "found": 9, "frames": 10, "spread_m": [0.002, 0.003]}"#;
+        let side: SideAggregate = serde_json::from_str(stored).unwrap();
+        assert_eq!((side.scans, side.array_response), (1, None));
+    }
+
+    #[test]
     fn timestamps_on_one_stream_only_fall_back_to_receive_time() {
         let mut d = walk(&grid()[..1], 3.0, 0.0, 1);
         for x in d.iter_mut().filter(|x| x.sensor == Sensor::Lidar) {
