@@ -884,6 +884,11 @@ pub(crate) mod tests {
         assert!(!only_lidar.lost_a_side());
         only_lidar.lost.radar = 1;
         assert!(only_lidar.lost_a_side());
+        let mut only_radar = c[0].clone();
+        only_radar.lidar = None;
+        assert!(!only_radar.lost_a_side());
+        only_radar.lost.lidar = 1;
+        assert!(only_radar.lost_a_side());
         assert!(
             c.iter()
                 .enumerate()
@@ -1163,6 +1168,19 @@ pub(crate) mod tests {
             r#"{"x_m": 4.0, "y_m": 1.0, "found": 9, "frames": 10, "spread_m": [0.002, 0.003]}"#;
         let side: SideAggregate = serde_json::from_str(stored).unwrap();
         assert_eq!((side.scans, side.array_response), (1, None));
+    }
+
+    #[test]
+    fn an_automatic_stop_s_stored_exclusion_is_found_under_its_key() {
+        // Overrides persist: a key stored by an earlier release, −2⁶² − (the stop's first
+        // detection id), must still name the stop.
+        let d = walk(&grid()[..3], 3.0, 2.0, 5);
+        let before = correspondences(&d, &[], &PairingConfig::default(), 1);
+        let id = before[1].stop_id.expect("an automatic stop");
+        let stored = [(-4_611_686_018_427_387_904 - id, 0, Override::Excluded)];
+        let after = correspondences(&d, &stored, &PairingConfig::default(), 1);
+        let excluded: Vec<bool> = after.iter().map(|c| c.excluded).collect();
+        assert_eq!(excluded, [false, true, false]);
     }
 
     #[test]
