@@ -1184,6 +1184,60 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_position_s_array_response_weighs_its_radar_frames_by_their_noise() {
+        // Four frames of a tag at 4 m: two at high SNR (σ 0.02), two at half of it (σ 0.04),
+        // each with receiver 1 at another phase; the position keeps the inverse-variance mean.
+        let frame = |id: i64, h1: [f64; 2], sigma: f64| {
+            let mut d = det(id, Sensor::Radar, 0.1 * id as f64, Some([4.0, 0.0]));
+            d.position = Some(0);
+            d.detail = DetectionDetail::Radar(
+                serde_json::from_value(serde_json::json!({
+                    "status": "found", "range_m": 4.0, "azimuth_rad": 0.0, "x_m": 4.0,
+                    "y_m": 0.0, "doppler_hz": 0.0, "modulation_hz": 5e5, "upper_hz": 0.0,
+                    "lower_hz": null, "snr_db": 30.0, "peak_to_clutter_db": 0.0,
+                    "upper_cell": {"range_bin": 0, "doppler_bin": 0, "beat_hz": 0.0,
+                                   "doppler_hz": 0.0, "power_db": 0.0},
+                    "lower_cell": null, "quality": {"verdict": "good", "notes": []},
+                    "array_response": {"re": [1.0, h1[0]], "im": [0.0, h1[1]],
+                                       "sigma": sigma, "spacing_wavelengths": 0.5}
+                }))
+                .unwrap(),
+            );
+            d
+        };
+        let mut d = vec![
+            frame(0, [0.6, 0.8], 0.02),
+            frame(1, [0.6, 0.8], 0.02),
+            frame(2, [0.0, 1.0], 0.04),
+            frame(3, [0.0, 1.0], 0.04),
+        ];
+        for id in 4..7 {
+            let mut l = det(id, Sensor::Lidar, 0.1 * id as f64, Some([4.1, 0.0]));
+            l.position = Some(0);
+            d.push(l);
+        }
+        let c = correspondences(&d, &[], &PairingConfig::default(), 1);
+        let h = c[0]
+            .radar
+            .as_ref()
+            .unwrap()
+            .array_response
+            .as_ref()
+            .expect("a response");
+        // Weights 1/σ²: 2500 twice and 625 twice, so 0.8 and 0.2; σ of the mean 1/√6250.
+        let want = [1.0, 0.8 * 0.6, 0.0, 0.8 * 0.8 + 0.2];
+        let got = [h.re[0], h.re[1], h.im[0], h.im[1]];
+        for (g, w) in got.iter().zip(want) {
+            assert!((g - w).abs() < 1e-12, "{got:?}");
+        }
+        assert!(
+            (h.sigma - 6250f64.sqrt().recip()).abs() < 1e-12,
+            "{}",
+            h.sigma
+        );
+    }
+
+    #[test]
     fn timestamps_on_one_stream_only_fall_back_to_receive_time() {
         let mut d = walk(&grid()[..1], 3.0, 0.0, 1);
         for x in d.iter_mut().filter(|x| x.sensor == Sensor::Lidar) {
