@@ -930,6 +930,41 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_pause_shorter_than_a_dwell_is_no_position_even_where_the_lidar_lost_its_scans() {
+        // The tag held at 2 m from 0 to 3 s, carried to 4 m with a 0.5 s pause half-way
+        // (at 3 m, 3.0–3.5 s), then held at 4 m from 4.5 s: the LiDAR's scans of the pause lost.
+        let (a, m, b) = ([2.0, 0.0], [3.0, 0.0], [4.0, 0.0]);
+        let d: Vec<DetectionRecord> = walk(&[a, a, m, b, b], 0.5, 1.0, 17)
+            .into_iter()
+            .map(|d| {
+                let t = d.timestamp_s.unwrap();
+                if d.sensor == Sensor::Lidar && (2.95..3.55).contains(&t) {
+                    lose(d, None)
+                } else {
+                    d
+                }
+            })
+            .collect();
+        let paused = d
+            .iter()
+            .filter(|d| {
+                d.sensor == Sensor::Radar
+                    && d.xy_m
+                        .is_some_and(|xy| (xy[0] - m[0]).hypot(xy[1] - m[1]) < 0.02)
+            })
+            .count();
+        assert!(paused >= 8, "the radar saw the pause {paused} times");
+        let (c, losses) = pair(&d, &[], &PairingConfig::default(), 1);
+        let at: Vec<[f64; 2]> = c.iter().map(|c| c.usable().unwrap().0).collect();
+        assert_eq!(c.len(), 2, "{c:#?}");
+        assert!(
+            (at[0][0] - a[0]).abs() < 0.01 && (at[1][0] - b[0]).abs() < 0.01,
+            "{at:?}"
+        );
+        assert_eq!(losses.positions_lost(), 0, "{losses:?}");
+    }
+
+    #[test]
     fn a_stop_lost_on_both_sensors_is_a_possible_stop() {
         let places = grid();
         let d: Vec<DetectionRecord> = walk(&places, 3.0, 2.0, 12)
