@@ -965,6 +965,21 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_stop_s_sides_count_every_frame_of_the_shared_span_both_ends_included() {
+        // Radar frames every 0.05 s from 0 to 2 s, LiDAR scans every 0.1 s from 0.3 to 2.3 s,
+        // timestamps as each client computes them (k·period, off by an ulp from each other):
+        // the shared span 0.3–2.0 s holds radar frames 6..=40 and LiDAR scans 3..=20.
+        let mut d: Vec<DetectionRecord> = (0..=40)
+            .map(|k| det(k, Sensor::Radar, k as f64 * 0.05, Some([3.0, 0.5])))
+            .collect();
+        d.extend((3..=23).map(|k| det(100 + k, Sensor::Lidar, k as f64 * 0.1, Some([3.1, 0.4]))));
+        let c = correspondences(&d, &[], &PairingConfig::default(), 1);
+        assert_eq!(c.len(), 1, "{c:#?}");
+        let (r, l) = (c[0].radar.as_ref().unwrap(), c[0].lidar.as_ref().unwrap());
+        assert_eq!((r.found, l.found), (35, 18));
+    }
+
+    #[test]
     fn a_stop_lost_on_both_sensors_is_a_possible_stop() {
         let places = grid();
         let d: Vec<DetectionRecord> = walk(&places, 3.0, 2.0, 12)
