@@ -870,6 +870,22 @@ pub(crate) mod tests {
         let (c, losses) = pair(&d, &[], &PairingConfig::default(), 1);
         assert_eq!(c.len(), 9, "{c:#?}");
         assert!(c[2].radar.is_some() && c[2].lidar.is_none(), "{:?}", c[2]);
+        // The radar side is the stop's own frames: all of them, from its first, and no other.
+        let r = c[2].radar.as_ref().unwrap();
+        let still_there = d
+            .iter()
+            .filter(|d| {
+                d.sensor == Sensor::Radar
+                    && d.xy_m.is_some_and(|xy| {
+                        (xy[0] - places[2][0]).hypot(xy[1] - places[2][1]) <= 0.05
+                    })
+            })
+            .count();
+        assert_eq!(r.found, still_there);
+        assert!(
+            (r.x_m - places[2][0]).hypot(r.y_m - places[2][1]) < 0.004,
+            "{r:?}"
+        );
         assert_eq!(
             c[2].lost,
             LostCounts {
