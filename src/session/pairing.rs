@@ -700,6 +700,21 @@ pub(crate) mod tests {
         }
     }
 
+    /// A tag found at (x, y) on a 500 kHz modulation, as the radar detector reports one.
+    pub(crate) fn tag_found(xy: [f64; 2]) -> crate::radar::TagOutcome {
+        serde_json::from_value(tag_found_json(xy)).unwrap()
+    }
+
+    fn tag_found_json(xy: [f64; 2]) -> serde_json::Value {
+        serde_json::json!({
+            "status": "found", "range_m": xy[0].hypot(xy[1]), "azimuth_rad": xy[1].atan2(xy[0]),
+            "x_m": xy[0], "y_m": xy[1], "doppler_hz": 0.0, "modulation_hz": 5e5,
+            "upper_hz": 0.0, "lower_hz": null, "snr_db": 30.0, "peak_to_clutter_db": 0.0,
+            "upper_cell": {"range_bin": 0, "doppler_bin": 0, "beat_hz": 0.0, "doppler_hz": 0.0, "power_db": 0.0},
+            "lower_cell": null, "quality": {"verdict": "good", "notes": []}
+        })
+    }
+
     /// A LiDAR detection of the board at (x, y) made on `scans` merged scans.
     fn lidar_found(x_m: f64, y_m: f64, scans: usize) -> DetectionDetail {
         DetectionDetail::Lidar(LidarOutcome::Found(board_at(x_m, y_m, scans)))
@@ -1256,19 +1271,11 @@ pub(crate) mod tests {
         let frame = |id: i64, h1: [f64; 2], sigma: f64| {
             let mut d = det(id, Sensor::Radar, 0.1 * id as f64, Some([4.0, 0.0]));
             d.position = Some(0);
-            d.detail = DetectionDetail::Radar(
-                serde_json::from_value(serde_json::json!({
-                    "status": "found", "range_m": 4.0, "azimuth_rad": 0.0, "x_m": 4.0,
-                    "y_m": 0.0, "doppler_hz": 0.0, "modulation_hz": 5e5, "upper_hz": 0.0,
-                    "lower_hz": null, "snr_db": 30.0, "peak_to_clutter_db": 0.0,
-                    "upper_cell": {"range_bin": 0, "doppler_bin": 0, "beat_hz": 0.0,
-                                   "doppler_hz": 0.0, "power_db": 0.0},
-                    "lower_cell": null, "quality": {"verdict": "good", "notes": []},
-                    "array_response": {"re": [1.0, h1[0]], "im": [0.0, h1[1]],
-                                       "sigma": sigma, "spacing_wavelengths": 0.5}
-                }))
-                .unwrap(),
-            );
+            let mut json = tag_found_json([4.0, 0.0]);
+            json["array_response"] = serde_json::json!({
+                "re": [1.0, h1[0]], "im": [0.0, h1[1]], "sigma": sigma, "spacing_wavelengths": 0.5
+            });
+            d.detail = DetectionDetail::Radar(serde_json::from_value(json).unwrap());
             d
         };
         let mut d = vec![

@@ -771,17 +771,6 @@ mod tests {
         [r * a.cos(), r * a.sin()]
     }
 
-    fn found(xy: [f64; 2]) -> TagOutcome {
-        serde_json::from_value(serde_json::json!({
-            "status": "found", "range_m": xy[0].hypot(xy[1]), "azimuth_rad": xy[1].atan2(xy[0]),
-            "x_m": xy[0], "y_m": xy[1], "doppler_hz": 0.0, "modulation_hz": 5e5,
-            "upper_hz": 0.0, "lower_hz": null, "snr_db": 30.0, "peak_to_clutter_db": 0.0,
-            "upper_cell": {"range_bin": 0, "doppler_bin": 0, "beat_hz": 0.0, "doppler_hz": 0.0, "power_db": 0.0},
-            "lower_cell": null, "quality": {"verdict": "good", "notes": []}
-        }))
-        .unwrap()
-    }
-
     fn board(xy: [f64; 2]) -> LidarDetection {
         crate::session::pairing::tests::board_at(xy[0], xy[1], 1)
     }
@@ -847,7 +836,7 @@ mod tests {
                     .map(|t| {
                         if tags.contains(&t) {
                             let q = self.noisy(place(p, t), 0.003);
-                            found(q)
+                            crate::session::pairing::tests::tag_found(q)
                         } else {
                             TagOutcome::NotFound(
                                 crate::radar::tag::NotFound::NothingAboveThreshold {
