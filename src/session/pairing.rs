@@ -1011,6 +1011,20 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_stop_whose_lidar_scans_were_lost_keeps_every_radar_frame_from_its_first() {
+        // The tag set down at 3 m before the radar started (20 Hz, 0–2 s); every LiDAR scan
+        // of those 2 s lost in the queue.
+        let mut d: Vec<DetectionRecord> = (0..=40)
+            .map(|k| det(k, Sensor::Radar, k as f64 * 0.05, Some([3.0, 0.5])))
+            .collect();
+        d.extend((0..=20).map(|k| lose(det(100 + k, Sensor::Lidar, k as f64 * 0.1, None), None)));
+        let c = correspondences(&d, &[], &PairingConfig::default(), 1);
+        assert_eq!(c.len(), 1, "{c:#?}");
+        assert!(c[0].lidar.is_none());
+        assert_eq!(c[0].radar.as_ref().map(|r| r.found), Some(41));
+    }
+
+    #[test]
     fn a_stop_lost_on_both_sensors_is_a_possible_stop() {
         let places = grid();
         let d: Vec<DetectionRecord> = walk(&places, 3.0, 2.0, 12)
