@@ -1025,6 +1025,26 @@ pub(crate) mod tests {
     }
 
     #[test]
+    fn a_lidar_whose_one_scan_in_a_stop_was_lost_at_its_edge_leaves_a_position_without_it() {
+        // Radar and LiDAR triggered by one clock (20 Hz and 10 Hz, timestamps k·period as
+        // each client computes them); the tag held at 3 m while the radar ran, 0–2 s. The
+        // LiDAR's scans around the stop lost in the queue, and it published nothing else:
+        // either its last scan came at the radar's first frame (then its driver died), or its
+        // first at the radar's last (it came up late). Either way that one scan lies in the
+        // stop, so the stop is a position that lost its LiDAR.
+        let radar = || (0..=40).map(|k| det(k, Sensor::Radar, k as f64 * 0.05, Some([3.0, 0.5])));
+        for (what, scans) in [("died", -10..=0), ("came up late", 20..=30)] {
+            let mut d: Vec<DetectionRecord> = radar().collect();
+            d.extend(scans.map(|k| lose(det(100 + k, Sensor::Lidar, k as f64 * 0.1, None), None)));
+            let (c, losses) = pair(&d, &[], &PairingConfig::default(), 1);
+            assert_eq!(c.len(), 1, "LiDAR {what}: {c:#?}");
+            assert!(c[0].lidar.is_none() && c[0].radar.is_some(), "LiDAR {what}");
+            assert_eq!(c[0].lost, LostCounts { radar: 0, lidar: 1 }, "LiDAR {what}");
+            assert_eq!(losses.outside_positions.lidar, 10, "LiDAR {what}");
+        }
+    }
+
+    #[test]
     fn a_stop_lost_on_both_sensors_is_a_possible_stop() {
         let places = grid();
         let d: Vec<DetectionRecord> = walk(&places, 3.0, 2.0, 12)
