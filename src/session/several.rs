@@ -54,8 +54,9 @@ pub(crate) fn pair(
         .flat_map(Placed::pairs)
         .chain(auto.pairs())
         .collect();
+    // Too few matched tags for the extrinsic is said too: it tells the station what to add.
     let unresolved = placed.iter().any(Placed::unresolved) || auto.unresolved();
-    if unresolved && matched.len() >= 2 {
+    if unresolved {
         match kabsch::kabsch(&matched) {
             Ok(e) => {
                 for p in &mut placed {
@@ -64,9 +65,11 @@ pub(crate) fn pair(
                 auto.by_extrinsic(&e, cfg.association_gate_m);
             }
             Err(e) => {
+                let why = format!("no extrinsic from the matched positions: {e}");
                 for p in &mut placed {
-                    p.note(&format!("no extrinsic from the matched positions: {e}"));
+                    p.note(&why);
                 }
+                auto.note(&why);
             }
         }
     }
@@ -564,6 +567,16 @@ impl<'d> Automatic<'d> {
         self.segments.iter().any(|s| s.board.is_none())
     }
 
+    /// Adds `what` to the reason of each segment the distances could not match (not to one
+    /// that no board stood still with: the extrinsic would not have helped it).
+    fn note(&mut self, what: &str) {
+        for s in &mut self.segments {
+            if s.board.is_none() && s.problem.is_some() {
+                append_problem(&mut s.problem, what);
+            }
+        }
+    }
+
     /// The segments' centres with their tracks', as the extrinsic's pairs.
     fn pairs(&self) -> Vec<Pair> {
         self.segments
@@ -942,6 +955,13 @@ mod tests {
                 why.contains("assignments keep the tags' distances"),
                 "{why}"
             );
+            // Nothing matched yet to solve an extrinsic from: the station learns what it lacks.
+            assert!(
+                why.ends_with(
+                    "; no extrinsic from the matched positions: 0 correspondence(s): at least 3 are needed"
+                ),
+                "{why}"
+            );
         }
         // Two placements of three tags give the extrinsic; the two-tag one follows from it.
         w.placement(1, &[0, 1, 2], Some(1), 2.0, None);
@@ -1104,6 +1124,71 @@ mod tests {
             // 8 mm LiDAR, 3 mm radar noise over 30 uploads: a medians' error of a few mm.
             assert!(m.worst_m < 0.02, "{x:#?}");
         }
+        check_boards(&c);
+    }
+
+    /// A walk whose first stop held two tags (either assignment keeps their one distance):
+    /// alone, nothing matched gives an extrinsic, and its reason says so; a three-tag stop
+    /// after it matches 3 tags, whose extrinsic resolves the two.
+    #[test]
+    fn a_walk_s_lone_two_tag_stop_says_it_lacks_an_extrinsic() {
+        let mut w = Walk::new(12);
+        w.placement(0, &[0, 2], None, 3.0, None);
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        assert_eq!(c.len(), 2, "{c:#?}");
+        for x in &c {
+            assert!(x.lidar.is_none(), "{x:#?}");
+            let why = x.unmatched.as_deref().unwrap();
+            assert!(
+                why.contains("assignments keep the tags' distances")
+                    && why.ends_with(
+                        "; no extrinsic from the matched positions: 0 correspondence(s): at least 3 are needed"
+                    ),
+                "{why}"
+            );
+        }
+        w.carry(2.0);
+        w.placement(1, &[0, 1, 2], None, 3.0, None);
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        assert_eq!(c.len(), 5, "{c:#?}");
+        for x in c.iter().filter(|x| x.position == 0) {
+            assert_eq!(x.matched.as_ref().map(|m| m.by), Some(MatchedBy::Extrinsic));
+            assert!(x.unmatched.is_none(), "{x:#?}");
+        }
+        check_boards(&c);
+    }
+
+    /// A station places three positions, then the operator walks the tags without numbering
+    /// them: the walk's stops take the positions after the placed ones, so no position holds
+    /// a tag twice.
+    #[test]
+    fn a_walk_after_explicit_positions_is_numbered_after_them() {
+        let mut w = Walk::new(13);
+        for p in 0..3 {
+            w.placement(p, &[0, 1, 2], Some(p as i64), 2.0, None);
+        }
+        w.carry(2.0);
+        for p in 3..5 {
+            w.placement(p, &[0, 1, 2], None, 3.0, None);
+            w.carry(2.0);
+        }
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        let mut keys: Vec<(i64, usize, PairingSource)> =
+            c.iter().map(|x| (x.position, x.tag, x.source)).collect();
+        keys.sort_by_key(|k| (k.0, k.1));
+        let want: Vec<(i64, usize, PairingSource)> = (0..15)
+            .map(|k| {
+                let p = (k / 3) as i64;
+                let source = if p < 3 {
+                    PairingSource::Explicit
+                } else {
+                    PairingSource::Automatic
+                };
+                (p, k % 3, source)
+            })
+            .collect();
+        assert_eq!(keys, want, "{c:#?}");
+        assert!(c.iter().all(|x| x.lidar.is_some() && x.unmatched.is_none()));
         check_boards(&c);
     }
 
