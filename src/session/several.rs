@@ -1268,11 +1268,14 @@ mod tests {
             )
         };
         type Found = Vec<(Correspondence, [f64; 2])>;
-        let cases: [(Found, Vec<i64>); 4] = [
+        let cases: [(Found, Vec<i64>); 5] = [
             // Tags 0 and 1 still together: one placement.
             (vec![at(0, [0.0, 3.0]), at(1, [0.2, 3.1])], vec![4, 4]),
             // Tag 1 alone after tag 0 left: two placements.
             (vec![at(0, [0.0, 3.0]), at(1, [5.0, 8.0])], vec![4, 5]),
+            // Tag 1 set down in the frame tag 0 was lifted: never still together for any
+            // time, two placements.
+            (vec![at(0, [0.0, 3.0]), at(1, [3.0, 6.0])], vec![4, 5]),
             // Tag 0 twice, overlapping (a stop cut in two): two placements.
             (vec![at(0, [0.0, 3.0]), at(0, [2.0, 5.0])], vec![4, 5]),
             // Three tags, the third overlapping the placement's growing end only.
