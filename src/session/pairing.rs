@@ -1067,6 +1067,37 @@ pub(crate) mod tests {
         assert!(losses.outside_positions.radar >= 55 && losses.outside_positions.lidar >= 28);
     }
 
+    /// A Wi-Fi dropout while the tag is carried from the fifth stop to the sixth: the radar's
+    /// frames lost over 23.2–23.9 s, the LiDAR's scans over 23.6–24.8 s. Both sensors were
+    /// blind together for 0.3 s, under a dwell: no stop can have hidden there.
+    #[test]
+    fn a_dropout_shared_for_less_than_a_dwell_is_no_possible_stop() {
+        let places = grid();
+        let d: Vec<DetectionRecord> = walk(&places, 3.0, 2.0, 14)
+            .into_iter()
+            .map(|d| {
+                let t = d.timestamp_s.unwrap();
+                let lost = match d.sensor {
+                    Sensor::Radar => (23.2..23.9).contains(&t),
+                    Sensor::Lidar => (23.6..24.8).contains(&t),
+                };
+                if lost { lose(d, None) } else { d }
+            })
+            .collect();
+        let (c, losses) = pair(&d, &[], &PairingConfig::default(), 1);
+        assert_eq!(c.len(), 9, "{c:#?}");
+        // 14 radar frames and 12 LiDAR scans, each run longer than pairing.min_frames.
+        assert_eq!(
+            (
+                losses.outside_positions.radar,
+                losses.outside_positions.lidar
+            ),
+            (14, 12)
+        );
+        assert!(losses.possible_stops.is_empty(), "{losses:?}");
+        assert_eq!(losses.positions_lost(), 0);
+    }
+
     #[test]
     fn a_few_frames_lost_in_transit_or_at_a_stop_cost_no_position() {
         let places = grid();
