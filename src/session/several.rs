@@ -1088,6 +1088,23 @@ mod tests {
         }
     }
 
+    /// Someone stood in front of tag 1's board for the first half of a placed position's 20
+    /// scans: seen in half of them it is a board that stood there, not a flicker, and pairs.
+    #[test]
+    fn a_board_hidden_for_half_a_position_still_pairs_with_its_tag() {
+        let mut w = Walk::new(14);
+        w.placement(0, &[0, 1, 2], Some(0), 2.0, None);
+        hide_board(&mut w.out, E.apply(place(0, 1)), 0..10);
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        assert_eq!(c.len(), 3, "{c:#?}");
+        for x in &c {
+            assert_eq!(x.matched.as_ref().map(|m| m.by), Some(MatchedBy::Distances));
+            let want = if x.tag == 1 { 10 } else { 20 };
+            assert_eq!(x.lidar.as_ref().map(|l| l.found), Some(want), "{x:#?}");
+        }
+        check_boards(&c);
+    }
+
     #[test]
     fn a_board_missed_by_a_few_scans_keeps_its_track() {
         let mut w = Walk::new(6);
