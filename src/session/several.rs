@@ -1105,6 +1105,36 @@ mod tests {
         check_boards(&c);
     }
 
+    /// The tags switched off at a placed position (flat batteries): the radar found none of
+    /// them, the LiDAR saw the boards. The position is still listed, with what the LiDAR saw.
+    #[test]
+    fn a_position_whose_tags_were_off_shows_the_lidar_s_board() {
+        let mut w = Walk::new(15);
+        w.placement(0, &[0, 1, 2], Some(0), 2.0, None);
+        for r in w.out.iter_mut().filter(|r| r.sensor == Sensor::Radar) {
+            r.detail = DetectionDetail::RadarTags(RadarTags {
+                tags: (0..3)
+                    .map(|_| {
+                        TagOutcome::NotFound(crate::radar::tag::NotFound::NothingAboveThreshold {
+                            peak_db: 3.0,
+                            threshold_db: 12.0,
+                        })
+                    })
+                    .collect(),
+            });
+        }
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        assert_eq!(c.len(), 1, "{c:#?}");
+        let x = &c[0];
+        assert!(x.radar.is_none() && x.unmatched.is_none(), "{x:#?}");
+        let l = x.lidar.as_ref().unwrap_or_else(|| panic!("{x:#?}"));
+        assert_eq!(l.found, 20);
+        assert!(
+            (0..3).any(|t| dist([l.x_m, l.y_m], E.apply(place(0, t))) < 0.02),
+            "{l:#?}"
+        );
+    }
+
     #[test]
     fn a_board_missed_by_a_few_scans_keeps_its_track() {
         let mut w = Walk::new(6);
