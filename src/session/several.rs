@@ -1135,6 +1135,52 @@ mod tests {
         );
     }
 
+    /// The vote weighs how long a segment and a track matched, not how many spans the other
+    /// stops' boundaries cut that time into: tag 1's board hidden 104–105 s of an 8 s stop
+    /// leaves tracks of 4 s before and 3 s after, and tag 2's radar segment cut at 106.5 s
+    /// (a few frames of multipath) cuts the later one in two. Tag 1 takes the earlier track.
+    #[test]
+    fn a_segment_takes_the_track_it_matched_longest_however_the_spans_are_cut() {
+        let seg = |t0: f64, t1: f64, at: [f64; 2]| Segment {
+            t_start_s: t0,
+            t_end_s: t1,
+            centre_m: at,
+            members: 0,
+        };
+        let tag = |tag: usize, seg: Segment| RadarSegment {
+            tag,
+            seg,
+            board: None,
+            problem: None,
+        };
+        let r: Vec<[f64; 2]> = (0..3).map(|t| place(0, t)).collect();
+        let l: Vec<[f64; 2]> = r.iter().map(|&p| E.apply(p)).collect();
+        let mut a = Automatic {
+            radar: Vec::new(),
+            lidar: Vec::new(),
+            segments: vec![
+                tag(0, seg(100.0, 108.0, r[0])),
+                tag(1, seg(100.0, 108.0, r[1])),
+                tag(2, seg(100.0, 106.5, r[2])),
+                tag(2, seg(106.5, 108.0, r[2])),
+            ],
+            tracks: vec![
+                seg(100.0, 108.0, l[0]),
+                seg(100.0, 104.0, l[1]),
+                seg(105.0, 108.0, l[1]),
+                seg(100.0, 108.0, l[2]),
+            ],
+            cfg: cfg(),
+        };
+        a.by_distances();
+        let boards: Vec<Option<usize>> = a
+            .segments
+            .iter()
+            .map(|s| s.board.as_ref().map(|b| b.0))
+            .collect();
+        assert_eq!(boards, [Some(0), Some(1), Some(3), Some(3)]);
+    }
+
     #[test]
     fn a_board_missed_by_a_few_scans_keeps_its_track() {
         let mut w = Walk::new(6);
