@@ -1181,6 +1181,30 @@ mod tests {
         assert_eq!(boards, [Some(0), Some(1), Some(3), Some(3)]);
     }
 
+    /// A session whose scans are each detected alone (`lidar_merge_window_s` 0): no merge
+    /// rejoins broken tracks, so the tracks themselves must follow each board scan to scan,
+    /// bridge a scan that missed it (fewer than `break_frames`), and end at two.
+    #[test]
+    fn without_a_merge_window_tracks_follow_each_board_and_bridge_one_missed_scan() {
+        let cfg = PairingConfig {
+            lidar_merge_window_s: 0.0,
+            ..cfg()
+        };
+        for (missed, want) in [(10..11, vec![29]), (10..12, vec![10, 18])] {
+            let mut w = Walk::new(16);
+            w.placement(0, &[0, 1, 2], None, 3.0, None);
+            let hidden = E.apply(place(0, 1));
+            hide_board(&mut w.out, hidden, missed.clone());
+            let tracks = board_tracks(&lidar_stream(&w.out), &cfg);
+            let (at_hidden, rest): (Vec<&Segment>, Vec<&Segment>) =
+                tracks.iter().partition(|t| dist(t.centre_m, hidden) < 0.02);
+            let members: Vec<usize> = at_hidden.iter().map(|t| t.members).collect();
+            assert_eq!(members, want, "scans {missed:?} missed: {tracks:#?}");
+            assert_eq!(rest.len(), 2, "{tracks:#?}");
+            assert!(rest.iter().all(|t| t.members == 30), "{tracks:#?}");
+        }
+    }
+
     #[test]
     fn a_board_missed_by_a_few_scans_keeps_its_track() {
         let mut w = Walk::new(6);
