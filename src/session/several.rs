@@ -1309,6 +1309,28 @@ mod tests {
         check_boards(&c);
     }
 
+    /// A walk's two-tag stop, then three-tag stops; while the third stood, someone stood
+    /// on tag 0's first mark and the LiDAR took them for a board in one scan in five. That
+    /// track lies where tag 0 maps but at another time: the extrinsic still finds tag 0 one
+    /// board, its own.
+    #[test]
+    fn the_extrinsic_takes_only_boards_still_at_the_same_time() {
+        let mut w = Walk::new(17);
+        w.placement(0, &[0, 2], None, 3.0, None);
+        w.carry(2.0);
+        w.placement(1, &[0, 1, 2], None, 3.0, None);
+        w.carry(2.0);
+        w.placement(2, &[0, 1, 2], None, 3.0, Some(E.apply(place(0, 0))));
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        let first: Vec<&Correspondence> = c.iter().filter(|x| x.position == 0).collect();
+        assert_eq!(first.len(), 2, "{c:#?}");
+        for x in first {
+            let m = x.matched.as_ref().unwrap_or_else(|| panic!("{x:#?}"));
+            assert_eq!(m.by, MatchedBy::Extrinsic);
+        }
+        check_boards(&c);
+    }
+
     /// The LiDAR saw scans but no board at the only stop: nothing to associate with, which is
     /// what the reason says (not the association's complaint about 3 tags and 0 boards).
     #[test]
