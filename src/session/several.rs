@@ -1205,6 +1205,25 @@ mod tests {
         }
     }
 
+    /// Tag 1's board missed by one scan of a walk's stop (someone's arm in front of it): the
+    /// stop's LiDAR side counts that scan among its frames but finds nothing in it, rather
+    /// than the nearest other board.
+    #[test]
+    fn a_scan_that_missed_a_board_counts_as_a_frame_without_it() {
+        let mut w = Walk::new(18);
+        w.placement(0, &[0, 1, 2], None, 3.0, None);
+        hide_board(&mut w.out, E.apply(place(0, 1)), 10..11);
+        let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
+        assert_eq!(c.len(), 3, "{c:#?}");
+        for x in &c {
+            let (r, l) = (x.radar.as_ref().unwrap(), x.lidar.as_ref().unwrap());
+            let hidden = usize::from(x.tag == 1);
+            assert!(r.frames >= 25 && l.frames >= 25, "{x:#?}");
+            assert_eq!((r.found, l.found + hidden), (r.frames, l.frames), "{x:#?}");
+        }
+        check_boards(&c);
+    }
+
     #[test]
     fn a_board_missed_by_a_few_scans_keeps_its_track() {
         let mut w = Walk::new(6);
