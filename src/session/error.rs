@@ -123,4 +123,12 @@ mod tests {
             assert_eq!(serde_json::to_value(c).unwrap(), c.as_str());
         }
     }
+
+    /// Metrics' `code` label and the replay's lines print a code: as the wire names it.
+    #[test]
+    fn every_code_prints_as_its_wire_name() {
+        for c in ErrorCode::ALL {
+            assert_eq!(c.to_string(), c.as_str());
+        }
+    }
 }

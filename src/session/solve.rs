@@ -119,3 +119,78 @@ impl SolveOverrides {
         Ok((s, t))
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use serde_json::json;
+
+    #[test]
+    fn overrides_that_are_no_object_are_refused_naming_what_they_are() {
+        for (v, kind) in [
+            (json!([0.2]), "an array"),
+            (json!("ransac"), "a string"),
+            (json!(3), "a number"),
+            (json!(true), "a boolean"),
+        ] {
+            assert_eq!(
+                SolveOverrides::from_json(v),
+                Err(format!(
+                    "solve overrides must be a JSON object of option names, not {kind}"
+                ))
+            );
+        }
+        assert_eq!(
+            SolveOverrides::from_json(serde_json::Value::Null),
+            Ok(SolveOverrides::default())
+        );
+    }
+
+    #[test]
+    fn a_wrong_option_is_named_by_its_path() {
+        let e = SolveOverrides::from_json(json!({"tolerances": {"max_rmse_m": "a"}})).unwrap_err();
+        assert!(
+            e.starts_with("tolerances.max_rmse_m: invalid type: string \"a\", expected f64"),
+            "{e}"
+        );
+        // A misspelt option is named, with the ones there are.
+        let e = SolveOverrides::from_json(json!({"sede": 7})).unwrap_err();
+        assert!(
+            e.starts_with("sede: unknown field `sede`, expected one of `method`"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn overrides_replace_only_what_they_name_and_are_checked() {
+        let (s0, t0) = (SolveOptions::default(), Tolerances::default());
+        let o = SolveOverrides::from_json(json!({
+            "inlier_threshold_m": 0.05,
+            "seed": 7,
+            "tolerances": {"min_inliers": 4}
+        }))
+        .unwrap();
+        let (s, t) = o.apply(&s0, &t0).unwrap();
+        assert_eq!(
+            s,
+            SolveOptions {
+                inlier_threshold_m: 0.05,
+                seed: 7,
+                ..s0.clone()
+            }
+        );
+        assert_eq!(
+            t,
+            Tolerances {
+                min_inliers: 4,
+                ..t0.clone()
+            }
+        );
+        let bad = SolveOverrides {
+            inlier_threshold_m: Some(-1.0),
+            ..SolveOverrides::default()
+        };
+        let e = bad.apply(&s0, &t0).unwrap_err();
+        assert!(e.contains("inlier_threshold_m"), "{e}");
+    }
+}
