@@ -860,6 +860,16 @@ pub(crate) mod tests {
         d
     }
 
+    /// The uploads with those that `lost` picks lost in the queue.
+    fn lost_where(
+        d: Vec<DetectionRecord>,
+        lost: impl Fn(&DetectionRecord) -> bool,
+    ) -> Vec<DetectionRecord> {
+        d.into_iter()
+            .map(|d| if lost(&d) { lose(d, None) } else { d })
+            .collect()
+    }
+
     #[test]
     fn a_stop_whose_scans_were_all_lost_is_a_position_without_its_lidar() {
         let places = grid();
@@ -965,17 +975,9 @@ pub(crate) mod tests {
         // The tag held at 2 m from 0 to 3 s, carried to 4 m with a 0.5 s pause half-way
         // (at 3 m, 3.0–3.5 s), then held at 4 m from 4.5 s: the LiDAR's scans of the pause lost.
         let (a, m, b) = ([2.0, 0.0], [3.0, 0.0], [4.0, 0.0]);
-        let d: Vec<DetectionRecord> = walk(&[a, a, m, b, b], 0.5, 1.0, 17)
-            .into_iter()
-            .map(|d| {
-                let t = d.timestamp_s.unwrap();
-                if d.sensor == Sensor::Lidar && (2.95..3.55).contains(&t) {
-                    lose(d, None)
-                } else {
-                    d
-                }
-            })
-            .collect();
+        let d = lost_where(walk(&[a, a, m, b, b], 0.5, 1.0, 17), |d| {
+            d.sensor == Sensor::Lidar && (2.95..3.55).contains(&d.timestamp_s.unwrap())
+        });
         let paused = d
             .iter()
             .filter(|d| {
@@ -1047,16 +1049,9 @@ pub(crate) mod tests {
     #[test]
     fn a_stop_lost_on_both_sensors_is_a_possible_stop() {
         let places = grid();
-        let d: Vec<DetectionRecord> = walk(&places, 3.0, 2.0, 12)
-            .into_iter()
-            .map(|d| {
-                if (20.0..=23.01).contains(&d.timestamp_s.unwrap()) {
-                    lose(d, None)
-                } else {
-                    d
-                }
-            })
-            .collect();
+        let d = lost_where(walk(&places, 3.0, 2.0, 12), |d| {
+            (20.0..=23.01).contains(&d.timestamp_s.unwrap())
+        });
         let (c, losses) = pair(&d, &[], &PairingConfig::default(), 1);
         assert_eq!(c.len(), 8, "the fifth stop vanished: {c:#?}");
         assert!(losses.positions.is_empty());
@@ -1073,17 +1068,13 @@ pub(crate) mod tests {
     #[test]
     fn a_dropout_shared_for_less_than_a_dwell_is_no_possible_stop() {
         let places = grid();
-        let d: Vec<DetectionRecord> = walk(&places, 3.0, 2.0, 14)
-            .into_iter()
-            .map(|d| {
-                let t = d.timestamp_s.unwrap();
-                let lost = match d.sensor {
-                    Sensor::Radar => (23.2..23.9).contains(&t),
-                    Sensor::Lidar => (23.6..24.8).contains(&t),
-                };
-                if lost { lose(d, None) } else { d }
-            })
-            .collect();
+        let d = lost_where(walk(&places, 3.0, 2.0, 14), |d| {
+            let t = d.timestamp_s.unwrap();
+            match d.sensor {
+                Sensor::Radar => (23.2..23.9).contains(&t),
+                Sensor::Lidar => (23.6..24.8).contains(&t),
+            }
+        });
         let (c, losses) = pair(&d, &[], &PairingConfig::default(), 1);
         assert_eq!(c.len(), 9, "{c:#?}");
         // 14 radar frames and 12 LiDAR scans, each run longer than pairing.min_frames.
@@ -1102,10 +1093,7 @@ pub(crate) mod tests {
     fn a_few_frames_lost_in_transit_or_at_a_stop_cost_no_position() {
         let places = grid();
         // Every tenth sample lost, wherever it fell.
-        let d: Vec<DetectionRecord> = walk(&places, 3.0, 2.0, 13)
-            .into_iter()
-            .map(|d| if d.id % 10 == 0 { lose(d, None) } else { d })
-            .collect();
+        let d = lost_where(walk(&places, 3.0, 2.0, 13), |d| d.id % 10 == 0);
         let (c, losses) = pair(&d, &[], &PairingConfig::default(), 1);
         assert_eq!(c.len(), 9);
         assert!(c.iter().all(|c| c.usable().is_some()));

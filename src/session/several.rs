@@ -784,6 +784,14 @@ mod tests {
         [r * a.cos(), r * a.sin()]
     }
 
+    /// A frame's outcome for a tag that was not there: nothing rose above the threshold.
+    fn tag_not_found() -> TagOutcome {
+        TagOutcome::NotFound(crate::radar::tag::NotFound::NothingAboveThreshold {
+            peak_db: 3.0,
+            threshold_db: 12.0,
+        })
+    }
+
     fn board(xy: [f64; 2]) -> LidarDetection {
         crate::session::pairing::tests::board_at(xy[0], xy[1], 1)
     }
@@ -851,12 +859,7 @@ mod tests {
                             let q = self.noisy(place(p, t), 0.003);
                             crate::session::pairing::tests::tag_found(q)
                         } else {
-                            TagOutcome::NotFound(
-                                crate::radar::tag::NotFound::NothingAboveThreshold {
-                                    peak_db: 3.0,
-                                    threshold_db: 12.0,
-                                },
-                            )
+                            tag_not_found()
                         }
                     })
                     .collect();
@@ -1113,14 +1116,7 @@ mod tests {
         w.placement(0, &[0, 1, 2], Some(0), 2.0, None);
         for r in w.out.iter_mut().filter(|r| r.sensor == Sensor::Radar) {
             r.detail = DetectionDetail::RadarTags(RadarTags {
-                tags: (0..3)
-                    .map(|_| {
-                        TagOutcome::NotFound(crate::radar::tag::NotFound::NothingAboveThreshold {
-                            peak_db: 3.0,
-                            threshold_db: 12.0,
-                        })
-                    })
-                    .collect(),
+                tags: (0..3).map(|_| tag_not_found()).collect(),
             });
         }
         let (c, _) = pair_all(&w.out, &[], &cfg(), 3);
