@@ -23,15 +23,24 @@ struct Entry {
     refused: Option<Instant>,
 }
 
+/// The monotonic clock leases are judged by: the process's own, or in tests one wound by hand,
+/// so that a lease's edges are checked at their instant without waiting for them.
+pub type Clock = Arc<dyn Fn() -> Instant + Send + Sync>;
+
 pub struct Leases {
     store: Arc<dyn Store>,
     owner: String,
     ttl: Duration,
+    clock: Clock,
     stations: Mutex<HashMap<String, Entry>>,
 }
 
 impl Leases {
     pub fn new(store: Arc<dyn Store>, ttl: Duration) -> Leases {
+        Leases::with_clock(store, ttl, Arc::new(Instant::now))
+    }
+
+    pub fn with_clock(store: Arc<dyn Store>, ttl: Duration, clock: Clock) -> Leases {
         let host = std::env::var("HOSTNAME").unwrap_or_else(|_| "caltag".into());
         let owner = format!(
             "{host}/{}/{}",
@@ -42,6 +51,7 @@ impl Leases {
             store,
             owner,
             ttl,
+            clock,
             stations: Mutex::new(HashMap::new()),
         }
     }
@@ -67,13 +77,17 @@ impl Leases {
         }
     }
 
+    fn now(&self) -> Instant {
+        (self.clock)()
+    }
+
     fn entries(&self) -> std::sync::MutexGuard<'_, HashMap<String, Entry>> {
         self.stations.lock().unwrap_or_else(|p| p.into_inner())
     }
 
     /// Whether this replica holds `station` now; counts as use, which keeps the lease renewed.
     pub fn held(&self, station: &str) -> bool {
-        let now = Instant::now();
+        let now = self.now();
         let mut entries = self.entries();
         let e = entries.entry(station.to_string()).or_default();
         e.last_used = Some(now);
@@ -91,7 +105,7 @@ impl Leases {
     /// per `retry_spacing`, so a busy station does not hammer the store while another replica
     /// owns it).
     pub fn should_try(&self, station: &str) -> bool {
-        let now = Instant::now();
+        let now = self.now();
         let mut entries = self.entries();
         let e = entries.entry(station.to_string()).or_default();
         if e.last_attempt
@@ -106,7 +120,7 @@ impl Leases {
     /// Takes or renews `station`'s lease; true when this replica holds it.
     pub async fn acquire(&self, station: &str) -> Result<bool, StoreError> {
         // Taken before the round trip: the store's expiry is at least this plus ttl.
-        let start = Instant::now();
+        let start = self.now();
         let got = self
             .store
             .acquire_lease(station, &self.owner, self.ttl.as_secs_f64())
@@ -119,7 +133,7 @@ impl Leases {
             _ => None,
         };
         if matches!(got, Ok(false)) {
-            e.refused = Some(Instant::now());
+            e.refused = Some(self.now());
         }
         got
     }
@@ -131,7 +145,7 @@ impl Leases {
         let mut entries = self.entries();
         let e = entries.entry(station.to_string()).or_default();
         e.valid_until = None;
-        e.refused = Some(Instant::now());
+        e.refused = Some(self.now());
         drop(entries);
         crate::telemetry::zenoh_stations_held(self.held_stations().len());
     }
@@ -139,10 +153,11 @@ impl Leases {
     /// Whether an attempt within the last `d` found `station` held by another replica: the
     /// samples seen since may have been processed there.
     pub fn refused_within(&self, station: &str, d: Duration) -> bool {
+        let now = self.now();
         self.entries()
             .get(station)
             .and_then(|e| e.refused)
-            .is_some_and(|t| t.elapsed() <= d)
+            .is_some_and(|t| now.saturating_duration_since(t) <= d)
     }
 
     /// The stations whose entry passes `pick`, sorted.
@@ -159,7 +174,7 @@ impl Leases {
 
     /// Renews the leases in use within the last `idle`, gives up the others.
     pub async fn renew(&self, idle: Duration) {
-        let now = Instant::now();
+        let now = self.now();
         let used = |e: &Entry| e.last_used.is_some_and(|t| now < t + idle);
         let keep = self.stations_where(|e| e.valid_until.is_some() && used(e));
         let drop = self.stations_where(|e| e.valid_until.is_some() && !used(e));
@@ -194,7 +209,164 @@ impl Leases {
 
     /// Stations this replica holds now.
     pub fn held_stations(&self) -> Vec<String> {
-        let now = Instant::now();
+        let now = self.now();
         self.stations_where(|e| e.valid_until.is_some_and(|t| now < t))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::store::sqlite::SqliteStore;
+
+    /// Long beside the test's own run time, so the store (on the wall clock) never expires a
+    /// lease while the hand clock below is wound through several ttls.
+    const TTL: Duration = Duration::from_secs(12);
+    const MS: Duration = Duration::from_millis(1);
+
+    /// A monotonic clock that moves only when wound.
+    #[derive(Clone)]
+    struct Hand(Arc<Mutex<Instant>>);
+
+    impl Hand {
+        fn new() -> Hand {
+            Hand(Arc::new(Mutex::new(Instant::now())))
+        }
+        fn clock(&self) -> Clock {
+            let h = self.0.clone();
+            Arc::new(move || *h.lock().unwrap())
+        }
+        fn wind(&self, d: Duration) {
+            *self.0.lock().unwrap() += d;
+        }
+    }
+
+    /// Two replicas sharing one store (the fleet's database), both on the hand clock.
+    async fn fleet(name: &str) -> (Hand, Arc<dyn Store>, Leases, Leases) {
+        let dir = std::env::temp_dir().join(format!("caltag-lease-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let store: Arc<dyn Store> = Arc::new(SqliteStore::open_with(&dir, true).await.unwrap());
+        let hand = Hand::new();
+        let a = Leases::with_clock(store.clone(), TTL, hand.clock());
+        let b = Leases::with_clock(store.clone(), TTL, hand.clock());
+        (hand, store, a, b)
+    }
+
+    #[tokio::test]
+    async fn each_replica_fences_its_writes_under_its_own_name() {
+        let (_, _, a, b) = fleet("names").await;
+        assert_ne!(a.owner(), b.owner());
+        assert!(a.owner().contains(&format!("/{}/", std::process::id())));
+        assert_eq!(a.ttl(), TTL);
+        assert_eq!(
+            a.fence("bay-1"),
+            Fence {
+                station: "bay-1".into(),
+                owner: a.owner().into()
+            }
+        );
+    }
+
+    #[tokio::test]
+    async fn a_lease_lapses_here_a_tenth_of_its_ttl_before_the_store_ends_it() {
+        let (hand, _, a, b) = fleet("lapse").await;
+        assert!(!a.held("bay-1"));
+        assert!(a.acquire("bay-1").await.unwrap());
+        assert!(a.held("bay-1"));
+        assert_eq!(a.held_stations(), ["bay-1"]);
+        // The margin covers a clock running 10 % fast and the commit of a write made just
+        // before the lapse.
+        hand.wind(TTL * 9 / 10 - MS);
+        assert!(a.held("bay-1"));
+        hand.wind(MS);
+        assert!(!a.held("bay-1"));
+        assert!(a.held_stations().is_empty());
+        // By the store's clock the lease still runs: nobody else may take it yet.
+        assert!(!b.acquire("bay-1").await.unwrap());
+    }
+
+    #[tokio::test]
+    async fn a_station_held_elsewhere_is_tried_once_a_quarter_ttl() {
+        let (hand, _, a, b) = fleet("spacing").await;
+        assert!(b.acquire("bay-2").await.unwrap());
+        assert!(a.should_try("bay-2"));
+        assert!(!a.acquire("bay-2").await.unwrap());
+        assert!(!a.held("bay-2") && b.held("bay-2"));
+        assert!(a.refused_within("bay-2", Duration::ZERO));
+        assert!(!b.refused_within("bay-2", TTL) && !a.refused_within("bay-9", TTL));
+        assert!(!a.should_try("bay-2"));
+        hand.wind(TTL / 4 - MS);
+        assert!(!a.should_try("bay-2"));
+        hand.wind(MS);
+        // Samples seen within the refusal may have been processed by the holder.
+        assert!(a.refused_within("bay-2", TTL / 4));
+        assert!(!a.refused_within("bay-2", TTL / 4 - MS));
+        assert!(a.should_try("bay-2"));
+        assert!(!a.should_try("bay-2"));
+    }
+
+    #[tokio::test]
+    async fn a_holder_that_misses_one_renewal_keeps_its_lease() {
+        let (hand, _, a, b) = fleet("renew").await;
+        assert!(a.acquire("bay-3").await.unwrap());
+        // Each tick the station's samples are processed here: its lease is in use.
+        assert!(a.held("bay-3"));
+        for tick in 1..=6 {
+            hand.wind(a.renew_every());
+            // The third renewal's round trip is lost (the store was briefly out of reach).
+            if tick != 3 {
+                a.renew(TTL * 10).await;
+            }
+            assert!(a.held("bay-3"), "tick {tick}");
+        }
+        assert!(!b.acquire("bay-3").await.unwrap());
+    }
+
+    #[tokio::test]
+    async fn an_idle_station_is_handed_over_at_the_next_renewal() {
+        let (hand, _, a, b) = fleet("idle").await;
+        let idle = Duration::from_secs(5);
+        assert!(a.acquire("bay-1").await.unwrap());
+        assert!(a.acquire("bay-2").await.unwrap());
+        hand.wind(Duration::from_secs(1));
+        assert!(a.held("bay-1"));
+        hand.wind(Duration::from_secs(2));
+        assert!(a.held("bay-2"));
+        // bay-1 was last used exactly `idle` ago, bay-2 3 s later.
+        hand.wind(Duration::from_secs(3));
+        a.renew(idle).await;
+        assert_eq!(a.held_stations(), ["bay-2"]);
+        assert!(b.acquire("bay-1").await.unwrap());
+        assert!(!b.acquire("bay-2").await.unwrap());
+        // Renewed at 6 s: held past the first acquisition's lapse at 10.8 s.
+        hand.wind(Duration::from_secs(10));
+        assert!(a.held("bay-2"));
+    }
+
+    #[tokio::test]
+    async fn a_fenced_off_station_is_given_up_at_once() {
+        let (_, store, a, b) = fleet("lost").await;
+        assert!(a.acquire("bay-4").await.unwrap());
+        // `a` was paused past its lease: the store let `b` take it, `a`'s clock says held.
+        store.release_lease("bay-4", a.owner()).await.unwrap();
+        assert!(b.acquire("bay-4").await.unwrap());
+        assert!(a.held("bay-4"));
+        a.lost("bay-4");
+        assert!(!a.held("bay-4") && a.held_stations().is_empty());
+        assert!(a.refused_within("bay-4", Duration::ZERO));
+    }
+
+    #[tokio::test]
+    async fn a_clean_shutdown_hands_every_station_over_at_once() {
+        let (_, _, a, b) = fleet("shutdown").await;
+        for s in ["bay-2", "bay-1"] {
+            assert!(a.acquire(s).await.unwrap());
+        }
+        assert_eq!(a.held_stations(), ["bay-1", "bay-2"]);
+        a.release_all().await;
+        assert!(!a.held("bay-1") && a.held_stations().is_empty());
+        for s in ["bay-1", "bay-2"] {
+            assert!(b.acquire(s).await.unwrap(), "{s}");
+        }
     }
 }
