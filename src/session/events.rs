@@ -93,7 +93,72 @@ impl Events {
 
 #[cfg(test)]
 mod tests {
-    use super::EventKind;
+    use super::*;
+    use tokio::sync::broadcast::error::TryRecvError;
+
+    fn detection(session: &str, id: i64) -> SessionEvent {
+        SessionEvent {
+            session_id: session.into(),
+            kind: EventKind::Detection,
+            detection_id: Some(id),
+            sensor: Some(Sensor::Lidar),
+        }
+    }
+
+    #[test]
+    fn a_notice_names_what_changed_and_never_its_session() {
+        assert_eq!(
+            serde_json::to_value(detection("s1", 7)).unwrap(),
+            serde_json::json!({"kind": "detection", "detection_id": 7, "sensor": "lidar"})
+        );
+        let solved = SessionEvent {
+            kind: EventKind::Solution,
+            detection_id: None,
+            sensor: None,
+            ..detection("s1", 7)
+        };
+        assert_eq!(
+            serde_json::to_value(solved).unwrap(),
+            serde_json::json!({"kind": "solution"})
+        );
+    }
+
+    #[test]
+    fn viewers_get_the_notices_sent_after_they_subscribed() {
+        let events = Events::default();
+        assert_eq!(events.watchers(), 0);
+        // Nobody watching: dropped, not an error.
+        events.publish(detection("s1", 1));
+        let (mut one, two) = (events.subscribe(), events.subscribe());
+        assert_eq!(events.watchers(), 2);
+        events.publish(detection("s2", 2));
+        assert_eq!(one.try_recv().unwrap(), detection("s2", 2));
+        assert_eq!(one.try_recv(), Err(TryRecvError::Empty));
+        drop(two);
+        assert_eq!(events.watchers(), 1);
+    }
+
+    #[test]
+    fn a_viewer_behind_by_more_than_the_backlog_is_told_to_reload() {
+        let events = Events::default();
+        let mut slow = events.subscribe();
+        for id in 0..=BACKLOG as i64 {
+            events.publish(detection("s1", id));
+        }
+        assert_eq!(slow.try_recv(), Err(TryRecvError::Lagged(1)));
+        assert_eq!(slow.try_recv().unwrap(), detection("s1", 1));
+    }
+
+    #[tokio::test]
+    async fn streams_learn_the_service_is_stopping_even_if_they_ask_late() {
+        let events = Events::default();
+        let mut early = events.closing();
+        assert!(!*early.borrow());
+        events.close();
+        early.changed().await.unwrap();
+        assert!(*early.borrow());
+        assert!(*events.closing().borrow());
+    }
 
     #[test]
     fn each_event_is_named_as_its_kind_serialises() {

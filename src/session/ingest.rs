@@ -177,4 +177,61 @@ mod tests {
             );
         }
     }
+
+    #[test]
+    fn a_body_admits_as_many_points_as_three_float32_each_fill_it() {
+        // 12 bytes a point: what an uncompressed xyz float32 scan needs at the least.
+        assert_eq!(ScanLimits::for_body_limit(1_200).max_points, 100);
+        assert_eq!(ScanLimits::for_body_limit(1_211).max_points, 100);
+        assert_eq!(
+            ScanLimits::for_body_limit(1_200).max_decompressed_bytes,
+            1_200
+        );
+        // Even a body limit under one point's size admits a point, not none.
+        assert_eq!(ScanLimits::for_body_limit(5).max_points, 1);
+    }
+
+    #[test]
+    fn a_scan_at_the_point_limit_is_decoded_whole() {
+        let xyz: Vec<[f64; 3]> = (0..100).map(|k| [k as f64, -1.0, 0.25]).collect();
+        let intensity: Vec<f64> = (0..100).map(|k| k as f64).collect();
+        let cloud = PointCloud::new(xyz.clone(), Some(intensity.clone())).unwrap();
+        // xyz and intensity: four values a point, so 400 elements for 100 points.
+        let npy = npy::write(&cloud.to_npy());
+        let pcd = pcd::write(&xyz, Some(&intensity), pcd::Encoding::Binary);
+        // An organised scan (two rings of 50), as a spinning LiDAR's driver publishes it.
+        let mut organised = cdr::cloud_message(&xyz, Some(&intensity), 16, false);
+        (organised.height, organised.width, organised.row_step) = (2, 50, 50 * 16);
+        let cdr = cdr::encode_pointcloud2(&organised, true);
+        let exact = ScanLimits {
+            max_points: 100,
+            max_decompressed_bytes: 1 << 20,
+        };
+        let tight = ScanLimits {
+            max_points: 99,
+            ..exact
+        };
+        // The `.npy` reader counts elements, four a point.
+        for (bytes, format, declared, limit) in [
+            (&npy, ScanFormat::Npy, "400", "396"),
+            (&pcd, ScanFormat::Pcd, "100", "99"),
+            (&cdr, ScanFormat::PointCloud2Cdr, "100", "99"),
+        ] {
+            assert_eq!(ScanFormat::sniff(bytes), format);
+            let (got, frame) = decode_scan(bytes, format, exact).unwrap();
+            assert_eq!(got.points.len(), 100, "{format:?}");
+            assert_eq!(got.points[99], [99.0, -1.0, 0.25], "{format:?}");
+            assert_eq!(
+                frame,
+                FrameMeta {
+                    bytes: bytes.len() as u64,
+                    media_type: format.media_type().into(),
+                    dtype: None,
+                    shape: vec![100, 3],
+                }
+            );
+            let e = decode_scan(bytes, format, tight).unwrap_err().to_string();
+            assert!(e.contains(declared) && e.contains(limit), "{format:?}: {e}");
+        }
+    }
 }
