@@ -1079,3 +1079,212 @@ pub fn raw_error(e: NpyError) -> SessionError {
         other => SessionError::unprocessable(ErrorCode::InvalidFrame, other.to_string()),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::formats::npy::NpyData;
+    use crate::store::model::Check;
+
+    /// A session on the paper's radar cut to a 2 × 4 × 8 cube, so a raw frame is 64 samples.
+    fn session() -> Session {
+        let mut radar = RadarConfig::paper();
+        (
+            radar.rx_antennas,
+            radar.chirps_per_frame,
+            radar.samples_per_chirp,
+        ) = (2, 4, 8);
+        Session {
+            id: "s1".into(),
+            station: "bay-1".into(),
+            vehicle: None,
+            config: SessionConfig {
+                radar,
+                lidar: Default::default(),
+                solver: Default::default(),
+                pairing: Default::default(),
+                tolerances: Default::default(),
+                export: Default::default(),
+                walk: None,
+            },
+            created_at_s: 0.0,
+        }
+    }
+
+    fn code_of<T: std::fmt::Debug>(r: Result<T, SessionError>) -> (ErrorCode, String) {
+        let e = r.unwrap_err();
+        (e.code(), e.to_string())
+    }
+
+    #[test]
+    fn names_are_one_key_segment_of_the_id_alphabet() {
+        for ok in ["a", "bay_7-B", &"s".repeat(64)] {
+            assert!(valid_name(ok) && valid_station(ok), "{ok}");
+        }
+        assert!(valid_station(&"s".repeat(128)) && !valid_name(&"s".repeat(65)));
+        assert!(!valid_station(&"s".repeat(129)));
+        // Zenoh's separators and wildcards, a URL's, whitespace, and letters beyond ASCII.
+        for bad in ["", "bay/1", "bay*", "bay$1", "bay 1", "bay?x", "bäy"] {
+            assert!(!valid_name(bad) && !valid_station(bad), "{bad}");
+        }
+    }
+
+    #[test]
+    fn a_capture_time_is_a_finite_number_of_seconds_or_absent() {
+        assert!(check_timestamp(None).is_ok() && check_timestamp(Some(-3.5)).is_ok());
+        for t in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let (code, m) = code_of(check_timestamp(Some(t)));
+            assert_eq!(code, ErrorCode::MalformedRequest);
+            assert!(m.contains("`timestamp`"), "{m}");
+        }
+    }
+
+    #[test]
+    fn a_raw_frame_takes_the_sampling_s_dtype_unless_told_and_names_a_wrong_length() {
+        let mut s = session();
+        let int16: Vec<u8> = (0..64i16).flat_map(|v| (v - 32).to_le_bytes()).collect();
+        let a = raw_cube(&int16, &s, None).unwrap();
+        assert_eq!(a.shape, [2, 4, 8]);
+        assert!(matches!(&a.data, NpyData::I16(v) if v[0] == -32 && v[63] == 31));
+        // The same bytes read as float32 are half the samples a frame needs.
+        let (code, m) = code_of(raw_cube(&int16, &s, Some("float32")));
+        assert_eq!(code, ErrorCode::ShapeMismatch);
+        assert!(m.contains("128 bytes") && m.contains("256"), "{m}");
+        s.config.radar.sampling = Sampling::Complex;
+        let c64: Vec<u8> = (0..128).flat_map(|v| (v as f32).to_le_bytes()).collect();
+        assert!(matches!(
+            raw_cube(&c64, &s, None).unwrap().data,
+            NpyData::C64(_)
+        ));
+        assert!(matches!(
+            raw_cube(&c64, &s, Some("float64")).unwrap().data,
+            NpyData::F64(_)
+        ));
+        // complex128 is a dtype the reader knows but a radar does not send.
+        for dtype in ["uint8", "complex128", "int32"] {
+            let (code, m) = code_of(raw_cube(&c64, &s, Some(dtype)));
+            assert_eq!(code, ErrorCode::UnsupportedDtype);
+            assert!(m.contains(dtype) && m.contains("complex64"), "{m}");
+        }
+        let other = raw_error(NpyError::UnsupportedDtype("bool".into()));
+        assert_eq!(other.code(), ErrorCode::InvalidFrame);
+    }
+
+    #[test]
+    fn every_session_error_answers_one_code() {
+        for (e, code) in [
+            (SessionError::NotFound("s9".into()), ErrorCode::NotFound),
+            (SessionError::Conflict("s1".into()), ErrorCode::Conflict),
+            (SessionError::Unavailable, ErrorCode::Unavailable),
+            (SessionError::Internal("x".into()), ErrorCode::Internal),
+            (
+                SessionError::Store(StoreError::LeaseLost("bay-1".into())),
+                ErrorCode::LeaseLost,
+            ),
+            (
+                SessionError::unprocessable(ErrorCode::InvalidScan, "no points"),
+                ErrorCode::InvalidScan,
+            ),
+        ] {
+            assert_eq!(e.code(), code, "{e}");
+        }
+    }
+
+    /// A solve of four exact pairs under x 1 m, y −0.5 m, yaw 0.1 rad, one check failed.
+    fn solved() -> SolutionView {
+        let truth = calib::Extrinsic {
+            x_m: 1.0,
+            y_m: -0.5,
+            yaw_rad: 0.1,
+        };
+        let pairs: Vec<calib::Pair> = [[3.0, 1.0], [6.0, -2.0], [9.0, 2.5], [5.0, 4.0]]
+            .into_iter()
+            .map(|r| calib::Pair {
+                radar: r,
+                lidar: truth.apply(r),
+            })
+            .collect();
+        let solution = calib::solve(&pairs, &Default::default()).unwrap();
+        let check = |name: &str, pass| Check {
+            name: name.into(),
+            value: Some(0.0),
+            limit: 1.0,
+            pass,
+        };
+        SolutionView {
+            solution,
+            positions: vec![0, 1, 2, 3],
+            tags: vec![0; 4],
+            walk: None,
+            verdict: Verdict {
+                pass: false,
+                checks: vec![check("rmse_m", true), check("sigma_yaw_rad", false)],
+            },
+            tolerances: Default::default(),
+            solution_id: 7,
+            created_at_s: 1.5e9,
+        }
+    }
+
+    #[test]
+    fn an_export_is_in_the_session_s_frames_unless_asked_for_others() {
+        let (mut s, v) = (session(), solved());
+        s.config.export.child_z_m = Some(-0.8);
+        let p = v.pose(&s, (None, None)).unwrap();
+        assert_eq!((p.session.as_str(), p.solution_id), ("s1", 7));
+        assert_eq!((p.parent.as_str(), p.child.as_str()), ("lidar", "radar"));
+        assert!((p.x_m - 1.0).abs() < 1e-9 && (p.y_m + 0.5).abs() < 1e-9);
+        assert!((p.yaw_rad - 0.1).abs() < 1e-9 && p.rmse_m < 1e-9);
+        assert_eq!((p.z_m, p.pass), (Some(-0.8), false));
+        assert_eq!(p.failed, ["sigma_yaw_rad"]);
+        assert!(p.rx_calibration.is_none());
+        let p = v
+            .pose(&s, (Some("base_link"), Some("radar_front")))
+            .unwrap();
+        assert_eq!(
+            (p.parent.as_str(), p.child.as_str()),
+            ("base_link", "radar_front")
+        );
+        let (code, m) = code_of(v.pose(&s, (None, Some("lidar"))));
+        assert_eq!(code, ErrorCode::MalformedRequest);
+        assert!(m.contains("differ"), "{m}");
+        for (frames, name) in [
+            ((Some("a b"), None), "`parent`"),
+            ((None, Some("")), "`child`"),
+        ] {
+            let (code, m) = code_of(v.pose(&s, frames));
+            assert_eq!(code, ErrorCode::MalformedRequest);
+            assert!(m.starts_with(name), "{m}");
+        }
+    }
+
+    #[test]
+    fn a_stored_solution_reads_back_with_the_store_s_id_and_time() {
+        let v = solved();
+        let stored = StoredSolution {
+            solution: &v.solution,
+            positions: &v.positions,
+            tags: &v.tags,
+            walk: None,
+            verdict: &v.verdict,
+            tolerances: &v.tolerances,
+        };
+        let record = SolutionRecord {
+            id: 12,
+            session_id: "s1".into(),
+            created_at_s: 1.7e9,
+            solution: serde_json::to_value(&stored).unwrap(),
+        };
+        let back = SolutionView::from_record(&record).unwrap();
+        assert_eq!((back.solution_id, back.created_at_s), (12, 1.7e9));
+        assert_eq!((back.positions, back.verdict), (v.positions, v.verdict));
+        assert_eq!(back.solution.x_m, v.solution.x_m);
+        let damaged = SolutionRecord {
+            solution: serde_json::json!({"x_m": "one metre"}),
+            ..record
+        };
+        let (code, m) = code_of(SolutionView::from_record(&damaged));
+        assert_eq!(code, ErrorCode::Internal);
+        assert!(m.contains("stored solution 12"), "{m}");
+    }
+}
