@@ -149,14 +149,13 @@ mod tests {
         assert_eq!(slow.try_recv().unwrap(), detection("s1", 1));
     }
 
-    #[tokio::test]
-    async fn streams_learn_the_service_is_stopping_even_if_they_ask_late() {
+    #[test]
+    fn streams_learn_the_service_is_stopping_even_if_they_ask_late() {
         let events = Events::default();
-        let mut early = events.closing();
+        let early = events.closing();
         assert!(!*early.borrow());
         events.close();
-        early.changed().await.unwrap();
-        assert!(*early.borrow());
+        assert!(early.has_changed().unwrap() && *early.borrow());
         assert!(*events.closing().borrow());
     }
 

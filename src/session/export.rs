@@ -443,4 +443,48 @@ mod tests {
         c.child_frame = "lidar".into();
         assert!(c.validate().is_err());
     }
+
+    #[test]
+    fn each_form_is_served_as_the_type_its_readers_take() {
+        let want = [
+            (Format::Json, "application/json"),
+            (Format::Yaml, "application/yaml"),
+            (Format::Urdf, "application/xml"),
+            (Format::Tf, "text/plain; charset=utf-8"),
+            (Format::TfParams, "application/yaml"),
+            (Format::Autoware, "application/yaml"),
+        ];
+        for (f, media_type) in want {
+            assert_eq!(f.media_type(), media_type, "{f:?}");
+            assert_eq!(Format::parse(f.name()), Ok(f));
+        }
+    }
+
+    #[test]
+    fn an_array_self_calibration_exports_as_a_radar_config_takes_it() {
+        use crate::radar::config::RxCalibration;
+        let rx = |gain, phase_rad| RxCalibration { gain, phase_rad };
+        let p = Pose {
+            rx_calibration: Some(RxCalibrationExport {
+                receivers: vec![rx(1.0, 0.0), rx(0.875, -0.25), rx(1.125, 0.5)],
+                sigma: vec![rx(0.0, 0.0), rx(0.01, 0.02), rx(0.015, 0.03)],
+                model: "nonlinear",
+            }),
+            ..pose()
+        };
+        let text = render(Format::Yaml, &p);
+        assert!(text.contains("(nonlinear fit)"), "{text}");
+        #[derive(serde::Deserialize)]
+        struct Export {
+            session: String,
+            rx_calibration: Vec<RxCalibration>,
+            rx_calibration_sigma: Vec<RxCalibration>,
+        }
+        let back: Export = yaml_serde::from_str(&text).unwrap();
+        let want = p.rx_calibration.as_ref().unwrap();
+        assert_eq!(back.session, "s1");
+        assert_eq!(back.rx_calibration, want.receivers);
+        assert_eq!(back.rx_calibration_sigma, want.sigma);
+        assert!(!render(Format::Yaml, &pose()).contains("rx_calibration"));
+    }
 }

@@ -311,6 +311,8 @@ mod tests {
         assert!(a.acquire("bay-3").await.unwrap());
         // Each tick the station's samples are processed here: its lease is in use.
         assert!(a.held("bay-3"));
+        // Two renewal periods fit in the lease's local validity (0.9 ttl).
+        assert!(a.renew_every() > Duration::ZERO && a.renew_every() * 2 < TTL * 9 / 10);
         for tick in 1..=6 {
             hand.wind(a.renew_every());
             // The third renewal's round trip is lost (the store was briefly out of reach).
