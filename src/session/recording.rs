@@ -790,4 +790,111 @@ mod tests {
         assert!(err(files(&dir)).contains("metadata.yaml: not rosbag2 metadata"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
+
+    fn listing(topics: &[(&str, &str, usize)]) -> BTreeMap<String, (String, usize)> {
+        topics
+            .iter()
+            .map(|&(t, ty, n)| (t.to_string(), (ty.to_string(), n)))
+            .collect()
+    }
+
+    #[test]
+    fn the_topics_are_those_named_or_else_the_only_ones_of_their_types() {
+        let mut all = listing(&[
+            ("/radar/cube", "std_msgs/msg/Int16MultiArray", 41),
+            // As ROS 2 Foxy named the type.
+            ("/lidar/points", "sensor_msgs/PointCloud2", 20),
+            ("/tf", "tf2_msgs/msg/TFMessage", 300),
+        ]);
+        let p = Picked::new(&all, None, None).unwrap();
+        assert_eq!(
+            (p.radar.topic.as_str(), p.radar.messages),
+            ("/radar/cube", 41)
+        );
+        assert_eq!(
+            (p.lidar.topic.as_str(), p.lidar.messages),
+            ("/lidar/points", 20)
+        );
+        assert_eq!((p.kind, p.total()), (ArrayKind::Int16, 61));
+        let e = |r: Result<Picked, RecordingError>| r.err().unwrap().to_string();
+        let m = e(Picked::new(&all, None, Some("/tf")));
+        assert!(
+            m.contains("/tf is tf2_msgs/msg/TFMessage, not sensor_msgs/msg/PointCloud2"),
+            "{m}"
+        );
+        let m = e(Picked::new(&all, Some("/radar/raw"), None));
+        assert!(
+            m.contains("no radar topic /radar/raw")
+                && m.contains("/tf (tf2_msgs/msg/TFMessage, 300)"),
+            "{m}"
+        );
+        // A second LiDAR: which one calibrates must be said.
+        all.insert("/lidar/rear".into(), (POINTCLOUD2.into(), 20));
+        let m = e(Picked::new(&all, None, None));
+        assert!(
+            m.contains("several lidar topics")
+                && m.contains("/lidar/points, /lidar/rear")
+                && m.contains("--lidar-topic"),
+            "{m}"
+        );
+        let p = Picked::new(&all, None, Some("/lidar/rear")).unwrap();
+        assert_eq!(
+            (p.lidar.topic.as_str(), p.lidar.type_name.as_str()),
+            ("/lidar/rear", POINTCLOUD2)
+        );
+        all.remove("/radar/cube");
+        all.insert(
+            "/radar/f32".into(),
+            ("std_msgs/msg/Float32MultiArray".into(), 41),
+        );
+        assert_eq!(
+            Picked::new(&all, None, Some("/lidar/rear")).unwrap().kind,
+            ArrayKind::Float32
+        );
+        all.remove("/radar/f32");
+        let m = e(Picked::new(&all, None, Some("/lidar/rear")));
+        assert!(
+            m.contains("no radar topic (std_msgs/msg/Int16MultiArray or Float32MultiArray)"),
+            "{m}"
+        );
+    }
+
+    #[test]
+    fn each_message_is_numbered_on_its_own_topic() {
+        let all = listing(&[
+            ("/radar", "std_msgs/msg/Float32MultiArray", 2),
+            ("/points", POINTCLOUD2, 3),
+            ("/tf", "tf2_msgs/msg/TFMessage", 9),
+        ]);
+        let mut p = Picked::new(&all, None, None).unwrap();
+        let got: Vec<Option<(bool, usize)>> =
+            ["/points", "/tf", "/radar", "/points", "/radar", "/points"]
+                .into_iter()
+                .map(|topic| {
+                    p.classify(&BagMessage {
+                        topic: topic.into(),
+                        type_name: all[topic].0.clone(),
+                        log_time_ns: 0,
+                        data: Vec::new(),
+                    })
+                })
+                .collect();
+        assert_eq!(
+            got,
+            [
+                Some((false, 0)),
+                None,
+                Some((true, 0)),
+                Some((false, 1)),
+                Some((true, 1)),
+                Some((false, 2))
+            ]
+        );
+        let m =
+            message_error("/points", 1_700_000_000_250_000_000, 2, "no points".into()).to_string();
+        assert_eq!(
+            m,
+            "topic /points, message 2 (log time 1700000000.250000 s): no points"
+        );
+    }
 }
