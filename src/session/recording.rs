@@ -749,7 +749,12 @@ mod tests {
         assert_eq!(files(&dir).unwrap(), Files::Mcap(split(&[0, 1, 2, 10])));
         std::fs::write(dir.join("b_0.db3"), b"").unwrap();
         assert!(files(&dir).unwrap_err().to_string().contains("one storage"));
-        assert!(files(&dir.join("b_0.db3")).is_ok());
+        for (name, want) in [
+            ("b_0.db3", Files::Sqlite(vec![dir.join("b_0.db3")])),
+            ("b_10.mcap", Files::Mcap(split(&[10]))),
+        ] {
+            assert_eq!(files(&dir.join(name)).unwrap(), want);
+        }
         std::fs::write(dir.join("notes.txt"), b"").unwrap();
         assert!(
             files(&dir.join("notes.txt"))
@@ -896,5 +901,32 @@ mod tests {
             m,
             "topic /points, message 2 (log time 1700000000.250000 s): no points"
         );
+    }
+
+    #[test]
+    fn a_long_recording_s_splits_keep_their_order_and_its_metadata_is_bounded() {
+        let dir = std::env::temp_dir().join(format!("caltag-splits-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        // rosbag2's default names, split past a hundred files (a day at 1 GB a split).
+        let name = |k: u32| dir.join(format!("rosbag2_2026_12_25-04_20_00_{k}.mcap"));
+        for k in [100, 9, 20, 0] {
+            std::fs::write(name(k), b"").unwrap();
+        }
+        let want = Files::Mcap([0, 9, 20, 100].into_iter().map(name).collect());
+        assert_eq!(files(&dir).unwrap(), want);
+        // A metadata.yaml of exactly the limit is read; one byte more is refused unread.
+        let yaml = "rosbag2_bagfile_information:\n  storage_identifier: mcap\n  relative_file_paths:\n    - rosbag2_2026_12_25-04_20_00_0.mcap\n#";
+        let mut text = yaml.to_string() + &"x".repeat(MAX_METADATA_BYTES as usize - yaml.len());
+        std::fs::write(dir.join("metadata.yaml"), &text).unwrap();
+        assert_eq!(files(&dir).unwrap(), Files::Mcap(vec![name(0)]));
+        text.push('x');
+        std::fs::write(dir.join("metadata.yaml"), &text).unwrap();
+        let e = files(&dir).unwrap_err().to_string();
+        assert!(
+            e.contains("4194305 bytes, over the 4194304-byte limit"),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }
