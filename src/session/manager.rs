@@ -1287,4 +1287,53 @@ mod tests {
         assert_eq!(code, ErrorCode::Internal);
         assert!(m.contains("stored solution 12"), "{m}");
     }
+
+    #[tokio::test]
+    async fn a_sample_dropped_from_a_full_queue_and_its_retry_are_two_records() {
+        let dir = std::env::temp_dir().join(format!("caltag-lost-retry-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let store = crate::store::sqlite::SqliteStore::open_with(&dir, true)
+            .await
+            .unwrap();
+        let m = Manager::new(Arc::new(store), 1);
+        let s = m
+            .create(CreateSession {
+                id: None,
+                station: "bay-1".into(),
+                vehicle: None,
+                radar: RadarConfig::paper(),
+                lidar: Default::default(),
+                solver: Default::default(),
+                pairing: Default::default(),
+                tolerances: Default::default(),
+                export: Default::default(),
+                walk: None,
+                rx_calibration_from: None,
+            })
+            .await
+            .unwrap();
+        // A vehicle's publisher keys each scan; the first delivery found the queue full.
+        let meta = UploadMeta {
+            position: Some(0),
+            timestamp_s: Some(12.5),
+            idempotency_key: Some("scan-7".into()),
+            ..Default::default()
+        };
+        let lost = m.record_lost(&s, Sensor::Lidar, &meta).await.unwrap();
+        assert!(matches!(lost.detail, DetectionDetail::Lost(_)));
+        let scan = || PointCloud::new(vec![[6.0, 0.5, -0.3]; 40], None).unwrap();
+        let retry = m
+            .record_lidar(&s, scan(), FrameMeta::default(), &meta)
+            .await
+            .unwrap();
+        assert_ne!(retry.id, lost.id);
+        assert!(!matches!(retry.detail, DetectionDetail::Lost(_)));
+        // The retry's own retry is the same record.
+        let again = m
+            .record_lidar(&s, scan(), FrameMeta::default(), &meta)
+            .await
+            .unwrap();
+        assert_eq!(again.id, retry.id);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
