@@ -118,6 +118,25 @@ pub struct UploadMeta {
     pub received_at_s: Option<f64>,
 }
 
+impl CreateSession {
+    /// A session of `station` on `radar`, every other setting at its default.
+    pub fn new(station: impl Into<String>, radar: RadarConfig) -> CreateSession {
+        CreateSession {
+            id: None,
+            station: station.into(),
+            vehicle: None,
+            radar,
+            lidar: Default::default(),
+            solver: Default::default(),
+            pairing: Default::default(),
+            tolerances: Default::default(),
+            export: Default::default(),
+            walk: None,
+            rx_calibration_from: None,
+        }
+    }
+}
+
 /// A stored solution as the APIs answer it.
 #[derive(Debug, Clone, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct SolutionView {
@@ -1098,15 +1117,7 @@ mod tests {
             id: "s1".into(),
             station: "bay-1".into(),
             vehicle: None,
-            config: SessionConfig {
-                radar,
-                lidar: Default::default(),
-                solver: Default::default(),
-                pairing: Default::default(),
-                tolerances: Default::default(),
-                export: Default::default(),
-                walk: None,
-            },
+            config: SessionConfig::new(radar),
             created_at_s: 0.0,
         }
     }
@@ -1297,19 +1308,7 @@ mod tests {
             .unwrap();
         let m = Manager::new(Arc::new(store), 1);
         let s = m
-            .create(CreateSession {
-                id: None,
-                station: "bay-1".into(),
-                vehicle: None,
-                radar: RadarConfig::paper(),
-                lidar: Default::default(),
-                solver: Default::default(),
-                pairing: Default::default(),
-                tolerances: Default::default(),
-                export: Default::default(),
-                walk: None,
-                rx_calibration_from: None,
-            })
+            .create(CreateSession::new("bay-1", RadarConfig::paper()))
             .await
             .unwrap();
         // A vehicle's publisher keys each scan; the first delivery found the queue full.

@@ -572,17 +572,8 @@ pub async fn calibrate(
     let manager = Manager::new(Arc::new(store), threads);
     let session = manager
         .create(CreateSession {
-            id: None,
-            station: "recording".into(),
-            vehicle: None,
-            radar: c.radar.clone(),
             lidar: c.lidar.clone(),
-            solver: Default::default(),
-            pairing: Default::default(),
-            tolerances: Default::default(),
-            export: Default::default(),
-            walk: None,
-            rx_calibration_from: None,
+            ..CreateSession::new("recording", c.radar.clone())
         })
         .await?;
     let total = picked.total();

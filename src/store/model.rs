@@ -27,6 +27,21 @@ pub struct SessionConfig {
     pub walk: Option<WalkConfig>,
 }
 
+impl SessionConfig {
+    /// A session on `radar` held still at positions, every other setting at its default.
+    pub fn new(radar: RadarConfig) -> SessionConfig {
+        SessionConfig {
+            radar,
+            lidar: Default::default(),
+            solver: Default::default(),
+            pairing: Default::default(),
+            tolerances: Default::default(),
+            export: Default::default(),
+            walk: None,
+        }
+    }
+}
+
 /// A walked session: every radar frame paired with the LiDAR's board track at its time.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]

@@ -707,15 +707,7 @@ async fn a_takeover_by_query_replays_the_standby_samples() {
             id: Some("veh".into()),
             station: "qt".into(),
             vehicle: None,
-            config: SessionConfig {
-                radar: caltag::radar::RadarConfig::paper(),
-                lidar: Default::default(),
-                solver: Default::default(),
-                pairing: Default::default(),
-                tolerances: Default::default(),
-                export: Default::default(),
-                walk: None,
-            },
+            config: SessionConfig::new(caltag::radar::RadarConfig::paper()),
         })
         .await
         .unwrap();

@@ -91,15 +91,7 @@ fn new_session(station: &str) -> NewSession {
         id: None,
         station: station.into(),
         vehicle: Some("VIN123".into()),
-        config: SessionConfig {
-            radar: RadarConfig::paper(),
-            lidar: Default::default(),
-            solver: Default::default(),
-            pairing: Default::default(),
-            tolerances: Default::default(),
-            export: Default::default(),
-            walk: None,
-        },
+        config: SessionConfig::new(RadarConfig::paper()),
     }
 }
 
