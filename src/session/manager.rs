@@ -121,17 +121,26 @@ pub struct UploadMeta {
 impl CreateSession {
     /// A session of `station` on `radar`, every other setting at its default.
     pub fn new(station: impl Into<String>, radar: RadarConfig) -> CreateSession {
+        let SessionConfig {
+            radar,
+            lidar,
+            solver,
+            pairing,
+            tolerances,
+            export,
+            walk,
+        } = SessionConfig::new(radar);
         CreateSession {
             id: None,
             station: station.into(),
             vehicle: None,
             radar,
-            lidar: Default::default(),
-            solver: Default::default(),
-            pairing: Default::default(),
-            tolerances: Default::default(),
-            export: Default::default(),
-            walk: None,
+            lidar,
+            solver,
+            pairing,
+            tolerances,
+            export,
+            walk,
             rx_calibration_from: None,
         }
     }
