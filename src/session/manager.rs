@@ -1109,6 +1109,10 @@ pub fn raw_error(e: NpyError) -> SessionError {
 }
 
 #[cfg(test)]
+#[path = "manager_flows.rs"]
+mod flows;
+
+#[cfg(test)]
 mod tests {
     use super::*;
     use crate::formats::npy::NpyData;

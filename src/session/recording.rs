@@ -920,4 +920,119 @@ mod tests {
         );
         std::fs::remove_dir_all(&dir).unwrap();
     }
+
+    /// A rosbag2 sqlite3 file in rosbag2's layout (its `topics` and `messages` tables), with
+    /// `messages` of (topic index, timestamp ns, data) in insertion order.
+    async fn small_db3(path: &Path, topics: &[(&str, &str)], messages: &[(usize, i64, &[u8])]) {
+        use sqlx::ConnectOptions;
+        let mut c = sqlx::sqlite::SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .connect()
+            .await
+            .unwrap();
+        for ddl in [
+            "CREATE TABLE topics(id INTEGER PRIMARY KEY, name TEXT NOT NULL, type TEXT NOT NULL, \
+             serialization_format TEXT NOT NULL, offered_qos_profiles TEXT NOT NULL)",
+            "CREATE TABLE messages(id INTEGER PRIMARY KEY, topic_id INTEGER NOT NULL, \
+             timestamp INTEGER NOT NULL, data BLOB NOT NULL)",
+        ] {
+            sqlx::query(ddl).execute(&mut c).await.unwrap();
+        }
+        for (i, (name, ty)) in topics.iter().enumerate() {
+            sqlx::query("INSERT INTO topics VALUES (?, ?, ?, 'cdr', '')")
+                .bind(i as i64 + 1)
+                .bind(*name)
+                .bind(*ty)
+                .execute(&mut c)
+                .await
+                .unwrap();
+        }
+        for (t, ts, data) in messages {
+            sqlx::query("INSERT INTO messages(topic_id, timestamp, data) VALUES (?, ?, ?)")
+                .bind(*t as i64 + 1)
+                .bind(*ts)
+                .bind(*data)
+                .execute(&mut c)
+                .await
+                .unwrap();
+        }
+    }
+
+    /// A recording split over two sqlite3 files: topics counted over both (one without
+    /// messages kept at 0), messages streamed file by file, each in time order (a time before
+    /// the epoch read as 0), and a damaged file named.
+    #[tokio::test]
+    async fn a_split_sqlite3_recording_counts_and_streams_every_file_s_messages() {
+        let dir = std::env::temp_dir().join(format!("caltag-db3-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let (a, b) = (dir.join("bag_0.db3"), dir.join("bag_1.db3"));
+        let (radar, idle) = ("std_msgs/msg/Int16MultiArray", "std_msgs/msg/String");
+        small_db3(
+            &a,
+            &[("/radar", radar), ("/points", POINTCLOUD2), ("/idle", idle)],
+            &[(0, 30, b"r1"), (1, 10, b"p1"), (0, -5, b"r0")],
+        )
+        .await;
+        small_db3(
+            &b,
+            &[("/points", POINTCLOUD2), ("/radar", radar)],
+            &[
+                (0, 50, b"p2"),
+                (1, 40, b"r2"),
+                (0, 60, b"p3"),
+                (0, 55, b"p4"),
+            ],
+        )
+        .await;
+        let files = Files::Sqlite(vec![a.clone(), b.clone()]);
+        let want: BTreeMap<String, (String, usize)> = [
+            ("/idle", idle, 0),
+            ("/points", POINTCLOUD2, 4),
+            ("/radar", radar, 3),
+        ]
+        .into_iter()
+        .map(|(t, ty, n)| (t.to_string(), (ty.to_string(), n)))
+        .collect();
+        assert_eq!(topics(&files).await.unwrap(), want);
+        let mut rx = stream(files.clone());
+        let mut got = Vec::new();
+        while let Some(m) = rx.recv().await {
+            let m = m.unwrap();
+            got.push((m.topic, m.type_name, m.log_time_ns, m.data));
+        }
+        let want: Vec<(String, String, u64, Vec<u8>)> = [
+            ("/radar", radar, 0, "r0"),
+            ("/points", POINTCLOUD2, 10, "p1"),
+            ("/radar", radar, 30, "r1"),
+            ("/radar", radar, 40, "r2"),
+            ("/points", POINTCLOUD2, 50, "p2"),
+            ("/points", POINTCLOUD2, 55, "p4"),
+            ("/points", POINTCLOUD2, 60, "p3"),
+        ]
+        .into_iter()
+        .map(|(t, ty, ns, d)| (t.into(), ty.into(), ns, d.as_bytes().to_vec()))
+        .collect();
+        assert_eq!(got, want);
+        // The second file cut to its header: the first file's messages, then its error.
+        let bytes = std::fs::read(&b).unwrap();
+        std::fs::write(&b, &bytes[..100]).unwrap();
+        for e in [topics(&files).await.unwrap_err(), {
+            let mut rx = stream(files.clone());
+            let mut n = 0;
+            loop {
+                match rx.recv().await.unwrap() {
+                    Ok(_) => n += 1,
+                    Err(e) => break (assert_eq!(n, 3), e).1,
+                }
+            }
+        }] {
+            match e {
+                RecordingError::Read { file, .. } => assert_eq!(file, b.display().to_string()),
+                other => panic!("{other}"),
+            }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
