@@ -325,6 +325,47 @@ async fn a_station_s_positions_solve_to_its_pose_and_an_exclusion_or_a_loss_chan
         ),
         other => panic!("{other:?}"),
     }
+
+    // Positions 0 and 1 again without position numbers, still for 1.2 s each, 10 s apart:
+    // two automatic positions, their overrides kept under their stops. An exclusion stored
+    // under the bare number (as the number alone once keyed it) would follow the number to
+    // whichever stop it names next: setting the stop's override clears it.
+    let all = m.detections(&s, None).await.unwrap();
+    for (stop, k) in [(0.0, 0), (10.0, 1)] {
+        let of_k: Vec<&DetectionRecord> = all.iter().filter(|d| d.position == Some(k)).collect();
+        for sensor in [Sensor::Radar, Sensor::Lidar] {
+            let mine: Vec<&&DetectionRecord> = of_k.iter().filter(|d| d.sensor == sensor).collect();
+            for i in 0..3 {
+                // A position's LiDAR detection on all its scans (the first alone may be the
+                // hall's sign).
+                let d = match sensor {
+                    Sensor::Radar => mine[i % mine.len()],
+                    Sensor::Lidar => mine[mine.len() - 1],
+                };
+                let meta = at(None, 100.0 + stop + 0.6 * i as f64);
+                let new =
+                    new_detection(&s, sensor, &meta, d.xy_m, d.detail.clone(), d.frame.clone());
+                m.store().add_detection(new).await.unwrap();
+            }
+        }
+    }
+    let automatic = |c: &[Correspondence]| -> Vec<Correspondence> {
+        c.iter()
+            .filter(|c| c.source == pairing::PairingSource::Automatic)
+            .cloned()
+            .collect()
+    };
+    let auto = automatic(&m.correspondences(&s).await.unwrap());
+    assert_eq!(auto.len(), 2, "{auto:?}");
+    let k = auto[0].position;
+    m.store()
+        .set_override(&s.id, k, 0, Some(Override::Excluded))
+        .await
+        .unwrap();
+    assert!(automatic(&m.correspondences(&s).await.unwrap())[0].excluded);
+    m.set_override(&s, k, 0, None).await.unwrap();
+    let auto = automatic(&m.correspondences(&s).await.unwrap());
+    assert!(!auto[0].excluded && !auto[1].excluded, "{auto:?}");
 }
 
 /// Scans without positions merge while they come within the merge window; the tag carried on
