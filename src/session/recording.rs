@@ -1035,4 +1035,62 @@ mod tests {
         }
         std::fs::remove_dir_all(&dir).unwrap();
     }
+
+    /// `caltag calibrate --lidar-config` reaches the session: settings it refuses stop the run
+    /// before any message is read, naming the field.
+    #[tokio::test]
+    async fn calibrate_runs_on_the_lidar_settings_given() {
+        let dir = std::env::temp_dir().join(format!("caltag-cal-lidar-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("r.mcap");
+        let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        let mut w = mcap::WriteOptions::new().create(file).unwrap();
+        for (k, (topic, ty)) in [
+            ("/radar", "std_msgs/msg/Int16MultiArray"),
+            ("/points", POINTCLOUD2),
+        ]
+        .into_iter()
+        .enumerate()
+        {
+            let schema = w.add_schema(ty, "ros2msg", b"").unwrap();
+            let c = w
+                .add_channel(schema, topic, "cdr", &Default::default())
+                .unwrap();
+            let header = mcap::records::MessageHeader {
+                channel_id: c,
+                sequence: k as u32,
+                log_time: k as u64,
+                publish_time: k as u64,
+            };
+            w.write_to_known_channel(&header, &[0, 1, 0, 0]).unwrap();
+        }
+        w.finish().unwrap();
+        let c = Calibrate {
+            radar: crate::radar::RadarConfig::paper(),
+            lidar: crate::lidar::LidarConfig {
+                fiducial_size_m: 2.5,
+                ..Default::default()
+            },
+            radar_topic: None,
+            lidar_topic: None,
+            solve: SolveOverrides::default(),
+            max_message_bytes: 1 << 20,
+        };
+        let e = calibrate(&path, &c, &dir.join("scratch"), &|_, _| {})
+            .await
+            .unwrap_err();
+        match &e {
+            RecordingError::Session(s) => {
+                assert_eq!(
+                    s.code(),
+                    crate::session::error::ErrorCode::InvalidConfig,
+                    "{e}"
+                )
+            }
+            other => panic!("{other}"),
+        }
+        assert!(e.to_string().contains("`fiducial_size_m` 2.5 m"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
