@@ -84,6 +84,42 @@ impl Hall {
     }
 }
 
+/// A scan of `scene` from `lsim` (seeded) recorded with `meta`: the record, and the scan's
+/// truth (its cloud handed over).
+async fn record_scan(
+    m: &Manager,
+    s: &Session,
+    lsim: &LidarSim,
+    scene: &Scene,
+    seed: u64,
+    meta: &UploadMeta,
+) -> (DetectionRecord, crate::sim::lidar::LidarScan) {
+    let mut scan = lsim.simulate(scene, seed);
+    let cloud = std::mem::take(&mut scan.cloud);
+    let d = m
+        .record_lidar(s, cloud, FrameMeta::default(), meta)
+        .await
+        .unwrap();
+    (d, scan)
+}
+
+/// Where a scan's tags stand (the target, then the scene's further tags), x and y.
+fn tags_xy(scan: &crate::sim::lidar::LidarScan) -> Vec<[f64; 2]> {
+    std::iter::once(scan.target_xyz.unwrap())
+        .chain(scan.more_tags_xyz.iter().copied())
+        .map(|t| [t[0], t[1]])
+        .collect()
+}
+
+/// The index of the point nearest `to`.
+fn nearest(points: impl Iterator<Item = [f64; 2]>, to: [f64; 2]) -> usize {
+    points
+        .enumerate()
+        .min_by(|a, b| dist(a.1, to).total_cmp(&dist(b.1, to)))
+        .map(|(i, _)| i)
+        .unwrap()
+}
+
 fn found_xy(d: &DetectionRecord) -> [f64; 2] {
     d.xy_m
         .unwrap_or_else(|| panic!("detection {} not found: {:?}", d.id, d.detail))
@@ -160,17 +196,16 @@ async fn a_station_s_positions_solve_to_its_pose_and_an_exclusion_or_a_loss_chan
             assert!(m.region_maps(&s, d.id).await.unwrap().is_some());
         }
         for f in 0..3u64 {
-            let scan = lsim.simulate(&scene, 1000 * k as u64 + f);
+            let (d, scan) = record_scan(
+                m,
+                &s,
+                &lsim,
+                &scene,
+                1000 * k as u64 + f,
+                &at(Some(k), f as f64 * 0.1),
+            )
+            .await;
             let truth = scan.target_xyz.unwrap();
-            let d = m
-                .record_lidar(
-                    &s,
-                    scan.cloud,
-                    FrameMeta::default(),
-                    &at(Some(k), f as f64 * 0.1),
-                )
-                .await
-                .unwrap();
             // Each scan is detected on the position's earlier scans too; pairing takes the
             // position's detections made on the most scans, so those are held to the bound (a
             // first scan alone may take the hall's sign for the board).
@@ -383,24 +418,11 @@ async fn a_board_carried_away_within_a_dwell_is_found_where_it_went_and_its_dwel
     let hall = Hall::new(&pose, &[(5.0, -10.0), (5.0, 20.0)]);
     let (here, there) = (hall.tag_at(0), hall.tag_at(1));
     for f in 0..3u64 {
-        let scan = lsim.simulate(&here, 10 + f);
-        let d = m
-            .record_lidar(
-                &s,
-                scan.cloud,
-                FrameMeta::default(),
-                &at(None, 0.1 * f as f64),
-            )
-            .await
-            .unwrap();
+        let (d, _) = record_scan(m, &s, &lsim, &here, 10 + f, &at(None, 0.1 * f as f64)).await;
         assert_eq!(lidar_found(&d).scans, f as usize + 1);
     }
-    let scan = lsim.simulate(&there, 20);
+    let (d, scan) = record_scan(m, &s, &lsim, &there, 20, &at(None, 0.3)).await;
     let truth = scan.target_xyz.unwrap();
-    let d = m
-        .record_lidar(&s, scan.cloud, FrameMeta::default(), &at(None, 0.3))
-        .await
-        .unwrap();
     let (e, bound) = (
         dist(found_xy(&d), [truth[0], truth[1]]),
         board_bound(lidar_found(&d), &lsim),
@@ -408,11 +430,7 @@ async fn a_board_carried_away_within_a_dwell_is_found_where_it_went_and_its_dwel
     assert!(e < bound, "the carried board: {e} m off, over {bound} m");
     assert_eq!(lidar_found(&d).scans, 1);
     // The next scan there merges with it: the dwell went on from the restart.
-    let scan = lsim.simulate(&there, 21);
-    let d = m
-        .record_lidar(&s, scan.cloud, FrameMeta::default(), &at(None, 0.4))
-        .await
-        .unwrap();
+    let (d, _) = record_scan(m, &s, &lsim, &there, 21, &at(None, 0.4)).await;
     assert_eq!(lidar_found(&d).scans, 2);
     m.delete(&s.id).await.unwrap();
     assert_eq!(m.dwell.held_points(), 0);
@@ -443,22 +461,11 @@ async fn three_tags_give_nine_pairs_and_boards_carried_on_restart_their_dwell() 
         // A distractor may stand among them: pairing tells the tags' boards by their distances.
         let found = boards(d);
         assert!(found.len() >= 3, "{found:?}");
-        let truth = std::iter::once(scan.target_xyz.unwrap()).chain(scan.more_tags_xyz.clone());
-        for t in truth {
-            let b = found
-                .iter()
-                .min_by(|a, b| {
-                    let e = |d: &crate::lidar::LidarDetection| dist([d.x_m, d.y_m], [t[0], t[1]]);
-                    e(a).total_cmp(&e(b))
-                })
-                .unwrap();
-            let (e, bound) = (dist([b.x_m, b.y_m], [t[0], t[1]]), board_bound(b, &lsim));
+        for t in tags_xy(scan) {
+            let b = &found[nearest(found.iter().map(|b| [b.x_m, b.y_m]), t)];
+            let (e, bound) = (dist([b.x_m, b.y_m], t), board_bound(b, &lsim));
             assert!(e < bound, "a board {e} m off, over {bound} m");
             assert_eq!(b.scans, scans, "{b:?}");
-            println!(
-                "board error over its bound {:.2} on {scans} scans",
-                e / bound
-            );
         }
     };
     for p in 0..3 {
@@ -493,16 +500,15 @@ async fn three_tags_give_nine_pairs_and_boards_carried_on_restart_their_dwell() 
             );
         }
         for f in 0..3u64 {
-            let scan = lsim.simulate(&scene, 1000 * p as u64 + f);
-            let d = m
-                .record_lidar(
-                    &s,
-                    scan.cloud.clone(),
-                    FrameMeta::default(),
-                    &at(Some(k), f as f64 * 0.1),
-                )
-                .await
-                .unwrap();
+            let (d, scan) = record_scan(
+                m,
+                &s,
+                &lsim,
+                &scene,
+                1000 * p as u64 + f,
+                &at(Some(k), f as f64 * 0.1),
+            )
+            .await;
             check_boards(&d, &scan, f as usize + 1);
         }
     }
@@ -536,52 +542,17 @@ async fn three_tags_give_nine_pairs_and_boards_carried_on_restart_their_dwell() 
     let here = st.scene(0, 7);
     let mut first = 0;
     for f in 0..2u64 {
-        let scan = lsim.simulate(&here, 50 + f);
-        let d = m
-            .record_lidar(
-                &s2,
-                scan.cloud.clone(),
-                FrameMeta::default(),
-                &at(None, 0.1 * f as f64),
-            )
-            .await
-            .unwrap();
+        let (d, scan) = record_scan(m, &s2, &lsim, &here, 50 + f, &at(None, 0.1 * f as f64)).await;
         check_boards(&d, &scan, f as usize + 1);
-        let lead = boards(&d)[0].clone();
-        let truth: Vec<_> = std::iter::once(scan.target_xyz.unwrap())
-            .chain(scan.more_tags_xyz)
-            .collect();
-        first = (0..3)
-            .min_by(|&a, &b| {
-                let e = |t: usize| dist([lead.x_m, lead.y_m], [truth[t][0], truth[t][1]]);
-                e(a).total_cmp(&e(b))
-            })
-            .unwrap();
+        let lead = &boards(&d)[0];
+        first = nearest(tags_xy(&scan).into_iter(), [lead.x_m, lead.y_m]);
     }
     let carried = if first == 2 { 1 } else { 2 };
     let mut moved = here.clone();
     moved.more_tags[carried - 1].position = st.places[1][carried];
-    let scan = lsim.simulate(&moved, 60);
-    let d = m
-        .record_lidar(
-            &s2,
-            scan.cloud.clone(),
-            FrameMeta::default(),
-            &at(None, 0.2),
-        )
-        .await
-        .unwrap();
+    let (d, scan) = record_scan(m, &s2, &lsim, &moved, 60, &at(None, 0.2)).await;
     check_boards(&d, &scan, 1);
-    let scan = lsim.simulate(&moved, 61);
-    let d = m
-        .record_lidar(
-            &s2,
-            scan.cloud.clone(),
-            FrameMeta::default(),
-            &at(None, 0.3),
-        )
-        .await
-        .unwrap();
+    let (d, scan) = record_scan(m, &s2, &lsim, &moved, 61, &at(None, 0.3)).await;
     check_boards(&d, &scan, 2);
 }
 
@@ -601,23 +572,10 @@ async fn a_walked_session_detects_each_scan_alone_and_names_the_unstamped_detect
     let s = m.create(req).await.unwrap();
     let scene = Hall::new(&pose, &[(5.0, 0.0)]).tag_at(0);
     for f in 0..2u64 {
-        let scan = lsim.simulate(&scene, 70 + f);
-        let d = m
-            .record_lidar(
-                &s,
-                scan.cloud,
-                FrameMeta::default(),
-                &at(None, 0.1 * f as f64),
-            )
-            .await
-            .unwrap();
+        let (d, _) = record_scan(m, &s, &lsim, &scene, 70 + f, &at(None, 0.1 * f as f64)).await;
         assert_eq!(lidar_found(&d).scans, 1);
     }
-    let scan = lsim.simulate(&scene, 72);
-    let d = m
-        .record_lidar(&s, scan.cloud, FrameMeta::default(), &UploadMeta::default())
-        .await
-        .unwrap();
+    let (d, _) = record_scan(m, &s, &lsim, &scene, 72, &UploadMeta::default()).await;
     assert!(d.timestamp_s.is_none() && d.xy_m.is_some());
     m.record_lost(&s, Sensor::Radar, &UploadMeta::default())
         .await
