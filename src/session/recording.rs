@@ -658,20 +658,18 @@ pub async fn calibrate(
 mod tests {
     use super::*;
 
-    /// An MCAP of `counts[k]` messages on topic `/t{k}`, with or without message statistics.
-    fn small_mcap(path: &Path, counts: &[usize], statistics: bool) {
+    /// An MCAP of `n` messages on each (topic, type, n), with or without message statistics.
+    fn small_mcap(path: &Path, channels: &[(&str, &str, usize)], statistics: bool) {
         let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
         let mut w = mcap::WriteOptions::new()
             .emit_statistics(statistics)
             .create(file)
             .unwrap();
-        let schema = w
-            .add_schema("std_msgs/msg/Int16MultiArray", "ros2msg", b"")
-            .unwrap();
         let mut seq = 0;
-        for (k, &n) in counts.iter().enumerate() {
+        for &(topic, ty, n) in channels {
+            let schema = w.add_schema(ty, "ros2msg", b"").unwrap();
             let c = w
-                .add_channel(schema, &format!("/t{k}"), "cdr", &Default::default())
+                .add_channel(schema, topic, "cdr", &Default::default())
                 .unwrap();
             for _ in 0..n {
                 let header = mcap::records::MessageHeader {
@@ -693,8 +691,10 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let (with, without) = (dir.join("a.mcap"), dir.join("b.mcap"));
-        small_mcap(&with, &[3, 5], true);
-        small_mcap(&without, &[3, 5], false);
+        let int16 = "std_msgs/msg/Int16MultiArray";
+        let channels = [("/t0", int16, 3), ("/t1", int16, 5)];
+        small_mcap(&with, &channels, true);
+        small_mcap(&without, &channels, false);
         let want: BTreeMap<String, (String, usize)> = [("/t0", 3), ("/t1", 5)]
             .into_iter()
             .map(|(t, n)| (t.to_string(), ("std_msgs/msg/Int16MultiArray".into(), n)))
@@ -1044,28 +1044,14 @@ mod tests {
         let _ = std::fs::remove_dir_all(&dir);
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("r.mcap");
-        let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
-        let mut w = mcap::WriteOptions::new().create(file).unwrap();
-        for (k, (topic, ty)) in [
-            ("/radar", "std_msgs/msg/Int16MultiArray"),
-            ("/points", POINTCLOUD2),
-        ]
-        .into_iter()
-        .enumerate()
-        {
-            let schema = w.add_schema(ty, "ros2msg", b"").unwrap();
-            let c = w
-                .add_channel(schema, topic, "cdr", &Default::default())
-                .unwrap();
-            let header = mcap::records::MessageHeader {
-                channel_id: c,
-                sequence: k as u32,
-                log_time: k as u64,
-                publish_time: k as u64,
-            };
-            w.write_to_known_channel(&header, &[0, 1, 0, 0]).unwrap();
-        }
-        w.finish().unwrap();
+        small_mcap(
+            &path,
+            &[
+                ("/radar", "std_msgs/msg/Int16MultiArray", 1),
+                ("/points", POINTCLOUD2, 1),
+            ],
+            true,
+        );
         let c = Calibrate {
             radar: crate::radar::RadarConfig::paper(),
             lidar: crate::lidar::LidarConfig {
