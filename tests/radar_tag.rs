@@ -1097,6 +1097,71 @@ fn a_walked_tag_is_found_with_its_doppler_taken_out_of_the_range() {
     }
 }
 
+/// A walked tag either side of zero Doppler: 500.2 kHz × 520 µs = 260.104 cycles (ν = +200 Hz),
+/// 499.8 kHz its mirror about f_s/4 (ν = −200 Hz). With motion allowed the search keeps to ν's
+/// side of zero (the tag's folded 3rd harmonic lies across it, at −3ν). Walking at 1 m/s one way
+/// (f_D = ∓160 Hz) puts the upper harmonic at ±40 Hz, inside the ±60 Hz clutter notch, 20 Hz
+/// (1.3 Doppler bins) from the notch's edge on ν's side; 1.4 m/s (224 Hz) puts it 24 Hz across
+/// zero; the other way, 160 Hz further out. Noiseless, every case is found within the still
+/// tag's bounds (0.2 mm, 0.005°) with the speed measured.
+#[test]
+fn a_walked_tag_either_side_of_zero_doppler_is_found_whichever_way_it_walks() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        for f_m in [500.2e3, 499.8e3] {
+            let mut sim = noiseless(sampling);
+            sim.config.tags[0].modulation_hz = f_m;
+            sim.config.processing.max_radial_speed_mps = 1.5;
+            let nu = sim.config.expected_tag_doppler_hz(f_m);
+            assert!((nu.abs() - 200.0).abs() < 0.01, "ν = {nu} Hz");
+            let det = TagDetector::new(&sim.config).unwrap();
+            for (r, az_deg) in [(4.0, 15.0f64), (8.0, -25.0)] {
+                let az = az_deg.to_radians();
+                let away = [az.cos(), az.sin()];
+                for v in [1.0, -1.0, 1.4, -1.4, 0.0] {
+                    let mut scene =
+                        Scene::preset(SceneKind::Open, Target::tag(r * away[0], r * away[1]));
+                    scene.target_velocity_mps = [v * away[0], v * away[1]];
+                    let frame = sim.simulate(&scene, 11 + r as u64);
+                    let t = &frame.truth;
+                    let what = format!(
+                        "{sampling:?} ν {nu:.0} Hz, {r} m {az_deg}°, {v} m/s (f_D {:.0} Hz)",
+                        t.doppler_hz
+                    );
+                    let d = match det
+                        .detect(&cube_from_frame(&frame), &mut det.workspace())
+                        .unwrap()
+                    {
+                        TagOutcome::Found(d) => d,
+                        TagOutcome::NotFound(n) => panic!("{what}: {n}"),
+                    };
+                    let (er, ea) = (
+                        (d.range_m - t.range_m.unwrap()).abs(),
+                        (d.azimuth_rad - t.azimuth_rad.unwrap()).abs(),
+                    );
+                    let speed = t.doppler_hz * sim.config.wavelength_m() / 2.0;
+                    println!(
+                        "{what}: range {:.4} mm, azimuth {:.5}°, speed {:?} (truth {speed:.4}) m/s, lower {:?}",
+                        er * 1e3,
+                        ea.to_degrees(),
+                        d.radial_speed_mps,
+                        d.lower_hz
+                    );
+                    // A still tag's noiseless bounds (0.2 mm, 0.005°) and the walked tag's
+                    // speed bound (a fiftieth of a fine Doppler bin, see
+                    // `a_walked_tag_is_found_with_its_doppler_taken_out_of_the_range`).
+                    assert!(
+                        er < 2e-4 && ea.to_degrees() < 0.005,
+                        "{what}: {er} m, {ea} rad"
+                    );
+                    let measured = d.radial_speed_mps.expect("the split is measured");
+                    assert!((measured - speed).abs() < 5e-4, "{what}: {measured} m/s");
+                    assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
+                }
+            }
+        }
+    }
+}
+
 /// Walking away at 1 m/s in noise (−20 dB per sample, 200 frames): the range and azimuth RMSE
 /// stay within the still tag's bounds of the Cramér–Rao bound (range 0.8–1.6×, azimuth
 /// 0.8–1.2×, see `noisy_rmse_is_near_the_cramer_rao_bound`). The Doppler taken out of the range

@@ -187,6 +187,10 @@ const GHOST_MARGIN_DB: f64 = 6.0;
 /// main lobe is ±2 bins, and the harmonic's predicted cell is within a bin.
 const GHOST_REACH: usize = 3;
 
+/// The edge a Doppler lane has towards the zero-Doppler clutter notch, as
+/// [`NotFound::PeakOnRegionEdge`] names it.
+const MINIMUM_DOPPLER_EDGE: &str = "minimum-Doppler";
+
 /// One tag's search region: its bins among the detector's kept bins, and its Doppler lane.
 #[derive(Debug, Clone)]
 struct Region {
@@ -867,7 +871,22 @@ impl TagDetector {
             });
         }
         let mut upper_cell = self.cell(bi, j, best_p);
-        self.check_edges(ws, t, (bi, j), best_p, &upper_cell)?;
+        let moving = p.max_radial_speed_mps > 0.0;
+        // A moving tag's upper harmonic can sit in the zero-Doppler notch (f_D ≈ −ν) where the
+        // search does not look. Within a bin or two of the notch's edge on ν's side its main
+        // lobe makes the edge cell the peak, with a stronger neighbour inside the notch: that
+        // verdict waits for the search from the lower harmonic below.
+        let mut on_notch_edge = None;
+        if let Err(e) = self.check_edges(ws, t, (bi, j), best_p, &upper_cell) {
+            match &e {
+                NotFound::PeakOnRegionEdge { edge, .. }
+                    if moving && edge == MINIMUM_DOPPLER_EDGE =>
+                {
+                    on_notch_edge = Some(e)
+                }
+                _ => return Err(e),
+            }
+        }
         let (mut lower, mut expected_lower) = self.lower_harmonic(
             ws,
             tag,
@@ -877,17 +896,19 @@ impl TagDetector {
             Mirror::Lower,
         );
         let (mut bi, mut j, mut upper_p) = (bi, j, best_p);
-        // A moving tag's upper harmonic can sit in the zero-Doppler notch (f_D ≈ −ν) where the
-        // search does not look: the peak found is then weaker than the lower harmonic it led
-        // to by more than the harmonics can differ. The upper is searched again from the lower.
-        if p.max_radial_speed_mps > 0.0
+        // Further inside the notch the peak found is some weaker cell, weaker than the lower
+        // harmonic it led to by more than the harmonics can differ. Either way the upper is
+        // searched again from the lower.
+        if moving
             && let Some((li, jj, lv)) = lower
-            && 10.0 * ((lv / best_p.max(1e-30)) as f64).log10() > p.lower_harmonic_max_drop_db
+            && (on_notch_edge.is_some()
+                || 10.0 * ((lv / best_p.max(1e-30)) as f64).log10() > p.lower_harmonic_max_drop_db)
         {
             let lower_cell = self.cell(li, jj, lv);
             if let (Some((ui, uj, uv)), _) =
                 self.lower_harmonic(ws, tag, (li, jj), (lv, median), &lower_cell, Mirror::Upper)
             {
+                on_notch_edge = None;
                 (bi, j, upper_p) = (ui, uj, uv);
                 upper_cell = self.cell(ui, uj, uv);
                 (lower, expected_lower) = self.lower_harmonic(
@@ -899,6 +920,9 @@ impl TagDetector {
                     Mirror::Lower,
                 );
             }
+        }
+        if let Some(e) = on_notch_edge {
+            return Err(e);
         }
         // Real sampling: a near tag's lower harmonic f_m′ − f_b can lie in the upper's band too
         // (f_b under twice the drift), and be the peak found. The upper is the higher beat.
@@ -1143,7 +1167,7 @@ impl TagDetector {
         } else {
             (j + nd - 1) % nd
         };
-        for (n, edge) in [(inward, "minimum-Doppler"), (outward, "Doppler-lane")] {
+        for (n, edge) in [(inward, MINIMUM_DOPPLER_EDGE), (outward, "Doppler-lane")] {
             if !region.doppler[n] && power(bi, n) > best_p {
                 return Err(NotFound::PeakOnRegionEdge {
                     edge: edge.into(),
