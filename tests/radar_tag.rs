@@ -152,6 +152,40 @@ fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics()
     }
 }
 
+/// Real sampling with a region that ends 300 Hz under Nyquist: 900.2 kHz (ν = +200 Hz, as the
+/// paper's tag) and `max_range_m` chosen so that f_m + band is 1 MHz − 300 Hz. The upper
+/// harmonic's bins reach past Nyquist by the oscillator's drift and the guard bins, which a
+/// real spectrum does not have; the region keeps those below it. Tags 5 m and 10 m inside the
+/// far range (19 and 36 kHz under Nyquist, where a real tone's mirror about f_s/2 lies over ten
+/// range bins away), either oscillator offset, are found with both harmonics within the
+/// noiseless bound.
+#[test]
+fn a_real_sampled_region_that_reaches_nyquist_keeps_the_bins_below_it() {
+    let mut sim = noiseless(Sampling::Real);
+    let c = &mut sim.config;
+    c.tags[0].modulation_hz = 900.2e3;
+    let per_m = c.beat_hz(1.0);
+    let margin = c.tags[0].range_margin_m;
+    c.tags[0].max_range_m = (c.sample_rate_hz / 2.0 - 300.0 - 900.2e3) / per_m - margin;
+    c.validate().unwrap();
+    let max_range = c.tags[0].max_range_m;
+    let det = TagDetector::new(&sim.config).unwrap();
+    for r in [max_range - 5.0, max_range - 10.0] {
+        for ppm in [2000.0, -2000.0] {
+            sim.tag.oscillator_ppm = ppm;
+            let scene = Scene::preset(
+                SceneKind::Open,
+                Target::tag(r * 0.3f64.cos(), r * 0.3f64.sin()),
+            );
+            let (o, t) = detect(&det, &sim, &scene, 3);
+            let what = format!("900.2 kHz to Nyquist, {ppm} ppm, {r:.2} m");
+            let e = range_error_with_both_harmonics(&what, o, &t);
+            // The noiseless bound of the far-range test above.
+            assert!(e < 3e-4, "{what}: range error {e} m");
+        }
+    }
+}
+
 /// The angle search spans the whole half-plane in front of the array (±90°), not only the
 /// ±60° of the other tests: tags at ±75° and ±85°, 5 m away, are found at their azimuth.
 #[test]
