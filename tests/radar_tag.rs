@@ -1402,6 +1402,15 @@ fn a_tag_on_a_folded_harmonic_s_beat_is_flagged_only_within_its_doppler_lobe() {
                         "{what}: {:?}",
                         d.quality
                     );
+                    // Each range bin masked around a ghost loses its ±3 coarse Doppler cells
+                    // (GHOST_REACH): the count named is a positive multiple of 7.
+                    let masked: usize = d.quality.notes[0]
+                        .split("; ")
+                        .nth(1)
+                        .and_then(|n| n.split(' ').next())
+                        .and_then(|n| n.parse().ok())
+                        .unwrap_or_else(|| panic!("{what}: {:?}", d.quality.notes));
+                    assert!(masked > 0 && masked % 7 == 0, "{what}: {masked} cells");
                 } else {
                     assert_eq!(d.quality.verdict, Verdict::Good, "{what}: {:?}", d.quality);
                     assert!(d.quality.notes.is_empty(), "{what}: {:?}", d.quality);
