@@ -1410,7 +1410,10 @@ fn a_tag_on_a_folded_harmonic_s_beat_is_flagged_only_within_its_doppler_lobe() {
                         .and_then(|n| n.split(' ').next())
                         .and_then(|n| n.parse().ok())
                         .unwrap_or_else(|| panic!("{what}: {:?}", d.quality.notes));
-                    assert!(masked > 0 && masked % 7 == 0, "{what}: {masked} cells");
+                    assert!(
+                        masked > 0 && masked.is_multiple_of(7),
+                        "{what}: {masked} cells"
+                    );
                 } else {
                     assert_eq!(d.quality.verdict, Verdict::Good, "{what}: {:?}", d.quality);
                     assert!(d.quality.notes.is_empty(), "{what}: {:?}", d.quality);
