@@ -32,14 +32,14 @@ fn found(o: TagOutcome) -> Detection {
 }
 
 /// The tag at each of `ranges` (0.3 rad off boresight), its oscillator off by +`limit_ppm` and by
-/// −`limit_ppm`, with `processing.max_oscillator_offset_ppm = limit_ppm`, noiseless: each
+/// −`limit_ppm`, with `processing.max_oscillator_offset_ppm = limit_ppm`, seen by `sim`: each
 /// outcome with its truth and a label naming the case.
 fn detect_at_offsets(
-    sampling: Sampling,
+    mut sim: RadarSim,
     limit_ppm: f64,
     ranges: impl Fn(&RadarConfig) -> Vec<f64>,
 ) -> Vec<(String, TagOutcome, caltag::sim::RadarTruth)> {
-    let mut sim = noiseless(sampling);
+    let sampling = sim.config.sampling;
     sim.config.processing.max_oscillator_offset_ppm = limit_ppm;
     let det = TagDetector::new(&sim.config).unwrap();
     let mut out = Vec::new();
@@ -142,7 +142,7 @@ fn a_tag_at_the_far_range_with_the_largest_allowed_offset_keeps_both_harmonics()
                 let tag = c.tag();
                 vec![tag.max_range_m, tag.max_range_m + 0.99 * tag.range_margin_m]
             };
-            for (what, o, t) in detect_at_offsets(sampling, limit_ppm, far) {
+            for (what, o, t) in detect_at_offsets(noiseless(sampling), limit_ppm, far) {
                 let e = range_error_with_both_harmonics(&what, o, &t);
                 // The noiseless bound (see noiseless_frames_are_accurate_over_range_and_azimuth):
                 // the half-difference takes the offset out.
@@ -168,21 +168,12 @@ fn a_real_sampled_region_that_reaches_nyquist_keeps_the_bins_below_it() {
     let margin = c.tags[0].range_margin_m;
     c.tags[0].max_range_m = (c.sample_rate_hz / 2.0 - 300.0 - 900.2e3) / per_m - margin;
     c.validate().unwrap();
-    let max_range = c.tags[0].max_range_m;
-    let det = TagDetector::new(&sim.config).unwrap();
-    for r in [max_range - 5.0, max_range - 10.0] {
-        for ppm in [2000.0, -2000.0] {
-            sim.tag.oscillator_ppm = ppm;
-            let scene = Scene::preset(
-                SceneKind::Open,
-                Target::tag(r * 0.3f64.cos(), r * 0.3f64.sin()),
-            );
-            let (o, t) = detect(&det, &sim, &scene, 3);
-            let what = format!("900.2 kHz to Nyquist, {ppm} ppm, {r:.2} m");
-            let e = range_error_with_both_harmonics(&what, o, &t);
-            // The noiseless bound of the far-range test above.
-            assert!(e < 3e-4, "{what}: range error {e} m");
-        }
+    let inside = |c: &RadarConfig| vec![c.tag().max_range_m - 5.0, c.tag().max_range_m - 10.0];
+    for (what, o, t) in detect_at_offsets(sim, 2000.0, inside) {
+        let what = format!("900.2 kHz to Nyquist, {what}");
+        let e = range_error_with_both_harmonics(&what, o, &t);
+        // The noiseless bound of the far-range test above.
+        assert!(e < 3e-4, "{what}: range error {e} m");
     }
 }
 
@@ -238,7 +229,9 @@ fn a_tag_far_off_boresight_is_found_at_its_azimuth() {
 fn a_near_tag_with_the_largest_allowed_offset_is_found_or_refused_never_misplaced() {
     for sampling in [Sampling::Real, Sampling::Complex] {
         for limit_ppm in [2000.0, 10_000.0] {
-            for (what, o, t) in detect_at_offsets(sampling, limit_ppm, |_| vec![1.0, 0.5, 0.4]) {
+            for (what, o, t) in
+                detect_at_offsets(noiseless(sampling), limit_ppm, |_| vec![1.0, 0.5, 0.4])
+            {
                 let d = match o {
                     TagOutcome::Found(d) => d,
                     TagOutcome::NotFound(NotFound::LowerHarmonicMissing { .. })
@@ -275,7 +268,7 @@ fn a_near_tag_with_the_largest_allowed_offset_is_found_or_refused_never_misplace
 fn a_near_tag_s_own_folded_harmonic_on_its_doppler_does_not_pull_its_range() {
     let near = |_: &RadarConfig| (0..8).map(|k| 0.55 + 0.05 * k as f64).collect();
     let mut worst = 0.0f64;
-    for (what, o, t) in detect_at_offsets(Sampling::Real, 2000.0, near) {
+    for (what, o, t) in detect_at_offsets(noiseless(Sampling::Real), 2000.0, near) {
         worst = worst.max(range_error_with_both_harmonics(&what, o, &t));
     }
     // The receivers' own beats leave up to 0.07 mm away from 60° (see
