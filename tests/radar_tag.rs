@@ -1049,6 +1049,34 @@ fn overlapping_regions_are_separated_by_narrow_doppler_lanes() {
     }
 }
 
+/// A walked tag's noiseless fix against its truth: a still tag's bounds (0.2 mm, 0.005°), since
+/// the split must cost nothing, and the radial speed within a fiftieth of a fine Doppler bin:
+/// half a bin (1.9 Hz) of f_D is 0.012 m/s, the error without the parabolic interpolation, and
+/// noiseless only its bias is left (under 5e-5 m/s measured). Prints the errors.
+fn assert_walked_fix(what: &str, d: &Detection, t: &caltag::sim::RadarTruth, wavelength_m: f64) {
+    let (er, ea) = (
+        (d.range_m - t.range_m.unwrap()).abs(),
+        (d.azimuth_rad - t.azimuth_rad.unwrap()).abs(),
+    );
+    let speed = t.doppler_hz * wavelength_m / 2.0;
+    let measured = d.radial_speed_mps.expect("the split is measured");
+    println!(
+        "{what}: range {:.4} mm, azimuth {:.5}°, speed {measured:.6} (truth {speed:.6}) m/s, lower {:?}",
+        er * 1e3,
+        ea.to_degrees(),
+        d.lower_hz
+    );
+    assert!(
+        er < 2e-4 && ea.to_degrees() < 0.005,
+        "{what}: {er} m, {ea} rad"
+    );
+    assert!(
+        (measured - speed).abs() < 5e-4,
+        "{what}: {measured} vs {speed} m/s"
+    );
+    assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
+}
+
 /// A tag carried at walking pace: its harmonics split in Doppler by ±f_D = ±2 v_r / λ (±160 Hz
 /// at 1 m/s on the paper's 24 GHz radar, 21 Doppler bins of 15 Hz), and its beats shift by f_D
 /// too, which in the half-difference range is f_D × 0.30 mm/Hz = 48 mm. With
@@ -1079,34 +1107,8 @@ fn a_walked_tag_is_found_with_its_doppler_taken_out_of_the_range() {
                 let t = &frame.truth;
                 let cube = cube_from_frame(&frame);
                 let d = found(det.detect(&cube, &mut det.workspace()).unwrap());
-                let (er, ea) = (
-                    (d.range_m - t.range_m.unwrap()).abs(),
-                    (d.azimuth_rad - t.azimuth_rad.unwrap()).abs(),
-                );
-                let speed = t.doppler_hz * sim.config.wavelength_m() / 2.0;
-                let measured = d.radial_speed_mps.expect("the split is measured");
-                eprintln!(
-                    "upper {:?} lower {:?} doppler {} notes {:?}",
-                    d.upper_cell, d.lower_cell, d.doppler_hz, d.quality.notes
-                );
-                println!(
-                    "{sampling:?} {r} m {az_deg}° {what}: range {:.3} mm, azimuth {:.5}°, speed {measured:.4} (truth {speed:.4}) m/s",
-                    er * 1e3,
-                    ea.to_degrees()
-                );
-                // A still tag's noiseless bounds (0.2 mm, 0.005°): the split must cost nothing.
-                assert!(
-                    er < 2e-4 && ea.to_degrees() < 0.005,
-                    "{sampling:?} {r} m {what}: {er} m, {ea} rad"
-                );
-                // Half a fine Doppler bin (1.9 Hz) of f_D is 0.012 m/s, the error without the
-                // parabolic interpolation; noiseless, only its bias is left (under 5e-5 m/s
-                // measured, printed to 4 digits): bounded at a fiftieth of a bin.
-                assert!(
-                    (measured - speed).abs() < 5e-4,
-                    "{what}: {measured} vs {speed}"
-                );
-                assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
+                let label = format!("{sampling:?} {r} m {az_deg}° {what}");
+                assert_walked_fix(&label, &d, t, sim.config.wavelength_m());
                 // The still-tag search finds the upper and misses or mistakes the lower: its
                 // range is off by the Doppler's beat shift or by the oscillator's offset.
                 if what != "still" && what != "across 1 m/s" {
@@ -1161,28 +1163,7 @@ fn a_walked_tag_either_side_of_zero_doppler_is_found_whichever_way_it_walks() {
                         TagOutcome::Found(d) => d,
                         TagOutcome::NotFound(n) => panic!("{what}: {n}"),
                     };
-                    let (er, ea) = (
-                        (d.range_m - t.range_m.unwrap()).abs(),
-                        (d.azimuth_rad - t.azimuth_rad.unwrap()).abs(),
-                    );
-                    let speed = t.doppler_hz * sim.config.wavelength_m() / 2.0;
-                    println!(
-                        "{what}: range {:.4} mm, azimuth {:.5}°, speed {:?} (truth {speed:.4}) m/s, lower {:?}",
-                        er * 1e3,
-                        ea.to_degrees(),
-                        d.radial_speed_mps,
-                        d.lower_hz
-                    );
-                    // A still tag's noiseless bounds (0.2 mm, 0.005°) and the walked tag's
-                    // speed bound (a fiftieth of a fine Doppler bin, see
-                    // `a_walked_tag_is_found_with_its_doppler_taken_out_of_the_range`).
-                    assert!(
-                        er < 2e-4 && ea.to_degrees() < 0.005,
-                        "{what}: {er} m, {ea} rad"
-                    );
-                    let measured = d.radial_speed_mps.expect("the split is measured");
-                    assert!((measured - speed).abs() < 5e-4, "{what}: {measured} m/s");
-                    assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
+                    assert_walked_fix(&what, &d, t, sim.config.wavelength_m());
                 }
             }
         }
