@@ -73,6 +73,51 @@ fn radar(c: &mut Criterion) {
     });
 }
 
+/// A frame without the tag (the corner scene's), searched with a still tag's config and with a
+/// walked one's (`max_radial_speed_mps` 1.5): the walked search also looks for the lower
+/// harmonic alone (the upper may hide in the clutter notch) before it gives up. Prints the
+/// interleaved medians and their ratio.
+fn no_tag(c: &mut Criterion) {
+    let sim = RadarSim::paper();
+    let frame = sim.simulate(
+        &Scene::preset(SceneKind::Cluttered, Target::corner(7.0, -1.0)),
+        1,
+    );
+    let cube = cube_from_frame(&frame);
+    let det = TagDetector::new(&sim.config).unwrap();
+    let mut ws = det.workspace();
+    let mut walked = sim.config.clone();
+    walked.processing.max_radial_speed_mps = 1.5;
+    let walked = TagDetector::new(&walked).unwrap();
+    let mut walked_ws = walked.workspace();
+    let mut g = c.benchmark_group("no_tag");
+    g.bench_function("still", |b| {
+        b.iter(|| det.detect(black_box(&cube), &mut ws).unwrap())
+    });
+    g.bench_function("walked", |b| {
+        b.iter(|| walked.detect(black_box(&cube), &mut walked_ws).unwrap())
+    });
+    g.finish();
+    let (runs, s, w) = interleaved_medians(
+        2000,
+        || {
+            black_box(det.detect(black_box(&cube), &mut ws).unwrap());
+        },
+        || {
+            black_box(walked.detect(black_box(&cube), &mut walked_ws).unwrap());
+        },
+    );
+    println!(
+        "{}",
+        serde_json::json!({
+            "interleaved_runs": runs,
+            "no_tag_still_median_ms": s,
+            "no_tag_walked_median_ms": w,
+            "walked_over_still": w / s,
+        })
+    );
+}
+
 /// The ratio the issue asks for, measured so that drift in the machine's load hits both
 /// sides alike: whole and floor alternate, one frame each, and the medians are compared.
 fn ratio(_: &mut Criterion) {
@@ -232,6 +277,6 @@ fn throughput(_: &mut Criterion) {
 criterion_group! {
     name = benches;
     config = Criterion::default().sample_size(30);
-    targets = radar, ratio, three_tags, throughput
+    targets = radar, ratio, no_tag, three_tags, throughput
 }
 criterion_main!(benches);

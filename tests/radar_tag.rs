@@ -1224,6 +1224,72 @@ fn a_walked_tag_in_noise_stays_near_the_cramer_rao_bound() {
     assert!(rmse_v < 0.0015, "speed RMSE {rmse_v} m/s");
 }
 
+/// Walked towards the radar at 1.25 m/s the paper's tag's upper harmonic sits at ν + f_D =
+/// 200 − 200 = 0 Hz, in the middle of the ±60 Hz clutter notch the search leaves out; at 1.4 m/s
+/// it is 24 Hz across zero, in the notch and on the side the walked search does not look. At
+/// −20 dB per sample nothing in the upper's region is then above threshold (every frame was
+/// lost, at 1.1–1.5 m/s, under either sampling), while the lower harmonic, at ν − f_D = 400 Hz
+/// (real; complex: −400 Hz), stands clear. Found from the lower, every frame is found and the
+/// errors stay within the still tag's bounds of the Cramér–Rao bound (range 0.8–1.6×, azimuth
+/// 0.8–1.2×, see `noisy_rmse_is_near_the_cramer_rao_bound`; 1.11–1.33× and 0.93–1.01× measured
+/// over 200 frames a case), pooled over the four cases' 400 frames.
+#[test]
+fn a_tag_walked_towards_the_radar_into_the_clutter_notch_in_noise_is_found_from_its_lower_harmonic()
+{
+    let trials = 100;
+    let (mut sum_r, mut sum_a) = (0.0, 0.0);
+    let mut cases = 0.0;
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        for v in [1.25, 1.4] {
+            let mut sim = RadarSim::paper();
+            sim.config.sampling = sampling;
+            sim.config.processing.max_radial_speed_mps = 1.5;
+            sim.noise = Noise::SnrDb(-20.0);
+            let nu = sim
+                .config
+                .expected_tag_doppler_hz(sim.config.tags[0].modulation_hz);
+            let det = TagDetector::new(&sim.config).unwrap();
+            let mut ws = det.workspace();
+            let p = [6.5f64, 2.5];
+            let h = p[0].hypot(p[1]);
+            let mut scene = Scene::preset(SceneKind::Open, Target::tag(p[0], p[1]));
+            scene.target_velocity_mps = [-v * p[0] / h, -v * p[1] / h];
+            let (mut se_r, mut se_a) = (0.0, 0.0);
+            let mut bound = None;
+            for seed in 0..trials {
+                let f = sim.simulate(&scene, 30_000 + seed);
+                let upper_hz = nu + f.truth.doppler_hz;
+                assert!(
+                    upper_hz.abs() < sim.config.tags[0].min_doppler_hz,
+                    "{v} m/s: the upper harmonic at {upper_hz} Hz is outside the notch"
+                );
+                bound = crb::tag_bounds(&sim.config, &f.truth);
+                let d = match det.detect(&cube_from_frame(&f), &mut ws).unwrap() {
+                    TagOutcome::Found(d) => d,
+                    TagOutcome::NotFound(n) => panic!("{sampling:?} {v} m/s, seed {seed}: {n}"),
+                };
+                se_r += (d.range_m - f.truth.range_m.unwrap()).powi(2);
+                se_a += (d.azimuth_rad - f.truth.azimuth_rad.unwrap()).powi(2);
+            }
+            let b = bound.unwrap();
+            let n = trials as f64;
+            let (x_r, x_a) = (
+                (se_r / n).sqrt() / b.range_m,
+                (se_a / n).sqrt() / b.azimuth_rad,
+            );
+            println!(
+                "{sampling:?}, towards {v} m/s, −20 dB: range ×{x_r:.2} CRB, azimuth ×{x_a:.2}"
+            );
+            sum_r += x_r * x_r;
+            sum_a += x_a * x_a;
+            cases += 1.0;
+        }
+    }
+    let (x_r, x_a) = ((sum_r / cases).sqrt(), (sum_a / cases).sqrt());
+    assert!((0.8..=1.6).contains(&x_r), "range RMSE ×{x_r} CRB");
+    assert!((0.8..=1.2).contains(&x_a), "azimuth RMSE ×{x_a} CRB");
+}
+
 /// A strong tag's folded harmonic in an absent tag's region: the 380.1 kHz tag's 7th harmonic
 /// image, 7 f_m − f_b = 2652.3 kHz for a tag at 2.5 m, folds about the 2 MHz sample rate to
 /// 652.3 kHz, 32 kHz (9.4 m) into 620.3 kHz's region. Searched alone (one tag's config, no other

@@ -863,7 +863,23 @@ impl TagDetector {
         let tag = &c.tags[t];
         let (median, best_coarse) = self.region_median(ws, t);
         let (bi, j, best_p) = self.fine_peak(ws, t, best_coarse);
-        let snr_db = 10.0 * ((best_p as f64) / (median as f64).max(1e-30)).log10();
+        let mut snr_db = 10.0 * ((best_p as f64) / (median as f64).max(1e-30)).log10();
+        let moving = p.max_radial_speed_mps > 0.0;
+        // Walked towards the radar at f_D ≈ −ν, the upper harmonic sits in the zero-Doppler
+        // notch the region leaves out, and in noise nothing is left above threshold there; the
+        // lower harmonic, at ν − f_D (real) or −ν + f_D (complex), is clear of it.
+        let from_lower = if moving && !(snr_db >= p.detection_threshold_db) {
+            self.upper_from_lower(ws, t, median)
+        } else {
+            None
+        };
+        let (bi, j, best_p) = match from_lower {
+            Some((ui, uj, uv)) => {
+                snr_db = 10.0 * ((uv as f64) / (median as f64).max(1e-30)).log10();
+                (ui, uj, uv)
+            }
+            None => (bi, j, best_p),
+        };
         if snr_db.is_nan() || snr_db < p.detection_threshold_db {
             return Err(NotFound::NothingAboveThreshold {
                 peak_db: if snr_db.is_finite() { snr_db } else { 0.0 },
@@ -871,13 +887,14 @@ impl TagDetector {
             });
         }
         let mut upper_cell = self.cell(bi, j, best_p);
-        let moving = p.max_radial_speed_mps > 0.0;
         // A moving tag's upper harmonic can sit in the zero-Doppler notch (f_D ≈ −ν) where the
         // search does not look. Within a bin or two of the notch's edge on ν's side its main
         // lobe makes the edge cell the peak, with a stronger neighbour inside the notch: that
         // verdict waits for the search from the lower harmonic below.
         let mut on_notch_edge = None;
-        if let Err(e) = self.check_edges(ws, t, (bi, j), best_p, &upper_cell) {
+        if from_lower.is_none()
+            && let Err(e) = self.check_edges(ws, t, (bi, j), best_p, &upper_cell)
+        {
             match &e {
                 NotFound::PeakOnRegionEdge { edge, .. }
                     if moving && edge == MINIMUM_DOPPLER_EDGE =>
@@ -1112,6 +1129,69 @@ impl TagDetector {
             },
             array_response: refined.array_response,
         })
+    }
+
+    /// A moving tag's upper harmonic found from its lower one, when the upper's region holds
+    /// nothing above threshold: the strongest coarse cell of the lower harmonic's bins (the
+    /// tag's own bins outside the upper's) in the lane, mirrored under complex sampling,
+    /// refined over the fine bins beside it; above threshold over `median` (the upper region's,
+    /// the same noise), the upper is searched from it as from a found lower. The lower bins'
+    /// coarse rows are computed here, so only walked searches that found nothing pay for them.
+    fn upper_from_lower(
+        &self,
+        ws: &mut TagWorkspace,
+        t: usize,
+        median: f32,
+    ) -> Option<(usize, usize, f32)> {
+        let c = &self.config;
+        let p = &c.processing;
+        let region = &self.regions[t];
+        let nc = self.coarse_fft.len();
+        let nd = self.fine_twiddles.len();
+        let q = self.q;
+        let mirrored = |j: usize, n: usize| match c.sampling {
+            Sampling::Real => j,
+            Sampling::Complex => (n - j) % n,
+        };
+        let mut row = vec![0.0f32; nc];
+        let mut best: Option<(usize, usize, f32)> = None;
+        for &li in region.own.iter().filter(|bi| !region.upper.contains(bi)) {
+            row.fill(0.0);
+            self.add_coarse_row(&ws.spec, &mut ws.dop_buf, &mut ws.dop_scratch, li, &mut row);
+            for &jc in &region.coarse_doppler {
+                let jl = mirrored(jc, nc);
+                if best.is_none_or(|(_, _, bv)| row[jl] > bv) {
+                    best = Some((li, jl * q, row[jl]));
+                }
+            }
+        }
+        let mut best = best?;
+        let (li, j0) = (best.0, best.1);
+        for off in 1..q {
+            for j in [(j0 + off) % nd, (j0 + nd - off) % nd] {
+                if !region.doppler[mirrored(j, nd)] {
+                    continue;
+                }
+                let v = self.fine_power(ws, li, j);
+                if v > best.2 {
+                    best = (li, j, v);
+                }
+            }
+        }
+        let (li, jl, lv) = best;
+        if 10.0 * ((lv / median.max(1e-30)) as f64).log10() < p.detection_threshold_db {
+            return None;
+        }
+        let lower_cell = self.cell(li, jl, lv);
+        self.lower_harmonic(
+            ws,
+            &c.tags[t],
+            (li, jl),
+            (lv, median),
+            &lower_cell,
+            Mirror::Upper,
+        )
+        .0
     }
 
     /// The median power of the search region's coarse map (the SNR's reference) and its
