@@ -803,21 +803,28 @@ fn no_tag_in_clutter_is_not_found() {
     }
 }
 
+/// A tag past the far end of its region is refused on that edge, still or walked: with motion
+/// allowed only the notch's edge waits for the search from the lower harmonic.
 #[test]
 fn a_tag_beyond_the_region_is_reported_on_the_edge() {
-    let sim = RadarSim::paper();
-    let det = TagDetector::new(&sim.config).unwrap();
-    let limit = sim.config.tag().max_range_m + sim.config.tag().range_margin_m;
-    let (o, _) = detect(
-        &det,
-        &sim,
-        &Scene::preset(SceneKind::Open, Target::tag(limit + 0.6, 0.0)),
-        1,
-    );
-    assert!(
-        matches!(o, TagOutcome::NotFound(NotFound::PeakOnRegionEdge { .. })),
-        "{o:?}"
-    );
+    for max_speed in [0.0, 1.5] {
+        let mut sim = RadarSim::paper();
+        sim.config.processing.max_radial_speed_mps = max_speed;
+        let det = TagDetector::new(&sim.config).unwrap();
+        let limit = sim.config.tag().max_range_m + sim.config.tag().range_margin_m;
+        let (o, _) = detect(
+            &det,
+            &sim,
+            &Scene::preset(SceneKind::Open, Target::tag(limit + 0.6, 0.0)),
+            1,
+        );
+        match o {
+            TagOutcome::NotFound(NotFound::PeakOnRegionEdge { edge, .. }) => {
+                assert_eq!(edge, "far-range", "max {max_speed} m/s")
+            }
+            o => panic!("max {max_speed} m/s: {o:?}"),
+        }
+    }
 }
 
 /// A tag whose oscillator is further off than `max_oscillator_offset_ppm` allows leaves its
@@ -844,6 +851,24 @@ fn a_tag_beyond_its_doppler_lane_names_the_side_it_left_by() {
                 }
                 o => panic!("{modulation_hz} Hz moved {shift_hz:+.1} Hz: {o:?}"),
             }
+        }
+        // With motion allowed the lane widens by the largest f_D and keeps to ν's side of zero;
+        // past its outer edge the tag is refused there too (only the notch's edge waits for the
+        // search from the lower harmonic, which would find this one outside the lane).
+        sim.config.processing.max_radial_speed_mps = 1.5;
+        let det = TagDetector::new(&sim.config).unwrap();
+        let (centre, half) = sim.config.tag_lane_hz(sim.config.tag());
+        let shift_hz = centre.signum() * (half + 3.0);
+        sim.tag.oscillator_ppm = shift_hz / modulation_hz * 1e6;
+        let scene = Scene::preset(SceneKind::Open, Target::tag(6.0, 0.5));
+        match detect(&det, &sim, &scene, 5).0 {
+            TagOutcome::NotFound(NotFound::PeakOnRegionEdge { edge, .. }) => {
+                assert_eq!(
+                    edge, "Doppler-lane",
+                    "walked, {modulation_hz} Hz moved {shift_hz:+.1} Hz"
+                )
+            }
+            o => panic!("walked, {modulation_hz} Hz moved {shift_hz:+.1} Hz: {o:?}"),
         }
     }
 }
