@@ -868,7 +868,7 @@ impl TagDetector {
         // Walked towards the radar at f_D ≈ −ν, the upper harmonic sits in the zero-Doppler
         // notch the region leaves out, and in noise nothing is left above threshold there; the
         // lower harmonic, at ν − f_D (real) or −ν + f_D (complex), is clear of it.
-        let from_lower = if moving && !(snr_db >= p.detection_threshold_db) {
+        let from_lower = if moving && (snr_db.is_nan() || snr_db < p.detection_threshold_db) {
             self.upper_from_lower(ws, t, median)
         } else {
             None
