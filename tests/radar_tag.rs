@@ -1607,3 +1607,31 @@ fn the_region_map_shows_the_harmonics_found_inside_the_search_outline() {
         assert!(det.region_map(&mut ws, 0, &none).harmonics.is_empty());
     }
 }
+
+/// `processing.subarray_len` may be set up to `samples_per_chirp` (992 here), far above the
+/// decimated sequence's length: MUSIC then takes the whole sequence as its one subarray, not an
+/// error. Noiseless, within a still tag's bounds (0.2 mm, 0.005°).
+#[test]
+fn the_longest_subarray_the_config_allows_is_clamped_to_the_decimated_sequence() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        let mut sim = noiseless(sampling);
+        sim.config.processing.subarray_len = Some(sim.config.samples_per_chirp);
+        let det = TagDetector::new(&sim.config).unwrap();
+        let scene = Scene::preset(SceneKind::Open, Target::tag(6.0, 1.0));
+        let (o, t) = detect(&det, &sim, &scene, 3);
+        let d = found(o);
+        let (er, ea) = (
+            (d.range_m - t.range_m.unwrap()).abs(),
+            (d.azimuth_rad - t.azimuth_rad.unwrap()).abs(),
+        );
+        println!(
+            "{sampling:?}: range {:.5} mm, azimuth {:.6}°",
+            er * 1e3,
+            ea.to_degrees()
+        );
+        assert!(
+            er < 2e-4 && ea.to_degrees() < 0.005,
+            "{sampling:?}: {er} m, {ea} rad"
+        );
+    }
+}
