@@ -2807,7 +2807,7 @@ components:
           default: 12.0
         require_lower_harmonic:
           type: boolean
-          description: Make a missing lower harmonic a not-found instead of falling back to upper − f_m.
+          description: 'Make a missing lower harmonic a not-found instead of falling back to upper − f_m. With `max_radial_speed_mps` above 0 it always is: only the harmonics'' split takes the Doppler out of the range.'
           default: false
         doppler_side:
           $ref: '#/components/schemas/DopplerSide'

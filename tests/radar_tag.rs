@@ -1195,6 +1195,30 @@ fn a_walked_tag_either_side_of_zero_doppler_is_found_whichever_way_it_walks() {
     }
 }
 
+/// Walked away faster than `max_radial_speed_mps` (1.5 m/s) allows, at 1.6 and 2 m/s, the
+/// harmonics split by 2 f_D = 512 and 640 Hz, beyond the 480 Hz the lower harmonic's search
+/// reaches: the upper is found and the lower is not. The upper alone puts the range off by the
+/// Doppler's beat shift, f_D × 0.30 mm/Hz = 77 and 96 mm (76 and 95 mm were reported, flagged
+/// only by a note); with motion allowed nothing else can take f_D out, so the tag is refused.
+#[test]
+fn a_tag_walked_away_faster_than_allowed_is_refused_not_found_off_by_its_doppler() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        let mut sim = noiseless(sampling);
+        sim.config.processing.max_radial_speed_mps = 1.5;
+        let det = TagDetector::new(&sim.config).unwrap();
+        let p = [6.5f64, 2.5];
+        let h = p[0].hypot(p[1]);
+        for v in [1.6, 2.0] {
+            let mut scene = Scene::preset(SceneKind::Open, Target::tag(p[0], p[1]));
+            scene.target_velocity_mps = [v * p[0] / h, v * p[1] / h];
+            match detect(&det, &sim, &scene, 7).0 {
+                TagOutcome::NotFound(NotFound::LowerHarmonicMissing { .. }) => {}
+                o => panic!("{sampling:?}, away at {v} m/s: {o:?}"),
+            }
+        }
+    }
+}
+
 /// Walking away at 1 m/s in noise (−20 dB per sample, 200 frames): the range and azimuth RMSE
 /// stay within the still tag's bounds of the Cramér–Rao bound (range 0.8–1.6×, azimuth
 /// 0.8–1.2×, see `noisy_rmse_is_near_the_cramer_rao_bound`). The Doppler taken out of the range

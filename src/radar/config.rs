@@ -119,7 +119,7 @@ pub struct Processing {
     pub detection_threshold_db: f64,
     /// The lower harmonic is accepted when no more than this below the upper one (dB). Default 12.
     pub lower_harmonic_max_drop_db: f64,
-    /// Make a missing lower harmonic a not-found instead of falling back to upper − f_m.
+    /// Make a missing lower harmonic a not-found instead of falling back to upper − f_m. With `max_radial_speed_mps` above 0 it always is: only the harmonics' split takes the Doppler out of the range.
     pub require_lower_harmonic: bool,
     /// Searches the tag's lane (`expected`) or the whole Doppler axis (`both`). Default `expected`.
     pub doppler_side: DopplerSide,

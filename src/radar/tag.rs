@@ -955,7 +955,12 @@ impl TagDetector {
         let doppler_hz = self.refine_doppler(ws, bi, j, &upper_cell);
         let mut notes = Vec::new();
         if lower.is_none() {
-            if p.require_lower_harmonic || self.lower_may_hide_in_the_upper(tag, &upper_cell) {
+            // With motion allowed, f_D is measured from the split and nothing else takes it out
+            // of the range (48 mm at 1 m/s): a walked tag's range needs both harmonics.
+            if p.require_lower_harmonic
+                || moving
+                || self.lower_may_hide_in_the_upper(tag, &upper_cell)
+            {
                 return Err(NotFound::LowerHarmonicMissing {
                     expected_hz: expected_lower,
                 });
