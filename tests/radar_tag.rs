@@ -1303,7 +1303,7 @@ fn a_tag_walked_towards_the_radar_into_the_clutter_notch_in_noise_is_found_from_
             let h = p[0].hypot(p[1]);
             let mut scene = Scene::preset(SceneKind::Open, Target::tag(p[0], p[1]));
             scene.target_velocity_mps = [-v * p[0] / h, -v * p[1] / h];
-            let (mut se_r, mut se_a) = (0.0, 0.0);
+            let (mut se_r, mut se_a, mut snr_notch) = (0.0, 0.0, 0.0);
             let mut bound = None;
             for seed in 0..trials {
                 let f = sim.simulate(&scene, 30_000 + seed);
@@ -1319,7 +1319,29 @@ fn a_tag_walked_towards_the_radar_into_the_clutter_notch_in_noise_is_found_from_
                 };
                 se_r += (d.range_m - f.truth.range_m.unwrap()).powi(2);
                 se_a += (d.azimuth_rad - f.truth.azimuth_rad.unwrap()).powi(2);
+                if seed < 10 {
+                    snr_notch += d.snr_db / 10.0;
+                }
             }
+            // The SNR reported is the upper harmonic's over the region's median, as for the
+            // same tag walked away at the same speed (its upper at ν + f_D = 400–424 Hz, found
+            // directly), with the same frames' noise; the beats differ by 2 f_D (400–450 Hz of a
+            // 1953 Hz range bin), so the Hann window's scalloping (up to 1.42 dB) sets the
+            // bound, 2 dB.
+            scene.target_velocity_mps = [v * p[0] / h, v * p[1] / h];
+            let mut snr_direct = 0.0;
+            for seed in 0..10 {
+                let f = sim.simulate(&scene, 30_000 + seed);
+                let d = found(det.detect(&cube_from_frame(&f), &mut ws).unwrap());
+                snr_direct += d.snr_db / 10.0;
+            }
+            println!(
+                "{sampling:?}, {v} m/s: SNR {snr_notch:.2} dB towards, {snr_direct:.2} dB away"
+            );
+            assert!(
+                (snr_notch - snr_direct).abs() < 2.0,
+                "{sampling:?} {v} m/s: SNR {snr_notch} dB from the lower, {snr_direct} dB direct"
+            );
             let b = bound.unwrap();
             let n = trials as f64;
             let (x_r, x_a) = (
