@@ -808,7 +808,6 @@ impl TagDetector {
     fn fine_peak(&self, ws: &TagWorkspace, t: usize, best_coarse: f32) -> (usize, usize, f32) {
         const MAX_CANDIDATES: usize = 4;
         let nc = self.coarse_fft.len();
-        let nd = self.fine_twiddles.len();
         let q = self.q;
         let region = &self.regions[t];
         let mut candidates: Vec<(f32, usize, usize)> = Vec::new();
@@ -823,19 +822,31 @@ impl TagDetector {
         candidates.sort_by(|a, b| b.0.total_cmp(&a.0));
         candidates.truncate(MAX_CANDIDATES);
         let mut best = (candidates[0].1, candidates[0].2 * q, candidates[0].0);
-        if q == 1 {
-            return best;
-        }
         for &(_, bi, jc) in &candidates {
-            for off in 1..q {
-                for j in [(jc * q + off) % nd, (jc * q + nd - off) % nd] {
-                    if !region.doppler[j] {
-                        continue;
-                    }
-                    let v = self.fine_power(ws, bi, j);
-                    if v > best.2 {
-                        best = (bi, j, v);
-                    }
+            best = self.refine_fine(ws, bi, jc * q, |j| region.doppler[j], best);
+        }
+        best
+    }
+
+    /// `best`, or a stronger fine cell of kept bin `bi` within q − 1 fine Doppler bins either
+    /// side of fine bin `j0` where `searched` holds. Returns (bin index, fine bin, power).
+    fn refine_fine(
+        &self,
+        ws: &TagWorkspace,
+        bi: usize,
+        j0: usize,
+        searched: impl Fn(usize) -> bool,
+        mut best: (usize, usize, f32),
+    ) -> (usize, usize, f32) {
+        let nd = self.fine_twiddles.len();
+        for off in 1..self.q {
+            for j in [(j0 + off) % nd, (j0 + nd - off) % nd] {
+                if !searched(j) {
+                    continue;
+                }
+                let v = self.fine_power(ws, bi, j);
+                if v > best.2 {
+                    best = (bi, j, v);
                 }
             }
         }
@@ -863,24 +874,20 @@ impl TagDetector {
         let tag = &c.tags[t];
         let (median, best_coarse) = self.region_median(ws, t);
         let (bi, j, best_p) = self.fine_peak(ws, t, best_coarse);
-        let mut snr_db = 10.0 * ((best_p as f64) / (median as f64).max(1e-30)).log10();
+        let db_over_median = |v: f32| 10.0 * ((v as f64) / (median as f64).max(1e-30)).log10();
+        let below = |db: f64| db.is_nan() || db < p.detection_threshold_db;
         let moving = p.max_radial_speed_mps > 0.0;
         // Walked towards the radar at f_D ≈ −ν, the upper harmonic sits in the zero-Doppler
         // notch the region leaves out, and in noise nothing is left above threshold there; the
         // lower harmonic, at ν − f_D (real) or −ν + f_D (complex), is clear of it.
-        let from_lower = if moving && (snr_db.is_nan() || snr_db < p.detection_threshold_db) {
+        let from_lower = if moving && below(db_over_median(best_p)) {
             self.upper_from_lower(ws, t, median)
         } else {
             None
         };
-        let (bi, j, best_p) = match from_lower {
-            Some((ui, uj, uv)) => {
-                snr_db = 10.0 * ((uv as f64) / (median as f64).max(1e-30)).log10();
-                (ui, uj, uv)
-            }
-            None => (bi, j, best_p),
-        };
-        if snr_db.is_nan() || snr_db < p.detection_threshold_db {
+        let (bi, j, best_p) = from_lower.unwrap_or((bi, j, best_p));
+        let snr_db = db_over_median(best_p);
+        if below(snr_db) {
             return Err(NotFound::NothingAboveThreshold {
                 peak_db: if snr_db.is_finite() { snr_db } else { 0.0 },
                 threshold_db: p.detection_threshold_db,
@@ -1170,20 +1177,14 @@ impl TagDetector {
                 }
             }
         }
-        let mut best = best?;
-        let (li, j0) = (best.0, best.1);
-        for off in 1..q {
-            for j in [(j0 + off) % nd, (j0 + nd - off) % nd] {
-                if !region.doppler[mirrored(j, nd)] {
-                    continue;
-                }
-                let v = self.fine_power(ws, li, j);
-                if v > best.2 {
-                    best = (li, j, v);
-                }
-            }
-        }
-        let (li, jl, lv) = best;
+        let best = best?;
+        let (li, jl, lv) = self.refine_fine(
+            ws,
+            best.0,
+            best.1,
+            |j| region.doppler[mirrored(j, nd)],
+            best,
+        );
         if 10.0 * ((lv / median.max(1e-30)) as f64).log10() < p.detection_threshold_db {
             return None;
         }
