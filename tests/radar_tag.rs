@@ -1102,6 +1102,15 @@ fn assert_walked_fix(what: &str, d: &Detection, t: &caltag::sim::RadarTruth, wav
     assert!(d.lower_hz.is_some(), "{what}: {:?}", d.quality.notes);
 }
 
+/// The open scene with the tag at `p`, moving at `v` along its line of sight (m/s, positive away
+/// from the radar).
+fn walked_scene(p: [f64; 2], v: f64) -> Scene {
+    let h = p[0].hypot(p[1]);
+    let mut scene = Scene::preset(SceneKind::Open, Target::tag(p[0], p[1]));
+    scene.target_velocity_mps = [v * p[0] / h, v * p[1] / h];
+    scene
+}
+
 /// A tag carried at walking pace: its harmonics split in Doppler by ±f_D = ±2 v_r / λ (±160 Hz
 /// at 1 m/s on the paper's 24 GHz radar, 21 Doppler bins of 15 Hz), and its beats shift by f_D
 /// too, which in the half-difference range is f_D × 0.30 mm/Hz = 48 mm. With
@@ -1206,12 +1215,8 @@ fn a_tag_walked_away_faster_than_allowed_is_refused_not_found_off_by_its_doppler
         let mut sim = noiseless(sampling);
         sim.config.processing.max_radial_speed_mps = 1.5;
         let det = TagDetector::new(&sim.config).unwrap();
-        let p = [6.5f64, 2.5];
-        let h = p[0].hypot(p[1]);
         for v in [1.6, 2.0] {
-            let mut scene = Scene::preset(SceneKind::Open, Target::tag(p[0], p[1]));
-            scene.target_velocity_mps = [v * p[0] / h, v * p[1] / h];
-            match detect(&det, &sim, &scene, 7).0 {
+            match detect(&det, &sim, &walked_scene([6.5, 2.5], v), 7).0 {
                 TagOutcome::NotFound(NotFound::LowerHarmonicMissing { .. }) => {}
                 o => panic!("{sampling:?}, away at {v} m/s: {o:?}"),
             }
@@ -1231,10 +1236,7 @@ fn a_walked_tag_in_noise_stays_near_the_cramer_rao_bound() {
     sim.noise = Noise::SnrDb(-20.0);
     let det = TagDetector::new(&sim.config).unwrap();
     let mut ws = det.workspace();
-    let p = [6.5, 2.5];
-    let r = p[0] / f64::hypot(p[0], p[1]);
-    let mut scene = Scene::preset(SceneKind::Open, Target::tag(p[0], p[1]));
-    scene.target_velocity_mps = [r, p[1] / f64::hypot(p[0], p[1])];
+    let scene = walked_scene([6.5, 2.5], 1.0);
     let (mut se_r, mut se_a, mut se_v) = (0.0, 0.0, 0.0);
     let mut bound = None;
     let trials = 200;
@@ -1299,10 +1301,7 @@ fn a_tag_walked_towards_the_radar_into_the_clutter_notch_in_noise_is_found_from_
                 .expected_tag_doppler_hz(sim.config.tags[0].modulation_hz);
             let det = TagDetector::new(&sim.config).unwrap();
             let mut ws = det.workspace();
-            let p = [6.5f64, 2.5];
-            let h = p[0].hypot(p[1]);
-            let mut scene = Scene::preset(SceneKind::Open, Target::tag(p[0], p[1]));
-            scene.target_velocity_mps = [-v * p[0] / h, -v * p[1] / h];
+            let scene = walked_scene([6.5, 2.5], -v);
             let (mut se_r, mut se_a, mut snr_notch) = (0.0, 0.0, 0.0);
             let mut bound = None;
             for seed in 0..trials {
@@ -1328,7 +1327,7 @@ fn a_tag_walked_towards_the_radar_into_the_clutter_notch_in_noise_is_found_from_
             // directly), with the same frames' noise; the beats differ by 2 f_D (400–450 Hz of a
             // 1953 Hz range bin), so the Hann window's scalloping (up to 1.42 dB) sets the
             // bound, 2 dB.
-            scene.target_velocity_mps = [v * p[0] / h, v * p[1] / h];
+            let scene = walked_scene([6.5, 2.5], v);
             let mut snr_direct = 0.0;
             for seed in 0..10 {
                 let f = sim.simulate(&scene, 30_000 + seed);
