@@ -2625,6 +2625,30 @@ components:
             - lower_harmonic_missing
       - type: object
         required:
+        - beat_hz
+        - doppler_hz
+        - lower_db
+        - peak_db
+        - reason
+        properties:
+          beat_hz:
+            type: number
+            format: double
+          doppler_hz:
+            type: number
+            format: double
+          lower_db:
+            type: number
+            format: double
+          peak_db:
+            type: number
+            format: double
+          reason:
+            type: string
+            enum:
+            - upper_harmonic_missing
+      - type: object
+        required:
         - detail
         - reason
         properties:
@@ -2831,8 +2855,9 @@ components:
             the view. Motion shifts both harmonics by its Doppler f_D = 2 v_r / λ: the upper to
             ν + f_D and the lower's image to ν − f_D, so the lower is searched that far off the
             upper's mirror, and f_D (half their Doppler difference) is taken out of the range. At
-            most λ / (8 T_r), where that difference would wrap (3 m/s on the paper's radar).
-            Default 0: a tag standing still.
+            most λ / (8 T_r), where that difference would wrap (3 m/s on the paper's radar). A tag
+            moving faster is refused: walked away, `lower_harmonic_missing`; towards,
+            `upper_harmonic_missing`. Default 0: a tag standing still.
           default: 0.0
       additionalProperties: false
     Protocol:
@@ -3721,12 +3746,43 @@ components:
           type: string
           enum:
           - not_found
+    TagNotFoundUpperHarmonicMissing:
+      type: object
+      required:
+      - beat_hz
+      - doppler_hz
+      - lower_db
+      - peak_db
+      - reason
+      - status
+      properties:
+        beat_hz:
+          type: number
+          format: double
+        doppler_hz:
+          type: number
+          format: double
+        lower_db:
+          type: number
+          format: double
+        peak_db:
+          type: number
+          format: double
+        reason:
+          type: string
+          enum:
+          - upper_harmonic_missing
+        status:
+          type: string
+          enum:
+          - not_found
     TagOutcome:
       oneOf:
       - $ref: '#/components/schemas/TagFound'
       - $ref: '#/components/schemas/TagNotFoundNothingAboveThreshold'
       - $ref: '#/components/schemas/TagNotFoundPeakOnRegionEdge'
       - $ref: '#/components/schemas/TagNotFoundLowerHarmonicMissing'
+      - $ref: '#/components/schemas/TagNotFoundUpperHarmonicMissing'
       - $ref: '#/components/schemas/TagNotFoundMusicFailed'
       - $ref: '#/components/schemas/TagNotFoundHiddenByHarmonic'
     TagVerdict:

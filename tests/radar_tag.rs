@@ -1224,6 +1224,58 @@ fn a_tag_walked_away_faster_than_allowed_is_refused_not_found_off_by_its_doppler
     }
 }
 
+/// Walked towards faster than `max_radial_speed_mps` (1.5 m/s) allows, at 1.6 to 3 m/s, the
+/// upper harmonic sits at ν + f_D = −56 to −280 Hz, in the clutter notch or across zero where
+/// the lane does not look, and 2 f_D beyond the 480 Hz the search from the lower reaches. The
+/// lower, at ν − f_D (real) or −ν + f_D (complex), is in the lane; the strongest cell left in
+/// the upper's is the tag's own 5th or −3rd harmonic folded by sampling, (4 f_m − f_s) = 800 Hz
+/// and 4ν = 800 Hz from the upper, over 12 dB below the lower. Paired with the lower it was
+/// reported found, 11.5 mm (1.6–2.2 m/s) or 290 mm (2.5–4 m/s) off with a radial speed of the
+/// wrong sign; it is refused, naming the lower harmonic the truth puts at ν − f_D, noiseless and
+/// at −20 dB per sample, where the upper's region alone holds nothing above threshold.
+#[test]
+fn a_tag_walked_towards_faster_than_allowed_is_refused_not_found_on_its_folded_harmonic() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        for noise in [Noise::None, Noise::SnrDb(-20.0)] {
+            let mut sim = noiseless(sampling);
+            sim.noise = noise;
+            sim.config.processing.max_radial_speed_mps = 1.5;
+            let det = TagDetector::new(&sim.config).unwrap();
+            let nu = sim.config.tag_lane_hz(&sim.config.tags[0]).0;
+            // Two fine Doppler bins: the lower's cell is the peak's, not refined.
+            let c = &sim.config;
+            let tol = 2.0 / (c.processing.doppler_fft_size as f64 * c.chirp_interval_s);
+            for v in [1.6, 2.0, 2.5, 3.0] {
+                for seed in 0..3 {
+                    let (o, t) = detect(&det, &sim, &walked_scene([6.5, 2.5], -v), 40 + seed);
+                    let what = format!("{sampling:?}, {noise:?}, towards at {v} m/s, seed {seed}");
+                    let lower_doppler = match sampling {
+                        Sampling::Real => nu - t.doppler_hz,
+                        Sampling::Complex => -nu + t.doppler_hz,
+                    };
+                    match o {
+                        TagOutcome::NotFound(NotFound::UpperHarmonicMissing {
+                            doppler_hz,
+                            lower_db,
+                            peak_db,
+                            ..
+                        }) => {
+                            assert!(
+                                sim.config.doppler_gap_hz(doppler_hz, lower_doppler) <= tol,
+                                "{what}: lower at {doppler_hz} Hz, truth {lower_doppler} Hz"
+                            );
+                            // The upper's region peaks more than the harmonics can differ
+                            // (`lower_harmonic_max_drop_db`, 12 dB) below the lower.
+                            assert!(lower_db - peak_db > 12.0, "{what}: {lower_db} vs {peak_db}");
+                        }
+                        o => panic!("{what}: {o:?}"),
+                    }
+                }
+            }
+        }
+    }
+}
+
 /// Walking away at 1 m/s in noise (−20 dB per sample, 200 frames): the range and azimuth RMSE
 /// stay within the still tag's bounds of the Cramér–Rao bound (range 0.8–1.6×, azimuth
 /// 0.8–1.2×, see `noisy_rmse_is_near_the_cramer_rao_bound`). The Doppler taken out of the range

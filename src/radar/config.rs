@@ -131,8 +131,9 @@ pub struct Processing {
     /// the view. Motion shifts both harmonics by its Doppler f_D = 2 v_r / λ: the upper to
     /// ν + f_D and the lower's image to ν − f_D, so the lower is searched that far off the
     /// upper's mirror, and f_D (half their Doppler difference) is taken out of the range. At
-    /// most λ / (8 T_r), where that difference would wrap (3 m/s on the paper's radar).
-    /// Default 0: a tag standing still.
+    /// most λ / (8 T_r), where that difference would wrap (3 m/s on the paper's radar). A tag
+    /// moving faster is refused: walked away, `lower_harmonic_missing`; towards,
+    /// `upper_harmonic_missing`. Default 0: a tag standing still.
     pub max_radial_speed_mps: f64,
 }
 

@@ -109,6 +109,15 @@ pub enum NotFound {
         "lower harmonic missing near {expected_hz:.0} Hz: required by processing.require_lower_harmonic, or it may lie within the upper harmonic's main lobe (a near tag under real sampling), where neither the range from upper − f_m nor the angle holds"
     )]
     LowerHarmonicMissing { expected_hz: f64 },
+    #[error(
+        "upper harmonic missing: the lower harmonic (beat {beat_hz:.0} Hz, Doppler {doppler_hz:.1} Hz, {lower_db:.1} dB over the region's median) has no upper within the Doppler split processing.max_radial_speed_mps allows, and the upper's region peaks at {peak_db:.1} dB, too weak to be its upper: a tag moving towards the radar faster than allowed puts its upper harmonic in the clutter notch or past zero Doppler"
+    )]
+    UpperHarmonicMissing {
+        beat_hz: f64,
+        doppler_hz: f64,
+        lower_db: f64,
+        peak_db: f64,
+    },
     #[error("super-resolution failed: {detail}")]
     MusicFailed { detail: String },
     #[error(
@@ -130,6 +139,7 @@ impl NotFound {
             NotFound::NothingAboveThreshold { .. } => "nothing_above_threshold",
             NotFound::PeakOnRegionEdge { .. } => "peak_on_region_edge",
             NotFound::LowerHarmonicMissing { .. } => "lower_harmonic_missing",
+            NotFound::UpperHarmonicMissing { .. } => "upper_harmonic_missing",
             NotFound::MusicFailed { .. } => "music_failed",
             NotFound::HiddenByHarmonic { .. } => "hidden_by_harmonic",
         }
@@ -880,8 +890,18 @@ impl TagDetector {
         // Walked towards the radar at f_D ≈ −ν, the upper harmonic sits in the zero-Doppler
         // notch the region leaves out, and in noise nothing is left above threshold there; the
         // lower harmonic, at ν − f_D (real) or −ν + f_D (complex), is clear of it.
+        let upper_missing = |lower: &Cell, peak_p: f32| NotFound::UpperHarmonicMissing {
+            beat_hz: lower.beat_hz,
+            doppler_hz: lower.doppler_hz,
+            lower_db: lower.power_db - 10.0 * (median as f64).max(1e-30).log10(),
+            peak_db: db_over_median(peak_p),
+        };
         let from_lower = if moving && below(db_over_median(best_p)) {
-            self.upper_from_lower(ws, t, median)
+            match self.upper_from_lower(ws, t, median) {
+                Some(Err(lower)) => return Err(upper_missing(&lower, best_p)),
+                Some(Ok(upper)) => Some(upper),
+                None => None,
+            }
         } else {
             None
         };
@@ -922,16 +942,22 @@ impl TagDetector {
         let (mut bi, mut j, mut upper_p) = (bi, j, best_p);
         // Further inside the notch the peak found is some weaker cell, weaker than the lower
         // harmonic it led to by more than the harmonics can differ. Either way the upper is
-        // searched again from the lower.
+        // searched again from the lower. Walked faster than allowed, the upper lies beyond the
+        // split searched, and the weaker cell is the tag's own harmonic folded by sampling
+        // (±(4 f_m − f_s) in beat and ±4ν in Doppler from the upper, f_m near f_s / 4): paired
+        // with the lower it would give a range off by the wrong split, so it is refused.
         if moving
             && let Some((li, jj, lv)) = lower
             && (on_notch_edge.is_some()
                 || 10.0 * ((lv / best_p.max(1e-30)) as f64).log10() > p.lower_harmonic_max_drop_db)
         {
             let lower_cell = self.cell(li, jj, lv);
-            if let (Some((ui, uj, uv)), _) =
-                self.lower_harmonic(ws, tag, (li, jj), (lv, median), &lower_cell, Mirror::Upper)
-            {
+            let (from_lower, _) =
+                self.lower_harmonic(ws, tag, (li, jj), (lv, median), &lower_cell, Mirror::Upper);
+            if from_lower.is_none() && on_notch_edge.is_none() {
+                return Err(upper_missing(&lower_cell, best_p));
+            }
+            if let Some((ui, uj, uv)) = from_lower {
                 on_notch_edge = None;
                 (bi, j, upper_p) = (ui, uj, uv);
                 upper_cell = self.cell(ui, uj, uv);
@@ -1147,14 +1173,15 @@ impl TagDetector {
     /// nothing above threshold: the strongest coarse cell of the lower harmonic's bins (the
     /// tag's own bins outside the upper's) in the lane, mirrored under complex sampling,
     /// refined over the fine bins beside it; above threshold over `median` (the upper region's,
-    /// the same noise), the upper is searched from it as from a found lower. The lower bins'
-    /// coarse rows are computed here, so only walked searches that found nothing pay for them.
+    /// the same noise), the upper is searched from it as from a found lower: `Some(Ok(upper))`,
+    /// or `Some(Err(lower))` when none lies within the allowed split. The lower bins' coarse
+    /// rows are computed here, so only walked searches that found nothing pay for them.
     fn upper_from_lower(
         &self,
         ws: &mut TagWorkspace,
         t: usize,
         median: f32,
-    ) -> Option<(usize, usize, f32)> {
+    ) -> Option<Result<(usize, usize, f32), Cell>> {
         let c = &self.config;
         let p = &c.processing;
         let region = &self.regions[t];
@@ -1189,15 +1216,15 @@ impl TagDetector {
             return None;
         }
         let lower_cell = self.cell(li, jl, lv);
-        self.lower_harmonic(
+        let (upper, _) = self.lower_harmonic(
             ws,
             &c.tags[t],
             (li, jl),
             (lv, median),
             &lower_cell,
             Mirror::Upper,
-        )
-        .0
+        );
+        Some(upper.ok_or(lower_cell))
     }
 
     /// The median power of the search region's coarse map (the SNR's reference) and its
@@ -2039,6 +2066,12 @@ mod tests {
                 doppler_hz: 2.0,
             },
             NotFound::LowerHarmonicMissing { expected_hz: 1.0 },
+            NotFound::UpperHarmonicMissing {
+                beat_hz: 1.0,
+                doppler_hz: 2.0,
+                lower_db: 3.0,
+                peak_db: 4.0,
+            },
             NotFound::MusicFailed { detail: "x".into() },
             NotFound::HiddenByHarmonic {
                 harmonic: 7,
