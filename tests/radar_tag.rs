@@ -1267,6 +1267,18 @@ fn a_tag_walked_towards_faster_than_allowed_is_refused_not_found_on_its_folded_h
                             // The upper's region peaks more than the harmonics can differ
                             // (`lower_harmonic_max_drop_db`, 12 dB) below the lower.
                             assert!(lower_db - peak_db > 12.0, "{what}: {lower_db} vs {peak_db}");
+                            if noise != Noise::None {
+                                // In noise the lower stands over the same median as the
+                                // upper of the same tag walked away at an allowed speed: the
+                                // two harmonics' powers differ by the IF filter's slope, a dB.
+                                let away = walked_scene([6.5, 2.5], 1.4);
+                                let snr = found(detect(&det, &sim, &away, 40 + seed).0).snr_db;
+                                println!("{what}: lower {lower_db:.2} dB, away {snr:.2} dB");
+                                assert!(
+                                    (lower_db - snr).abs() < 2.0,
+                                    "{what}: {lower_db} vs {snr}"
+                                );
+                            }
                         }
                         o => panic!("{what}: {o:?}"),
                     }
