@@ -1,6 +1,7 @@
 //! Tag detection against simulator ground truth: noiseless accuracy, the Cramér–Rao bound,
 //! clutter, signs and the oscillator offset.
 
+use caltag::formats::npy::NpyData;
 use caltag::radar::config::{DopplerSide, Sampling};
 use caltag::radar::corner::{CornerDetector, CornerOutcome, CornerWindow};
 use caltag::radar::cube::CubeError;
@@ -1282,6 +1283,55 @@ fn a_tag_walked_towards_faster_than_allowed_is_refused_not_found_on_its_folded_h
                         }
                         o => panic!("{what}: {o:?}"),
                     }
+                }
+            }
+        }
+    }
+}
+
+/// The search decides on power ratios alone (the SNR over the region's median, the drop between
+/// the harmonics), so a cube in other units, volts instead of ADC counts or normalised to full
+/// scale, gives the same outcome. Scaled by 2⁻³⁰ and 2¹⁰ (exact in floating point, the map's
+/// powers by 2⁻⁶⁰ and 2²⁰), walked towards into the notch (1.4 m/s: the upper searched again
+/// from the lower), towards too fast (2 m/s: refused), away and still, real and complex,
+/// noiseless and at −20 dB per sample: the same outcome, range, azimuth and SNR.
+#[test]
+fn a_detection_does_not_depend_on_the_cube_s_units() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        for noise in [Noise::None, Noise::SnrDb(-20.0)] {
+            let mut sim = noiseless(sampling);
+            sim.noise = noise;
+            sim.config.processing.max_radial_speed_mps = 1.5;
+            let det = TagDetector::new(&sim.config).unwrap();
+            let mut ws = det.workspace();
+            for v in [-1.4, -2.0, 1.0, 0.0] {
+                let what = format!("{sampling:?}, {noise:?}, {v} m/s");
+                let mut outcomes = Vec::new();
+                for scale in [1.0, 2f64.powi(-30), 2f64.powi(10)] {
+                    let mut f = sim.simulate(&walked_scene([6.5, 2.5], v), 11);
+                    match &mut f.data {
+                        NpyData::F64(x) => x.iter_mut().for_each(|x| *x *= scale),
+                        NpyData::C128(x) => x.iter_mut().for_each(|x| *x *= scale),
+                        other => panic!("{what}: float64 output expected, not {other:?}"),
+                    }
+                    outcomes.push(det.detect(&cube_from_frame(&f), &mut ws).unwrap());
+                }
+                let same = |a: &TagOutcome, b: &TagOutcome| match (a, b) {
+                    (TagOutcome::Found(a), TagOutcome::Found(b)) => {
+                        (a.range_m - b.range_m).abs() < 1e-9
+                            && (a.azimuth_rad - b.azimuth_rad).abs() < 1e-9
+                            && (a.snr_db - b.snr_db).abs() < 1e-9
+                    }
+                    (TagOutcome::NotFound(a), TagOutcome::NotFound(b)) => a.reason() == b.reason(),
+                    _ => false,
+                };
+                match &outcomes[0] {
+                    TagOutcome::Found(_) if v > -1.5 => {}
+                    TagOutcome::NotFound(NotFound::UpperHarmonicMissing { .. }) if v < -1.5 => {}
+                    o => panic!("{what}: {o:?}"),
+                }
+                for o in &outcomes[1..] {
+                    assert!(same(&outcomes[0], o), "{what}: {:?} vs {o:?}", outcomes[0]);
                 }
             }
         }
