@@ -788,18 +788,29 @@ fn calibrated_receiver_errors_are_divided_out() {
 
 #[test]
 fn no_tag_in_clutter_is_not_found() {
-    let sim = RadarSim::paper();
-    let det = TagDetector::new(&sim.config).unwrap();
-    for kind in [SceneKind::Open, SceneKind::Cluttered] {
-        for seed in 0..5 {
-            let (o, _) = detect(&det, &sim, &Scene::preset(kind, Target::None), seed);
-            assert!(
-                matches!(
-                    o,
-                    TagOutcome::NotFound(NotFound::NothingAboveThreshold { .. })
-                ),
-                "{kind:?}: {o:?}"
-            );
+    for (sampling, speed) in [
+        (Sampling::Real, 0.0),
+        (Sampling::Real, 1.5),
+        (Sampling::Complex, 0.0),
+        (Sampling::Complex, 1.5),
+    ] {
+        // With motion allowed a region holding nothing above threshold is searched for a
+        // lower harmonic alone, which must clear the same threshold over the same median.
+        let mut sim = RadarSim::paper();
+        sim.config.sampling = sampling;
+        sim.config.processing.max_radial_speed_mps = speed;
+        let det = TagDetector::new(&sim.config).unwrap();
+        for kind in [SceneKind::Open, SceneKind::Cluttered] {
+            for seed in 0..5 {
+                let (o, _) = detect(&det, &sim, &Scene::preset(kind, Target::None), seed);
+                assert!(
+                    matches!(
+                        o,
+                        TagOutcome::NotFound(NotFound::NothingAboveThreshold { .. })
+                    ),
+                    "{sampling:?}, {speed} m/s, {kind:?}: {o:?}"
+                );
+            }
         }
     }
 }
