@@ -885,6 +885,43 @@ fn a_tag_beyond_its_doppler_lane_names_the_side_it_left_by() {
     }
 }
 
+/// An oscillator off by ±2/T_r (±3846 Hz, ±7689 ppm against a 100 ppm limit) keeps the
+/// harmonic's Doppler at ν, so the upper is found, but the harmonics' beats move by δ and the
+/// lower lies 2δ = 3.9 range bins from where the upper puts it, past the search's tolerance
+/// (2 bins + twice the drift). The searched bin nearest it is no maximum of its own, its
+/// neighbour outside being stronger: no lower harmonic is taken, and the detection falls back to
+/// upper − f_m, `degraded` with the note that says so (1.15 m off: δ × 0.30 mm/Hz). Taking the
+/// edge bin instead reported `good` a lower harmonic the config rules out (here the refinement's
+/// window, 1.5 bins either side, reached the true one: 21 mm off). Either sign, so that each
+/// side's neighbour is checked under both samplings (complex sampling's mirror puts the lower
+/// at −2δ).
+#[test]
+fn a_lower_harmonic_past_the_drift_tolerance_is_not_taken_at_the_tolerance_s_edge() {
+    for sampling in [Sampling::Real, Sampling::Complex] {
+        for sign in [1.0, -1.0] {
+            let mut sim = noiseless(sampling);
+            sim.config.processing.max_oscillator_offset_ppm = 100.0;
+            let det = TagDetector::new(&sim.config).unwrap();
+            let f_m = sim.config.tag().modulation_hz;
+            let delta = sign * 2.0 / sim.config.chirp_interval_s;
+            sim.tag.oscillator_ppm = delta / f_m * 1e6;
+            let scene = Scene::preset(SceneKind::Open, Target::tag(6.0, 0.5));
+            let what = format!("{sampling:?}, δ {delta:+.1} Hz");
+            let d = found(detect(&det, &sim, &scene, 9).0);
+            assert_eq!(d.lower_hz, None, "{what}: {d:?}");
+            assert_eq!(d.quality.verdict, Verdict::Degraded, "{what}");
+            assert!(
+                d.quality
+                    .notes
+                    .iter()
+                    .any(|n| n.contains("lower harmonic not found")),
+                "{what}: {:?}",
+                d.quality.notes
+            );
+        }
+    }
+}
+
 #[test]
 fn mis_shaped_and_mis_typed_cubes_are_typed_errors() {
     let sim = RadarSim::paper();
