@@ -1160,6 +1160,14 @@ fn walked_scene(p: [f64; 2], v: f64) -> Scene {
     scene
 }
 
+/// The paper's radar with float64 output, `noise`, and motion allowed up to 1.5 m/s.
+fn walked_sim(sampling: Sampling, noise: Noise) -> RadarSim {
+    let mut sim = noiseless(sampling);
+    sim.noise = noise;
+    sim.config.processing.max_radial_speed_mps = 1.5;
+    sim
+}
+
 /// A tag carried at walking pace: its harmonics split in Doppler by ±f_D = ±2 v_r / λ (±160 Hz
 /// at 1 m/s on the paper's 24 GHz radar, 21 Doppler bins of 15 Hz), and its beats shift by f_D
 /// too, which in the half-difference range is f_D × 0.30 mm/Hz = 48 mm. With
@@ -1170,8 +1178,7 @@ fn walked_scene(p: [f64; 2], v: f64) -> Scene {
 #[test]
 fn a_walked_tag_is_found_with_its_doppler_taken_out_of_the_range() {
     for sampling in [Sampling::Real, Sampling::Complex] {
-        let mut sim = noiseless(sampling);
-        sim.config.processing.max_radial_speed_mps = 1.5;
+        let sim = walked_sim(sampling, Noise::None);
         let det = TagDetector::new(&sim.config).unwrap();
         let still = TagDetector::new(&noiseless(sampling).config).unwrap();
         for (r, az_deg) in [(3.0, -20.0f64), (6.0, 0.0), (9.5, 35.0)] {
@@ -1220,9 +1227,8 @@ fn a_walked_tag_is_found_with_its_doppler_taken_out_of_the_range() {
 fn a_walked_tag_either_side_of_zero_doppler_is_found_whichever_way_it_walks() {
     for sampling in [Sampling::Real, Sampling::Complex] {
         for f_m in [500.2e3, 499.8e3] {
-            let mut sim = noiseless(sampling);
+            let mut sim = walked_sim(sampling, Noise::None);
             sim.config.tags[0].modulation_hz = f_m;
-            sim.config.processing.max_radial_speed_mps = 1.5;
             let nu = sim.config.expected_tag_doppler_hz(f_m);
             assert!((nu.abs() - 200.0).abs() < 0.01, "ν = {nu} Hz");
             let det = TagDetector::new(&sim.config).unwrap();
@@ -1261,8 +1267,7 @@ fn a_walked_tag_either_side_of_zero_doppler_is_found_whichever_way_it_walks() {
 #[test]
 fn a_tag_walked_away_faster_than_allowed_is_refused_not_found_off_by_its_doppler() {
     for sampling in [Sampling::Real, Sampling::Complex] {
-        let mut sim = noiseless(sampling);
-        sim.config.processing.max_radial_speed_mps = 1.5;
+        let sim = walked_sim(sampling, Noise::None);
         let det = TagDetector::new(&sim.config).unwrap();
         for v in [1.6, 2.0] {
             match detect(&det, &sim, &walked_scene([6.5, 2.5], v), 7).0 {
@@ -1281,14 +1286,13 @@ fn a_tag_walked_away_faster_than_allowed_is_refused_not_found_off_by_its_doppler
 /// and 4ν = 800 Hz from the upper, over 12 dB below the lower. Paired with the lower it was
 /// reported found, 11.5 mm (1.6–2.2 m/s) or 290 mm (2.5–4 m/s) off with a radial speed of the
 /// wrong sign; it is refused, naming the lower harmonic the truth puts at ν − f_D, noiseless and
-/// at −20 dB per sample, where the upper's region alone holds nothing above threshold.
+/// at −20 dB per sample (where the upper's region often holds nothing above threshold and the
+/// lower is searched alone; complex sampling at 2.5 m/s still puts the folded harmonic over it).
 #[test]
 fn a_tag_walked_towards_faster_than_allowed_is_refused_not_found_on_its_folded_harmonic() {
     for sampling in [Sampling::Real, Sampling::Complex] {
         for noise in [Noise::None, Noise::SnrDb(-20.0)] {
-            let mut sim = noiseless(sampling);
-            sim.noise = noise;
-            sim.config.processing.max_radial_speed_mps = 1.5;
+            let sim = walked_sim(sampling, noise);
             let det = TagDetector::new(&sim.config).unwrap();
             let nu = sim.config.tag_lane_hz(&sim.config.tags[0]).0;
             // Two fine Doppler bins: the lower's cell is the peak's, not refined.
@@ -1347,16 +1351,16 @@ fn a_tag_walked_towards_faster_than_allowed_is_refused_not_found_on_its_folded_h
 fn a_detection_does_not_depend_on_the_cube_s_units() {
     for sampling in [Sampling::Real, Sampling::Complex] {
         for noise in [Noise::None, Noise::SnrDb(-20.0)] {
-            let mut sim = noiseless(sampling);
-            sim.noise = noise;
-            sim.config.processing.max_radial_speed_mps = 1.5;
+            let sim = walked_sim(sampling, noise);
             let det = TagDetector::new(&sim.config).unwrap();
             let mut ws = det.workspace();
             for v in [-1.4, -2.0, 1.0, 0.0] {
                 let what = format!("{sampling:?}, {noise:?}, {v} m/s");
                 let mut outcomes = Vec::new();
+                let mut f = sim.simulate(&walked_scene([6.5, 2.5], v), 11);
+                let counts = f.data.clone();
                 for scale in [1.0, 2f64.powi(-30), 2f64.powi(10)] {
-                    let mut f = sim.simulate(&walked_scene([6.5, 2.5], v), 11);
+                    f.data = counts.clone();
                     match &mut f.data {
                         NpyData::F64(x) => x.iter_mut().for_each(|x| *x *= scale),
                         NpyData::C128(x) => x.iter_mut().for_each(|x| *x *= scale),
